@@ -1,0 +1,293 @@
+"""Rig description: an immutable, validated model of the hexapod loaded from a YAML file.
+
+Like pinocchio's Model, a Rig never changes after loading; functions take it as their first
+argument and keep scratch state elsewhere. All values are SI (m, rad, N/m, m/N).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+import yaml
+
+from . import _kernels as K
+from .transforms import pose_from_xyzrpy
+
+LegSet = Literal['actuator', 'sensing']
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
+Angle = Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=np.pi / 2)]
+Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Vec6 = Annotated[list[Finite], Field(min_length=6, max_length=6)]
+Points6 = Annotated[list[Vec3], Field(min_length=6, max_length=6)]
+
+
+class RigError(ValueError):
+    """A rig file is malformed or describes an unusable rig; the message names the field."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra='forbid', frozen=True)
+
+
+class LegSetSpec(_Strict):
+    base_points: Points6
+    platform_points: Points6
+    min_length: Positive
+    max_length: Positive
+    max_base_joint_angle: Angle
+    max_platform_joint_angle: Angle
+    axial_stiffness: Positive | Annotated[list[Positive], Field(min_length=6, max_length=6)] \
+        | None = None
+
+    @model_validator(mode='after')
+    def _stroke(self):
+        if self.max_length <= self.min_length:
+            raise ValueError('max_length must exceed min_length')
+        return self
+
+
+class Compliance6(_Strict):
+    diagonal: Vec6 | None = None
+    matrix: Annotated[list[Vec6], Field(min_length=6, max_length=6)] | None = None
+
+    @model_validator(mode='after')
+    def _one_form(self):
+        if (self.diagonal is None) == (self.matrix is None):
+            raise ValueError('give exactly one of "diagonal" or "matrix"')
+        return self
+
+    def array(self) -> np.ndarray:
+        return np.diag(self.diagonal) if self.diagonal is not None else np.array(self.matrix)
+
+
+class PathCompliance(_Strict):
+    actuator_path: Compliance6
+    sensing_path: Compliance6
+
+
+class StructureSpec(_Strict):
+    platform_assembly: PathCompliance
+    supporting_frame: PathCompliance
+
+
+class FramesSpec(_Strict):
+    T_platform_load_cell: Vec6
+    T_platform_cor: Vec6
+
+
+class RigSpec(_Strict):
+    name: str
+    schema_version: Literal[1]
+    actuator_legs: LegSetSpec
+    sensing_legs: LegSetSpec
+    home_pose: Vec6
+    max_condition_number: Annotated[float, Field(allow_inf_nan=False, gt=1.0)]
+    frames: FramesSpec
+    structure: StructureSpec
+    redundant_leg: dict[str, Any] | None = None
+
+    @model_validator(mode='after')
+    def _stiffness(self):
+        if self.actuator_legs.axial_stiffness is None:
+            raise ValueError('actuator_legs.axial_stiffness is required')
+        return self
+
+
+def _frozen(a: npt.ArrayLike) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class Rig:
+    """Immutable rig description. Arrays are read-only.
+
+    Attributes (SI): base_points / platform_points (6, 3) actuator joint centres A_i in {O}
+    and P_i in {Op}; sensing_base_points / sensing_platform_points (6, 3) B_i in {O}, E_i in
+    {Op}; *_stroke (min, max) leg lengths, m; *_max_joint_angle (base, platform), rad;
+    leg_axial_stiffness (6,), N/m; T_home, T_platform_load_cell, T_platform_cor (4, 4);
+    compliances (6, 6) in m/N and rad/(N*m) (see default_rig.yaml for their reference
+    points); *_neutral_axes: unit leg directions at home (base in {O}, platform in {Op}),
+    for joint angles; *_det_sign: sign of det(J) at home (the assembly mode).
+    """
+
+    name: str
+    base_points: np.ndarray
+    platform_points: np.ndarray
+    sensing_base_points: np.ndarray
+    sensing_platform_points: np.ndarray
+    actuator_stroke: tuple[float, float]
+    sensing_stroke: tuple[float, float]
+    actuator_max_joint_angle: tuple[float, float]
+    sensing_max_joint_angle: tuple[float, float]
+    leg_axial_stiffness: np.ndarray
+    T_home: np.ndarray
+    T_platform_load_cell: np.ndarray
+    T_platform_cor: np.ndarray
+    platform_compliance_actuator: np.ndarray
+    platform_compliance_sensing: np.ndarray
+    frame_compliance_actuator: np.ndarray
+    frame_compliance_sensing: np.ndarray
+    max_condition_number: float
+    redundant_leg: dict[str, Any] | None
+    actuator_neutral_axes: tuple[np.ndarray, np.ndarray]
+    sensing_neutral_axes: tuple[np.ndarray, np.ndarray]
+    actuator_det_sign: float
+    sensing_det_sign: float
+    source: str
+
+    def leg_points(self, legs: LegSet = 'actuator') -> tuple[np.ndarray, np.ndarray]:
+        """(base points in {O}, platform points in {Op}) of a leg set, each (6, 3)."""
+        if legs == 'actuator':
+            return self.base_points, self.platform_points
+        if legs == 'sensing':
+            return self.sensing_base_points, self.sensing_platform_points
+        raise ValueError(f"legs must be 'actuator' or 'sensing', got {legs!r}")
+
+    def stroke(self, legs: LegSet = 'actuator') -> tuple[float, float]:
+        self.leg_points(legs)
+        return self.actuator_stroke if legs == 'actuator' else self.sensing_stroke
+
+    def max_joint_angle(self, legs: LegSet = 'actuator') -> tuple[float, float]:
+        self.leg_points(legs)
+        return (self.actuator_max_joint_angle if legs == 'actuator'
+                else self.sensing_max_joint_angle)
+
+    @property
+    def characteristic_length(self) -> float:
+        """Mean platform joint radius of the actuator legs, m (scales angular columns)."""
+        return float(np.mean(np.linalg.norm(self.platform_points[:, :2], axis=1)))
+
+    def neutral_axes(self, legs: LegSet = 'actuator') -> tuple[np.ndarray, np.ndarray]:
+        """Joint neutral axes (unit leg directions at home): base in {O}, platform in {Op}."""
+        self.leg_points(legs)
+        return self.actuator_neutral_axes if legs == 'actuator' else self.sensing_neutral_axes
+
+    def det_sign(self, legs: LegSet = 'actuator') -> float:
+        """Sign of det(J) at home: identifies the rig's assembly mode for FK."""
+        self.leg_points(legs)
+        return self.actuator_det_sign if legs == 'actuator' else self.sensing_det_sign
+
+    def with_cor(self, T_platform_cor: npt.ArrayLike) -> 'Rig':
+        """A copy with another specimen centre of rotation (4x4 pose in {Op})."""
+        return replace(self, T_platform_cor=_frozen(T_platform_cor))
+
+
+def _field_path(loc: tuple) -> str:
+    return '.'.join(str(p) for p in loc if not str(p).startswith(('function-', 'union[')))
+
+
+def _format_validation(err: ValidationError, source: str) -> str:
+    lines = [f'invalid rig file {source}:']
+    for e in err.errors():
+        path = _field_path(e['loc']) or '<top level>'
+        lines.append(f'  {path}: {e["msg"]}')
+    return '\n'.join(lines)
+
+
+def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
+    """Validate a parsed rig document and build the Rig; raises RigError naming the field."""
+    if not isinstance(data, dict):
+        raise RigError(f'invalid rig file {source}: top level must be a mapping')
+    try:
+        spec = RigSpec.model_validate(data)
+    except ValidationError as err:
+        raise RigError(_format_validation(err, source)) from None
+    a, s = spec.actuator_legs, spec.sensing_legs
+    k = np.broadcast_to(np.asarray(a.axial_stiffness, dtype=float), (6,))
+    compliances = {}
+    for name, pc in (('platform_assembly', spec.structure.platform_assembly),
+                     ('supporting_frame', spec.structure.supporting_frame)):
+        for path in ('actuator_path', 'sensing_path'):
+            C = getattr(pc, path).array()
+            fname = f'structure.{name}.{path}'
+            if not np.allclose(C, C.T, rtol=1e-9, atol=0.0):
+                raise RigError(f'invalid rig file {source}:\n  {fname}: must be symmetric')
+            if np.linalg.eigvalsh(C).min() <= 0.0:
+                raise RigError(f'invalid rig file {source}:\n  {fname}: must be positive '
+                               'definite (a compliance has positive eigenvalues)')
+            compliances[(name, path)] = _frozen(C)
+    T_home = pose_from_xyzrpy(spec.home_pose)
+    rig = Rig(
+        name=spec.name,
+        base_points=_frozen(a.base_points),
+        platform_points=_frozen(a.platform_points),
+        sensing_base_points=_frozen(s.base_points),
+        sensing_platform_points=_frozen(s.platform_points),
+        actuator_stroke=(a.min_length, a.max_length),
+        sensing_stroke=(s.min_length, s.max_length),
+        actuator_max_joint_angle=(a.max_base_joint_angle, a.max_platform_joint_angle),
+        sensing_max_joint_angle=(s.max_base_joint_angle, s.max_platform_joint_angle),
+        leg_axial_stiffness=_frozen(k),
+        T_home=_frozen(T_home),
+        T_platform_load_cell=_frozen(pose_from_xyzrpy(spec.frames.T_platform_load_cell)),
+        T_platform_cor=_frozen(pose_from_xyzrpy(spec.frames.T_platform_cor)),
+        platform_compliance_actuator=compliances[('platform_assembly', 'actuator_path')],
+        platform_compliance_sensing=compliances[('platform_assembly', 'sensing_path')],
+        frame_compliance_actuator=compliances[('supporting_frame', 'actuator_path')],
+        frame_compliance_sensing=compliances[('supporting_frame', 'sensing_path')],
+        max_condition_number=spec.max_condition_number,
+        redundant_leg=spec.redundant_leg,
+        actuator_neutral_axes=_neutral_axes(T_home, a.base_points, a.platform_points),
+        sensing_neutral_axes=_neutral_axes(T_home, s.base_points, s.platform_points),
+        actuator_det_sign=_det_sign(T_home, a.base_points, a.platform_points),
+        sensing_det_sign=_det_sign(T_home, s.base_points, s.platform_points),
+        source=source,
+    )
+    _check_home(rig, source)
+    return rig
+
+
+def _neutral_axes(T_home: np.ndarray, base: Any, plat: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Unit leg directions at home: in {O} (base joints) and in {Op} (platform joints)."""
+    R = T_home[:3, :3]
+    vec = (R @ np.asarray(plat).T).T + T_home[:3, 3] - np.asarray(base)
+    u = vec / np.linalg.norm(vec, axis=1)[:, None]
+    return _frozen(u), _frozen((R.T @ u.T).T)
+
+
+def _det_sign(T_home: np.ndarray, base: Any, plat: Any) -> float:
+    return float(np.sign(K.det6(K.jacobian(T_home, np.asarray(base, dtype=float),
+                                           np.asarray(plat, dtype=float)))))
+
+
+def _check_home(rig: Rig, source: str) -> None:
+    """Refuse a rig whose home pose is unreachable or (near) singular for either leg set."""
+    from .kinematics import workspace_check  # circular: kinematics needs Rig
+
+    for legs in ('actuator', 'sensing'):
+        report = workspace_check(rig, rig.T_home, legs=legs)
+        if not report.ok:
+            raise RigError(f'invalid rig file {source}:\n  home_pose: '
+                           f'{"; ".join(report.violations)} ({legs} legs)')
+
+
+def load_rig(path: str | Path) -> Rig:
+    """Load and validate a YAML rig file; raises RigError naming the offending field."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise RigError(f'cannot read rig file {path}: {err.strerror}') from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise RigError(f'invalid rig file {path}: not valid YAML: {err}') from None
+    return rig_from_dict(data, str(path))
+
+
+def default_rig_path() -> Path:
+    return Path(str(resources.files('hexabio_kinematics') / 'rigs' / 'default_rig.yaml'))
+
+
+def default_rig() -> Rig:
+    """The default 20 kN-class rig shipped with the package."""
+    return load_rig(default_rig_path())

@@ -1,0 +1,95 @@
+"""Poses, twists and wrenches: conversions and frame transforms (pinocchio spatial algebra).
+
+Conventions (REP 103, SI): a pose ``T_a_b`` is the 4x4 homogeneous transform of frame b in
+frame a. Spatial vectors are [linear; angular]: a twist is [vx, vy, vz, wx, wy, wz]
+(m/s, rad/s), a wrench is [fx, fy, fz, mx, my, mz] (N, N*m). A spatial vector "in frame b"
+is taken at b's origin and written in b's axes, as pinocchio's Motion and Force are.
+Orientation vectors are X-Y-Z fixed angles (roll about x, then pitch about fixed y, then yaw
+about fixed z: R = Rz(rz) @ Ry(ry) @ Rx(rx)), the thesis's convention and pinocchio's rpy.
+"""
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+from scipy.spatial.transform import Rotation
+
+Vec6 = npt.NDArray[np.float64]  # shape (6,)
+Mat4 = npt.NDArray[np.float64]  # shape (4, 4)
+Mat6 = npt.NDArray[np.float64]  # shape (6, 6)
+
+
+def pose_from_xyzrpy(x: npt.ArrayLike) -> Mat4:
+    """[x, y, z, rx, ry, rz] (m, rad, X-Y-Z fixed angles) -> 4x4 homogeneous transform."""
+    x = np.asarray(x, dtype=float)
+    if x.shape != (6,):
+        raise ValueError(f'xyzrpy must have shape (6,), got {x.shape}')
+    T = np.eye(4)
+    T[:3, :3] = pin.rpy.rpyToMatrix(x[3], x[4], x[5])
+    T[:3, 3] = x[:3]
+    return T
+
+
+def xyzrpy_from_pose(T: npt.ArrayLike) -> Vec6:
+    """4x4 homogeneous transform -> [x, y, z, rx, ry, rz] (m, rad, X-Y-Z fixed angles)."""
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4):
+        raise ValueError(f'pose must have shape (4, 4), got {T.shape}')
+    return np.concatenate([T[:3, 3], pin.rpy.matrixToRpy(T[:3, :3])])
+
+
+def poses_from_xyzrpy(X: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Vectorised pose_from_xyzrpy: (N, 6) -> (N, 4, 4)."""
+    X = np.asarray(X, dtype=float)
+    if X.ndim != 2 or X.shape[1] != 6:
+        raise ValueError(f'xyzrpy batch must have shape (N, 6), got {X.shape}')
+    T = np.zeros((X.shape[0], 4, 4))
+    T[:, :3, :3] = Rotation.from_euler('xyz', X[:, 3:]).as_matrix()
+    T[:, :3, 3] = X[:, :3]
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def xyzrpy_from_poses(T: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Vectorised xyzrpy_from_pose: (N, 4, 4) -> (N, 6)."""
+    T = np.asarray(T, dtype=float)
+    angles = Rotation.from_matrix(T[:, :3, :3]).as_euler('xyz')
+    return np.concatenate([T[:, :3, 3], angles], axis=1)
+
+
+def se3(T: npt.ArrayLike) -> pin.SE3:
+    """4x4 homogeneous transform -> pinocchio SE3."""
+    T = np.asarray(T, dtype=float)
+    return pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
+
+
+def transform_wrench(T_a_b: npt.ArrayLike, w_b: npt.ArrayLike) -> Vec6:
+    """Wrench in frame b (at b's origin, b's axes) -> the same wrench in frame a."""
+    return se3(T_a_b).act(pin.Force(np.asarray(w_b, dtype=float))).vector
+
+
+def transform_twist(T_a_b: npt.ArrayLike, v_b: npt.ArrayLike) -> Vec6:
+    """Twist in frame b (at b's origin, b's axes) -> the same twist in frame a."""
+    return se3(T_a_b).act(pin.Motion(np.asarray(v_b, dtype=float))).vector
+
+
+def shift_wrench(w: npt.ArrayLike, from_point: npt.ArrayLike, to_point: npt.ArrayLike) -> Vec6:
+    """Move a wrench's reference point, keeping its axes: m_to = m_from + (from - to) x f."""
+    r = np.asarray(from_point, dtype=float) - np.asarray(to_point, dtype=float)
+    return transform_wrench(pin.SE3(np.eye(3), r).homogeneous, w)
+
+
+def shift_twist(v: npt.ArrayLike, from_point: npt.ArrayLike, to_point: npt.ArrayLike) -> Vec6:
+    """Move a twist's reference point, keeping its axes: v_to = v_from + w x (to - from)."""
+    r = np.asarray(from_point, dtype=float) - np.asarray(to_point, dtype=float)
+    return transform_twist(pin.SE3(np.eye(3), r).homogeneous, v)
+
+
+def motion_transform(T_a_b: npt.ArrayLike) -> Mat6:
+    """6x6 matrix X with twist_a = X @ twist_b (pinocchio's SE3.action)."""
+    return se3(T_a_b).action
+
+
+def force_transform(T_a_b: npt.ArrayLike) -> Mat6:
+    """6x6 matrix X* with wrench_a = X* @ wrench_b; X* = inv(X).T (power is preserved)."""
+    return se3(T_a_b).dualAction
