@@ -1,0 +1,48 @@
+'''The ``hexabio`` command: one entry point to the rig's tools.
+
+Every subcommand names a ``module:function`` that takes the remaining arguments (a list of
+str) and returns an exit code or None. The module is imported only when its subcommand runs,
+so ``hexabio --help`` stays fast and lists subcommands whose package is not there yet. To add
+a subcommand, add one line to SUBCOMMANDS.
+'''
+
+import argparse
+import importlib
+import sys
+
+SUBCOMMANDS = {
+    'stiffness': ('hexabio_kinematics.stiffness_report:main',
+                  'stiffness report of a rig over its workspace'),
+    'bench': ('hexabio_kinematics.bench:main', 'benchmark the kinematics kernels'),
+}
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(
+        prog='hexabio', description='Tools of the hexabio Gough-Stewart test rig.',
+        epilog='Run "hexabio COMMAND --help" for the options of a command.')
+    commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+    for name, (target, help_text) in SUBCOMMANDS.items():
+        # add_help=False: -h/--help and every other option go to the subcommand itself.
+        commands.add_parser(name, help=help_text, add_help=False).set_defaults(target=target)
+    return parser
+
+
+def load(command, target):
+    module_name, function_name = target.split(':')
+    try:
+        return getattr(importlib.import_module(module_name), function_name)
+    except (ImportError, AttributeError) as error:
+        print(f'hexabio {command}: not available ({target} cannot be loaded: {error})',
+              file=sys.stderr)
+        sys.exit(2)
+
+
+def main(argv=None):
+    args, rest = build_parser().parse_known_args(argv)
+    status = load(args.command, args.target)(rest)
+    return 0 if status is None else status
+
+
+if __name__ == '__main__':
+    sys.exit(main())

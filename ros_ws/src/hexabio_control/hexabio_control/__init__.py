@@ -1,0 +1,1 @@
+'''Servo and joint load controllers of the hexabio rig.'''

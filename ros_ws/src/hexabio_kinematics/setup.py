@@ -1,0 +1,29 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'hexabio_kinematics'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={package_name: ['rigs/*.yaml']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='hexabio maintainers',
+    maintainer_email='maintainers@users.noreply.hexabio.example',
+    description='Kinematics and stiffness of the hexabio Gough-Stewart platform.',
+    license='TODO: License declaration',
+    entry_points={
+        'console_scripts': [
+            'stiffness_report = hexabio_kinematics.stiffness_report:main',
+            'kinematics_bench = hexabio_kinematics.bench:main',
+        ],
+    },
+)

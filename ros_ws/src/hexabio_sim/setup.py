@@ -1,0 +1,25 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'hexabio_sim'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='hexabio maintainers',
+    maintainer_email='maintainers@users.noreply.hexabio.example',
+    description='Simulated hexabio rig behind the hardware interface.',
+    license='TODO: License declaration',
+    entry_points={
+        'console_scripts': [],
+    },
+)
