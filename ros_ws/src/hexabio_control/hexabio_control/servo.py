@@ -1,0 +1,234 @@
+"""Leg servo: platform pose setpoint -> leg commands, with the three controllers of thesis ch. 2.
+
+- ``siso``: one PID per leg on the actuator (motor) encoders, collocated. The leg-length
+  error L_d - L_enc drives a velocity demand to the drive's inner velocity loop. It cannot
+  see leg compression, structural compliance or backlash, which all sit between the
+  encoder and the specimen.
+- ``decoupled``: decoupled SISO. The pose error measured by the sensing frame (twist-like
+  e = [t_d - t; log3(R_d R^T)] in {O}) is mapped into leg space with the Jacobian,
+  e_L = J(T) e, and the same per-leg PID acts on e_L (Jacobian-based decoupling).
+- ``dynamics_pd``: task-space PD on the sensing-frame pose with model feed-forward
+  (computed torque): leg forces f = J^-T (M a + gravity - w_specimen), plus the legs'
+  reflected drive inertia and viscous friction, sent in force (torque) mode.
+
+Every command is limited before it leaves: stroke (setpoints whose legs leave the stroke
+are refused and the last valid one is held), leg velocity and leg force.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from hexabio_kinematics import inverse_kinematics, jacobian, Rig
+from hexabio_kinematics.transforms import cross
+
+Controller = Literal['siso', 'decoupled', 'dynamics_pd']
+CONTROLLERS: tuple[Controller, ...] = ('siso', 'decoupled', 'dynamics_pd')
+
+MODE_HOLD, MODE_POSITION, MODE_VELOCITY, MODE_FORCE = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class ServoParams:
+    """Gains and limits (SI). Defaults: outer position loop crossover ~25 Hz, well under
+    the drive velocity loop's ~150 Hz bandwidth and the 1 kHz rate (one-cycle delay costs
+    ~9 deg of phase at 25 Hz); integral corner ~3 Hz."""
+
+    controller: Controller = 'decoupled'
+    rate: float = 1000.0                 # Hz
+    kp: float = 2 * np.pi * 25.0         # 1/s, velocity demand per length error
+    ki: float = 2 * np.pi * 25.0 * 2 * np.pi * 3.0  # 1/s^2
+    kd: float = 0.0                      # -, on the velocity error
+    integral_limit: float = 2e-4         # m, anti-windup clamp of the integrated error
+    # dynamics_pd: task-space natural frequency / damping, and the controller's model
+    pd_frequency: float = 25.0           # Hz
+    pd_damping: float = 0.9
+    model_mass: float = 50.0             # kg, platform + load cell + fixture
+    model_com: tuple[float, float, float] = (0.0, 0.0, 0.03)  # m, in {Op}
+    model_inertia: tuple[float, float, float] = (1.2, 1.2, 2.2)  # kg m^2 about the COM
+    model_leg_inertia: float = 884.0     # kg, drive inertia reflected to one leg
+    model_leg_viscous: float = 2000.0    # N s/m
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    # limits
+    max_velocity: float = 0.2            # m/s per leg
+    max_force: float = 9000.0            # N per leg
+    stroke_margin: float = 1e-3          # m kept from each stroke end
+    max_pose_error: tuple[float, float] = (5e-3, 0.05)  # m, rad: beyond this -> hold
+
+    def __post_init__(self):
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f'controller must be one of {CONTROLLERS}, got {self.controller!r}')
+        for name in ('rate', 'kp', 'max_velocity', 'max_force', 'pd_frequency', 'model_mass'):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f'{name} must be a positive finite number, got {v!r}')
+        for name in ('ki', 'kd', 'integral_limit', 'stroke_margin'):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f'{name} must be a non-negative finite number, got {v!r}')
+
+
+@dataclass
+class ServoCommand:
+    """Leg command (arrays (6,), SI) with the reason when it is a hold."""
+
+    mode: int
+    length: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+    reason: str = ''
+
+
+def pose_error(T_desired: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Twist-like pose error [t_d - t; log3(R_d R^T)] in {O} at the platform origin."""
+    return np.concatenate((T_desired[:3, 3] - T[:3, 3], pin.log3(T_desired[:3, :3] @ T[:3, :3].T)))
+
+
+@dataclass
+class _Counters:
+    rejected_setpoints: int = 0
+    holds: int = 0
+    saturated: int = 0
+    last_reason: str = ''
+    by_reason: dict = field(default_factory=dict)
+
+
+class LegServo:
+    """One instance per rig; call ``update`` once per cycle."""
+
+    def __init__(self, rig: Rig, params: ServoParams = ServoParams()):
+        self.rig = rig
+        self.params = params
+        self.dt = 1.0 / params.rate
+        lo, hi = rig.actuator_stroke
+        self._lo, self._hi = lo + params.stroke_margin, hi - params.stroke_margin
+        self._com = np.array(params.model_com)
+        self._M_body = pin.Inertia(params.model_mass, self._com,
+                                   np.diag(params.model_inertia)).matrix()
+        self._g = np.array(params.gravity)
+        wn = 2 * np.pi * params.pd_frequency
+        self._pd_kp, self._pd_kd = wn * wn, 2 * params.pd_damping * wn
+        self.counters = _Counters()
+        self.reset()
+
+    def reset(self) -> None:
+        self._integral = np.zeros(6)
+        self._T_sp = None
+        self._twist_sp = np.zeros(6)
+        self._L_sp = None
+
+    # ---- setpoints -------------------------------------------------------------------
+    def set_setpoint(self, T_base_platform: npt.ArrayLike,
+                     twist: npt.ArrayLike | None = None) -> str:
+        """Accept a platform pose setpoint (4x4) and its twist (6,); returns '' or why it
+        was refused (then the previous setpoint stays active)."""
+        T = np.asarray(T_base_platform, dtype=float)
+        tw = np.zeros(6) if twist is None else np.asarray(twist, dtype=float)
+        why = ''
+        if T.shape != (4, 4) or not np.isfinite(T).all():
+            why = 'setpoint pose: must be a finite 4x4 transform'
+        elif tw.shape != (6,) or not np.isfinite(tw).all():
+            why = 'setpoint twist: must be 6 finite numbers'
+        elif not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6):
+            why = 'setpoint pose: rotation is not orthonormal'
+        else:
+            L = inverse_kinematics(self.rig, T)
+            bad = np.flatnonzero((L < self._lo) | (L > self._hi))
+            if bad.size:
+                why = ('setpoint pose: leg ' + ', '.join(str(i) for i in bad)
+                       + f' outside the stroke [{self._lo:.4f}, {self._hi:.4f}] m')
+        if why:
+            self.counters.rejected_setpoints += 1
+            self.counters.last_reason = why
+            return why
+        self._T_sp, self._twist_sp, self._L_sp = T, tw, L
+        return ''
+
+    # ---- control ---------------------------------------------------------------------
+    def _hold(self, L_now: np.ndarray, reason: str) -> ServoCommand:
+        self.counters.holds += 1
+        self.counters.last_reason = reason
+        self.counters.by_reason[reason.split(':')[0]] = (
+            self.counters.by_reason.get(reason.split(':')[0], 0) + 1)
+        return ServoCommand(MODE_HOLD, L_now.copy(), np.zeros(6), np.zeros(6), reason)
+
+    def update(self, actuator_length: npt.ArrayLike, actuator_velocity: npt.ArrayLike,
+               T_measured: npt.ArrayLike | None = None,
+               twist_measured: npt.ArrayLike | None = None,
+               wrench_platform: npt.ArrayLike | None = None) -> ServoCommand:
+        """One control cycle.
+
+        actuator_length/velocity (6,): actuator encoders, m and m/s. T_measured (4x4) and
+        twist_measured (6,): sensing-frame pose and twist of the platform in {O} (needed by
+        decoupled and dynamics_pd). wrench_platform (6,): the specimen's wrench on the
+        platform at its origin, {O} axes (dynamics_pd feed-forward; zero if None).
+        """
+        L = np.asarray(actuator_length, dtype=float)
+        Ld = np.asarray(actuator_velocity, dtype=float)
+        if not (np.isfinite(L).all() and np.isfinite(Ld).all()):
+            return self._hold(np.nan_to_num(L), 'leg state: non-finite actuator length/velocity')
+        if self._T_sp is None:
+            return self._hold(L, 'no setpoint yet')
+        ctrl = self.params.controller
+        if ctrl != 'siso':
+            if T_measured is None or twist_measured is None:
+                return self._hold(L, 'measured pose: missing (sensing frame)')
+            T = np.asarray(T_measured, dtype=float)
+            tw = np.asarray(twist_measured, dtype=float)
+            if not (np.isfinite(T).all() and np.isfinite(tw).all()):
+                return self._hold(L, 'measured pose: non-finite')
+            e = pose_error(self._T_sp, T)
+            if (np.abs(e[:3]).max() > self.params.max_pose_error[0]
+                    or np.abs(e[3:]).max() > self.params.max_pose_error[1]):
+                return self._hold(L, f'pose error: {e.round(6).tolist()} beyond the limit')
+        J_sp = jacobian(self.rig, self._T_sp)
+        Ld_sp = J_sp @ self._twist_sp
+        p = self.params
+        if ctrl == 'dynamics_pd':
+            return self._dynamics_pd(L, T, tw, e, wrench_platform)
+        if ctrl == 'siso':
+            err, derr = self._L_sp - L, Ld_sp - Ld
+        else:
+            J = jacobian(self.rig, T)
+            err, derr = J @ e, Ld_sp - J @ tw
+        self._integral = np.clip(self._integral + err * self.dt, -p.integral_limit,
+                                 p.integral_limit)
+        v = Ld_sp + p.kp * err + p.ki * self._integral + p.kd * derr
+        return self._limited(MODE_VELOCITY, self._L_sp, v, np.zeros(6))
+
+    def _dynamics_pd(self, L, T, tw, e, wrench_platform) -> ServoCommand:
+        p = self.params
+        a = self._pd_kp * e + self._pd_kd * (self._twist_sp - tw)  # desired accel, {O}
+        R = T[:3, :3]
+        # spatial inertia about the platform origin: body matrix rotated into {O} axes
+        Ad = np.zeros((6, 6))
+        Ad[:3, :3] = Ad[3:, 3:] = R
+        M = Ad @ self._M_body @ Ad.T
+        w = tw[3:]
+        c = R @ self._com
+        mg = p.model_mass * self._g
+        f_grav = np.concatenate((mg, cross(c, mg)))
+        # velocity-product terms at the origin (mixed representation)
+        h = np.concatenate((p.model_mass * cross(w, cross(w, c)),
+                            cross(w, M[3:, 3:] @ w)))
+        w_ext = np.zeros(6) if wrench_platform is None else np.asarray(wrench_platform, float)
+        wrench_legs = M @ a + h - f_grav - w_ext
+        J = jacobian(self.rig, T)
+        f_leg = np.linalg.solve(J.T, wrench_legs)
+        Ldd = J @ a
+        Ld = J @ tw
+        f_drive = f_leg + p.model_leg_inertia * Ldd + p.model_leg_viscous * Ld
+        return self._limited(MODE_FORCE, self._L_sp, J @ self._twist_sp, f_drive)
+
+    def _limited(self, mode: int, L_target: np.ndarray, v: np.ndarray,
+                 f: np.ndarray) -> ServoCommand:
+        p = self.params
+        vc = np.clip(v, -p.max_velocity, p.max_velocity)
+        fc = np.clip(f, -p.max_force, p.max_force)
+        if not (np.array_equal(vc, v) and np.array_equal(fc, f)):
+            self.counters.saturated += 1
+        return ServoCommand(mode, L_target.copy(), vc, fc)
