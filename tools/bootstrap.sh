@@ -21,7 +21,7 @@ pick_python() {
     [[ -z ${HEXABIO_PYTHON:-} ]] && candidates+=(python3)
     for py in "${candidates[@]}"; do
         if command -v "$py" >/dev/null && is_py311 "$py"; then
-            command -v "$py"
+            "$py" -c 'import sys; print(sys.executable)'  # the interpreter, not a shim
             return
         fi
     done
@@ -57,7 +57,7 @@ setup_venv() {
     want=$(cat "$ROOT/tools/requirements.lock" "$ROOT/tools/fix_ros_wheels.py" | digest)
     [[ $(cat "$VENV_STAMP" 2>/dev/null) == "$want" ]] && return
     say 'installing tools/requirements.lock into .venv'
-    "$VENV/bin/python" -m pip install -q -r "$ROOT/tools/requirements.lock"
+    "$VENV/bin/python" -m pip install -qq -r "$ROOT/tools/requirements.lock"
     # Every (re)install brings back the wheels' broken CMake exports: fix them in the same step.
     "$VENV/bin/python" "$ROOT/tools/fix_ros_wheels.py"
     echo "$want" >"$VENV_STAMP"
