@@ -4,6 +4,7 @@ import no rclpy.'''
 from concurrent.futures import ThreadPoolExecutor
 import importlib.metadata
 import os
+import shlex
 import sys
 
 import pytest
@@ -64,3 +65,14 @@ def test_core_modules_do_not_import_rclpy(install_dir, package):
     with ThreadPoolExecutor(os.cpu_count()) as pool:
         failures = {m: error for m, error in zip(modules, pool.map(check, modules)) if error}
     assert failures == {}
+
+
+def test_env_sh_gives_python_the_ros_and_workspace_libraries(install_dir):
+    # A shell started by a venv python inherits the wheels' bootstrap guard; here it has lost
+    # the LD_LIBRARY_PATH that came with it. The generated message libraries have no RPATH.
+    env = {k: v for k, v in os.environ.items() if k != 'LD_LIBRARY_PATH'}
+    env['_ROS_WHEELS_BOOTSTRAP_COMPLETE'] = '1'
+    code = ('import rclpy; from hexabio_msgs.msg import Fault; rclpy.init(); '
+            "rclpy.create_node('env_check').create_publisher(Fault, 'env_check', 1)")
+    result = run('bash', '-c', f'source tools/env.sh && python -c {shlex.quote(code)}', env=env)
+    assert result.returncode == 0, result.stderr

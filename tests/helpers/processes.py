@@ -9,10 +9,11 @@ REPO = Path(__file__).resolve().parents[2]
 HELPERS = Path(__file__).resolve().parent
 
 
-def run(*args, timeout=60):
-    '''Run a command from the repo top; returns the CompletedProcess with text output.'''
+def run(*args, timeout=60, env=None):
+    '''Run a command from the repo top, in env (default: this process's environment);
+    returns the CompletedProcess with text output.'''
     return subprocess.run([str(a) for a in args], capture_output=True, text=True,
-                          timeout=timeout, cwd=REPO, env=os.environ.copy())
+                          timeout=timeout, cwd=REPO, env=os.environ.copy() if env is None else env)
 
 
 def run_python(code, timeout=60):
