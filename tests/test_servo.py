@@ -56,7 +56,9 @@ def test_dynamics_pd_holds_the_platform_against_gravity_and_the_specimen(rig):
     s.set_setpoint(rig.T_home)
     L = hk.inverse_kinematics(rig, rig.T_home)
     w_spec = np.array([0, 0, -300.0, 0, 5.0, 0])  # specimen pushes the platform down
-    cmd = s.update(L, np.zeros(6), rig.T_home, np.zeros(6), w_spec)
+    # the estimator gives it at the COR, in COR axes: move it to the platform origin
+    w_cor = hk.transform_wrench(np.linalg.inv(rig.T_platform_cor), w_spec)
+    cmd = s.update(L, np.zeros(6), rig.T_home, np.zeros(6), w_cor)
     assert cmd.mode == MODE_FORCE
     p = s.params
     mg = p.model_mass * np.array(p.gravity)

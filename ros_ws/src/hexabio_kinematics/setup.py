@@ -8,7 +8,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={package_name: ['rigs/*.yaml']},
+    package_data={package_name: ['**/*.yaml']},  # rig, protocol and config files
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -22,6 +22,7 @@ setup(
     license='TODO: License declaration',
     entry_points={
         'console_scripts': [
+            'sensing_frame_estimator = hexabio_kinematics.nodes.sensing_frame_estimator_node:main',
             'stiffness_report = hexabio_kinematics.stiffness_report:main',
             'kinematics_bench = hexabio_kinematics.bench:main',
         ],

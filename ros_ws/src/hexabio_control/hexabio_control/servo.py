@@ -24,7 +24,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from hexabio_kinematics import inverse_kinematics, jacobian, Rig
-from hexabio_kinematics.transforms import cross
+from hexabio_kinematics.transforms import cross, transform_wrench
 
 Controller = Literal['siso', 'decoupled', 'dynamics_pd']
 CONTROLLERS: tuple[Controller, ...] = ('siso', 'decoupled', 'dynamics_pd')
@@ -159,13 +159,14 @@ class LegServo:
     def update(self, actuator_length: npt.ArrayLike, actuator_velocity: npt.ArrayLike,
                T_measured: npt.ArrayLike | None = None,
                twist_measured: npt.ArrayLike | None = None,
-               wrench_platform: npt.ArrayLike | None = None) -> ServoCommand:
+               wrench_cor: npt.ArrayLike | None = None) -> ServoCommand:
         """One control cycle.
 
         actuator_length/velocity (6,): actuator encoders, m and m/s. T_measured (4x4) and
         twist_measured (6,): sensing-frame pose and twist of the platform in {O} (needed by
-        decoupled and dynamics_pd). wrench_platform (6,): the specimen's wrench on the
-        platform at its origin, {O} axes (dynamics_pd feed-forward; zero if None).
+        decoupled and dynamics_pd). wrench_cor (6,): the specimen's wrench on the platform at
+        the COR, specimen_cor axes, as the estimator gives it (dynamics_pd feed-forward;
+        zero if None).
         """
         L = np.asarray(actuator_length, dtype=float)
         Ld = np.asarray(actuator_velocity, dtype=float)
@@ -189,7 +190,7 @@ class LegServo:
         Ld_sp = J_sp @ self._twist_sp
         p = self.params
         if ctrl == 'dynamics_pd':
-            return self._dynamics_pd(L, T, tw, e, wrench_platform)
+            return self._dynamics_pd(L, T, tw, e, wrench_cor)
         if ctrl == 'siso':
             err, derr = self._L_sp - L, Ld_sp - Ld
         else:
@@ -200,7 +201,7 @@ class LegServo:
         v = Ld_sp + p.kp * err + p.ki * self._integral + p.kd * derr
         return self._limited(MODE_VELOCITY, self._L_sp, v, np.zeros(6))
 
-    def _dynamics_pd(self, L, T, tw, e, wrench_platform) -> ServoCommand:
+    def _dynamics_pd(self, L, T, tw, e, wrench_cor) -> ServoCommand:
         p = self.params
         a = self._pd_kp * e + self._pd_kd * (self._twist_sp - tw)  # desired accel, {O}
         R = T[:3, :3]
@@ -215,7 +216,12 @@ class LegServo:
         # velocity-product terms at the origin (mixed representation)
         h = np.concatenate((p.model_mass * cross(w, cross(w, c)),
                             cross(w, M[3:, 3:] @ w)))
-        w_ext = np.zeros(6) if wrench_platform is None else np.asarray(wrench_platform, float)
+        w_ext = np.zeros(6)
+        if wrench_cor is not None:
+            # COR frame seen from an {O}-aligned frame at the platform origin
+            T_origin_cor = self.rig.T_platform_cor.copy()
+            T_origin_cor[:3, :] = R @ T_origin_cor[:3, :]
+            w_ext = transform_wrench(T_origin_cor, wrench_cor)
         wrench_legs = M @ a + h - f_grav - w_ext
         J = jacobian(self.rig, T)
         f_leg = np.linalg.solve(J.T, wrench_legs)
