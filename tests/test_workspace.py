@@ -45,6 +45,17 @@ def test_package_is_built(install_dir, package):
     assert (install_dir / package / 'share' / package / 'package.xml').is_file()
 
 
+@pytest.mark.parametrize('package', [p for p in PACKAGES if (SRC / p / 'setup.py').is_file()])
+def test_every_file_of_the_python_package_is_installed(install_dir, package):
+    # Data files (rigs, protocols, configs) ship only when setup.py's package_data names them.
+    source = SRC / package / package
+    installed = install_dir / package / SITE_PACKAGES / package
+    missing = [str(path.relative_to(source)) for path in sorted(source.rglob('*'))
+               if path.is_file() and '__pycache__' not in path.parts
+               and not (installed / path.relative_to(source)).is_file()]
+    assert missing == []
+
+
 @pytest.mark.parametrize('package, script', SCRIPTS, ids=[f'{p}/{s}' for p, s in SCRIPTS])
 def test_console_script_starts(install_dir, package, script):
     executable = install_dir / package / 'lib' / package / script
