@@ -18,4 +18,4 @@ float64 redundant_length    # m
 float64 redundant_velocity  # m/s
 float64 redundant_force     # N
 
-uint32 sequence             # incremented by one per message
+uint32 sequence             # sequence of the LegStates message this command answers
