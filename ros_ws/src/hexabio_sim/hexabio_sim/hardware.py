@@ -1,0 +1,208 @@
+"""Hardware interface of the rig: what a driver reads and writes, in SI units.
+
+Shaped like a ros2_control hardware component (``configure``, ``read(t, dt)``,
+``write(t, dt)``): the simulated rig (``sim_rig.SimRig``) is one implementation, an FPGA /
+ballscrew driver the other. Counts, mm and deg are converted inside a driver; at this
+boundary all is SI. The constants match ``hexabio_msgs/LegStates`` and ``LegCommands``.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+import math
+
+import numba as nb
+import numpy as np
+import numpy.typing as npt
+
+MODE_HOLD = 0      # brake and hold the current length; setpoints ignored
+MODE_POSITION = 1  # length, with velocity and force feed-forward
+MODE_VELOCITY = 2  # velocity, with force feed-forward
+MODE_FORCE = 3     # axial force (motor torque)
+MODES = (MODE_HOLD, MODE_POSITION, MODE_VELOCITY, MODE_FORCE)
+
+STATUS_OK = 0
+STATUS_HOLDING = 1  # brakes on
+STATUS_FAULT = 2
+
+Vec6 = npt.NDArray[np.float64]  # shape (6,)
+
+
+def _nan6() -> np.ndarray:
+    return np.full(6, np.nan)
+
+
+def _zeros6() -> np.ndarray:
+    return np.zeros(6)
+
+
+@dataclass
+class HardwareState:
+    """What ``read()`` returns. Leg order is the rig file's (0..5).
+
+    stamp, s; actuator_length (6,) m, actuator_velocity (6,) m/s, actuator_force (6,) N
+    (axial, + = the leg pushes the platform away from its base joint); sensing_length (6,)
+    m, sensing_velocity (6,) m/s; redundant_* (m, m/s, N), NaN without the leg;
+    wrench_load_cell (6,) N and N*m at the load-cell origin in load-cell axes: the wrench the
+    specimen applies to the platform; status one of STATUS_*; fault '' when none.
+    """
+
+    stamp: float
+    actuator_length: Vec6 = field(default_factory=_nan6)
+    actuator_velocity: Vec6 = field(default_factory=_nan6)
+    actuator_force: Vec6 = field(default_factory=_nan6)
+    sensing_length: Vec6 = field(default_factory=_nan6)
+    sensing_velocity: Vec6 = field(default_factory=_nan6)
+    redundant_length: float = math.nan
+    redundant_velocity: float = math.nan
+    redundant_force: float = math.nan
+    wrench_load_cell: Vec6 = field(default_factory=_nan6)
+    status: int = STATUS_HOLDING
+    fault: str = ''
+
+
+@dataclass
+class LegCommand:
+    """Setpoints of the six actuator legs and the redundant leg, SI.
+
+    stamp, s; mode one of MODE_*; length (6,) m (POSITION), velocity (6,) m/s (VELOCITY, and
+    feed-forward in POSITION), force (6,) N (FORCE, and feed-forward in POSITION and
+    VELOCITY); redundant_mode one of MODE_*, redundant_length m, redundant_velocity m/s,
+    redundant_force N.
+    """
+
+    stamp: float
+    mode: int
+    length: Vec6 = field(default_factory=_zeros6)
+    velocity: Vec6 = field(default_factory=_zeros6)
+    force: Vec6 = field(default_factory=_zeros6)
+    redundant_mode: int = MODE_HOLD
+    redundant_length: float = math.nan
+    redundant_velocity: float = math.nan
+    redundant_force: float = math.nan
+
+
+@dataclass(frozen=True)
+class LegLimits:
+    """Command limits: max |velocity| per leg, m/s, and max |force| per leg, N."""
+
+    max_velocity: float
+    max_force: float
+
+
+def _as_vector6(name: str, value) -> tuple[str, np.ndarray | None]:
+    """('' and a float (6,) array) or (an error naming the field, None)."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (6,):
+        return '', value
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return f'{name}: not a numeric array', None
+    if a.shape != (6,):
+        return f'{name}: must have shape (6,), got {a.shape}', None
+    return '', a
+
+
+_FIELDS = ('length', 'velocity', 'force')
+_NOT_FINITE, _STROKE, _LIMIT = 1, 4, 5  # violation kinds of _first_violation (kind + field)
+
+
+@nb.njit(cache=True, nogil=True)
+def _first_nonfinite(a):
+    for i in range(6):
+        if not math.isfinite(a[i]):
+            return i
+    return -1
+
+
+@nb.njit(cache=True, nogil=True)
+def _first_violation(mode, length, velocity, force, lo, hi, max_velocity, max_force):
+    """0 when the setpoints are safe, else 8 * code + leg index, code 1-3 non-finite length,
+    velocity, force; 4 length outside [lo, hi] (POSITION); 5-6 |velocity|, |force| above
+    the limit (all modes but HOLD)."""
+    i = _first_nonfinite(length)
+    if i >= 0:
+        return 8 * _NOT_FINITE + i
+    i = _first_nonfinite(velocity)
+    if i >= 0:
+        return 8 * (_NOT_FINITE + 1) + i
+    i = _first_nonfinite(force)
+    if i >= 0:
+        return 8 * (_NOT_FINITE + 2) + i
+    if mode == MODE_POSITION:
+        for i in range(6):
+            if length[i] < lo or length[i] > hi:
+                return 8 * _STROKE + i
+    if mode != MODE_HOLD:
+        for i in range(6):
+            if abs(velocity[i]) > max_velocity:
+                return 8 * _LIMIT + i
+        for i in range(6):
+            if abs(force[i]) > max_force:
+                return 8 * (_LIMIT + 1) + i
+    return 0
+
+
+def validate_command(cmd: LegCommand, rig, limits: LegLimits) -> str:
+    """'' when cmd is safe to apply to the legs of rig, else an error naming the field.
+
+    Checks: stamp and every setpoint finite (NaN/Inf refused even where the mode ignores the
+    field), mode known, in POSITION the lengths within the actuator stroke, outside HOLD
+    |velocity| <= limits.max_velocity and |force| <= limits.max_force. The redundant fields
+    are checked only when the rig has a redundant leg (they are NaN without it). The checks
+    run compiled: this is on the 1 kHz path.
+    """
+    if not isinstance(cmd.stamp, (int, float)) or not math.isfinite(cmd.stamp):
+        return f'stamp = {cmd.stamp!r} is not a finite number'
+    if cmd.mode not in MODES:
+        return f'mode = {cmd.mode!r} is not one of MODE_HOLD/POSITION/VELOCITY/FORCE (0..3)'
+    arrays = []
+    for name in _FIELDS:
+        err, a = _as_vector6(name, getattr(cmd, name))
+        if err:
+            return err
+        arrays.append(a)
+    lo, hi = rig.actuator_stroke
+    code = _first_violation(int(cmd.mode), arrays[0], arrays[1], arrays[2], lo, hi,
+                            limits.max_velocity, limits.max_force)
+    if code:
+        kind, i = divmod(code, 8)
+        if kind < _STROKE:
+            f = kind - _NOT_FINITE
+            return f'{_FIELDS[f]}[{i}] = {arrays[f][i]!r} is not finite'
+        if kind == _STROKE:
+            return (f'length[{i}] = {arrays[0][i]:.6g} m outside the actuator stroke '
+                    f'[{lo}, {hi}] m')
+        f, limit, unit = ((1, limits.max_velocity, 'm/s') if kind == _LIMIT
+                          else (2, limits.max_force, 'N'))
+        return (f'{_FIELDS[f]}[{i}] = {arrays[f][i]:.6g} {unit} exceeds the limit '
+                f'{limit} {unit}')
+    if rig.redundant_leg is not None:
+        if cmd.redundant_mode not in MODES:
+            return f'redundant_mode = {cmd.redundant_mode!r} is not one of MODE_* (0..3)'
+        for name in ('redundant_length', 'redundant_velocity', 'redundant_force'):
+            v = getattr(cmd, name)
+            if not math.isfinite(v):
+                return f'{name} = {v!r} is not finite'
+    return ''
+
+
+class HardwareInterface(ABC):
+    """The rig as the control loop sees it (ros2_control hardware-component shape).
+
+    A cycle is ``state = read(t, dt)``, compute, ``write(t, dt, command)``; dt is the cycle
+    period, s. ``write`` with command None means no new command this cycle: the hardware
+    keeps the last one until its watchdog holds the legs.
+    """
+
+    @abstractmethod
+    def configure(self) -> None:
+        """Bring the hardware to a known, held state (brakes on)."""
+
+    @abstractmethod
+    def read(self, t: float, dt: float) -> HardwareState:
+        """Sample the sensors at time t, s."""
+
+    @abstractmethod
+    def write(self, t: float, dt: float, command: LegCommand | None) -> None:
+        """Apply command (None: no new command) for the next dt, s."""
