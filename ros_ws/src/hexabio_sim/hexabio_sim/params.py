@@ -1,0 +1,188 @@
+"""Simulation parameters: a validated, immutable description loaded from a YAML file.
+
+The shipped defaults are ``config/sim_default.yaml``; every value there says where it comes
+from. All values are SI (m, kg, s, N, N*m, Hz for rates and bandwidths).
+"""
+from __future__ import annotations
+
+from importlib import resources
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+import yaml
+
+from .hardware import LegLimits
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
+NonNegative = Annotated[float, Field(allow_inf_nan=False, ge=0.0)]
+Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+PositiveVec3 = Annotated[list[Positive], Field(min_length=3, max_length=3)]
+PositiveVec6 = Annotated[list[Positive], Field(min_length=6, max_length=6)]
+
+MIN_PHYSICS_RATE = 5000.0  # Hz: the drive loops and the ~400 Hz leg modes need >= 5 kHz
+
+
+class SimParamsError(ValueError):
+    """A simulation parameter file is malformed; the message names the field."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra='forbid', frozen=True)
+
+
+class PhysicsParams(_Strict):
+    rate: Annotated[float, Field(allow_inf_nan=False, ge=MIN_PHYSICS_RATE)]  # Hz
+    gravity: Vec3  # m/s^2 in {O}
+
+
+class PlatformParams(_Strict):
+    mass: Positive                 # kg: platform, load cell and fixture
+    com: Vec3                      # m, centre of mass in {Op}
+    inertia_diagonal: PositiveVec3  # kg m^2 about the COM, {Op} axes
+
+    @model_validator(mode='after')
+    def _triangle(self):
+        a, b, c = self.inertia_diagonal
+        if a + b < c or b + c < a or a + c < b:
+            raise ValueError('inertia_diagonal violates the triangle inequality')
+        return self
+
+
+class DriveParams(_Strict):
+    ballscrew_lead: Positive           # m/rev
+    ballscrew_efficiency: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=1.0)]
+    motor_inertia: Positive            # kg m^2
+    screw_inertia: Positive            # kg m^2
+    motor_peak_torque: Positive        # N m
+    coulomb_friction: NonNegative      # N at the nut
+    viscous_friction: NonNegative      # N s/m at the nut
+    backlash: Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1e-3)]  # m, total
+    leg_damping: NonNegative           # N s/m, axial, while the leg is engaged
+    velocity_loop_bandwidth: Positive  # Hz
+    velocity_integral_time: Positive   # s
+    position_loop_gain: Positive       # 1/s
+    current_loop_bandwidth: Positive   # Hz
+    encoder_counts_per_rev: Annotated[int, Field(gt=0)]
+
+    @property
+    def reflected_mass(self) -> float:
+        """Motor + screw inertia seen at the nut, kg: J (2 pi / lead)^2."""
+        return (self.motor_inertia + self.screw_inertia) * (2 * math.pi / self.ballscrew_lead) ** 2
+
+    @property
+    def force_per_torque(self) -> float:
+        """Axial nut force per motor torque, N/(N m): 2 pi eta / lead."""
+        return 2 * math.pi * self.ballscrew_efficiency / self.ballscrew_lead
+
+    @property
+    def peak_force(self) -> float:
+        """Axial force at the motor's peak torque, N."""
+        return self.motor_peak_torque * self.force_per_torque
+
+    @property
+    def encoder_resolution(self) -> float:
+        """Nut travel per motor encoder count, m."""
+        return self.ballscrew_lead / self.encoder_counts_per_rev
+
+
+class LimitParams(_Strict):
+    max_leg_velocity: Positive  # m/s
+    max_leg_force: Positive     # N
+    watchdog_timeout: Positive  # s
+
+
+class SensingEncoderParams(_Strict):
+    resolution: NonNegative  # m per count; 0 = ideal (unquantised), for tests
+
+
+class LoadCellParams(_Strict):
+    sample_rate: Positive                      # Hz
+    bandwidth: Positive                        # Hz, -3 dB of the Butterworth low-pass
+    filter_order: Annotated[int, Field(ge=1, le=8)]
+    force_noise_std: NonNegative               # N, of the filtered output
+    torque_noise_std: NonNegative              # N m, of the filtered output
+    full_scale: PositiveVec6                   # N, N m: |reading| is clipped here
+
+    @model_validator(mode='after')
+    def _nyquist(self):
+        if self.bandwidth >= 0.5 * self.sample_rate:
+            raise ValueError('bandwidth must be below half the sample_rate')
+        return self
+
+
+class SimParams(_Strict):
+    schema_version: Literal[1]
+    physics: PhysicsParams
+    platform: PlatformParams
+    drive: DriveParams
+    limits: LimitParams
+    sensing_encoder: SensingEncoderParams
+    load_cell: LoadCellParams
+    seed: Annotated[int, Field(ge=0)]
+
+    @model_validator(mode='after')
+    def _consistent(self):
+        rate, d = self.physics.rate, self.drive
+        if d.current_loop_bandwidth > 0.2 * rate:
+            raise ValueError('drive.current_loop_bandwidth must be at most physics.rate / 5')
+        if d.velocity_loop_bandwidth > 0.05 * rate:
+            raise ValueError('drive.velocity_loop_bandwidth must be at most physics.rate / 20')
+        if self.limits.max_leg_force > d.peak_force:
+            raise ValueError(f'limits.max_leg_force exceeds the drive peak force '
+                             f'{d.peak_force:.0f} N (motor_peak_torque * 2 pi eta / lead)')
+        if self.load_cell.sample_rate > rate:
+            raise ValueError('load_cell.sample_rate must not exceed physics.rate')
+        return self
+
+    def leg_limits(self) -> LegLimits:
+        return LegLimits(max_velocity=self.limits.max_leg_velocity,
+                         max_force=self.limits.max_leg_force)
+
+
+def _field_path(loc: tuple) -> str:
+    return '.'.join(str(p) for p in loc if not str(p).startswith(('function-', 'union[')))
+
+
+def format_validation(err: ValidationError, what: str) -> str:
+    """One line per error, each starting with the dotted field path."""
+    lines = [f'invalid {what}:']
+    for e in err.errors():
+        lines.append(f'  {_field_path(e["loc"]) or "<top level>"}: {e["msg"]}')
+    return '\n'.join(lines)
+
+
+def read_yaml(path: str | Path, error: type[ValueError], what: str) -> Any:
+    """Parsed YAML of path; OSError and YAML errors become `error` naming the file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise error(f'cannot read {what} {path}: {err.strerror}') from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise error(f'invalid {what} {path}: not valid YAML: {err}') from None
+
+
+def sim_params_from_dict(data: Any, source: str = '<dict>') -> SimParams:
+    """Validate a parsed parameter document; raises SimParamsError naming the field."""
+    if not isinstance(data, dict):
+        raise SimParamsError(f'invalid sim parameter file {source}: top level must be a mapping')
+    try:
+        return SimParams.model_validate(data)
+    except ValidationError as err:
+        raise SimParamsError(format_validation(err, f'sim parameter file {source}')) from None
+
+
+def default_sim_params_path() -> Path:
+    return Path(str(resources.files('hexabio_sim') / 'config' / 'sim_default.yaml'))
+
+
+def load_sim_params(path: str | Path | None = None) -> SimParams:
+    """Load and validate a YAML parameter file (default: the shipped sim_default.yaml)."""
+    path = default_sim_params_path() if path is None else Path(path)
+    data = read_yaml(path, SimParamsError, 'sim parameter file')
+    return sim_params_from_dict(data, str(path))
