@@ -1,0 +1,194 @@
+"""Specimen models: the wrench a specimen applies to the platform at its centre of rotation.
+
+A specimen acts between the moving specimen mount (on the load cell) and a fixed reaction
+mount whose neutral pose is the COR at the rig's home pose, T_base_neutral = T_home @
+T_platform_cor. Its deformation is the displacement of the COR from neutral,
+delta = [R_n^T (p - p_n); rotvec(R_n^T R)] (m, rad; neutral axes, the same as the COR axes
+to first order). Wrenches are [f; m], N and N*m, at the COR in COR axes; twists are the
+COR's body twist [v; w], m/s and rad/s, in COR axes.
+
+The simulated rig evaluates a specimen inside its compiled step through the local linear
+model of ``Specimen.linearization`` (refreshed once per 1 ms cycle), so any model behind this
+interface (issue #5: a nonlinear spine) runs at the physics rate without Python calls.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationError
+from scipy.spatial.transform import Rotation
+
+from .params import format_validation, read_yaml
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Vec6 = Annotated[list[Finite], Field(min_length=6, max_length=6)]
+
+
+class SpecimenError(ValueError):
+    """A specimen file is malformed; the message names the field."""
+
+
+def displacement(T_base_neutral: npt.ArrayLike, T_base_cor: npt.ArrayLike) -> np.ndarray:
+    """Deformation coordinates (6,) of the COR pose from neutral: [m; rad], neutral axes."""
+    Tn = np.asarray(T_base_neutral, dtype=float)
+    T = np.asarray(T_base_cor, dtype=float)
+    Rn = Tn[:3, :3]
+    return np.concatenate([Rn.T @ (T[:3, 3] - Tn[:3, 3]),
+                           Rotation.from_matrix(Rn.T @ T[:3, :3]).as_rotvec()])
+
+
+def pose_from_displacement(T_base_neutral: npt.ArrayLike, delta: npt.ArrayLike) -> np.ndarray:
+    """Inverse of displacement(): the COR pose (4, 4) at deformation delta (6,)."""
+    Tn = np.asarray(T_base_neutral, dtype=float)
+    d = np.asarray(delta, dtype=float)
+    T = np.eye(4)
+    T[:3, :3] = Tn[:3, :3] @ Rotation.from_rotvec(d[3:]).as_matrix()
+    T[:3, 3] = Tn[:3, 3] + Tn[:3, :3] @ d[:3]
+    return T
+
+
+class Specimen(ABC):
+    """A specimen between the moving mount and the fixed reaction mount.
+
+    Attributes: name; T_base_neutral (4, 4), the COR pose at which it is undeformed.
+    """
+
+    name: str
+    T_base_neutral: np.ndarray
+
+    @abstractmethod
+    def wrench(self, T_base_cor: npt.ArrayLike, twist_cor: npt.ArrayLike) -> np.ndarray:
+        """Wrench (6,) the specimen applies to the platform, N and N*m, at the COR, COR axes.
+
+        T_base_cor (4, 4) is the pose of the moving COR; twist_cor (6,) its body twist.
+        """
+
+    def linearization(self, T_base_cor: npt.ArrayLike,
+                      twist_cor: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(c (6,), K (6, 6), D (6, 6)) with wrench ~= c - K delta - D twist near this state.
+
+        delta = displacement(T_base_neutral, T); K is N/m | N/rad | N*m/m | N*m/rad,
+        D likewise per m/s and rad/s. This default takes central differences (24 wrench
+        evaluations); models with a closed form override it.
+        """
+        T = np.asarray(T_base_cor, dtype=float)
+        V = np.asarray(twist_cor, dtype=float)
+        d0 = displacement(self.T_base_neutral, T)
+        w0 = self.wrench(T, V)
+        K = np.empty((6, 6))
+        D = np.empty((6, 6))
+        hd, hv = 1e-7, 1e-6  # m | rad, m/s | rad/s
+        for j in range(6):
+            e = np.zeros(6)
+            e[j] = hd
+            wp = self.wrench(pose_from_displacement(self.T_base_neutral, d0 + e), V)
+            wm = self.wrench(pose_from_displacement(self.T_base_neutral, d0 - e), V)
+            K[:, j] = -(wp - wm) / (2 * hd)
+            e[j] = hv
+            D[:, j] = -(self.wrench(T, V + e) - self.wrench(T, V - e)) / (2 * hv)
+        return w0 + K @ d0 + D @ V, K, D
+
+
+class LinearSpecimen(Specimen):
+    """Linear viscoelastic specimen: wrench = preload_wrench - K delta - D twist.
+
+    stiffness K (6, 6) and damping D (6, 6) at the COR in specimen_cor axes (SI: N/m,
+    N*m/rad, N s/m, N*m*s/rad), symmetric positive semi-definite; preload_wrench (6,) a
+    constant wrench on the platform at the COR (e.g. [0, 0, -20000, 0, 0, 0] is a 20 kN
+    axial compression); T_base_neutral (4, 4).
+    """
+
+    def __init__(self, stiffness: npt.ArrayLike, damping: npt.ArrayLike,
+                 preload_wrench: npt.ArrayLike, T_base_neutral: npt.ArrayLike,
+                 name: str = 'linear'):
+        self.name = name
+        self.stiffness = _frozen(stiffness, (6, 6), 'stiffness')
+        self.damping = _frozen(damping, (6, 6), 'damping')
+        self.preload_wrench = _frozen(preload_wrench, (6,), 'preload_wrench')
+        self.T_base_neutral = _frozen(T_base_neutral, (4, 4), 'T_base_neutral')
+
+    def wrench(self, T_base_cor: npt.ArrayLike, twist_cor: npt.ArrayLike) -> np.ndarray:
+        d = displacement(self.T_base_neutral, T_base_cor)
+        return (self.preload_wrench - self.stiffness @ d
+                - self.damping @ np.asarray(twist_cor, dtype=float))
+
+    def linearization(self, T_base_cor: npt.ArrayLike,
+                      twist_cor: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.preload_wrench, self.stiffness, self.damping
+
+
+def _frozen(a: npt.ArrayLike, shape: tuple[int, ...], name: str) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    if a.shape != shape:
+        raise ValueError(f'{name} must have shape {shape}, got {a.shape}')
+    if not np.isfinite(a).all():
+        raise ValueError(f'{name} must be finite')
+    a.setflags(write=False)
+    return a
+
+
+def no_specimen(rig) -> LinearSpecimen:
+    """Nothing mounted: zero wrench."""
+    return LinearSpecimen(np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6),
+                          rig.T_home @ rig.T_platform_cor, name='none')
+
+
+# --- specimen files -----------------------------------------------------------------------
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra='forbid', frozen=True)
+
+
+class Matrix6(_Strict):
+    diagonal: Vec6 | None = None
+    matrix: Annotated[list[Vec6], Field(min_length=6, max_length=6)] | None = None
+
+    @model_validator(mode='after')
+    def _one_form(self):
+        if (self.diagonal is None) == (self.matrix is None):
+            raise ValueError('give exactly one of "diagonal" or "matrix"')
+        A = self.array()
+        if not np.allclose(A, A.T, rtol=1e-9, atol=0.0):
+            raise ValueError('must be symmetric')
+        if np.linalg.eigvalsh(A).min() < -1e-12 * max(1.0, np.abs(A).max()):
+            raise ValueError('must be positive semi-definite')
+        return self
+
+    def array(self) -> np.ndarray:
+        return np.diag(self.diagonal) if self.diagonal is not None else np.array(self.matrix)
+
+
+class LinearSpecimenSpec(_Strict):
+    schema_version: Literal[1]
+    name: str
+    model: Literal['linear']
+    stiffness: Matrix6
+    damping: Matrix6
+    preload_wrench: Vec6
+
+
+def specimen_from_dict(rig, data: Any, source: str = '<dict>') -> LinearSpecimen:
+    """Validate a parsed specimen document for rig; raises SpecimenError naming the field."""
+    if not isinstance(data, dict):
+        raise SpecimenError(f'invalid specimen file {source}: top level must be a mapping')
+    try:
+        spec = LinearSpecimenSpec.model_validate(data)
+    except ValidationError as err:
+        raise SpecimenError(format_validation(err, f'specimen file {source}')) from None
+    return LinearSpecimen(spec.stiffness.array(), spec.damping.array(), spec.preload_wrench,
+                          rig.T_home @ rig.T_platform_cor, name=spec.name)
+
+
+def default_specimen_path() -> Path:
+    return Path(str(resources.files('hexabio_sim') / 'config' / 'specimen_linear_default.yaml'))
+
+
+def load_specimen(rig, path: str | Path | None = None) -> LinearSpecimen:
+    """Load a specimen file (default: the shipped linear lumbar FSU) for rig."""
+    path = default_specimen_path() if path is None else Path(path)
+    return specimen_from_dict(rig, read_yaml(path, SpecimenError, 'specimen file'), str(path))
