@@ -1,0 +1,146 @@
+"""Sensor models of the simulated rig: encoders, the drives' force estimate, the load cell.
+
+All inputs and outputs are SI. The load cell is a 6-axis cell sampled at its own rate: the
+true wrench, plus white noise, through a Butterworth low-pass (designed once with
+scipy.signal, applied one sample at a time by a compiled biquad cascade with a carried
+state, ~1 us instead of ~20 us for scipy.signal.sosfilt per sample), clipped at full scale.
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+import numpy.typing as npt
+from scipy import signal
+
+from hexabio_kinematics.transforms import force_transform
+
+_NOISE_BLOCK = 4096  # samples of noise drawn per Generator call
+
+
+@nb.njit(cache=True, nogil=True)
+def _quantise_into(x, resolution, out):
+    for i in range(x.shape[0]):
+        out[i] = resolution * np.floor(x[i] / resolution + 0.5) if resolution > 0.0 else x[i]
+
+
+def quantise(x: npt.ArrayLike, resolution: float) -> np.ndarray:
+    """Encoder reading of x (m): the nearest multiple of resolution (m); 0 = ideal."""
+    x = np.ascontiguousarray(x, dtype=float)
+    out = np.empty_like(x)
+    _quantise_into(x.ravel(), float(resolution), out.ravel())
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _encoder_step(x, resolution, last, elapsed, length, velocity):
+    """Quantise x into length; velocity = (length - last) / elapsed and last <- length when
+    elapsed > 0, else velocity unchanged."""
+    _quantise_into(x, resolution, length)
+    if elapsed > 0.0:
+        for i in range(x.shape[0]):
+            velocity[i] = (length[i] - last[i]) / elapsed
+            last[i] = length[i]
+
+
+class Encoders:
+    """A set of six length encoders of one resolution (m; 0 = ideal) read by an FPGA.
+
+    read(x, elapsed) returns (lengths, velocities), both (6,) new arrays: the lengths
+    quantised, the velocities the difference of counts over the elapsed time (s) since the
+    previous read (the previous velocities when elapsed is 0).
+    """
+
+    def __init__(self, resolution: float, x0: npt.ArrayLike):
+        self.resolution = float(resolution)
+        self._last = quantise(x0, self.resolution)
+        self._velocity = np.zeros(6)
+
+    def read(self, x: np.ndarray, elapsed: float) -> tuple[np.ndarray, np.ndarray]:
+        length = np.empty(6)
+        _encoder_step(x, self.resolution, self._last, elapsed, length, self._velocity)
+        return length, self._velocity.copy()
+
+
+@nb.njit(cache=True, nogil=True)
+def _scale(x, k):
+    return x * k
+
+
+def drive_force_estimate(torque: np.ndarray, force_per_torque: float) -> np.ndarray:
+    """Axial leg force (6,), N, the drive infers from its motor torque (6,), N m:
+    torque 2 pi eta / lead. Friction and the nut's inertia are in the estimate's error
+    (as on a real drive)."""
+    return _scale(torque, force_per_torque)
+
+
+@nb.njit(cache=True, nogil=True)
+def _sos_step(sos, z, x, y):
+    """One sample of a biquad cascade (direct form II transposed, scipy's sosfilt layout)
+    on each channel: sos (n, 6), z (n, 2, channels) carried state, x, y (channels,)."""
+    for c in range(x.shape[0]):
+        v = x[c]
+        for s in range(sos.shape[0]):
+            out = sos[s, 0] * v + z[s, 0, c]
+            z[s, 0, c] = sos[s, 1] * v - sos[s, 4] * out + z[s, 1, c]
+            z[s, 1, c] = sos[s, 2] * v - sos[s, 5] * out
+            v = out
+        y[c] = v
+
+
+@nb.njit(cache=True, nogil=True)
+def _load_cell_step(X, w, noise, sos, z, full_scale, y):
+    """y <- clip(biquad cascade(X w + noise), +-full_scale), carrying the state z."""
+    u = np.empty(6)
+    for i in range(6):
+        s = noise[i]
+        for j in range(6):
+            s += X[i, j] * w[j]
+        u[i] = s
+    _sos_step(sos, z, u, y)
+    for i in range(6):
+        y[i] = min(full_scale[i], max(-full_scale[i], y[i]))
+
+
+class LoadCell:
+    """A 6-axis load cell reading the specimen's wrench in its own frame.
+
+    params: params.LoadCellParams; T_load_cell_cor (4, 4): the COR in the load-cell frame;
+    rng: numpy Generator (the noise). sample(w_cor) takes the wrench at the COR (COR axes,
+    N and N m) and returns one filtered, noisy, clipped sample (6,) at the load-cell origin
+    in load-cell axes. The noise std of the output is the parameterised one.
+    """
+
+    def __init__(self, params, T_load_cell_cor: npt.ArrayLike, rng: np.random.Generator):
+        self.params = params
+        self.sos = np.ascontiguousarray(
+            signal.butter(params.filter_order, params.bandwidth, fs=params.sample_rate,
+                          output='sos'))
+        impulse = np.zeros(int(50 * params.sample_rate / params.bandwidth) + 64)
+        impulse[0] = 1.0
+        noise_gain = np.sqrt(np.sum(signal.sosfilt(self.sos, impulse) ** 2))
+        out_std = np.array([params.force_noise_std] * 3 + [params.torque_noise_std] * 3)
+        self.input_noise_std = out_std / noise_gain
+        self.X_lc_cor = force_transform(T_load_cell_cor)
+        self.full_scale = np.array(params.full_scale, dtype=float)
+        self._zi_unit = signal.sosfilt_zi(self.sos)  # (n, 2): steady state for a unit input
+        self._z = np.zeros((self.sos.shape[0], 2, 6))
+        self._rng = rng
+        self._noise = np.empty((0, 6))
+        self._k = 0
+
+    def reset(self, w_cor: npt.ArrayLike) -> np.ndarray:
+        """Start the filter in steady state at w_cor (COR frame); returns that reading."""
+        w = self.X_lc_cor @ np.asarray(w_cor, dtype=float)
+        self._z[:] = self._zi_unit[:, :, None] * w[None, None, :]
+        return np.clip(w, -self.full_scale, self.full_scale)
+
+    def sample(self, w_cor: np.ndarray) -> np.ndarray:
+        """One sample (6,) (a new array) for the true wrench w_cor (6,) at the COR."""
+        if self._k == self._noise.shape[0]:
+            self._noise = self._rng.standard_normal((_NOISE_BLOCK, 6)) * self.input_noise_std
+            self._k = 0
+        y = np.empty(6)
+        _load_cell_step(self.X_lc_cor, w_cor, self._noise[self._k], self.sos, self._z,
+                        self.full_scale, y)
+        self._k += 1
+        return y
