@@ -1,0 +1,326 @@
+"""The simulated rig behind the hardware interface: physics, drives, specimen and sensors.
+
+``SimRig(rig, params, specimen)``: ``configure()`` puts the platform at the rig's home pose
+in static equilibrium (legs braked, their nuts where the platform sits at home under
+gravity and the specimen); each ``write(t, dt, command)`` validates the command (an unsafe
+one holds the legs and raises a fault), applies it and advances the compiled physics by dt
+in substeps at the physics rate; ``read(t, dt)`` samples the encoders, the drives' force
+estimates and the load cell at the current simulated time.
+
+Safe hold (architecture.md): the legs brake on an invalid command (STATUS_FAULT), a nut
+leaving the stroke (STATUS_FAULT) and, once a first valid command has armed it, the
+watchdog when no command came for longer than params.limits.watchdog_timeout
+(STATUS_HOLDING, fault 'stale command: ...'). A later valid command releases the hold
+(a MODE_HOLD command keeps the legs held) and clears the fault; ``fault_count`` and
+``invalid_command_count`` keep the history.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import numpy.typing as npt
+
+from hexabio_kinematics.kinematics import inverse_kinematics
+from hexabio_kinematics.rig import Rig
+
+from . import physics as ph
+from .hardware import (HardwareInterface, HardwareState, LegCommand, MODE_HOLD,
+                       MODE_POSITION, STATUS_FAULT, STATUS_HOLDING, STATUS_OK,
+                       validate_command)
+from .params import load_sim_params, SimParams
+from .sensors import drive_force_estimate, Encoders, LoadCell
+from .specimen import LinearSpecimen, no_specimen, Specimen
+
+_TIME_EPS = 1e-9  # s, tolerance of clock comparisons (the clock is a float sum of dt)
+_MAX_CATCH_UP_SAMPLES = 64  # load-cell samples computed at most per read
+
+
+class SimulationError(RuntimeError):
+    """The physics produced a non-finite state (a bug or absurd parameters)."""
+
+
+def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R.reshape(3, 3)
+    T[:3, 3] = p
+    return T
+
+
+class SimRig(HardwareInterface):
+    """Simulated rig. rig: hexabio_kinematics Rig; params: SimParams (default: the shipped
+    sim_default.yaml); specimen: a specimen.Specimen (default: nothing mounted).
+
+    The redundant (preload) leg of issue #4 is not simulated: its state fields read NaN and
+    its command fields are ignored.
+    """
+
+    def __init__(self, rig: Rig, params: SimParams | None = None,
+                 specimen: Specimen | None = None):
+        self.rig = rig
+        self.params = load_sim_params() if params is None else params
+        self.specimen = no_specimen(rig) if specimen is None else specimen
+        self._model = ph.build_model(rig, self.params)
+        self._limits = self.params.leg_limits()
+        self._rate = self.params.physics.rate
+        self._gamma = self.params.drive.force_per_torque
+        self._res_act = self.params.drive.encoder_resolution
+        self._res_sen = self.params.sensing_encoder.resolution
+        self._lc_period = 1.0 / self.params.load_cell.sample_rate
+        self._T_lc_cor = np.linalg.inv(rig.T_platform_load_cell) @ rig.T_platform_cor
+        # a LinearSpecimen's linear model is itself: set once, not per cycle
+        self._constant_specimen = type(self.specimen) is LinearSpecimen
+        self._external = np.zeros(6)
+        self._x = np.zeros(ph.X_SIZE)
+        self._inp = np.zeros(ph.I_SIZE)
+        self._configured = False
+
+    # --- HardwareInterface ------------------------------------------------------------------
+
+    def configure(self) -> None:
+        """Platform at home, at rest, in static equilibrium; legs braked (STATUS_HOLDING)."""
+        x, inp, m = self._x, self._inp, self._model
+        x[:] = 0.0
+        inp[:] = 0.0
+        inp[ph.I_MODE] = MODE_HOLD
+        x[ph.X_POS:ph.X_POS + 3] = self.rig.T_home[:3, 3]
+        x[ph.X_ROT:ph.X_ROT + 9] = self.rig.T_home[:3, :3].ravel()
+        x[ph.X_LNUT:ph.X_LNUT + 6] = inverse_kinematics(self.rig, self.rig.T_home)
+        P = self.rig.platform_points
+        k = self.rig.leg_axial_stiffness
+        hb = m.prm[ph.P_HB]
+        ph.evaluate_state(m, x, inp)
+        for _ in range(8):  # fixed point of the structure's deflection; C K_specimen << 1
+            self._refresh_specimen()
+            ph.evaluate_state(m, x, inp)
+            Ub = x[ph.X_UB:ph.X_UB + 18].reshape(6, 3)
+            Jb = np.hstack([Ub, np.cross(P, Ub)])  # rows: body wrench per unit leg force
+            f_now = x[ph.X_FLEG:ph.X_FLEG + 6]
+            w_other = x[ph.X_WNET:ph.X_WNET + 6] - Jb.T @ f_now
+            f = np.linalg.solve(Jb.T, -w_other)
+            x[ph.X_LNUT:ph.X_LNUT + 6] = (x[ph.X_LGEO:ph.X_LGEO + 6] + f / k
+                                          + np.sign(f) * hb)
+        ph.evaluate_state(m, x, inp)
+        x[ph.X_TORQUE:ph.X_TORQUE + 6] = x[ph.X_FLEG:ph.X_FLEG + 6] / self._gamma
+        x[ph.X_INTEG:ph.X_INTEG + 6] = x[ph.X_TORQUE:ph.X_TORQUE + 6]
+        x[ph.X_BRAKED] = 1.0
+        self._time = 0.0
+        self._status = STATUS_HOLDING
+        self._fault = ''
+        self._last_command_time: float | None = None
+        self.invalid_command_count = 0
+        self.fault_count = 0
+        self._load_cell = LoadCell(self.params.load_cell, self._T_lc_cor,
+                                   np.random.default_rng(self.params.seed))
+        self._w_lc = self._load_cell.reset(x[ph.X_WCOR:ph.X_WCOR + 6])
+        self._lc_next = 1
+        self._read_time = 0.0
+        self._act_encoders = Encoders(self._res_act, x[ph.X_LNUT:ph.X_LNUT + 6])
+        self._sen_encoders = Encoders(self._res_sen, x[ph.X_LSEN:ph.X_LSEN + 6])
+        self._configured = True
+
+    def read(self, t: float, dt: float) -> HardwareState:
+        """Sensors at the current simulated time (t and dt are the caller's; the stamp is the
+        simulated time). Velocities are encoder differences over the interval since the
+        previous read; the load cell advances by the samples due since then."""
+        self._require_configured()
+        x = self._x
+        now = self._time
+        elapsed = now - self._read_time
+        if elapsed > _TIME_EPS:
+            self._read_time = now
+        else:
+            elapsed = 0.0
+        L_act, v_act = self._act_encoders.read(x[ph.X_LNUT:ph.X_LNUT + 6], elapsed)
+        L_sen, v_sen = self._sen_encoders.read(x[ph.X_LSEN:ph.X_LSEN + 6], elapsed)
+        due = math.floor((now + _TIME_EPS) / self._lc_period) - self._lc_next + 1
+        if due > 0:
+            # after a long gap only the last samples matter (the filter settles in ~ms)
+            for _ in range(min(due, _MAX_CATCH_UP_SAMPLES)):
+                self._w_lc = self._load_cell.sample(x[ph.X_WCOR:ph.X_WCOR + 6])
+            self._lc_next += due
+        return HardwareState(
+            stamp=now, actuator_length=L_act, actuator_velocity=v_act,
+            actuator_force=drive_force_estimate(x[ph.X_TORQUE:ph.X_TORQUE + 6], self._gamma),
+            sensing_length=L_sen, sensing_velocity=v_sen,
+            wrench_load_cell=self._w_lc.copy(), status=self._status, fault=self._fault)
+
+    def write(self, t: float, dt: float, command: LegCommand | None) -> None:
+        """Apply command (None: keep the last one, watchdog permitting) and advance dt, s."""
+        self._require_configured()
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f'dt must be a positive number of seconds, got {dt!r}')
+        if command is not None:
+            self._accept(command)
+        elif self._last_command_time is not None and self._fault == '':
+            idle = self._time - self._last_command_time
+            if idle > self._limits_timeout() + _TIME_EPS:
+                self._hold(STATUS_HOLDING,
+                           f'stale command: no leg command for {idle * 1e3:.0f} ms')
+        if not self._constant_specimen:
+            self._refresh_specimen()
+        n = max(1, round(dt * self._rate))
+        m = self._model
+        code = ph.step(n, dt / n, self._x, m.prm, m.geo, m.mats, m.frames, self._inp)
+        self._time += dt
+        if code == ph.STEP_NOT_FINITE:
+            self._hold(STATUS_FAULT, 'simulation: non-finite physics state')
+            raise SimulationError(f'non-finite physics state at t = {self._time:.6f} s')
+        if code >= 0:
+            lo, hi = self.rig.actuator_stroke
+            L = self._x[ph.X_LNUT + code]
+            self._hold(STATUS_FAULT, f'limit: actuator leg {code} length {L:.6f} m left the '
+                                     f'stroke [{lo}, {hi}] m')
+
+    # --- commands and faults ----------------------------------------------------------------
+
+    def _limits_timeout(self) -> float:
+        return self.params.limits.watchdog_timeout
+
+    def _accept(self, cmd: LegCommand) -> None:
+        err = validate_command(cmd, self.rig, self._limits)
+        if err:
+            self.invalid_command_count += 1
+            self._hold(STATUS_FAULT, f'invalid command: {err}')
+            return
+        self._last_command_time = self._time
+        inp = self._inp
+        inp[ph.I_MODE] = cmd.mode
+        inp[ph.I_LEN:ph.I_LEN + 6] = cmd.length
+        inp[ph.I_VEL:ph.I_VEL + 6] = cmd.velocity
+        inp[ph.I_FORCE:ph.I_FORCE + 6] = cmd.force
+        self._status = STATUS_HOLDING if cmd.mode == MODE_HOLD else STATUS_OK
+        self._fault = ''
+
+    def _hold(self, status: int, fault: str) -> None:
+        self._inp[ph.I_MODE] = MODE_HOLD
+        if fault and fault != self._fault:
+            self.fault_count += 1
+        self._status = status
+        self._fault = fault
+
+    def _refresh_specimen(self) -> None:
+        """The specimen's local linear model at the current state, into the step's inputs."""
+        c, K, D = self.specimen.linearization(self.true_specimen_pose(),
+                                              self._x[ph.X_VCOR:ph.X_VCOR + 6])
+        self._inp[ph.I_WSPEC:ph.I_WSPEC + 6] = c + self._external
+        self._model.mats[ph.M_KSPEC] = K
+        self._model.mats[ph.M_DSPEC] = D
+        ph.evaluate_state(self._model, self._x, self._inp)
+
+    def _require_configured(self) -> None:
+        if not self._configured:
+            raise RuntimeError('SimRig.configure() must be called before read() / write()')
+
+    # --- ground truth and test hooks (simulation only) --------------------------------------
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated time since configure(), s."""
+        return self._time
+
+    @property
+    def status(self) -> int:
+        return self._status
+
+    @property
+    def fault(self) -> str:
+        return self._fault
+
+    def set_external_wrench(self, w_cor: npt.ArrayLike) -> None:
+        """An extra constant wrench (6,) on the platform at the COR, COR axes (N, N m), on top
+        of the specimen's: a disturbance or a test load. It passes through the load cell."""
+        w = np.asarray(w_cor, dtype=float)
+        if w.shape != (6,) or not np.isfinite(w).all():
+            raise ValueError(f'w_cor must be a finite (6,) wrench, got {w!r}')
+        self._external = w.copy()
+        if self._configured:
+            self._refresh_specimen()
+
+    def true_platform_pose(self) -> np.ndarray:
+        """T_base_platform (4, 4) of the actuator-joint ring body."""
+        return _pose(self._x[ph.X_ROT:ph.X_ROT + 9], self._x[ph.X_POS:ph.X_POS + 3])
+
+    def true_platform_twist(self) -> np.ndarray:
+        """Body twist (6,) of the platform at its origin, {Op} axes, m/s and rad/s."""
+        return self._x[ph.X_TWIST:ph.X_TWIST + 6].copy()
+
+    def true_specimen_pose(self) -> np.ndarray:
+        """T_base_cor (4, 4): the specimen mount's COR, the structure's deflection included."""
+        return _pose(self._x[ph.X_RCOR:ph.X_RCOR + 9], self._x[ph.X_PCOR:ph.X_PCOR + 3])
+
+    def true_specimen_wrench(self) -> np.ndarray:
+        """Wrench (6,) the specimen (and external load) applies to the platform at the COR."""
+        return self._x[ph.X_WCOR:ph.X_WCOR + 6].copy()
+
+    def true_leg_forces(self) -> np.ndarray:
+        """Axial force (6,) of each actuator leg, N, + = push."""
+        return self._x[ph.X_FLEG:ph.X_FLEG + 6].copy()
+
+    def true_nut_lengths(self) -> np.ndarray:
+        """Leg length (6,) set by each nut (the unquantised motor encoder length), m."""
+        return self._x[ph.X_LNUT:ph.X_LNUT + 6].copy()
+
+    def true_actuator_lengths(self) -> np.ndarray:
+        """Joint-centre distance (6,) |P_i - A_i| of each actuator leg, m."""
+        return self._x[ph.X_LGEO:ph.X_LGEO + 6].copy()
+
+    def true_sensing_lengths(self) -> np.ndarray:
+        """Unquantised sensing leg lengths (6,), m."""
+        return self._x[ph.X_LSEN:ph.X_LSEN + 6].copy()
+
+
+def bench(n: int = 20000, seed: int = 0) -> dict:
+    """Print and return the median / p99 wall time of write() (one 1 ms cycle) and read().
+
+    Default rig, parameters and specimen; POSITION commands tracking a 1 mm / 1 deg
+    sinusoid on all six axes at 1 Hz, prepared before the timed loop.
+    """
+    from hexabio_kinematics.rig import default_rig
+    from hexabio_kinematics.transforms import pose_from_xyzrpy
+
+    from .specimen import load_specimen
+
+    rig = default_rig()
+    sim = SimRig(rig, load_sim_params(), load_specimen(rig))
+    sim.configure()
+    dt = 1e-3
+    amp = np.array([1e-3] * 3 + [math.radians(1.0)] * 3)
+    phase = np.arange(6) * np.pi / 3
+    cmds = []
+    for k in range(n):
+        X = amp * np.sin(2 * np.pi * k * dt + phase) * min(1.0, k * dt)
+        cmds.append(LegCommand(stamp=k * dt, mode=MODE_POSITION,
+                               length=inverse_kinematics(rig, rig.T_home @ pose_from_xyzrpy(X))))
+    for k in range(200):  # warm-up: compile or load the numba cache
+        sim.read(k * dt, dt)
+        sim.write(k * dt, dt, cmds[0])
+    sim.configure()
+    t_read = np.empty(n)
+    t_write = np.empty(n)
+    clock = time.perf_counter_ns
+    wall = clock()
+    for k in range(n):
+        t0 = clock()
+        sim.read(k * dt, dt)
+        t1 = clock()
+        sim.write(k * dt, dt, cmds[k])
+        t2 = clock()
+        t_read[k] = t1 - t0
+        t_write[k] = t2 - t1
+    wall = (clock() - wall) * 1e-9
+    out = {name: {'median_us': float(np.median(v) * 1e-3),
+                  'p99_us': float(np.percentile(v, 99) * 1e-3)}
+           for name, v in (('write', t_write), ('read', t_read))}
+    out['real_time_factor'] = n * dt / wall
+    out['substeps_per_write'] = round(dt * sim.params.physics.rate)
+    print(f"write (1 ms, {out['substeps_per_write']} substeps): median "
+          f"{out['write']['median_us']:.1f} us, p99 {out['write']['p99_us']:.1f} us")
+    print(f"read: median {out['read']['median_us']:.1f} us, p99 {out['read']['p99_us']:.1f} us")
+    print(f"read + write loop: {out['real_time_factor']:.0f}x real time")
+    return out
+
+
+if __name__ == '__main__':
+    bench()
