@@ -1,0 +1,176 @@
+"""Safe hold of the simulated rig: command validation, watchdog, stroke limit."""
+import math
+
+import numpy as np
+import pytest
+
+import hexabio_kinematics as hk
+from hexabio_sim.hardware import (LegCommand, LegLimits, MODE_FORCE, MODE_HOLD, MODE_POSITION,
+                                  MODE_VELOCITY, STATUS_FAULT, STATUS_HOLDING, STATUS_OK,
+                                  validate_command)
+from hexabio_sim.params import load_sim_params
+from hexabio_sim.sim_rig import SimRig
+from hexabio_sim.specimen import load_specimen
+
+DT = 1e-3
+LIMITS = LegLimits(max_velocity=0.2, max_force=9000.0)
+
+
+@pytest.fixture(scope='module')
+def rig():
+    return hk.default_rig()
+
+
+@pytest.fixture
+def sim(rig):
+    s = SimRig(rig, load_sim_params(), load_specimen(rig))
+    s.configure()
+    return s
+
+
+def cycle(sim, command):
+    sim.write(sim.sim_time, DT, command)
+    return sim.read(sim.sim_time, DT)
+
+
+def home_lengths(rig):
+    return hk.inverse_kinematics(rig, rig.T_home)
+
+
+def velocity_command(v=0.005):
+    return LegCommand(stamp=0.0, mode=MODE_VELOCITY, velocity=np.full(6, v))
+
+
+def with_item(a, i, value):
+    a = np.array(a, dtype=float)
+    a[i] = value
+    return a
+
+
+def bad_commands(rig):
+    L = home_lengths(rig)
+    lo, hi = rig.actuator_stroke
+    return {
+        'nan length': (LegCommand(0.0, MODE_POSITION, length=with_item(L, 2, math.nan)),
+                       'length[2]'),
+        'inf velocity': (LegCommand(0.0, MODE_VELOCITY, velocity=with_item(np.zeros(6), 4,
+                                                                           math.inf)),
+                         'velocity[4]'),
+        'nan force in HOLD': (LegCommand(0.0, MODE_HOLD, force=with_item(np.zeros(6), 0,
+                                                                         math.nan)),
+                              'force[0]'),
+        'out of stroke': (LegCommand(0.0, MODE_POSITION, length=with_item(L, 1, hi + 1e-3)),
+                          'length[1]'),
+        'below stroke': (LegCommand(0.0, MODE_POSITION, length=with_item(L, 5, lo - 1e-3)),
+                         'length[5]'),
+        'too fast': (LegCommand(0.0, MODE_VELOCITY, velocity=with_item(np.zeros(6), 3, -0.25)),
+                     'velocity[3]'),
+        'too strong': (LegCommand(0.0, MODE_FORCE, force=with_item(np.zeros(6), 0, 9500.0)),
+                       'force[0]'),
+        'feed-forward too strong': (LegCommand(0.0, MODE_POSITION, length=L,
+                                               force=with_item(np.zeros(6), 2, -9001.0)),
+                                    'force[2]'),
+        'bad mode': (LegCommand(0.0, 7), 'mode'),
+        'nan stamp': (LegCommand(math.nan, MODE_HOLD), 'stamp'),
+        'wrong shape': (LegCommand(0.0, MODE_POSITION, length=L[:5]), 'length'),
+    }
+
+
+def test_validate_command_names_the_offending_field(rig):
+    for name, (cmd, field) in bad_commands(rig).items():
+        err = validate_command(cmd, rig, LIMITS)
+        assert err.startswith(field), (name, err)
+    L = home_lengths(rig)
+    for cmd in (LegCommand(0.0, MODE_POSITION, length=L, velocity=np.full(6, 0.2)),
+                LegCommand(0.0, MODE_VELOCITY, length=np.zeros(6), velocity=np.full(6, -0.1)),
+                LegCommand(0.0, MODE_FORCE, force=np.full(6, -9000.0)),
+                LegCommand(0.0, MODE_HOLD, length=np.zeros(6), velocity=np.full(6, 5.0)),
+                LegCommand(1, MODE_POSITION, length=list(L))):
+        assert validate_command(cmd, rig, LIMITS) == ''
+
+
+@pytest.mark.parametrize('case', ['nan length', 'inf velocity', 'out of stroke', 'too fast',
+                                  'too strong', 'bad mode', 'wrong shape'])
+def test_invalid_command_holds_the_legs_and_raises_a_fault(rig, sim, case):
+    cmd, field = bad_commands(rig)[case]
+    for _ in range(20):
+        cycle(sim, velocity_command())
+    state = cycle(sim, cmd)
+    assert state.status == STATUS_FAULT
+    assert state.fault.startswith('invalid command: ' + field), state.fault
+    assert sim.invalid_command_count == 1
+    L = sim.true_nut_lengths()
+    for _ in range(60):  # the platform's momentum rings out on the braked legs
+        cycle(sim, None)
+    T = sim.true_platform_pose()
+    for _ in range(30):
+        state = cycle(sim, None)
+    np.testing.assert_array_equal(sim.true_nut_lengths(), L)  # braked: nothing moves
+    np.testing.assert_allclose(sim.true_platform_pose(), T, atol=1e-8)
+    np.testing.assert_array_equal(state.actuator_velocity, 0.0)
+    assert state.fault.startswith('invalid command')  # not overwritten by the watchdog
+    # a valid command releases the hold
+    state = cycle(sim, velocity_command())
+    assert (state.status, state.fault) == (STATUS_OK, '')
+
+
+def test_invalid_command_from_rest_moves_nothing(rig, sim):
+    L, T = sim.true_nut_lengths(), sim.true_platform_pose()
+    for cmd, _ in bad_commands(rig).values():
+        state = cycle(sim, cmd)
+        assert state.status in (STATUS_FAULT, STATUS_HOLDING)
+    assert sim.invalid_command_count == len(bad_commands(rig))  # a NaN HOLD counts too
+    np.testing.assert_array_equal(sim.true_nut_lengths(), L)
+    np.testing.assert_allclose(sim.true_platform_pose(), T, atol=1e-9)
+
+
+def test_watchdog_holds_after_the_timeout_and_a_valid_command_releases(sim):
+    for _ in range(10):
+        state = cycle(sim, velocity_command())
+    assert state.status == STATUS_OK
+    states = [cycle(sim, None) for _ in range(40)]
+    # the last command runs on until the 20 ms timeout, then the brakes hold
+    assert all(s.status == STATUS_OK for s in states[:20])
+    tripped = next(i for i, s in enumerate(states) if s.status == STATUS_HOLDING)
+    assert 20 <= tripped <= 21
+    assert states[tripped].fault.startswith('stale command: no leg command for 2')
+    assert states[tripped].fault.endswith(' ms')
+    L = sim.true_nut_lengths()
+    np.testing.assert_array_equal(states[-1].actuator_velocity, 0.0)  # legs stopped
+    for _ in range(5):
+        cycle(sim, None)
+    np.testing.assert_array_equal(sim.true_nut_lengths(), L)
+    # MODE_HOLD clears the fault but keeps the legs held; a motion command releases them
+    state = cycle(sim, LegCommand(0.0, MODE_HOLD))
+    assert (state.status, state.fault) == (STATUS_HOLDING, '')
+    np.testing.assert_array_equal(sim.true_nut_lengths(), L)
+    state = cycle(sim, velocity_command())
+    state = cycle(sim, velocity_command())
+    assert (state.status, state.fault) == (STATUS_OK, '')
+    assert np.all(state.actuator_velocity > 0.001)
+    assert sim.fault_count == 1
+
+
+def test_watchdog_is_armed_by_the_first_command(sim):
+    for _ in range(100):
+        state = cycle(sim, None)
+    assert (state.status, state.fault) == (STATUS_HOLDING, '')
+
+
+def test_a_nut_leaving_the_stroke_brakes_all_legs(rig):
+    sim = SimRig(rig, load_sim_params())  # no specimen to hold the platform back
+    sim.configure()
+    lo, hi = rig.actuator_stroke
+    margin = hi - home_lengths(rig).max()
+    v = 0.1
+    for _ in range(round((margin / v + 0.1) / DT)):
+        state = cycle(sim, velocity_command(v))
+        if state.status != STATUS_OK:
+            break
+    assert state.status == STATUS_FAULT
+    assert state.fault.startswith('limit: actuator leg')
+    L = sim.true_nut_lengths()
+    assert L.max() == pytest.approx(hi, abs=v * 1e-4 * 2)
+    for _ in range(10):
+        state = cycle(sim, None)
+    np.testing.assert_array_equal(sim.true_nut_lengths(), L)
