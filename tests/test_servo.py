@@ -37,9 +37,27 @@ def test_decoupled_maps_the_sensed_pose_error_with_the_jacobian(rig):
     np.testing.assert_allclose(cmd.velocity, s.params.kp * hk.jacobian(rig, rig.T_home) @ e)
     # at the setpoint with the setpoint's twist, only the feed-forward remains
     twist = np.array([1e-3, 0, 0, 0, 0, 2e-3])
+    s = _servo(rig, 'decoupled')
     s.set_setpoint(rig.T_home, twist)
+    L = hk.inverse_kinematics(rig, rig.T_home)
     cmd = s.update(L, np.zeros(6), rig.T_home, twist)
     np.testing.assert_allclose(cmd.velocity, hk.jacobian(rig, rig.T_home) @ twist, atol=1e-15)
+
+
+def test_decoupled_blends_sensing_error_low_and_encoder_error_high(rig):
+    """A constant gap between encoders and sensing frame (leg compression, backlash) is
+    taken over by the sensing error at the blend filter's rate."""
+    s = _servo(rig, 'decoupled', blend_frequency=10.0)
+    s.set_setpoint(rig.T_home)
+    L = hk.inverse_kinematics(rig, rig.T_home)
+    T_sag = rig.T_home @ hk.pose_from_xyzrpy([0, 0, -1e-5, 0, 0, 0])  # sensed 10 um low
+    e_L = hk.jacobian(rig, T_sag) @ pose_error(rig.T_home, T_sag)
+    s.update(L, np.zeros(6), rig.T_home, np.zeros(6))  # start: no gap
+    for k in range(1, 200):
+        cmd = s.update(L, np.zeros(6), T_sag, np.zeros(6))
+        if k == 1:  # one cycle in: mostly the encoder error (zero), a little of the gap
+            assert np.all(np.abs(cmd.velocity) < 0.1 * s.params.kp * np.abs(e_L))
+    np.testing.assert_allclose(cmd.velocity, s.params.kp * e_L, rtol=1e-3)
 
 
 def test_integral_action_is_clamped(rig):

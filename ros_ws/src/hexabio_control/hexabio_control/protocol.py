@@ -610,3 +610,36 @@ def T_base_platform_setpoint(rig: Any, offset: npt.ArrayLike) -> np.ndarray:
 
     T_pc = np.asarray(rig.T_platform_cor)
     return np.asarray(rig.T_home) @ T_pc @ pose_from_xyzrpy(offset) @ np.linalg.inv(T_pc)
+
+
+def platform_setpoint(rig: Any, offset: npt.ArrayLike,
+                      rate: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    '''Platform pose (4, 4) and twist (6,) in base for a COR offset (6,) and its rate (6,).
+
+    Same pose as T_base_platform_setpoint. The twist is [v; w]: v of the platform origin
+    and w, both in base axes, as the leg servo takes it. With R(q) = Rz Ry Rx of the
+    offset's angles, the COR's angular velocity in the home COR axes is
+    w = drx Rz Ry e_x + dry Rz e_y + drz e_z.
+    '''
+    import pinocchio as pin  # heavy import, on use
+
+    q = np.asarray(offset, dtype=float)
+    dq = np.asarray(rate, dtype=float)
+    T_home_cor = np.asarray(rig.T_home) @ np.asarray(rig.T_platform_cor)
+    Rz = pin.rpy.rpyToMatrix(0.0, 0.0, q[5])
+    Ry = pin.rpy.rpyToMatrix(0.0, q[4], 0.0)
+    Rzy = Rz @ Ry
+    R_q = Rzy @ pin.rpy.rpyToMatrix(q[3], 0.0, 0.0)
+    R_cor = T_home_cor[:3, :3] @ R_q                      # COR axes in base
+    p_cor = T_home_cor[:3, :3] @ q[:3] + T_home_cor[:3, 3]
+    R_pc = np.asarray(rig.T_platform_cor)[:3, :3]
+    R = R_cor @ R_pc.T                                    # platform axes in base
+    r = R @ np.asarray(rig.T_platform_cor)[:3, 3]         # platform origin -> COR, base axes
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p_cor - r
+    w_local = dq[3] * Rzy[:, 0] + dq[4] * Rz[:, 1]
+    w_local[2] += dq[5]
+    w = T_home_cor[:3, :3] @ w_local
+    v_cor = T_home_cor[:3, :3] @ dq[:3]
+    return T, np.concatenate((v_cor - pin.skew(w) @ r, w))

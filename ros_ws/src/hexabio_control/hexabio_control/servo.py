@@ -6,10 +6,19 @@
   encoder and the specimen.
 - ``decoupled``: decoupled SISO. The pose error measured by the sensing frame (twist-like
   e = [t_d - t; log3(R_d R^T)] in {O}) is mapped into leg space with the Jacobian,
-  e_L = J(T) e, and the same per-leg PID acts on e_L (Jacobian-based decoupling).
+  e_L = J(T) e (Jacobian-based decoupling), and the same per-leg PID acts on it. Closing a
+  25 Hz loop through the backlash, the stick-slip friction and the platform's modes on the
+  far side of the legs limit-cycles (~70 Hz in the simulated rig), so the error fed to the
+  PID is a complementary blend: e_L below ``blend_frequency``, the collocated encoder
+  error above it (first-order filters, F_low + F_high = 1). At steady state and at the
+  protocols' 0.01-1 Hz the loop acts on the sensing frame, and thus on leg compression,
+  frame compliance and backlash offsets the encoders cannot see.
 - ``dynamics_pd``: task-space PD on the sensing-frame pose with model feed-forward
-  (computed torque): leg forces f = J^-T (M a + gravity - w_specimen), plus the legs'
-  reflected drive inertia and viscous friction, sent in force (torque) mode.
+  (computed torque): a = a_d + Kp e + Kd (twist_d - twist), leg forces
+  f = J^-T (M a + h - gravity - w_specimen), plus the legs' reflected drive inertia and
+  Coulomb + viscous friction, sent in force (torque) mode. Force mode puts the backlash
+  inside the loop: once a leg's force changes sign the loop can limit-cycle (thesis ch. 3,
+  the reason for the preload leg).
 
 Every command is limited before it leaves: stroke (setpoints whose legs leave the stroke
 are refused and the last valid one is held), leg velocity and leg force.
@@ -30,6 +39,7 @@ Controller = Literal['siso', 'decoupled', 'dynamics_pd']
 CONTROLLERS: tuple[Controller, ...] = ('siso', 'decoupled', 'dynamics_pd')
 
 MODE_HOLD, MODE_POSITION, MODE_VELOCITY, MODE_FORCE = 0, 1, 2, 3
+_I3 = np.eye(3)
 
 
 @dataclass(frozen=True)
@@ -44,14 +54,16 @@ class ServoParams:
     ki: float = 2 * np.pi * 25.0 * 2 * np.pi * 3.0  # 1/s^2
     kd: float = 0.0                      # -, on the velocity error
     integral_limit: float = 2e-4         # m, anti-windup clamp of the integrated error
+    blend_frequency: float = 10.0        # Hz, decoupled: sensing error below, encoders above
     # dynamics_pd: task-space natural frequency / damping, and the controller's model
-    pd_frequency: float = 25.0           # Hz
+    pd_frequency: float = 10.0           # Hz (25 Hz limit-cycles in the simulated rig)
     pd_damping: float = 0.9
     model_mass: float = 50.0             # kg, platform + load cell + fixture
     model_com: tuple[float, float, float] = (0.0, 0.0, 0.03)  # m, in {Op}
     model_inertia: tuple[float, float, float] = (1.2, 1.2, 2.2)  # kg m^2 about the COM
     model_leg_inertia: float = 884.0     # kg, drive inertia reflected to one leg
     model_leg_viscous: float = 2000.0    # N s/m
+    model_leg_coulomb: float = 80.0      # N, smoothed over +-1 mm/s of leg velocity
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     # limits
     max_velocity: float = 0.2            # m/s per leg
@@ -62,7 +74,8 @@ class ServoParams:
     def __post_init__(self):
         if self.controller not in CONTROLLERS:
             raise ValueError(f'controller must be one of {CONTROLLERS}, got {self.controller!r}')
-        for name in ('rate', 'kp', 'max_velocity', 'max_force', 'pd_frequency', 'model_mass'):
+        for name in ('rate', 'kp', 'max_velocity', 'max_force', 'pd_frequency', 'model_mass',
+                     'blend_frequency'):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f'{name} must be a positive finite number, got {v!r}')
@@ -112,13 +125,16 @@ class LegServo:
         self._g = np.array(params.gravity)
         wn = 2 * np.pi * params.pd_frequency
         self._pd_kp, self._pd_kd = wn * wn, 2 * params.pd_damping * wn
+        self._blend_alpha = 1.0 - np.exp(-2 * np.pi * params.blend_frequency * self.dt)
         self.counters = _Counters()
         self.reset()
 
     def reset(self) -> None:
         self._integral = np.zeros(6)
+        self._blend = None  # low-passed (sensing - encoder) leg-space error
         self._T_sp = None
         self._twist_sp = np.zeros(6)
+        self._accel_sp = np.zeros(6)
         self._L_sp = None
 
     # ---- setpoints -------------------------------------------------------------------
@@ -133,7 +149,7 @@ class LegServo:
             why = 'setpoint pose: must be a finite 4x4 transform'
         elif tw.shape != (6,) or not np.isfinite(tw).all():
             why = 'setpoint twist: must be 6 finite numbers'
-        elif not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6):
+        elif np.abs(T[:3, :3] @ T[:3, :3].T - _I3).max() > 1e-6:
             why = 'setpoint pose: rotation is not orthonormal'
         else:
             L = inverse_kinematics(self.rig, T)
@@ -145,6 +161,8 @@ class LegServo:
             self.counters.rejected_setpoints += 1
             self.counters.last_reason = why
             return why
+        if self._T_sp is not None:  # setpoint acceleration by differencing the twists
+            self._accel_sp = (tw - self._twist_sp) / self.dt
         self._T_sp, self._twist_sp, self._L_sp = T, tw, L
         return ''
 
@@ -191,11 +209,13 @@ class LegServo:
         p = self.params
         if ctrl == 'dynamics_pd':
             return self._dynamics_pd(L, T, tw, e, wrench_cor)
-        if ctrl == 'siso':
-            err, derr = self._L_sp - L, Ld_sp - Ld
-        else:
-            J = jacobian(self.rig, T)
-            err, derr = J @ e, Ld_sp - J @ tw
+        err, derr = self._L_sp - L, Ld_sp - Ld
+        if ctrl == 'decoupled':
+            gap = jacobian(self.rig, T) @ e - err  # what the encoders do not see
+            if self._blend is None:
+                self._blend = gap
+            self._blend = self._blend + self._blend_alpha * (gap - self._blend)
+            err = err + self._blend
         self._integral = np.clip(self._integral + err * self.dt, -p.integral_limit,
                                  p.integral_limit)
         v = Ld_sp + p.kp * err + p.ki * self._integral + p.kd * derr
@@ -203,7 +223,7 @@ class LegServo:
 
     def _dynamics_pd(self, L, T, tw, e, wrench_cor) -> ServoCommand:
         p = self.params
-        a = self._pd_kp * e + self._pd_kd * (self._twist_sp - tw)  # desired accel, {O}
+        a = self._accel_sp + self._pd_kp * e + self._pd_kd * (self._twist_sp - tw)  # {O}
         R = T[:3, :3]
         # spatial inertia about the platform origin: body matrix rotated into {O} axes
         Ad = np.zeros((6, 6))
@@ -227,7 +247,9 @@ class LegServo:
         f_leg = np.linalg.solve(J.T, wrench_legs)
         Ldd = J @ a
         Ld = J @ tw
-        f_drive = f_leg + p.model_leg_inertia * Ldd + p.model_leg_viscous * Ld
+        Ld_sp = J @ self._twist_sp
+        f_drive = (f_leg + p.model_leg_inertia * Ldd + p.model_leg_viscous * Ld
+                   + p.model_leg_coulomb * np.tanh(Ld_sp / 1e-3))
         return self._limited(MODE_FORCE, self._L_sp, J @ self._twist_sp, f_drive)
 
     def _limited(self, mode: int, L_target: np.ndarray, v: np.ndarray,

@@ -1,16 +1,17 @@
 # Specification test: a 1 mm / 1 deg sinusoid on each axis in turn, at 1 Hz (Table 1.1 of
-# Ding (2013) lists typical rates of this order), 3 cycles per axis, all analysed (no
-# preconditioning: the specification is about the rig's tracking, not the specimen).
-# A sine starts at 0 with its peak rate (6.3 mm/s, 6.3 deg/s): a velocity step, no
-# position step.
-# Timeline: 2 s move, then 6 x (0.5 s pause, 3 s motion, 0.5 s pause): 26 s.
+# Ding (2013) lists typical rates of this order), 1 lead-in cycle then 3 analysed cycles
+# per axis. A sine starts at 0 with its peak rate (6.3 mm/s, 6.3 deg/s): a velocity step
+# whose transient (~0.2 mrad for 20 ms) is the drive's response to a step, not tracking
+# accuracy, so the first cycle is not analysed (Table 6.1 reports steady sinusoidal
+# tracking).
+# Timeline: 2 s move, then 6 x (0.5 s pause, 4 s motion, 0.5 s pause): 32 s.
 name: spec_sine_1mm_1deg
 description: >-
   Specification test: 1 mm (x, y, z) and 1 deg (rx, ry, rz) sinusoids at 1 Hz, one axis at a
-  time, 3 analysed cycles each.
+  time, a lead-in cycle then 3 analysed cycles each.
 start_pose: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # m, rad: offset of the COR from its home pose
 move_time: 2.0  # s
-preconditioning_cycles: 0
+preconditioning_cycles: 1  # the lead-in cycle
 phases:
   # amplitudes m and rad (1 deg = 0.017453292519943295 rad), frequency Hz
   - name: sine_x

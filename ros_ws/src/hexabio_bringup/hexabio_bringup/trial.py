@@ -1,0 +1,167 @@
+'''hexabio trial: run a protocol on the rig, record the bag, write the report.
+
+    hexabio trial --protocol FILE|NAME [--rig FILE] [--specimen FILE] [--sim-params FILE]
+                  [--controller NAME[,NAME...]] --out DIR [--offline] [--composed]
+                  [--external-load FX FY FZ MX MY MZ]
+
+With several controllers the protocol runs once per controller (DIR/<controller>/) and
+DIR/comparison.txt holds the thesis Table 2.7-style comparison of their RMS errors.
+'''
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+import subprocess
+import sys
+import time
+from typing import Any
+import uuid
+
+import numpy as np
+
+from hexabio_control.protocol import load_protocol, protocol_path, ProtocolError
+from hexabio_control.servo import CONTROLLERS, ServoParams
+
+
+def project_revision() -> str:
+    '''git describe of the checkout this file lives in, or "unknown".'''
+    for parent in Path(__file__).resolve().parents:
+        if (parent / '.git').exists():
+            try:
+                out = subprocess.run(['git', '-C', str(parent), 'describe', '--always',
+                                      '--dirty'], capture_output=True, text=True, timeout=10)
+                return out.stdout.strip() or 'unknown'
+            except (OSError, subprocess.SubprocessError):
+                break
+    return 'unknown'
+
+
+def _protocol(arg: str):
+    path = Path(arg)
+    return load_protocol(path if path.suffix in ('.yaml', '.yml') or path.exists()
+                         else protocol_path(arg))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='hexabio trial', description=__doc__.split('\n')[0])
+    p.add_argument('--protocol', required=True, help='protocol YAML file or shipped name')
+    p.add_argument('--rig', help='rig YAML file (default: the shipped default rig)')
+    p.add_argument('--specimen', help='specimen YAML file (default: the linear default)')
+    p.add_argument('--sim-params', help='simulation parameter YAML file (default: shipped)')
+    p.add_argument('--controller', default='decoupled',
+                   help=f'one of {", ".join(CONTROLLERS)}, or a comma-separated list')
+    p.add_argument('--out', required=True, type=Path, help='output directory')
+    p.add_argument('--offline', action='store_true',
+                   help='step the cores in this process without DDS (faster than real time)')
+    p.add_argument('--composed', action='store_true',
+                   help='graph mode: all nodes in one process instead of one per node')
+    p.add_argument('--external-load', type=float, nargs=6, metavar='W',
+                   help='constant wrench on the specimen at the COR, N and N*m '
+                        '(e.g. 0 0 -20000 0 0 0 for a 20 kN axial load)')
+    p.add_argument('--settle', type=float, default=0.5, help='hold before the protocol, s')
+    p.add_argument('--quiet', action='store_true', help='no progress output')
+    return p
+
+
+def _load(args) -> dict[str, Any]:
+    import hexabio_kinematics as hk
+    from hexabio_sim.params import load_sim_params
+    from hexabio_sim.specimen import load_specimen
+
+    rig = hk.load_rig(args.rig) if args.rig else hk.default_rig()
+    return {'rig': rig, 'protocol': _protocol(args.protocol),
+            'sim_params': load_sim_params(args.sim_params),
+            'specimen': load_specimen(rig, args.specimen)}
+
+
+def _progress(quiet: bool):
+    if quiet:
+        return None
+    start = time.monotonic()
+
+    def show(t: float, total: float) -> None:
+        print(f'\r  {t:6.1f} / {total:.1f} s simulated, {time.monotonic() - start:6.1f} s wall',
+              end='', file=sys.stderr, flush=True)
+    return show
+
+
+def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[str, Any]:
+    from hexabio_bringup.report import make_report
+
+    out.mkdir(parents=True, exist_ok=True)
+    bag = out / 'bag'
+    if bag.exists():
+        raise FileExistsError(f'{bag} exists: choose another --out')
+    rig, protocol = loaded['rig'], loaded['protocol']
+    metadata = {
+        'trial_id': uuid.uuid4().hex[:12], 'protocol': protocol.name,
+        'protocol_source': protocol.source, 'rig': rig.name, 'rig_source': rig.source,
+        'specimen': str(args.specimen or 'default'), 'controller': controller,
+        'mode': 'offline' if args.offline else ('composed' if args.composed else 'processes'),
+        'external_load': json.dumps(args.external_load), 'project_revision': project_revision(),
+        'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'),
+    }
+    print(f'trial {metadata["trial_id"]}: {protocol.name} ({protocol.duration:.1f} s), '
+          f'controller {controller}, {metadata["mode"]}', file=sys.stderr)
+    external = None if args.external_load is None else np.array(args.external_load)
+    if args.offline:
+        from hexabio_bringup.offline import OfflineConfig, run_offline
+        cfg = OfflineConfig(rig=rig, sim_params=loaded['sim_params'],
+                            specimen=loaded['specimen'],
+                            servo=ServoParams(controller=controller),
+                            settle_time=args.settle, external_wrench_cor=external)
+        stats = run_offline(cfg, protocol, bag, metadata, _progress(args.quiet))
+    else:
+        from hexabio_bringup.graph_trial import run_graph_trial
+        stats = run_graph_trial(args, loaded, controller, bag, out, metadata,
+                                _progress(args.quiet))
+    if not args.quiet:
+        print(file=sys.stderr)
+    report = make_report(bag, out, protocol, rig)
+    report['run'] = stats
+    (out / 'report.json').write_text(json.dumps(report, indent=2, default=str))
+    return report
+
+
+def summary(report: dict[str, Any]) -> str:
+    e = report['rms_tracking_error']
+    run = report.get('run', {})
+    line = ', '.join(f'{a} {e[a] * (1e6 if a in "xyz" else 180 / np.pi):.3g}'
+                     f'{" um" if a in "xyz" else " deg"}' for a in e)
+    return (f'RMS tracking error: {line}; '
+            f'{run.get("realtime_factor", float("nan")):.1f}x real time')
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    controllers = [c.strip() for c in args.controller.split(',') if c.strip()]
+    bad = [c for c in controllers if c not in CONTROLLERS]
+    if bad or not controllers:
+        print(f'hexabio trial: --controller: unknown {bad}; choose from {CONTROLLERS}',
+              file=sys.stderr)
+        return 2
+    try:
+        loaded = _load(args)
+    except (ProtocolError, ValueError, OSError) as err:
+        print(f'hexabio trial: {err}', file=sys.stderr)
+        return 2
+    reports = {}
+    for c in controllers:
+        out = args.out if len(controllers) == 1 else args.out / c
+        try:
+            reports[c] = run_one(args, loaded, c, out)
+        except FileExistsError as err:
+            print(f'hexabio trial: {err}', file=sys.stderr)
+            return 2
+        print(f'{c}: {summary(reports[c])}\n  report: {out / "report.json"}')
+    if len(reports) > 1:
+        from hexabio_bringup.report import format_table
+        table = format_table(reports)
+        (args.out / 'comparison.txt').write_text(table + '\n')
+        print(table)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
