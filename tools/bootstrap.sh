@@ -89,15 +89,18 @@ build_workspace() {
     echo "$want" >"$BUILD_STAMP"
 }
 
-warm_up() {  # pre-compiles the numba kernels into their cache, once hexabio_kinematics has them
+warm_up() {  # pre-compiles the numba kernels into their cache: every hexabio_*.warmup module
     (
         # shellcheck source=tools/env.sh
         source "$ROOT/tools/env.sh"
-        if python -c 'import importlib.util, sys
-sys.exit(importlib.util.find_spec("hexabio_kinematics.warmup") is None)'; then
-            say 'warming up numba kernels'
-            python -m hexabio_kinematics.warmup
-        fi
+        local module
+        for module in hexabio_kinematics.warmup hexabio_sim.warmup; do
+            if python -c 'import importlib.util, sys
+sys.exit(importlib.util.find_spec(sys.argv[1]) is None)' "$module"; then
+                say "warming up numba kernels ($module)"
+                python -m "$module"
+            fi
+        done
     )
 }
 

@@ -21,6 +21,8 @@ setup(
     description='Simulated hexabio rig behind the hardware interface.',
     license='TODO: License declaration',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'sim_rig = hexabio_sim.nodes.sim_rig_node:main',
+        ],
     },
 )

@@ -1,0 +1,190 @@
+"""sim_rig: the simulated rig as a node, in real time at 1 kHz.
+
+Each cycle, on a precise schedule (the FPGA's clock): read the sensors and publish
+legs/state, load_cell/wrench and the ground truth sim/specimen_pose_true, stamped with the
+scheduled sample time; then apply the newest leg command that arrived (if any) and advance
+the physics by one period. The watchdog in the core brakes the legs when commands stop.
+Cycle statistics go to sim/diagnostics once a second: cycles, late cycles (no command for
+the previous sample yet), overruns and the sensor-to-command latency (state published ->
+its command received).
+"""
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from hexabio_msgs.msg import Fault, LegCommands, LegStates
+import numpy as np
+import rclpy
+from rclpy.node import Node
+
+from hexabio_kinematics import default_rig, load_rig
+from hexabio_kinematics.nodes.common import (array_to_wrench_stamped, declare, FRAMES,
+                                             matrix_to_pose_stamped, QOS_EVENTS, QOS_STREAM,
+                                             run, sec_to_stamp, TOPICS)
+from hexabio_sim.hardware import LegCommand, STATUS_FAULT
+from hexabio_sim.params import load_sim_params
+from hexabio_sim.sim_rig import SimRig
+from hexabio_sim.specimen import load_specimen
+
+_RING = 4096  # publish times kept for latency matching, cycles
+
+
+class SimRigNode(Node):
+
+    def __init__(self):
+        super().__init__('sim_rig')
+        rig_file = declare(self, 'rig_file', '', 'rig YAML file; empty = the default rig')
+        params_file = declare(self, 'sim_params_file', '',
+                              'simulation parameter YAML; empty = the shipped default')
+        specimen_file = declare(self, 'specimen_file', '',
+                                'specimen YAML; empty = the default linear specimen')
+        self.rate = declare(self, 'rate', 1000.0, 'publish and control rate, Hz')
+        external = declare(self, 'external_wrench', [0.0] * 6,
+                           'constant wrench on the specimen at the COR, N and N*m')
+        self.rig = load_rig(rig_file) if rig_file else default_rig()
+        self.core = SimRig(self.rig, load_sim_params(params_file or None),
+                           load_specimen(self.rig, specimen_file or None))
+        self.core.configure()
+        if len(external) != 6 or not np.all(np.isfinite(external)):
+            raise ValueError('external_wrench: must be 6 finite numbers (N, N*m)')
+        if np.any(external):
+            self.core.set_external_wrench(np.array(external, dtype=float))
+        self.pub_state = self.create_publisher(LegStates, TOPICS['legs_state'], QOS_STREAM)
+        self.pub_wrench = self.create_publisher(WrenchStamped, TOPICS['load_cell_wrench'],
+                                                QOS_STREAM)
+        self.pub_truth = self.create_publisher(PoseStamped, TOPICS['sim_specimen_pose_true'],
+                                               QOS_STREAM)
+        self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, TOPICS['sim_diagnostics'],
+                                              QOS_EVENTS)
+        self.create_subscription(LegCommands, TOPICS['legs_command'], self._on_command,
+                                 QOS_STREAM)
+        self._lock = threading.Lock()
+        self._cmd: LegCommand | None = None
+        self._cmd_seq = -1
+        self._published_at = np.zeros(_RING)
+        self._latency: list[float] = []
+        self.cycles = self.late = self.overruns = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name='sim_rig_loop', daemon=True)
+        self._thread.start()
+        self.get_logger().info(f'simulating rig {self.rig.name!r} at {self.rate:g} Hz')
+
+    def _on_command(self, msg: LegCommands) -> None:
+        received = time.monotonic()
+        seq = msg.sequence
+        cmd = LegCommand(stamp=msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
+                         mode=msg.mode, length=np.array(msg.length),
+                         velocity=np.array(msg.velocity), force=np.array(msg.force),
+                         redundant_mode=msg.redundant_mode,
+                         redundant_length=msg.redundant_length,
+                         redundant_velocity=msg.redundant_velocity,
+                         redundant_force=msg.redundant_force)
+        with self._lock:
+            if seq > self._cmd_seq:
+                self._cmd, self._cmd_seq = cmd, seq
+                if self.cycles - seq < _RING:
+                    self._latency.append(received - self._published_at[seq % _RING])
+
+    def _loop(self) -> None:
+        try:
+            self._run_cycles()
+        except Exception:  # noqa: BLE001 - after shutdown, publishers fail: that is the end
+            if rclpy.ok():
+                raise
+
+    def _run_cycles(self) -> None:
+        dt = 1.0 / self.rate
+        state_msg = LegStates()
+        t0_wall = time.time()
+        t0 = time.monotonic()
+        last_diag = t0
+        last_status = None
+        k = 0
+        while not self._stop.is_set():
+            deadline = t0 + k * dt
+            delay = deadline - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -dt:
+                self.overruns += 1
+            t = k * dt
+            s = self.core.read(t, dt)
+            stamp = sec_to_stamp(t0_wall + t)
+            m = state_msg
+            m.header.stamp = stamp
+            m.actuator_length, m.actuator_velocity = s.actuator_length, s.actuator_velocity
+            m.actuator_force = s.actuator_force
+            m.sensing_length, m.sensing_velocity = s.sensing_length, s.sensing_velocity
+            m.redundant_length = float(s.redundant_length)
+            m.redundant_velocity = float(s.redundant_velocity)
+            m.redundant_force = float(s.redundant_force)
+            m.status, m.sequence = s.status, k
+            self._published_at[k % _RING] = time.monotonic()
+            self.pub_state.publish(m)
+            self.pub_wrench.publish(array_to_wrench_stamped(s.wrench_load_cell, stamp,
+                                                            FRAMES['load_cell']))
+            self.pub_truth.publish(matrix_to_pose_stamped(self.core.true_specimen_pose(),
+                                                          stamp, FRAMES['base']))
+            if (s.status, s.fault) != last_status:
+                last_status = (s.status, s.fault)
+                if s.fault:
+                    self._fault(s.fault, s.status)
+            with self._lock:
+                cmd, seq = self._cmd, self._cmd_seq
+                self._cmd = None
+                self.cycles = k + 1
+            if 0 <= seq < k - 1:  # commands flow, but the one for sample k-1 is missing
+                self.late += 1
+            self.core.write(t, dt, cmd)
+            if time.monotonic() - last_diag >= 1.0:
+                last_diag = time.monotonic()
+                self._diagnostics(stamp)
+            k += 1
+
+    def _fault(self, text: str, status: int) -> None:
+        code = (Fault.FAULT_STALE_COMMAND if text.startswith('stale') else
+                Fault.FAULT_LIMIT if text.startswith('limit') else Fault.FAULT_INVALID_INPUT)
+        f = Fault(severity=Fault.SEVERITY_FAULT if status == STATUS_FAULT or
+                  code == Fault.FAULT_STALE_COMMAND else Fault.SEVERITY_WARN,
+                  code=code, source=self.get_name(), field='', message=text)
+        f.header.stamp = self.get_clock().now().to_msg()
+        self.pub_fault.publish(f)
+        self.get_logger().warning(text)
+
+    def diagnostics(self) -> dict[str, float]:
+        with self._lock:
+            lat = np.array(self._latency[-20000:])
+        return {'cycles': self.cycles, 'late_cycles': self.late, 'overruns': self.overruns,
+                'late_fraction': self.late / max(self.cycles, 1),
+                'latency_p50_us': float(np.median(lat) * 1e6) if lat.size else float('nan'),
+                'latency_p99_us': (float(np.percentile(lat, 99) * 1e6) if lat.size
+                                   else float('nan')),
+                'invalid_commands': self.core.invalid_command_count,
+                'status': self.core.status}
+
+    def _diagnostics(self, stamp) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = stamp
+        st = DiagnosticStatus(name='sim_rig', hardware_id=self.rig.name,
+                              level=DiagnosticStatus.OK, message=self.core.fault or 'ok')
+        st.values = [KeyValue(key=k, value=f'{v:.6g}') for k, v in self.diagnostics().items()]
+        msg.status = [st]
+        self.pub_diag.publish(msg)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        self.get_logger().info(f'stopped: {self.diagnostics()}')
+
+
+def main(args=None) -> int:
+    return run(SimRigNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
