@@ -42,7 +42,7 @@ def test_fixed_layout_cdr_is_byte_identical_to_rosbags(msgtype, frame):
         assert msg.header.frame_id == frame
         assert msg.header.stamp.sec == cols['header.stamp.sec'][i]
     with pytest.raises(LayoutError, match='not a fixed-layout'):
-        FixedLayout(store, 'hexabio_msgs/msg/TrialEvent')
+        FixedLayout(store, 'diagnostic_msgs/msg/DiagnosticArray')  # has a sequence
 
 
 def test_platform_setpoint_twist_is_the_pose_derivative():
