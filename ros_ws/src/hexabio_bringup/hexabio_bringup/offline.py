@@ -40,6 +40,14 @@ class OfflineConfig:
     settle_time: float = 0.5          # s the rig holds home before the protocol starts
     latency_cycles: int = 1
     external_wrench_cor: np.ndarray | None = None  # N, N*m at the COR, e.g. a large load
+    record_every: int = 1             # record one cycle in N (1: every cycle, as the graph)
+
+    def __post_init__(self):
+        if not (isinstance(self.record_every, int) and self.record_every >= 1):
+            raise ValueError(f'record_every must be an integer >= 1, got {self.record_every!r}')
+        if not (isinstance(self.latency_cycles, int) and self.latency_cycles >= 0):
+            raise ValueError(f'latency_cycles must be an integer >= 0, '
+                             f'got {self.latency_cycles!r}')
 
 
 class _Columns:
@@ -110,17 +118,18 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
     servo = LegServo(rig, cfg.servo)
     dt = 1.0 / cfg.servo.rate
     n = int(np.ceil((cfg.settle_time + protocol.duration) / dt)) + 1
+    n_rec = (n + cfg.record_every - 1) // cfg.record_every
     store = typestore()
     c = {
-        'state': _Columns(store, f'{NS}/legs/state', '', n),
-        'command': _Columns(store, f'{NS}/legs/command', '', n),
-        'wrench': _Columns(store, f'{NS}/load_cell/wrench', 'load_cell', n),
-        'platform_pose': _PoseColumns(store, f'{NS}/platform/pose', 'base', n),
-        'platform_twist': _Columns(store, f'{NS}/platform/twist', 'base', n),
-        'specimen_pose': _PoseColumns(store, f'{NS}/specimen/pose', 'base', n),
-        'specimen_wrench': _Columns(store, f'{NS}/specimen/wrench', 'specimen_cor', n),
-        'setpoint': _PoseColumns(store, f'{NS}/setpoint/pose', 'base', n),
-        'truth': _PoseColumns(store, f'{NS}/sim/specimen_pose_true', 'base', n),
+        'state': _Columns(store, f'{NS}/legs/state', '', n_rec),
+        'command': _Columns(store, f'{NS}/legs/command', '', n_rec),
+        'wrench': _Columns(store, f'{NS}/load_cell/wrench', 'load_cell', n_rec),
+        'platform_pose': _PoseColumns(store, f'{NS}/platform/pose', 'base', n_rec),
+        'platform_twist': _Columns(store, f'{NS}/platform/twist', 'base', n_rec),
+        'specimen_pose': _PoseColumns(store, f'{NS}/specimen/pose', 'base', n_rec),
+        'specimen_wrench': _Columns(store, f'{NS}/specimen/wrench', 'specimen_cor', n_rec),
+        'setpoint': _PoseColumns(store, f'{NS}/setpoint/pose', 'base', n_rec),
+        'truth': _PoseColumns(store, f'{NS}/sim/specimen_pose_true', 'base', n_rec),
     }
     pending: deque[LegCommand] = deque()
     holds = rejected = 0
@@ -129,60 +138,64 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
     for k in range(n):
         t = k * dt
         s = sim.read(t, dt)
-        i = c['state'].row(t, t)
-        cols = c['state'].cols
-        for name in ('actuator_length', 'actuator_velocity', 'actuator_force',
-                     'sensing_length', 'sensing_velocity'):
-            cols[name][i] = getattr(s, name)
-        cols['redundant_length'][i] = s.redundant_length
-        cols['redundant_velocity'][i] = s.redundant_velocity
-        cols['redundant_force'][i] = s.redundant_force
-        cols['status'][i] = s.status
-        cols['sequence'][i] = k
-        i = c['wrench'].row(t, t)
-        _set_spatial(c['wrench'], i, s.wrench_load_cell, 'wrench', 'force', 'torque')
-        c['truth'].add(t, sim.true_specimen_pose())
-
         e = est.update(t, s.sensing_length, s.wrench_load_cell)
-        if e.ok:
-            c['platform_pose'].add(t, e.T_base_platform)
-            c['specimen_pose'].add(t, e.T_base_cor)
-            i = c['specimen_wrench'].row(t, t)
-            _set_spatial(c['specimen_wrench'], i, e.wrench_cor, 'wrench', 'force', 'torque')
-            i = c['platform_twist'].row(t, t)
-            _set_spatial(c['platform_twist'], i, e.twist_platform, 'twist', 'linear', 'angular')
-
         offset, rate = protocol.setpoint(t - cfg.settle_time)
         T_sp, twist_sp = platform_setpoint(rig, offset, rate)
         if servo.set_setpoint(T_sp, twist_sp):
             rejected += 1
-        c['setpoint'].add(t, T_sp)
         out = servo.update(s.actuator_length, s.actuator_velocity,
                            e.T_base_platform if e.ok else None,
                            e.twist_platform if e.ok else None, e.wrench_cor)
         holds += out.mode == MODE_HOLD
-        cmd = LegCommand(stamp=t, mode=out.mode, length=out.length, velocity=out.velocity,
-                         force=out.force)
-        t_arrive = t + cfg.latency_cycles * dt
-        i = c['command'].row(t, t_arrive)
-        cols = c['command'].cols
-        cols['mode'][i], cols['length'][i] = out.mode, out.length
-        cols['velocity'][i], cols['force'][i] = out.velocity, out.force
-        cols['redundant_mode'][i], cols['sequence'][i] = MODE_HOLD, k
-        pending.append(cmd)
+        pending.append(LegCommand(stamp=t, mode=out.mode, length=out.length,
+                                  velocity=out.velocity, force=out.force))
+        if k % cfg.record_every == 0:
+            _record(c, k, t, t + cfg.latency_cycles * dt, s, e, T_sp, out,
+                    sim.true_specimen_pose())
         sim.write(t, dt, pending.popleft() if len(pending) > cfg.latency_cycles else None)
         if progress is not None and t >= next_report:
             progress(t, n * dt)
             next_report += 1.0
-    wall = time.perf_counter() - wall0
+    loop_wall = time.perf_counter() - wall0
     with BagWriter(bag_path, metadata, store) as bag:
         for col in c.values():
             col.write(bag)
         _write_events(bag, store, protocol, cfg.settle_time, metadata)
+    wall = time.perf_counter() - wall0  # the bag is part of the run
     return {'sim_time': n * dt, 'wall_time': wall, 'realtime_factor': n * dt / wall,
-            'cycles': n, 'servo_holds': int(holds), 'setpoints_rejected': int(rejected),
+            'loop_wall_time': loop_wall,
+            'cycles': n, 'recorded_every': cfg.record_every, 'servo_holds': int(holds), 'setpoints_rejected': int(rejected),
             'servo_counters': vars(servo.counters), 'sim_status': sim.status,
             'sim_fault': sim.fault, 'estimator_fk_failures': est.fk_failures}
+
+
+def _record(c: dict, k: int, t: float, t_arrive: float, s, e, T_sp, out, T_true) -> None:
+    """One cycle's messages into the columns (the graph's topics and stamps)."""
+    i = c['state'].row(t, t)
+    cols = c['state'].cols
+    for name in ('actuator_length', 'actuator_velocity', 'actuator_force',
+                 'sensing_length', 'sensing_velocity'):
+        cols[name][i] = getattr(s, name)
+    cols['redundant_length'][i] = s.redundant_length
+    cols['redundant_velocity'][i] = s.redundant_velocity
+    cols['redundant_force'][i] = s.redundant_force
+    cols['status'][i], cols['sequence'][i] = s.status, k
+    i = c['wrench'].row(t, t)
+    _set_spatial(c['wrench'], i, s.wrench_load_cell, 'wrench', 'force', 'torque')
+    c['truth'].add(t, T_true)
+    if e.ok:
+        c['platform_pose'].add(t, e.T_base_platform)
+        c['specimen_pose'].add(t, e.T_base_cor)
+        i = c['specimen_wrench'].row(t, t)
+        _set_spatial(c['specimen_wrench'], i, e.wrench_cor, 'wrench', 'force', 'torque')
+        i = c['platform_twist'].row(t, t)
+        _set_spatial(c['platform_twist'], i, e.twist_platform, 'twist', 'linear', 'angular')
+    c['setpoint'].add(t, T_sp)
+    i = c['command'].row(t, t_arrive)
+    cols = c['command'].cols
+    cols['mode'][i], cols['length'][i] = out.mode, out.length
+    cols['velocity'][i], cols['force'][i] = out.velocity, out.force
+    cols['redundant_mode'][i], cols['sequence'][i] = MODE_HOLD, k
 
 
 def _write_events(bag: BagWriter, store, protocol, t0: float, metadata: dict) -> None:

@@ -60,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='constant wrench on the specimen at the COR, N and N*m '
                         '(e.g. 0 0 -20000 0 0 0 for a 20 kN axial load)')
     p.add_argument('--settle', type=float, default=0.5, help='hold before the protocol, s')
+    p.add_argument('--record-every', type=int, default=1, metavar='N',
+                   help='offline: record one cycle in N (default 1: all, as the graph does)')
     p.add_argument('--quiet', action='store_true', help='no progress output')
     return p
 
@@ -110,7 +112,8 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
         cfg = OfflineConfig(rig=rig, sim_params=loaded['sim_params'],
                             specimen=loaded['specimen'],
                             servo=ServoParams(controller=controller),
-                            settle_time=args.settle, external_wrench_cor=external)
+                            settle_time=args.settle, external_wrench_cor=external,
+                            record_every=args.record_every)
         stats = run_offline(cfg, protocol, bag, metadata, _progress(args.quiet))
     else:
         from hexabio_bringup.graph_trial import run_graph_trial
