@@ -17,9 +17,9 @@ from rclpy.node import Node
 
 from hexabio_control.servo import CONTROLLERS, LegServo, MODE_HOLD, ServoParams
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.nodes.common import (BurstLog, declare, pose_to_matrix, QOS_EVENTS,
-                                             QOS_STREAM, run, TOPICS, twist_to_array,
-                                             wrench_to_array)
+from hexabio_kinematics.nodes.common import (BurstLog, declare, pose_to_matrix,
+                                             publish_diagnostics, QOS_EVENTS, QOS_STREAM, run,
+                                             TOPICS, twist_to_array, wrench_to_array)
 
 _TUNABLE = ('kp', 'ki', 'kd', 'max_velocity', 'max_force')
 
@@ -64,6 +64,8 @@ class LegServoNode(Node):
         self.create_subscription(WrenchStamped, TOPICS['specimen_wrench'], self._on_wrench,
                                  QOS_STREAM)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.commands_sent = 0
+        publish_diagnostics(self, self._counts, lambda: self.core.counters.last_reason or 'ok')
         self.get_logger().info(f'{self.core.params.controller} servo on rig {self.rig.name!r}')
 
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -126,6 +128,7 @@ class LegServoNode(Node):
         c.redundant_mode = MODE_HOLD
         c.sequence = legs.sequence
         self.pub_cmd.publish(c)
+        self.commands_sent += 1
 
     def _fault(self, code: int, field: str, message: str,
                severity: int = Fault.SEVERITY_WARN) -> None:
@@ -133,6 +136,12 @@ class LegServoNode(Node):
                   message=message)
         f.header.stamp = self.get_clock().now().to_msg()
         self.pub_fault.publish(f)
+
+    def _counts(self) -> dict:
+        c = self.core.counters
+        return {'commands_sent': self.commands_sent, 'holds': c.holds,
+                'rejected_setpoints': c.rejected_setpoints, 'saturated': c.saturated,
+                'controller': self.core.params.controller}
 
     def close(self) -> None:
         self._burst.flush()

@@ -31,7 +31,7 @@ TOPICS = {
     'setpoint_pose': f'{NS}/setpoint/pose',
     'setpoint_twist': f'{NS}/setpoint/twist',
     'sim_specimen_pose_true': f'{NS}/sim/specimen_pose_true',
-    'sim_diagnostics': f'{NS}/sim/diagnostics',
+    'diagnostics': f'{NS}/diagnostics',
     'trial_events': f'{NS}/trial/events',
     'faults': f'{NS}/faults',
 }
@@ -149,6 +149,33 @@ class BurstLog:
             if count > 1:
                 self._logger.warning(f'{key}: {count - 1} more in the last burst')
         self._bursts.clear()
+
+
+# ---- diagnostics ----------------------------------------------------------------------
+def publish_diagnostics(node: Node, values: Callable[[], dict[str, Any]],
+                        message: Callable[[], str] = lambda: 'ok', period: float = 1.0):
+    """Publish the node's counters as one DiagnosticStatus (name = node name) on
+    /hexabio/diagnostics every `period` s; returns the timer."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    pub = node.create_publisher(DiagnosticArray, TOPICS['diagnostics'], QOS_EVENTS)
+
+    def tick() -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = node.get_clock().now().to_msg()
+        st = DiagnosticStatus(name=node.get_name(), level=DiagnosticStatus.OK,
+                              message=message())
+        st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
+                     for k, v in values().items()]
+        msg.status = [st]
+        pub.publish(msg)
+
+    return node.create_timer(period, tick)
+
+
+def diagnostics_values(msg) -> dict[str, dict[str, str]]:
+    """DiagnosticArray -> {status name: {key: value}}."""
+    return {st.name: {kv.key: kv.value for kv in st.values} for st in msg.status}
 
 
 # ---- main -----------------------------------------------------------------------------

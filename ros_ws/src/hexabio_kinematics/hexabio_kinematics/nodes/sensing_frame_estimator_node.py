@@ -17,8 +17,9 @@ from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.estimator import EstimatorParams, SensingFrameEstimator
 from hexabio_kinematics.nodes.common import (array_to_twist_stamped, array_to_wrench_stamped,
                                              BurstLog, declare, FRAMES,
-                                             matrix_to_pose_stamped, QOS_EVENTS, QOS_STREAM,
-                                             run, stamp_to_sec, TOPICS, wrench_to_array)
+                                             matrix_to_pose_stamped, publish_diagnostics,
+                                             QOS_EVENTS, QOS_STREAM, run, stamp_to_sec,
+                                             TOPICS, wrench_to_array)
 
 
 class SensingFrameEstimatorNode(Node):
@@ -51,6 +52,10 @@ class SensingFrameEstimatorNode(Node):
         self.create_subscription(WrenchStamped, TOPICS['load_cell_wrench'], self._on_wrench,
                                  QOS_STREAM)
         self.create_subscription(LegStates, TOPICS['legs_state'], self._on_legs, QOS_STREAM)
+        self.estimates = 0
+        publish_diagnostics(self, lambda: {'estimates': self.estimates,
+                                           'fk_failures': self.core.fk_failures,
+                                           'refused': sum(self._burst.total.values())})
         self.get_logger().info(f'estimating from the sensing legs of rig {self.rig.name!r}')
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
@@ -76,6 +81,7 @@ class SensingFrameEstimatorNode(Node):
                                                                  FRAMES['specimen_cor']))
         self.pub_platform_twist.publish(array_to_twist_stamped(est.twist_platform, stamp,
                                                                FRAMES['base']))
+        self.estimates += 1
 
     def _fault(self, code: int, field: str, message: str) -> None:
         f = Fault(severity=Fault.SEVERITY_WARN, code=code, source=self.get_name(),

@@ -4,9 +4,9 @@ Each cycle, on a precise schedule (the FPGA's clock): read the sensors and publi
 legs/state, load_cell/wrench and the ground truth sim/specimen_pose_true, stamped with the
 scheduled sample time; then apply the newest leg command that arrived (if any) and advance
 the physics by one period. The watchdog in the core brakes the legs when commands stop.
-Cycle statistics go to sim/diagnostics once a second: cycles, late cycles (no command for
-the previous sample yet), overruns and the sensor-to-command latency (state published ->
-its command received).
+Cycle statistics go to /hexabio/diagnostics once a second: cycles, late cycles (no command
+for the previous sample yet), overruns and the sensor-to-command latency (state published
+-> its command received).
 """
 from __future__ import annotations
 
@@ -14,7 +14,6 @@ import sys
 import threading
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from hexabio_msgs.msg import Fault, LegCommands, LegStates
 import numpy as np
@@ -23,8 +22,9 @@ from rclpy.node import Node
 
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.nodes.common import (array_to_wrench_stamped, declare, FRAMES,
-                                             matrix_to_pose_stamped, QOS_EVENTS, QOS_STREAM,
-                                             run, sec_to_stamp, TOPICS)
+                                             matrix_to_pose_stamped, publish_diagnostics,
+                                             QOS_EVENTS, QOS_STREAM, run, sec_to_stamp,
+                                             TOPICS)
 from hexabio_sim.hardware import LegCommand, STATUS_FAULT
 from hexabio_sim.params import load_sim_params
 from hexabio_sim.sim_rig import SimRig
@@ -59,8 +59,6 @@ class SimRigNode(Node):
         self.pub_truth = self.create_publisher(PoseStamped, TOPICS['sim_specimen_pose_true'],
                                                QOS_STREAM)
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, TOPICS['sim_diagnostics'],
-                                              QOS_EVENTS)
         self.create_subscription(LegCommands, TOPICS['legs_command'], self._on_command,
                                  QOS_STREAM)
         self._lock = threading.Lock()
@@ -69,6 +67,7 @@ class SimRigNode(Node):
         self._published_at = np.zeros(_RING)
         self._latency: list[float] = []
         self.cycles = self.late = self.overruns = 0
+        publish_diagnostics(self, self.diagnostics, lambda: self.core.fault or 'ok')
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name='sim_rig_loop', daemon=True)
         self._thread.start()
@@ -102,7 +101,6 @@ class SimRigNode(Node):
         state_msg = LegStates()
         t0_wall = time.time()
         t0 = time.monotonic()
-        last_diag = t0
         last_status = None
         k = 0
         while not self._stop.is_set():
@@ -141,9 +139,6 @@ class SimRigNode(Node):
             if 0 <= seq < k - 1:  # commands flow, but the one for sample k-1 is missing
                 self.late += 1
             self.core.write(t, dt, cmd)
-            if time.monotonic() - last_diag >= 1.0:
-                last_diag = time.monotonic()
-                self._diagnostics(stamp)
             k += 1
 
     def _fault(self, text: str, status: int) -> None:
@@ -166,15 +161,6 @@ class SimRigNode(Node):
                                    else float('nan')),
                 'invalid_commands': self.core.invalid_command_count,
                 'status': self.core.status}
-
-    def _diagnostics(self, stamp) -> None:
-        msg = DiagnosticArray()
-        msg.header.stamp = stamp
-        st = DiagnosticStatus(name='sim_rig', hardware_id=self.rig.name,
-                              level=DiagnosticStatus.OK, message=self.core.fault or 'ok')
-        st.values = [KeyValue(key=k, value=f'{v:.6g}') for k, v in self.diagnostics().items()]
-        msg.status = [st]
-        self.pub_diag.publish(msg)
 
     def close(self) -> None:
         self._stop.set()
