@@ -606,10 +606,14 @@ def T_base_platform_setpoint(rig: Any, offset: npt.ArrayLike) -> np.ndarray:
 
     T_base_platform = T_home @ T_platform_cor @ pose_from_xyzrpy(offset) @ inv(T_platform_cor).
     '''
-    from hexabio_kinematics.transforms import pose_from_xyzrpy  # pinocchio: import on use
-
-    T_pc = np.asarray(rig.T_platform_cor)
-    return np.asarray(rig.T_home) @ T_pc @ pose_from_xyzrpy(offset) @ np.linalg.inv(T_pc)
+    q = np.asarray(offset, dtype=float)
+    ctx = _setpoint_context(rig) if q.shape == (6,) else None
+    if ctx is None:
+        return _T_base_platform_setpoint_pin(rig, offset)
+    kernel, T_home_cor, T_platform_cor = ctx
+    T = np.empty((4, 4))
+    kernel(q, _ZERO6, T_home_cor, T_platform_cor, T, np.empty(6))
+    return T
 
 
 def platform_setpoint(rig: Any, offset: npt.ArrayLike,
@@ -620,7 +624,59 @@ def platform_setpoint(rig: Any, offset: npt.ArrayLike,
     and w, both in base axes, as the leg servo takes it. With R(q) = Rz Ry Rx of the
     offset's angles, the COR's angular velocity in the home COR axes is
     w = drx Rz Ry e_x + dry Rz e_y + drz e_z.
+
+    The 1 kHz path: one compiled kernel (hexabio_kinematics._kernels.cor_setpoint) on the
+    rig's frames; _platform_setpoint_pin is the pinocchio reference it is tested against.
     '''
+    q = np.asarray(offset, dtype=float)
+    dq = np.asarray(rate, dtype=float)
+    ctx = _setpoint_context(rig) if q.shape == dq.shape == (6,) else None
+    if ctx is None:
+        return _platform_setpoint_pin(rig, offset, rate)
+    kernel, T_home_cor, T_platform_cor = ctx
+    T = np.empty((4, 4))
+    twist = np.empty(6)
+    kernel(q, dq, T_home_cor, T_platform_cor, T, twist)
+    return T, twist
+
+
+_ZERO6 = np.zeros(6)
+_ZERO6.setflags(write=False)
+_last_context: tuple = (None, None)  # (rig, its setpoint context): one rig per process
+
+
+def _setpoint_context(rig: Any) -> tuple | None:
+    '''(kernel, T_home @ T_platform_cor, T_platform_cor) of a rig, or None when its frames
+    are not (4, 4). Cached for the last hexabio_kinematics Rig (immutable); any other object
+    is read at every call.'''
+    global _last_context
+    last, ctx = _last_context
+    if last is rig:
+        return ctx
+    from hexabio_kinematics._kernels import cor_setpoint  # numba: import on use
+    from hexabio_kinematics.rig import Rig
+
+    T_pc = np.ascontiguousarray(rig.T_platform_cor, dtype=float)
+    T_home = np.asarray(rig.T_home, dtype=float)
+    if T_pc.shape != (4, 4) or T_home.shape != (4, 4):
+        return None
+    ctx = (cor_setpoint, T_home @ T_pc, T_pc)
+    if isinstance(rig, Rig):
+        _last_context = (rig, ctx)
+    return ctx
+
+
+def _T_base_platform_setpoint_pin(rig: Any, offset: npt.ArrayLike) -> np.ndarray:
+    '''T_base_platform_setpoint with pinocchio (the reference; also any odd-shaped input).'''
+    from hexabio_kinematics.transforms import pose_from_xyzrpy  # pinocchio: import on use
+
+    T_pc = np.asarray(rig.T_platform_cor)
+    return np.asarray(rig.T_home) @ T_pc @ pose_from_xyzrpy(offset) @ np.linalg.inv(T_pc)
+
+
+def _platform_setpoint_pin(rig: Any, offset: npt.ArrayLike,
+                           rate: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    '''platform_setpoint with pinocchio (the reference; also any odd-shaped input).'''
     import pinocchio as pin  # heavy import, on use
 
     q = np.asarray(offset, dtype=float)

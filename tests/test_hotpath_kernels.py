@@ -1,0 +1,133 @@
+"""Compiled SO(3) and setpoint kernels of the 1 kHz loops against pinocchio."""
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import hexabio_kinematics as hk
+from hexabio_control.protocol import (_platform_setpoint_pin, _T_base_platform_setpoint_pin,
+                                      platform_setpoint, T_base_platform_setpoint)
+from hexabio_kinematics import _kernels as K
+
+
+@pytest.fixture(scope='module')
+def rig():
+    return hk.default_rig()
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v)
+
+
+def _rotations():
+    """Random rotations plus the edge cases of log3: 0, tiny, the Taylor threshold, near and
+    at pi (about skewed and principal axes), and slightly non-orthonormal matrices."""
+    rng = np.random.default_rng(1)
+    axes = [_unit(a) for a in ([1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 2, 3], [-3, 1, 0.5],
+                               [1, -1, 1e-9])]
+    angles = [0.0, 1e-12, 1e-9, 1e-7, 5e-6, 6.06e-6, 7e-6, 1e-4, 1e-3, 0.1, 1.0, 2.0, 3.0,
+              np.pi - 1e-2, np.pi - 3e-3, np.pi - 2.4e-3, np.pi - 1e-4, np.pi - 1e-7, np.pi]
+    Rs = [pin.exp3(a * th) for a in axes for th in angles]
+    Rs += [pin.exp3(rng.normal(size=3) * rng.uniform(0, 1.2)) for _ in range(300)]
+    Rs += [R + rng.normal(scale=1e-9, size=(3, 3)) for R in Rs[:40]]
+    return Rs
+
+
+def test_log3_is_pinocchios_log3_at_all_angles():
+    out = np.empty(3)
+    for R in _rotations():
+        K.log3(R, out)
+        np.testing.assert_allclose(out, pin.log3(R), rtol=1e-12, atol=1e-15, err_msg=str(R))
+
+
+def test_log3_accepts_views_and_inverts_exp3():
+    T = np.eye(4)
+    T[:3, :3] = pin.exp3(np.array([0.1, -0.2, 0.3]))
+    out = np.empty(3)
+    K.log3(T[:3, :3], out)  # a non-contiguous view, as in the servo's pose error
+    np.testing.assert_allclose(out, [0.1, -0.2, 0.3], rtol=1e-14)
+
+
+@pytest.mark.parametrize('scale', [0.0, 1e-9, 1e-5, 1.2e-4, 1.3e-4, 1e-2, 0.5, 2.0, 3.1])
+def test_jexp3_times_is_pinocchios_jexp3(scale):
+    rng = np.random.default_rng(2)
+    out = np.empty(3)
+    for _ in range(50):
+        r = _unit(rng.normal(size=3)) * scale
+        v = rng.normal(size=3)
+        K.jexp3_times(r, v, out)
+        np.testing.assert_allclose(out, pin.Jexp3(r) @ v, rtol=1e-12, atol=1e-15)
+
+
+def test_jexp3_of_minus_phi_is_the_left_jacobian():
+    """w = J_l(phi) dphi/dt: the fixed-frame angular velocity of R(t) = exp3(phi(t))."""
+    phi, dphi, h = np.array([0.3, -0.5, 0.2]), np.array([0.7, 0.1, -0.4]), 1e-6
+    dR = (pin.exp3(phi + h * dphi) - pin.exp3(phi - h * dphi)) / (2 * h)
+    W = dR @ pin.exp3(phi).T
+    w = np.empty(3)
+    K.jexp3_times(-phi, dphi, w)
+    np.testing.assert_allclose(w, [W[2, 1], W[0, 2], W[1, 0]], atol=1e-8)
+
+
+def test_rpy_matrix_is_pinocchios_rpy_to_matrix():
+    rng = np.random.default_rng(3)
+    R = np.empty((3, 3))
+    for rpy in [np.zeros(3), np.array([1e-9, -2e-9, 3e-9]), np.array([0, np.pi / 2, 0]),
+                *rng.uniform(-np.pi, np.pi, size=(200, 3))]:
+        K.rpy_matrix(*rpy, R)
+        np.testing.assert_allclose(R, pin.rpy.rpyToMatrix(*rpy), rtol=1e-12, atol=1e-15)
+
+
+def _offsets():
+    rng = np.random.default_rng(4)
+    scale = np.r_[[0.02] * 3, [0.3] * 3]
+    return [(np.zeros(6), np.zeros(6))] + [(rng.uniform(-1, 1, 6) * scale,
+                                            rng.uniform(-1, 1, 6) * scale) for _ in range(200)]
+
+
+def test_platform_setpoint_kernel_is_the_pinocchio_reference(rig):
+    for q, dq in _offsets():
+        T, twist = platform_setpoint(rig, q, dq)
+        T_ref, twist_ref = _platform_setpoint_pin(rig, q, dq)
+        np.testing.assert_allclose(T, T_ref, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(twist, twist_ref, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(T_base_platform_setpoint(rig, q),
+                                   _T_base_platform_setpoint_pin(rig, q), rtol=1e-12,
+                                   atol=1e-15)
+        np.testing.assert_array_equal(T_base_platform_setpoint(rig, q), T)
+
+
+def test_platform_setpoint_follows_the_rig_and_returns_new_arrays(rig):
+    """The per-rig cache must not leak one rig's frames into another's setpoints."""
+    other = rig.with_cor(hk.pose_from_xyzrpy([0.01, 0.0, 0.12, 0.0, 0.1, 0.0]))
+    q, dq = _offsets()[5]
+    for r in (rig, other, rig, other):
+        T, twist = platform_setpoint(r, q, dq)
+        T_ref, twist_ref = _platform_setpoint_pin(r, q, dq)
+        np.testing.assert_allclose(T, T_ref, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(twist, twist_ref, rtol=1e-12, atol=1e-15)
+    T2, twist2 = platform_setpoint(rig, q, dq)
+    assert T2 is not T and twist2 is not twist
+
+
+def test_platform_setpoint_takes_any_rig_like_object_and_sequence(rig):
+    class Mock:  # mutable: must be read at every call, never cached
+        T_home = rig.T_home.copy()
+        T_platform_cor = rig.T_platform_cor.copy()
+
+    m = Mock()
+    q, dq = _offsets()[7]
+    np.testing.assert_allclose(platform_setpoint(m, list(q), tuple(dq))[0],
+                               _platform_setpoint_pin(rig, q, dq)[0], rtol=1e-12, atol=1e-15)
+    m.T_platform_cor = hk.pose_from_xyzrpy([0, 0, 0.2, 0, 0, 0])
+    np.testing.assert_allclose(platform_setpoint(m, q, dq)[1],
+                               _platform_setpoint_pin(m, q, dq)[1], rtol=1e-12, atol=1e-15)
+
+
+def test_platform_setpoint_refuses_what_the_reference_refuses(rig):
+    for bad in (np.zeros(5), np.zeros((6, 1)), 'abcdef'):
+        with pytest.raises(Exception) as ref:
+            _platform_setpoint_pin(rig, bad, np.zeros(6))
+        with pytest.raises(type(ref.value), match=None) as got:
+            platform_setpoint(rig, bad, np.zeros(6))
+        assert str(got.value) == str(ref.value)
