@@ -59,21 +59,33 @@ def forward_kinematics(rig: Rig, lengths: npt.ArrayLike, T_guess: npt.ArrayLike 
     converge, or when it lands in another assembly mode than the rig's (det J changes sign):
     it never returns a wrong pose.
     """
-    L = np.asarray(lengths, dtype=float)
-    if L.shape != (6,):
-        raise ValueError(f'lengths must have shape (6,), got {L.shape}')
+    L = leg_lengths(lengths)
     T = np.array(rig.T_home if T_guess is None else _pose(T_guess), dtype=float)
     base, plat = rig.leg_points(legs)
     lo, hi = rig.stroke(legs)
     code, iters = K.fk_solve(L, T, base, plat, lo, hi, rig.det_sign(legs), tol, FK_MAX_ITER)
     if code == K.FK_OK:
         return T
+    raise fk_error(rig, L, legs, code, iters)
+
+
+def leg_lengths(lengths: npt.ArrayLike) -> np.ndarray:
+    """lengths as a float array (6,); ValueError naming the shape otherwise."""
+    L = np.asarray(lengths, dtype=float)
+    if L.shape != (6,):
+        raise ValueError(f'lengths must have shape (6,), got {L.shape}')
+    return L
+
+
+def fk_error(rig: Rig, L: np.ndarray, legs: LegSet, code: int, iters: int) -> KinematicsError:
+    """The KinematicsError of a failed _kernels.fk_solve (code != FK_OK) on lengths L (6,)."""
     if code == K.FK_OUT_OF_STROKE:
+        lo, hi = rig.stroke(legs)
         bad = [i for i in range(6) if not lo <= L[i] <= hi]
-        raise KinematicsError(f'{legs} leg lengths out of stroke [{lo}, {hi}] m: '
-                              + ', '.join(f'leg {i} = {L[i]!r}' for i in bad))
-    raise KinematicsError(f'forward kinematics of the {legs} legs failed after {iters} '
-                          f'iterations: {_FK_FAILURE[code]}')
+        return KinematicsError(f'{legs} leg lengths out of stroke [{lo}, {hi}] m: '
+                               + ', '.join(f'leg {i} = {L[i]!r}' for i in bad))
+    return KinematicsError(f'forward kinematics of the {legs} legs failed after {iters} '
+                           f'iterations: {_FK_FAILURE[code]}')
 
 
 def inverse_kinematics_batch(rig: Rig, T_base_platform: npt.ArrayLike,
