@@ -97,19 +97,22 @@ class SimRigNode(Node):
                 raise
 
     def _run_cycles(self) -> None:
+        """Sample k is due at t0 + k dt. A late loop does not burst through the missed
+        samples (that would starve the command path): it publishes the newest one and
+        advances the physics over the whole elapsed time, counting the skipped cycles as
+        overruns. Simulated time stays wall time."""
         dt = 1.0 / self.rate
         state_msg = LegStates()
         t0_wall = time.time()
         t0 = time.monotonic()
         last_status = None
-        k = 0
+        k_prev, seq = -1, 0
         while not self._stop.is_set():
-            deadline = t0 + k * dt
-            delay = deadline - time.monotonic()
+            delay = t0 + (k_prev + 1) * dt - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            elif delay < -dt:
-                self.overruns += 1
+            k = max(k_prev + 1, int((time.monotonic() - t0) / dt))
+            self.overruns += k - k_prev - 1 if k_prev >= 0 else 0
             t = k * dt
             s = self.core.read(t, dt)
             stamp = sec_to_stamp(t0_wall + t)
@@ -121,8 +124,8 @@ class SimRigNode(Node):
             m.redundant_length = float(s.redundant_length)
             m.redundant_velocity = float(s.redundant_velocity)
             m.redundant_force = float(s.redundant_force)
-            m.status, m.sequence = s.status, k
-            self._published_at[k % _RING] = time.monotonic()
+            m.status, m.sequence = s.status, seq
+            self._published_at[seq % _RING] = time.monotonic()
             self.pub_state.publish(m)
             self.pub_wrench.publish(array_to_wrench_stamped(s.wrench_load_cell, stamp,
                                                             FRAMES['load_cell']))
@@ -133,13 +136,15 @@ class SimRigNode(Node):
                 if s.fault:
                     self._fault(s.fault, s.status)
             with self._lock:
-                cmd, seq = self._cmd, self._cmd_seq
+                cmd, answered = self._cmd, self._cmd_seq
                 self._cmd = None
-                self.cycles = k + 1
-            if 0 <= seq < k - 1:  # commands flow, but the one for sample k-1 is missing
+                self.cycles = seq + 1
+            if 0 <= answered < seq - 1:  # commands flow, but not yet for the last state
                 self.late += 1
-            self.core.write(t, dt, cmd)
-            k += 1
+            steps = 1 if k_prev < 0 else k - k_prev
+            self.core.write(t, steps * dt, cmd)
+            k_prev = k
+            seq += 1
 
     def _fault(self, text: str, status: int) -> None:
         code = (Fault.FAULT_STALE_COMMAND if text.startswith('stale') else
