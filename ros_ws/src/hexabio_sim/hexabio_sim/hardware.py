@@ -152,31 +152,53 @@ def validate_command(cmd: LegCommand, rig, limits: LegLimits) -> str:
     are checked only when the rig has a redundant leg (they are NaN without it). The checks
     run compiled: this is on the 1 kHz path.
     """
-    if not isinstance(cmd.stamp, (int, float)) or not math.isfinite(cmd.stamp):
-        return f'stamp = {cmd.stamp!r} is not a finite number'
-    if cmd.mode not in MODES:
-        return f'mode = {cmd.mode!r} is not one of MODE_HOLD/POSITION/VELOCITY/FORCE (0..3)'
-    arrays = []
-    for name in _FIELDS:
-        err, a = _as_vector6(name, getattr(cmd, name))
-        if err:
-            return err
-        arrays.append(a)
+    err, arrays = command_arrays(cmd)
+    if err:
+        return err
     lo, hi = rig.actuator_stroke
     code = _first_violation(int(cmd.mode), arrays[0], arrays[1], arrays[2], lo, hi,
                             limits.max_velocity, limits.max_force)
     if code:
-        kind, i = divmod(code, 8)
-        if kind < _STROKE:
-            f = kind - _NOT_FINITE
-            return f'{_FIELDS[f]}[{i}] = {arrays[f][i]!r} is not finite'
-        if kind == _STROKE:
-            return (f'length[{i}] = {arrays[0][i]:.6g} m outside the actuator stroke '
-                    f'[{lo}, {hi}] m')
-        f, limit, unit = ((1, limits.max_velocity, 'm/s') if kind == _LIMIT
-                          else (2, limits.max_force, 'N'))
-        return (f'{_FIELDS[f]}[{i}] = {arrays[f][i]:.6g} {unit} exceeds the limit '
-                f'{limit} {unit}')
+        return violation_message(code, arrays, lo, hi, limits)
+    return redundant_error(cmd, rig)
+
+
+def command_arrays(cmd: LegCommand) -> tuple[str, list[np.ndarray] | None]:
+    """validate_command's first checks: ('', [length, velocity, force] as float (6,)
+    arrays) when the stamp is a finite number, the mode known and the setpoints six numbers,
+    else (an error naming the field, None). The compiled checks (_first_violation) follow."""
+    if not isinstance(cmd.stamp, (int, float)) or not math.isfinite(cmd.stamp):
+        return f'stamp = {cmd.stamp!r} is not a finite number', None
+    if cmd.mode not in MODES:
+        return (f'mode = {cmd.mode!r} is not one of MODE_HOLD/POSITION/VELOCITY/FORCE (0..3)',
+                None)
+    arrays = []
+    for name in _FIELDS:
+        err, a = _as_vector6(name, getattr(cmd, name))
+        if err:
+            return err, None
+        arrays.append(a)
+    return '', arrays
+
+
+def violation_message(code: int, arrays: list[np.ndarray], lo: float, hi: float,
+                      limits: LegLimits) -> str:
+    """The error of a nonzero _first_violation code on the setpoints arrays."""
+    kind, i = divmod(code, 8)
+    if kind < _STROKE:
+        f = kind - _NOT_FINITE
+        return f'{_FIELDS[f]}[{i}] = {arrays[f][i]!r} is not finite'
+    if kind == _STROKE:
+        return (f'length[{i}] = {arrays[0][i]:.6g} m outside the actuator stroke '
+                f'[{lo}, {hi}] m')
+    f, limit, unit = ((1, limits.max_velocity, 'm/s') if kind == _LIMIT
+                      else (2, limits.max_force, 'N'))
+    return (f'{_FIELDS[f]}[{i}] = {arrays[f][i]:.6g} {unit} exceeds the limit '
+            f'{limit} {unit}')
+
+
+def redundant_error(cmd: LegCommand, rig) -> str:
+    """validate_command's checks of the redundant leg's fields ('' without the leg)."""
     if rig.redundant_leg is not None:
         if cmd.redundant_mode not in MODES:
             return f'redundant_mode = {cmd.redundant_mode!r} is not one of MODE_* (0..3)'

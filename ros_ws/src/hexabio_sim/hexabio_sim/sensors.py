@@ -50,10 +50,14 @@ class Encoders:
     previous read (the previous velocities when elapsed is 0).
     """
 
-    def __init__(self, resolution: float, x0: npt.ArrayLike):
+    def __init__(self, resolution: float, x0: npt.ArrayLike, state: np.ndarray | None = None):
+        """state: optional (2, 6) float array to hold [last lengths; velocities] (a caller
+        packs several encoder sets into one array for a single compiled read)."""
         self.resolution = float(resolution)
-        self._last = quantise(x0, self.resolution)
-        self._velocity = np.zeros(6)
+        self.state = np.zeros((2, 6)) if state is None else state
+        self._last, self._velocity = self.state
+        self._last[:] = quantise(x0, self.resolution)
+        self._velocity[:] = 0.0
 
     def read(self, x: np.ndarray, elapsed: float) -> tuple[np.ndarray, np.ndarray]:
         length = np.empty(6)
@@ -107,7 +111,8 @@ class LoadCell:
     params: params.LoadCellParams; T_load_cell_cor (4, 4): the COR in the load-cell frame;
     rng: numpy Generator (the noise). sample(w_cor) takes the wrench at the COR (COR axes,
     N and N m) and returns one filtered, noisy, clipped sample (6,) at the load-cell origin
-    in load-cell axes. The noise std of the output is the parameterised one.
+    in load-cell axes. The noise std of the output is the parameterised one. filter_state
+    (n, 2, 6) is the biquad cascade's carried state.
     """
 
     def __init__(self, params, T_load_cell_cor: npt.ArrayLike, rng: np.random.Generator):
@@ -123,7 +128,7 @@ class LoadCell:
         self.X_lc_cor = force_transform(T_load_cell_cor)
         self.full_scale = np.array(params.full_scale, dtype=float)
         self._zi_unit = signal.sosfilt_zi(self.sos)  # (n, 2): steady state for a unit input
-        self._z = np.zeros((self.sos.shape[0], 2, 6))
+        self.filter_state = np.zeros((self.sos.shape[0], 2, 6))
         self._rng = rng
         self._noise = np.empty((0, 6))
         self._k = 0
@@ -131,16 +136,31 @@ class LoadCell:
     def reset(self, w_cor: npt.ArrayLike) -> np.ndarray:
         """Start the filter in steady state at w_cor (COR frame); returns that reading."""
         w = self.X_lc_cor @ np.asarray(w_cor, dtype=float)
-        self._z[:] = self._zi_unit[:, :, None] * w[None, None, :]
+        self.filter_state[:] = self._zi_unit[:, :, None] * w[None, None, :]
         return np.clip(w, -self.full_scale, self.full_scale)
 
     def sample(self, w_cor: np.ndarray) -> np.ndarray:
         """One sample (6,) (a new array) for the true wrench w_cor (6,) at the COR."""
         if self._k == self._noise.shape[0]:
-            self._noise = self._rng.standard_normal((_NOISE_BLOCK, 6)) * self.input_noise_std
-            self._k = 0
+            self._draw_noise()
         y = np.empty(6)
-        _load_cell_step(self.X_lc_cor, w_cor, self._noise[self._k], self.sos, self._z,
+        _load_cell_step(self.X_lc_cor, w_cor, self._noise[self._k], self.sos, self.filter_state,
                         self.full_scale, y)
         self._k += 1
         return y
+
+    def _draw_noise(self) -> None:
+        self._noise = self._rng.standard_normal((_NOISE_BLOCK, 6)) * self.input_noise_std
+        self._k = 0
+
+    def reserve(self, n: int) -> tuple[np.ndarray, int] | None:
+        """(noise block, first row) of the next n samples, taken, for a compiled caller that
+        runs _load_cell_step itself (SimRig.read); None when they straddle two blocks (then
+        call sample n times). Either way the random stream is the one sample() draws."""
+        if self._k == self._noise.shape[0]:
+            self._draw_noise()
+        k = self._k
+        if k + n > self._noise.shape[0]:
+            return None
+        self._k = k + n
+        return self._noise, k
