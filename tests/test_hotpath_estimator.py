@@ -63,9 +63,10 @@ def _assert_same(e, ref, what=''):
     for name in FIELDS:
         a, b = getattr(e, name), getattr(ref, name)
         assert a.shape == b.shape, (what, name)
-        # ~1e-15 m/rad of the pose becomes 1e-12 m/s of the rate through 1 kHz differences
-        atol = {'T_base_platform': 1e-15, 'T_base_cor': 1e-15, 'wrench_cor': 1e-12}.get(
-            name, 1e-11)
+        # relative to the vector's size; the rates differentiate the pose at 1 kHz, which
+        # turns its ~1e-16 rounding differences into ~1e-13 of the twist
+        scale = np.abs(b).max(initial=0.0)
+        atol = (1e-12 if name.startswith('twist') else 1e-15) * scale
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=atol, err_msg=f'{what} {name}')
 
 
