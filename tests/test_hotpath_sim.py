@@ -182,3 +182,46 @@ def test_states_own_their_arrays(rig):
     c = sim.read(1e-3, 1e-3)
     assert np.all(c.actuator_velocity != 99.0)
     np.testing.assert_array_equal(sim.true_nut_lengths(), before)
+
+
+def _command_arrays_reference(cmd):
+    """validate_command's first checks as they were written before the one-expression fast
+    path: stamp, mode, then each setpoint through _as_vector6."""
+    from hexabio_sim.hardware import _as_vector6, MODES
+
+    if not isinstance(cmd.stamp, (int, float)) or not math.isfinite(cmd.stamp):
+        return f'stamp = {cmd.stamp!r} is not a finite number', None
+    if cmd.mode not in MODES:
+        return (f'mode = {cmd.mode!r} is not one of MODE_HOLD/POSITION/VELOCITY/FORCE (0..3)',
+                None)
+    arrays = []
+    for name in ('length', 'velocity', 'force'):
+        err, a = _as_vector6(name, getattr(cmd, name))
+        if err:
+            return err, None
+        arrays.append(a)
+    return '', tuple(arrays)
+
+
+def test_command_checks_fast_path_is_the_general_one():
+    from hexabio_sim.hardware import command_arrays
+
+    z = np.zeros(6)
+    variants = [dict(), dict(stamp=np.float64(1.0)), dict(stamp=3), dict(stamp=math.nan),
+                dict(stamp=-math.inf), dict(stamp='0'), dict(mode=True), dict(mode=1.0),
+                dict(mode=4), dict(mode=-1), dict(mode=np.int64(2)), dict(length=list(z)),
+                dict(velocity=z.astype(np.float32)), dict(force=z[:, None]),
+                dict(length=np.zeros(7)), dict(force=np.array(['a'] * 6)),
+                dict(velocity=np.arange(12.0)[::2]), dict(length=np.full(6, math.nan))]
+    for v in variants:
+        cmd = LegCommand(**{**dict(stamp=0.5, mode=MODE_POSITION, length=z.copy(),
+                                   velocity=z.copy(), force=z.copy()), **v})
+        err, arrays = command_arrays(cmd)
+        ref_err, ref_arrays = _command_arrays_reference(cmd)
+        assert err == ref_err, v
+        if arrays is None:
+            assert ref_arrays is None, v
+        else:
+            for a, b in zip(arrays, ref_arrays):
+                assert a.dtype == np.float64 and a.shape == (6,)
+                np.testing.assert_array_equal(a, b)

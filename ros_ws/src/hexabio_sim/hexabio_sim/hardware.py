@@ -104,6 +104,7 @@ def _as_vector6(name: str, value) -> tuple[str, np.ndarray | None]:
 
 
 _FIELDS = ('length', 'velocity', 'force')
+_NDARRAY, _FLOAT64, _SHAPE6 = np.ndarray, np.dtype(np.float64), (6,)
 _NOT_FINITE, _STROKE, _LIMIT = 1, 4, 5  # violation kinds of _first_violation (kind + field)
 
 
@@ -163,10 +164,19 @@ def validate_command(cmd: LegCommand, rig, limits: LegLimits) -> str:
     return redundant_error(cmd, rig)
 
 
-def command_arrays(cmd: LegCommand) -> tuple[str, list[np.ndarray] | None]:
-    """validate_command's first checks: ('', [length, velocity, force] as float (6,)
+def command_arrays(cmd: LegCommand) -> tuple[str, tuple[np.ndarray, ...] | None]:
+    """validate_command's first checks: ('', (length, velocity, force) as float (6,)
     arrays) when the stamp is a finite number, the mode known and the setpoints six numbers,
     else (an error naming the field, None). The compiled checks (_first_violation) follow."""
+    stamp, mode, length, velocity, force = (cmd.stamp, cmd.mode, cmd.length, cmd.velocity,
+                                            cmd.force)
+    # the usual command, checked in one expression (1 kHz path); anything else below
+    if (type(stamp) is float and stamp - stamp == 0.0 and type(mode) is int
+            and 0 <= mode <= 3 and type(length) is _NDARRAY and type(velocity) is _NDARRAY
+            and type(force) is _NDARRAY and length.dtype is _FLOAT64
+            and velocity.dtype is _FLOAT64 and force.dtype is _FLOAT64
+            and length.shape == velocity.shape == force.shape == _SHAPE6):
+        return '', (length, velocity, force)
     if not isinstance(cmd.stamp, (int, float)) or not math.isfinite(cmd.stamp):
         return f'stamp = {cmd.stamp!r} is not a finite number', None
     if cmd.mode not in MODES:
@@ -178,10 +188,10 @@ def command_arrays(cmd: LegCommand) -> tuple[str, list[np.ndarray] | None]:
         if err:
             return err, None
         arrays.append(a)
-    return '', arrays
+    return '', tuple(arrays)
 
 
-def violation_message(code: int, arrays: list[np.ndarray], lo: float, hi: float,
+def violation_message(code: int, arrays: tuple[np.ndarray, ...], lo: float, hi: float,
                       limits: LegLimits) -> str:
     """The error of a nonzero _first_violation code on the setpoints arrays."""
     kind, i = divmod(code, 8)
