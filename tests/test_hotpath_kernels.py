@@ -131,3 +131,43 @@ def test_platform_setpoint_refuses_what_the_reference_refuses(rig):
         with pytest.raises(type(ref.value), match=None) as got:
             platform_setpoint(rig, bad, np.zeros(6))
         assert str(got.value) == str(ref.value)
+
+
+def _compiled_callees(dispatcher):
+    """(name, callee dispatcher) of the compiled functions a kernel calls, directly or as an
+    attribute of a module it uses (K.fk_solve)."""
+    import types
+
+    from numba.core.registry import CPUDispatcher
+
+    py = dispatcher.py_func
+    names = set(py.__code__.co_names)
+    found = []
+    for name in names:
+        value = py.__globals__.get(name)
+        if isinstance(value, CPUDispatcher):
+            found.append((name, value))
+        elif isinstance(value, types.ModuleType):
+            found += [(f'{name}.{a}', getattr(value, a)) for a in names
+                      if isinstance(getattr(value, a, None), CPUDispatcher)]
+    return found
+
+
+@pytest.mark.parametrize('module', ['hexabio_kinematics._kernels', 'hexabio_sim.physics',
+                                    'hexabio_sim.sensors', 'hexabio_sim.hardware'])
+def test_kernels_call_only_kernels_of_their_own_file(module):
+    """numba's cache is keyed on the defining file only: a kernel inlining one from another
+    file would keep a stale copy after that file changes. Kernels that call kernels stay in
+    one file (layouts are passed as data)."""
+    import importlib
+
+    from numba.core.registry import CPUDispatcher
+
+    mod = importlib.import_module(module)
+    kernels = [v for v in vars(mod).values()
+               if isinstance(v, CPUDispatcher) and v.py_func.__module__ == module]
+    assert kernels
+    for kernel in kernels:
+        for name, callee in _compiled_callees(kernel):
+            assert callee.py_func.__module__ == module, (
+                f'{module}.{kernel.__name__} calls {name} from {callee.py_func.__module__}')

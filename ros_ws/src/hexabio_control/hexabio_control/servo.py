@@ -25,16 +25,17 @@ are refused and the last valid one is held), leg velocity and leg force.
 
 The 1 kHz path is compiled: ``set_setpoint`` checks a setpoint and computes its leg lengths
 and rates in one kernel, ``update`` runs the checks, the pose error and the siso / decoupled
-law in another (dynamics_pd continues in numpy after the checks). Inputs of another shape
-than (6,) / (4, 4) take the numpy formulation (``_update_numpy``, ``_check_setpoint_numpy``),
-which tests/test_hotpath_servo.py also runs side by side with the kernels.
+law in another (dynamics_pd continues in numpy after the checks). Both kernels live in
+hexabio_kinematics._kernels (servo_setpoint, servo_update) next to the kinematics they
+inline, so numba's file-keyed cache cannot keep a stale copy of them. Inputs of another
+shape than (6,) / (4, 4) take the numpy formulation (``_update_numpy``), which
+tests/test_hotpath_servo.py also runs side by side with the kernels.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Literal
 
-import numba as nb
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
@@ -108,141 +109,10 @@ def pose_error(T_desired: np.ndarray, T: np.ndarray) -> np.ndarray:
     return np.concatenate((T_desired[:3, 3] - T[:3, 3], pin.log3(T_desired[:3, :3] @ T[:3, :3].T)))
 
 
-# --- compiled 1 kHz path -----------------------------------------------------------------
-# ctx: the servo's constants, packed for the kernels (float64, flat)
-_C_BASE, _C_PLAT = 0, 18  # (18) actuator base / platform joints, row per leg
-(_C_LO, _C_HI, _C_DT, _C_KP, _C_KI, _C_KD, _C_ILIM, _C_ALPHA, _C_VMAX, _C_EMAX_T, _C_EMAX_R,
- _C_CTRL, _C_SIZE) = range(36, 49)
-_CTRL_CODE = {'siso': 0, 'decoupled': 1, 'dynamics_pd': 2}
-# setpoint rows (4, 6): twist, leg lengths, leg rates J(T_sp) twist, setpoint acceleration
-_SP_TWIST, _SP_L, _SP_LD, _SP_ACCEL = range(4)
-# kernel verdicts
-_SP_BAD_POSE, _SP_BAD_TWIST, _SP_NOT_ORTHONORMAL, _SP_STROKE = 1, 2, 3, 4
-_UP_LEGS_NOT_FINITE, _UP_POSE_NOT_FINITE, _UP_POSE_ERROR, _UP_DYNAMICS = 1, 2, 3, 4
-_SP_WHY = {_SP_BAD_POSE: 'setpoint pose: must be a finite 4x4 transform',
-           _SP_BAD_TWIST: 'setpoint twist: must be 6 finite numbers',
-           _SP_NOT_ORTHONORMAL: 'setpoint pose: rotation is not orthonormal'}
-_JIT = dict(cache=True, nogil=True, error_model='numpy')
-
-
-@nb.njit(**_JIT)
-def _clip(v, lo, hi):
-    """np.clip of a scalar (NaN stays NaN)."""
-    return lo if v < lo else (hi if v > hi else v)
-
-
-@nb.njit(**_JIT)
-def _setpoint_kernel(T, tw, tw_prev, ctx, T_out, sp):
-    """Check a setpoint pose T (4, 4) and twist tw (6,); 0 when valid, else _SP_*. Writes T
-    into T_out and the rows of sp (4, 6) (the leg lengths already for _SP_STROKE)."""
-    for i in range(4):
-        for j in range(4):
-            if not np.isfinite(T[i, j]):
-                return _SP_BAD_POSE
-    for i in range(6):
-        if not np.isfinite(tw[i]):
-            return _SP_BAD_TWIST
-    for i in range(3):
-        for j in range(3):
-            d = T[i, 0] * T[j, 0] + T[i, 1] * T[j, 1] + T[i, 2] * T[j, 2]
-            if abs(d - (1.0 if i == j else 0.0)) > 1e-6:
-                return _SP_NOT_ORTHONORMAL
-    base = ctx[_C_BASE:_C_BASE + 18].reshape((6, 3))
-    plat = ctx[_C_PLAT:_C_PLAT + 18].reshape((6, 3))
-    vec = np.empty((6, 3))
-    K.legs(T, base, plat, vec, sp[_SP_L])
-    for i in range(6):
-        if sp[_SP_L, i] < ctx[_C_LO] or sp[_SP_L, i] > ctx[_C_HI]:
-            return _SP_STROKE
-    J = np.empty((6, 6))
-    K._jacobian_from_legs(T, plat, vec, sp[_SP_L], J)
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            s += J[i, j] * tw[j]
-        sp[_SP_LD, i] = s
-        sp[_SP_TWIST, i] = tw[i]
-        sp[_SP_ACCEL, i] = (tw[i] - tw_prev[i]) / ctx[_C_DT]
-    for i in range(4):
-        for j in range(4):
-            T_out[i, j] = T[i, j]
-    return 0
-
-
-@nb.njit(**_JIT)
-def _pose_error_into(T_d, T, e):
-    """e (6,) <- [t_d - t; log3(R_d R^T)] (pose_error, compiled)."""
-    M = np.empty((3, 3))
-    for i in range(3):
-        e[i] = T_d[i, 3] - T[i, 3]
-        for j in range(3):
-            M[i, j] = T_d[i, 0] * T[j, 0] + T_d[i, 1] * T[j, 1] + T_d[i, 2] * T[j, 2]
-    K.log3(M, e[3:])
-
-
-@nb.njit(**_JIT)
-def _update_kernel(L, Ld, T, tw, T_sp, sp, state, ctx, out):
-    """One cycle of the siso / decoupled law (and the checks of all controllers).
-
-    L, Ld (6,) actuator encoders; T (4, 4), tw (6,) sensing-frame pose and twist (unused by
-    siso); T_sp, sp the setpoint (_setpoint_kernel); state (13,) integral (6), blend (6),
-    blend started (1), updated; out (4, 6) <- command length, velocity, force and the pose
-    error. Returns (verdict, saturated): 0 = command in out, else _UP_*.
-    """
-    for i in range(6):
-        if not (np.isfinite(L[i]) and np.isfinite(Ld[i])):
-            return _UP_LEGS_NOT_FINITE, False
-    ctrl = int(ctx[_C_CTRL])
-    e = out[3]
-    if ctrl != 0:
-        for i in range(4):
-            for j in range(4):
-                if not np.isfinite(T[i, j]):
-                    return _UP_POSE_NOT_FINITE, False
-        for i in range(6):
-            if not np.isfinite(tw[i]):
-                return _UP_POSE_NOT_FINITE, False
-        _pose_error_into(T_sp, T, e)
-        et = max(abs(e[0]), abs(e[1]), abs(e[2]))
-        er = max(abs(e[3]), abs(e[4]), abs(e[5]))
-        if et > ctx[_C_EMAX_T] or er > ctx[_C_EMAX_R]:
-            return _UP_POSE_ERROR, False
-        if ctrl == 2:
-            return _UP_DYNAMICS, False
-    L_sp = sp[_SP_L]
-    Ld_sp = sp[_SP_LD]
-    err = np.empty(6)
-    for i in range(6):
-        err[i] = L_sp[i] - L[i]
-    if ctrl == 1:  # decoupled: blend in the leg-space sensing error J(T) e
-        J = K.jacobian(T, ctx[_C_BASE:_C_BASE + 18].reshape((6, 3)),
-                       ctx[_C_PLAT:_C_PLAT + 18].reshape((6, 3)))
-        blend = state[6:12]
-        gap = np.empty(6)
-        for i in range(6):
-            s = 0.0
-            for j in range(6):
-                s += J[i, j] * e[j]
-            gap[i] = s - err[i]
-        if state[12] == 0.0:
-            blend[:] = gap
-            state[12] = 1.0
-        for i in range(6):
-            blend[i] = blend[i] + ctx[_C_ALPHA] * (gap[i] - blend[i])
-            err[i] = err[i] + blend[i]
-    saturated = False
-    lim, vmax = ctx[_C_ILIM], ctx[_C_VMAX]
-    for i in range(6):
-        state[i] = _clip(state[i] + err[i] * ctx[_C_DT], -lim, lim)
-        v = (Ld_sp[i] + ctx[_C_KP] * err[i] + ctx[_C_KI] * state[i]
-             + ctx[_C_KD] * (Ld_sp[i] - Ld[i]))
-        vc = _clip(v, -vmax, vmax)
-        if not vc == v:  # NaN counts as saturated, as np.array_equal says
-            saturated = True
-        out[0, i] = L_sp[i]
-        out[1, i] = vc
-        out[2, i] = 0.0
-    return 0, saturated
+_CTRL_CODE = {'siso': 0, 'decoupled': 1, 'dynamics_pd': 2}  # _kernels.SC_CTRL
+_SP_WHY = {K.SP_BAD_POSE: 'setpoint pose: must be a finite 4x4 transform',
+           K.SP_BAD_TWIST: 'setpoint twist: must be 6 finite numbers',
+           K.SP_NOT_ORTHONORMAL: 'setpoint pose: rotation is not orthonormal'}
 
 
 @dataclass
@@ -275,15 +145,15 @@ class LegServo:
         wn = 2 * np.pi * params.pd_frequency
         self._pd_kp, self._pd_kd = wn * wn, 2 * params.pd_damping * wn
         self._blend_alpha = 1.0 - np.exp(-2 * np.pi * params.blend_frequency * self.dt)
-        ctx = np.zeros(_C_SIZE)
-        ctx[_C_BASE:_C_BASE + 18] = rig.base_points.ravel()
-        ctx[_C_PLAT:_C_PLAT + 18] = rig.platform_points.ravel()
-        ctx[_C_LO], ctx[_C_HI], ctx[_C_DT] = self._lo, self._hi, self.dt
-        ctx[_C_KP], ctx[_C_KI], ctx[_C_KD] = params.kp, params.ki, params.kd
-        ctx[_C_ILIM], ctx[_C_ALPHA] = params.integral_limit, self._blend_alpha
-        ctx[_C_VMAX] = params.max_velocity
-        ctx[_C_EMAX_T], ctx[_C_EMAX_R] = params.max_pose_error
-        ctx[_C_CTRL] = _CTRL_CODE[params.controller]
+        ctx = np.zeros(K.SC_SIZE)
+        ctx[K.SC_BASE:K.SC_BASE + 18] = rig.base_points.ravel()
+        ctx[K.SC_PLAT:K.SC_PLAT + 18] = rig.platform_points.ravel()
+        ctx[K.SC_LO], ctx[K.SC_HI], ctx[K.SC_DT] = self._lo, self._hi, self.dt
+        ctx[K.SC_KP], ctx[K.SC_KI], ctx[K.SC_KD] = params.kp, params.ki, params.kd
+        ctx[K.SC_ILIM], ctx[K.SC_ALPHA] = params.integral_limit, self._blend_alpha
+        ctx[K.SC_VMAX] = params.max_velocity
+        ctx[K.SC_EMAX_T], ctx[K.SC_EMAX_R] = params.max_pose_error
+        ctx[K.SC_CTRL] = _CTRL_CODE[params.controller]
         self._ctx = ctx
         self.counters = _Counters()
         self.reset()
@@ -294,8 +164,8 @@ class LegServo:
         self._blend = self._state[6:12]  # low-passed (sensing - encoder) leg-space error
         self._T_sp = None
         self._sp = np.zeros((4, 6))
-        self._twist_sp = self._sp[_SP_TWIST]
-        self._accel_sp = self._sp[_SP_ACCEL]
+        self._twist_sp = self._sp[K.SP_TWIST]
+        self._accel_sp = self._sp[K.SP_ACCEL]
         self._L_sp = None
 
     # ---- setpoints -------------------------------------------------------------------
@@ -308,9 +178,9 @@ class LegServo:
         T_sp = np.empty((4, 4))
         sp = np.empty((4, 6))
         if T.shape == (4, 4) and tw.shape == (6,):
-            code = _setpoint_kernel(T, tw, tw if self._T_sp is None else self._twist_sp,
+            code = K.servo_setpoint(T, tw, tw if self._T_sp is None else self._twist_sp,
                                     self._ctx, T_sp, sp)
-            why = '' if code == 0 else _SP_WHY.get(code) or self._stroke_why(sp[_SP_L])
+            why = '' if code == 0 else _SP_WHY.get(code) or self._stroke_why(sp[K.SP_L])
         else:
             why = self._check_setpoint_numpy(T, tw)
         if why:
@@ -318,7 +188,7 @@ class LegServo:
             self.counters.last_reason = why
             return why
         self._T_sp, self._sp = T_sp, sp
-        self._twist_sp, self._L_sp, self._accel_sp = sp[_SP_TWIST], sp[_SP_L], sp[_SP_ACCEL]
+        self._twist_sp, self._L_sp, self._accel_sp = sp[K.SP_TWIST], sp[K.SP_L], sp[K.SP_ACCEL]
         return ''
 
     def _stroke_why(self, L: np.ndarray) -> str:
@@ -368,18 +238,18 @@ class LegServo:
                 or T_k.shape != (4, 4) or tw_k.shape != (6,)):
             return self._update_numpy(L, Ld, T_measured, twist_measured, wrench_cor)
         out = np.empty((4, 6))
-        code, saturated = _update_kernel(L, Ld, T_k, tw_k, self._T_sp, self._sp, self._state,
+        code, saturated = K.servo_update(L, Ld, T_k, tw_k, self._T_sp, self._sp, self._state,
                                          self._ctx, out)
         if code == 0:
             if saturated:
                 self.counters.saturated += 1
             return ServoCommand(MODE_VELOCITY, out[0], out[1], out[2])
-        if code == _UP_LEGS_NOT_FINITE:
+        if code == K.UP_LEGS_NOT_FINITE:
             return self._hold(np.nan_to_num(L), 'leg state: non-finite actuator length/velocity')
-        if code == _UP_POSE_NOT_FINITE:
+        if code == K.UP_POSE_NOT_FINITE:
             return self._hold(L, 'measured pose: non-finite')
         e = out[3]
-        if code == _UP_POSE_ERROR:
+        if code == K.UP_POSE_ERROR:
             return self._hold(L, f'pose error: {e.round(6).tolist()} beyond the limit')
         return self._dynamics_pd(L, T, tw, e.copy(), wrench_cor)
 

@@ -5,6 +5,11 @@ cannot reach (each small-array call costs ~1 us and one solve takes ~20 calls). 
 kernels do the same linear algebra in compiled loops; everything outside the hot path uses
 pinocchio/scipy (see transforms.py). The tests compare every kernel against them.
 
+Kernels that call other kernels live in this one file, the estimator's and the leg servo's
+1 kHz steps included: numba's on-disk cache is keyed on the defining file only, so a kernel
+in another module that inlined these would keep running a stale copy after an edit here.
+Their layouts are passed as data (packed ``ctx`` arrays), not imported from other modules.
+
 Shapes: base (6, 3) joint centres in {O}; plat (6, 3) joint centres in {Op}; T (4, 4).
 Jacobian rows: dL_i/dt = u_i . v + ((R p_i) x u_i) . w, twist [v; w] of the platform origin
 in {O}.
@@ -391,3 +396,216 @@ def cor_setpoint(q, dq, T_home_cor, T_platform_cor, T, twist):
     twist[0] -= w1 * r[2] - w2 * r[1]
     twist[1] -= w2 * r[0] - w0 * r[2]
     twist[2] -= w0 * r[1] - w1 * r[0]
+
+
+# --- sensing-frame estimator (hexabio_kinematics.estimator) ---------------------------------
+# ctx: the estimator's constants, packed (float64, flat; few arguments keep numba's per-call
+# dispatch short)
+EC_BASE = 0      # (18) sensing base joints B_i in {O}, row per leg
+EC_PLAT = 18     # (18) sensing platform joints E_i in {Op}
+EC_RHT = 36      # (9) R_home^T, row-major
+EC_KPOS = 45     # (6) steady-state gains on the position [t; phi]
+EC_KVEL = 51     # (6) ... and on the rate
+EC_XCL = 57      # (36) force transform load cell -> COR, row-major
+EC_TPC = 93      # (16) T_platform_cor, row-major
+EC_LO, EC_HI, EC_DET, EC_GAP = 109, 110, 111, 112  # sensing stroke, det J sign, max_gap
+EC_TOL, EC_MAXIT = 113, 114  # FK tolerance, m, and iterations
+EC_SIZE = 115
+# state: T_base_platform (16, row-major), filter position [t; phi] (6) and rate (6)
+ES_T, ES_X, ES_XD, ES_SIZE = 0, 16, 22, 28
+
+
+@nb.njit(**_JIT)
+def estimator_step(L, w_lc, state, ctx, out_T, out_v, dt):
+    """One estimator cycle: L (6,) sensing lengths (NaN: unusable), w_lc (6,) load-cell
+    wrench, state (ES_SIZE,) updated (the pose only on an FK success), dt the time since
+    the previous sample, s (NaN for none; the filter restarts unless 0 < dt <= max_gap).
+    out_T (2, 4, 4) <- T_base_platform, T_base_cor; out_v (3, 6) <- twist_platform,
+    twist_cor, wrench_cor. Returns fk_solve's code * 1000 + iterations."""
+    T = state[ES_T:ES_T + 16].reshape((4, 4))
+    T_new = T.copy()
+    code, iters = fk_solve(L, T_new, ctx[EC_BASE:EC_BASE + 18].reshape((6, 3)),
+                           ctx[EC_PLAT:EC_PLAT + 18].reshape((6, 3)), ctx[EC_LO], ctx[EC_HI],
+                           ctx[EC_DET], ctx[EC_TOL], int(ctx[EC_MAXIT]))
+    if code == FK_OK:
+        T[:, :] = T_new
+    # measurement z = [t; log3(R R_home^T)]
+    Rht = ctx[EC_RHT:EC_RHT + 9].reshape((3, 3))
+    M = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = T[i, 0] * Rht[0, j] + T[i, 1] * Rht[1, j] + T[i, 2] * Rht[2, j]
+    z = np.empty(6)
+    z[0], z[1], z[2] = T[0, 3], T[1, 3], T[2, 3]
+    log3(M, z[3:])
+    x = state[ES_X:ES_X + 6]
+    xd = state[ES_XD:ES_XD + 6]
+    if 0.0 < dt <= ctx[EC_GAP]:
+        for i in range(6):
+            pred = x[i] + dt * xd[i]
+            innovation = z[i] - pred
+            x[i] = pred + ctx[EC_KPOS + i] * innovation
+            xd[i] = xd[i] + ctx[EC_KVEL + i] * innovation
+    else:  # first sample, gap or stamp going back: restart at the measurement
+        for i in range(6):
+            x[i] = z[i]
+            xd[i] = 0.0
+    # angular velocity w = J_l(phi) dphi/dt, J_l(phi) = Jexp3(-phi)
+    w = np.empty(3)
+    jexp3_times(-x[3:], xd[3:], w)
+    T_pc = ctx[EC_TPC:EC_TPC + 16].reshape((4, 4))
+    r = np.empty(3)  # platform origin -> COR in base axes
+    for i in range(3):
+        r[i] = T[i, 0] * T_pc[0, 3] + T[i, 1] * T_pc[1, 3] + T[i, 2] * T_pc[2, 3]
+    for i in range(3):
+        out_v[0, i] = xd[i]
+        out_v[0, 3 + i] = w[i]
+        out_v[1, 3 + i] = w[i]
+    out_v[1, 0] = xd[0] + (w[1] * r[2] - w[2] * r[1])
+    out_v[1, 1] = xd[1] + (w[2] * r[0] - w[0] * r[2])
+    out_v[1, 2] = xd[2] + (w[0] * r[1] - w[1] * r[0])
+    X = ctx[EC_XCL:EC_XCL + 36].reshape((6, 6))
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += X[i, j] * w_lc[j]
+        out_v[2, i] = s
+    for i in range(4):
+        for j in range(4):
+            out_T[0, i, j] = T[i, j]
+            out_T[1, i, j] = (T[i, 0] * T_pc[0, j] + T[i, 1] * T_pc[1, j]
+                              + T[i, 2] * T_pc[2, j] + T[i, 3] * T_pc[3, j])
+    return code * 1000 + iters
+
+
+# --- leg servo (hexabio_control.servo) -----------------------------------------------------
+# ctx: the servo's constants, packed (float64, flat); SC_CTRL: 0 siso, 1 decoupled,
+# 2 dynamics_pd
+SC_BASE, SC_PLAT = 0, 18  # (18) actuator base / platform joints, row per leg
+(SC_LO, SC_HI, SC_DT, SC_KP, SC_KI, SC_KD, SC_ILIM, SC_ALPHA, SC_VMAX, SC_EMAX_T, SC_EMAX_R,
+ SC_CTRL, SC_SIZE) = range(36, 49)
+# setpoint rows (4, 6): twist, leg lengths, leg rates J(T_sp) twist, setpoint acceleration
+SP_TWIST, SP_L, SP_LD, SP_ACCEL = range(4)
+# kernel verdicts
+SP_BAD_POSE, SP_BAD_TWIST, SP_NOT_ORTHONORMAL, SP_STROKE = 1, 2, 3, 4
+UP_LEGS_NOT_FINITE, UP_POSE_NOT_FINITE, UP_POSE_ERROR, UP_DYNAMICS = 1, 2, 3, 4
+
+
+@nb.njit(**_JIT)
+def _clip(v, lo, hi):
+    """np.clip of a scalar (NaN stays NaN)."""
+    return lo if v < lo else (hi if v > hi else v)
+
+
+@nb.njit(**_JIT)
+def servo_setpoint(T, tw, tw_prev, ctx, T_out, sp):
+    """Check a setpoint pose T (4, 4) and twist tw (6,); 0 when valid, else SP_*. Writes T
+    into T_out and the rows of sp (4, 6) (the leg lengths already for SP_STROKE)."""
+    for i in range(4):
+        for j in range(4):
+            if not np.isfinite(T[i, j]):
+                return SP_BAD_POSE
+    for i in range(6):
+        if not np.isfinite(tw[i]):
+            return SP_BAD_TWIST
+    for i in range(3):
+        for j in range(3):
+            d = T[i, 0] * T[j, 0] + T[i, 1] * T[j, 1] + T[i, 2] * T[j, 2]
+            if abs(d - (1.0 if i == j else 0.0)) > 1e-6:
+                return SP_NOT_ORTHONORMAL
+    base = ctx[SC_BASE:SC_BASE + 18].reshape((6, 3))
+    plat = ctx[SC_PLAT:SC_PLAT + 18].reshape((6, 3))
+    vec = np.empty((6, 3))
+    legs(T, base, plat, vec, sp[SP_L])
+    for i in range(6):
+        if sp[SP_L, i] < ctx[SC_LO] or sp[SP_L, i] > ctx[SC_HI]:
+            return SP_STROKE
+    J = np.empty((6, 6))
+    _jacobian_from_legs(T, plat, vec, sp[SP_L], J)
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += J[i, j] * tw[j]
+        sp[SP_LD, i] = s
+        sp[SP_TWIST, i] = tw[i]
+        sp[SP_ACCEL, i] = (tw[i] - tw_prev[i]) / ctx[SC_DT]
+    for i in range(4):
+        for j in range(4):
+            T_out[i, j] = T[i, j]
+    return 0
+
+
+@nb.njit(**_JIT)
+def pose_error_into(T_d, T, e):
+    """e (6,) <- [t_d - t; log3(R_d R^T)] (pose_error, compiled)."""
+    M = np.empty((3, 3))
+    for i in range(3):
+        e[i] = T_d[i, 3] - T[i, 3]
+        for j in range(3):
+            M[i, j] = T_d[i, 0] * T[j, 0] + T_d[i, 1] * T[j, 1] + T_d[i, 2] * T[j, 2]
+    log3(M, e[3:])
+
+
+@nb.njit(**_JIT)
+def servo_update(L, Ld, T, tw, T_sp, sp, state, ctx, out):
+    """One cycle of the siso / decoupled law (and the checks of all controllers).
+
+    L, Ld (6,) actuator encoders; T (4, 4), tw (6,) sensing-frame pose and twist (unused by
+    siso); T_sp, sp the setpoint (servo_setpoint); state (13,) integral (6), blend (6),
+    blend started (1), updated; out (4, 6) <- command length, velocity, force and the pose
+    error. Returns (verdict, saturated): 0 = command in out, else UP_*.
+    """
+    for i in range(6):
+        if not (np.isfinite(L[i]) and np.isfinite(Ld[i])):
+            return UP_LEGS_NOT_FINITE, False
+    ctrl = int(ctx[SC_CTRL])
+    e = out[3]
+    if ctrl != 0:
+        for i in range(4):
+            for j in range(4):
+                if not np.isfinite(T[i, j]):
+                    return UP_POSE_NOT_FINITE, False
+        for i in range(6):
+            if not np.isfinite(tw[i]):
+                return UP_POSE_NOT_FINITE, False
+        pose_error_into(T_sp, T, e)
+        et = max(abs(e[0]), abs(e[1]), abs(e[2]))
+        er = max(abs(e[3]), abs(e[4]), abs(e[5]))
+        if et > ctx[SC_EMAX_T] or er > ctx[SC_EMAX_R]:
+            return UP_POSE_ERROR, False
+        if ctrl == 2:
+            return UP_DYNAMICS, False
+    L_sp = sp[SP_L]
+    Ld_sp = sp[SP_LD]
+    err = np.empty(6)
+    for i in range(6):
+        err[i] = L_sp[i] - L[i]
+    if ctrl == 1:  # decoupled: blend in the leg-space sensing error J(T) e
+        J = jacobian(T, ctx[SC_BASE:SC_BASE + 18].reshape((6, 3)),
+                     ctx[SC_PLAT:SC_PLAT + 18].reshape((6, 3)))
+        blend = state[6:12]
+        gap = np.empty(6)
+        for i in range(6):
+            s = 0.0
+            for j in range(6):
+                s += J[i, j] * e[j]
+            gap[i] = s - err[i]
+        if state[12] == 0.0:
+            blend[:] = gap
+            state[12] = 1.0
+        for i in range(6):
+            blend[i] = blend[i] + ctx[SC_ALPHA] * (gap[i] - blend[i])
+            err[i] = err[i] + blend[i]
+    saturated = False
+    lim, vmax = ctx[SC_ILIM], ctx[SC_VMAX]
+    for i in range(6):
+        state[i] = _clip(state[i] + err[i] * ctx[SC_DT], -lim, lim)
+        v = (Ld_sp[i] + ctx[SC_KP] * err[i] + ctx[SC_KI] * state[i]
+             + ctx[SC_KD] * (Ld_sp[i] - Ld[i]))
+        vc = _clip(v, -vmax, vmax)
+        if not vc == v:  # NaN counts as saturated, as np.array_equal says
+            saturated = True
+        out[0, i] = L_sp[i]
+        out[1, i] = vc
+        out[2, i] = 0.0
+    return 0, saturated

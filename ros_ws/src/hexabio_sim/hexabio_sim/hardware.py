@@ -144,6 +144,25 @@ def _first_violation(mode, length, velocity, force, lo, hi, max_velocity, max_fo
     return 0
 
 
+@nb.njit(cache=True, nogil=True)
+def accept_command_into(mode, length, velocity, force, limits, out, write):
+    """validate_command's compiled checks (_first_violation) and, when they pass and write
+    is True, the command into a driver's input vector out. limits: stroke lo, hi, max
+    velocity, max force, then the offsets in out of the mode and of the length, velocity
+    and force setpoints. Returns the _first_violation code, 0 when none."""
+    code = _first_violation(mode, length, velocity, force, limits[0], limits[1], limits[2],
+                            limits[3])
+    if code == 0 and write:
+        i_mode, i_len, i_vel, i_force = int(limits[4]), int(limits[5]), int(limits[6]), \
+            int(limits[7])
+        out[i_mode] = mode
+        for i in range(6):
+            out[i_len + i] = length[i]
+            out[i_vel + i] = velocity[i]
+            out[i_force + i] = force[i]
+    return code
+
+
 def validate_command(cmd: LegCommand, rig, limits: LegLimits) -> str:
     """'' when cmd is safe to apply to the legs of rig, else an error naming the field.
 

@@ -164,3 +164,31 @@ class LoadCell:
             return None
         self._k = k + n
         return self._noise, k
+
+
+# rows of read_sensors' output block (6, 6)
+RS_LACT, RS_VACT, RS_FACT, RS_LSEN, RS_VSEN, RS_WLC = range(6)
+
+
+@nb.njit(cache=True, nogil=True)
+def read_sensors(x, elapsed, enc, consts, X_lc, noise, k, n_lc, sos, z, full_scale, w_lc,
+                 out):
+    """All the simulated rig's sensors of one read into out (6, 6) (rows RS_*), compiled:
+    the actuator and sensing encoders (Encoders.read on the state enc (2, 2, 6)), the
+    drives' force estimate (drive_force_estimate) and n_lc load-cell samples of the true
+    wrench with noise rows k .. k + n_lc - 1 (LoadCell.sample; its last reading w_lc (6,) is
+    updated, z is its filter state). x is the physics state; consts: actuator and sensing
+    encoder resolution, force per torque, then the offsets in x of the nut lengths, sensing
+    lengths, motor torques and COR wrench (passed, not imported: see _kernels' docstring)."""
+    i_nut, i_sen, i_torque, i_wcor = int(consts[3]), int(consts[4]), int(consts[5]), \
+        int(consts[6])
+    _encoder_step(x[i_nut:i_nut + 6], consts[0], enc[0, 0], elapsed, out[RS_LACT], enc[0, 1])
+    _encoder_step(x[i_sen:i_sen + 6], consts[1], enc[1, 0], elapsed, out[RS_LSEN], enc[1, 1])
+    w_cor = x[i_wcor:i_wcor + 6]
+    for s in range(n_lc):
+        _load_cell_step(X_lc, w_cor, noise[k + s], sos, z, full_scale, w_lc)
+    for i in range(6):
+        out[RS_VACT, i] = enc[0, 1, i]
+        out[RS_VSEN, i] = enc[1, 1, i]
+        out[RS_FACT, i] = x[i_torque + i] * consts[2]
+        out[RS_WLC, i] = w_lc[i]

@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 import time
 
-import numba as nb
 import numpy as np
 import numpy.typing as npt
 
@@ -27,11 +26,12 @@ from hexabio_kinematics.kinematics import inverse_kinematics
 from hexabio_kinematics.rig import Rig
 
 from . import physics as ph
-from .hardware import (_first_violation, command_arrays, HardwareInterface, HardwareState,
+from .hardware import (accept_command_into, command_arrays, HardwareInterface, HardwareState,
                        LegCommand, MODE_HOLD, MODE_POSITION, redundant_error, STATUS_FAULT,
                        STATUS_HOLDING, STATUS_OK, violation_message)
 from .params import load_sim_params, SimParams
-from .sensors import _encoder_step, _load_cell_step, Encoders, LoadCell
+from .sensors import (Encoders, LoadCell, read_sensors, RS_FACT, RS_LACT, RS_LSEN, RS_VACT,
+                      RS_VSEN, RS_WLC)
 from .specimen import LinearSpecimen, no_specimen, Specimen
 
 _TIME_EPS = 1e-9  # s, tolerance of clock comparisons (the clock is a float sum of dt)
@@ -49,48 +49,8 @@ def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
     return T
 
 
-# rows of read()'s output block (6, 6)
-_R_LACT, _R_VACT, _R_FACT, _R_LSEN, _R_VSEN, _R_WLC = range(6)
 _NAN = math.nan
 _NO_NOISE = np.zeros((1, 6))
-
-
-@nb.njit(cache=True, nogil=True)
-def _accept_command(mode, length, velocity, force, limits, inp, write):
-    """validate_command's compiled checks (_first_violation; limits: stroke lo, hi, max
-    velocity, max force) and, when they pass and write is True, the command into the step's
-    inputs inp. Returns the violation code, 0 when none."""
-    code = _first_violation(mode, length, velocity, force, limits[0], limits[1], limits[2],
-                            limits[3])
-    if code == 0 and write:
-        inp[ph.I_MODE] = mode
-        for i in range(6):
-            inp[ph.I_LEN + i] = length[i]
-            inp[ph.I_VEL + i] = velocity[i]
-            inp[ph.I_FORCE + i] = force[i]
-    return code
-
-
-@nb.njit(cache=True, nogil=True)
-def _read_sensors(x, elapsed, enc, consts, X_lc, noise, k, n_lc, sos, z, full_scale, w_lc,
-                  out):
-    """All the sensors of one read() into out (6, 6) (rows _R_*), compiled: the actuator and
-    sensing encoders (Encoders.read, state enc (2, 2, 6)), the drives' force estimate
-    (drive_force_estimate) and n_lc load-cell samples with noise rows k .. (LoadCell.sample;
-    its last reading w_lc (6,) is updated). consts: actuator and sensing encoder resolution,
-    force per torque."""
-    _encoder_step(x[ph.X_LNUT:ph.X_LNUT + 6], consts[0], enc[0, 0], elapsed, out[_R_LACT],
-                  enc[0, 1])
-    _encoder_step(x[ph.X_LSEN:ph.X_LSEN + 6], consts[1], enc[1, 0], elapsed, out[_R_LSEN],
-                  enc[1, 1])
-    w_cor = x[ph.X_WCOR:ph.X_WCOR + 6]
-    for s in range(n_lc):
-        _load_cell_step(X_lc, w_cor, noise[k + s], sos, z, full_scale, w_lc)
-    for i in range(6):
-        out[_R_VACT, i] = enc[0, 1, i]
-        out[_R_VSEN, i] = enc[1, 1, i]
-        out[_R_FACT, i] = x[ph.X_TORQUE + i] * consts[2]
-        out[_R_WLC, i] = w_lc[i]
 
 
 class SimRig(HardwareInterface):
@@ -108,8 +68,10 @@ class SimRig(HardwareInterface):
         self.specimen = no_specimen(rig) if specimen is None else specimen
         self._model = ph.build_model(rig, self.params)
         self._limits = self.params.leg_limits()
+        # accept_command_into's limits and the step's input layout
         self._command_limits = np.array([*rig.actuator_stroke, self._limits.max_velocity,
-                                         self._limits.max_force])
+                                         self._limits.max_force, ph.I_MODE, ph.I_LEN,
+                                         ph.I_VEL, ph.I_FORCE], dtype=float)
         self._rate = self.params.physics.rate
         self._gamma = self.params.drive.force_per_torque
         self._res_act = self.params.drive.encoder_resolution
@@ -166,7 +128,8 @@ class SimRig(HardwareInterface):
         self._enc = np.zeros((2, 2, 6))  # [actuator, sensing] x [last lengths, velocities]
         self._act_encoders = Encoders(self._res_act, x[ph.X_LNUT:ph.X_LNUT + 6], self._enc[0])
         self._sen_encoders = Encoders(self._res_sen, x[ph.X_LSEN:ph.X_LSEN + 6], self._enc[1])
-        self._sensor_consts = np.array([self._res_act, self._res_sen, self._gamma])
+        self._sensor_consts = np.array([self._res_act, self._res_sen, self._gamma, ph.X_LNUT,
+                                        ph.X_LSEN, ph.X_TORQUE, ph.X_WCOR], dtype=float)
         self._configured = True
 
     def read(self, t: float, dt: float) -> HardwareState:
@@ -195,11 +158,11 @@ class SimRig(HardwareInterface):
         else:
             noise, k = rows
         out = np.empty((6, 6))
-        _read_sensors(self._x, elapsed, self._enc, self._sensor_consts, lc.X_lc_cor, noise, k,
-                      n_lc, lc.sos, lc.filter_state, lc.full_scale, self._w_lc, out)
+        read_sensors(self._x, elapsed, self._enc, self._sensor_consts, lc.X_lc_cor, noise, k,
+                     n_lc, lc.sos, lc.filter_state, lc.full_scale, self._w_lc, out)
         # positional: HardwareState's field order (the keyword call costs 1 us more)
-        return HardwareState(now, out[_R_LACT], out[_R_VACT], out[_R_FACT], out[_R_LSEN],
-                             out[_R_VSEN], _NAN, _NAN, _NAN, out[_R_WLC], self._status,
+        return HardwareState(now, out[RS_LACT], out[RS_VACT], out[RS_FACT], out[RS_LSEN],
+                             out[RS_VSEN], _NAN, _NAN, _NAN, out[RS_WLC], self._status,
                              self._fault)
 
     def write(self, t: float, dt: float, command: LegCommand | None) -> None:
@@ -241,15 +204,15 @@ class SimRig(HardwareInterface):
         if not err:
             write = self.rig.redundant_leg is None  # else its fields are checked first
             length, velocity, force = arrays
-            code = _accept_command(int(cmd.mode), length, velocity, force,
-                                   self._command_limits, self._inp, write)
+            code = accept_command_into(int(cmd.mode), length, velocity, force,
+                                       self._command_limits, self._inp, write)
             if code:
                 err = violation_message(code, arrays, *self.rig.actuator_stroke, self._limits)
             elif not write:
                 err = redundant_error(cmd, self.rig)
                 if not err:
-                    _accept_command(int(cmd.mode), length, velocity, force,
-                                    self._command_limits, self._inp, True)
+                    accept_command_into(int(cmd.mode), length, velocity, force,
+                                        self._command_limits, self._inp, True)
         if err:
             self.invalid_command_count += 1
             self._hold(STATUS_FAULT, f'invalid command: {err}')
