@@ -612,7 +612,7 @@ def T_base_platform_setpoint(rig: Any, offset: npt.ArrayLike) -> np.ndarray:
         return _T_base_platform_setpoint_pin(rig, offset)
     kernel, T_home_cor, T_platform_cor = ctx
     T = np.empty((4, 4))
-    kernel(q, _ZERO6, T_home_cor, T_platform_cor, T, np.empty(6))
+    kernel(q, np.zeros(6), T_home_cor, T_platform_cor, T, np.empty(6))
     return T
 
 
@@ -640,8 +640,6 @@ def platform_setpoint(rig: Any, offset: npt.ArrayLike,
     return T, twist
 
 
-_ZERO6 = np.zeros(6)
-_ZERO6.setflags(write=False)
 _last_context: tuple = (None, None)  # (rig, its setpoint context): one rig per process
 
 

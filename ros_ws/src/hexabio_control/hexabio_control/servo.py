@@ -124,11 +124,6 @@ class _Counters:
     by_reason: dict = field(default_factory=dict)
 
 
-_NDARRAY, _FLOAT64 = np.ndarray, np.dtype(np.float64)
-_ZERO6 = np.zeros(6)
-_ZERO6.setflags(write=False)
-
-
 class LegServo:
     """One instance per rig; call ``update`` once per cycle."""
 
@@ -174,7 +169,7 @@ class LegServo:
         """Accept a platform pose setpoint (4x4) and its twist (6,); returns '' or why it
         was refused (then the previous setpoint stays active)."""
         T = np.asarray(T_base_platform, dtype=float)
-        tw = _ZERO6 if twist is None else np.asarray(twist, dtype=float)
+        tw = np.zeros(6) if twist is None else np.asarray(twist, dtype=float)
         T_sp = np.empty((4, 4))
         sp = np.empty((4, 6))
         if T.shape == (4, 4) and tw.shape == (6,):
@@ -228,7 +223,7 @@ class LegServo:
         siso = self.params.controller == 'siso'
         if siso:
             T = tw = None
-            T_k, tw_k = self._T_sp, _ZERO6
+            T_k, tw_k = self._T_sp, self._sp[K.SP_TWIST]  # unused by siso
         elif T_measured is None or twist_measured is None:
             T_k = None
         else:
@@ -255,8 +250,9 @@ class LegServo:
 
     def _update_numpy(self, L: np.ndarray, Ld: np.ndarray, T_measured, twist_measured,
                       wrench_cor) -> ServoCommand:
-        """update() in numpy: the reference of _update_kernel, and the path of the holds
-        before a setpoint or a measured pose exist and of inputs of other shapes."""
+        """update() in numpy: the formulation _kernels.servo_update compiles, and the path
+        of the holds before a setpoint or a measured pose exist and of inputs of other
+        shapes."""
         if not (np.isfinite(L).all() and np.isfinite(Ld).all()):
             return self._hold(np.nan_to_num(L), 'leg state: non-finite actuator length/velocity')
         if self._T_sp is None:

@@ -98,10 +98,10 @@ def _new_estimate(stamp, ok, error, T_base_platform, T_base_cor, twist_platform,
     return e
 
 
+# stand-ins for unusable inputs; writable like the usual ones, so that the kernel has one
+# signature (a read-only array would compile another, ~10 s at the first bad sample)
 _NAN6 = np.full(6, np.nan)
-_NAN6.setflags(write=False)
 _ZERO6 = np.zeros(6)
-_ZERO6.setflags(write=False)
 _NDARRAY, _FLOAT64, _SHAPE6 = np.ndarray, np.dtype(np.float64), (6,)
 _NAN = float('nan')
 
