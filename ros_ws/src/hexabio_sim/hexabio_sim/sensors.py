@@ -168,27 +168,47 @@ class LoadCell:
 
 # rows of read_sensors' output block (6, 6)
 RS_LACT, RS_VACT, RS_FACT, RS_LSEN, RS_VSEN, RS_WLC = range(6)
+# read_sensors' constants (packed: few arguments keep numba's per-call dispatch short)
+_RC_RES_ACT, _RC_RES_SEN, _RC_GAMMA = 0, 1, 2  # encoder resolutions, m; force per torque
+_RC_X_NUT, _RC_X_SEN, _RC_X_TORQUE, _RC_X_WCOR = 3, 4, 5, 6  # offsets in the physics state
+_RC_XLC = 7      # (36) the load cell's force transform COR -> load cell, row-major
+_RC_FS = 43      # (6) its full scale
+_RC_SOS = 49     # (n, 6) its biquad cascade
+
+
+def read_sensors_consts(resolution_actuator: float, resolution_sensing: float,
+                        force_per_torque: float, offsets: tuple[int, int, int, int],
+                        load_cell: LoadCell) -> np.ndarray:
+    """The constants of read_sensors: encoder resolutions (m), the drives' force per
+    torque, the offsets in the physics state of the nut lengths, sensing lengths, motor
+    torques and COR wrench, and the load cell's transform, full scale and filter."""
+    return np.concatenate([[resolution_actuator, resolution_sensing, force_per_torque],
+                           offsets, load_cell.X_lc_cor.ravel(), load_cell.full_scale,
+                           load_cell.sos.ravel()]).astype(float)
 
 
 @nb.njit(cache=True, nogil=True)
-def read_sensors(x, elapsed, enc, consts, X_lc, noise, k, n_lc, sos, z, full_scale, w_lc,
-                 out):
+def read_sensors(x, elapsed, enc, consts, noise, k, n_lc, z, w_lc, out):
     """All the simulated rig's sensors of one read into out (6, 6) (rows RS_*), compiled:
     the actuator and sensing encoders (Encoders.read on the state enc (2, 2, 6)), the
     drives' force estimate (drive_force_estimate) and n_lc load-cell samples of the true
     wrench with noise rows k .. k + n_lc - 1 (LoadCell.sample; its last reading w_lc (6,) is
-    updated, z is its filter state). x is the physics state; consts: actuator and sensing
-    encoder resolution, force per torque, then the offsets in x of the nut lengths, sensing
-    lengths, motor torques and COR wrench (passed, not imported: see _kernels' docstring)."""
-    i_nut, i_sen, i_torque, i_wcor = int(consts[3]), int(consts[4]), int(consts[5]), \
-        int(consts[6])
-    _encoder_step(x[i_nut:i_nut + 6], consts[0], enc[0, 0], elapsed, out[RS_LACT], enc[0, 1])
-    _encoder_step(x[i_sen:i_sen + 6], consts[1], enc[1, 0], elapsed, out[RS_LSEN], enc[1, 1])
+    updated, z is its filter state). x is the physics state, consts read_sensors_consts()
+    (the offsets are passed, not imported: numba's cache would not see physics.py change)."""
+    i_nut, i_sen = int(consts[_RC_X_NUT]), int(consts[_RC_X_SEN])
+    i_torque, i_wcor = int(consts[_RC_X_TORQUE]), int(consts[_RC_X_WCOR])
+    _encoder_step(x[i_nut:i_nut + 6], consts[_RC_RES_ACT], enc[0, 0], elapsed, out[RS_LACT],
+                  enc[0, 1])
+    _encoder_step(x[i_sen:i_sen + 6], consts[_RC_RES_SEN], enc[1, 0], elapsed, out[RS_LSEN],
+                  enc[1, 1])
     w_cor = x[i_wcor:i_wcor + 6]
+    X = consts[_RC_XLC:_RC_XLC + 36].reshape((6, 6))
+    full_scale = consts[_RC_FS:_RC_FS + 6]
+    sos = consts[_RC_SOS:].reshape((-1, 6))
     for s in range(n_lc):
-        _load_cell_step(X_lc, w_cor, noise[k + s], sos, z, full_scale, w_lc)
+        _load_cell_step(X, w_cor, noise[k + s], sos, z, full_scale, w_lc)
     for i in range(6):
         out[RS_VACT, i] = enc[0, 1, i]
         out[RS_VSEN, i] = enc[1, 1, i]
-        out[RS_FACT, i] = x[i_torque + i] * consts[2]
+        out[RS_FACT, i] = x[i_torque + i] * consts[_RC_GAMMA]
         out[RS_WLC, i] = w_lc[i]

@@ -30,8 +30,8 @@ from .hardware import (accept_command_into, command_arrays, HardwareInterface, H
                        LegCommand, MODE_HOLD, MODE_POSITION, redundant_error, STATUS_FAULT,
                        STATUS_HOLDING, STATUS_OK, violation_message)
 from .params import load_sim_params, SimParams
-from .sensors import (Encoders, LoadCell, read_sensors, RS_FACT, RS_LACT, RS_LSEN, RS_VACT,
-                      RS_VSEN, RS_WLC)
+from .sensors import (Encoders, LoadCell, read_sensors, read_sensors_consts, RS_FACT, RS_LACT,
+                      RS_LSEN, RS_VACT, RS_VSEN, RS_WLC)
 from .specimen import LinearSpecimen, no_specimen, Specimen
 
 _TIME_EPS = 1e-9  # s, tolerance of clock comparisons (the clock is a float sum of dt)
@@ -128,8 +128,9 @@ class SimRig(HardwareInterface):
         self._enc = np.zeros((2, 2, 6))  # [actuator, sensing] x [last lengths, velocities]
         self._act_encoders = Encoders(self._res_act, x[ph.X_LNUT:ph.X_LNUT + 6], self._enc[0])
         self._sen_encoders = Encoders(self._res_sen, x[ph.X_LSEN:ph.X_LSEN + 6], self._enc[1])
-        self._sensor_consts = np.array([self._res_act, self._res_sen, self._gamma, ph.X_LNUT,
-                                        ph.X_LSEN, ph.X_TORQUE, ph.X_WCOR], dtype=float)
+        self._sensor_consts = read_sensors_consts(
+            self._res_act, self._res_sen, self._gamma,
+            (ph.X_LNUT, ph.X_LSEN, ph.X_TORQUE, ph.X_WCOR), self._load_cell)
         self._configured = True
 
     def read(self, t: float, dt: float) -> HardwareState:
@@ -158,8 +159,8 @@ class SimRig(HardwareInterface):
         else:
             noise, k = rows
         out = np.empty((6, 6))
-        read_sensors(self._x, elapsed, self._enc, self._sensor_consts, lc.X_lc_cor, noise, k,
-                     n_lc, lc.sos, lc.filter_state, lc.full_scale, self._w_lc, out)
+        read_sensors(self._x, elapsed, self._enc, self._sensor_consts, noise, k, n_lc,
+                     lc.filter_state, self._w_lc, out)
         # positional: HardwareState's field order (the keyword call costs 1 us more)
         return HardwareState(now, out[RS_LACT], out[RS_VACT], out[RS_FACT], out[RS_LSEN],
                              out[RS_VSEN], _NAN, _NAN, _NAN, out[RS_WLC], self._status,
