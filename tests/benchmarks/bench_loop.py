@@ -10,7 +10,9 @@ the LegCommand and SimRig.write. Every component is timed on its own with perf_c
 the figures are medians per cycle (the machine is shared: repeat and compare medians, not
 means). The implied real-time factor is 1 ms over the summed medians (the recorder's cost
 comes on top). ``physics step`` is the compiled step alone (inside write), timed warm on a
-copy of the state after the loop: the floor under write.
+copy of the state after the loop: the floor under write. The first cycle of a process
+loads the kernels from numba's cache (~0.1 s, printed apart): means over a short run would
+mostly measure that, hence the warm-up run and the medians.
 """
 from __future__ import annotations
 
@@ -98,7 +100,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument('--controller', default='decoupled')
     ap.add_argument('--protocol', default='demo')
     args = ap.parse_args(argv)
-    run(200, args.t0, args.controller, args.protocol)  # compile / load the numba caches
+    warm = run(200, args.t0, args.controller, args.protocol)  # load (or compile) the caches
+    first = sum(int(warm[name][0]) for name in COMPONENTS) * 1e-6
     medians: dict[str, list[float]] = {}
     for _ in range(args.repeats):
         ns = run(args.cycles, args.t0, args.controller, args.protocol)
@@ -119,6 +122,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     print(f'  {"total":14s} {total:7.1f}   ({per_run.min():.1f} .. {per_run.max():.1f})  '
           f'(physics step included in write)')
     print(f'implied offline real-time factor (recording excluded): {1e3 / total:.1f}x')
+    print(f'first cycle of the process (numba cache loads, once): {first:.0f} ms')
     return result
 
 
