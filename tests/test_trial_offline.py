@@ -56,7 +56,8 @@ def test_platform_setpoint_twist_is_the_pose_derivative():
         np.testing.assert_allclose(T, T_base_platform_setpoint(rig, q), atol=1e-15)
         Tp, _ = platform_setpoint(rig, q + h * dq, dq)
         Tm, _ = platform_setpoint(rig, q - h * dq, dq)
-        fd = np.r_[(Tp[:3, 3] - Tm[:3, 3]) / (2 * h), pin.log3(Tp[:3, :3] @ Tm[:3, :3].T) / (2 * h)]
+        fd = np.r_[(Tp[:3, 3] - Tm[:3, 3]) / (2 * h),
+                   pin.log3(Tp[:3, :3] @ Tm[:3, :3].T) / (2 * h)]
         np.testing.assert_allclose(twist, fd, atol=1e-9)
 
 

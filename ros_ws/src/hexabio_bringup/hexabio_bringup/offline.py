@@ -164,7 +164,8 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
     wall = time.perf_counter() - wall0  # the bag is part of the run
     return {'sim_time': n * dt, 'wall_time': wall, 'realtime_factor': n * dt / wall,
             'loop_wall_time': loop_wall,
-            'cycles': n, 'recorded_every': cfg.record_every, 'servo_holds': int(holds), 'setpoints_rejected': int(rejected),
+            'cycles': n, 'recorded_every': cfg.record_every, 'servo_holds': int(holds),
+            'setpoints_rejected': int(rejected),
             'servo_counters': vars(servo.counters), 'sim_status': sim.status,
             'sim_fault': sim.fault, 'estimator_fk_failures': est.fk_failures}
 
