@@ -628,8 +628,11 @@ def platform_setpoint(rig: Any, offset: npt.ArrayLike,
     The 1 kHz path: one compiled kernel (hexabio_kinematics._kernels.cor_setpoint) on the
     rig's frames; _platform_setpoint_pin is the pinocchio reference it is tested against.
     '''
-    q = np.asarray(offset, dtype=float)
-    dq = np.asarray(rate, dtype=float)
+    q, dq = offset, rate  # np.asarray(..., dtype=float), skipped for float64 arrays
+    if type(q) is not np.ndarray or q.dtype is not _FLOAT64:
+        q = np.asarray(q, dtype=float)
+    if type(dq) is not np.ndarray or dq.dtype is not _FLOAT64:
+        dq = np.asarray(dq, dtype=float)
     ctx = _setpoint_context(rig) if q.shape == dq.shape == (6,) else None
     if ctx is None:
         return _platform_setpoint_pin(rig, offset, rate)
@@ -640,6 +643,7 @@ def platform_setpoint(rig: Any, offset: npt.ArrayLike,
     return T, twist
 
 
+_FLOAT64 = np.dtype(np.float64)
 _last_context: tuple = (None, None)  # (rig, its setpoint context): one rig per process
 
 

@@ -115,6 +115,9 @@ _SP_WHY = {K.SP_BAD_POSE: 'setpoint pose: must be a finite 4x4 transform',
            K.SP_NOT_ORTHONORMAL: 'setpoint pose: rotation is not orthonormal'}
 
 
+_NDARRAY, _FLOAT64, _SHAPE6, _SHAPE44 = np.ndarray, np.dtype(np.float64), (6,), (4, 4)
+
+
 @dataclass
 class _Counters:
     rejected_setpoints: int = 0
@@ -150,6 +153,7 @@ class LegServo:
         ctx[K.SC_EMAX_T], ctx[K.SC_EMAX_R] = params.max_pose_error
         ctx[K.SC_CTRL] = _CTRL_CODE[params.controller]
         self._ctx = ctx
+        self._siso = params.controller == 'siso'
         self.counters = _Counters()
         self.reset()
 
@@ -168,11 +172,16 @@ class LegServo:
                      twist: npt.ArrayLike | None = None) -> str:
         """Accept a platform pose setpoint (4x4) and its twist (6,); returns '' or why it
         was refused (then the previous setpoint stays active)."""
-        T = np.asarray(T_base_platform, dtype=float)
-        tw = np.zeros(6) if twist is None else np.asarray(twist, dtype=float)
+        T, tw = T_base_platform, twist
+        if type(T) is not _NDARRAY or T.dtype is not _FLOAT64:
+            T = np.asarray(T, dtype=float)
+        if tw is None:
+            tw = np.zeros(6)
+        elif type(tw) is not _NDARRAY or tw.dtype is not _FLOAT64:
+            tw = np.asarray(tw, dtype=float)
         T_sp = np.empty((4, 4))
         sp = np.empty((4, 6))
-        if T.shape == (4, 4) and tw.shape == (6,):
+        if T.shape == _SHAPE44 and tw.shape == _SHAPE6:
             code = K.servo_setpoint(T, tw, tw if self._T_sp is None else self._twist_sp,
                                     self._ctx, T_sp, sp)
             why = '' if code == 0 else _SP_WHY.get(code) or self._stroke_why(sp[K.SP_L])
@@ -218,19 +227,26 @@ class LegServo:
         the COR, specimen_cor axes, as the estimator gives it (dynamics_pd feed-forward;
         zero if None).
         """
-        L = np.asarray(actuator_length, dtype=float)
-        Ld = np.asarray(actuator_velocity, dtype=float)
-        siso = self.params.controller == 'siso'
-        if siso:
+        # np.asarray(x, dtype=float), skipped for float64 arrays (it costs ~0.2 us each)
+        L, Ld = actuator_length, actuator_velocity
+        if type(L) is not _NDARRAY or L.dtype is not _FLOAT64:
+            L = np.asarray(L, dtype=float)
+        if type(Ld) is not _NDARRAY or Ld.dtype is not _FLOAT64:
+            Ld = np.asarray(Ld, dtype=float)
+        T, tw = T_measured, twist_measured
+        if self._siso:
             T = tw = None
-            T_k, tw_k = self._T_sp, self._sp[K.SP_TWIST]  # unused by siso
-        elif T_measured is None or twist_measured is None:
-            T_k = None
+            T_k, tw_k = self._T_sp, self._twist_sp  # unused by siso
+        elif T is None or tw is None:
+            T_k = tw_k = None
         else:
-            T = T_k = np.asarray(T_measured, dtype=float)
-            tw = tw_k = np.asarray(twist_measured, dtype=float)
-        if (self._T_sp is None or T_k is None or L.shape != (6,) or Ld.shape != (6,)
-                or T_k.shape != (4, 4) or tw_k.shape != (6,)):
+            if type(T) is not _NDARRAY or T.dtype is not _FLOAT64:
+                T = np.asarray(T, dtype=float)
+            if type(tw) is not _NDARRAY or tw.dtype is not _FLOAT64:
+                tw = np.asarray(tw, dtype=float)
+            T_k, tw_k = T, tw
+        if (T_k is None or self._T_sp is None or L.shape != _SHAPE6 or Ld.shape != _SHAPE6
+                or T_k.shape != _SHAPE44 or tw_k.shape != _SHAPE6):
             return self._update_numpy(L, Ld, T_measured, twist_measured, wrench_cor)
         out = np.empty((4, 6))
         code, saturated = K.servo_update(L, Ld, T_k, tw_k, self._T_sp, self._sp, self._state,
