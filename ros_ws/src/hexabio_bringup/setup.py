@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'hexabio = hexabio_bringup.cli:main',
+            'recorder = hexabio_bringup.nodes.recorder_node:main',
         ],
     },
 )
