@@ -14,6 +14,7 @@ SUBCOMMANDS = {
     'stiffness': ('hexabio_kinematics.stiffness_report:main',
                   'stiffness report of a rig over its workspace'),
     'bench': ('hexabio_kinematics.bench:main', 'benchmark the kinematics kernels'),
+    'graph': ('hexabio_bringup.graph:main', 'run the rig graph (processes or composed)'),
     'topic': ('hexabio_bringup.topic_tool:main', 'list topics, echo one, measure its rate'),
     'trial': ('hexabio_bringup.trial:main', 'run a protocol, record the bag, write the report'),
 }

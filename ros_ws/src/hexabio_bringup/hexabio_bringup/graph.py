@@ -1,0 +1,330 @@
+'''Graph launcher: start a set of nodes, wait until the ROS graph shows them, stop them.
+
+The PyPI wheels have no ros2 launch; this is the small part of it the rig needs. Two modes:
+
+- ``processes`` (default): every node is its own process, the colcon-installed executable
+  ``<prefix>/lib/<pkg>/<exe> --ros-args -p name:=value ...`` (what ``ros2 run`` starts; the
+  prefix comes from the ament index). Each writes stdout and stderr to ``<log_dir>/<name>.log``.
+  Each uses its own interpreter, so the graph's Python work spreads over all cores.
+- ``composed``: every node in ONE process (nodes/container.py), built from its Node class and
+  spun by a MultiThreadedExecutor; output to ``<log_dir>/container.log``. It saves a Python
+  interpreter, the imports and a DDS participant per node (~0.35 s and tens of MB each), but
+  the nodes share one GIL: the threads give concurrency, not parallelism, so all their
+  callbacks together must fit in one core, and a callback waits for the GIL (up to Python's
+  5 ms switch interval behind a busy thread) before it runs. Messages between the nodes still
+  go through DDS (rclpy has no intra-process transport).
+
+Children get their own session, so a terminal's Ctrl-C reaches only the launcher, which then
+stops them in order: SIGINT, then SIGTERM, then SIGKILL. A NodeSpec's ``name`` must be the
+name the node gives itself (by default the executable's name): readiness is checked by name.
+'''
+from __future__ import annotations
+
+import argparse
+from dataclasses import asdict, dataclass, field
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Any
+
+PROCESSES, COMPOSED = 'processes', 'composed'
+
+
+class GraphError(RuntimeError):
+    '''A graph cannot be started or did not come up.'''
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    '''One node: its package and executable, parameters and, for composition, the
+    ``module:Class`` of its Node (constructed with no arguments).'''
+    package: str
+    executable: str
+    parameters: dict[str, Any] = field(default_factory=dict)
+    plugin: str = ''
+    name: str = ''
+
+    @property
+    def node_name(self) -> str:
+        return self.name or self.executable
+
+
+# ---- ROS arguments ----------------------------------------------------------------------
+def ros_arg_value(value: Any) -> str:
+    '''A parameter value as the YAML text of ``-p name:=VALUE`` (strings single-quoted, so
+    JSON or digits stay strings).'''
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, (str, Path)):
+        return "'" + str(value).replace("'", "''") + "'"
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(ros_arg_value(v) for v in value) + ']'
+    raise GraphError(f'cannot pass a {type(value).__name__} as a parameter: {value!r}')
+
+
+def parameter_args(spec: NodeSpec, node_prefix: bool = False) -> list[str]:
+    '''``-p name:=value`` for each parameter; ``node_prefix`` targets the node by name
+    (``-p node:name:=value``), as a process holding several nodes needs.'''
+    prefix = f'{spec.node_name}:' if node_prefix else ''
+    return [arg for k, v in spec.parameters.items()
+            for arg in ('-p', f'{prefix}{k}:={ros_arg_value(v)}')]
+
+
+def executable_path(spec: NodeSpec) -> Path:
+    '''``<prefix>/lib/<package>/<executable>`` from the ament index (AMENT_PREFIX_PATH).'''
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+    try:
+        path = Path(get_package_prefix(spec.package)) / 'lib' / spec.package / spec.executable
+    except (PackageNotFoundError, ValueError) as err:
+        raise GraphError(f'package {spec.package} not found (is the workspace sourced?): '
+                         f'{err}') from None
+    if not os.access(path, os.X_OK):
+        raise GraphError(f'{spec.package} has no executable {spec.executable} ({path})')
+    return path
+
+
+# ---- the graph --------------------------------------------------------------------------
+class Graph:
+    '''Start ``specs`` in ``mode`` (``processes`` or ``composed``), logs in ``log_dir``.
+
+    A context manager: entering starts the graph, leaving stops it.
+    '''
+
+    def __init__(self, specs: list[NodeSpec], log_dir: str | Path, mode: str = PROCESSES):
+        if mode not in (PROCESSES, COMPOSED):
+            raise GraphError(f'mode must be {PROCESSES} or {COMPOSED}, not {mode!r}')
+        names = [s.node_name for s in specs]
+        if len(set(names)) != len(names):
+            raise GraphError(f'node names must be unique: {names}')
+        self.specs, self.mode = list(specs), mode
+        self.log_dir = Path(log_dir)
+        self._procs: dict[str, subprocess.Popen] = {}  # log name -> process
+        self._killed: set[str] = set()
+        self._probe = None
+
+    @property
+    def names(self) -> list[str]:
+        return [s.node_name for s in self.specs]
+
+    def start(self) -> None:
+        '''Start every node (does not wait for them: see wait_ready).'''
+        if self._procs:
+            raise GraphError('graph already started')
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        if self.mode == PROCESSES:
+            commands = {s.node_name: [executable_path(s), '--ros-args', *parameter_args(s)]
+                        for s in self.specs}
+        else:
+            missing = [s.node_name for s in self.specs if not s.plugin]
+            if missing:
+                raise GraphError(f'composed mode needs module:Class (plugin) for {missing}')
+            graph_file = self.log_dir / 'graph.json'
+            graph_file.write_text(json.dumps([asdict(s) for s in self.specs], indent=1))
+            commands = {'container': [sys.executable, '-m', 'hexabio_bringup.nodes.container',
+                                      graph_file]}
+        for name, command in commands.items():
+            with open(self.log_dir / f'{name}.log', 'w') as log:
+                self._procs[name] = subprocess.Popen(
+                    [str(c) for c in command], stdout=log, stderr=subprocess.STDOUT,
+                    stdin=subprocess.PIPE if self.mode == COMPOSED else subprocess.DEVNULL,
+                    start_new_session=True, text=True)
+
+    def _process(self, name: str) -> subprocess.Popen | None:
+        return self._procs.get('container' if self.mode == COMPOSED else name)
+
+    def alive(self) -> dict[str, bool]:
+        '''{node name: running}; a node killed in a composed graph is not running.'''
+        return {n: n not in self._killed and self._process(n) is not None
+                and self._process(n).poll() is None for n in self.names}
+
+    def wait_ready(self, timeout: float = 30.0) -> None:
+        '''Return once every node is in the ROS graph (by name); GraphError, with the log's
+        tail, when a process ends first or ``timeout`` s pass.'''
+        deadline = time.monotonic() + timeout
+        while True:
+            dead = [n for n, ok in self.alive().items() if not ok]
+            if dead:
+                raise GraphError(f'{", ".join(dead)} exited before the graph was ready:\n'
+                                 + self._log_tail(dead[0]))
+            seen = self.visible_nodes()
+            missing = [n for n in self.names if n not in seen]
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise GraphError(f'not in the ROS graph after {timeout} s: {missing}\n'
+                                 + self._log_tail(missing[0]))
+            time.sleep(0.05)
+
+    def visible_nodes(self) -> set[str]:
+        '''Names of the nodes (namespace /) the ROS graph shows now. A process that died
+        without cleaning up stays visible until its DDS lease expires (Fast DDS: 20 s).'''
+        probe = self._probe_node()
+        return {name for name, ns in probe.get_node_names_and_namespaces() if ns == '/'}
+
+    def kill(self, name: str) -> None:
+        '''Fault injection: SIGKILL the node's process (no clean-up, as in a crash); in a
+        composed graph the container destroys that node instead.'''
+        if name not in self.names:
+            raise GraphError(f'no node {name!r} in the graph: {self.names}')
+        process = self._process(name)
+        if self.mode == COMPOSED:
+            process.stdin.write(f'kill {name}\n')
+            process.stdin.flush()
+        else:
+            process.kill()
+            process.wait()
+        self._killed.add(name)
+
+    def stop(self, timeout: float = 10.0) -> dict[str, int | None]:
+        '''SIGINT every process, wait up to ``timeout`` s, then SIGTERM and SIGKILL what is
+        left (2 s each). Returns {node name: exit code}; None for a node killed in a
+        composed graph (it had no process of its own).'''
+        procs = list(self._procs.values())
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0),
+                          (signal.SIGKILL, 2.0)):
+            running = [p for p in procs if p.poll() is None]
+            for p in running:
+                p.send_signal(sig)
+            deadline = time.monotonic() + wait
+            for p in running:
+                try:
+                    p.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+        for p in procs:
+            if p.stdin:
+                p.stdin.close()
+        self._close_probe()
+        codes = {}
+        for n in self.names:
+            p = self._process(n)
+            killed_inside = self.mode == COMPOSED and n in self._killed
+            codes[n] = None if p is None or killed_inside else p.returncode
+        return codes
+
+    def _log_tail(self, name: str, lines: int = 20) -> str:
+        log = self.log_dir / f'{"container" if self.mode == COMPOSED else name}.log'
+        text = log.read_text(errors='replace').splitlines() if log.is_file() else []
+        return '\n'.join(text[-lines:])
+
+    def _probe_node(self):
+        '''A node of our own, in a context of its own, to read the ROS graph.'''
+        if self._probe is None:
+            import rclpy
+            from rclpy.context import Context
+            from rclpy.signals import SignalHandlerOptions
+            context = Context()
+            rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+            self._probe = rclpy.create_node(f'hexabio_graph_probe_{os.getpid()}',
+                                            context=context, enable_rosout=False,
+                                            start_parameter_services=False)
+        return self._probe
+
+    def _close_probe(self) -> None:
+        if self._probe is not None:
+            context = self._probe.context
+            self._probe.destroy_node()
+            context.try_shutdown()
+            self._probe = None
+
+    def __enter__(self) -> 'Graph':
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.stop()
+        return False
+
+
+# ---- the rig's graph --------------------------------------------------------------------
+def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: str = '',
+                  controller: str = '', record_to: str | Path = '',
+                  metadata: dict[str, Any] | None = None) -> list[NodeSpec]:
+    '''The rig graph: recorder (when ``record_to`` names a bag directory), sim_rig,
+    sensing_frame_estimator, leg_servo. Empty arguments leave the nodes' defaults.'''
+    def given(**values):
+        return {k: str(v) for k, v in values.items() if v}
+
+    rig = given(rig_file=rig_file)
+    specs = [
+        NodeSpec('hexabio_sim', 'sim_rig',
+                 given(rig_file=rig_file, sim_params_file=sim_params_file,
+                       specimen_file=specimen_file),
+                 'hexabio_sim.nodes.sim_rig_node:SimRigNode'),
+        NodeSpec('hexabio_kinematics', 'sensing_frame_estimator', rig,
+                 'hexabio_kinematics.nodes.sensing_frame_estimator_node:'
+                 'SensingFrameEstimatorNode'),
+        NodeSpec('hexabio_control', 'leg_servo', {**rig, **given(controller=controller)},
+                 'hexabio_control.nodes.leg_servo_node:LegServoNode'),
+    ]
+    if record_to:  # first, so that it is subscribed as early as possible
+        specs.insert(0, NodeSpec('hexabio_bringup', 'recorder',
+                                 {'output': str(record_to),
+                                  'metadata': json.dumps(metadata or {})},
+                                 'hexabio_bringup.nodes.recorder_node:RecorderNode'))
+    return specs
+
+
+def _interrupt(*_) -> None:
+    raise KeyboardInterrupt
+
+
+def main(argv: list[str] | None = None) -> int:
+    '''``hexabio graph``: run the rig graph until Ctrl-C (or SIGTERM).'''
+    parser = argparse.ArgumentParser(prog='hexabio graph', description='Run the rig graph '
+                                     '(sim_rig, estimator, leg_servo, recorder) until Ctrl-C.')
+    parser.add_argument('--composed', action='store_true',
+                        help='all nodes in one process (one GIL) instead of one each')
+    parser.add_argument('--controller', default='', help='leg_servo controller')
+    parser.add_argument('--rig', default='', help='rig YAML file (default: the default rig)')
+    parser.add_argument('--sim-params', default='', help='simulation parameters YAML file')
+    parser.add_argument('--specimen', default='', help='specimen YAML file')
+    parser.add_argument('--record', default='', metavar='DIR', help='record a bag to DIR')
+    parser.add_argument('--metadata', default='{}', help='JSON object -> bag custom_data')
+    parser.add_argument('--log-dir', default='out/graph', help='node logs (default %(default)s)')
+    parser.add_argument('--ready-timeout', type=float, default=30.0, help='s')
+    args = parser.parse_args(argv)
+    try:
+        extra = json.loads(args.metadata)
+        assert isinstance(extra, dict)
+    except (json.JSONDecodeError, AssertionError):
+        parser.error('--metadata must be a JSON object')
+    metadata = {**{k: v for k, v in (('rig_file', args.rig), ('controller', args.controller),
+                                     ('sim_params_file', args.sim_params),
+                                     ('specimen_file', args.specimen)) if v}, **extra}
+    specs = default_specs(args.rig, args.sim_params, args.specimen, args.controller,
+                          args.record, metadata)
+    for sig in (signal.SIGINT, signal.SIGTERM):  # SIGINT too: a script's '&' ignores it
+        signal.signal(sig, _interrupt)
+    graph = Graph(specs, args.log_dir, COMPOSED if args.composed else PROCESSES)
+    status = 0
+    try:
+        graph.start()
+        graph.wait_ready(args.ready_timeout)
+        print(f'graph ready ({graph.mode}): {", ".join(graph.names)}; logs in '
+              f'{args.log_dir}; Ctrl-C stops it', flush=True)
+        reported: set[str] = set()
+        while len(reported) < len(graph.names):
+            time.sleep(0.5)
+            for name, running in graph.alive().items():
+                if not running and name not in reported:
+                    print(f'{name} exited; see {args.log_dir}', file=sys.stderr, flush=True)
+                    reported.add(name)
+        status = 1
+    except KeyboardInterrupt:
+        pass
+    except GraphError as err:
+        print(f'hexabio graph: {err}', file=sys.stderr)
+        status = 1
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):  # stop() escalates by itself
+            signal.signal(sig, signal.SIG_IGN)
+        codes = graph.stop()
+        print('stopped: ' + ', '.join(f'{n} {c}' for n, c in codes.items()), flush=True)
+    return status or int(any(c != 0 for c in codes.values()))

@@ -1,0 +1,94 @@
+'''A composed graph: every node in one process, spun by one MultiThreadedExecutor.
+
+    python -m hexabio_bringup.nodes.container GRAPH_JSON
+
+GRAPH_JSON (written by hexabio_bringup.graph.Graph) lists NodeSpecs. Each node is built from
+its ``module:Class`` with no arguments; its parameters arrive as node-specific ROS arguments
+(``-p NODE:NAME:=VALUE``), so the Node classes need no changes to be composed. Each node
+keeps its own mutually exclusive default callback group: one node's callbacks never run
+concurrently, different nodes' do (under one GIL; see graph.py for the trade-off).
+
+Commands on stdin, one a line: ``kill NAME`` destroys that node (fault injection). SIGINT,
+SIGTERM or the end of stdin (the launcher is gone) stop the graph: nodes that drain (the
+recorder) go last, after taking what has arrived; ``close()`` runs on every node that has it.
+'''
+from __future__ import annotations
+
+import importlib
+import json
+from pathlib import Path
+import queue
+import signal
+import sys
+import threading
+
+import rclpy
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+from hexabio_bringup.graph import NodeSpec, parameter_args
+
+
+def _node_class(plugin: str):
+    module, name = plugin.split(':')
+    return getattr(importlib.import_module(module), name)
+
+
+def _read_commands(commands: queue.Queue) -> None:
+    for line in sys.stdin:
+        commands.put(line.split())
+    commands.put(['stop'])
+
+
+def _remove(executor, node) -> None:
+    close = getattr(node, 'close', None)
+    if close is not None:
+        close()
+    executor.remove_node(node)
+    node.destroy_node()
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    specs = [NodeSpec(**s) for s in json.loads(Path(argv[0]).read_text())]
+    ros_args = [a for s in specs for a in parameter_args(s, node_prefix=True)]
+    rclpy.init(args=['container', '--ros-args', *ros_args],
+               signal_handler_options=SignalHandlerOptions.NO)
+    commands: queue.Queue = queue.Queue()
+    stop = []  # a plain list: a signal handler must not take the queue's lock
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.append(True))
+    threading.Thread(target=_read_commands, args=(commands,), daemon=True).start()
+    executor = MultiThreadedExecutor()
+    nodes = {}
+    try:
+        for spec in specs:
+            nodes[spec.node_name] = _node_class(spec.plugin)()
+            executor.add_node(nodes[spec.node_name])
+        print(f'composed {", ".join(nodes)}', flush=True)
+        while not stop:
+            executor.spin_once(timeout_sec=0.1)
+            try:
+                command = commands.get_nowait()
+            except queue.Empty:
+                continue
+            if command[:1] == ['stop']:
+                break
+            if command[:1] == ['kill'] and command[1:] and command[1] in nodes:
+                _remove(executor, nodes.pop(command[1]))
+                print(f'killed {command[1]}', flush=True)
+        for name in sorted(nodes, key=lambda n: hasattr(nodes[n], 'drain')):
+            node = nodes.pop(name)
+            if hasattr(node, 'drain'):
+                node.drain()
+            _remove(executor, node)
+    finally:
+        for node in nodes.values():
+            _remove(executor, node)
+        executor.shutdown()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
