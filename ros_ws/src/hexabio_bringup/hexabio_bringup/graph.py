@@ -143,22 +143,28 @@ class Graph:
         return {n: n not in self._killed and self._process(n) is not None
                 and self._process(n).poll() is None for n in self.names}
 
-    def wait_ready(self, timeout: float = 30.0) -> None:
-        '''Return once every node is in the ROS graph (by name); GraphError, with the log's
-        tail, when a process ends first or ``timeout`` s pass.'''
+    def wait_ready(self, timeout: float = 30.0, settle: float = 0.5) -> None:
+        '''Return once every node is in the ROS graph (by name) and every process has stayed
+        alive ``settle`` s longer (an rclpy node shows in the graph when its constructor
+        starts, so one that fails in it is visible for a moment). GraphError, with the log's
+        tail, when a process ends first or after ``timeout`` s.'''
         deadline = time.monotonic() + timeout
+        visible_since = None
         while True:
             dead = [n for n, ok in self.alive().items() if not ok]
             if dead:
                 raise GraphError(f'{", ".join(dead)} exited before the graph was ready:\n'
                                  + self._log_tail(dead[0]))
-            seen = self.visible_nodes()
-            missing = [n for n in self.names if n not in seen]
-            if not missing:
+            missing = [n for n in self.names if n not in self.visible_nodes()]
+            if missing:
+                visible_since = None
+            elif visible_since is None:
+                visible_since = time.monotonic()
+            elif time.monotonic() - visible_since >= settle:
                 return
             if time.monotonic() > deadline:
                 raise GraphError(f'not in the ROS graph after {timeout} s: {missing}\n'
-                                 + self._log_tail(missing[0]))
+                                 + self._log_tail((missing or self.names)[0]))
             time.sleep(0.05)
 
     def visible_nodes(self) -> set[str]:
