@@ -130,6 +130,8 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
 def summary(report: dict[str, Any]) -> str:
     e = report['rms_tracking_error']
     run = report.get('run', {})
+    if any(v is None for v in e.values()):
+        return f'no analysed samples (aborted: {run.get("aborted") or "no"})'
     line = ', '.join(f'{a} {e[a] * (1e6 if a in "xyz" else 180 / np.pi):.3g}'
                      f'{" um" if a in "xyz" else " deg"}' for a in e)
     return (f'RMS tracking error: {line}; '

@@ -5,6 +5,7 @@ Only node code imports this module (it imports rclpy); cores never do.
 """
 from __future__ import annotations
 
+import signal
 import sys
 import time
 from typing import Any, Callable
@@ -17,6 +18,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import ParameterDescriptor
 
 NS = '/hexabio'
@@ -38,9 +40,9 @@ TOPICS = {
 FRAMES = {'base': 'base', 'platform': 'platform', 'load_cell': 'load_cell',
           'specimen_cor': 'specimen_cor'}
 
-# 1 kHz streams: reliable (the recorder must lose nothing on loopback), shallow queue so a
-# slow reader never sees old samples pile up.
-QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+# 1 kHz streams: reliable (the recorder must lose nothing on loopback); 100 samples (0.1 s)
+# of history let a reader that stalls briefly catch up instead of losing samples.
+QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE)
 QOS_EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE)
@@ -191,6 +193,10 @@ def _print_help(node: Node, doc: str) -> None:
         print(f'  {name} (default {p.value!r}): {desc}')
 
 
+def _interrupt(*_) -> None:
+    raise KeyboardInterrupt
+
+
 def run(node_factory: Callable[[], Node], args=None) -> int:
     """Standard node main: init, spin, clean shutdown on Ctrl-C or external shutdown.
 
@@ -200,7 +206,12 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     argv = sys.argv if args is None else args
     user_args = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
     want_help = any(a in ('-h', '--help') for a in user_args[1:])
-    rclpy.init(args=args)
+    # Our own SIGINT/SIGTERM handling: rclpy's shuts the context down while a callback or a
+    # node's loop thread may be publishing; here spin is interrupted first, the node's
+    # close() stops its threads, and only then is the context shut down.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _interrupt)
     node = None
     try:
         node = node_factory()

@@ -1,0 +1,167 @@
+'''A trial through the ROS graph: start the nodes, wait until ready, stream the setpoints.
+
+The trial process itself is a node (``trial_runner``): it publishes setpoint/twist and
+setpoint/pose at 1 kHz on a fixed schedule and the trial events, watches faults (a FAULT
+aborts the trial) and collects the simulated rig's cycle diagnostics. The recorder node
+writes the bag; stopping the graph closes it.
+'''
+from __future__ import annotations
+
+from dataclasses import replace
+import threading
+import time
+from typing import Any, Callable
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from hexabio_msgs.msg import Fault, LegStates, TrialEvent
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from hexabio_bringup.graph import default_specs, Graph
+from hexabio_control.protocol import EVENT_TRIAL_END, EVENT_TRIAL_START, platform_setpoint
+from hexabio_kinematics.nodes.common import (array_to_twist_stamped, diagnostics_values,
+                                             FRAMES,
+                                             matrix_to_pose_stamped, QOS_EVENTS, QOS_STREAM,
+                                             sec_to_stamp, TOPICS)
+
+_READY_TIMEOUT = 60.0  # s: node start-up includes loading compiled kernels
+
+
+class TrialRunner(Node):
+    '''Setpoint streamer and observer of one trial.'''
+
+    def __init__(self, rig, protocol, trial_id: str, settle: float):
+        super().__init__('trial_runner')
+        self.rig, self.protocol, self.trial_id, self.settle = rig, protocol, trial_id, settle
+        self.pub_pose = self.create_publisher(PoseStamped, TOPICS['setpoint_pose'], QOS_STREAM)
+        self.pub_twist = self.create_publisher(TwistStamped, TOPICS['setpoint_twist'],
+                                               QOS_STREAM)
+        self.pub_event = self.create_publisher(TrialEvent, TOPICS['trial_events'], QOS_EVENTS)
+        self.legs_seen = self.pose_seen = 0
+        self.faults: list[str] = []
+        self.abort: str = ''
+        self.streaming = False  # faults abort the trial only once the protocol runs
+        self.diagnostics: dict[str, dict[str, str]] = {}  # node -> its last counters
+        self.create_subscription(LegStates, TOPICS['legs_state'], self._on_legs, QOS_STREAM)
+        self.create_subscription(PoseStamped, TOPICS['platform_pose'], self._on_pose,
+                                 QOS_STREAM)
+        self.create_subscription(Fault, TOPICS['faults'], self._on_fault, QOS_EVENTS)
+        self.create_subscription(DiagnosticArray, TOPICS['diagnostics'], self._on_diag,
+                                 QOS_EVENTS)
+
+    def _on_legs(self, _msg) -> None:
+        self.legs_seen += 1
+
+    def _on_pose(self, _msg) -> None:
+        self.pose_seen += 1
+
+    def _on_fault(self, msg: Fault) -> None:
+        text = f'{msg.source}: {msg.message}'
+        self.faults.append(text)
+        if msg.severity == Fault.SEVERITY_FAULT and self.streaming and not self.abort:
+            self.abort = text
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        self.diagnostics.update(diagnostics_values(msg))
+
+    def event(self, event: int, phase: str = '', cycle: int = 0, message: str = '') -> None:
+        m = TrialEvent(event=event, trial_id=self.trial_id, phase=phase,
+                       cycle=max(int(cycle), 0), message=message)
+        m.header.stamp = self.get_clock().now().to_msg()
+        self.pub_event.publish(m)
+
+    def stream(self, progress: Callable[[float, float], None] | None) -> dict[str, Any]:
+        '''Publish setpoints until the protocol ends (or a fault aborts); timing stats.'''
+        dt = 1e-3
+        total = self.settle + self.protocol.duration
+        events = sorted(self.protocol.events(), key=lambda ev: ev[0])
+        events = [ev for ev in events if ev[1] not in (EVENT_TRIAL_START, EVENT_TRIAL_END)]
+        self.event(EVENT_TRIAL_START, message=self.protocol.name)
+        self.streaming = True
+        t0_wall, t0 = time.time(), time.monotonic()
+        periods, last, k, next_event, next_report = [], t0, 0, 0, 0.0
+        while not self.abort:
+            deadline = t0 + k * dt
+            delay = deadline - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            now = time.monotonic()
+            periods.append(now - last)
+            last = now
+            t = now - t0
+            if t > total:
+                break
+            offset, rate = self.protocol.setpoint(t - self.settle)
+            T_sp, twist = platform_setpoint(self.rig, offset, rate)
+            stamp = sec_to_stamp(t0_wall + t)
+            self.pub_twist.publish(array_to_twist_stamped(twist, stamp, FRAMES['base']))
+            self.pub_pose.publish(matrix_to_pose_stamped(T_sp, stamp, FRAMES['base']))
+            while next_event < len(events) and events[next_event][0] <= t - self.settle:
+                _, ev, phase, cycle, message = events[next_event]
+                self.event(ev, phase, cycle, message)
+                next_event += 1
+            if progress is not None and t >= next_report:
+                progress(t, total)
+                next_report += 1.0
+            k = max(k + 1, int((now - t0) / dt))  # skip missed slots, never burst
+        self.event(EVENT_TRIAL_END, message=self.abort or 'completed')
+        p = np.array(periods[1:])
+        return {'setpoint_period_mean_s': float(p.mean()) if p.size else None,
+                'setpoint_period_max_s': float(p.max()) if p.size else None,
+                'setpoint_late_fraction': float((p > 1.5 * dt).mean()) if p.size else None,
+                'aborted': self.abort}
+
+
+def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, metadata,
+                    progress=None) -> dict[str, Any]:
+    '''Run one trial through the graph; the bag is written by the recorder node.'''
+    specs = default_specs(rig_file=args.rig or '', sim_params_file=args.sim_params or '',
+                          specimen_file=args.specimen or '', controller=controller,
+                          record_to=str(bag), metadata=metadata)
+    if args.external_load:
+        specs = [replace(s, parameters={**s.parameters,
+                                        'external_wrench': [float(v) for v in
+                                                            args.external_load]})
+                 if s.executable == 'sim_rig' else s for s in specs]
+    mode = 'composed' if args.composed else 'processes'
+    rclpy.init()
+    runner = TrialRunner(loaded['rig'], loaded['protocol'], metadata['trial_id'], args.settle)
+    executor = SingleThreadedExecutor()
+    executor.add_node(runner)
+    spin = threading.Thread(target=executor.spin, daemon=True)
+    spin.start()
+    wall0 = time.monotonic()
+    try:
+        with Graph(specs, log_dir=out / 'logs', mode=mode) as graph:
+            graph.wait_ready(_READY_TIMEOUT)
+            _wait_streams(runner, graph)
+            stats = runner.stream(progress)
+            time.sleep(0.3)  # the last samples reach the recorder
+            stats['diagnostics'] = dict(runner.diagnostics)
+            stats['faults'] = runner.faults[:50]
+            stats['exit_codes'] = graph.stop()
+    finally:
+        executor.shutdown()
+        runner.destroy_node()
+        rclpy.try_shutdown()
+    stats['wall_time'] = time.monotonic() - wall0
+    stats['realtime_factor'] = 1.0
+    return stats
+
+
+def _wait_streams(runner: TrialRunner, graph: Graph, timeout: float = 30.0) -> None:
+    '''Until the rig streams, the estimator answers, and the servo and recorder listen.'''
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if not all(graph.alive().values()):
+            raise RuntimeError(f'a node died while starting: {graph.alive()}')
+        if (runner.legs_seen > 10 and runner.pose_seen > 10
+                and runner.pub_pose.get_subscription_count() >= 2):  # servo + recorder
+            return
+        time.sleep(0.05)
+    raise TimeoutError(f'graph not streaming after {timeout:.0f} s: legs/state '
+                       f'{runner.legs_seen}, platform/pose {runner.pose_seen}, setpoint '
+                       f'subscribers {runner.pub_pose.get_subscription_count()}')
