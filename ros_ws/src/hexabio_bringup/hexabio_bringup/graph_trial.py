@@ -45,9 +45,13 @@ class TrialRunner(Node):
         self.abort: str = ''
         self.streaming = False  # faults abort the trial only once the protocol runs
         self.diagnostics: dict[str, dict[str, str]] = {}  # node -> its last counters
-        self.create_subscription(LegStates, TOPICS['legs_state'], self._on_legs, QOS_STREAM)
-        self.create_subscription(PoseStamped, TOPICS['platform_pose'], self._on_pose,
-                                 QOS_STREAM)
+        # 1 kHz streams, watched only until the trial starts (each callback costs CPU the
+        # rig's loop needs on a 2-core machine)
+        self._start_watch = [
+            self.create_subscription(LegStates, TOPICS['legs_state'], self._on_legs,
+                                     QOS_STREAM),
+            self.create_subscription(PoseStamped, TOPICS['platform_pose'], self._on_pose,
+                                     QOS_STREAM)]
         self.create_subscription(Fault, TOPICS['faults'], self._on_fault, QOS_EVENTS)
         self.create_subscription(DiagnosticArray, TOPICS['diagnostics'], self._on_diag,
                                  QOS_EVENTS)
@@ -79,6 +83,9 @@ class TrialRunner(Node):
         total = self.settle + self.protocol.duration
         events = sorted(self.protocol.events(), key=lambda ev: ev[0])
         events = [ev for ev in events if ev[1] not in (EVENT_TRIAL_START, EVENT_TRIAL_END)]
+        for sub in self._start_watch:
+            self.destroy_subscription(sub)
+        self._start_watch = []
         self.event(EVENT_TRIAL_START, message=self.protocol.name)
         self.streaming = True
         t0_wall, t0 = time.time(), time.monotonic()

@@ -61,8 +61,8 @@ class LegServoNode(Node):
                                  QOS_STREAM)
         self.create_subscription(TwistStamped, TOPICS['platform_twist'], self._on_twist,
                                  QOS_STREAM)
-        self.create_subscription(WrenchStamped, TOPICS['specimen_wrench'], self._on_wrench,
-                                 QOS_STREAM)
+        self._wrench_sub = None
+        self._watch_wrench()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.commands_sent = 0
         publish_diagnostics(self, self._counts, lambda: self.core.counters.last_reason or 'ok')
@@ -82,7 +82,15 @@ class LegServoNode(Node):
         except (TypeError, ValueError) as err:
             return SetParametersResult(successful=False, reason=str(err))
         self.core = LegServo(self.rig, new)  # a new controller starts from a clean state
+        self._watch_wrench()
         return SetParametersResult(successful=True)
+
+    def _watch_wrench(self) -> None:
+        """Subscribe to the specimen wrench only for dynamics_pd, the one law that uses it
+        (a 1 kHz callback costs CPU the rig's loop needs)."""
+        if self.core.params.controller == 'dynamics_pd' and self._wrench_sub is None:
+            self._wrench_sub = self.create_subscription(
+                WrenchStamped, TOPICS['specimen_wrench'], self._on_wrench, QOS_STREAM)
 
     # ---- inputs ---------------------------------------------------------------------
     def _on_sp_twist(self, msg: TwistStamped) -> None:

@@ -193,32 +193,29 @@ def _print_help(node: Node, doc: str) -> None:
         print(f'  {name} (default {p.value!r}): {desc}')
 
 
-def _interrupt(*_) -> None:
-    raise KeyboardInterrupt
-
-
 def run(node_factory: Callable[[], Node], args=None) -> int:
-    """Standard node main: init, spin, clean shutdown on Ctrl-C or external shutdown.
+    """Standard node main: init, spin, clean shutdown on Ctrl-C (SIGINT) or SIGTERM.
 
     ``-h``/``--help`` before any ``--ros-args`` prints the node's description and its
-    declared parameters (with defaults and units) and exits.
+    declared parameters (with defaults and units) and exits. Signals only set a flag:
+    spinning stops between callbacks, the node's close() stops its own threads, and only
+    then is the context shut down (rclpy's own handler shut it down under publishers).
     """
     argv = sys.argv if args is None else args
     user_args = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
     want_help = any(a in ('-h', '--help') for a in user_args[1:])
-    # Our own SIGINT/SIGTERM handling: rclpy's shuts the context down while a callback or a
-    # node's loop thread may be publishing; here spin is interrupted first, the node's
-    # close() stops its threads, and only then is the context shut down.
+    stop = []
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _interrupt)
+        signal.signal(sig, lambda *_: stop.append(True))
     node = None
     try:
         node = node_factory()
         if want_help:
             _print_help(node, sys.modules[node_factory.__module__].__doc__)
             return 0
-        rclpy.spin(node)
+        while not stop and rclpy.ok():
+            rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
