@@ -78,12 +78,16 @@ def test_graph_comes_up_and_the_topic_tool_sees_it(install_dir, spawn, tmp_path,
         listing = hexabio('topic', 'list', '-t')
         echo = hexabio('topic', 'echo', TEST_TOPIC, '--once', '--timeout', '30')
         hz = hexabio('topic', 'hz', TEST_TOPIC, '--duration', '4', '--timeout', '30')
+        expected = {'/hexabio/legs/command [hexabio_msgs/msg/LegCommands]',
+                    '/hexabio/platform/pose [geometry_msgs/msg/PoseStamped]',
+                    '/hexabio/specimen/wrench [geometry_msgs/msg/WrenchStamped]',
+                    '/hexabio/faults [hexabio_msgs/msg/Fault]'}
         topics = output(listing).splitlines()
-        for line in ('/hexabio/legs/command [hexabio_msgs/msg/LegCommands]',
-                     '/hexabio/platform/pose [geometry_msgs/msg/PoseStamped]',
-                     '/hexabio/specimen/wrench [geometry_msgs/msg/WrenchStamped]',
-                     '/hexabio/faults [hexabio_msgs/msg/Fault]'):
-            assert line in topics, '\n'.join(topics)
+        for _ in range(3):  # a new process may discover a loaded graph's endpoints late
+            if expected <= set(topics):
+                break
+            topics = output(hexabio('topic', 'list', '-t')).splitlines()
+        assert expected <= set(topics), '\n'.join(topics)
         printed = output(echo)
         assert printed.endswith('---\n') and printed.count('---') == 1
         assert "  frame_id: 'base'" in printed and '    z: 0.75' in printed
