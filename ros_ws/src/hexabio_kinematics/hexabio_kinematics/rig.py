@@ -53,7 +53,9 @@ class LegSetSpec(_Strict):
         return self
 
 
-class Compliance6(_Strict):
+class Matrix6(_Strict):
+    """A 6x6 matrix in a file: its diagonal or all 36 entries (rows), exactly one of them."""
+
     diagonal: Vec6 | None = None
     matrix: Annotated[list[Vec6], Field(min_length=6, max_length=6)] | None = None
 
@@ -68,8 +70,8 @@ class Compliance6(_Strict):
 
 
 class PathCompliance(_Strict):
-    actuator_path: Compliance6
-    sensing_path: Compliance6
+    actuator_path: Matrix6
+    sensing_path: Matrix6
 
 
 class StructureSpec(_Strict):

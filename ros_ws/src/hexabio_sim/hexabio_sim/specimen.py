@@ -18,6 +18,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+from hexabio_kinematics.rig import Matrix6
 import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationError
@@ -144,14 +145,13 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra='forbid', frozen=True)
 
 
-class Matrix6(_Strict):
-    diagonal: Vec6 | None = None
-    matrix: Annotated[list[Vec6], Field(min_length=6, max_length=6)] | None = None
+class SymmetricPsd6(Matrix6):
+    """A specimen's 6x6 stiffness or damping: symmetric and positive semi-definite."""
 
     @model_validator(mode='after')
-    def _one_form(self):
+    def _symmetric_psd(self):
         if (self.diagonal is None) == (self.matrix is None):
-            raise ValueError('give exactly one of "diagonal" or "matrix"')
+            return self  # Matrix6 reports it
         A = self.array()
         if not np.allclose(A, A.T, rtol=1e-9, atol=0.0):
             raise ValueError('must be symmetric')
@@ -159,16 +159,13 @@ class Matrix6(_Strict):
             raise ValueError('must be positive semi-definite')
         return self
 
-    def array(self) -> np.ndarray:
-        return np.diag(self.diagonal) if self.diagonal is not None else np.array(self.matrix)
-
 
 class LinearSpecimenSpec(_Strict):
     schema_version: Literal[1]
     name: str
     model: Literal['linear']
-    stiffness: Matrix6
-    damping: Matrix6
+    stiffness: SymmetricPsd6
+    damping: SymmetricPsd6
     preload_wrench: Vec6
 
 
