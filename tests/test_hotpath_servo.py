@@ -5,10 +5,9 @@ import pinocchio as pin
 import pytest
 
 import hexabio_kinematics as hk
-from hexabio_control.servo import (_Counters, CONTROLLERS, LegServo, MODE_FORCE, MODE_HOLD,
+from hexabio_control.servo import (_Counters, CONTROLLERS, LegServo, MODE_HOLD,
                                    MODE_VELOCITY, pose_error, ServoCommand, ServoParams)
 from hexabio_kinematics import inverse_kinematics, jacobian, Rig
-from hexabio_kinematics.transforms import cross, transform_wrench
 
 _I3 = np.eye(3)
 
@@ -124,45 +123,9 @@ class ReferenceServo:
         v = Ld_sp + p.kp * err + p.ki * self._integral + p.kd * derr
         return self._limited(MODE_VELOCITY, self._L_sp, v, np.zeros(6))
 
-    def _dynamics_pd(self, L, T, tw, e, wrench_cor) -> ServoCommand:
-        p = self.params
-        a = self._accel_sp + self._pd_kp * e + self._pd_kd * (self._twist_sp - tw)  # {O}
-        R = T[:3, :3]
-        # spatial inertia about the platform origin: body matrix rotated into {O} axes
-        Ad = np.zeros((6, 6))
-        Ad[:3, :3] = Ad[3:, 3:] = R
-        M = Ad @ self._M_body @ Ad.T
-        w = tw[3:]
-        c = R @ self._com
-        mg = p.model_mass * self._g
-        f_grav = np.concatenate((mg, cross(c, mg)))
-        # velocity-product terms at the origin (mixed representation)
-        h = np.concatenate((p.model_mass * cross(w, cross(w, c)),
-                            cross(w, M[3:, 3:] @ w)))
-        w_ext = np.zeros(6)
-        if wrench_cor is not None:
-            # COR frame seen from an {O}-aligned frame at the platform origin
-            T_origin_cor = self.rig.T_platform_cor.copy()
-            T_origin_cor[:3, :] = R @ T_origin_cor[:3, :]
-            w_ext = transform_wrench(T_origin_cor, wrench_cor)
-        wrench_legs = M @ a + h - f_grav - w_ext
-        J = jacobian(self.rig, T)
-        f_leg = np.linalg.solve(J.T, wrench_legs)
-        Ldd = J @ a
-        Ld = J @ tw
-        Ld_sp = J @ self._twist_sp
-        f_drive = (f_leg + p.model_leg_inertia * Ldd + p.model_leg_viscous * Ld
-                   + p.model_leg_coulomb * np.tanh(Ld_sp / 1e-3))
-        return self._limited(MODE_FORCE, self._L_sp, J @ self._twist_sp, f_drive)
-
-    def _limited(self, mode: int, L_target: np.ndarray, v: np.ndarray,
-                 f: np.ndarray) -> ServoCommand:
-        p = self.params
-        vc = np.clip(v, -p.max_velocity, p.max_velocity)
-        fc = np.clip(f, -p.max_force, p.max_force)
-        if not (np.array_equal(vc, v) and np.array_equal(fc, f)):
-            self.counters.saturated += 1
-        return ServoCommand(mode, L_target.copy(), vc, fc)
+    # dynamics_pd and the limits are not compiled: the reference runs LegServo's own
+    _dynamics_pd = LegServo._dynamics_pd
+    _limited = LegServo._limited
 
 
 @pytest.fixture(scope='module')
