@@ -56,7 +56,7 @@ class ReferenceSimRig(SimRig):
             self.invalid_command_count += 1
             self._hold(STATUS_FAULT, f'invalid command: {err}')
             return
-        self._last_command_time = self._time
+        self._idle = 0.0
         inp = self._inp
         inp[ph.I_MODE] = cmd.mode
         inp[ph.I_LEN:ph.I_LEN + 6] = cmd.length

@@ -134,3 +134,25 @@ def test_invalid_params_are_refused():
         ServoParams(controller='pid9000')
     with pytest.raises(ValueError, match='kp'):
         ServoParams(kp=float('nan'))
+
+
+def test_advance_setpoint_moves_the_setpoint_on_along_its_twist(rig):
+    from hexabio_control.protocol import platform_setpoint
+    servo = _servo(rig, 'decoupled')
+    assert not servo.advance_setpoint(1e-3)  # no setpoint yet
+    rate = np.array([2e-3, -1e-3, 5e-4, 0.02, -0.01, 0.03])  # m/s, rad/s
+    T0, tw = platform_setpoint(rig, np.zeros(6), rate)
+    T1, _ = platform_setpoint(rig, rate * 5e-3, rate)
+    assert servo.set_setpoint(T0, tw) == ''
+    accel = servo._accel_sp.copy()
+    for lag in (2e-3, 5e-3):  # from the given pose each time: no accumulation
+        assert servo.advance_setpoint(lag)
+    # 5 ms on at the same rate: the pose the protocol gives 5 ms later, to second order
+    assert np.abs(servo._T_sp[:3, 3] - T1[:3, 3]).max() < 1e-8
+    assert np.abs(servo._T_sp[:3, :3] - T1[:3, :3]).max() < 1e-6
+    np.testing.assert_allclose(servo._L_sp, hk.inverse_kinematics(rig, servo._T_sp))
+    np.testing.assert_allclose(servo._accel_sp, accel, atol=1e-12)
+    far = T0.copy()
+    assert servo.set_setpoint(far, np.r_[100.0, 0, 0, 0, 0, 0]) == ''
+    assert not servo.advance_setpoint(0.02)  # 2 m on: out of stroke, refused
+    np.testing.assert_array_equal(servo._T_sp, far)

@@ -9,9 +9,9 @@ The PyPI wheels have no ros2 launch; this is the small part of it the rig needs.
 - ``composed``: every node in ONE process (nodes/container.py), built from its Node class and
   spun by a MultiThreadedExecutor; output to ``<log_dir>/container.log``. It saves a Python
   interpreter, the imports and a DDS participant per node (~0.35 s and tens of MB each), but
-  the nodes share one GIL: the threads give concurrency, not parallelism, so all their
-  callbacks together must fit in one core, and a callback waits for the GIL (up to Python's
-  5 ms switch interval behind a busy thread) before it runs. Messages between the nodes still
+  the nodes share one GIL: all their callbacks and the rig's loop thread together must fit
+  in one core, and a callback waits for the GIL (up to the switch interval the nodes set,
+  0.1 ms, behind a busy thread) before it runs. Messages between the nodes still
   go through DDS (rclpy has no intra-process transport).
 
 Children get their own session, so a terminal's Ctrl-C reaches only the launcher, which then

@@ -8,7 +8,6 @@ writes the bag; stopping the graph closes it.
 from __future__ import annotations
 
 from dataclasses import replace
-import threading
 import time
 from typing import Any, Callable
 
@@ -17,15 +16,13 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from hexabio_msgs.msg import Fault, LegStates, TrialEvent
 import numpy as np
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from hexabio_bringup.graph import default_specs, Graph
 from hexabio_control.protocol import EVENT_TRIAL_END, EVENT_TRIAL_START, platform_setpoint
-from hexabio_kinematics.nodes.common import (array_to_twist_stamped, diagnostics_values,
-                                             FRAMES,
-                                             matrix_to_pose_stamped, QOS_EVENTS, QOS_STREAM,
-                                             sec_to_stamp, TOPICS)
+from hexabio_kinematics.nodes.common import (BackgroundSpin, diagnostics_values, FRAMES,
+                                             make_executor, QOS_EVENTS, QOS_STREAM, TOPICS)
+from hexabio_kinematics.nodes.wire import pose_bytes, stamp_pair, twist_bytes
 
 _READY_TIMEOUT = 60.0  # s: node start-up includes loading compiled kernels
 
@@ -71,10 +68,15 @@ class TrialRunner(Node):
     def _on_diag(self, msg: DiagnosticArray) -> None:
         self.diagnostics.update(diagnostics_values(msg))
 
-    def event(self, event: int, phase: str = '', cycle: int = 0, message: str = '') -> None:
+    def event(self, event: int, phase: str = '', cycle: int = 0, message: str = '',
+              stamp: float | None = None) -> None:
+        '''Publish a TrialEvent stamped now or at ``stamp`` (wall time, s).'''
         m = TrialEvent(event=event, trial_id=self.trial_id, phase=phase,
                        cycle=max(int(cycle), 0), message=message)
-        m.header.stamp = self.get_clock().now().to_msg()
+        if stamp is None:
+            m.header.stamp = self.get_clock().now().to_msg()
+        else:
+            m.header.stamp.sec, m.header.stamp.nanosec = stamp_pair(stamp)
         self.pub_event.publish(m)
 
     def stream(self, progress: Callable[[float, float], None] | None) -> dict[str, Any]:
@@ -86,9 +88,10 @@ class TrialRunner(Node):
         for sub in self._start_watch:
             self.destroy_subscription(sub)
         self._start_watch = []
-        self.event(EVENT_TRIAL_START, message=self.protocol.name)
         self.streaming = True
         t0_wall, t0 = time.time(), time.monotonic()
+        # protocol time 0 (after the settling hold) is the report's time origin, as offline
+        events.insert(0, (0.0, EVENT_TRIAL_START, '', 0, self.protocol.name))
         periods, last, k, next_event, next_report = [], t0, 0, 0, 0.0
         while not self.abort:
             deadline = t0 + k * dt
@@ -103,12 +106,12 @@ class TrialRunner(Node):
                 break
             offset, rate = self.protocol.setpoint(t - self.settle)
             T_sp, twist = platform_setpoint(self.rig, offset, rate)
-            stamp = sec_to_stamp(t0_wall + t)
-            self.pub_twist.publish(array_to_twist_stamped(twist, stamp, FRAMES['base']))
-            self.pub_pose.publish(matrix_to_pose_stamped(T_sp, stamp, FRAMES['base']))
+            stamp = stamp_pair(t0_wall + t)
+            self.pub_twist.publish(twist_bytes(twist, stamp, FRAMES['base']))
+            self.pub_pose.publish(pose_bytes(T_sp, stamp, FRAMES['base']))
             while next_event < len(events) and events[next_event][0] <= t - self.settle:
-                _, ev, phase, cycle, message = events[next_event]
-                self.event(ev, phase, cycle, message)
+                t_ev, ev, phase, cycle, message = events[next_event]
+                self.event(ev, phase, cycle, message, stamp=t0_wall + self.settle + t_ev)
                 next_event += 1
             if progress is not None and t >= next_report:
                 progress(t, total)
@@ -128,18 +131,17 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
     specs = default_specs(rig_file=args.rig or '', sim_params_file=args.sim_params or '',
                           specimen_file=args.specimen or '', controller=controller,
                           record_to=str(bag), metadata=metadata)
+    rig_parameters = {'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout}
     if args.external_load:
-        specs = [replace(s, parameters={**s.parameters,
-                                        'external_wrench': [float(v) for v in
-                                                            args.external_load]})
-                 if s.executable == 'sim_rig' else s for s in specs]
+        rig_parameters['external_wrench'] = [float(v) for v in args.external_load]
+    specs = [replace(s, parameters={**s.parameters, **rig_parameters})
+             if s.executable == 'sim_rig' else s for s in specs]
     mode = 'composed' if args.composed else 'processes'
     rclpy.init()
     runner = TrialRunner(loaded['rig'], loaded['protocol'], metadata['trial_id'], args.settle)
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     executor.add_node(runner)
-    spin = threading.Thread(target=executor.spin, daemon=True)
-    spin.start()
+    spin = BackgroundSpin(executor)
     wall0 = time.monotonic()
     try:
         with Graph(specs, log_dir=out / 'logs', mode=mode) as graph:
@@ -151,7 +153,7 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
             stats['faults'] = runner.faults[:50]
             stats['exit_codes'] = graph.stop()
     finally:
-        executor.shutdown()
+        spin.stop()
         runner.destroy_node()
         rclpy.try_shutdown()
     stats['wall_time'] = time.monotonic() - wall0

@@ -60,6 +60,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help='constant wrench on the specimen at the COR, N and N*m '
                         '(e.g. 0 0 -20000 0 0 0 for a 20 kN axial load)')
     p.add_argument('--settle', type=float, default=0.5, help='hold before the protocol, s')
+    p.add_argument('--watchdog', type=float, metavar='S',
+                   help="the rig's stale-command watchdog, s (default: the sim parameter "
+                        "file's, 0.02); a virtual machine whose host preempts it for tens "
+                        "of ms needs more for graph trials")
     p.add_argument('--record-every', type=int, default=1, metavar='N',
                    help='offline: record one cycle in N (default 1: all, as the graph does)')
     p.add_argument('--quiet', action='store_true', help='no progress output')
@@ -68,12 +72,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _load(args) -> dict[str, Any]:
     import hexabio_kinematics as hk
-    from hexabio_sim.params import load_sim_params
+    from hexabio_sim.params import load_sim_params, with_watchdog
     from hexabio_sim.specimen import load_specimen
 
     rig = hk.load_rig(args.rig) if args.rig else hk.default_rig()
-    return {'rig': rig, 'protocol': _protocol(args.protocol),
-            'sim_params': load_sim_params(args.sim_params),
+    params = load_sim_params(args.sim_params)
+    if args.watchdog is not None:
+        params = with_watchdog(params, args.watchdog)
+    return {'rig': rig, 'protocol': _protocol(args.protocol), 'sim_params': params,
             'specimen': load_specimen(rig, args.specimen)}
 
 
@@ -101,7 +107,9 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
         'protocol_source': protocol.source, 'rig': rig.name, 'rig_source': rig.source,
         'specimen': str(args.specimen or 'default'), 'controller': controller,
         'mode': 'offline' if args.offline else ('composed' if args.composed else 'processes'),
-        'external_load': json.dumps(args.external_load), 'project_revision': project_revision(),
+        'external_load': json.dumps(args.external_load),
+        'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout,
+        'project_revision': project_revision(),
         'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'),
     }
     print(f'trial {metadata["trial_id"]}: {protocol.name} ({protocol.duration:.1f} s), '

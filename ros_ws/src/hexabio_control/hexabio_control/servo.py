@@ -161,7 +161,7 @@ class LegServo:
         self._state = np.zeros(13)  # integral (6), blend (6), blend started
         self._integral = self._state[0:6]  # the integrated leg error, m (a view)
         self._blend = self._state[6:12]  # low-passed (sensing - encoder) leg-space error
-        self._T_sp = None
+        self._T_sp = self._T_sp_given = None
         self._sp = np.zeros((4, 6))
         self._twist_sp = self._sp[K.SP_TWIST]
         self._accel_sp = self._sp[K.SP_ACCEL]
@@ -193,7 +193,30 @@ class LegServo:
             return why
         self._T_sp, self._sp = T_sp, sp
         self._twist_sp, self._L_sp, self._accel_sp = sp[K.SP_TWIST], sp[K.SP_L], sp[K.SP_ACCEL]
+        self._T_sp_given = T_sp
         return ''
+
+    def advance_setpoint(self, dt: float) -> bool:
+        """Move the last accepted setpoint on along its own twist by dt s (a first-order
+        hold: p + v dt, exp(w dt) R, twist and acceleration unchanged), for a setpoint
+        stamped dt before the sample being answered. Always from the pose as given, so
+        calls do not accumulate. False (setpoint unchanged) when there is none or the moved
+        pose leaves the stroke."""
+        if self._T_sp is None:
+            return False
+        T0, tw = self._T_sp_given, self._twist_sp
+        T = np.empty((4, 4))
+        T[3] = T0[3]
+        T[:3, 3] = T0[:3, 3] + tw[:3] * dt
+        T[:3, :3] = pin.exp3(tw[3:] * dt) @ T0[:3, :3]
+        T_sp, sp = np.empty((4, 4)), np.empty((4, 6))
+        # the previous twist that keeps the acceleration the kernel derives as it was
+        tw_prev = tw - self._accel_sp * self._ctx[K.SC_DT]
+        if K.servo_setpoint(T, tw.copy(), tw_prev, self._ctx, T_sp, sp) != 0:
+            return False
+        self._T_sp, self._sp = T_sp, sp
+        self._twist_sp, self._L_sp, self._accel_sp = sp[K.SP_TWIST], sp[K.SP_L], sp[K.SP_ACCEL]
+        return True
 
     def _stroke_why(self, L: np.ndarray) -> str:
         bad = np.flatnonzero((L < self._lo) | (L > self._hi))

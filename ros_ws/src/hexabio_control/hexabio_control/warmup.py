@@ -10,18 +10,25 @@ from hexabio_control.servo import CONTROLLERS, LegServo, ServoParams
 from hexabio_kinematics import default_rig, inverse_kinematics
 
 
-def main() -> None:
-    t0 = time.perf_counter()
-    rig = default_rig()
+def prime(rig, controllers=CONTROLLERS) -> None:
+    """Run throwaway servos through the demo's first setpoints, with and without one: a
+    node calls this at start-up, so that loading the kernels from the cache (~20 ms at the
+    first setpoint) does not stall the 1 kHz loop when the first setpoint arrives."""
     protocol = load_protocol(protocol_path('demo'))
     L = inverse_kinematics(rig, rig.T_home)
     T = np.array(rig.T_home)  # writable, as a node's poses are: numba compiles per layout
-    for controller in CONTROLLERS:
+    for controller in controllers:
         servo = LegServo(rig, ServoParams(controller=controller))
+        servo.update(L, np.zeros(6), T, np.zeros(6), np.zeros(6))
         for k in range(3):
             offset, rate = protocol.setpoint(k * 1e-3)
             servo.set_setpoint(*platform_setpoint(rig, offset, rate))
             servo.update(L, np.zeros(6), T, np.zeros(6), np.zeros(6))
+
+
+def main() -> None:
+    t0 = time.perf_counter()
+    prime(default_rig())
     print(f'hexabio_control: kernels ready in {time.perf_counter() - t0:.1f} s')
 
 

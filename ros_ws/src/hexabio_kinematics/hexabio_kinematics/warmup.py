@@ -14,16 +14,23 @@ from .kinematics import forward_kinematics, forward_kinematics_batch, inverse_ki
 from .rig import default_rig
 
 
+def prime_estimator(rig, params=None) -> None:
+    """Run a throwaway estimator through a few samples: a node calls this at start-up, so
+    that loading its kernels from the cache (~20 ms at the first update) does not stall
+    its first 1 kHz callbacks."""
+    est = SensingFrameEstimator(rig) if params is None else SensingFrameEstimator(rig, params)
+    L = inverse_kinematics(rig, rig.T_home, 'sensing')
+    for k in range(3):
+        est.update(k * 1e-3, L.copy(), np.zeros(6))
+
+
 def main() -> None:
     t0 = time.perf_counter()
     rig = default_rig()  # compiles ik, jacobian, det6 while validating the home pose
     forward_kinematics(rig, [0.5] * 6)
     jacobian(rig, rig.T_home)
     forward_kinematics_batch(rig, [[0.5] * 6])
-    est = SensingFrameEstimator(rig)
-    L = inverse_kinematics(rig, rig.T_home, 'sensing')
-    for k in range(3):
-        est.update(k * 1e-3, L, np.zeros(6))
+    prime_estimator(rig)
     print(f'hexabio_kinematics: kernels ready in {time.perf_counter() - t0:.1f} s')
 
 

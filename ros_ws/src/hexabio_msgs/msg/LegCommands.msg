@@ -2,7 +2,7 @@
 # Leg order is the rig file's leg order (0..5).
 
 uint8 MODE_HOLD=0      # brake and hold the current length; setpoints ignored
-uint8 MODE_POSITION=1  # length with velocity feed-forward
+uint8 MODE_POSITION=1  # length, moving on at velocity until the next command (PVT)
 uint8 MODE_VELOCITY=2
 uint8 MODE_FORCE=3
 

@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 MODE_HOLD = 0      # brake and hold the current length; setpoints ignored
-MODE_POSITION = 1  # length, with velocity and force feed-forward
+MODE_POSITION = 1  # length (moving on at the velocity until the next command), force ff
 MODE_VELOCITY = 2  # velocity, with force feed-forward
 MODE_FORCE = 3     # axial force (motor torque)
 MODES = (MODE_HOLD, MODE_POSITION, MODE_VELOCITY, MODE_FORCE)

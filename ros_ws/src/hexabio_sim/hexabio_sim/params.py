@@ -177,6 +177,13 @@ def sim_params_from_dict(data: Any, source: str = '<dict>') -> SimParams:
         raise SimParamsError(format_validation(err, f'sim parameter file {source}')) from None
 
 
+def with_watchdog(params: SimParams, timeout: float) -> SimParams:
+    """A copy with limits.watchdog_timeout = timeout (s), validated."""
+    data = params.model_dump()
+    data['limits']['watchdog_timeout'] = timeout
+    return sim_params_from_dict(data, 'watchdog_timeout override')
+
+
 def default_sim_params_path() -> Path:
     return Path(str(resources.files('hexabio_sim') / 'config' / 'sim_default.yaml'))
 

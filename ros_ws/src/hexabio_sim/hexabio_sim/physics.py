@@ -471,6 +471,10 @@ def _drives(h, x, prm, inp):
             t_ref = min(tpk, max(-tpk, inp[I_FORCE + i] / gamma))
         else:
             if mode == MODE_POSITION:
+                # position-velocity command: between commands the drive moves its position
+                # reference on at the commanded velocity (PVT), so a late command does not
+                # leave a moving leg pulling back to a stale length
+                inp[I_LEN + i] += h * inp[I_VEL + i]
                 L = x[X_LNUT + i]
                 Lq = res * math.floor(L / res + 0.5) if res > 0.0 else L
                 vmax = prm[P_VMAX]

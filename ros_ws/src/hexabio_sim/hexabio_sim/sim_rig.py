@@ -10,7 +10,10 @@ estimates and the load cell at the current simulated time.
 Safe hold (architecture.md): the legs brake on an invalid command (STATUS_FAULT), a nut
 leaving the stroke (STATUS_FAULT) and, once a first valid command has armed it, the
 watchdog when no command came for longer than params.limits.watchdog_timeout
-(STATUS_HOLDING, fault 'stale command: ...'). A later valid command releases the hold
+(STATUS_HOLDING, fault 'stale command: ...'). The watchdog counts the rig's own cycles, as
+an FPGA counts its ticks: a write() longer than the shortest one so far (the rig's loop was
+itself late and catches up) adds one cycle, not its whole dt, so a rig that was not running
+does not blame the command stream. A later valid command releases the hold
 (a MODE_HOLD command keeps the legs held) and clears the fault; ``fault_count`` and
 ``invalid_command_count`` keep the history.
 """
@@ -117,7 +120,8 @@ class SimRig(HardwareInterface):
         self._time = 0.0
         self._status = STATUS_HOLDING
         self._fault = ''
-        self._last_command_time: float | None = None
+        self._idle: float | None = None  # s without a command, in counted cycles
+        self._cycle = math.inf  # the shortest write() dt so far: one cycle
         self.invalid_command_count = 0
         self.fault_count = 0
         self._load_cell = LoadCell(self.params.load_cell, self._T_lc_cor,
@@ -172,13 +176,15 @@ class SimRig(HardwareInterface):
             self._require_configured()
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f'dt must be a positive number of seconds, got {dt!r}')
+        self._cycle = min(self._cycle, dt)
         if command is not None:
             self._accept(command)
-        elif self._last_command_time is not None and self._fault == '':
-            idle = self._time - self._last_command_time
-            if idle > self._limits_timeout() + _TIME_EPS:
+        elif self._idle is not None and self._fault == '':
+            if self._idle > self._limits_timeout() + _TIME_EPS:
                 self._hold(STATUS_HOLDING,
-                           f'stale command: no leg command for {idle * 1e3:.0f} ms')
+                           f'stale command: no leg command for {self._idle * 1e3:.0f} ms')
+        if self._idle is not None:
+            self._idle += self._cycle
         if not self._constant_specimen:
             self._refresh_specimen()
         n = max(1, round(dt * self._rate))
@@ -218,7 +224,7 @@ class SimRig(HardwareInterface):
             self.invalid_command_count += 1
             self._hold(STATUS_FAULT, f'invalid command: {err}')
             return
-        self._last_command_time = self._time
+        self._idle = 0.0
         self._status = STATUS_HOLDING if cmd.mode == MODE_HOLD else STATUS_OK
         self._fault = ''
 

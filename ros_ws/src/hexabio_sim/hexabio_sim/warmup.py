@@ -3,19 +3,29 @@ from __future__ import annotations
 
 import time
 
-from hexabio_kinematics import default_rig
-from hexabio_sim.hardware import LegCommand, MODE_HOLD
+import numpy as np
+
+from hexabio_kinematics import default_rig, inverse_kinematics
+from hexabio_sim.hardware import LegCommand, MODE_HOLD, MODE_POSITION
 from hexabio_sim.sim_rig import SimRig
 from hexabio_sim.specimen import load_specimen
 
 
+def prime(rig, params=None, specimen=None) -> None:
+    """A throwaway SimRig through a hold and a position command (a node calls this at
+    start-up: the first command then finds its kernels loaded)."""
+    sim = SimRig(rig, params, specimen or load_specimen(rig))
+    sim.configure()
+    L = inverse_kinematics(rig, rig.T_home)
+    for k, mode in enumerate((MODE_HOLD, MODE_POSITION, MODE_POSITION)):
+        sim.read(k * 1e-3, 1e-3)
+        sim.write(k * 1e-3, 1e-3, LegCommand(stamp=k * 1e-3, mode=mode, length=L.copy(),
+                                             velocity=np.zeros(6), force=np.zeros(6)))
+
+
 def main() -> None:
     t0 = time.perf_counter()
-    rig = default_rig()
-    sim = SimRig(rig, specimen=load_specimen(rig))
-    sim.configure()
-    sim.read(0.0, 1e-3)
-    sim.write(0.0, 1e-3, LegCommand(stamp=0.0, mode=MODE_HOLD))
+    prime(default_rig())
     print(f'hexabio_sim: kernels ready in {time.perf_counter() - t0:.1f} s')
 
 

@@ -27,6 +27,7 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from hexabio_bringup.graph import NodeSpec, parameter_args
+from hexabio_kinematics.nodes.common import GIL_SWITCH_INTERVAL
 
 
 def _node_class(plugin: str):
@@ -59,6 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
     threading.Thread(target=_read_commands, args=(commands,), daemon=True).start()
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)  # as each node's own process sets it
     executor = MultiThreadedExecutor()
     nodes = {}
     try:

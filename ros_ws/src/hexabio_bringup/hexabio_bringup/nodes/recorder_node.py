@@ -35,7 +35,6 @@ import time
 
 import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -48,7 +47,7 @@ from hexabio_bringup.introspection import message_class, publisher_qos
 from hexabio_bringup.recording import (check_output, DEFAULT_TOPICS_REGEX, parse_metadata,
                                        RecorderConfigError, status_json, STATUS_TOPIC,
                                        topic_filter)
-from hexabio_kinematics.nodes.common import declare, run
+from hexabio_kinematics.nodes.common import declare, make_executor, run
 
 STATUS_PERIOD = 1.0  # s
 TAKE_LIMIT = 1000  # messages per topic per take: a backlog cannot starve the timers
@@ -236,7 +235,7 @@ def main(args=None) -> int:
     node = None
     try:
         node = RecorderNode()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while not stop:
             executor.spin_once(timeout_sec=0.1)

@@ -1,9 +1,16 @@
 """leg_servo: platform pose setpoint -> IK -> leg commands at 1 kHz.
 
-Runs one cycle per sensor sample: on legs/state for ``siso`` (actuator encoders), on
-platform/twist (the estimator's last output for that sample) for ``decoupled`` and
-``dynamics_pd``. Each command carries the sequence number of the leg state it answers,
-so the rig can tell a late command from a fresh one.
+Runs one cycle per leg state (legs/state, 1 kHz) and answers it with one leg command that
+carries the state's sequence number, so the rig can tell a late command from a fresh one.
+
+The sensing-frame pose and twist that ``decoupled`` and ``dynamics_pd`` need come from the
+same SensingFrameEstimator core the sensing_frame_estimator node runs, fed here from the
+sensing-leg lengths of the very leg state being answered. The inner loop is then one round
+trip (rig -> servo -> rig) instead of two hops plus the estimator's: each hop between
+processes costs ~0.2-0.4 ms on a 2-core virtual machine, and a 1 kHz loop has 1 ms. The
+estimator node's topics serve the recorder, lab tools and the slower outer loops.
+``dynamics_pd`` also takes load_cell/wrench for its feed-forward (expressed at the COR by
+the same core).
 """
 from __future__ import annotations
 
@@ -16,10 +23,16 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from hexabio_control.servo import CONTROLLERS, LegServo, MODE_HOLD, ServoParams
+from hexabio_control.warmup import prime
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.nodes.common import (BurstLog, declare, pose_to_matrix,
-                                             publish_diagnostics, QOS_EVENTS, QOS_STREAM, run,
-                                             TOPICS, twist_to_array, wrench_to_array)
+from hexabio_kinematics.estimator import SensingFrameEstimator
+from hexabio_kinematics.warmup import prime_estimator
+from hexabio_kinematics.nodes.common import (BurstLog, declare, estimator_parameters,
+                                             publish_diagnostics, QOS_CONTROL, QOS_EVENTS,
+                                             QOS_STREAM, run,
+                                             TOPICS)
+from hexabio_kinematics.nodes.wire import (leg_commands_bytes, LegStatesView, read_pose,
+                                           read_spatial, WireError)
 
 _TUNABLE = ('kp', 'ki', 'kd', 'max_velocity', 'max_force')
 
@@ -42,25 +55,28 @@ class LegServoNode(Node):
                                     'leg velocity limit, m/s'),
             'max_force': declare(self, 'max_force', d.max_force, 'leg force limit, N'),
         }
+        self.hold_limit = declare(
+            self, 'setpoint_hold_limit', 0.02,
+            'a setpoint stamped up to this long (s) before the leg state being answered is '
+            'moved on along its twist to the state\'s stamp; older ones are used as they are')
+        estimator = estimator_parameters(self)
         self.rig = load_rig(rig_file) if rig_file else default_rig()
         self.core = LegServo(self.rig, ServoParams(**values))  # raises naming a bad value
+        self.estimator = SensingFrameEstimator(self.rig, estimator)
+        prime(self.rig, (self.core.params.controller,))  # kernels loaded before the loop
+        prime_estimator(self.rig, estimator)
         self._burst = BurstLog(self.get_logger())
-        self._legs: LegStates | None = None
-        self._T = self._twist = None
-        self._wrench_cor = None
+        self._wrench_lc = np.zeros(6)
         self._sp_twist = np.zeros(6)
-        self._cmd = LegCommands()
+        self._sp_stamp = None  # stamp of the last accepted setpoint, s
         self.pub_cmd = self.create_publisher(LegCommands, TOPICS['legs_command'], QOS_STREAM)
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
         self.create_subscription(TwistStamped, TOPICS['setpoint_twist'], self._on_sp_twist,
-                                 QOS_STREAM)
+                                 QOS_CONTROL, raw=True)
         self.create_subscription(PoseStamped, TOPICS['setpoint_pose'], self._on_sp_pose,
-                                 QOS_STREAM)
-        self.create_subscription(LegStates, TOPICS['legs_state'], self._on_legs, QOS_STREAM)
-        self.create_subscription(PoseStamped, TOPICS['platform_pose'], self._on_pose,
-                                 QOS_STREAM)
-        self.create_subscription(TwistStamped, TOPICS['platform_twist'], self._on_twist,
-                                 QOS_STREAM)
+                                 QOS_CONTROL, raw=True)
+        self.create_subscription(LegStates, TOPICS['legs_state'], self._on_legs, QOS_CONTROL,
+                                 raw=True)
         self._wrench_sub = None
         self._watch_wrench()
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -81,61 +97,77 @@ class LegServoNode(Node):
             new = ServoParams(**{**current, **changes})
         except (TypeError, ValueError) as err:
             return SetParametersResult(successful=False, reason=str(err))
+        prime(self.rig, (new.controller,))
         self.core = LegServo(self.rig, new)  # a new controller starts from a clean state
+        self.estimator.reset()
         self._watch_wrench()
         return SetParametersResult(successful=True)
 
     def _watch_wrench(self) -> None:
-        """Subscribe to the specimen wrench only for dynamics_pd, the one law that uses it
+        """Subscribe to the load-cell wrench only for dynamics_pd, the one law that uses it
         (a 1 kHz callback costs CPU the rig's loop needs)."""
         if self.core.params.controller == 'dynamics_pd' and self._wrench_sub is None:
             self._wrench_sub = self.create_subscription(
-                WrenchStamped, TOPICS['specimen_wrench'], self._on_wrench, QOS_STREAM)
+                WrenchStamped, TOPICS['load_cell_wrench'], self._on_wrench, QOS_CONTROL,
+                raw=True)
 
-    # ---- inputs ---------------------------------------------------------------------
-    def _on_sp_twist(self, msg: TwistStamped) -> None:
-        self._sp_twist = twist_to_array(msg.twist)
+    # ---- inputs (raw CDR: see nodes/wire.py) -----------------------------------------
+    def _refused(self, topic: str, err: Exception) -> None:
+        if self._burst.report(topic, str(err)):
+            self._fault(Fault.FAULT_INVALID_INPUT, topic, str(err))
 
-    def _on_sp_pose(self, msg: PoseStamped) -> None:
-        why = self.core.set_setpoint(pose_to_matrix(msg.pose), self._sp_twist)
-        if why and self._burst.report('setpoint', why):
+    def _on_sp_twist(self, data: bytes) -> None:
+        try:
+            self._sp_twist = read_spatial(data, TwistStamped)[1]
+        except WireError as err:
+            self._refused('setpoint/twist', err)
+
+    def _on_sp_pose(self, data: bytes) -> None:
+        try:
+            stamp, T = read_pose(data)
+        except WireError as err:
+            self._refused('setpoint/pose', err)
+            return
+        why = self.core.set_setpoint(T, self._sp_twist)
+        if not why:
+            self._sp_stamp = stamp
+        elif self._burst.report('setpoint', why):
             self._fault(Fault.FAULT_INVALID_INPUT, 'setpoint/pose', why)
 
-    def _on_pose(self, msg: PoseStamped) -> None:
-        self._T = pose_to_matrix(msg.pose)
-
-    def _on_wrench(self, msg: WrenchStamped) -> None:
-        self._wrench_cor = wrench_to_array(msg.wrench)
-
-    def _on_legs(self, msg: LegStates) -> None:
-        self._legs = msg
-        if self.core.params.controller == 'siso':
-            self._cycle()
-
-    def _on_twist(self, msg: TwistStamped) -> None:
-        self._twist = twist_to_array(msg.twist)
-        if self.core.params.controller != 'siso':
-            self._cycle()
-
-    # ---- output ---------------------------------------------------------------------
-    def _cycle(self) -> None:
-        legs = self._legs
-        if legs is None:
+    def _on_wrench(self, data: bytes) -> None:
+        try:
+            w = read_spatial(data, WrenchStamped)[1]
+        except WireError as err:
+            self._refused('load_cell/wrench', err)
             return
-        out = self.core.update(legs.actuator_length, legs.actuator_velocity, self._T,
-                               self._twist, self._wrench_cor)
+        if np.isfinite(w).all():
+            self._wrench_lc = w
+        elif self._burst.report('load_cell/wrench', 'non-finite wrench refused'):
+            self._fault(Fault.FAULT_INVALID_INPUT, 'load_cell/wrench', 'non-finite wrench')
+
+    # ---- the cycle ------------------------------------------------------------------
+    def _on_legs(self, data: bytes) -> None:
+        """Estimate the platform from this state's sensing legs, run the servo, answer."""
+        try:
+            legs = LegStatesView(data)
+        except WireError as err:
+            self._refused('legs/state', err)
+            return
+        est = self.estimator.update(legs.stamp, legs.sensing_length, self._wrench_lc)
+        if self._sp_stamp is not None:  # the setpoint at this state's time, not at arrival
+            lag = legs.stamp - self._sp_stamp
+            if 0.0 < lag <= self.hold_limit:
+                self.core.advance_setpoint(lag)
+        if not est.ok and self._burst.report('sensing FK', est.error):
+            self._fault(Fault.FAULT_INVALID_INPUT, 'sensing_length', est.error)
+        out = self.core.update(legs.actuator_length, legs.actuator_velocity,
+                               est.T_base_platform if est.ok else None,
+                               est.twist_platform if est.ok else None, est.wrench_cor)
         if out.mode == MODE_HOLD and out.reason and self._burst.report('hold', out.reason):
             self._fault(Fault.FAULT_LIMIT, '', f'holding: {out.reason}', Fault.SEVERITY_WARN)
-        c = self._cmd
-        c.header.stamp = legs.header.stamp
-        c.header.frame_id = ''
-        c.mode = out.mode
-        c.length = out.length
-        c.velocity = out.velocity
-        c.force = out.force
-        c.redundant_mode = MODE_HOLD
-        c.sequence = legs.sequence
-        self.pub_cmd.publish(c)
+        self.pub_cmd.publish(leg_commands_bytes(legs.stamp_pair, out.mode, out.length,
+                                                out.velocity, out.force, MODE_HOLD,
+                                                legs.sequence))
         self.commands_sent += 1
 
     def _fault(self, code: int, field: str, message: str,
@@ -149,6 +181,7 @@ class LegServoNode(Node):
         c = self.core.counters
         return {'commands_sent': self.commands_sent, 'holds': c.holds,
                 'rejected_setpoints': c.rejected_setpoints, 'saturated': c.saturated,
+                'fk_failures': self.estimator.fk_failures,
                 'controller': self.core.params.controller}
 
     def close(self) -> None:

@@ -1,5 +1,6 @@
-"""What every hexabio node shares: topic names, QoS, message <-> array conversions, a
-parameter helper, burst-limited logging and the standard main().
+"""What every hexabio node shares: topic names, QoS, parameter helpers, burst-limited
+logging, diagnostics, the executor and the standard main(). Message <-> array conversions
+for the 1 kHz streams are in wire.py (raw CDR).
 
 Only node code imports this module (it imports rclpy); cores never do.
 """
@@ -10,10 +11,6 @@ import sys
 import time
 from typing import Any, Callable
 
-from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
-import numpy as np
-import pinocchio as pin
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -44,71 +41,13 @@ FRAMES = {'base': 'base', 'platform': 'platform', 'load_cell': 'load_cell',
 # of history let a reader that stalls briefly catch up instead of losing samples.
 QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE)
+# What a control loop subscribes with: the newest sample only (a late loop must not work
+# through a backlog of stale states) and best effort, so the reliable publisher keeps no
+# acknowledgement state for it (the recorder's reliable subscription still gets all).
+QOS_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.BEST_EFFORT)
 QOS_EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE)
-
-
-# ---- time ---------------------------------------------------------------------------
-def stamp_to_sec(stamp: Time) -> float:
-    return stamp.sec + 1e-9 * stamp.nanosec
-
-
-def sec_to_stamp(t: float) -> Time:
-    ns = int(round(t * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-# ---- geometry -----------------------------------------------------------------------
-def pose_to_matrix(pose) -> np.ndarray:
-    """geometry_msgs/Pose -> 4x4."""
-    q = pose.orientation
-    T = np.eye(4)
-    T[:3, :3] = pin.Quaternion(q.w, q.x, q.y, q.z).normalized().matrix()
-    T[:3, 3] = (pose.position.x, pose.position.y, pose.position.z)
-    return T
-
-
-def matrix_to_pose_stamped(T: np.ndarray, stamp: Time, frame_id: str,
-                           msg: PoseStamped | None = None) -> PoseStamped:
-    msg = PoseStamped() if msg is None else msg
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    p = msg.pose.position
-    p.x, p.y, p.z = float(T[0, 3]), float(T[1, 3]), float(T[2, 3])
-    q = pin.Quaternion(T[:3, :3])
-    o = msg.pose.orientation
-    o.x, o.y, o.z, o.w = float(q.x), float(q.y), float(q.z), float(q.w)
-    return msg
-
-
-def twist_to_array(twist) -> np.ndarray:
-    lin, ang = twist.linear, twist.angular
-    return np.array([lin.x, lin.y, lin.z, ang.x, ang.y, ang.z])
-
-
-def array_to_twist_stamped(v: np.ndarray, stamp: Time, frame_id: str) -> TwistStamped:
-    msg = TwistStamped()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    t = msg.twist
-    t.linear.x, t.linear.y, t.linear.z = float(v[0]), float(v[1]), float(v[2])
-    t.angular.x, t.angular.y, t.angular.z = float(v[3]), float(v[4]), float(v[5])
-    return msg
-
-
-def wrench_to_array(wrench) -> np.ndarray:
-    f, m = wrench.force, wrench.torque
-    return np.array([f.x, f.y, f.z, m.x, m.y, m.z])
-
-
-def array_to_wrench_stamped(w: np.ndarray, stamp: Time, frame_id: str) -> WrenchStamped:
-    msg = WrenchStamped()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    f, m = msg.wrench.force, msg.wrench.torque
-    f.x, f.y, f.z = float(w[0]), float(w[1]), float(w[2])
-    m.x, m.y, m.z = float(w[3]), float(w[4]), float(w[5])
-    return msg
 
 
 # ---- parameters -----------------------------------------------------------------------
@@ -116,6 +55,23 @@ def declare(node: Node, name: str, default: Any, description: str, **constraints
     """Declare a parameter with a descriptor (units in the description) and return it."""
     desc = ParameterDescriptor(description=description, **constraints)
     return node.declare_parameter(name, default, desc).value
+
+
+def estimator_parameters(node: Node):
+    """Declare the sensing-frame estimator's parameters; returns its EstimatorParams.
+    Every node that runs the estimator core declares the same ones."""
+    from hexabio_kinematics.estimator import EstimatorParams
+
+    d = EstimatorParams()
+    accel_t = declare(node, 'accel_std_translation', d.accel_std[0],
+                      'Kalman filter white-noise acceleration, m/s^2')
+    accel_r = declare(node, 'accel_std_rotation', d.accel_std[1],
+                      'Kalman filter white-noise angular acceleration, rad/s^2')
+    meas_t = declare(node, 'measurement_std_translation', d.measurement_std[0],
+                     'sensing-frame position noise, m')
+    meas_r = declare(node, 'measurement_std_rotation', d.measurement_std[1],
+                     'sensing-frame orientation noise, rad')
+    return EstimatorParams(measurement_std=(meas_t, meas_r), accel_std=(accel_t, accel_r))
 
 
 # ---- logging ----------------------------------------------------------------------------
@@ -193,6 +149,45 @@ def _print_help(node: Node, doc: str) -> None:
         print(f'  {name} (default {p.value!r}): {desc}')
 
 
+# A thread that wants the GIL waits for the holder to release it, at most this long: the
+# default 5 ms would let any busy thread delay a 1 kHz callback by five periods.
+GIL_SWITCH_INTERVAL = 1e-4  # s
+
+
+def make_executor():
+    """The executor every hexabio node is spun by: rclpy's EventsExecutor (callbacks
+    dispatched from C++), which costs a third of the CPU per message of the Python
+    SingleThreadedExecutor (measured: a 1 kHz echo node 11 % of a core vs 23 %)."""
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:  # an rclpy without it
+        from rclpy.executors import SingleThreadedExecutor as EventsExecutor
+    return EventsExecutor()
+
+
+class BackgroundSpin:
+    """Spin ``executor`` on a daemon thread until stop(): spin_once with a timeout, so the
+    thread ends between callbacks and the executor can then be shut down safely."""
+
+    def __init__(self, executor):
+        import threading
+
+        self.executor = executor
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name='spin', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and rclpy.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.executor.shutdown()
+
+
 def run(node_factory: Callable[[], Node], args=None) -> int:
     """Standard node main: init, spin, clean shutdown on Ctrl-C (SIGINT) or SIGTERM.
 
@@ -208,14 +203,16 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
-    node = None
+    node = executor = None
     try:
         node = node_factory()
         if want_help:
             _print_help(node, sys.modules[node_factory.__module__].__doc__)
             return 0
+        executor = make_executor()
+        executor.add_node(node)
         while not stop and rclpy.ok():
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -223,6 +220,10 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+            if executor is not None:
+                executor.remove_node(node)
             node.destroy_node()
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
     return 0

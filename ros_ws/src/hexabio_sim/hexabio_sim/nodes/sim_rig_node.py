@@ -21,14 +21,15 @@ import rclpy
 from rclpy.node import Node
 
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.nodes.common import (array_to_wrench_stamped, declare, FRAMES,
-                                             matrix_to_pose_stamped, publish_diagnostics,
-                                             QOS_EVENTS, QOS_STREAM, run, sec_to_stamp,
-                                             TOPICS)
+from hexabio_kinematics.nodes.common import (declare, FRAMES, publish_diagnostics,
+                                             QOS_CONTROL, QOS_EVENTS, QOS_STREAM, run, TOPICS)
+from hexabio_kinematics.nodes.wire import (LegCommandsView, legs_state_bytes, pose_bytes,
+                                           stamp_pair, WireError, wrench_bytes)
 from hexabio_sim.hardware import LegCommand, STATUS_FAULT
-from hexabio_sim.params import load_sim_params
+from hexabio_sim.params import load_sim_params, with_watchdog
 from hexabio_sim.sim_rig import SimRig
 from hexabio_sim.specimen import load_specimen
+from hexabio_sim.warmup import prime
 
 _RING = 4096  # publish times kept for latency matching, cycles
 
@@ -43,11 +44,17 @@ class SimRigNode(Node):
         specimen_file = declare(self, 'specimen_file', '',
                                 'specimen YAML; empty = the default linear specimen')
         self.rate = declare(self, 'rate', 1000.0, 'publish and control rate, Hz')
+        watchdog = declare(self, 'watchdog_timeout', 0.0,
+                           'stale-command watchdog, s; 0 = the sim parameter file\'s')
         external = declare(self, 'external_wrench', [0.0] * 6,
                            'constant wrench on the specimen at the COR, N and N*m')
         self.rig = load_rig(rig_file) if rig_file else default_rig()
-        self.core = SimRig(self.rig, load_sim_params(params_file or None),
-                           load_specimen(self.rig, specimen_file or None))
+        params = load_sim_params(params_file or None)
+        if watchdog:
+            params = with_watchdog(params, watchdog)  # raises naming a bad value
+        specimen = load_specimen(self.rig, specimen_file or None)
+        prime(self.rig, params, specimen)  # kernels loaded before the loop starts
+        self.core = SimRig(self.rig, params, specimen)
         self.core.configure()
         if len(external) != 6 or not np.all(np.isfinite(external)):
             raise ValueError('external_wrench: must be 6 finite numbers (N, N*m)')
@@ -60,25 +67,30 @@ class SimRigNode(Node):
                                                QOS_STREAM)
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
         self.create_subscription(LegCommands, TOPICS['legs_command'], self._on_command,
-                                 QOS_STREAM)
+                                 QOS_CONTROL, raw=True)
         self._lock = threading.Lock()
         self._cmd: LegCommand | None = None
         self._cmd_seq = -1
         self._published_at = np.zeros(_RING)
         self._latency: list[float] = []
-        self.cycles = self.late = self.overruns = 0
+        self.cycles = self.late = self.overruns = self.invalid_messages = 0
         publish_diagnostics(self, self.diagnostics, lambda: self.core.fault or 'ok')
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name='sim_rig_loop', daemon=True)
         self._thread.start()
         self.get_logger().info(f'simulating rig {self.rig.name!r} at {self.rate:g} Hz')
 
-    def _on_command(self, msg: LegCommands) -> None:
+    def _on_command(self, data: bytes) -> None:
         received = time.monotonic()
+        try:
+            msg = LegCommandsView(data)
+        except WireError as err:
+            self.invalid_messages += 1
+            self.get_logger().warning(f'legs/command refused: {err}', throttle_duration_sec=1.0)
+            return
         seq = msg.sequence
-        cmd = LegCommand(stamp=msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
-                         mode=msg.mode, length=np.array(msg.length),
-                         velocity=np.array(msg.velocity), force=np.array(msg.force),
+        cmd = LegCommand(stamp=msg.stamp, mode=msg.mode, length=msg.length,
+                         velocity=msg.velocity, force=msg.force,
                          redundant_mode=msg.redundant_mode,
                          redundant_length=msg.redundant_length,
                          redundant_velocity=msg.redundant_velocity,
@@ -102,7 +114,7 @@ class SimRigNode(Node):
         advances the physics over the whole elapsed time, counting the skipped cycles as
         overruns. Simulated time stays wall time."""
         dt = 1.0 / self.rate
-        state_msg = LegStates()
+        frame_lc, frame_base = FRAMES['load_cell'], FRAMES['base']
         t0_wall = time.time()
         t0 = time.monotonic()
         last_status = None
@@ -115,22 +127,13 @@ class SimRigNode(Node):
             self.overruns += k - k_prev - 1 if k_prev >= 0 else 0
             t = k * dt
             s = self.core.read(t, dt)
-            stamp = sec_to_stamp(t0_wall + t)
-            m = state_msg
-            m.header.stamp = stamp
-            m.actuator_length, m.actuator_velocity = s.actuator_length, s.actuator_velocity
-            m.actuator_force = s.actuator_force
-            m.sensing_length, m.sensing_velocity = s.sensing_length, s.sensing_velocity
-            m.redundant_length = float(s.redundant_length)
-            m.redundant_velocity = float(s.redundant_velocity)
-            m.redundant_force = float(s.redundant_force)
-            m.status, m.sequence = s.status, seq
+            stamp = stamp_pair(t0_wall + t)
+            state = legs_state_bytes(stamp, s, seq)
             self._published_at[seq % _RING] = time.monotonic()
-            self.pub_state.publish(m)
-            self.pub_wrench.publish(array_to_wrench_stamped(s.wrench_load_cell, stamp,
-                                                            FRAMES['load_cell']))
-            self.pub_truth.publish(matrix_to_pose_stamped(self.core.true_specimen_pose(),
-                                                          stamp, FRAMES['base']))
+            self.pub_state.publish(state)
+            self.pub_wrench.publish(wrench_bytes(s.wrench_load_cell, stamp, frame_lc))
+            self.pub_truth.publish(pose_bytes(self.core.true_specimen_pose(), stamp,
+                                              frame_base))
             if (s.status, s.fault) != last_status:
                 last_status = (s.status, s.fault)
                 if s.fault:
@@ -165,6 +168,7 @@ class SimRigNode(Node):
                 'latency_p99_us': (float(np.percentile(lat, 99) * 1e6) if lat.size
                                    else float('nan')),
                 'invalid_commands': self.core.invalid_command_count,
+                'invalid_messages': self.invalid_messages,
                 'status': self.core.status}
 
     def close(self) -> None:
