@@ -11,11 +11,13 @@ from functools import lru_cache
 import json
 import os
 from pathlib import Path
+import struct
 import threading
 from typing import Any, Iterable
 
 import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import get_typestore, get_types_from_msg, Stores
 from ruamel.yaml import YAML
 from scipy.spatial.transform import Rotation
@@ -87,6 +89,113 @@ def typestore(directory: str | Path | None = None):
 
 
 # -- writing ---------------------------------------------------------------------------------
+_MESSAGE = struct.Struct('<BQHIQQ')  # MCAP Message record: opcode, length, channel, seq, times
+_CHUNK_LIMIT = 2**20  # bytes: rosbags' chunk size
+
+
+class FastMcapWriter(McapWriter):
+    """rosbags' MCAP storage writer with the per-message work done in one struct call, a
+    block of fixed-size messages written at once (numpy) and the message indexes packed in
+    one call: the same file, bytes for bytes, in a fraction of the time (rosbags spends
+    ~7 us per message in BytesIO and int.to_bytes calls)."""
+
+    def write(self, connection, timestamp: int, data) -> None:
+        chunk = self.chunk
+        if timestamp < self.message_start_time:
+            self.message_start_time = timestamp
+        if timestamp > self.message_end_time:
+            self.message_end_time = timestamp
+        self.channel_stats[connection.id] += 1
+        if timestamp < chunk.message_start_time:
+            chunk.message_start_time = timestamp
+        if timestamp > chunk.message_end_time:
+            chunk.message_end_time = timestamp
+        bio = chunk.bio
+        chunk.msgs[connection.id].append((timestamp, bio.tell()))
+        bio.write(_MESSAGE.pack(0x05, 22 + len(data), connection.id, 0, timestamp, timestamp))
+        bio.write(data)
+        if bio.tell() > _CHUNK_LIMIT:
+            self.close_chunk()
+
+    def write_block(self, connection, timestamps: np.ndarray, payloads: np.ndarray) -> None:
+        """Messages of one connection: timestamps (n,) int ns, payloads (n, size) uint8."""
+        n, size = payloads.shape
+        rec = np.dtype([('op', 'u1'), ('len', '<u8'), ('cid', '<u2'), ('seq', '<u4'),
+                        ('log', '<u8'), ('pub', '<u8'), ('data', 'u1', (size,))])
+        a = 0
+        while a < n:
+            chunk = self.chunk
+            # as many as write() would put in this chunk: it closes the chunk after the
+            # first message that takes it past the limit
+            m = min(n - a, max(0, _CHUNK_LIMIT - chunk.bio.tell()) // rec.itemsize + 1)
+            t = np.asarray(timestamps[a:a + m], dtype=np.int64)
+            block = np.empty(m, dtype=rec)
+            block['op'], block['len'], block['cid'], block['seq'] = 0x05, 22 + size, \
+                connection.id, 0
+            block['log'] = block['pub'] = t
+            block['data'] = payloads[a:a + m]
+            lo, hi = int(t.min()), int(t.max())
+            self.message_start_time = min(self.message_start_time, lo)
+            self.message_end_time = max(self.message_end_time, hi)
+            chunk.message_start_time = min(chunk.message_start_time, lo)
+            chunk.message_end_time = max(chunk.message_end_time, hi)
+            self.channel_stats[connection.id] += m
+            offsets = chunk.bio.tell() + rec.itemsize * np.arange(m)
+            chunk.msgs[connection.id].extend(zip(t.tolist(), offsets.tolist()))
+            chunk.bio.write(block.tobytes())
+            if chunk.bio.tell() > _CHUNK_LIMIT:
+                self.close_chunk()
+            a += m
+
+    def close_chunk(self) -> None:
+        """rosbags' close_chunk (same records), with each channel's message index packed in
+        one numpy call instead of two int.to_bytes calls per message."""
+        from io import BytesIO
+
+        from rosbags.rosbag2.storage_mcap import (PendingChunk, write_record, write_string,
+                                                  write_uint16, write_uint32, write_uint64)
+        chunk = self.chunk
+        rec = BytesIO()
+        write_uint64(rec, chunk.message_start_time)
+        write_uint64(rec, chunk.message_end_time)
+        write_uint64(rec, chunk.bio.tell())
+        write_uint32(rec, 0)
+        compressed = self.compressor(chunk.bio.getvalue())
+        write_string(rec, self.compression)
+        write_uint64(rec, len(compressed))
+        rec.write(compressed)
+        chunk_start = self.bio.tell()
+        write_record(self.bio, 0x06, rec)
+        chunk_end = self.bio.tell()
+        offsets = []
+        for cid, msgs in chunk.msgs.items():
+            offsets.append((cid, self.bio.tell()))
+            rec = BytesIO()
+            write_uint16(rec, cid)
+            write_uint32(rec, len(msgs) * 16)
+            rec.write(np.asarray(msgs, dtype='<u8').tobytes())
+            write_record(self.bio, 0x07, rec)
+        rec = BytesIO()
+        write_uint64(rec, chunk.message_start_time)
+        write_uint64(rec, chunk.message_end_time)
+        write_uint64(rec, chunk_start)
+        write_uint64(rec, chunk_end - chunk_start)
+        write_uint32(rec, len(offsets) * 10)
+        for cid, offset in offsets:
+            write_uint16(rec, cid)
+            write_uint64(rec, offset)
+        write_uint64(rec, self.bio.tell() - chunk_end)
+        write_string(rec, self.compression)
+        write_uint64(rec, len(compressed))
+        write_uint64(rec, chunk.bio.tell())
+        self.chunks.append(rec)
+        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), type(chunk.msgs)(list))
+
+
+class _FastWriter(Writer):
+    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: FastMcapWriter}
+
+
 def _custom_value(value: Any) -> str:
     return value if isinstance(value, str) else json.dumps(value)
 
@@ -108,7 +217,7 @@ class BagWriter:
                  store=None):
         self.path = Path(path)
         self._store = store or typestore()
-        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer = _FastWriter(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         for key, value in (metadata or {}).items():
             self._writer.set_custom_data(str(key), _custom_value(value))
         self._writer.open()
@@ -162,6 +271,21 @@ class BagWriter:
             if conn is None:
                 raise BagError(f'write_raw to undeclared topic {topic}: call add_topic')
             self._writer.write(conn, int(t_ns), data)
+
+    def write_block(self, topic: str, t_ns: np.ndarray, payloads: np.ndarray) -> None:
+        '''Write n messages of a declared topic at once: t_ns (n,) int ns, payloads
+        (n, size) uint8 (CDR, encapsulation header included; fixed-size messages).'''
+        with self._locked('write_block'):
+            conn = self._connections.get(topic)
+            if conn is None:
+                raise BagError(f'write_block to undeclared topic {topic}: call add_topic')
+            if not len(t_ns):
+                return
+            w = self._writer
+            w.storage.write_block(conn, t_ns, payloads)
+            w.counts[conn.id] += len(t_ns)
+            w.min_timestamp = min(w.min_timestamp, int(np.min(t_ns)))
+            w.max_timestamp = max(w.max_timestamp, int(np.max(t_ns)))
 
     def close(self) -> None:
         '''Finish the file (index, summary, metadata.yaml). Idempotent; see the class doc.'''

@@ -85,8 +85,9 @@ class FixedLayout:
         self._offsets.append(self._pos)
         self._pos += size
 
-    def encode(self, columns: dict[str, np.ndarray]) -> list[bytes]:
-        '''One CDR payload (bytes, with the encapsulation header) per row of the columns.'''
+    def encode_rows(self, columns: dict[str, np.ndarray]) -> np.ndarray:
+        '''The CDR payloads (with the encapsulation header) of the rows of the columns, as
+        an (N, 4 + size) uint8 array.'''
         missing = set(self._names) - set(columns)
         if missing:
             raise KeyError(f'{self.msgtype}: missing columns {sorted(missing)}')
@@ -94,9 +95,13 @@ class FixedLayout:
         rows = np.zeros(n, dtype=self.dtype)
         for name in self._names:
             rows[name] = columns[name]
-        raw = rows.view(np.uint8).reshape(n, self.size)
+        out = np.empty((n, 4 + self.size), dtype=np.uint8)
+        out[:, :4] = np.frombuffer(_HEADER, dtype=np.uint8)
+        out[:, 4:] = rows.view(np.uint8).reshape(n, self.size)
         for offset, part in self._fixed:
-            raw[:, offset:offset + len(part)] = np.frombuffer(part, dtype=np.uint8)
-        blob = raw.tobytes()
-        size = self.size
-        return [_HEADER + blob[i * size:(i + 1) * size] for i in range(n)]
+            out[:, 4 + offset:4 + offset + len(part)] = np.frombuffer(part, dtype=np.uint8)
+        return out
+
+    def encode(self, columns: dict[str, np.ndarray]) -> list[bytes]:
+        '''One CDR payload (bytes, with the encapsulation header) per row of the columns.'''
+        return [row.tobytes() for row in self.encode_rows(columns)]

@@ -3,8 +3,8 @@
 Each 1 kHz cycle does what the nodes do, in their order: the rig is read (sim_rig), the
 sensing frame estimates the pose (sensing_frame_estimator), the protocol gives the setpoint
 (trial runner) and the servo computes the command (leg_servo), which reaches the rig
-``latency_cycles`` later (1 by default: in the graph a command crosses three processes and
-arrives within the next cycle). The same topics as in the graph are recorded to a bag, so
+``latency_cycles`` later (1 by default: in the graph the command answering a state is
+applied at the next sample). The same topics as in the graph are recorded to a bag, so
 one report serves both; stamps are simulation time from 0.
 '''
 from __future__ import annotations
@@ -26,6 +26,7 @@ from hexabio_sim.hardware import LegCommand, MODE_HOLD
 from hexabio_sim.sim_rig import SimRig
 
 NS = '/hexabio'
+_BLOCK = 4096  # cycles whose protocol setpoints are evaluated at once
 
 
 @dataclass
@@ -50,60 +51,115 @@ class OfflineConfig:
                              f'got {self.latency_cycles!r}')
 
 
-class _Columns:
-    '''Preallocated per-topic columns, encoded to CDR in one go at the end.'''
+# One recorded cycle is one row of floats; the columns of each topic are cut from it at the
+# end and encoded to CDR in one go (FixedLayout) and written in blocks: per cycle that costs
+# a few slice assignments instead of one message object per topic.
+_FIELDS = (  # name, width
+    ('t', 1), ('t_arrive', 1), ('seq', 1), ('est_ok', 1), ('status', 1),
+    ('actuator_length', 6), ('actuator_velocity', 6), ('actuator_force', 6),
+    ('sensing_length', 6), ('sensing_velocity', 6), ('redundant', 3), ('wrench_lc', 6),
+    ('T_true', 16), ('T_platform', 16), ('T_cor', 16), ('wrench_cor', 6), ('twist', 6),
+    ('T_sp', 16), ('mode', 1), ('length', 6), ('velocity', 6), ('force', 6))
+_COL: dict[str, slice] = {}
+_w = 0
+for _name, _n in _FIELDS:
+    _COL[_name] = slice(_w, _w + _n)
+    _w += _n
+_WIDTH = _w
 
-    def __init__(self, store, topic: str, frame_id: str, n: int):
-        self.topic = topic
-        self.msgtype = TOPICS[topic]
-        self.layout = FixedLayout(store, self.msgtype, {'header.frame_id': frame_id})
-        self.cols = {name: np.zeros((n,) + self.layout.dtype[name].shape,
-                                    dtype=self.layout.dtype[name].base)
-                     for name in self.layout.fields}
-        self.log_ns = np.zeros(n, dtype=np.int64)
+
+class _Recording:
+    """The recorded cycles (rows) and their conversion to the graph's topics."""
+
+    def __init__(self, n: int):
+        self.rows = np.zeros((n, _WIDTH))
         self.n = 0
 
-    def row(self, t_stamp: float, t_log: float) -> int:
-        i = self.n
-        ns = int(round(t_stamp * 1e9))
-        self.cols['header.stamp.sec'][i] = ns // 1_000_000_000
-        self.cols['header.stamp.nanosec'][i] = ns % 1_000_000_000
-        self.log_ns[i] = int(round(t_log * 1e9))
+    def add(self, t: float, t_arrive: float, k: int, s, e, T_sp, out, T_true) -> None:
+        r = self.rows[self.n]
         self.n += 1
-        return i
+        c = _COL
+        r[0], r[1], r[2], r[3], r[4] = t, t_arrive, k, e.ok, s.status
+        r[c['actuator_length']] = s.actuator_length
+        r[c['actuator_velocity']] = s.actuator_velocity
+        r[c['actuator_force']] = s.actuator_force
+        r[c['sensing_length']] = s.sensing_length
+        r[c['sensing_velocity']] = s.sensing_velocity
+        r[c['redundant']] = (s.redundant_length, s.redundant_velocity, s.redundant_force)
+        r[c['wrench_lc']] = s.wrench_load_cell
+        r[c['T_true']] = T_true.ravel()
+        if e.ok:
+            r[c['T_platform']] = e.T_base_platform.ravel()
+            r[c['T_cor']] = e.T_base_cor.ravel()
+            r[c['wrench_cor']] = e.wrench_cor
+            r[c['twist']] = e.twist_platform
+        r[c['T_sp']] = T_sp.ravel()
+        r[_COL['mode'].start] = out.mode
+        r[c['length']] = out.length
+        r[c['velocity']] = out.velocity
+        r[c['force']] = out.force
 
-    def write(self, bag: BagWriter) -> None:
-        bag.add_topic(self.topic, self.msgtype)
-        payloads = self.layout.encode({k: v[:self.n] for k, v in self.cols.items()})
-        for t_ns, data in zip(self.log_ns[:self.n].tolist(), payloads):
-            bag.write_raw(self.topic, t_ns, data)
+    def col(self, name: str) -> np.ndarray:
+        return self.rows[:self.n, _COL[name]]
+
+    def write(self, bag: BagWriter, store) -> None:
+        t, t_arrive = self.col('t')[:, 0], self.col('t_arrive')[:, 0]
+        ok = self.col('est_ok')[:, 0] > 0.5
+        state = {f: self.col(f) for f in ('actuator_length', 'actuator_velocity',
+                                          'actuator_force', 'sensing_length',
+                                          'sensing_velocity')}
+        red = self.col('redundant')
+        state.update(redundant_length=red[:, 0], redundant_velocity=red[:, 1],
+                     redundant_force=red[:, 2], status=self.col('status')[:, 0],
+                     sequence=self.col('seq')[:, 0])
+        _write_topic(bag, store, 'legs/state', '', t, t, state)
+        _write_topic(bag, store, 'legs/command', '', t, t_arrive, {
+            'mode': self.col('mode')[:, 0], 'length': self.col('length'),
+            'velocity': self.col('velocity'), 'force': self.col('force'),
+            'redundant_mode': np.full(self.n, MODE_HOLD), 'redundant_length': np.zeros(self.n),
+            'redundant_velocity': np.zeros(self.n), 'redundant_force': np.zeros(self.n),
+            'sequence': self.col('seq')[:, 0]})
+        _write_topic(bag, store, 'load_cell/wrench', 'load_cell', t, t,
+                     _spatial('wrench', 'force', 'torque', self.col('wrench_lc')))
+        _write_topic(bag, store, 'sim/specimen_pose_true', 'base', t, t,
+                     _pose(self.col('T_true')))
+        _write_topic(bag, store, 'setpoint/pose', 'base', t, t, _pose(self.col('T_sp')))
+        te = t[ok]
+        _write_topic(bag, store, 'platform/pose', 'base', te, te,
+                     _pose(self.col('T_platform')[ok]))
+        _write_topic(bag, store, 'specimen/pose', 'base', te, te, _pose(self.col('T_cor')[ok]))
+        _write_topic(bag, store, 'specimen/wrench', 'specimen_cor', te, te,
+                     _spatial('wrench', 'force', 'torque', self.col('wrench_cor')[ok]))
+        _write_topic(bag, store, 'platform/twist', 'base', te, te,
+                     _spatial('twist', 'linear', 'angular', self.col('twist')[ok]))
 
 
-class _PoseColumns(_Columns):
-    '''A PoseStamped stream: rows keep the 4x4 pose; quaternions are made in one batch.'''
-
-    def __init__(self, store, topic: str, frame_id: str, n: int):
-        super().__init__(store, topic, frame_id, n)
-        self.T = np.zeros((n, 4, 4))
-
-    def add(self, t: float, T: np.ndarray) -> None:
-        self.T[self.row(t, t)] = T
-
-    def write(self, bag: BagWriter) -> None:
-        T = self.T[:self.n]
-        q = Rotation.from_matrix(T[:, :3, :3]).as_quat()  # x, y, z, w
-        for k, axis in enumerate('xyz'):
-            self.cols[f'pose.position.{axis}'][:self.n] = T[:, k, 3]
-        for k, axis in enumerate('xyzw'):
-            self.cols[f'pose.orientation.{axis}'][:self.n] = q[:, k]
-        super().write(bag)
-
-
-def _set_spatial(c: _Columns, i: int, v: np.ndarray, group: str, lin: str, ang: str) -> None:
-    cols = c.cols
+def _spatial(group: str, lin: str, ang: str, v: np.ndarray) -> dict[str, np.ndarray]:
+    out = {}
     for k, axis in enumerate('xyz'):
-        cols[f'{group}.{lin}.{axis}'][i] = v[k]
-        cols[f'{group}.{ang}.{axis}'][i] = v[3 + k]
+        out[f'{group}.{lin}.{axis}'] = v[:, k]
+        out[f'{group}.{ang}.{axis}'] = v[:, 3 + k]
+    return out
+
+
+def _pose(T_rows: np.ndarray) -> dict[str, np.ndarray]:
+    T = T_rows.reshape(-1, 4, 4)
+    q = Rotation.from_matrix(T[:, :3, :3]).as_quat() if len(T) else np.zeros((0, 4))
+    out = {f'pose.position.{a}': T[:, k, 3] for k, a in enumerate('xyz')}
+    out.update({f'pose.orientation.{a}': q[:, k] for k, a in enumerate('xyzw')})
+    return out
+
+
+def _write_topic(bag: BagWriter, store, name: str, frame_id: str, t_stamp: np.ndarray,
+                 t_log: np.ndarray, columns: dict[str, np.ndarray]) -> None:
+    """One topic's messages from columns (stamps and log times in s)."""
+    topic = f'{NS}/{name}'
+    layout = FixedLayout(store, TOPICS[topic], {'header.frame_id': frame_id})
+    ns = np.round(t_stamp * 1e9).astype(np.int64)
+    columns = {'header.stamp.sec': ns // 1_000_000_000,
+               'header.stamp.nanosec': ns % 1_000_000_000, **columns}
+    bag.add_topic(topic, TOPICS[topic])
+    bag.write_block(topic, np.round(t_log * 1e9).astype(np.int64), layout.encode_rows(columns))
 
 
 def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any],
@@ -120,17 +176,7 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
     n = int(np.ceil((cfg.settle_time + protocol.duration) / dt)) + 1
     n_rec = (n + cfg.record_every - 1) // cfg.record_every
     store = typestore()
-    c = {
-        'state': _Columns(store, f'{NS}/legs/state', '', n_rec),
-        'command': _Columns(store, f'{NS}/legs/command', '', n_rec),
-        'wrench': _Columns(store, f'{NS}/load_cell/wrench', 'load_cell', n_rec),
-        'platform_pose': _PoseColumns(store, f'{NS}/platform/pose', 'base', n_rec),
-        'platform_twist': _Columns(store, f'{NS}/platform/twist', 'base', n_rec),
-        'specimen_pose': _PoseColumns(store, f'{NS}/specimen/pose', 'base', n_rec),
-        'specimen_wrench': _Columns(store, f'{NS}/specimen/wrench', 'specimen_cor', n_rec),
-        'setpoint': _PoseColumns(store, f'{NS}/setpoint/pose', 'base', n_rec),
-        'truth': _PoseColumns(store, f'{NS}/sim/specimen_pose_true', 'base', n_rec),
-    }
+    rec = _Recording(n_rec)
     pending: deque[LegCommand] = deque()
     holds = rejected = 0
     wall0 = time.perf_counter()
@@ -139,8 +185,10 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
         t = k * dt
         s = sim.read(t, dt)
         e = est.update(t, s.sensing_length, s.wrench_load_cell)
-        offset, rate = protocol.setpoint(t - cfg.settle_time)
-        T_sp, twist_sp = platform_setpoint(rig, offset, rate)
+        j = k % _BLOCK
+        if j == 0:  # the protocol for the next block of cycles, vectorised
+            ahead = protocol.sample(dt * np.arange(k, k + _BLOCK) - cfg.settle_time)
+        T_sp, twist_sp = platform_setpoint(rig, ahead.offset[j], ahead.velocity[j])
         if servo.set_setpoint(T_sp, twist_sp):
             rejected += 1
         out = servo.update(s.actuator_length, s.actuator_velocity,
@@ -150,16 +198,14 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
         pending.append(LegCommand(stamp=t, mode=out.mode, length=out.length,
                                   velocity=out.velocity, force=out.force))
         if k % cfg.record_every == 0:
-            _record(c, k, t, t + cfg.latency_cycles * dt, s, e, T_sp, out,
-                    sim.true_specimen_pose())
+            rec.add(t, t + cfg.latency_cycles * dt, k, s, e, T_sp, out, sim.true_specimen_pose())
         sim.write(t, dt, pending.popleft() if len(pending) > cfg.latency_cycles else None)
         if progress is not None and t >= next_report:
             progress(t, n * dt)
             next_report += 1.0
     loop_wall = time.perf_counter() - wall0
     with BagWriter(bag_path, metadata, store) as bag:
-        for col in c.values():
-            col.write(bag)
+        rec.write(bag, store)
         _write_events(bag, store, protocol, cfg.settle_time, metadata)
     wall = time.perf_counter() - wall0  # the bag is part of the run
     return {'sim_time': n * dt, 'wall_time': wall, 'realtime_factor': n * dt / wall,
@@ -168,35 +214,6 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
             'setpoints_rejected': int(rejected),
             'servo_counters': vars(servo.counters), 'sim_status': sim.status,
             'sim_fault': sim.fault, 'estimator_fk_failures': est.fk_failures}
-
-
-def _record(c: dict, k: int, t: float, t_arrive: float, s, e, T_sp, out, T_true) -> None:
-    """One cycle's messages into the columns (the graph's topics and stamps)."""
-    i = c['state'].row(t, t)
-    cols = c['state'].cols
-    for name in ('actuator_length', 'actuator_velocity', 'actuator_force',
-                 'sensing_length', 'sensing_velocity'):
-        cols[name][i] = getattr(s, name)
-    cols['redundant_length'][i] = s.redundant_length
-    cols['redundant_velocity'][i] = s.redundant_velocity
-    cols['redundant_force'][i] = s.redundant_force
-    cols['status'][i], cols['sequence'][i] = s.status, k
-    i = c['wrench'].row(t, t)
-    _set_spatial(c['wrench'], i, s.wrench_load_cell, 'wrench', 'force', 'torque')
-    c['truth'].add(t, T_true)
-    if e.ok:
-        c['platform_pose'].add(t, e.T_base_platform)
-        c['specimen_pose'].add(t, e.T_base_cor)
-        i = c['specimen_wrench'].row(t, t)
-        _set_spatial(c['specimen_wrench'], i, e.wrench_cor, 'wrench', 'force', 'torque')
-        i = c['platform_twist'].row(t, t)
-        _set_spatial(c['platform_twist'], i, e.twist_platform, 'twist', 'linear', 'angular')
-    c['setpoint'].add(t, T_sp)
-    i = c['command'].row(t, t_arrive)
-    cols = c['command'].cols
-    cols['mode'][i], cols['length'][i] = out.mode, out.length
-    cols['velocity'][i], cols['force'][i] = out.velocity, out.force
-    cols['redundant_mode'][i], cols['sequence'][i] = MODE_HOLD, k
 
 
 def _write_events(bag: BagWriter, store, protocol, t0: float, metadata: dict) -> None:
