@@ -84,6 +84,89 @@ class FramesSpec(_Strict):
     T_platform_cor: Vec6
 
 
+class ShockAbsorberSpec(_Strict):
+    """Spring, viscous damper and a hysteresis band (seal and bushing friction) in series
+    with the redundant ballscrew (thesis Fig 3.6)."""
+
+    stiffness: Positive            # N/m
+    damping: Annotated[float, Field(allow_inf_nan=False, ge=0.0)]  # N*s/m
+    hysteresis_force: Annotated[float, Field(allow_inf_nan=False, ge=0.0)]  # N, half band
+    max_deflection: Positive       # m, from the spring's free length either way
+
+
+class LoadCellSpec(_Strict):
+    full_scale: Positive           # N
+    noise_std: Annotated[float, Field(allow_inf_nan=False, ge=0.0)]  # N
+
+
+class TwoMassSpec(_Strict):
+    """The redundant leg's mass-spring-damper model: the ballscrew nut and piston side
+    (driven by the screw) and the shock body and load-cell side (on the platform)."""
+
+    drive_side: Positive           # kg
+    platform_side: Positive        # kg
+
+
+class RedundantLegSpec(_Strict):
+    base_point: Vec3               # m, in {O}
+    platform_point: Vec3           # m, in {Op}
+    min_length: Positive
+    max_length: Positive
+    max_base_joint_angle: Angle
+    max_platform_joint_angle: Angle
+    force_limits: Annotated[list[Finite], Field(min_length=2, max_length=2)]  # N (min, max)
+    shock_absorber: ShockAbsorberSpec
+    load_cell: LoadCellSpec
+    masses: TwoMassSpec
+
+    @model_validator(mode='after')
+    def _ranges(self):
+        if self.max_length <= self.min_length:
+            raise ValueError('max_length must exceed min_length')
+        lo, hi = self.force_limits
+        if not lo < hi:
+            raise ValueError('force_limits must be (min, max) with min < max')
+        if max(abs(lo), abs(hi)) > self.load_cell.full_scale:
+            raise ValueError('force_limits exceed load_cell.full_scale')
+        return self
+
+
+@dataclass(frozen=True, eq=False)
+class RedundantLeg:
+    """The 7th leg (SI): A7 in {O}, P7 in {Op}; stroke; force limits (+ pushes the platform
+    away from the base, as the other legs); its shock absorber, load cell and two masses."""
+
+    base_point: np.ndarray
+    platform_point: np.ndarray
+    stroke: tuple[float, float]
+    max_joint_angle: tuple[float, float]
+    force_limits: tuple[float, float]
+    spring_stiffness: float
+    damping: float
+    hysteresis_force: float
+    max_deflection: float
+    load_cell_full_scale: float
+    load_cell_noise_std: float
+    drive_side_mass: float
+    platform_side_mass: float
+
+
+def _redundant_leg(spec: RedundantLegSpec | None) -> RedundantLeg | None:
+    if spec is None:
+        return None
+    sa, m = spec.shock_absorber, spec.masses
+    return RedundantLeg(
+        base_point=_frozen(spec.base_point), platform_point=_frozen(spec.platform_point),
+        stroke=(spec.min_length, spec.max_length),
+        max_joint_angle=(spec.max_base_joint_angle, spec.max_platform_joint_angle),
+        force_limits=(spec.force_limits[0], spec.force_limits[1]),
+        spring_stiffness=sa.stiffness, damping=sa.damping,
+        hysteresis_force=sa.hysteresis_force, max_deflection=sa.max_deflection,
+        load_cell_full_scale=spec.load_cell.full_scale,
+        load_cell_noise_std=spec.load_cell.noise_std,
+        drive_side_mass=m.drive_side, platform_side_mass=m.platform_side)
+
+
 class RigSpec(_Strict):
     name: str
     schema_version: Literal[1]
@@ -93,7 +176,7 @@ class RigSpec(_Strict):
     max_condition_number: Annotated[float, Field(allow_inf_nan=False, gt=1.0)]
     frames: FramesSpec
     structure: StructureSpec
-    redundant_leg: dict[str, Any] | None = None
+    redundant_leg: RedundantLegSpec | None = None
 
     @model_validator(mode='after')
     def _stiffness(self):
@@ -139,7 +222,7 @@ class Rig:
     frame_compliance_actuator: np.ndarray
     frame_compliance_sensing: np.ndarray
     max_condition_number: float
-    redundant_leg: dict[str, Any] | None
+    redundant_leg: RedundantLeg | None
     actuator_neutral_axes: tuple[np.ndarray, np.ndarray]
     sensing_neutral_axes: tuple[np.ndarray, np.ndarray]
     actuator_det_sign: float
@@ -237,7 +320,7 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         frame_compliance_actuator=compliances[('supporting_frame', 'actuator_path')],
         frame_compliance_sensing=compliances[('supporting_frame', 'sensing_path')],
         max_condition_number=spec.max_condition_number,
-        redundant_leg=spec.redundant_leg,
+        redundant_leg=_redundant_leg(spec.redundant_leg),
         actuator_neutral_axes=_neutral_axes(T_home, a.base_points, a.platform_points),
         sensing_neutral_axes=_neutral_axes(T_home, s.base_points, s.platform_points),
         actuator_det_sign=_det_sign(T_home, a.base_points, a.platform_points),
@@ -245,6 +328,13 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         source=source,
     )
     _check_home(rig, source)
+    r = rig.redundant_leg
+    if r is not None:
+        L7 = float(np.linalg.norm(T_home[:3, :3] @ r.platform_point + T_home[:3, 3]
+                                  - r.base_point))
+        if not r.stroke[0] <= L7 <= r.stroke[1]:
+            raise RigError(f'invalid rig file {source}:\n  redundant_leg: home length '
+                           f'{L7:.4f} m outside [{r.stroke[0]}, {r.stroke[1]}] m')
     return rig
 
 

@@ -231,6 +231,8 @@ def redundant_error(cmd: LegCommand, rig) -> str:
     if rig.redundant_leg is not None:
         if cmd.redundant_mode not in MODES:
             return f'redundant_mode = {cmd.redundant_mode!r} is not one of MODE_* (0..3)'
+        if cmd.redundant_mode == MODE_HOLD:
+            return ''  # a held leg ignores its setpoints
         for name in ('redundant_length', 'redundant_velocity', 'redundant_force'):
             v = getattr(cmd, name)
             if not math.isfinite(v):

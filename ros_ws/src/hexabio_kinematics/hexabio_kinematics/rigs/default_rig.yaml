@@ -115,5 +115,33 @@ structure:
     sensing_path:
       diagonal: [1.0e-12, 1.0e-12, 4.0e-11, 4.0e-10, 4.0e-10, 1.2e-11]
 
-# Redundant (7th) preload leg: specified by issue #4; the rig loader accepts its section.
-redundant_leg: null
+# Redundant (7th) preload leg (thesis ch. 3, Fig 3.6): a ballscrew piston, a shock
+# absorber and a load cell in series, on the rig's axis from the base centre to a bracket
+# 20 mm under the platform centre (inside the sensing legs' cone). In tension it pulls the
+# platform down, so the six actuator legs push (+) and never cross their backlash; the
+# optimiser (hexabio_preload) sets its force. Project choices, to replace with the real leg:
+redundant_leg:
+  base_point: [0.0, 0.0, 0.0]         # m, in {O}
+  platform_point: [0.0, 0.0, -0.020]  # m, in {Op}
+  min_length: 0.33                    # m: 200 mm screw stroke around the home 0.43 m
+  max_length: 0.53
+  max_base_joint_angle: 0.35          # rad
+  max_platform_joint_angle: 0.35
+  # N, + pushes the platform away from the base: tension only, so this leg's own screw
+  # keeps one sign too (its backlash removed by the same argument).
+  force_limits: [-6000.0, -150.0]
+  shock_absorber:
+    # A motorcycle rear shock: Sharp 1994's rear wheel rate 25.7 kN/m and 1.1 kN*s/m at a
+    # motion ratio of 2 give ~100 kN/m and ~4.4 kN*s/m at the shock
+    # (physical-parameters.md section 3). Its measured static response was hysteretic
+    # (thesis): seal and bushing friction, a +-60 N band (project choice).
+    stiffness: 1.0e5
+    damping: 4400.0
+    hysteresis_force: 60.0
+    max_deflection: 0.06              # m: 6 kN at 100 kN/m
+  load_cell:
+    full_scale: 10000.0               # N: a 10 kN in-line cell
+    noise_std: 2.0                    # N
+  masses:
+    drive_side: 1.5                   # kg: nut, piston rod, spring seat
+    platform_side: 2.5                # kg: shock body, load cell, rod end

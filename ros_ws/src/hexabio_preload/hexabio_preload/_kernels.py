@@ -1,0 +1,182 @@
+"""Compiled 1 kHz path of the preload optimiser: structure matrix, inverse dynamics and the
+closed-form solve in one call (the numpy/pinocchio formulation in dynamics.py and
+optimizer.py is the reference the tests check this against).
+
+ctx (float64 array, built by PreloadOptimizer): the leg joints, the lumped rigid body
+(mass, COM in {Op}, rotational inertia at the COM in {Op}), gravity, the constraint
+parameters and the cost weight; see the C_* offsets.
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_JIT = dict(cache=True, nogil=True, fastmath=False, error_model='numpy')
+
+C_BASE = 0        # (7, 3) base joints in {O}
+C_PLAT = 21       # (7, 3) platform joints in {Op}
+C_MASS = 42
+C_COM = 43        # (3,) in {Op}
+C_IC = 46         # (3, 3) at the COM, {Op} axes
+C_G = 55          # (3,) gravity in {O}
+C_MARGIN = 58
+C_SIGN = 59
+C_FMAX = 60
+C_T_LO = 61       # bounds on the redundant leg's tension t = -f7
+C_T_HI = 62
+C_RHO = 63
+C_SIZE = 64
+
+K_OK, K_INFEASIBLE, K_SINGULAR, K_ZERO_LEG = 0, 1, 2, 3
+
+
+@nb.njit(**_JIT)
+def _cross(a, b, out):
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@nb.njit(**_JIT)
+def _solve6(A, B):
+    """Solve A X = B in place (A (6, 6), B (6, k)) by Gaussian elimination with partial
+    pivoting; False when A is singular."""
+    n = 6
+    k = B.shape[1]
+    for c in range(n):
+        p = c
+        best = abs(A[c, c])
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > best:
+                best, p = abs(A[r, c]), r
+        if best < 1e-12:
+            return False
+        if p != c:
+            for j in range(n):
+                A[c, j], A[p, j] = A[p, j], A[c, j]
+            for j in range(k):
+                B[c, j], B[p, j] = B[p, j], B[c, j]
+        for r in range(c + 1, n):
+            f = A[r, c] / A[c, c]
+            if f != 0.0:
+                for j in range(c, n):
+                    A[r, j] -= f * A[c, j]
+                for j in range(k):
+                    B[r, j] -= f * B[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(k):
+            s = B[c, j]
+            for m in range(c + 1, n):
+                s -= A[c, m] * B[m, j]
+            B[c, j] = s / A[c, c]
+    return True
+
+
+@nb.njit(**_JIT)
+def structure_and_wrench(T, twist, accel, wext, ctx, S, w):
+    """S (6, 7) and the required wrench w (6,) (see dynamics.py); False on a zero leg."""
+    R = T[:3, :3]
+    r = np.empty(3)
+    u = np.empty(3)
+    m3 = np.empty(3)
+    for i in range(7):
+        for a in range(3):
+            r[a] = (R[a, 0] * ctx[C_PLAT + 3 * i] + R[a, 1] * ctx[C_PLAT + 3 * i + 1]
+                    + R[a, 2] * ctx[C_PLAT + 3 * i + 2])
+        L2 = 0.0
+        for a in range(3):
+            u[a] = r[a] + T[a, 3] - ctx[C_BASE + 3 * i + a]
+            L2 += u[a] * u[a]
+        if not L2 > 0.0:
+            return False
+        L = math.sqrt(L2)
+        for a in range(3):
+            u[a] /= L
+        _cross(r, u, m3)
+        for a in range(3):
+            S[a, i] = u[a]
+            S[3 + a, i] = m3[a]
+    # Newton-Euler about the platform origin, base axes
+    m = ctx[C_MASS]
+    c = np.empty(3)
+    for a in range(3):
+        c[a] = R[a, 0] * ctx[C_COM] + R[a, 1] * ctx[C_COM + 1] + R[a, 2] * ctx[C_COM + 2]
+    om = twist[3:]
+    al = accel[3:]
+    t1 = np.empty(3)
+    t2 = np.empty(3)
+    _cross(om, c, t1)
+    _cross(om, t1, t2)           # w x (w x c)
+    _cross(al, c, t1)            # alpha x c
+    F = np.empty(3)
+    for a in range(3):
+        F[a] = m * (accel[a] + t1[a] + t2[a] - ctx[C_G + a])
+    # Ic in base axes: R Ic_b R^T
+    Ib = ctx[C_IC:C_IC + 9].reshape(3, 3)
+    Ic = R @ Ib @ R.T
+    Iom = Ic @ om
+    tau = Ic @ al
+    _cross(om, Iom, t1)
+    _cross(c, F, t2)
+    for a in range(3):
+        w[a] = F[a] - wext[a]
+        w[3 + a] = tau[a] + t1[a] + t2[a] - wext[3 + a]
+    return True
+
+
+@nb.njit(**_JIT)
+def closed_form(S, w, t_prev, ctx, f, info):
+    """The closed-form preload (optimizer.py): forces f (7,); info = [t, t_lo, t_hi,
+    leg setting t_lo, leg setting t_hi] (legs 1-based, 7 = redundant). Returns K_*."""
+    A = np.empty((6, 6))
+    B = np.empty((6, 2))
+    for a in range(6):
+        for b in range(6):
+            A[a, b] = S[a, b]
+        B[a, 0] = w[a]
+        B[a, 1] = S[a, 6]
+    if not _solve6(A, B):
+        return K_SINGULAR
+    margin, sign, fmax = ctx[C_MARGIN], ctx[C_SIGN], ctx[C_FMAX]
+    lo, hi = ctx[C_T_LO], ctx[C_T_HI]
+    lo_leg = hi_leg = 7
+    nWf = 0.0
+    nWn = 1.0  # n7 = -1, f_p7 = 0
+    for i in range(6):
+        fp, n = B[i, 0], B[i, 1]
+        nWf += n * fp
+        nWn += n * n
+        a, b = sign * n, sign * fp
+        if a > 0.0:
+            t_min, t_max = (margin - b) / a, (fmax - b) / a
+        elif a < 0.0:
+            t_min, t_max = (fmax - b) / a, (margin - b) / a
+        elif margin <= b <= fmax:
+            t_min, t_max = -np.inf, np.inf
+        else:
+            t_min, t_max = np.inf, -np.inf
+        if t_min > lo:
+            lo, lo_leg = t_min, i + 1
+        if t_max < hi:
+            hi, hi_leg = t_max, i + 1
+    info[1], info[2], info[3], info[4] = lo, hi, lo_leg, hi_leg
+    if lo > hi:
+        info[0] = np.nan
+        return K_INFEASIBLE
+    rho = ctx[C_RHO]
+    t = (rho * t_prev - nWf) / (nWn + rho)
+    t = min(max(t, lo), hi)
+    info[0] = t
+    for i in range(6):
+        f[i] = B[i, 0] + t * B[i, 1]
+    f[6] = -t
+    return K_OK
+
+
+@nb.njit(**_JIT)
+def preload_step(T, twist, accel, wext, t_prev, ctx, S, w, f, info):
+    if not structure_and_wrench(T, twist, accel, wext, ctx, S, w):
+        return K_ZERO_LEG
+    return closed_form(S, w, t_prev, ctx, f, info)

@@ -1,0 +1,286 @@
+"""Backlash-free preload of the six ballscrew legs with the redundant 7th leg (thesis
+ch. 3.4.3, condition of Fig 3.4).
+
+The seven leg forces f satisfy S f = w (dynamics.InverseDynamics). With one redundant leg
+the solutions form a line: f = f_p + t n, where f_p = [S6^-1 w; 0] has the redundant leg
+idle and n = [S6^-1 s7; -1] spans the null space of S, scaled so that t is the redundant
+leg's tension (f7 = -t). Constraints:
+
+- backlash-free: each ballscrew leg keeps one sign with a margin, sign * f_i >= margin
+  (sign +1: the legs push; the margin is a parameter);
+- the ballscrew legs' force limit: sign * f_i <= max_leg_force;
+- the redundant leg's force limits from the rig file: f7 in [lo, hi].
+
+Cost (the documented choice): least actuator effort plus a penalty on changing the
+redundant leg's force between cycles,
+    J = sum_i f_i^2 + rho (f7 - f7_prev)^2,
+so rho = 0 is pure least effort and a large rho holds the redundant leg's force steady
+(its force loop then follows a smooth demand).
+
+Two solvers of the same problem: ``solve_closed_form`` restricts J to the line (a parabola
+in t), minimises it and clips t to the feasible interval (each constraint bounds t from
+one side); ``solve_qp`` hands the full 7-variable QP to OSQP, set up once and warm-started,
+with only the matrix values and bounds updated each cycle. Tests check they agree.
+
+An infeasible demand (no t satisfies every constraint) is reported with the two legs
+whose constraints conflict; ``PreloadOptimizer.update`` then keeps the last feasible
+solution, so nothing NaN leaves it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy import sparse
+
+from hexabio_preload import _kernels as K
+from hexabio_preload.dynamics import InverseDynamics, PreloadModelError
+
+OK, INFEASIBLE, INVALID = 0, 1, 2
+STATUS_NAMES = {OK: 'ok', INFEASIBLE: 'infeasible', INVALID: 'invalid input'}
+
+
+@dataclass(frozen=True)
+class PreloadParams:
+    margin: float = 100.0          # N: the least force a ballscrew leg keeps (backlash-free)
+    sign: int = 1                  # +1: the six legs push (the redundant leg pulls)
+    max_leg_force: float = 20000.0  # N: the ballscrew legs' limit (the servo's max_force)
+    smoothing: float = 0.0         # rho, -: weight of (f7 - f7_prev)^2 against effort
+    solver: str = 'closed_form'    # or 'osqp'
+
+    def __post_init__(self):
+        if not (np.isfinite(self.margin) and self.margin >= 0.0):
+            raise ValueError(f'margin must be >= 0 N, got {self.margin!r}')
+        if self.sign not in (1, -1):
+            raise ValueError(f'sign must be +1 or -1, got {self.sign!r}')
+        if not (np.isfinite(self.max_leg_force) and self.max_leg_force > self.margin):
+            raise ValueError(f'max_leg_force must exceed margin, got {self.max_leg_force!r}')
+        if not (np.isfinite(self.smoothing) and self.smoothing >= 0.0):
+            raise ValueError(f'smoothing must be >= 0, got {self.smoothing!r}')
+        if self.solver not in ('closed_form', 'osqp'):
+            raise ValueError(f"solver must be 'closed_form' or 'osqp', got {self.solver!r}")
+
+
+@dataclass(frozen=True)
+class PreloadSolution:
+    status: int                    # OK, INFEASIBLE or INVALID
+    forces: np.ndarray             # (7,) N: legs 1-6 and the redundant leg (+ pushes)
+    tension: float                 # N: the redundant leg's pull, -forces[6]
+    tension_range: tuple[float, float]  # N: the feasible interval (lo > hi when infeasible)
+    message: str                   # '' when OK; else which legs conflict / what is wrong
+    violated: tuple[int, ...] = ()  # 1-based legs (7 = redundant) whose limits conflict
+
+    @property
+    def ok(self) -> bool:
+        return self.status == OK
+
+
+class PreloadProblem:
+    """The problem at one instant: the line f_p + t n and the bounds on t."""
+
+    def __init__(self, model: InverseDynamics, params: PreloadParams):
+        self.model, self.params = model, params
+        self._t_bounds = _t_bounds(model)
+        self._W = np.ones(7)
+
+    def line(self, S: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(f_p, n): all solutions of S f = w are f_p + t n, f7 = -t."""
+        S6 = S[:, :6]
+        try:
+            sol = np.linalg.solve(S6, np.column_stack((w, S[:, 6])))
+        except np.linalg.LinAlgError:
+            raise PreloadModelError('the six legs are singular at this pose') from None
+        f_p = np.zeros(7)
+        f_p[:6] = sol[:, 0]
+        n = np.empty(7)
+        n[:6] = sol[:, 1]
+        n[6] = -1.0
+        return f_p, n
+
+    def interval(self, f_p: np.ndarray, n: np.ndarray):
+        """Feasible t as (lo, hi, leg setting lo, leg setting hi); legs 1-based."""
+        p = self.params
+        lo, hi = self._t_bounds
+        lo_leg = hi_leg = 7
+        s = p.sign
+        for i in range(6):
+            a, b = s * n[i], s * f_p[i]  # s f_i = b + a t
+            if a > 0.0:
+                t_min, t_max = (p.margin - b) / a, (p.max_leg_force - b) / a
+            elif a < 0.0:
+                t_min, t_max = (p.max_leg_force - b) / a, (p.margin - b) / a
+            else:
+                t_min, t_max = (-np.inf, np.inf) if p.margin <= b <= p.max_leg_force \
+                    else (np.inf, -np.inf)
+            if t_min > lo:
+                lo, lo_leg = t_min, i + 1
+            if t_max < hi:
+                hi, hi_leg = t_max, i + 1
+        return lo, hi, lo_leg, hi_leg
+
+    def unconstrained_t(self, f_p: np.ndarray, n: np.ndarray, t_prev: float) -> float:
+        """argmin over t of sum f_i^2 + rho (f7 - f7_prev)^2 on the line."""
+        rho = self.params.smoothing
+        return float((rho * t_prev - n @ (self._W * f_p)) / (n @ (self._W * n) + rho))
+
+
+def solve_closed_form(problem: PreloadProblem, S: np.ndarray, w: np.ndarray,
+                      t_prev: float = 0.0) -> PreloadSolution:
+    f_p, n = problem.line(S, w)
+    lo, hi, lo_leg, hi_leg = problem.interval(f_p, n)
+    if lo > hi:
+        return _infeasible(lo, hi, lo_leg, hi_leg)
+    t = min(max(problem.unconstrained_t(f_p, n, t_prev), lo), hi)
+    f = f_p + t * n
+    return PreloadSolution(OK, f, t, (lo, hi), '')
+
+
+def _infeasible(lo, hi, lo_leg, hi_leg) -> PreloadSolution:
+    legs = tuple(sorted({lo_leg, hi_leg}))
+    names = ' and '.join('the redundant leg' if k == 7 else f'leg {k}' for k in legs)
+    return PreloadSolution(INFEASIBLE, np.full(7, np.nan), np.nan, (lo, hi),
+                           f'no preload keeps every leg backlash-free: {names} need a '
+                           f'redundant-leg tension >= {lo:.0f} N and <= {hi:.0f} N', legs)
+
+
+class OsqpPreload:
+    """The same problem as a 7-variable QP in OSQP: set up once, then per cycle only the
+    values of S (fixed sparsity), the bounds and q are updated, warm-started."""
+
+    def __init__(self, problem: PreloadProblem, eps: float = 1e-6):
+        import osqp
+
+        self.problem = problem
+        p = problem.params
+        rho = p.smoothing
+        P = 2.0 * np.diag(problem._W)
+        P[6, 6] += 2.0 * rho
+        # A = [S; I7]: S dense (column-major in CSC: 6 values then the identity's 1 per
+        # column), kept as one pattern whose data is S's columns interleaved with ones
+        rows = np.concatenate([np.r_[np.arange(6), 6 + j] for j in range(7)])
+        cols = np.repeat(np.arange(7), 7)
+        self._Ax = np.ones(49)
+        A = sparse.csc_matrix((self._Ax, (rows, cols)), shape=(13, 7))
+        A.sort_indices()
+        self._s_idx = np.array([j * 7 + i for j in range(7) for i in range(6)])  # S in Ax
+        lo7, hi7 = problem.model.rig.redundant_leg.force_limits
+        s = p.sign
+        self._l = np.r_[np.zeros(6), np.full(6, p.margin if s > 0 else -p.max_leg_force), lo7]
+        self._u = np.r_[np.zeros(6), np.full(6, p.max_leg_force if s > 0 else -p.margin), hi7]
+        self._q = np.zeros(7)
+        self.solver = osqp.OSQP()
+        self.solver.setup(P=sparse.csc_matrix(np.triu(P)), q=self._q, A=A, l=self._l,
+                          u=self._u, eps_abs=eps, eps_rel=eps, verbose=False,
+                          warm_starting=True, max_iter=4000,
+                          # measured on the load-case sweep: polishing adds ~9 us and
+                          # gains nothing (the optimum sits on a bound, forces agree with
+                          # the closed form to ~3e-3 N); checking every 5 iterations
+                          # instead of 25 stops a warm start sooner
+                          polishing=False, check_termination=5)
+
+    def solve(self, S: np.ndarray, w: np.ndarray, t_prev: float = 0.0) -> PreloadSolution:
+        self._Ax[self._s_idx] = S.T.ravel()  # CSC order: column by column
+        self._l[:6] = self._u[:6] = w
+        self._q[6] = 2.0 * self.problem.params.smoothing * t_prev  # -2 rho f7_prev, f7 = -t
+        self.solver.update(Ax=self._Ax, l=self._l, u=self._u, q=self._q)
+        res = self.solver.solve(raise_error=False)
+        if res.info.status_val not in (1, 2):  # solved, solved inaccurate
+            f_p, n = self.problem.line(S, w)
+            lo, hi, lo_leg, hi_leg = self.problem.interval(f_p, n)
+            if lo > hi:
+                return _infeasible(lo, hi, lo_leg, hi_leg)
+            return PreloadSolution(INVALID, np.full(7, np.nan), np.nan, (lo, hi),
+                                   f'OSQP: {res.info.status}')
+        f = np.array(res.x)
+        return PreloadSolution(OK, f, float(-f[6]), (np.nan, np.nan), '')
+
+
+class PreloadOptimizer:
+    """Per cycle: pose, twist, acceleration, external wrench -> the seven leg forces.
+
+    The model and the closed form run as one compiled call (_kernels.preload_step, checked
+    against dynamics.py and solve_closed_form); with solver 'osqp' the compiled model feeds
+    OsqpPreload. Holds the last feasible solution when the demand is infeasible or the
+    input invalid (the returned solution then carries that status and the held forces)."""
+
+    def __init__(self, model: InverseDynamics, params: PreloadParams = PreloadParams()):
+        self.model, self.params = model, params
+        self.problem = PreloadProblem(model, params)
+        self._osqp = OsqpPreload(self.problem) if params.solver == 'osqp' else None
+        self._ctx = _context(model, params)
+        self._S, self._w = np.empty((6, 7)), np.empty(6)
+        self._f, self._info = np.empty(7), np.empty(5)
+        self.last: PreloadSolution | None = None
+        self.infeasible_count = self.invalid_count = 0
+
+    def update(self, T_base_platform: npt.ArrayLike, twist: npt.ArrayLike,
+               accel: npt.ArrayLike, wrench_external: npt.ArrayLike) -> PreloadSolution:
+        arrays = []
+        for name, a, shape in (('pose', T_base_platform, (4, 4)), ('twist', twist, (6,)),
+                               ('accel', accel, (6,)), ('wrench_external', wrench_external,
+                                                        (6,))):
+            if type(a) is not np.ndarray or a.dtype != np.float64:
+                a = np.asarray(a, dtype=float)
+            if a.shape != shape or not np.isfinite(a).all():
+                self.invalid_count += 1
+                return self._held(INVALID, f'{name} must be finite with shape {shape}')
+            arrays.append(a)
+        T, tw, ac, we = arrays
+        t_prev = self.last.tension if self.last is not None else 0.0
+        S, w, f, info = self._S, self._w, self._f, self._info
+        if self._osqp is None:
+            code = K.preload_step(T, tw, ac, we, t_prev, self._ctx, S, w, f, info)
+            if code == K.K_OK:
+                sol = PreloadSolution(OK, f.copy(), float(info[0]),
+                                      (float(info[1]), float(info[2])), '')
+            elif code == K.K_INFEASIBLE:
+                sol = _infeasible(info[1], info[2], int(info[3]), int(info[4]))
+            else:
+                sol = PreloadSolution(INVALID, f, np.nan, (np.nan, np.nan),
+                                      _KERNEL_WHY[code])
+        elif K.structure_and_wrench(T, tw, ac, we, self._ctx, S, w):
+            try:
+                sol = self._osqp.solve(S, w, t_prev)
+            except PreloadModelError as err:
+                sol = PreloadSolution(INVALID, f, np.nan, (np.nan, np.nan), str(err))
+        else:
+            sol = PreloadSolution(INVALID, f, np.nan, (np.nan, np.nan), _KERNEL_WHY[K.K_ZERO_LEG])
+        if not sol.ok:
+            self.infeasible_count += sol.status == INFEASIBLE
+            self.invalid_count += sol.status == INVALID
+            return self._held(sol.status, sol.message, sol.violated, sol.tension_range)
+        self.last = sol
+        return sol
+
+    def _held(self, status: int, message: str, violated=(), rng=(np.nan, np.nan)):
+        if self.last is None:  # nothing feasible yet: the redundant leg stays idle
+            forces, tension = np.zeros(7), 0.0
+        else:
+            forces, tension = self.last.forces, self.last.tension
+        return PreloadSolution(status, forces.copy(), tension, rng, message, tuple(violated))
+
+
+_KERNEL_WHY = {K.K_SINGULAR: 'the six legs are singular at this pose',
+               K.K_ZERO_LEG: 'a leg has zero length'}
+
+
+def _context(model: InverseDynamics, params: PreloadParams) -> np.ndarray:
+    ctx = np.zeros(K.C_SIZE)
+    ctx[K.C_BASE:K.C_BASE + 21] = model.base_points.ravel()
+    ctx[K.C_PLAT:K.C_PLAT + 21] = model.platform_points.ravel()
+    I = model.inertia
+    ctx[K.C_MASS] = I.mass
+    ctx[K.C_COM:K.C_COM + 3] = I.lever
+    ctx[K.C_IC:K.C_IC + 9] = np.asarray(I.inertia).ravel()
+    ctx[K.C_G:K.C_G + 3] = model.gravity
+    ctx[K.C_MARGIN], ctx[K.C_SIGN], ctx[K.C_FMAX] = params.margin, params.sign, \
+        params.max_leg_force
+    ctx[K.C_T_LO], ctx[K.C_T_HI] = _t_bounds(model)
+    ctx[K.C_RHO] = params.smoothing
+    return ctx
+
+
+def _t_bounds(model: InverseDynamics) -> tuple[float, float]:
+    lo7, hi7 = model.rig.redundant_leg.force_limits
+    return -hi7, -lo7  # f7 = -t
