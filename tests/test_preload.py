@@ -185,3 +185,26 @@ def test_the_compiled_step_matches_the_reference_model_and_solve(rig, model):
         if ref.ok:
             np.testing.assert_allclose(f, ref.forces, rtol=1e-9, atol=1e-7)
             assert info[0] == pytest.approx(ref.tension)
+
+
+def test_analysis_efficiency_and_load_cases(rig, model, tmp_path):
+    from hexabio_preload import analysis
+    # the central redundant leg preloads the symmetric hexapod's legs equally at home
+    assert analysis.efficiency(model, rig.T_home[None])[0] == pytest.approx(1.0)
+    # the vectorised null vectors are the null space of each structure matrix
+    sweeps = analysis.axis_sweeps(rig, points=11)
+    q, T = sweeps['rz']
+    ok = np.isfinite(T[:, 0, 0])
+    n = analysis.null_vectors(model, T[ok])
+    for Tk, nk in zip(T[ok], n):
+        np.testing.assert_allclose(model.structure_matrix(Tk) @ nk, 0.0, atol=1e-12)
+    assert analysis.sign_changes(np.array([[1.0, -1], [-1, -1], [2, 1]])).tolist() == [2, 1]
+    report = analysis.run(rig, PreloadParams(margin=100.0), dead_mass=150.0,
+                          out_dir=tmp_path, plot=False)
+    cases = report['load_cases']
+    assert sum(cases['shear_x']['none']['sign_changes_per_leg']) > 0  # backlash crossed
+    for case, r in cases.items():
+        assert r['active']['sign_changes_per_leg'] == [0] * 6, case
+        assert r['active']['min_leg_force_N'] >= 100.0 - 1e-6
+        assert r['active']['infeasible_cycles'] == 0
+    assert (tmp_path / 'preload_report.json').exists()

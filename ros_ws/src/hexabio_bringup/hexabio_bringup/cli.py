@@ -17,6 +17,8 @@ SUBCOMMANDS = {
     'graph': ('hexabio_bringup.graph:main', 'run the rig graph (processes or composed)'),
     'topic': ('hexabio_bringup.topic_tool:main', 'list topics, echo one, measure its rate'),
     'trial': ('hexabio_bringup.trial:main', 'run a protocol, record the bag, write the report'),
+    'preload': ('hexabio_preload.analysis:main',
+                'preload efficiency over the workspace and the thesis load cases'),
 }
 
 
