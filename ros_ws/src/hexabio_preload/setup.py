@@ -21,6 +21,8 @@ setup(
     description='Preload optimiser and inverse dynamics for the hexabio redundant leg.',
     license='TODO: License declaration',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'preload_optimiser = hexabio_preload.nodes.preload_optimiser_node:main',
+        ],
     },
 )

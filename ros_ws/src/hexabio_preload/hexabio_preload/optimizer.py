@@ -253,6 +253,11 @@ class PreloadOptimizer:
         self.last = sol
         return sol
 
+    def hold(self, message: str) -> PreloadSolution:
+        """The last feasible solution again, as INVALID (e.g. its inputs went stale)."""
+        self.invalid_count += 1
+        return self._held(INVALID, message)
+
     def _held(self, status: int, message: str, violated=(), rng=(np.nan, np.nan)):
         if self.last is None:  # nothing feasible yet: the redundant leg stays idle
             forces, tension = np.zeros(7), 0.0

@@ -30,6 +30,7 @@ TOPICS = {
     'setpoint_pose': f'{NS}/setpoint/pose',
     'setpoint_twist': f'{NS}/setpoint/twist',
     'sim_specimen_pose_true': f'{NS}/sim/specimen_pose_true',
+    'preload_solution': f'{NS}/preload/solution',
     'diagnostics': f'{NS}/diagnostics',
     'trial_events': f'{NS}/trial/events',
     'faults': f'{NS}/faults',

@@ -1,0 +1,160 @@
+"""preload_optimiser: the redundant leg's force that keeps the six ballscrew legs
+backlash-free, at a fixed rate (default 250 Hz; issue #4 asks at least 250 Hz).
+
+Inputs: platform/pose and platform/twist (the sensing-frame estimator's), load_cell/wrench
+(the specimen's wrench on the platform, in the load cell's frame). The platform's
+acceleration is the twist's derivative, low-passed (accel_filter_frequency). Each cycle
+runs hexabio_preload's PreloadOptimizer on the newest inputs and publishes
+preload/solution (hexabio_msgs/PreloadSolution): the desired redundant-leg force, the six
+leg forces it predicts, the smallest margin to the backlash-free bound and the status.
+Infeasible demands name the leg (violated_leg: 0..5, 6 = the redundant leg), inputs older
+than stale_timeout or non-finite are refused: either way the last feasible preload is
+published again (never NaN).
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from hexabio_msgs.msg import PreloadSolution as PreloadSolutionMsg
+import numpy as np
+from rclpy.node import Node
+
+from hexabio_kinematics import default_rig, load_rig
+from hexabio_kinematics.nodes.common import (BurstLog, declare, publish_diagnostics,
+                                             QOS_CONTROL, QOS_STREAM, run, TOPICS)
+from hexabio_kinematics.nodes.wire import read_pose, read_spatial, stamp_pair, WireError
+from hexabio_kinematics.transforms import transform_wrench
+from hexabio_preload.dynamics import InverseDynamics, PayloadParams
+from hexabio_preload.optimizer import INFEASIBLE, OK, PreloadOptimizer, PreloadParams
+
+_STATUS = {OK: PreloadSolutionMsg.STATUS_OK, INFEASIBLE: PreloadSolutionMsg.STATUS_INFEASIBLE}
+
+
+class PreloadOptimiserNode(Node):
+
+    def __init__(self):
+        super().__init__('preload_optimiser')
+        d = PreloadParams()
+        rig_file = declare(self, 'rig_file', '', 'rig YAML file; empty = the default rig')
+        rate = declare(self, 'rate', 250.0, 'solve rate, Hz')
+        params = PreloadParams(
+            margin=declare(self, 'margin', d.margin,
+                           'least force a ballscrew leg keeps (backlash-free), N'),
+            sign=declare(self, 'sign', d.sign, '+1: the six legs push, -1: they pull'),
+            max_leg_force=declare(self, 'max_leg_force', d.max_leg_force,
+                                  'ballscrew leg force limit, N'),
+            smoothing=declare(self, 'smoothing', d.smoothing,
+                              'weight of the redundant force change against effort, -'),
+            solver=declare(self, 'solver', d.solver, "'closed_form' or 'osqp'"))
+        self.stale_timeout = declare(self, 'stale_timeout', 0.05,
+                                     'inputs older than this are refused, s')
+        f_acc = declare(self, 'accel_filter_frequency', 20.0,
+                        'low-pass of the twist derivative (acceleration), Hz')
+        if not (rate > 0 and f_acc > 0 and self.stale_timeout > 0):
+            raise ValueError('rate, accel_filter_frequency and stale_timeout must be > 0')
+        self.rig = load_rig(rig_file) if rig_file else default_rig()
+        self.model = InverseDynamics(self.rig, PayloadParams())
+        self.core = PreloadOptimizer(self.model, params)
+        self._solver_code = (PreloadSolutionMsg.SOLVER_QP if params.solver == 'osqp'
+                             else PreloadSolutionMsg.SOLVER_CLOSED_FORM)
+        self.dt = 1.0 / rate
+        self._f_acc = f_acc
+        self._T = self._twist = self._twist_stamp = None
+        self._pose_time = self._wrench_time = -np.inf
+        self._accel = np.zeros(6)
+        self._wrench_lc = np.zeros(6)
+        self._burst = BurstLog(self.get_logger())
+        self.pub = self.create_publisher(PreloadSolutionMsg, TOPICS['preload_solution'],
+                                         QOS_STREAM)
+        self.create_subscription(PoseStamped, TOPICS['platform_pose'], self._on_pose,
+                                 QOS_CONTROL, raw=True)
+        self.create_subscription(TwistStamped, TOPICS['platform_twist'], self._on_twist,
+                                 QOS_CONTROL, raw=True)
+        self.create_subscription(WrenchStamped, TOPICS['load_cell_wrench'], self._on_wrench,
+                                 QOS_CONTROL, raw=True)
+        self.solves = 0
+        self.create_timer(self.dt, self._cycle)
+        publish_diagnostics(self, lambda: {
+            'solves': self.solves, 'infeasible': self.core.infeasible_count,
+            'invalid': self.core.invalid_count})
+        self.get_logger().info(f'preload for rig {self.rig.name!r}: {params.solver}, '
+                               f'{rate:g} Hz, margin {params.margin:g} N')
+
+    # ---- inputs ---------------------------------------------------------------------
+    def _on_pose(self, data: bytes) -> None:
+        try:
+            self._T = read_pose(data)[1]
+            self._pose_time = time.monotonic()
+        except WireError as err:
+            self._burst.report('platform/pose', str(err))
+
+    def _on_twist(self, data: bytes) -> None:
+        try:
+            stamp, tw = read_spatial(data, TwistStamped)
+        except WireError as err:
+            self._burst.report('platform/twist', str(err))
+            return
+        if self._twist is not None and self._twist_stamp is not None:
+            h = stamp - self._twist_stamp
+            if 0.0 < h < 0.1:
+                a = 1.0 - np.exp(-2 * np.pi * self._f_acc * h)
+                self._accel += a * ((tw - self._twist) / h - self._accel)
+        self._twist, self._twist_stamp = tw, stamp
+
+    def _on_wrench(self, data: bytes) -> None:
+        try:
+            self._wrench_lc = read_spatial(data, WrenchStamped)[1]
+            self._wrench_time = time.monotonic()
+        except WireError as err:
+            self._burst.report('load_cell/wrench', str(err))
+
+    # ---- the cycle ------------------------------------------------------------------
+    def _cycle(self) -> None:
+        now = time.monotonic()
+        t0 = time.perf_counter()
+        if self._T is None or self._twist is None:
+            return  # nothing to work on yet
+        stale = [name for name, t in (('platform/pose', self._pose_time),
+                                      ('load_cell/wrench', self._wrench_time))
+                 if now - t > self.stale_timeout]
+        T = self._T
+        if stale:
+            message = f'stale input: {", ".join(stale)}'
+            sol = self.core.hold(message)
+        else:
+            # the specimen's wrench on the platform: base axes, about the platform origin
+            T_a_lc = T @ np.asarray(self.rig.T_platform_load_cell)
+            T_a_lc[:3, 3] -= T[:3, 3]
+            w_ext = transform_wrench(T_a_lc, self._wrench_lc)
+            sol = self.core.update(T, self._twist, self._accel, w_ext)
+            message = sol.message
+        if message:
+            self._burst.report('preload', message)
+        m = PreloadSolutionMsg()
+        m.header.stamp.sec, m.header.stamp.nanosec = stamp_pair(time.time())
+        m.header.frame_id = 'base'
+        m.status = _STATUS.get(sol.status, PreloadSolutionMsg.STATUS_INVALID_INPUT)
+        m.solver = self._solver_code
+        m.redundant_force = float(sol.forces[6])
+        m.actuator_force = sol.forces[:6].tolist()
+        p = self.core.params
+        m.min_margin = float(np.min(p.sign * sol.forces[:6]) - p.margin)
+        m.violated_leg = next((k - 1 for k in sol.violated if k != 7), 6 if sol.violated
+                              else -1)
+        m.solve_time = time.perf_counter() - t0
+        m.message = message
+        self.pub.publish(m)
+        self.solves += 1
+
+    def close(self) -> None:
+        self._burst.flush()
+
+
+def main(args=None) -> int:
+    return run(PreloadOptimiserNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
