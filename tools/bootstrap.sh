@@ -94,7 +94,8 @@ warm_up() {  # pre-compiles the numba kernels into their cache: every hexabio_*.
         # shellcheck source=tools/env.sh
         source "$ROOT/tools/env.sh"
         local module
-        for module in hexabio_kinematics.warmup hexabio_control.warmup hexabio_sim.warmup; do
+        for module in hexabio_kinematics.warmup hexabio_control.warmup hexabio_sim.warmup \
+                hexabio_preload.warmup; do
             if python -c 'import importlib.util, sys
 sys.exit(importlib.util.find_spec(sys.argv[1]) is None)' "$module"; then
                 say "warming up numba kernels ($module)"

@@ -9,7 +9,9 @@ Each cycle is one 1 kHz sample of a 1 mm / 1 deg, 1 Hz motion under a load that 
 thesis's load cases (240 N shear, 1500 N axial, 60 N*m bending): the structure matrix and
 the inverse dynamics, then the solve. Printed: median and p99 per cycle of the model
 alone, of the closed-form solve and of the warm-started OSQP solve, and of
-PreloadOptimizer.update with each (model, solve and checks together).
+PreloadOptimizer.update with each (the compiled model, the solve and the checks together:
+the 1 kHz path; the reference rows are the numpy/pinocchio formulation it is tested
+against).
 """
 from __future__ import annotations
 
@@ -52,7 +54,7 @@ def main() -> None:
     inputs = [(model.structure_matrix(poses[k]),
                model.required_wrench(poses[k], V[k], A[k], W[k])) for k in range(n)]
     rows = {
-        'model (S, inverse dynamics)': timed(lambda k: (
+        'reference model (numpy, pin)': timed(lambda k: (
             model.structure_matrix(poses[k]),
             model.required_wrench(poses[k], V[k], A[k], W[k]))),
         'closed-form solve': timed(lambda k: solve_closed_form(problem, *inputs[k])),

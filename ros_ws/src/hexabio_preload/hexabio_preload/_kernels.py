@@ -29,7 +29,7 @@ C_T_HI = 62
 C_RHO = 63
 C_SIZE = 64
 
-K_OK, K_INFEASIBLE, K_SINGULAR, K_ZERO_LEG = 0, 1, 2, 3
+K_OK, K_INFEASIBLE, K_SINGULAR, K_ZERO_LEG, K_NONFINITE = 0, 1, 2, 3, 4
 
 
 @nb.njit(**_JIT)
@@ -176,7 +176,20 @@ def closed_form(S, w, t_prev, ctx, f, info):
 
 
 @nb.njit(**_JIT)
+def all_finite(T, twist, accel, wext):
+    s = 0.0
+    for i in range(4):
+        for j in range(4):
+            s += T[i, j]
+    for i in range(6):
+        s += twist[i] + accel[i] + wext[i]
+    return math.isfinite(s)  # a NaN or an infinity anywhere makes the sum non-finite
+
+
+@nb.njit(**_JIT)
 def preload_step(T, twist, accel, wext, t_prev, ctx, S, w, f, info):
+    if not all_finite(T, twist, accel, wext):
+        return K_NONFINITE
     if not structure_and_wrench(T, twist, accel, wext, ctx, S, w):
         return K_ZERO_LEG
     return closed_form(S, w, t_prev, ctx, f, info)

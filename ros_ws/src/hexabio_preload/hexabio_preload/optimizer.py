@@ -222,9 +222,9 @@ class PreloadOptimizer:
                                                         (6,))):
             if type(a) is not np.ndarray or a.dtype != np.float64:
                 a = np.asarray(a, dtype=float)
-            if a.shape != shape or not np.isfinite(a).all():
+            if a.shape != shape:
                 self.invalid_count += 1
-                return self._held(INVALID, f'{name} must be finite with shape {shape}')
+                return self._held(INVALID, f'{name} must have shape {shape}')
             arrays.append(a)
         T, tw, ac, we = arrays
         t_prev = self.last.tension if self.last is not None else 0.0
@@ -236,9 +236,13 @@ class PreloadOptimizer:
                                       (float(info[1]), float(info[2])), '')
             elif code == K.K_INFEASIBLE:
                 sol = _infeasible(info[1], info[2], int(info[3]), int(info[4]))
+            elif code == K.K_NONFINITE:
+                sol = self._nonfinite(arrays)
             else:
                 sol = PreloadSolution(INVALID, f, np.nan, (np.nan, np.nan),
                                       _KERNEL_WHY[code])
+        elif not K.all_finite(T, tw, ac, we):
+            sol = self._nonfinite(arrays)
         elif K.structure_and_wrench(T, tw, ac, we, self._ctx, S, w):
             try:
                 sol = self._osqp.solve(S, w, t_prev)
@@ -252,6 +256,13 @@ class PreloadOptimizer:
             return self._held(sol.status, sol.message, sol.violated, sol.tension_range)
         self.last = sol
         return sol
+
+    @staticmethod
+    def _nonfinite(arrays) -> PreloadSolution:
+        names = [n for n, a in zip(('pose', 'twist', 'accel', 'wrench_external'), arrays)
+                 if not np.isfinite(a).all()]
+        return PreloadSolution(INVALID, np.full(7, np.nan), np.nan, (np.nan, np.nan),
+                               f'{", ".join(names) or "input"} must be finite')
 
     def hold(self, message: str) -> PreloadSolution:
         """The last feasible solution again, as INVALID (e.g. its inputs went stale)."""

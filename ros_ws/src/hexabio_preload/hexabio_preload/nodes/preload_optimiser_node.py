@@ -28,6 +28,7 @@ from hexabio_kinematics.nodes.wire import read_pose, read_spatial, stamp_pair, W
 from hexabio_kinematics.transforms import transform_wrench
 from hexabio_preload.dynamics import InverseDynamics, PayloadParams
 from hexabio_preload.optimizer import INFEASIBLE, OK, PreloadOptimizer, PreloadParams
+from hexabio_preload.warmup import prime
 
 _STATUS = {OK: PreloadSolutionMsg.STATUS_OK, INFEASIBLE: PreloadSolutionMsg.STATUS_INFEASIBLE}
 
@@ -57,6 +58,7 @@ class PreloadOptimiserNode(Node):
         self.rig = load_rig(rig_file) if rig_file else default_rig()
         self.model = InverseDynamics(self.rig, PayloadParams())
         self.core = PreloadOptimizer(self.model, params)
+        prime(self.rig, params)  # kernels loaded before the first cycle
         self._solver_code = (PreloadSolutionMsg.SOLVER_QP if params.solver == 'osqp'
                              else PreloadSolutionMsg.SOLVER_CLOSED_FORM)
         self.dt = 1.0 / rate

@@ -1,0 +1,36 @@
+"""Compile the preload kernels into numba's on-disk cache (after a build); ``prime`` runs
+them once in a node before its first cycle."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hexabio_kinematics import default_rig
+
+
+def prime(rig, params=None) -> None:
+    """A throwaway optimiser of each solver through a feasible and a non-finite cycle."""
+    from hexabio_preload.dynamics import InverseDynamics
+    from hexabio_preload.optimizer import PreloadOptimizer, PreloadParams
+
+    model = InverseDynamics(rig)
+    for solver in ('closed_form', 'osqp'):
+        base = params or PreloadParams()
+        opt = PreloadOptimizer(model, PreloadParams(
+            margin=base.margin, sign=base.sign, max_leg_force=base.max_leg_force,
+            smoothing=base.smoothing, solver=solver))
+        z = np.zeros(6)
+        T = np.array(rig.T_home)
+        opt.update(T, z, z, z)
+        opt.update(T, np.full(6, np.nan), z, z)
+
+
+def main() -> None:
+    t0 = time.perf_counter()
+    prime(default_rig())
+    print(f'hexabio_preload: kernels ready in {time.perf_counter() - t0:.1f} s')
+
+
+if __name__ == '__main__':
+    main()
