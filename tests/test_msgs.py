@@ -108,3 +108,19 @@ def test_rosbags_type_hash_matches_rclpy(node, typestore, name):
         assert str(info.topic_type_hash) == typestore.hash_rihs01(type_of(name))
     finally:
         node.destroy_publisher(publisher)
+
+
+def test_the_cores_constants_are_the_messages():
+    """The mode and status codes the cores use (hexabio_control has no hexabio_sim
+    dependency, so each defines them) are the message constants."""
+    from hexabio_msgs.msg import LegCommands, LegStates, PreloadSolution
+    from hexabio_control import servo
+    from hexabio_preload import optimizer
+    from hexabio_sim import hardware
+    for name in ('MODE_HOLD', 'MODE_POSITION', 'MODE_VELOCITY', 'MODE_FORCE'):
+        assert getattr(servo, name) == getattr(hardware, name) == getattr(LegCommands, name)
+    for name in ('STATUS_OK', 'STATUS_HOLDING', 'STATUS_FAULT'):
+        assert getattr(hardware, name) == getattr(LegStates, name)
+    assert (optimizer.OK, optimizer.INFEASIBLE, optimizer.INVALID) == (
+        PreloadSolution.STATUS_OK, PreloadSolution.STATUS_INFEASIBLE,
+        PreloadSolution.STATUS_INVALID_INPUT)

@@ -27,10 +27,9 @@ from hexabio_kinematics.nodes.common import (BurstLog, declare, publish_diagnost
 from hexabio_kinematics.nodes.wire import read_pose, read_spatial, stamp_pair, WireError
 from hexabio_kinematics.transforms import transform_wrench
 from hexabio_preload.dynamics import InverseDynamics, PayloadParams
-from hexabio_preload.optimizer import INFEASIBLE, OK, PreloadOptimizer, PreloadParams
+from hexabio_preload.optimizer import PreloadOptimizer, PreloadParams
 from hexabio_preload.warmup import prime
 
-_STATUS = {OK: PreloadSolutionMsg.STATUS_OK, INFEASIBLE: PreloadSolutionMsg.STATUS_INFEASIBLE}
 
 
 class PreloadOptimiserNode(Node):
@@ -137,7 +136,7 @@ class PreloadOptimiserNode(Node):
         m = PreloadSolutionMsg()
         m.header.stamp.sec, m.header.stamp.nanosec = stamp_pair(time.time())
         m.header.frame_id = 'base'
-        m.status = _STATUS.get(sol.status, PreloadSolutionMsg.STATUS_INVALID_INPUT)
+        m.status = sol.status  # the message's STATUS_* (tests/test_msgs.py)
         m.solver = self._solver_code
         m.redundant_force = float(sol.forces[6])
         m.actuator_force = sol.forces[:6].tolist()
