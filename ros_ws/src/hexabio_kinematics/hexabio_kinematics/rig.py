@@ -89,6 +89,7 @@ class ShockAbsorberSpec(_Strict):
     with the redundant ballscrew (thesis Fig 3.6)."""
 
     stiffness: Positive            # N/m
+    free_length: Positive          # m, eye to eye with the spring unloaded
     damping: Annotated[float, Field(allow_inf_nan=False, ge=0.0)]  # N*s/m
     hysteresis_force: Annotated[float, Field(allow_inf_nan=False, ge=0.0)]  # N, half band
     max_deflection: Positive       # m, from the spring's free length either way
@@ -142,6 +143,7 @@ class RedundantLeg:
     max_joint_angle: tuple[float, float]
     force_limits: tuple[float, float]
     spring_stiffness: float
+    shock_free_length: float
     damping: float
     hysteresis_force: float
     max_deflection: float
@@ -160,7 +162,7 @@ def _redundant_leg(spec: RedundantLegSpec | None) -> RedundantLeg | None:
         stroke=(spec.min_length, spec.max_length),
         max_joint_angle=(spec.max_base_joint_angle, spec.max_platform_joint_angle),
         force_limits=(spec.force_limits[0], spec.force_limits[1]),
-        spring_stiffness=sa.stiffness, damping=sa.damping,
+        spring_stiffness=sa.stiffness, shock_free_length=sa.free_length, damping=sa.damping,
         hysteresis_force=sa.hysteresis_force, max_deflection=sa.max_deflection,
         load_cell_full_scale=spec.load_cell.full_scale,
         load_cell_noise_std=spec.load_cell.noise_std,

@@ -21,6 +21,11 @@ def prime(rig, params=None, specimen=None) -> None:
         sim.read(k * 1e-3, 1e-3)
         sim.write(k * 1e-3, 1e-3, LegCommand(stamp=k * 1e-3, mode=mode, length=L.copy(),
                                              velocity=np.zeros(6), force=np.zeros(6)))
+    if rig.redundant_leg is not None:
+        from hexabio_sim.redundant_leg import RedundantLegModel
+        leg = RedundantLegModel(rig.redundant_leg)
+        leg.configure(0.43, -500.0)
+        leg.step(1e-3, 0.43, 0.0, leg.drive_position, 0.0)
 
 
 def main() -> None:

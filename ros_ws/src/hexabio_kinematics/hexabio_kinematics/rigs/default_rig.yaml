@@ -136,6 +136,7 @@ redundant_leg:
     # (physical-parameters.md section 3). Its measured static response was hysteretic
     # (thesis): seal and bushing friction, a +-60 N band (project choice).
     stiffness: 1.0e5
+    free_length: 0.25                 # m: a motorcycle rear shock, eye to eye
     damping: 4400.0
     hysteresis_force: 60.0
     max_deflection: 0.06              # m: 6 kN at 100 kN/m

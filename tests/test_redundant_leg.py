@@ -1,0 +1,80 @@
+"""The redundant leg's model (hexabio_sim.redundant_leg) and its position-based force
+control (hexabio_control.redundant_force): statics, hysteresis, and force tracking through
+the shock absorber while the platform moves, without crossing the screw's backlash."""
+import numpy as np
+import pytest
+
+import hexabio_kinematics as hk
+from hexabio_control.redundant_force import RedundantForceController, RedundantForceParams
+from hexabio_sim.redundant_leg import RedundantLegModel
+
+
+@pytest.fixture(scope='module')
+def leg():
+    return hk.default_rig().redundant_leg
+
+
+def test_at_rest_the_leg_holds_the_configured_force(leg):
+    m = RedundantLegModel(leg)
+    m.configure(0.43, -800.0)
+    x_hold = m.drive_position
+    for _ in range(500):
+        m.step(1e-3, 0.43, 0.0, x_hold, 0.0)
+    assert m.force == pytest.approx(-800.0, abs=1.0)
+    assert m.contact_force < 0  # the screw holds the piston back: tension
+
+
+def test_the_shock_absorber_is_hysteretic(leg):
+    """Quasi-static: moving the drive out and back gives two force branches, the band
+    twice the hysteresis force."""
+    m = RedundantLegModel(leg)
+    m.configure(0.43, -800.0)
+    x0 = m.drive_position
+    up, down = [], []
+    for k in range(4000):  # 2 s out by 4 mm, 2 s back, 2 mm/s
+        s = k * 1e-3
+        x = x0 - 2e-3 * (s if s < 2 else 4 - s)
+        m.step(1e-3, 0.43, 0.0, x, -2e-3 if s < 2 else 2e-3)
+        (up if s < 2 else down).append((round(x, 5), m.force))
+    f_out = dict(up)[round(x0 - 2e-3, 5)]
+    f_back = dict(down)[round(x0 - 2e-3, 5)]
+    # pulling the piston in (tension rising) vs letting it back: ~2 x 60 N apart
+    assert abs(f_out - f_back) == pytest.approx(2 * leg.hysteresis_force, rel=0.25)
+
+
+def _track(leg, params, seconds=4.0):
+    model = RedundantLegModel(leg)
+    ctrl = RedundantForceController(leg, params)
+    L0 = 0.43
+    model.configure(L0, -800.0)
+    t = np.arange(0.0, seconds, 1e-3)
+    L = L0 + 1e-3 * np.sin(2 * np.pi * 0.5 * t)        # the platform moves 1 mm
+    Ld = 1e-3 * 2 * np.pi * 0.5 * np.cos(2 * np.pi * 0.5 * t)
+    F_d = -800.0 + 300.0 * np.sin(2 * np.pi * 0.5 * t + 1.0)  # the optimiser's demand
+    F, contact = np.empty_like(t), np.empty_like(t)
+    for k in range(len(t)):
+        x_cmd, v_ff = ctrl.update(F_d[k], model.force, L[k], Ld[k])
+        model.step(1e-3, L[k], Ld[k], x_cmd, v_ff)
+        F[k], contact[k] = model.force, model.contact_force
+    steady = t >= 1.0
+    return np.sqrt(np.mean((F - F_d)[steady] ** 2)), contact[steady]
+
+
+def test_force_control_tracks_the_demand_through_the_shock_absorber(leg):
+    rms, contact = _track(leg, RedundantForceParams())
+    assert rms < 15.0  # N, against a +-60 N hysteresis band (measured 7 N)
+    assert (contact < 0).all()  # never crosses its own backlash
+    rms_open, _ = _track(leg, RedundantForceParams(kp=0.0, ki=0.0))  # spring law alone
+    assert rms_open > 3 * rms
+    print(f'\nredundant force RMS error: {rms:.2f} N closed loop, {rms_open:.1f} N spring '
+          f'law alone')
+
+
+def test_bad_inputs_are_refused(leg):
+    ctrl = RedundantForceController(leg)
+    with pytest.raises(ValueError, match='force_measured'):
+        ctrl.update(-500.0, float('nan'), 0.43, 0.0)
+    with pytest.raises(ValueError, match='ki'):
+        RedundantForceParams(ki=-1.0)
+    x, _ = ctrl.update(-1e6, -500.0, 0.43, 0.0)  # clipped to the leg's force limit
+    assert np.isfinite(x)
