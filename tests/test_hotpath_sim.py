@@ -44,8 +44,10 @@ class ReferenceSimRig(SimRig):
             for _ in range(min(due, _MAX_CATCH_UP_SAMPLES)):
                 self._w_lc = self._load_cell.sample(x[ph.X_WCOR:ph.X_WCOR + 6])
             self._lc_next += due
+        r7 = (math.nan,) * 3 if self._leg7 is None else self._redundant_sensors()
         return HardwareState(
-            stamp=now, actuator_length=L_act, actuator_velocity=v_act,
+            stamp=now, redundant_length=r7[0], redundant_velocity=r7[1],
+            redundant_force=r7[2], actuator_length=L_act, actuator_velocity=v_act,
             actuator_force=drive_force_estimate(x[ph.X_TORQUE:ph.X_TORQUE + 6], self._gamma),
             sensing_length=L_sen, sensing_velocity=v_sen,
             wrench_load_cell=self._w_lc.copy(), status=self._status, fault=self._fault)

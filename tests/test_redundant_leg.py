@@ -78,3 +78,39 @@ def test_bad_inputs_are_refused(leg):
         RedundantForceParams(ki=-1.0)
     x, _ = ctrl.update(-1e6, -500.0, 0.43, 0.0)  # clipped to the leg's force limit
     assert np.isfinite(x)
+
+
+def test_the_simulated_rig_carries_the_redundant_leg(leg):
+    """In SimRig: pulling the redundant leg in preloads the six legs (their forces rise by
+    the null-space share), the 6-axis load cell does not see it, the leg's own load cell
+    does, and a held rig holds it too."""
+    from hexabio_sim.hardware import LegCommand, MODE_HOLD, MODE_POSITION
+    from hexabio_sim.sim_rig import SimRig
+    from hexabio_sim.specimen import load_specimen
+    rig = hk.default_rig()
+    sim = SimRig(rig, specimen=load_specimen(rig))
+    sim.configure()
+    s0 = sim.read(0.0, 1e-3)
+    assert abs(s0.redundant_force) < 10.0  # unloaded at start (noise 2 N)
+    L = hk.inverse_kinematics(rig, rig.T_home)
+    ctrl = RedundantForceController(leg)
+    for k in range(1500):
+        s = sim.read(sim.sim_time, 1e-3)
+        x_cmd, v_ff = ctrl.update(-1000.0, s.redundant_force, 0.43, 0.0)
+        sim.write(sim.sim_time, 1e-3, LegCommand(
+            sim.sim_time, MODE_POSITION, length=L, velocity=np.zeros(6), force=np.zeros(6),
+            redundant_mode=MODE_POSITION, redundant_length=x_cmd, redundant_velocity=v_ff,
+            redundant_force=0.0))
+    s1 = sim.read(sim.sim_time, 1e-3)
+    assert sim.redundant_leg_force == pytest.approx(-1000.0, abs=15.0)
+    assert s1.redundant_force == pytest.approx(-1000.0, abs=20.0)
+    # six legs share the 1 kN pull (vertical leg: ~1000 / (6 cos) each, more push)
+    rise = s1.actuator_force - s0.actuator_force
+    assert (rise > 100.0).all() and (rise < 300.0).all()
+    # the load cell sees only the specimen's answer to the legs' compression (~2 um)
+    assert np.abs(s1.wrench_load_cell - s0.wrench_load_cell).max() < 30.0
+    held_at = sim.read(sim.sim_time, 1e-3).redundant_length
+    for _ in range(100):  # commands stop: the watchdog holds every leg
+        sim.write(sim.sim_time, 1e-3, None)
+    assert sim.status != 0
+    assert sim.read(sim.sim_time, 1e-3).redundant_length == pytest.approx(held_at, abs=2e-5)

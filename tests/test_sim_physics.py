@@ -104,9 +104,11 @@ def test_platform_at_rest_stays_at_home_with_legs_held(rig):
 
 def test_undamped_platform_on_held_legs_conserves_energy(rig):
     """Semi-implicit Euler on the conservative platform + leg springs + gravity: the energy
-    oscillates (shadow Hamiltonian) but does not drift."""
+    oscillates (shadow Hamiltonian) but does not drift. Without the redundant leg: its
+    shock absorber dissipates."""
+    from dataclasses import replace
     params = params_with(drive={'backlash': 0.0, 'leg_damping': 0.0})
-    sim = SimRig(rig, params)
+    sim = SimRig(replace(rig, redundant_leg=None), params)
     sim.configure()
     x = sim._x
     x[ph.X_TWIST:ph.X_TWIST + 6] = [1e-4, -2e-4, 3e-4, 1e-3, -2e-3, 1e-3]

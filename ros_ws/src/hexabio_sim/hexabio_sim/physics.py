@@ -98,7 +98,9 @@ I_LEN = 1      # (6) m
 I_VEL = 7      # (6) m/s
 I_FORCE = 13   # (6) N
 I_WSPEC = 19   # (6) constant term c of the specimen's linear model (plus external wrench)
-I_SIZE = 25
+I_WPLAT = 25   # (6) wrench on the platform body at its origin, {Op} axes, that bypasses the
+#                load cell (the redundant leg's), held over a step
+I_SIZE = 31
 
 STEP_OK = -1
 STEP_NOT_FINITE = -2
@@ -365,7 +367,8 @@ def evaluate(x, prm, geo, mats, frames, inp, s, sensing):
     _matvec6(mats[M_DSPEC], x[X_VCOR:X_VCOR + 6], dv)
     for k in range(6):
         x[X_WCOR + k] = inp[I_WSPEC + k] - kd[k] - dv[k]
-    # net wrench on the platform, body axes at its origin: specimen + gravity + legs
+    # net wrench on the platform, body axes at its origin: specimen + gravity + the
+    # redundant leg + the actuator legs
     W = x[X_WNET:X_WNET + 6]
     _matvec6(mats[M_XF_PCOR], x[X_WCOR:X_WCOR + 6], W)
     m = prm[P_MASS]
@@ -373,12 +376,12 @@ def evaluate(x, prm, geo, mats, frames, inp, s, sensing):
     g1 = m * _rotT(R, 1, prm[P_G], prm[P_G + 1], prm[P_G + 2])
     g2 = m * _rotT(R, 2, prm[P_G], prm[P_G + 1], prm[P_G + 2])
     n0, n1, n2 = _cross(prm[P_COM], prm[P_COM + 1], prm[P_COM + 2], g0, g1, g2)
-    W[0] += g0
-    W[1] += g1
-    W[2] += g2
-    W[3] += n0
-    W[4] += n1
-    W[5] += n2
+    W[0] += g0 + inp[I_WPLAT]
+    W[1] += g1 + inp[I_WPLAT + 1]
+    W[2] += g2 + inp[I_WPLAT + 2]
+    W[3] += n0 + inp[I_WPLAT + 3]
+    W[4] += n1 + inp[I_WPLAT + 4]
+    W[5] += n2 + inp[I_WPLAT + 5]
     A = geo[G_A]
     P = geo[G_P]
     hb = prm[P_HB]

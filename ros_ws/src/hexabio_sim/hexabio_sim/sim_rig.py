@@ -29,6 +29,8 @@ from hexabio_kinematics.kinematics import inverse_kinematics
 from hexabio_kinematics.rig import Rig
 
 from . import physics as ph
+from . import redundant_leg as RL
+from .redundant_leg import RedundantLegModel
 from .hardware import (accept_command_into, command_arrays, HardwareInterface, HardwareState,
                        LegCommand, MODE_HOLD, MODE_POSITION, redundant_error, STATUS_FAULT,
                        STATUS_HOLDING, STATUS_OK, violation_message)
@@ -60,8 +62,12 @@ class SimRig(HardwareInterface):
     """Simulated rig. rig: hexabio_kinematics Rig; params: SimParams (default: the shipped
     sim_default.yaml); specimen: a specimen.Specimen (default: nothing mounted).
 
-    The redundant (preload) leg of issue #4 is not simulated: its state fields read NaN and
-    its command fields are ignored.
+    The redundant (preload) leg, when the rig has one, is redundant_leg.RedundantLegModel:
+    its drive takes MODE_HOLD or MODE_POSITION commands (redundant_length: the ballscrew
+    nut's position from the base joint, m; redundant_velocity its feed-forward); its force
+    acts on the platform at its joint, bypassing the load cell, held over each write();
+    read() gives the nut position and velocity and the leg's load cell (with its noise).
+    It holds whenever the actuator legs hold.
     """
 
     def __init__(self, rig: Rig, params: SimParams | None = None,
@@ -87,6 +93,12 @@ class SimRig(HardwareInterface):
         self._x = np.zeros(ph.X_SIZE)
         self._inp = np.zeros(ph.I_SIZE)
         self._configured = False
+        r = rig.redundant_leg
+        self._leg7 = None if r is None else RedundantLegModel(
+            r, velocity_bandwidth=self.params.drive.velocity_loop_bandwidth,
+            position_gain=self.params.drive.position_loop_gain,
+            max_velocity=self.params.limits.max_leg_velocity,
+            half_backlash=0.5 * self.params.drive.backlash, rate=self._rate)
 
     # --- HardwareInterface ------------------------------------------------------------------
 
@@ -128,6 +140,12 @@ class SimRig(HardwareInterface):
                                    np.random.default_rng(self.params.seed))
         self._w_lc = self._load_cell.reset(x[ph.X_WCOR:ph.X_WCOR + 6])
         self._lc_next = 1
+        if self._leg7 is not None:  # unloaded, held at its home length
+            L7, _, u = self._redundant_geometry()
+            self._leg7.prm[RL.R_GAX] = float(u @ np.asarray(self.params.physics.gravity))
+            self._leg7.configure(L7, 0.0)
+            self._leg7_cmd = (MODE_HOLD, self._leg7.drive_position, 0.0)
+            self._leg7_rng = np.random.default_rng(self.params.seed + 7)
         self._read_time = 0.0
         self._enc = np.zeros((2, 2, 6))  # [actuator, sensing] x [last lengths, velocities]
         self._act_encoders = Encoders(self._res_act, x[ph.X_LNUT:ph.X_LNUT + 6], self._enc[0])
@@ -166,9 +184,9 @@ class SimRig(HardwareInterface):
         read_sensors(self._x, elapsed, self._enc, self._sensor_consts, noise, k, n_lc,
                      lc.filter_state, self._w_lc, out)
         # positional: HardwareState's field order (the keyword call costs 1 us more)
+        r7 = (_NAN, _NAN, _NAN) if self._leg7 is None else self._redundant_sensors()
         return HardwareState(now, out[RS_LACT], out[RS_VACT], out[RS_FACT], out[RS_LSEN],
-                             out[RS_VSEN], _NAN, _NAN, _NAN, out[RS_WLC], self._status,
-                             self._fault)
+                             out[RS_VSEN], *r7, out[RS_WLC], self._status, self._fault)
 
     def write(self, t: float, dt: float, command: LegCommand | None) -> None:
         """Apply command (None: keep the last one, watchdog permitting) and advance dt, s."""
@@ -187,6 +205,8 @@ class SimRig(HardwareInterface):
             self._idle += self._cycle
         if not self._constant_specimen:
             self._refresh_specimen()
+        if self._leg7 is not None:
+            self._step_redundant(dt, command)
         n = max(1, round(dt * self._rate))
         m = self._model
         code = ph.step(n, dt / n, self._x, m.prm, m.geo, m.mats, m.frames, self._inp)
@@ -199,6 +219,52 @@ class SimRig(HardwareInterface):
             L = self._x[ph.X_LNUT + code]
             self._hold(STATUS_FAULT, f'limit: actuator leg {code} length {L:.6f} m left the '
                                      f'stroke [{lo}, {hi}] m')
+
+    # --- the redundant leg ------------------------------------------------------------------
+
+    def _redundant_geometry(self):
+        """(L7 m, dL7/dt m/s, u (3,) unit leg direction in {O}) from the platform's state."""
+        x, r = self._x, self.rig.redundant_leg
+        R = x[ph.X_ROT:ph.X_ROT + 9].reshape(3, 3)
+        rp = R @ r.platform_point
+        d = x[ph.X_POS:ph.X_POS + 3] + rp - r.base_point
+        L = float(np.linalg.norm(d))
+        u = d / L
+        V = x[ph.X_TWIST:ph.X_TWIST + 6]  # body twist at the origin, {Op} axes
+        v_joint = R @ (V[:3] + np.cross(V[3:], r.platform_point))
+        return L, float(u @ v_joint), u
+
+    def _step_redundant(self, dt: float, command: LegCommand | None) -> None:
+        leg = self._leg7
+        if self._inp[ph.I_MODE] == MODE_HOLD:  # held rig (brakes, watchdog, fault)
+            if self._leg7_cmd[0] != MODE_HOLD:
+                self._leg7_cmd = (MODE_HOLD, leg.drive_position, 0.0)
+        elif command is not None:
+            if command.redundant_mode == MODE_POSITION:
+                self._leg7_cmd = (MODE_POSITION, float(command.redundant_length),
+                                  float(command.redundant_velocity))
+            elif self._leg7_cmd[0] != MODE_HOLD:
+                self._leg7_cmd = (MODE_HOLD, leg.drive_position, 0.0)
+        _, x_cmd, v_ff = self._leg7_cmd
+        L7, L7_rate, u = self._redundant_geometry()
+        leg.step(dt, L7, L7_rate, x_cmd, v_ff)
+        R = self._x[ph.X_ROT:ph.X_ROT + 9].reshape(3, 3)
+        ub = R.T @ u
+        F = leg.force
+        self._inp[ph.I_WPLAT:ph.I_WPLAT + 3] = F * ub
+        self._inp[ph.I_WPLAT + 3:ph.I_WPLAT + 6] = F * np.cross(self.rig.redundant_leg
+                                                                  .platform_point, ub)
+
+    def _redundant_sensors(self) -> tuple[float, float, float]:
+        leg = self._leg7
+        noise = self.rig.redundant_leg.load_cell_noise_std
+        F = leg.force + (noise * self._leg7_rng.standard_normal() if noise else 0.0)
+        return leg.drive_position, float(leg.x[RL.X_VM]), F
+
+    @property
+    def redundant_leg_force(self) -> float:
+        """The redundant leg's true force on the platform (NaN without the leg), N."""
+        return math.nan if self._leg7 is None else self._leg7.force
 
     # --- commands and faults ----------------------------------------------------------------
 
