@@ -120,3 +120,28 @@ def test_bad_trial_arguments_are_refused(tmp_path, capsys):
     assert 'controller' in capsys.readouterr().err
     assert trial.main(['--protocol', 'no_such_protocol', '--offline', '--out',
                        str(tmp_path)]) == 2
+
+
+def test_active_preload_keeps_the_ballscrews_off_their_backlash(tmp_path, rig):
+    """A 1 mm, 1 Hz z sinusoid (its start is a velocity step): without preload the six
+    legs cross their backlash; with the redundant leg's active preload (optimiser at
+    250 Hz, force control through the shock absorber) none does."""
+    from hexabio_bringup.offline import OfflineConfig, run_offline
+    from hexabio_control.protocol import protocol_from_dict
+    from hexabio_sim.params import load_sim_params
+    from hexabio_sim.specimen import load_specimen
+    protocol = protocol_from_dict({
+        'name': 'z_sine', 'start_pose': [0] * 6, 'move_time': 0.5,
+        'preconditioning_cycles': 0,
+        'phases': [{'name': 'z', 'pause_before': 0.5, 'pause_after': 0.2, 'cycles': 3,
+                    'axes': {'z': {'waveform': 'sine', 'amplitude': 0.001,
+                                   'frequency': 1.0}}}]})
+    runs = {}
+    for mode in ('none', 'active'):
+        cfg = OfflineConfig(rig=rig, sim_params=load_sim_params(), specimen=load_specimen(rig),
+                            preload=mode, record_every=50)
+        runs[mode] = run_offline(cfg, protocol, tmp_path / mode, {'trial_id': mode})
+    assert sum(runs['none']['backlash_crossings_per_leg']) > 0
+    assert runs['active']['backlash_crossings_per_leg'] == [0] * 6
+    assert runs['active']['cycles_with_a_leg_in_its_backlash'] == 0
+    assert runs['active']['preload_infeasible_solves'] == 0

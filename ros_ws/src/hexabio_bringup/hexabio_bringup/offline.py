@@ -22,7 +22,7 @@ from hexabio_bringup.cdr import FixedLayout
 from hexabio_control.protocol import EVENT_TRIAL_END, EVENT_TRIAL_START, platform_setpoint
 from hexabio_control.servo import LegServo, ServoParams
 from hexabio_kinematics.estimator import EstimatorParams, SensingFrameEstimator
-from hexabio_sim.hardware import LegCommand, MODE_HOLD
+from hexabio_sim.hardware import LegCommand, MODE_HOLD, MODE_POSITION
 from hexabio_sim.sim_rig import SimRig
 
 NS = '/hexabio'
@@ -42,8 +42,21 @@ class OfflineConfig:
     latency_cycles: int = 1
     external_wrench_cor: np.ndarray | None = None  # N, N*m at the COR, e.g. a large load
     record_every: int = 1             # record one cycle in N (1: every cycle, as the graph)
+    # backlash prevention: 'none', 'active' (the redundant leg, issue #4) or 'dead_mass'
+    # (sim_params must then carry the mass: hexabio_sim.params.with_dead_mass)
+    preload: str = 'none'
+    preload_params: Any = None        # hexabio_preload PreloadParams (default: its defaults)
+    preload_every: int = 4            # cycles per preload solve (1 kHz / 4 = 250 Hz)
 
     def __post_init__(self):
+        if self.preload not in ('none', 'active', 'dead_mass'):
+            raise ValueError(f"preload must be 'none', 'active' or 'dead_mass', got "
+                             f"{self.preload!r}")
+        if self.preload == 'active' and self.rig.redundant_leg is None:
+            raise ValueError(f'preload active: rig {self.rig.name!r} has no redundant_leg')
+        if not (isinstance(self.preload_every, int) and self.preload_every >= 1):
+            raise ValueError(f'preload_every must be an integer >= 1, got '
+                             f'{self.preload_every!r}')
         if not (isinstance(self.record_every, int) and self.record_every >= 1):
             raise ValueError(f'record_every must be an integer >= 1, got {self.record_every!r}')
         if not (isinstance(self.latency_cycles, int) and self.latency_cycles >= 0):
@@ -177,6 +190,8 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
     n_rec = (n + cfg.record_every - 1) // cfg.record_every
     store = typestore()
     rec = _Recording(n_rec)
+    active = _ActivePreload(rig, cfg) if cfg.preload == 'active' else None
+    crossings, last_sign, slack_cycles = np.zeros(6, dtype=int), np.zeros(6), 0
     pending: deque[LegCommand] = deque()
     holds = rejected = 0
     wall0 = time.perf_counter()
@@ -195,11 +210,22 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
                            e.T_base_platform if e.ok else None,
                            e.twist_platform if e.ok else None, e.wrench_cor)
         holds += out.mode == MODE_HOLD
+        red = (MODE_HOLD, 0.0, 0.0) if active is None or not e.ok else active.update(
+            k, e.T_base_platform, e.twist_platform, s.wrench_load_cell, s.redundant_force)
         pending.append(LegCommand(stamp=t, mode=out.mode, length=out.length,
-                                  velocity=out.velocity, force=out.force))
+                                  velocity=out.velocity, force=out.force,
+                                  redundant_mode=red[0], redundant_length=red[1],
+                                  redundant_velocity=red[2], redundant_force=0.0))
         if k % cfg.record_every == 0:
             rec.add(t, t + cfg.latency_cycles * dt, k, s, e, T_sp, out, sim.true_specimen_pose())
         sim.write(t, dt, pending.popleft() if len(pending) > cfg.latency_cycles else None)
+        if t >= cfg.settle_time:  # backlash crossings of the six ballscrews (true forces)
+            f_sign = np.sign(sim.true_leg_forces())
+            in_gap = f_sign == 0
+            slack_cycles += in_gap.any()
+            crossed = ~in_gap & (last_sign != 0) & (f_sign != last_sign)
+            crossings += crossed
+            last_sign = np.where(in_gap, last_sign, f_sign)
         if progress is not None and t >= next_report:
             progress(t, n * dt)
             next_report += 1.0
@@ -213,7 +239,49 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
             'cycles': n, 'recorded_every': cfg.record_every, 'servo_holds': int(holds),
             'setpoints_rejected': int(rejected),
             'servo_counters': vars(servo.counters), 'sim_status': sim.status,
-            'sim_fault': sim.fault, 'estimator_fk_failures': est.fk_failures}
+            'sim_fault': sim.fault, 'estimator_fk_failures': est.fk_failures,
+            'preload': cfg.preload,
+            'backlash_crossings_per_leg': crossings.tolist(),
+            'cycles_with_a_leg_in_its_backlash': int(slack_cycles),
+            **({} if active is None else active.stats())}
+
+
+class _ActivePreload:
+    '''The preload optimiser (every preload_every cycles) and the redundant leg's force
+    control (every cycle), as the preload_optimiser node and leg_servo run them.'''
+
+    def __init__(self, rig, cfg: OfflineConfig):
+        from hexabio_control.redundant_force import RedundantForceController
+        from hexabio_preload.dynamics import InverseDynamics
+        from hexabio_preload.optimizer import PreloadOptimizer, PreloadParams
+
+        self.rig, self.every = rig, cfg.preload_every
+        self.optimizer = PreloadOptimizer(InverseDynamics(rig),
+                                          cfg.preload_params or PreloadParams())
+        self.force = RedundantForceController(rig.redundant_leg)
+        self.demand = None
+        self.infeasible = 0
+        self.min_leg_force = np.inf
+
+    def update(self, k: int, T, twist, wrench_lc, force_measured) -> tuple[int, float, float]:
+        from hexabio_control.redundant_force import leg_length_and_rate
+        from hexabio_preload.dynamics import platform_wrench_from_load_cell
+
+        if k % self.every == 0 or self.demand is None:
+            sol = self.optimizer.update(T, twist, np.zeros(6),
+                                        platform_wrench_from_load_cell(self.rig, T, wrench_lc))
+            self.infeasible += not sol.ok
+            if sol.ok or self.demand is None:
+                self.demand = float(sol.forces[6]) if sol.ok else \
+                    self.rig.redundant_leg.force_limits[1]
+            self.min_leg_force = min(self.min_leg_force, float(sol.forces[:6].min()))
+        L7, L7_rate = leg_length_and_rate(self.rig.redundant_leg, T, twist)
+        x_cmd, v_ff = self.force.update(self.demand, force_measured, L7, L7_rate)
+        return MODE_POSITION, x_cmd, v_ff
+
+    def stats(self) -> dict:
+        return {'preload_infeasible_solves': self.infeasible,
+                'preload_min_predicted_leg_force': self.min_leg_force}
 
 
 def _write_events(bag: BagWriter, store, protocol, t0: float, metadata: dict) -> None:

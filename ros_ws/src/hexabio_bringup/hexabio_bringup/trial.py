@@ -60,6 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help='constant wrench on the specimen at the COR, N and N*m '
                         '(e.g. 0 0 -20000 0 0 0 for a 20 kN axial load)')
     p.add_argument('--settle', type=float, default=0.5, help='hold before the protocol, s')
+    p.add_argument('--preload', default='none',
+                   help="backlash prevention: none, active (the redundant leg) or dead-mass, "
+                        "or a comma-separated list (offline only for now)")
+    p.add_argument('--dead-mass', type=float, default=150.0,
+                   help='kg on the platform for --preload dead-mass (default 150: ~1.5 kN)')
     p.add_argument('--watchdog', type=float, metavar='S',
                    help="the rig's stale-command watchdog, s (default: the sim parameter "
                         "file's, 0.02); a virtual machine whose host preempts it for tens "
@@ -107,18 +112,23 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
         'protocol_source': protocol.source, 'rig': rig.name, 'rig_source': rig.source,
         'specimen': str(args.specimen or 'default'), 'controller': controller,
         'mode': 'offline' if args.offline else ('composed' if args.composed else 'processes'),
-        'external_load': json.dumps(args.external_load),
+        'external_load': json.dumps(args.external_load), 'preload': args.preload_mode,
         'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout,
         'project_revision': project_revision(),
         'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'),
     }
     print(f'trial {metadata["trial_id"]}: {protocol.name} ({protocol.duration:.1f} s), '
-          f'controller {controller}, {metadata["mode"]}', file=sys.stderr)
+          f'controller {controller}, {metadata["mode"]}, preload {args.preload_mode}',
+          file=sys.stderr)
     external = None if args.external_load is None else np.array(args.external_load)
     if args.offline:
         from hexabio_bringup.offline import OfflineConfig, run_offline
-        cfg = OfflineConfig(rig=rig, sim_params=loaded['sim_params'],
-                            specimen=loaded['specimen'],
+        params = loaded['sim_params']
+        if args.preload_mode == 'dead_mass':
+            from hexabio_sim.params import with_dead_mass
+            params = with_dead_mass(params, args.dead_mass)
+        cfg = OfflineConfig(rig=rig, sim_params=params, specimen=loaded['specimen'],
+                            preload=args.preload_mode,
                             servo=ServoParams(controller=controller),
                             settle_time=args.settle, external_wrench_cor=external,
                             record_every=args.record_every)
@@ -159,15 +169,28 @@ def main(argv: list[str] | None = None) -> int:
     except (ProtocolError, ValueError, OSError) as err:
         print(f'hexabio trial: {err}', file=sys.stderr)
         return 2
+    preloads = [m.strip().replace('-', '_') for m in args.preload.split(',') if m.strip()]
+    bad = [m for m in preloads if m not in ('none', 'active', 'dead_mass')]
+    if bad or not preloads:
+        print(f'hexabio trial: --preload: unknown {bad}; choose from none, active, dead-mass',
+              file=sys.stderr)
+        return 2
+    if preloads != ['none'] and not args.offline:
+        print('hexabio trial: --preload active/dead-mass runs --offline only for now',
+              file=sys.stderr)
+        return 2
     reports = {}
     for c in controllers:
-        out = args.out if len(controllers) == 1 else args.out / c
-        try:
-            reports[c] = run_one(args, loaded, c, out)
-        except FileExistsError as err:
-            print(f'hexabio trial: {err}', file=sys.stderr)
-            return 2
-        print(f'{c}: {summary(reports[c])}\n  report: {out / "report.json"}')
+        for mode in preloads:
+            name = c if len(preloads) == 1 else f'{c}-{mode}'
+            out = args.out if len(controllers) * len(preloads) == 1 else args.out / name
+            args.preload_mode = mode
+            try:
+                reports[name] = run_one(args, loaded, c, out)
+            except (FileExistsError, ValueError) as err:
+                print(f'hexabio trial: {err}', file=sys.stderr)
+                return 2
+            print(f'{name}: {summary(reports[name])}\n  report: {out / "report.json"}')
     if len(reports) > 1:
         from hexabio_bringup.report import format_table
         table = format_table(reports)

@@ -19,6 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class RedundantForceParams:
@@ -74,3 +76,15 @@ class RedundantForceController:
         s_d = leg.shock_free_length - (F_d - leg.damping * dF / k) / k
         x_cmd = L7 - s_d + p.kp * e + self._integral
         return x_cmd, L7_rate + dF / k
+
+
+def leg_length_and_rate(leg, T_base_platform: np.ndarray, twist: np.ndarray) -> tuple[float,
+                                                                                    float]:
+    """The redundant leg's joint-to-joint length (m) and its rate (m/s) from the platform
+    pose and twist ([v of the platform origin; w], base axes)."""
+    R, p = T_base_platform[:3, :3], T_base_platform[:3, 3]
+    r = R @ leg.platform_point
+    d = p + r - leg.base_point
+    L = float(np.sqrt(d @ d))
+    v = twist[:3] + np.cross(twist[3:], r)
+    return L, float(d @ v) / L

@@ -124,3 +124,15 @@ class InverseDynamics:
         f_b = self.inertia * A + V.cross(self.inertia * V)   # Newton-Euler, body frame
         f_base = np.concatenate((R @ f_b.linear, R @ f_b.angular))
         return f_base - np.asarray(wrench_external, dtype=float)
+
+
+def platform_wrench_from_load_cell(rig: Rig, T_base_platform: npt.ArrayLike,
+                                   wrench_load_cell: npt.ArrayLike) -> np.ndarray:
+    """The specimen's wrench on the platform, measured by the load cell (its frame), in base
+    axes about the platform origin: the external wrench of required_wrench."""
+    from hexabio_kinematics.transforms import transform_wrench
+
+    T = np.asarray(T_base_platform, dtype=float)
+    T_a_lc = T @ np.asarray(rig.T_platform_load_cell)
+    T_a_lc[:3, 3] -= T[:3, 3]
+    return transform_wrench(T_a_lc, wrench_load_cell)

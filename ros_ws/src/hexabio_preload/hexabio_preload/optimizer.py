@@ -43,7 +43,11 @@ STATUS_NAMES = {OK: 'ok', INFEASIBLE: 'infeasible', INVALID: 'invalid input'}
 
 @dataclass(frozen=True)
 class PreloadParams:
-    margin: float = 100.0          # N: the least force a ballscrew leg keeps (backlash-free)
+    # N: the least force a ballscrew leg keeps (backlash-free). Measured on the spec test
+    # (offline, decoupled servo): the servo's own dynamic leg forces at a velocity step
+    # exceed the inverse dynamics' quasi-static prediction by a few hundred N; 100 N left
+    # 4-6 backlash crossings per leg, 300 N none (27 cycles touching the gap), 600 N none.
+    margin: float = 600.0
     sign: int = 1                  # +1: the six legs push (the redundant leg pulls)
     max_leg_force: float = 20000.0  # N: the ballscrew legs' limit (the servo's max_force)
     smoothing: float = 0.0         # rho, -: weight of (f7 - f7_prev)^2 against effort

@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 import yaml
 
@@ -175,6 +176,23 @@ def sim_params_from_dict(data: Any, source: str = '<dict>') -> SimParams:
         return SimParams.model_validate(data)
     except ValidationError as err:
         raise SimParamsError(format_validation(err, f'sim parameter file {source}')) from None
+
+
+def with_dead_mass(params: SimParams, mass: float,
+                   at: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SimParams:
+    """A copy with a dead mass (kg, a point at ``at`` in {Op}) added to the platform: the
+    passive preload the thesis compared active preload against."""
+    import pinocchio as pin
+
+    if not (math.isfinite(mass) and mass >= 0.0):
+        raise SimParamsError(f'dead mass must be >= 0 kg, got {mass!r}')
+    p = params.platform
+    total = (pin.Inertia(p.mass, np.array(p.com), np.diag(p.inertia_diagonal))
+             + pin.Inertia(float(mass), np.array(at, dtype=float), np.zeros((3, 3))))
+    data = params.model_dump()
+    data['platform'].update(mass=float(total.mass), com=total.lever.tolist(),
+                            inertia_diagonal=np.diag(total.inertia).tolist())
+    return sim_params_from_dict(data, f'dead mass {mass} kg')
 
 
 def with_watchdog(params: SimParams, timeout: float) -> SimParams:

@@ -25,8 +25,8 @@ from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.nodes.common import (BurstLog, declare, publish_diagnostics,
                                              QOS_CONTROL, QOS_STREAM, run, TOPICS)
 from hexabio_kinematics.nodes.wire import read_pose, read_spatial, stamp_pair, WireError
-from hexabio_kinematics.transforms import transform_wrench
-from hexabio_preload.dynamics import InverseDynamics, PayloadParams
+from hexabio_preload.dynamics import (InverseDynamics, PayloadParams,
+                                      platform_wrench_from_load_cell)
 from hexabio_preload.optimizer import PreloadOptimizer, PreloadParams
 from hexabio_preload.warmup import prime
 
@@ -125,10 +125,7 @@ class PreloadOptimiserNode(Node):
             message = f'stale input: {", ".join(stale)}'
             sol = self.core.hold(message)
         else:
-            # the specimen's wrench on the platform: base axes, about the platform origin
-            T_a_lc = T @ np.asarray(self.rig.T_platform_load_cell)
-            T_a_lc[:3, 3] -= T[:3, 3]
-            w_ext = transform_wrench(T_a_lc, self._wrench_lc)
+            w_ext = platform_wrench_from_load_cell(self.rig, T, self._wrench_lc)
             sol = self.core.update(T, self._twist, self._accel, w_ext)
             message = sol.message
         if message:
