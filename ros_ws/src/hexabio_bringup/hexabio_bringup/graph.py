@@ -251,9 +251,12 @@ class Graph:
 # ---- the rig's graph --------------------------------------------------------------------
 def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: str = '',
                   controller: str = '', record_to: str | Path = '',
-                  metadata: dict[str, Any] | None = None) -> list[NodeSpec]:
+                  metadata: dict[str, Any] | None = None,
+                  active_preload: bool = False) -> list[NodeSpec]:
     '''The rig graph: recorder (when ``record_to`` names a bag directory), sim_rig,
-    sensing_frame_estimator, leg_servo. Empty arguments leave the nodes' defaults.'''
+    sensing_frame_estimator, leg_servo, and with ``active_preload`` the preload_optimiser
+    (leg_servo then force-controls the redundant leg). Empty arguments leave the nodes'
+    defaults.'''
     def given(**values):
         return {k: str(v) for k, v in values.items() if v}
 
@@ -266,9 +269,15 @@ def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: 
         NodeSpec('hexabio_kinematics', 'sensing_frame_estimator', rig,
                  'hexabio_kinematics.nodes.sensing_frame_estimator_node:'
                  'SensingFrameEstimatorNode'),
-        NodeSpec('hexabio_control', 'leg_servo', {**rig, **given(controller=controller)},
+        NodeSpec('hexabio_control', 'leg_servo',
+                 {**rig, **given(controller=controller),
+                  **({'active_preload': True} if active_preload else {})},
                  'hexabio_control.nodes.leg_servo_node:LegServoNode'),
     ]
+    if active_preload:
+        specs.append(NodeSpec('hexabio_preload', 'preload_optimiser', rig,
+                              'hexabio_preload.nodes.preload_optimiser_node:'
+                              'PreloadOptimiserNode'))
     if record_to:  # first, so that it is subscribed as early as possible
         specs.insert(0, NodeSpec('hexabio_bringup', 'recorder',
                                  {'output': str(record_to),

@@ -130,7 +130,8 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
     '''Run one trial through the graph; the bag is written by the recorder node.'''
     specs = default_specs(rig_file=args.rig or '', sim_params_file=args.sim_params or '',
                           specimen_file=args.specimen or '', controller=controller,
-                          record_to=str(bag), metadata=metadata)
+                          record_to=str(bag), metadata=metadata,
+                          active_preload=args.preload_mode == 'active')
     rig_parameters = {'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout}
     if args.external_load:
         rig_parameters['external_wrench'] = [float(v) for v in args.external_load]

@@ -176,6 +176,9 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     if preloads != ['none'] and not args.offline:
+        # the graph has the wiring (preload_optimiser node, leg_servo active_preload), but
+        # on this 2-core VM six 1 kHz-ish processes overload it: measured, the recorder lost
+        # 3.7 k messages and the servo held on a pose-error fault; not validated yet
         print('hexabio trial: --preload active/dead-mass runs --offline only for now',
               file=sys.stderr)
         return 2

@@ -11,6 +11,11 @@ processes costs ~0.2-0.4 ms on a 2-core virtual machine, and a 1 kHz loop has 1 
 estimator node's topics serve the recorder, lab tools and the slower outer loops.
 ``dynamics_pd`` also takes load_cell/wrench for its feed-forward (expressed at the COR by
 the same core).
+
+With ``active_preload`` it also force-controls the redundant leg toward the demand on
+preload/solution (RedundantForceController, through the shock absorber). Experimental in
+the graph: on a 2-core VM the six-process graph with the preload_optimiser is overloaded
+(issue #4); offline the same cores keep every ballscrew off its backlash.
 """
 from __future__ import annotations
 
@@ -22,7 +27,8 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from hexabio_control.servo import CONTROLLERS, LegServo, MODE_HOLD, ServoParams
+from hexabio_control.servo import (CONTROLLERS, LegServo, MODE_HOLD, MODE_POSITION,
+                                   ServoParams)
 from hexabio_control.warmup import prime
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.estimator import SensingFrameEstimator
@@ -55,6 +61,8 @@ class LegServoNode(Node):
                                     'leg velocity limit, m/s'),
             'max_force': declare(self, 'max_force', d.max_force, 'leg force limit, N'),
         }
+        self.preload = declare(self, 'active_preload', False,
+                               "command the redundant leg's force from preload/solution")
         self.hold_limit = declare(
             self, 'setpoint_hold_limit', 0.02,
             'a setpoint stamped up to this long (s) before the leg state being answered is '
@@ -79,6 +87,16 @@ class LegServoNode(Node):
                                  raw=True)
         self._wrench_sub = None
         self._watch_wrench()
+        self._force_ctrl = None
+        self._preload_demand = None
+        if self.preload:
+            if self.rig.redundant_leg is None:
+                raise ValueError(f'active_preload: rig {self.rig.name!r} has no redundant_leg')
+            from hexabio_control.redundant_force import RedundantForceController
+            from hexabio_msgs.msg import PreloadSolution
+            self._force_ctrl = RedundantForceController(self.rig.redundant_leg)
+            self.create_subscription(PreloadSolution, TOPICS['preload_solution'],
+                                     self._on_preload, QOS_CONTROL)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.commands_sent = 0
         publish_diagnostics(self, self._counts, lambda: self.core.counters.last_reason or 'ok')
@@ -145,6 +163,23 @@ class LegServoNode(Node):
         elif self._burst.report('load_cell/wrench', 'non-finite wrench refused'):
             self._fault(Fault.FAULT_INVALID_INPUT, 'load_cell/wrench', 'non-finite wrench')
 
+    def _on_preload(self, msg) -> None:
+        if np.isfinite(msg.redundant_force):
+            self._preload_demand = msg.redundant_force  # held or new: always feasible
+
+    def _redundant(self, legs, est) -> tuple[int, float, float]:
+        """(mode, nut position, velocity) for the redundant leg: force control toward the
+        optimiser's demand while the platform estimate is good, else hold."""
+        if (self._force_ctrl is None or self._preload_demand is None or not est.ok
+                or not np.isfinite(legs.redundant_force)):
+            return MODE_HOLD, 0.0, 0.0
+        from hexabio_control.redundant_force import leg_length_and_rate
+        L7, L7_rate = leg_length_and_rate(self.rig.redundant_leg, est.T_base_platform,
+                                          est.twist_platform)
+        x_cmd, v_ff = self._force_ctrl.update(self._preload_demand, legs.redundant_force,
+                                              L7, L7_rate)
+        return MODE_POSITION, x_cmd, v_ff
+
     # ---- the cycle ------------------------------------------------------------------
     def _on_legs(self, data: bytes) -> None:
         """Estimate the platform from this state's sensing legs, run the servo, answer."""
@@ -165,9 +200,10 @@ class LegServoNode(Node):
                                est.twist_platform if est.ok else None, est.wrench_cor)
         if out.mode == MODE_HOLD and out.reason and self._burst.report('hold', out.reason):
             self._fault(Fault.FAULT_LIMIT, '', f'holding: {out.reason}', Fault.SEVERITY_WARN)
+        r_mode, r_len, r_vel = self._redundant(legs, est)
         self.pub_cmd.publish(leg_commands_bytes(legs.stamp_pair, out.mode, out.length,
-                                                out.velocity, out.force, MODE_HOLD,
-                                                legs.sequence))
+                                                out.velocity, out.force, r_mode,
+                                                legs.sequence, r_len, r_vel))
         self.commands_sent += 1
 
     def _fault(self, code: int, field: str, message: str,
