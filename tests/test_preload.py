@@ -6,7 +6,7 @@ import pytest
 
 import hexabio_kinematics as hk
 from hexabio_preload.dynamics import InverseDynamics, PayloadParams, PreloadModelError
-from hexabio_preload.optimizer import (INFEASIBLE, INVALID, OK, OsqpPreload, PreloadOptimizer,
+from hexabio_preload.optimizer import (INFEASIBLE, INVALID, OsqpPreload, PreloadOptimizer,
                                        PreloadParams, PreloadProblem, solve_closed_form)
 
 # the thesis's load cases (ch. 3.5.2): 240 N x and y shear, 1500 N z, 60 N*m x and y

@@ -84,7 +84,7 @@ def test_the_simulated_rig_carries_the_redundant_leg(leg):
     """In SimRig: pulling the redundant leg in preloads the six legs (their forces rise by
     the null-space share), the 6-axis load cell does not see it, the leg's own load cell
     does, and a held rig holds it too."""
-    from hexabio_sim.hardware import LegCommand, MODE_HOLD, MODE_POSITION
+    from hexabio_sim.hardware import LegCommand, MODE_POSITION
     from hexabio_sim.sim_rig import SimRig
     from hexabio_sim.specimen import load_specimen
     rig = hk.default_rig()
