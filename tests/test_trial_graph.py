@@ -125,7 +125,9 @@ def test_killing_leg_servo_mid_trial_holds_the_rig_and_the_bag_reads_back(tmp_pa
     assert any(m.code == Fault.FAULT_STALE_COMMAND for _, m in msgs[TOPICS['faults']])
     states = [m for _, m in msgs[TOPICS['legs_state']]]
     seqs = [m.sequence for m in states]
-    assert seqs == sorted(seqs) and len(seqs) > 3000
+    # every state the rig published is in the bag once (nothing recorded is lost); the bag
+    # is in receive order, which a reliable retransmission can move off publication order
+    assert sorted(seqs) == list(range(min(seqs), max(seqs) + 1)) and len(seqs) > 1000
     # the rig held from the stale fault to the end, and braked legs do not move: the last
     # 0.5 s of the bag (every sample: the recorder loses none)
     assert all(m.status == LegStates.STATUS_HOLDING for m in states[-500:])

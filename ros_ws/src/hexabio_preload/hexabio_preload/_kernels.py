@@ -77,7 +77,7 @@ def _solve6(A, B):
 @nb.njit(**_JIT)
 def structure_and_wrench(T, twist, accel, wext, ctx, S, w):
     """S (6, 7) and the required wrench w (6,) (see dynamics.py); False on a zero leg."""
-    R = T[:3, :3]
+    R = T[:3, :3].copy()  # contiguous, for the matrix products below
     r = np.empty(3)
     u = np.empty(3)
     m3 = np.empty(3)
@@ -114,7 +114,7 @@ def structure_and_wrench(T, twist, accel, wext, ctx, S, w):
     for a in range(3):
         F[a] = m * (accel[a] + t1[a] + t2[a] - ctx[C_G + a])
     # Ic in base axes: R Ic_b R^T
-    Ib = ctx[C_IC:C_IC + 9].reshape(3, 3)
+    Ib = ctx[C_IC:C_IC + 9].copy().reshape(3, 3)
     Ic = R @ Ib @ R.T
     Iom = Ic @ om
     tau = Ic @ al

@@ -21,6 +21,7 @@ import queue
 import signal
 import sys
 import threading
+import time
 
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
@@ -41,11 +42,17 @@ def _read_commands(commands: queue.Queue) -> None:
     commands.put(['stop'])
 
 
+# The executor's worker threads may still run a callback of a node being removed; give
+# them this long to finish before its publishers are destroyed (callbacks take < 1 ms).
+_DRAIN_CALLBACKS = 0.2  # s
+
+
 def _remove(executor, node) -> None:
+    executor.remove_node(node)  # no new callbacks of it are started
+    time.sleep(_DRAIN_CALLBACKS)
     close = getattr(node, 'close', None)
     if close is not None:
         close()
-    executor.remove_node(node)
     node.destroy_node()
 
 
