@@ -119,3 +119,26 @@ def test_force_mode_with_stiction_stalls_within_the_coulomb_band(rig):
     before = sim.true_nut_lengths()
     cycle(sim, None)
     np.testing.assert_array_equal(sim.true_nut_lengths(), before)  # stuck
+
+
+def test_a_position_command_is_extrapolated_two_periods_at_most():
+    """PVT: between commands the reference moves on at the commanded velocity, for
+    PVT_HORIZON at most; a rig whose commands stop (or come late) does not run away."""
+    import hexabio_kinematics as hk
+    from hexabio_sim.hardware import LegCommand, MODE_POSITION
+    from hexabio_sim.sim_rig import PVT_HORIZON, SimRig
+    rig = hk.default_rig()
+    sim = SimRig(rig)
+    sim.configure()
+    L = hk.inverse_kinematics(rig, rig.T_home)
+    for _ in range(300):  # settle on a held position command
+        sim.write(sim.sim_time, 1e-3, LegCommand(sim.sim_time, MODE_POSITION, length=L,
+                                                 velocity=np.zeros(6), force=np.zeros(6)))
+    v = np.full(6, 5e-3)  # 5 mm/s
+    L0 = sim.true_nut_lengths().copy()
+    sim.write(sim.sim_time, 1e-3, LegCommand(sim.sim_time, MODE_POSITION, length=L, velocity=v,
+                                             force=np.zeros(6)))
+    sim.write(sim.sim_time, 0.05, None)  # a 50 ms stall
+    moved = sim.true_nut_lengths() - L0
+    # ~v x 2 ms plus the drive's settling, far from v x 50 ms = 250 um
+    assert (np.abs(moved) < 5e-3 * (PVT_HORIZON + 4e-3)).all(), moved

@@ -41,6 +41,8 @@ from .specimen import LinearSpecimen, no_specimen, Specimen
 
 _TIME_EPS = 1e-9  # s, tolerance of clock comparisons (the clock is a float sum of dt)
 _MAX_CATCH_UP_SAMPLES = 64  # load-cell samples computed at most per read
+PVT_HORIZON = 2e-3  # s: a position command's reference moves on this long at most (two
+#                     1 kHz periods: the command after next is late)
 
 
 class SimulationError(RuntimeError):
@@ -133,6 +135,7 @@ class SimRig(HardwareInterface):
         self._status = STATUS_HOLDING
         self._fault = ''
         self._idle: float | None = None  # s without a command, in counted cycles
+        self._since_command = 0.0  # s of simulated time since the last accepted command
         self._cycle = math.inf  # the shortest write() dt so far: one cycle
         self.invalid_command_count = 0
         self.fault_count = 0
@@ -209,7 +212,23 @@ class SimRig(HardwareInterface):
             self._step_redundant(dt, command)
         n = max(1, round(dt * self._rate))
         m = self._model
-        code = ph.step(n, dt / n, self._x, m.prm, m.geo, m.mats, m.frames, self._inp)
+        # a position command's reference moves on at its velocity for PVT_HORIZON at most,
+        # then stops (the drive holds there): a late or missing command must not be
+        # extrapolated without bound (measured: a 50 ms stall with a saturated command ran
+        # the platform 4 mm off in z)
+        pvt_left = PVT_HORIZON - self._since_command
+        if (self._inp[ph.I_MODE] == MODE_POSITION and pvt_left < dt
+                and self._inp[ph.I_VEL:ph.I_VEL + 6].any()):
+            n1 = min(n, max(0, round(pvt_left * self._rate)))
+            code = ph.step(n1, dt / n, self._x, m.prm, m.geo, m.mats, m.frames,
+                           self._inp) if n1 else ph.STEP_OK
+            self._inp[ph.I_VEL:ph.I_VEL + 6] = 0.0
+            if code == ph.STEP_OK and n > n1:
+                code = ph.step(n - n1, dt / n, self._x, m.prm, m.geo, m.mats, m.frames,
+                               self._inp)
+        else:
+            code = ph.step(n, dt / n, self._x, m.prm, m.geo, m.mats, m.frames, self._inp)
+        self._since_command += dt
         self._time += dt
         if code == ph.STEP_NOT_FINITE:
             self._hold(STATUS_FAULT, 'simulation: non-finite physics state')
@@ -291,6 +310,7 @@ class SimRig(HardwareInterface):
             self._hold(STATUS_FAULT, f'invalid command: {err}')
             return
         self._idle = 0.0
+        self._since_command = 0.0
         self._status = STATUS_HOLDING if cmd.mode == MODE_HOLD else STATUS_OK
         self._fault = ''
 
