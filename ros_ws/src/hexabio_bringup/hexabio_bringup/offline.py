@@ -20,8 +20,11 @@ from scipy.spatial.transform import Rotation
 from hexabio_bringup.bag import BagWriter, TOPICS, typestore
 from hexabio_bringup.cdr import FixedLayout
 from hexabio_control.protocol import EVENT_TRIAL_END, EVENT_TRIAL_START, platform_setpoint
+from hexabio_control.redundant_force import leg_length_and_rate, RedundantForceController
 from hexabio_control.servo import LegServo, ServoParams
 from hexabio_kinematics.estimator import EstimatorParams, SensingFrameEstimator
+from hexabio_preload.dynamics import InverseDynamics, platform_wrench_from_load_cell
+from hexabio_preload.optimizer import PreloadOptimizer, PreloadParams
 from hexabio_sim.hardware import LegCommand, MODE_HOLD, MODE_POSITION
 from hexabio_sim.sim_rig import SimRig
 
@@ -251,10 +254,6 @@ class _ActivePreload:
     control (every cycle), as the preload_optimiser node and leg_servo run them.'''
 
     def __init__(self, rig, cfg: OfflineConfig):
-        from hexabio_control.redundant_force import RedundantForceController
-        from hexabio_preload.dynamics import InverseDynamics
-        from hexabio_preload.optimizer import PreloadOptimizer, PreloadParams
-
         self.rig, self.every = rig, cfg.preload_every
         self.optimizer = PreloadOptimizer(InverseDynamics(rig),
                                           cfg.preload_params or PreloadParams())
@@ -264,9 +263,6 @@ class _ActivePreload:
         self.min_leg_force = np.inf
 
     def update(self, k: int, T, twist, wrench_lc, force_measured) -> tuple[int, float, float]:
-        from hexabio_control.redundant_force import leg_length_and_rate
-        from hexabio_preload.dynamics import platform_wrench_from_load_cell
-
         if k % self.every == 0 or self.demand is None:
             sol = self.optimizer.update(T, twist, np.zeros(6),
                                         platform_wrench_from_load_cell(self.rig, T, wrench_lc))

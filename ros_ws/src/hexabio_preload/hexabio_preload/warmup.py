@@ -2,6 +2,7 @@
 them once in a node before its first cycle."""
 from __future__ import annotations
 
+from dataclasses import replace
 import time
 
 import numpy as np
@@ -16,10 +17,7 @@ def prime(rig, params=None) -> None:
 
     model = InverseDynamics(rig)
     for solver in ('closed_form', 'osqp'):
-        base = params or PreloadParams()
-        opt = PreloadOptimizer(model, PreloadParams(
-            margin=base.margin, sign=base.sign, max_leg_force=base.max_leg_force,
-            smoothing=base.smoothing, solver=solver))
+        opt = PreloadOptimizer(model, replace(params or PreloadParams(), solver=solver))
         z = np.zeros(6)
         T = np.array(rig.T_home)
         opt.update(T, z, z, z)

@@ -22,11 +22,12 @@ from __future__ import annotations
 import sys
 
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
-from hexabio_msgs.msg import Fault, LegCommands, LegStates
+from hexabio_msgs.msg import Fault, LegCommands, LegStates, PreloadSolution
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
+from hexabio_control.redundant_force import leg_length_and_rate, RedundantForceController
 from hexabio_control.servo import (CONTROLLERS, LegServo, MODE_HOLD, MODE_POSITION,
                                    ServoParams)
 from hexabio_control.warmup import prime
@@ -92,8 +93,6 @@ class LegServoNode(Node):
         if self.preload:
             if self.rig.redundant_leg is None:
                 raise ValueError(f'active_preload: rig {self.rig.name!r} has no redundant_leg')
-            from hexabio_control.redundant_force import RedundantForceController
-            from hexabio_msgs.msg import PreloadSolution
             self._force_ctrl = RedundantForceController(self.rig.redundant_leg)
             self.create_subscription(PreloadSolution, TOPICS['preload_solution'],
                                      self._on_preload, QOS_CONTROL)
@@ -173,7 +172,6 @@ class LegServoNode(Node):
         if (self._force_ctrl is None or self._preload_demand is None or not est.ok
                 or not np.isfinite(legs.redundant_force)):
             return MODE_HOLD, 0.0, 0.0
-        from hexabio_control.redundant_force import leg_length_and_rate
         L7, L7_rate = leg_length_and_rate(self.rig.redundant_leg, est.T_base_platform,
                                           est.twist_platform)
         x_cmd, v_ff = self._force_ctrl.update(self._preload_demand, legs.redundant_force,

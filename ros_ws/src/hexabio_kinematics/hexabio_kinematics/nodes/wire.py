@@ -98,15 +98,12 @@ class Codec:
     def unpack(self, data: bytes) -> tuple:
         """CDR bytes -> the flat values (the frame_id is not among them)."""
         try:
-            return _layout(self._leaves, self._frame_of(data)).unpack(data)
+            return _layout(self._leaves, self.frame_of(data)).unpack(data)
         except WireError as err:
             raise WireError(f'{self.msg_class.__name__}: {err}') from None
 
     def frame_of(self, data: bytes) -> str:
         """The header.frame_id a payload carries ('' for a type without one)."""
-        return self._frame_of(data)
-
-    def _frame_of(self, data: bytes) -> str:
         if self._frame_offset is None:
             return ''
         o = self._frame_offset
