@@ -150,7 +150,15 @@ def _infeasible(lo, hi, lo_leg, hi_leg) -> PreloadSolution:
 
 class OsqpPreload:
     """The same problem as a 7-variable QP in OSQP: set up once, then per cycle only the
-    values of S (fixed sparsity), the bounds and q are updated, warm-started."""
+    values of S (fixed sparsity), the bounds and q are updated, warm-started.
+
+    Speed (tests/benchmarks/bench_preload.py): the variables are in kN (forces of ~1e3 N
+    with eps 1e-6 took ~50 iterations, in kN ~40), and the per-cycle calls go to OSQP's
+    compiled solver object (``OSQP._solver``, osqp pinned in tools/requirements.in)
+    instead of the Python ``update``/``solve`` wrappers, which re-clip the bounds, keep
+    a derivative cache and copy every info field into a namespace: ~25 us per cycle."""
+
+    SCALE = 1e3  # N per unit of the QP's variables
 
     def __init__(self, problem: PreloadProblem, eps: float = 1e-6):
         import osqp
@@ -169,34 +177,44 @@ class OsqpPreload:
         A.sort_indices()
         self._s_idx = np.array([j * 7 + i for j in range(7) for i in range(6)])  # S in Ax
         lo7, hi7 = problem.model.rig.redundant_leg.force_limits
-        s = p.sign
-        self._l = np.r_[np.zeros(6), np.full(6, p.margin if s > 0 else -p.max_leg_force), lo7]
-        self._u = np.r_[np.zeros(6), np.full(6, p.max_leg_force if s > 0 else -p.margin), hi7]
+        s, k = p.sign, 1.0 / self.SCALE
+        self._l = k * np.r_[np.zeros(6), np.full(6, p.margin if s > 0 else -p.max_leg_force),
+                            lo7]
+        self._u = k * np.r_[np.zeros(6), np.full(6, p.max_leg_force if s > 0 else -p.margin),
+                            hi7]
         self._q = np.zeros(7)
-        self.solver = osqp.OSQP()
-        self.solver.setup(P=sparse.csc_matrix(np.triu(P)), q=self._q, A=A, l=self._l,
-                          u=self._u, eps_abs=eps, eps_rel=eps, verbose=False,
-                          warm_starting=True, max_iter=4000,
-                          # measured on the load-case sweep: polishing adds ~9 us and
-                          # gains nothing (the optimum sits on a bound, forces agree with
-                          # the closed form to ~3e-3 N); checking every 5 iterations
-                          # instead of 25 stops a warm start sooner
-                          polishing=False, check_termination=5)
+        solver = osqp.OSQP()
+        solver.setup(P=sparse.csc_matrix(np.triu(P)), q=self._q, A=A, l=self._l,
+                     u=self._u, eps_abs=eps, eps_rel=eps, verbose=False,
+                     warm_starting=True, max_iter=4000,
+                     # measured on the load-case sweep: polishing adds ~9 us and gains
+                     # nothing (the optimum sits on a bound, forces agree with the closed
+                     # form to ~1e-2 N); checking every 5 iterations instead of 25 stops a
+                     # warm start sooner
+                     polishing=False, check_termination=5)
+        self._osqp = solver  # keeps the compiled solver's owner alive
+        self._ext = solver._solver
+        self._solved = (osqp.SolverStatus.OSQP_SOLVED,
+                        osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 
     def solve(self, S: np.ndarray, w: np.ndarray, t_prev: float = 0.0) -> PreloadSolution:
+        k = 1.0 / self.SCALE
         self._Ax[self._s_idx] = S.T.ravel()  # CSC order: column by column
-        self._l[:6] = self._u[:6] = w
-        self._q[6] = 2.0 * self.problem.params.smoothing * t_prev  # -2 rho f7_prev, f7 = -t
-        self.solver.update(Ax=self._Ax, l=self._l, u=self._u, q=self._q)
-        res = self.solver.solve(raise_error=False)
-        if res.info.status_val not in (1, 2):  # solved, solved inaccurate
+        self._l[:6] = self._u[:6] = k * w
+        self._q[6] = 2.0 * k * self.problem.params.smoothing * t_prev  # -2 rho f7_prev
+        ext = self._ext
+        ext.update_data_mat(P_x=None, P_i=None, A_x=self._Ax, A_i=None)
+        ext.update_data_vec(q=self._q, l=self._l, u=self._u)
+        ext.solve()
+        status = ext.info.status_val
+        if status not in self._solved:
             f_p, n = self.problem.line(S, w)
             lo, hi, lo_leg, hi_leg = self.problem.interval(f_p, n)
             if lo > hi:
                 return _infeasible(lo, hi, lo_leg, hi_leg)
             return PreloadSolution(INVALID, np.full(7, np.nan), np.nan, (lo, hi),
-                                   f'OSQP: {res.info.status}')
-        f = np.array(res.x)
+                                   f'OSQP: {ext.info.status}')
+        f = self.SCALE * np.array(ext.solution.x)
         return PreloadSolution(OK, f, float(-f[6]), (np.nan, np.nan), '')
 
 
