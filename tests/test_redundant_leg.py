@@ -42,32 +42,55 @@ def test_the_shock_absorber_is_hysteretic(leg):
     assert abs(f_out - f_back) == pytest.approx(2 * leg.hysteresis_force, rel=0.25)
 
 
-def _track(leg, params, seconds=4.0):
+def _track(leg, params, seconds=4.0, jitter=0.0, moving=True):
     model = RedundantLegModel(leg)
     ctrl = RedundantForceController(leg, params)
     L0 = 0.43
     model.configure(L0, -800.0)
     t = np.arange(0.0, seconds, 1e-3)
-    L = L0 + 1e-3 * np.sin(2 * np.pi * 0.5 * t)        # the platform moves 1 mm
-    Ld = 1e-3 * 2 * np.pi * 0.5 * np.cos(2 * np.pi * 0.5 * t)
-    F_d = -800.0 + 300.0 * np.sin(2 * np.pi * 0.5 * t + 1.0)  # the optimiser's demand
+    a = 1e-3 if moving else 0.0
+    L = L0 + a * np.sin(2 * np.pi * 0.5 * t)        # the platform moves 1 mm
+    Ld = a * 2 * np.pi * 0.5 * np.cos(2 * np.pi * 0.5 * t)
+    F_d = -800.0 + (300.0 if moving else 0.0) * np.sin(2 * np.pi * 0.5 * t + 1.0)
+    # the optimiser's demand: new every 4 ms, jittering with the load cell's noise
+    F_d = np.repeat(F_d[::4], 4)[:len(t)]
+    F_d += jitter * np.repeat(np.random.default_rng(3).standard_normal(len(t) // 4 + 1),
+                              4)[:len(t)]
     F, contact = np.empty_like(t), np.empty_like(t)
     for k in range(len(t)):
         x_cmd, v_ff = ctrl.update(F_d[k], model.force, L[k], Ld[k])
         model.step(1e-3, L[k], Ld[k], x_cmd, v_ff)
         F[k], contact[k] = model.force, model.contact_force
     steady = t >= 1.0
+    if not moving:
+        return np.std(F[steady]), contact[steady]
     return np.sqrt(np.mean((F - F_d)[steady] ** 2)), contact[steady]
 
 
 def test_force_control_tracks_the_demand_through_the_shock_absorber(leg):
     rms, contact = _track(leg, RedundantForceParams())
-    assert rms < 15.0  # N, against a +-60 N hysteresis band (measured 7 N)
+    # N, on a -800 +- 300 N demand at 0.5 Hz: mostly the demand filter's ~32 ms lag (the
+    # deadband of +-60 N, the hysteresis band, adds the rest); measured 30-40 N
+    assert rms < 50.0
     assert (contact < 0).all()  # never crosses its own backlash
     rms_open, _ = _track(leg, RedundantForceParams(kp=0.0, ki=0.0))  # spring law alone
-    assert rms_open > 3 * rms
+    assert rms_open > 1.2 * rms
     print(f'\nredundant force RMS error: {rms:.2f} N closed loop, {rms_open:.1f} N spring '
           f'law alone')
+
+
+def test_a_jittering_demand_does_not_shake_the_leg(leg):
+    """At hold the optimiser's demand jitters by ~1 N (load cell noise); the spring turns
+    each newton into 10 um of piston travel and each reversal flips the hysteresis band.
+    The shipped filter and deadband keep the leg's force steady; the earlier settings
+    (40 Hz filter, damper feed-forward, no deadband) rippled by tens of N."""
+    ripple, contact = _track(leg, RedundantForceParams(), jitter=1.0, moving=False)
+    old, _ = _track(leg, RedundantForceParams(demand_filter=40.0, damper_feedforward=1.0,
+                                              error_deadband=0.0), jitter=1.0, moving=False)
+    print(f'\nforce ripple at hold: {ripple:.2f} N RMS (earlier settings {old:.1f} N)')
+    assert ripple < 15.0  # measured 9 N here, 3 N in the full rig (offline hold_home)
+    assert old > 3 * ripple
+    assert (contact < 0).all()
 
 
 def test_bad_inputs_are_refused(leg):
@@ -102,8 +125,10 @@ def test_the_simulated_rig_carries_the_redundant_leg(leg):
             redundant_mode=MODE_POSITION, redundant_length=x_cmd, redundant_velocity=v_ff,
             redundant_force=0.0))
     s1 = sim.read(sim.sim_time, 1e-3)
-    assert sim.redundant_leg_force == pytest.approx(-1000.0, abs=15.0)
-    assert s1.redundant_force == pytest.approx(-1000.0, abs=20.0)
+    # settles inside the controller's deadband (the hysteresis band) about the demand
+    band = leg.hysteresis_force
+    assert sim.redundant_leg_force == pytest.approx(-1000.0, abs=band + 15.0)
+    assert s1.redundant_force == pytest.approx(-1000.0, abs=band + 20.0)
     # six legs share the 1 kN pull (vertical leg: ~1000 / (6 cos) each, more push)
     rise = s1.actuator_force - s0.actuator_force
     assert (rise > 100.0).all() and (rise < 300.0).all()

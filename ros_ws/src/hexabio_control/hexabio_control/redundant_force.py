@@ -7,11 +7,15 @@ F = k (s0 - s) - c ds/dt (spring and damper). The shock length that gives the de
 force F_d while the demand changes at dF_d/dt (so ds/dt = -dF_d/dt / k) is
 s_d = s0 - (F_d - c dF_d/dt / k) / k, and the drive is commanded to the piston there,
     x_cmd = L7 - s_d + e_p + e_i,   v_ff = dL7/dt + (dF_d/dt) / k,
-moving with the platform (L7 and its rate from the platform's pose and twist); dF_d/dt is
-low-passed (the optimiser's demand comes in steps). A PI term on the measured force error
-(the leg's load cell) removes what this model does not cover: the hysteresis band, the
-screw's backlash and compliance, the piston's weight and inertia:
-e_p = kp (F_d - F_m) / k, de_i/dt = ki (F_d - F_m) / k, the integral clamped to
+moving with the platform (L7 and its rate from the platform's pose and twist). The demand
+first passes a critically damped second-order low-pass, whose state also gives dF_d/dt
+(the optimiser's demand comes in 250 Hz steps and jitters with the load cell's noise; see
+RedundantForceParams for what that did unfiltered), and the damper's term is weighted by
+``damper_feedforward``. A PI term on the measured force error (the leg's load cell)
+removes what this model does not cover: the screw's backlash and compliance, the piston's
+weight and inertia: e_p = kp dz(F_d - F_m) / k, de_i/dt = ki dz(F_d - F_m) / k, where dz
+is a deadband of the hysteresis band's width (an error inside the band is the band, and
+chasing it reverses the piston and flips the band), the integral clamped to
 +-max_deflection. Demands outside the leg's force limits are clipped to them.
 """
 from __future__ import annotations
@@ -30,11 +34,26 @@ class RedundantForceParams:
     kp: float = 0.05    # -: proportional force gain (fraction of the spring's compliance)
     ki: float = 30.0    # 1/s: integral gain (~ the force loop's bandwidth, rad/s)
     rate: float = 1000.0  # Hz
-    demand_rate_filter: float = 20.0  # Hz: low-pass of dF_d/dt
+    # Measured at hold and on the spec test (offline, default rig): the optimiser's demand
+    # jitters by ~1 N with the load cell's noise, and the soft spring (0.1 N/um) turns each
+    # newton into 10 um of piston travel; every reversal of the piston flips the shock's
+    # +-60 N hysteresis band. With a 40 Hz demand filter, the damper feed-forward and no
+    # deadband the leg's force rippled 60-80 N RMS at 60-140 Hz and shook the platform
+    # (z error 0.25 um RMS at hold, 0.04 um without the leg); with the values below 3 N
+    # and 0.04 um. The price is lag: the demand is followed ~32 ms late, which the
+    # optimiser's backlash margin (600 N) covers.
+    demand_filter: float = 10.0        # Hz: corner of the demand's low-pass
+    damper_feedforward: float = 0.0    # -: weight of the damper's feed-forward c dF_d/dt
+    # N: force errors inside +-error_deadband drive neither the P nor the I term (None:
+    # the leg's hysteresis_force: errors inside the band are the band, not a wrong piston)
+    error_deadband: float | None = None
 
     def __post_init__(self):
-        for name in ('kp', 'ki', 'rate', 'demand_rate_filter'):
+        for name in ('kp', 'ki', 'rate', 'demand_filter', 'damper_feedforward',
+                     'error_deadband'):
             v = getattr(self, name)
+            if v is None and name == 'error_deadband':
+                continue
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f'{name} must be finite and >= 0, got {v!r}')
         if self.rate <= 0:
@@ -47,11 +66,13 @@ class RedundantForceController:
     def __init__(self, leg, params: RedundantForceParams = RedundantForceParams()):
         self.leg, self.params = leg, params
         self.dt = 1.0 / params.rate
+        self.deadband = (leg.hysteresis_force if params.error_deadband is None
+                         else params.error_deadband)
         self.reset()
 
     def reset(self) -> None:
         self._integral = 0.0
-        self._last_demand = None
+        self._demand = None  # the filtered demand, N, and its rate, N/s
         self._demand_rate = 0.0
 
     def update(self, force_demand: float, force_measured: float, L7: float,
@@ -64,16 +85,20 @@ class RedundantForceController:
         leg, p = self.leg, self.params
         lo, hi = leg.force_limits
         F_d = min(max(force_demand, lo), hi)
+        if self._demand is None or p.demand_filter == 0.0:  # 0: unfiltered
+            self._demand = F_d
+        else:  # semi-implicit Euler of y'' = w^2 (u - y) - 2 w y'
+            w = 2 * math.pi * p.demand_filter
+            self._demand_rate += self.dt * w * (w * (F_d - self._demand)
+                                                - 2.0 * self._demand_rate)
+            self._demand += self.dt * self._demand_rate
+        F_d, dF = self._demand, self._demand_rate
         k = leg.spring_stiffness
-        e = (F_d - force_measured) / k
+        e = F_d - force_measured
+        e = (e - math.copysign(min(abs(e), self.deadband), e)) / k
         lim = leg.max_deflection
         self._integral = min(max(self._integral + p.ki * self.dt * e, -lim), lim)
-        if self._last_demand is not None:
-            a = 1.0 - math.exp(-2 * math.pi * p.demand_rate_filter * self.dt)
-            self._demand_rate += a * ((F_d - self._last_demand) / self.dt - self._demand_rate)
-        self._last_demand = F_d
-        dF = self._demand_rate
-        s_d = leg.shock_free_length - (F_d - leg.damping * dF / k) / k
+        s_d = leg.shock_free_length - (F_d - p.damper_feedforward * leg.damping * dF / k) / k
         x_cmd = L7 - s_d + p.kp * e + self._integral
         return x_cmd, L7_rate + dF / k
 
@@ -88,3 +113,4 @@ def leg_length_and_rate(leg, T_base_platform: np.ndarray, twist: np.ndarray) -> 
     L = float(np.sqrt(d @ d))
     v = twist[:3] + np.cross(twist[3:], r)
     return L, float(d @ v) / L
+
