@@ -120,6 +120,15 @@ def test_bad_trial_arguments_are_refused(tmp_path, capsys):
     assert 'controller' in capsys.readouterr().err
     assert trial.main(['--protocol', 'no_such_protocol', '--offline', '--out',
                        str(tmp_path)]) == 2
+    for bad, why in (('kq=3', 'expected KEY=VALUE'), ('kp=fast', 'not a number'),
+                     ('kp=-1', 'kp must be')):
+        assert trial.main(['--protocol', 'demo', '--offline', '--servo-param', bad,
+                           '--out', str(tmp_path)]) == 2
+        assert why in capsys.readouterr().err
+    # graph mode: only the gains leg_servo declares as ROS parameters
+    assert trial.main(['--protocol', 'demo', '--servo-param', 'integral_limit=1e-4',
+                       '--out', str(tmp_path)]) == 2
+    assert 'offline only' in capsys.readouterr().err
 
 
 def test_active_preload_keeps_the_ballscrews_off_their_backlash(tmp_path, rig):
@@ -145,3 +154,43 @@ def test_active_preload_keeps_the_ballscrews_off_their_backlash(tmp_path, rig):
     assert runs['active']['backlash_crossings_per_leg'] == [0] * 6
     assert runs['active']['cycles_with_a_leg_in_its_backlash'] == 0
     assert runs['active']['preload_infeasible_solves'] == 0
+
+
+def test_active_preload_lets_the_servo_run_at_a_higher_gain(tmp_path, rig):
+    """Thesis ch. 3: at twice the shipped position-loop crossover (50 Hz) the loop closed
+    through the sensing frame limit-cycles on the ballscrews' backlash wherever the legs'
+    forces come near zero, with a 150 kg dead mass too (its weight lowers the platform's
+    modes); with active preload no leg crosses its backlash and every axis tracks better
+    than with the dead mass."""
+    from hexabio_bringup.offline import OfflineConfig, run_offline
+    from hexabio_bringup.preload_trials import GAINS
+    from hexabio_bringup.report import make_report
+    from hexabio_control.protocol import protocol_from_dict
+    from hexabio_control.servo import ServoParams
+    from hexabio_sim.params import load_sim_params, with_dead_mass
+    from hexabio_sim.specimen import load_specimen
+    protocol = protocol_from_dict({
+        'name': 'xz_sine', 'start_pose': [0] * 6, 'move_time': 0.5,
+        'preconditioning_cycles': 1,
+        'phases': [{'name': 'xz', 'pause_before': 0.3, 'pause_after': 0.2, 'cycles': 2,
+                    'axes': {'x': {'waveform': 'sine', 'amplitude': 0.001, 'frequency': 1.0},
+                             'rz': {'waveform': 'sine', 'amplitude': 0.0175,
+                                    'frequency': 1.0}}}]})
+    runs, errors = {}, {}
+    for mode in ('dead_mass', 'active'):
+        params = load_sim_params()
+        if mode == 'dead_mass':
+            params = with_dead_mass(params, 150.0)
+        cfg = OfflineConfig(rig=rig, sim_params=params, specimen=load_specimen(rig),
+                            preload=mode, servo=ServoParams(**GAINS['high']))
+        runs[mode] = run_offline(cfg, protocol, tmp_path / mode / 'bag', {'trial_id': mode})
+        errors[mode] = make_report(tmp_path / mode / 'bag', tmp_path / mode, protocol, rig,
+                                   plot=False)['rms_tracking_error']
+    per_s = max(runs['dead_mass']['backlash_crossings_per_leg']) / runs['dead_mass']['sim_time']
+    print(f'\ndead mass at 50 Hz: {per_s:.0f} backlash crossings per leg per s; RMS error '
+          + ', '.join(f'{a} {errors["dead_mass"][a]:.3g} / {errors["active"][a]:.3g}'
+                      for a in errors['active']) + ' (dead mass / active, m or rad)')
+    assert per_s > 20.0  # a limit cycle, not a few crossings at reversals
+    assert runs['active']['backlash_crossings_per_leg'] == [0] * 6
+    for axis, e in errors['active'].items():
+        assert e < errors['dead_mass'][axis], axis

@@ -19,6 +19,8 @@ SUBCOMMANDS = {
     'trial': ('hexabio_bringup.trial:main', 'run a protocol, record the bag, write the report'),
     'preload': ('hexabio_preload.analysis:main',
                 'preload efficiency over the workspace and the thesis load cases'),
+    'preload-trials': ('hexabio_bringup.preload_trials:main',
+                       'Table 3.5: dead-mass against active preload on the six protocols'),
 }
 
 

@@ -125,6 +125,11 @@ class TrialRunner(Node):
                 'aborted': self.abort}
 
 
+# ServoParams fields leg_servo declares as ROS parameters (hexabio trial --servo-param)
+GRAPH_SERVO_PARAMS = ('kp', 'ki', 'kd', 'blend_frequency', 'pd_frequency', 'max_velocity',
+                      'max_force')
+
+
 def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, metadata,
                     progress=None) -> dict[str, Any]:
     '''Run one trial through the graph; the bag is written by the recorder node.'''
@@ -133,10 +138,14 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
                           record_to=str(bag), metadata=metadata,
                           active_preload=args.preload_mode == 'active')
     rig_parameters = {'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout}
+    if args.preload_mode == 'dead_mass':
+        rig_parameters['dead_mass'] = float(args.dead_mass)
     if args.external_load:
         rig_parameters['external_wrench'] = [float(v) for v in args.external_load]
     specs = [replace(s, parameters={**s.parameters, **rig_parameters})
              if s.executable == 'sim_rig' else s for s in specs]
+    specs = [replace(s, parameters={**s.parameters, **loaded['servo']})
+             if s.executable == 'leg_servo' else s for s in specs]
     mode = 'composed' if args.composed else 'processes'
     rclpy.init()
     runner = TrialRunner(loaded['rig'], loaded['protocol'], metadata['trial_id'], args.settle)

@@ -62,17 +62,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--settle', type=float, default=0.5, help='hold before the protocol, s')
     p.add_argument('--preload', default='none',
                    help="backlash prevention: none, active (the redundant leg) or dead-mass, "
-                        "or a comma-separated list (offline only for now)")
+                        "or a comma-separated list (active: offline only for now)")
     p.add_argument('--dead-mass', type=float, default=150.0,
                    help='kg on the platform for --preload dead-mass (default 150: ~1.5 kN)')
     p.add_argument('--watchdog', type=float, metavar='S',
                    help="the rig's stale-command watchdog, s (default: the sim parameter "
                         "file's, 0.02); a virtual machine whose host preempts it for tens "
                         "of ms needs more for graph trials")
+    p.add_argument('--servo-param', action='append', default=[], metavar='KEY=VALUE',
+                   help='a leg servo gain or limit (hexabio_control.servo.ServoParams), '
+                        'e.g. kp=314.16; repeatable')
     p.add_argument('--record-every', type=int, default=1, metavar='N',
                    help='offline: record one cycle in N (default 1: all, as the graph does)')
     p.add_argument('--quiet', action='store_true', help='no progress output')
     return p
+
+
+def servo_overrides(items: list[str]) -> dict[str, float]:
+    '''KEY=VALUE strings -> ServoParams fields (numbers); ValueError names a bad one.'''
+    import dataclasses
+    numeric = {f.name for f in dataclasses.fields(ServoParams)
+               if f.type in ('float', float)}
+    out = {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        key = key.strip()
+        if not sep or key not in numeric:
+            raise ValueError(f'--servo-param {item!r}: expected KEY=VALUE with KEY one of '
+                             f'{", ".join(sorted(numeric))}')
+        try:
+            out[key] = float(value)
+        except ValueError:
+            raise ValueError(f'--servo-param {key}: {value!r} is not a number') from None
+    return out
 
 
 def _load(args) -> dict[str, Any]:
@@ -84,8 +106,11 @@ def _load(args) -> dict[str, Any]:
     params = load_sim_params(args.sim_params)
     if args.watchdog is not None:
         params = with_watchdog(params, args.watchdog)
+    servo = servo_overrides(args.servo_param)
+    for c in CONTROLLERS:  # the overrides must make valid parameters
+        ServoParams(controller=c, **servo)
     return {'rig': rig, 'protocol': _protocol(args.protocol), 'sim_params': params,
-            'specimen': load_specimen(rig, args.specimen)}
+            'specimen': load_specimen(rig, args.specimen), 'servo': servo}
 
 
 def _progress(quiet: bool):
@@ -113,6 +138,7 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
         'specimen': str(args.specimen or 'default'), 'controller': controller,
         'mode': 'offline' if args.offline else ('composed' if args.composed else 'processes'),
         'external_load': json.dumps(args.external_load), 'preload': args.preload_mode,
+        'servo_params': json.dumps(loaded['servo']),
         'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout,
         'project_revision': project_revision(),
         'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'),
@@ -129,7 +155,7 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
             params = with_dead_mass(params, args.dead_mass)
         cfg = OfflineConfig(rig=rig, sim_params=params, specimen=loaded['specimen'],
                             preload=args.preload_mode,
-                            servo=ServoParams(controller=controller),
+                            servo=ServoParams(controller=controller, **loaded['servo']),
                             settle_time=args.settle, external_wrench_cor=external,
                             record_every=args.record_every)
         stats = run_offline(cfg, protocol, bag, metadata, _progress(args.quiet))
@@ -175,13 +201,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f'hexabio trial: --preload: unknown {bad}; choose from none, active, dead-mass',
               file=sys.stderr)
         return 2
-    if preloads != ['none'] and not args.offline:
+    if 'active' in preloads and not args.offline:
         # the graph has the wiring (preload_optimiser node, leg_servo active_preload), but
         # on this 2-core VM six 1 kHz-ish processes overload it: measured, the recorder lost
         # 3.7 k messages and the servo held on a pose-error fault; not validated yet
-        print('hexabio trial: --preload active/dead-mass runs --offline only for now',
+        print('hexabio trial: --preload active runs --offline only for now',
               file=sys.stderr)
         return 2
+    if not args.offline:
+        from hexabio_bringup.graph_trial import GRAPH_SERVO_PARAMS
+        bad = sorted(set(loaded['servo']) - set(GRAPH_SERVO_PARAMS))
+        if bad:
+            print(f'hexabio trial: --servo-param {", ".join(bad)}: offline only (leg_servo '
+                  f'takes {", ".join(GRAPH_SERVO_PARAMS)})', file=sys.stderr)
+            return 2
     reports = {}
     for c in controllers:
         for mode in preloads:

@@ -29,8 +29,9 @@ import numpy as np
 @dataclass(frozen=True)
 class RedundantForceParams:
     # Gains tuned on the default leg (tests/test_redundant_leg.py: -800 +- 300 N at 0.5 Hz
-    # with the platform moving 1 mm): RMS error 7 N; kp >= 0.2 or ki >= 80 set off a
-    # stick-slip limit cycle with the hysteresis band.
+    # with the platform moving 1 mm): kp >= 0.2 or ki >= 80 set off a stick-slip limit
+    # cycle with the hysteresis band. RMS error 7 N with the demand unfiltered, 39 N with
+    # the filter and deadband below (lag: the -800 +- 300 N demand is followed ~32 ms late).
     kp: float = 0.05    # -: proportional force gain (fraction of the spring's compliance)
     ki: float = 30.0    # 1/s: integral gain (~ the force loop's bandwidth, rad/s)
     rate: float = 1000.0  # Hz

@@ -56,6 +56,8 @@ class LegServoNode(Node):
             'kp': declare(self, 'kp', d.kp, 'proportional gain, 1/s (velocity per length)'),
             'ki': declare(self, 'ki', d.ki, 'integral gain, 1/s^2'),
             'kd': declare(self, 'kd', d.kd, 'derivative gain on the velocity error, -'),
+            'blend_frequency': declare(self, 'blend_frequency', d.blend_frequency,
+                                       'decoupled: sensing error below, encoders above, Hz'),
             'pd_frequency': declare(self, 'pd_frequency', d.pd_frequency,
                                     'dynamics_pd task-space natural frequency, Hz'),
             'max_velocity': declare(self, 'max_velocity', d.max_velocity,

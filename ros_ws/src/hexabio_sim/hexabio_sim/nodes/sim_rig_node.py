@@ -26,7 +26,7 @@ from hexabio_kinematics.nodes.common import (declare, FRAMES, publish_diagnostic
 from hexabio_kinematics.nodes.wire import (LegCommandsView, legs_state_bytes, pose_bytes,
                                            stamp_pair, WireError, wrench_bytes)
 from hexabio_sim.hardware import LegCommand, STATUS_FAULT
-from hexabio_sim.params import load_sim_params, with_watchdog
+from hexabio_sim.params import load_sim_params, with_dead_mass, with_watchdog
 from hexabio_sim.sim_rig import SimRig
 from hexabio_sim.specimen import load_specimen
 from hexabio_sim.warmup import prime
@@ -46,12 +46,16 @@ class SimRigNode(Node):
         self.rate = declare(self, 'rate', 1000.0, 'publish and control rate, Hz')
         watchdog = declare(self, 'watchdog_timeout', 0.0,
                            'stale-command watchdog, s; 0 = the sim parameter file\'s')
+        dead_mass = declare(self, 'dead_mass', 0.0,
+                            'kg added at the platform origin (dead-mass preload)')
         external = declare(self, 'external_wrench', [0.0] * 6,
                            'constant wrench on the specimen at the COR, N and N*m')
         self.rig = load_rig(rig_file) if rig_file else default_rig()
         params = load_sim_params(params_file or None)
         if watchdog:
             params = with_watchdog(params, watchdog)  # raises naming a bad value
+        if dead_mass:
+            params = with_dead_mass(params, dead_mass)
         specimen = load_specimen(self.rig, specimen_file or None)
         prime(self.rig, params, specimen)  # kernels loaded before the loop starts
         self.core = SimRig(self.rig, params, specimen)
