@@ -88,7 +88,7 @@ def test_a_jittering_demand_does_not_shake_the_leg(leg):
     old, _ = _track(leg, RedundantForceParams(demand_filter=40.0, damper_feedforward=1.0,
                                               error_deadband=0.0), jitter=1.0, moving=False)
     print(f'\nforce ripple at hold: {ripple:.2f} N RMS (earlier settings {old:.1f} N)')
-    assert ripple < 15.0  # measured 9 N here, 3 N in the full rig (offline hold_home)
+    assert ripple < 15.0  # measured 0 N here (the band holds the demand), 2 N in the full rig
     assert old > 3 * ripple
     assert (contact < 0).all()
 

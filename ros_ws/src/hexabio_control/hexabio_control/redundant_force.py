@@ -40,18 +40,22 @@ class RedundantForceParams:
     # newton into 10 um of piston travel; every reversal of the piston flips the shock's
     # +-60 N hysteresis band. With a 40 Hz demand filter, the damper feed-forward and no
     # deadband the leg's force rippled 60-80 N RMS at 60-140 Hz and shook the platform
-    # (z error 0.25 um RMS at hold, 0.04 um without the leg); with the values below 3 N
+    # (z error 0.25 um RMS at hold, 0.04 um without the leg); with the values below 2 N
     # and 0.04 um. The price is lag: the demand is followed ~32 ms late, which the
     # optimiser's backlash margin (600 N) covers.
     demand_filter: float = 10.0        # Hz: corner of the demand's low-pass
     damper_feedforward: float = 0.0    # -: weight of the damper's feed-forward c dF_d/dt
+    # N: the demand is held until it moves more than this from the held value (at hold:
+    # the leg's force ripple 7 -> 2 N RMS, z error 0.046 -> 0.037 um); the optimiser's
+    # 600 N margin covers a demand up to 20 N short
+    demand_band: float = 20.0
     # N: force errors inside +-error_deadband drive neither the P nor the I term (None:
     # the leg's hysteresis_force: errors inside the band are the band, not a wrong piston)
     error_deadband: float | None = None
 
     def __post_init__(self):
         for name in ('kp', 'ki', 'rate', 'demand_filter', 'damper_feedforward',
-                     'error_deadband'):
+                     'demand_band', 'error_deadband'):
             v = getattr(self, name)
             if v is None and name == 'error_deadband':
                 continue
@@ -73,6 +77,7 @@ class RedundantForceController:
 
     def reset(self) -> None:
         self._integral = 0.0
+        self._held = None  # the demand inside its band, N
         self._demand = None  # the filtered demand, N, and its rate, N/s
         self._demand_rate = 0.0
 
@@ -86,6 +91,9 @@ class RedundantForceController:
         leg, p = self.leg, self.params
         lo, hi = leg.force_limits
         F_d = min(max(force_demand, lo), hi)
+        if self._held is None or abs(F_d - self._held) > p.demand_band:
+            self._held = F_d
+        F_d = self._held
         if self._demand is None or p.demand_filter == 0.0:  # 0: unfiltered
             self._demand = F_d
         else:  # semi-implicit Euler of y'' = w^2 (u - y) - 2 w y'
