@@ -118,19 +118,19 @@ def main(argv: list[str] | None = None) -> int:
     from hexabio_control.protocol import ProtocolError
 
     args = build_parser().parse_args(argv)
-    gains = [g.strip() for g in args.gains.split(',') if g.strip()]
+    gains = trial.comma_list(args.gains)
     bad = [g for g in gains if g not in GAINS]
     if bad or not gains:
         print(f'hexabio preload-trials: --gains: unknown {bad}; choose from {list(GAINS)}',
               file=sys.stderr)
         return 2
-    modes = [m.strip().replace('-', '_') for m in args.preload.split(',') if m.strip()]
+    modes = [m.replace('-', '_') for m in trial.comma_list(args.preload)]
     table = {'controller': args.controller, 'dead_mass': args.dead_mass,
              'limit_cycle_crossings_per_s': args.limit_cycle,
              'servo_params': {g: GAINS[g] for g in gains}, 'gains': {}}
     for g in gains:
         table['gains'][g] = {}
-        for p in [p.strip() for p in args.protocols.split(',') if p.strip()]:
+        for p in trial.comma_list(args.protocols):
             out = args.out / g / Path(p).stem
             code = trial.main(_trial_args(args, p, GAINS[g], out))
             if code:

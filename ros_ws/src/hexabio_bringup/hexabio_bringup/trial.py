@@ -62,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--settle', type=float, default=0.5, help='hold before the protocol, s')
     p.add_argument('--preload', default='none',
                    help="backlash prevention: none, active (the redundant leg) or dead-mass, "
-                        "or a comma-separated list (active: offline only for now)")
+                        "or a comma-separated list")
     p.add_argument('--dead-mass', type=float, default=150.0,
                    help='kg on the platform for --preload dead-mass (default 150: ~1.5 kN)')
     p.add_argument('--watchdog', type=float, metavar='S',
@@ -76,6 +76,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help='offline: record one cycle in N (default 1: all, as the graph does)')
     p.add_argument('--quiet', action='store_true', help='no progress output')
     return p
+
+
+def comma_list(text: str) -> list[str]:
+    '''"a, b,,c" -> ['a', 'b', 'c'].'''
+    return [x.strip() for x in text.split(',') if x.strip()]
 
 
 def servo_overrides(items: list[str]) -> dict[str, float]:
@@ -184,7 +189,7 @@ def summary(report: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    controllers = [c.strip() for c in args.controller.split(',') if c.strip()]
+    controllers = comma_list(args.controller)
     bad = [c for c in controllers if c not in CONTROLLERS]
     if bad or not controllers:
         print(f'hexabio trial: --controller: unknown {bad}; choose from {CONTROLLERS}',
@@ -195,19 +200,18 @@ def main(argv: list[str] | None = None) -> int:
     except (ProtocolError, ValueError, OSError) as err:
         print(f'hexabio trial: {err}', file=sys.stderr)
         return 2
-    preloads = [m.strip().replace('-', '_') for m in args.preload.split(',') if m.strip()]
+    preloads = [m.replace('-', '_') for m in comma_list(args.preload)]
     bad = [m for m in preloads if m not in ('none', 'active', 'dead_mass')]
     if bad or not preloads:
         print(f'hexabio trial: --preload: unknown {bad}; choose from none, active, dead-mass',
               file=sys.stderr)
         return 2
     if 'active' in preloads and not args.offline:
-        # the graph has the wiring (preload_optimiser node, leg_servo active_preload), but
-        # on this 2-core VM six 1 kHz-ish processes overload it: measured, the recorder lost
-        # 3.7 k messages and the servo held on a pose-error fault; not validated yet
-        print('hexabio trial: --preload active runs --offline only for now',
+        # six processes (the preload_optimiser node added, leg_servo force-controlling the
+        # redundant leg); measured on a 2-core VM, see README "Preload"
+        print('hexabio trial: --preload active through the graph adds the preload_optimiser '
+              'process: on a 2-core machine watch the report\'s late cycles',
               file=sys.stderr)
-        return 2
     if not args.offline:
         from hexabio_bringup.graph_trial import GRAPH_SERVO_PARAMS
         bad = sorted(set(loaded['servo']) - set(GRAPH_SERVO_PARAMS))

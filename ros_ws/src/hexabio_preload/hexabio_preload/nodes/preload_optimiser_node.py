@@ -76,10 +76,15 @@ class PreloadOptimiserNode(Node):
         self.create_subscription(WrenchStamped, TOPICS['load_cell_wrench'], self._on_wrench,
                                  QOS_CONTROL, raw=True)
         self.solves = 0
+        # timer cycles, those starting more than half a period late, the longest gap (s)
+        self.cycles = self.late_cycles = 0
+        self.max_gap = 0.0
+        self._last_cycle = None
         self.create_timer(self.dt, self._cycle)
         publish_diagnostics(self, lambda: {
             'solves': self.solves, 'infeasible': self.core.infeasible_count,
-            'invalid': self.core.invalid_count})
+            'invalid': self.core.invalid_count, 'cycles': self.cycles,
+            'late_cycles': self.late_cycles, 'max_gap_ms': round(self.max_gap * 1e3, 2)})
         self.get_logger().info(f'preload for rig {self.rig.name!r}: {params.solver}, '
                                f'{rate:g} Hz, margin {params.margin:g} N')
 
@@ -115,6 +120,12 @@ class PreloadOptimiserNode(Node):
     def _cycle(self) -> None:
         now = time.monotonic()
         t0 = time.perf_counter()
+        if self._last_cycle is not None:
+            gap = now - self._last_cycle
+            self.late_cycles += gap > 1.5 * self.dt
+            self.max_gap = max(self.max_gap, gap)
+        self._last_cycle = now
+        self.cycles += 1
         if self._T is None or self._twist is None:
             return  # nothing to work on yet
         stale = [name for name, t in (('platform/pose', self._pose_time),
