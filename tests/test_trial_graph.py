@@ -24,6 +24,7 @@ from hexabio_bringup.bag import read_bag, read_metadata
 from hexabio_bringup.graph import default_specs, Graph
 from hexabio_bringup.graph_trial import TrialRunner
 from hexabio_control.protocol import load_protocol, protocol_path
+from hexabio_control.servo import ServoParams
 from hexabio_kinematics.nodes.common import (BackgroundSpin, make_executor, QOS_EVENTS,
                                              QOS_STREAM, TOPICS)
 
@@ -48,8 +49,8 @@ def test_graph_and_offline_runs_of_a_protocol_agree(tmp_path, install_dir):
     # 1e-5-6e-4 deg. So the graph is held to 20 % of each axis's peak motion: a wrong
     # frame, sign, time origin or a stalled loop fails it, the host's jitter does not.
     # When the host starves the rig itself (measured: 65 % late cycles, 63 % of its cycles
-    # overrun, in one CI run), the sampled loop sees delays of tens of ms and can diverge;
-    # then what must hold is the safety: the servo holds on its pose-error limit.
+    # overrun, in one CI run), the sampled loop sees delays of tens of ms and can degrade or
+    # diverge; then what must hold is the safety: past its pose-error limit the servo holds.
     protocol = load_protocol(protocol_path('demo'))
     peak = np.abs(protocol.sample(np.arange(0.0, protocol.duration, 1e-3)).offset).max(axis=0)
     rig_timing = g['run']['diagnostics']['sim_rig']
@@ -61,8 +62,17 @@ def test_graph_and_offline_runs_of_a_protocol_agree(tmp_path, install_dir):
         within = g['rms_tracking_error_true'][a] < max(0.2 * peak[k], floor)
         assert within or starved, (a, rig_timing)
         tracked &= within
-    if not tracked:  # a starved host: the loop diverged, and the servo must have held
-        assert any('pose error' in f and 'beyond the limit' in f for f in g['run']['faults'])
+    if not tracked:
+        # a starved host: tracking is not judged, safety is. A loop that diverged past the
+        # servo's pose-error limit (with 1.5x room for the COR's lever arm) must have held
+        # there; one that degraded but stayed inside it (measured: 29 % overruns, 157 um
+        # RMS in x) need not.
+        limit_t, limit_r = ServoParams().max_pose_error
+        peak = g['peak_tracking_error']
+        beyond = [a for a in AXES
+                  if peak[a] is None or peak[a] > 1.5 * (limit_t if a in 'xyz' else limit_r)]
+        held = any('pose error' in f and 'beyond the limit' in f for f in g['run']['faults'])
+        assert held or not beyond, (beyond, g['run']['faults'])
         warnings.warn(f'graph trial on a starved host ({rig_timing}): tracking not judged')
     assert g['command_vs_protocol_peak'] == pytest.approx(o['command_vs_protocol_peak'],
                                                           rel=0.02, abs=1e-5)
