@@ -125,6 +125,9 @@ def test_bad_trial_arguments_are_refused(tmp_path, capsys):
         assert trial.main(['--protocol', 'demo', '--offline', '--servo-param', bad,
                            '--out', str(tmp_path)]) == 2
         assert why in capsys.readouterr().err
+    assert trial.main(['--protocol', 'demo', '--offline', '--preload', 'active',
+                       '--preload-smoothing', '-1', '--out', str(tmp_path)]) == 2
+    assert 'preload-smoothing' in capsys.readouterr().err
     # graph mode: only the gains leg_servo declares as ROS parameters
     assert trial.main(['--protocol', 'demo', '--servo-param', 'integral_limit=1e-4',
                        '--out', str(tmp_path)]) == 2

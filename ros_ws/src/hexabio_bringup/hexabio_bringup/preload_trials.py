@@ -43,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--gains', default=','.join(GAINS), help=f'of {", ".join(GAINS)}')
     p.add_argument('--controller', default='decoupled')
     p.add_argument('--dead-mass', type=float, default=150.0, help='kg (default 150)')
+    p.add_argument('--preload-smoothing', type=float, metavar='RHO',
+                   help='active: hexabio trial --preload-smoothing (default: least effort)')
     p.add_argument('--limit-cycle', type=float, default=1.0, metavar='PER_S',
                    help='backlash crossings per leg per second that count as a limit cycle')
     p.add_argument('--quiet', action='store_true')
@@ -54,6 +56,8 @@ def _trial_args(args, protocol: str, gain: dict, out: Path) -> list[str]:
             '--preload', args.preload, '--dead-mass', str(args.dead_mass), '--out', str(out)]
     for k, v in gain.items():
         argv += ['--servo-param', f'{k}={v!r}']
+    if args.preload_smoothing is not None:
+        argv += ['--preload-smoothing', repr(args.preload_smoothing)]
     return argv + (['--quiet'] if args.quiet else [])
 
 
@@ -126,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     modes = [m.replace('-', '_') for m in trial.comma_list(args.preload)]
     table = {'controller': args.controller, 'dead_mass': args.dead_mass,
+             'preload_smoothing': args.preload_smoothing,
              'limit_cycle_crossings_per_s': args.limit_cycle,
              'servo_params': {g: GAINS[g] for g in gains}, 'gains': {}}
     for g in gains:

@@ -63,6 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--preload', default='none',
                    help="backlash prevention: none, active (the redundant leg) or dead-mass, "
                         "or a comma-separated list")
+    p.add_argument('--preload-smoothing', type=float, default=None, metavar='RHO',
+                   help='active: weight of the change of the redundant force against the '
+                        "legs' effort (hexabio_preload PreloadParams.smoothing; default 0, "
+                        'least effort; 1e6 holds the preload steady)')
     p.add_argument('--dead-mass', type=float, default=150.0,
                    help='kg on the platform for --preload dead-mass (default 150: ~1.5 kN)')
     p.add_argument('--watchdog', type=float, metavar='S',
@@ -144,6 +148,7 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
         'mode': 'offline' if args.offline else ('composed' if args.composed else 'processes'),
         'external_load': json.dumps(args.external_load), 'preload': args.preload_mode,
         'servo_params': json.dumps(loaded['servo']),
+        'preload_smoothing': json.dumps(args.preload_smoothing),
         'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout,
         'project_revision': project_revision(),
         'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'),
@@ -158,8 +163,12 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
         if args.preload_mode == 'dead_mass':
             from hexabio_sim.params import with_dead_mass
             params = with_dead_mass(params, args.dead_mass)
+        preload_params = None
+        if args.preload_smoothing is not None:
+            from hexabio_preload.optimizer import PreloadParams
+            preload_params = PreloadParams(smoothing=args.preload_smoothing)
         cfg = OfflineConfig(rig=rig, sim_params=params, specimen=loaded['specimen'],
-                            preload=args.preload_mode,
+                            preload=args.preload_mode, preload_params=preload_params,
                             servo=ServoParams(controller=controller, **loaded['servo']),
                             settle_time=args.settle, external_wrench_cor=external,
                             record_every=args.record_every)
@@ -205,6 +214,14 @@ def main(argv: list[str] | None = None) -> int:
     if bad or not preloads:
         print(f'hexabio trial: --preload: unknown {bad}; choose from none, active, dead-mass',
               file=sys.stderr)
+        return 2
+    if args.preload_smoothing is not None and not args.offline:
+        print('hexabio trial: --preload-smoothing: offline only (the graph has no preload '
+              'solver parameters yet)', file=sys.stderr)
+        return 2
+    if args.preload_smoothing is not None and not (
+            np.isfinite(args.preload_smoothing) and args.preload_smoothing >= 0):
+        print('hexabio trial: --preload-smoothing must be >= 0', file=sys.stderr)
         return 2
     if 'active' in preloads and not args.offline:
         # six processes (the preload_optimiser node added, leg_servo force-controlling the
