@@ -41,7 +41,7 @@ from hexabio_kinematics.nodes.common import (BurstLog, declare, estimator_parame
 from hexabio_kinematics.nodes.wire import (leg_commands_bytes, LegStatesView, read_pose,
                                            read_spatial, WireError)
 
-_TUNABLE = ('kp', 'ki', 'kd', 'max_velocity', 'max_force')
+_TUNABLE = ('kp', 'ki', 'kd', 'blend_frequency', 'max_velocity', 'max_force')
 
 
 class LegServoNode(Node):
