@@ -38,6 +38,9 @@ class GraphError(RuntimeError):
     '''A graph cannot be started or did not come up.'''
 
 
+_EVERY_NODES_TOPICS = ('/rosout', '/parameter_events')
+
+
 @dataclass(frozen=True)
 class NodeSpec:
     '''One node: its package and executable, parameters and, for composition, the
@@ -144,10 +147,13 @@ class Graph:
                 and self._process(n).poll() is None for n in self.names}
 
     def wait_ready(self, timeout: float = 30.0, settle: float = 0.5) -> None:
-        '''Return once every node is in the ROS graph (by name) and every process has stayed
-        alive ``settle`` s longer (an rclpy node shows in the graph when its constructor
-        starts, so one that fails in it is visible for a moment). GraphError, with the log's
-        tail, when a process ends first or after ``timeout`` s.'''
+        '''Return once every node is in the ROS graph (by name) with a topic of its own (a
+        publisher or subscription besides the /rosout and /parameter_events every rclpy node
+        gets at once: its constructor got that far) and every process has stayed alive
+        ``settle`` s longer. A node that fails in its constructor is visible for a moment,
+        and on a starved host its process can take longer than ``settle`` to exit (measured
+        in CI). GraphError, with the log's tail, when a process ends first or after
+        ``timeout`` s.'''
         deadline = time.monotonic() + timeout
         visible_since = None
         while True:
@@ -155,7 +161,8 @@ class Graph:
             if dead:
                 raise GraphError(f'{", ".join(dead)} exited before the graph was ready:\n'
                                  + self._log_tail(dead[0]))
-            missing = [n for n in self.names if n not in self.visible_nodes()]
+            visible = self.visible_nodes()
+            missing = [n for n in self.names if n not in visible or not self._has_topics(n)]
             if missing:
                 visible_since = None
             elif visible_since is None:
@@ -166,6 +173,15 @@ class Graph:
                 raise GraphError(f'not in the ROS graph after {timeout} s: {missing}\n'
                                  + self._log_tail((missing or self.names)[0]))
             time.sleep(0.05)
+
+    def _has_topics(self, name: str) -> bool:
+        probe = self._probe_node()
+        try:
+            topics = ([t for t, _ in probe.get_publisher_names_and_types_by_node(name, '/')]
+                      + [t for t, _ in probe.get_subscriber_names_and_types_by_node(name, '/')])
+        except Exception:  # e.g. NodeNameNonExistentError: it left the graph meanwhile
+            return False
+        return any(t not in _EVERY_NODES_TOPICS for t in topics)
 
     def visible_nodes(self) -> set[str]:
         '''Names of the nodes (namespace /) the ROS graph shows now. A process that died
