@@ -29,6 +29,7 @@ from hexabio_sim.hardware import LegCommand, MODE_HOLD, MODE_POSITION
 from hexabio_sim.sim_rig import SimRig
 
 NS = '/hexabio'
+PRELOAD_MODES = ('none', 'active', 'dead_mass')  # OfflineConfig.preload, hexabio trial
 _BLOCK = 4096  # cycles whose protocol setpoints are evaluated at once
 
 
@@ -52,9 +53,8 @@ class OfflineConfig:
     preload_every: int = 4            # cycles per preload solve (1 kHz / 4 = 250 Hz)
 
     def __post_init__(self):
-        if self.preload not in ('none', 'active', 'dead_mass'):
-            raise ValueError(f"preload must be 'none', 'active' or 'dead_mass', got "
-                             f"{self.preload!r}")
+        if self.preload not in PRELOAD_MODES:
+            raise ValueError(f'preload must be one of {PRELOAD_MODES}, got {self.preload!r}')
         if self.preload == 'active' and self.rig.redundant_leg is None:
             raise ValueError(f'preload active: rig {self.rig.name!r} has no redundant_leg')
         if not (isinstance(self.preload_every, int) and self.preload_every >= 1):

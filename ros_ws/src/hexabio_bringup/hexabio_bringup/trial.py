@@ -210,7 +210,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f'hexabio trial: {err}', file=sys.stderr)
         return 2
     preloads = [m.replace('-', '_') for m in comma_list(args.preload)]
-    bad = [m for m in preloads if m not in ('none', 'active', 'dead_mass')]
+    from hexabio_bringup.offline import PRELOAD_MODES
+    bad = [m for m in preloads if m not in PRELOAD_MODES]
     if bad or not preloads:
         print(f'hexabio trial: --preload: unknown {bad}; choose from none, active, dead-mass',
               file=sys.stderr)

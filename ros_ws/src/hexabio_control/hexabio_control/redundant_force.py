@@ -116,10 +116,7 @@ def leg_length_and_rate(leg, T_base_platform: np.ndarray, twist: np.ndarray) -> 
                                                                                     float]:
     """The redundant leg's joint-to-joint length (m) and its rate (m/s) from the platform
     pose and twist ([v of the platform origin; w], base axes)."""
-    R, p = T_base_platform[:3, :3], T_base_platform[:3, 3]
-    r = R @ leg.platform_point
-    d = p + r - leg.base_point
-    L = float(np.sqrt(d @ d))
-    v = twist[:3] + np.cross(twist[3:], r)
-    return L, float(d @ v) / L
+    L, rate, _ = leg.joint_geometry(T_base_platform[:3, :3], T_base_platform[:3, 3],
+                                    twist[:3], twist[3:])
+    return L, rate
 

@@ -152,6 +152,17 @@ class RedundantLeg:
     drive_side_mass: float
     platform_side_mass: float
 
+    def joint_geometry(self, R: np.ndarray, p: np.ndarray, v: np.ndarray,
+                       w: np.ndarray) -> tuple[float, float, np.ndarray]:
+        """(L m, dL/dt m/s, u (3,)): the joint-to-joint length, its rate and the unit
+        direction from A7 to P7 in {O}, for the platform at rotation R and origin p
+        ({O}) moving at v (its origin's velocity) and w, both in {O} axes."""
+        r = R @ self.platform_point
+        d = p + r - self.base_point
+        L = float(np.sqrt(d @ d))
+        u = d / L
+        return L, float(u @ (v + np.cross(w, r))), u
+
 
 def _redundant_leg(spec: RedundantLegSpec | None) -> RedundantLeg | None:
     if spec is None:

@@ -243,15 +243,11 @@ class SimRig(HardwareInterface):
 
     def _redundant_geometry(self):
         """(L7 m, dL7/dt m/s, u (3,) unit leg direction in {O}) from the platform's state."""
-        x, r = self._x, self.rig.redundant_leg
+        x = self._x
         R = x[ph.X_ROT:ph.X_ROT + 9].reshape(3, 3)
-        rp = R @ r.platform_point
-        d = x[ph.X_POS:ph.X_POS + 3] + rp - r.base_point
-        L = float(np.linalg.norm(d))
-        u = d / L
         V = x[ph.X_TWIST:ph.X_TWIST + 6]  # body twist at the origin, {Op} axes
-        v_joint = R @ (V[:3] + np.cross(V[3:], r.platform_point))
-        return L, float(u @ v_joint), u
+        return self.rig.redundant_leg.joint_geometry(R, x[ph.X_POS:ph.X_POS + 3],
+                                                     R @ V[:3], R @ V[3:])
 
     def _step_redundant(self, dt: float, command: LegCommand | None) -> None:
         leg = self._leg7
