@@ -35,6 +35,8 @@ TOPICS = {
     f'{NS}/specimen/wrench': 'geometry_msgs/msg/WrenchStamped',
     f'{NS}/setpoint/pose': 'geometry_msgs/msg/PoseStamped',
     f'{NS}/sim/specimen_pose_true': 'geometry_msgs/msg/PoseStamped',
+    f'{NS}/sim/specimen_wrench_true': 'geometry_msgs/msg/WrenchStamped',
+    f'{NS}/load_control/status': 'hexabio_msgs/msg/LoadControlStatus',
     f'{NS}/trial/events': 'hexabio_msgs/msg/TrialEvent',
     f'{NS}/faults': 'hexabio_msgs/msg/Fault',
 }

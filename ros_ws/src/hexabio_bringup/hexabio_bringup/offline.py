@@ -19,7 +19,9 @@ from scipy.spatial.transform import Rotation
 
 from hexabio_bringup.bag import BagWriter, TOPICS, typestore
 from hexabio_bringup.cdr import FixedLayout
-from hexabio_control.protocol import EVENT_TRIAL_END, EVENT_TRIAL_START, platform_setpoint
+from hexabio_control.joint_load import LoadProtocol
+from hexabio_control.protocol import (EVENT_ABORT, EVENT_TRIAL_END, EVENT_TRIAL_START,
+                                     platform_setpoint)
 from hexabio_control.redundant_force import leg_length_and_rate, RedundantForceController
 from hexabio_control.servo import LegServo, ServoParams
 from hexabio_kinematics.estimator import EstimatorParams, SensingFrameEstimator
@@ -51,6 +53,10 @@ class OfflineConfig:
     preload: str = 'none'
     preload_params: Any = None        # hexabio_preload PreloadParams (default: its defaults)
     preload_every: int = 4            # cycles per preload solve (1 kHz / 4 = 250 Hz)
+    # joint load control (a LoadProtocol trial): the controller's parameters; it runs every
+    # load_every cycles (1 kHz / 4 = 250 Hz) as the joint_load_controller node does
+    joint_load: Any = None            # hexabio_control.joint_load JointLoadParams
+    load_every: int = 4
 
     def __post_init__(self):
         if self.preload not in PRELOAD_MODES:
@@ -60,6 +66,8 @@ class OfflineConfig:
         if not (isinstance(self.preload_every, int) and self.preload_every >= 1):
             raise ValueError(f'preload_every must be an integer >= 1, got '
                              f'{self.preload_every!r}')
+        if not (isinstance(self.load_every, int) and self.load_every >= 1):
+            raise ValueError(f'load_every must be an integer >= 1, got {self.load_every!r}')
         if not (isinstance(self.record_every, int) and self.record_every >= 1):
             raise ValueError(f'record_every must be an integer >= 1, got {self.record_every!r}')
         if not (isinstance(self.latency_cycles, int) and self.latency_cycles >= 0):
@@ -75,7 +83,11 @@ _FIELDS = (  # name, width
     ('actuator_length', 6), ('actuator_velocity', 6), ('actuator_force', 6),
     ('sensing_length', 6), ('sensing_velocity', 6), ('redundant', 3), ('wrench_lc', 6),
     ('T_true', 16), ('T_platform', 16), ('T_cor', 16), ('wrench_cor', 6), ('twist', 6),
-    ('T_sp', 16), ('mode', 1), ('length', 6), ('velocity', 6), ('force', 6))
+    ('T_sp', 16), ('mode', 1), ('length', 6), ('velocity', 6), ('force', 6),
+    ('w_true', 6),  # the specimen's true wrench on the platform at the COR
+    # joint load control (load_control/status)
+    ('lc_target', 6), ('lc_measured', 6), ('lc_error', 6), ('lc_gain', 6), ('lc_u', 6),
+    ('lc_active', 1))
 _COL: dict[str, slice] = {}
 _w = 0
 for _name, _n in _FIELDS:
@@ -87,9 +99,10 @@ _WIDTH = _w
 class _Recording:
     """The recorded cycles (rows) and their conversion to the graph's topics."""
 
-    def __init__(self, n: int):
+    def __init__(self, n: int, load_modes: np.ndarray | None = None):
         self.rows = np.zeros((n, _WIDTH))
         self.n = 0
+        self.load_modes = load_modes  # joint load trials: the DOF modes
 
     def add(self, t: float, t_arrive: float, k: int, s, e, T_sp, out, T_true) -> None:
         r = self.rows[self.n]
@@ -114,6 +127,18 @@ class _Recording:
         r[c['length']] = out.length
         r[c['velocity']] = out.velocity
         r[c['force']] = out.force
+
+    def add_load(self, w_true, target, ctl) -> None:
+        '''The joint load controller's state into the row add() just wrote.'''
+        r = self.rows[self.n - 1]
+        c = _COL
+        r[c['w_true']] = w_true
+        r[c['lc_target']] = target
+        r[c['lc_measured']] = ctl.load_filtered
+        r[c['lc_error']] = ctl.error
+        r[c['lc_gain']] = ctl.gain
+        r[c['lc_u']] = ctl.u
+        r[_COL['lc_active'].start] = ctl.active
 
     def col(self, name: str) -> np.ndarray:
         return self.rows[:self.n, _COL[name]]
@@ -148,6 +173,17 @@ class _Recording:
                      _spatial('wrench', 'force', 'torque', self.col('wrench_cor')[ok]))
         _write_topic(bag, store, 'platform/twist', 'base', te, te,
                      _spatial('twist', 'linear', 'angular', self.col('twist')[ok]))
+        if self.load_modes is not None:
+            _write_topic(bag, store, 'sim/specimen_wrench_true', 'specimen_cor', t, t,
+                         _spatial('wrench', 'force', 'torque', self.col('w_true')))
+            n = self.n
+            status = {'mode': np.broadcast_to(self.load_modes, (n, 6)),
+                      'target': self.col('lc_target'), 'measured': self.col('lc_measured'),
+                      'error': self.col('lc_error'), 'gain': self.col('lc_gain'),
+                      'velocity_command': self.col('lc_u'),
+                      'active': self.col('lc_active')[:, 0] > 0.5}
+            status.update(_spatial('wrench_cor', 'force', 'torque', self.col('wrench_cor')))
+            _write_topic(bag, store, 'load_control/status', 'specimen_cor', t, t, status)
 
 
 def _spatial(group: str, lin: str, ang: str, v: np.ndarray) -> dict[str, np.ndarray]:
@@ -180,8 +216,16 @@ def _write_topic(bag: BagWriter, store, name: str, frame_id: str, t_stamp: np.nd
 
 def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any],
                 progress: Callable[[float, float], None] | None = None) -> dict[str, Any]:
-    '''Run the protocol on the simulated rig; write the bag; return run statistics.'''
+    '''Run the protocol on the simulated rig; write the bag; return run statistics.
+
+    protocol: a protocol.Protocol (position trial) or a joint_load.LoadProtocol (the joint
+    load controller makes the setpoints from its targets; an abort ends the trial after a
+    short hold).'''
     rig = cfg.rig
+    load = None
+    if isinstance(protocol, LoadProtocol):
+        load = _LoadLoop(rig, cfg, protocol)
+        protocol = protocol.targets
     sim = SimRig(rig, cfg.sim_params, cfg.specimen)
     sim.configure()
     if cfg.external_wrench_cor is not None:
@@ -192,7 +236,7 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
     n = int(np.ceil((cfg.settle_time + protocol.duration) / dt)) + 1
     n_rec = (n + cfg.record_every - 1) // cfg.record_every
     store = typestore()
-    rec = _Recording(n_rec)
+    rec = _Recording(n_rec, None if load is None else load.ctl.modes)
     active = _ActivePreload(rig, cfg) if cfg.preload == 'active' else None
     crossings, last_sign, slack_cycles = np.zeros(6, dtype=int), np.zeros(6), 0
     pending: deque[LegCommand] = deque()
@@ -206,7 +250,11 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
         j = k % _BLOCK
         if j == 0:  # the protocol for the next block of cycles, vectorised
             ahead = protocol.sample(dt * np.arange(k, k + _BLOCK) - cfg.settle_time)
-        T_sp, twist_sp = platform_setpoint(rig, ahead.offset[j], ahead.velocity[j])
+        if load is None:
+            T_sp, twist_sp = platform_setpoint(rig, ahead.offset[j], ahead.velocity[j])
+        else:
+            T_sp, twist_sp = load.setpoint(k, t - cfg.settle_time, ahead.offset[j],
+                                           ahead.velocity[j], e)
         if servo.set_setpoint(T_sp, twist_sp):
             rejected += 1
         out = servo.update(s.actuator_length, s.actuator_velocity,
@@ -221,6 +269,8 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
                                   redundant_velocity=red[2], redundant_force=0.0))
         if k % cfg.record_every == 0:
             rec.add(t, t + cfg.latency_cycles * dt, k, s, e, T_sp, out, sim.true_specimen_pose())
+            if load is not None:
+                rec.add_load(sim.true_specimen_wrench(), load.target, load.ctl)
         sim.write(t, dt, pending.popleft() if len(pending) > cfg.latency_cycles else None)
         if t >= cfg.settle_time:  # backlash crossings of the six ballscrews (true forces)
             f_sign = np.sign(sim.true_leg_forces())
@@ -229,13 +279,17 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
             crossed = ~in_gap & (last_sign != 0) & (f_sign != last_sign)
             crossings += crossed
             last_sign = np.where(in_gap, last_sign, f_sign)
+        if load is not None and load.done(t - cfg.settle_time):
+            break
         if progress is not None and t >= next_report:
             progress(t, n * dt)
             next_report += 1.0
     loop_wall = time.perf_counter() - wall0
+    n = k + 1  # cycles run (fewer after an abort)
     with BagWriter(bag_path, metadata, store) as bag:
         rec.write(bag, store)
-        _write_events(bag, store, protocol, cfg.settle_time, metadata)
+        _write_events(bag, store, protocol, cfg.settle_time, metadata,
+                      None if load is None else load.abort_event())
     wall = time.perf_counter() - wall0  # the bag is part of the run
     return {'sim_time': n * dt, 'wall_time': wall, 'realtime_factor': n * dt / wall,
             'loop_wall_time': loop_wall,
@@ -246,7 +300,62 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
             'preload': cfg.preload,
             'backlash_crossings_per_leg': crossings.tolist(),
             'cycles_with_a_leg_in_its_backlash': int(slack_cycles),
-            **({} if active is None else active.stats())}
+            **({} if active is None else active.stats()),
+            **({} if load is None else load.stats())}
+
+
+class _LoadLoop:
+    '''The joint load controller as the joint_load_controller node runs it: every
+    load_every cycles it reads the estimator's COR pose and wrench and makes a new setpoint,
+    which the cycles in between move on along its rate (as leg_servo does in the graph).'''
+
+    HOLD_AFTER_ABORT = 0.5  # s the trial goes on holding after an abort
+
+    def __init__(self, rig, cfg: OfflineConfig, protocol):
+        from hexabio_control.joint_load import JointLoadController, JointLoadParams
+        self.rig, self.every = rig, cfg.load_every
+        params = cfg.joint_load or JointLoadParams()
+        if abs(params.rate * cfg.load_every - cfg.servo.rate) > 1e-6 * cfg.servo.rate:
+            params = params.model_copy(update={'rate': cfg.servo.rate / cfg.load_every})
+        self.ctl = JointLoadController(protocol.modes, params)
+        self.T_home_cor = rig.T_home @ rig.T_platform_cor
+        self.q, self.u = np.zeros(6), np.zeros(6)
+        self.target = np.zeros(6)
+        self.t_update = 0.0
+        self.t_abort = None
+
+    def setpoint(self, k: int, tp: float, target, target_rate, e):
+        from hexabio_control.joint_load import offset_from_cor_pose
+        if tp >= 0.0 and k % self.every == 0:
+            if not self.ctl.active and self.t_abort is None:
+                self.ctl.start(self.q)
+            if self.ctl.active and e.ok:
+                self.target = target
+                self.q, self.u = self.ctl.update(
+                    target, target_rate, -e.wrench_cor,
+                    offset_from_cor_pose(self.T_home_cor, e.T_base_cor))
+            elif self.ctl.active:  # no estimate: hold
+                self.ctl.abort('sensing-frame estimate lost')
+            if not self.ctl.active:
+                self.u = np.zeros(6)
+                if self.t_abort is None:
+                    self.t_abort = tp
+            self.t_update = tp
+        return platform_setpoint(self.rig, self.q + self.u * (tp - self.t_update), self.u)
+
+    def done(self, tp: float) -> bool:
+        """True once the hold after an abort is over (tp: protocol time, s)."""
+        return self.t_abort is not None and tp >= self.t_abort + self.HOLD_AFTER_ABORT
+
+    def abort_event(self) -> tuple[float, str] | None:
+        return None if self.t_abort is None else (self.t_abort, self.ctl.abort_reason)
+
+    def stats(self) -> dict:
+        return {'load_control_aborted': self.t_abort is not None,
+                'load_control_abort_reason': self.ctl.abort_reason,
+                'load_control_abort_time': self.t_abort,
+                'load_control_final_gain': self.ctl.gain.tolist(),
+                'load_control_gain_changes': self.ctl.gain_changes}
 
 
 class _ActivePreload:
@@ -280,7 +389,8 @@ class _ActivePreload:
                 'preload_min_predicted_leg_force': self.min_leg_force}
 
 
-def _write_events(bag: BagWriter, store, protocol, t0: float, metadata: dict) -> None:
+def _write_events(bag: BagWriter, store, protocol, t0: float, metadata: dict,
+                  abort: tuple[float, str] | None = None) -> None:
     topic = f'{NS}/trial/events'
     msgtype = TOPICS[topic]
     bag.add_topic(topic, msgtype)
@@ -293,6 +403,9 @@ def _write_events(bag: BagWriter, store, protocol, t0: float, metadata: dict) ->
         events.insert(0, (0.0, EVENT_TRIAL_START, '', 0, ''))
     if not any(ev[1] == EVENT_TRIAL_END for ev in events):
         events.append((protocol.duration, EVENT_TRIAL_END, '', 0, ''))
+    if abort is not None:  # the trial ended at the abort: no events after it
+        events = [ev for ev in events if ev[0] <= abort[0]]
+        events.append((abort[0], EVENT_ABORT, '', 0, abort[1]))
     for t, event, phase, cycle, message in events:
         ns = int(round((t + t0) * 1e9))
         msg = Event(header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=''),

@@ -116,6 +116,7 @@ class SimRig(HardwareInterface):
         P = self.rig.platform_points
         k = self.rig.leg_axial_stiffness
         hb = m.prm[ph.P_HB]
+        self.specimen.reset()
         ph.evaluate_state(m, x, inp)
         for _ in range(8):  # fixed point of the structure's deflection; C K_specimen << 1
             self._refresh_specimen()
@@ -207,6 +208,9 @@ class SimRig(HardwareInterface):
         if self._idle is not None:
             self._idle += self._cycle
         if not self._constant_specimen:
+            # internal states over the last cycle (about dt), then its model for this one
+            self.specimen.advance(self.true_specimen_pose(), self._x[ph.X_VCOR:ph.X_VCOR + 6],
+                                  dt)
             self._refresh_specimen()
         if self._leg7 is not None:
             self._step_redundant(dt, command)

@@ -94,6 +94,13 @@ class Specimen(ABC):
             D[:, j] = -(self.wrench(T, V + e) - self.wrench(T, V - e)) / (2 * hv)
         return w0 + K @ d0 + D @ V, K, D
 
+    def advance(self, T_base_cor: npt.ArrayLike, twist_cor: npt.ArrayLike, dt: float) -> None:
+        """Move internal states (viscoelastic, hysteresis, damage) on by dt at this state;
+        the rig calls it once per cycle. Stateless models: nothing to do."""
+
+    def reset(self) -> None:
+        """Back to the undeformed, relaxed state (the rig calls it in configure())."""
+
 
 class LinearSpecimen(Specimen):
     """Linear viscoelastic specimen: wrench = preload_wrench - K delta - D twist.
@@ -169,10 +176,15 @@ class LinearSpecimenSpec(_Strict):
     preload_wrench: Vec6
 
 
-def specimen_from_dict(rig, data: Any, source: str = '<dict>') -> LinearSpecimen:
-    """Validate a parsed specimen document for rig; raises SpecimenError naming the field."""
+def specimen_from_dict(rig, data: Any, source: str = '<dict>') -> Specimen:
+    """Validate a parsed specimen document for rig; raises SpecimenError naming the field.
+
+    ``model: linear`` is a LinearSpecimen, ``model: spine_fsu`` a spine.SpineSpecimen."""
     if not isinstance(data, dict):
         raise SpecimenError(f'invalid specimen file {source}: top level must be a mapping')
+    if data.get('model') == 'spine_fsu':
+        from .spine import spine_from_spec_dict
+        return spine_from_spec_dict(rig, data, source)
     try:
         spec = LinearSpecimenSpec.model_validate(data)
     except ValidationError as err:
@@ -185,7 +197,7 @@ def default_specimen_path() -> Path:
     return Path(str(resources.files('hexabio_sim') / 'config' / 'specimen_linear_default.yaml'))
 
 
-def load_specimen(rig, path: str | Path | None = None) -> LinearSpecimen:
+def load_specimen(rig, path: str | Path | None = None) -> Specimen:
     """Load a specimen file (default: the shipped linear lumbar FSU) for rig."""
     path = default_specimen_path() if path is None else Path(path)
     return specimen_from_dict(rig, read_yaml(path, SpecimenError, 'specimen file'), str(path))

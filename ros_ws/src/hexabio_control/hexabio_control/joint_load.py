@@ -1,0 +1,419 @@
+'''Joint load control for unconstrained testing (Ding 2013 ch. 4): the pure core.
+
+Per degree of freedom [x, y, z, rx, ry, rz] at the specimen COR, a mode:
+
+- POSITION: the DOF follows a motion waveform (m, rad: the protocol offset coordinates of
+  hexabio_control.protocol);
+- LOAD: it follows a load waveform (N, N*m);
+- UNCONSTRAINED: it holds zero load (z: minus the follower load, a compression along the
+  specimen's own z axis, which therefore follows the specimen).
+
+Loads are those *applied to the specimen* at the COR in COR axes: the negative of the
+wrench the specimen applies to the platform (the estimator's specimen/wrench), so that a
+positive load moves the DOF positively and dL/dq is the specimen's stiffness.
+
+Velocity-based load control (thesis Figs 4.2-4.5). The load error e = L_target - L (L
+low-passed against the load-cell noise) drives the rate of the commanded offset,
+
+    u = sat(g * s * sinh(e / s), +-v_max) + c_hat * dL_target/dt
+
+(g the adaptive gain, s the sinh scale: linear for |e| << s, ever steeper beyond it; the
+second term the feed-forward, c_hat an on-line estimate of the DOF's compliance dq/dL),
+and the commanded offset integrates u. The gain adapts on line to the tracking (Fig 4.4):
+every ``adapt_window`` s, a DOF whose error crossed its noise band ``oscillation_crossings``
+times or more is oscillating and its gain drops by ``adapt_down``; one that is not but whose
+RMS error is above ``tolerance`` gains ``adapt_up``; gains stay in [gain_min, gain_max].
+The stiffness of a spine changes ~10x between the neutral and the elastic zone, so a fixed
+gain either follows slowly in the NZ or oscillates in the EZ: the adaptation trades one
+against the other per DOF, without retuning for a new specimen.
+
+Safety: a DOF beyond its load limit or motion limit, or a specimen failure (the load on a
+LOAD DOF falls by ``failure_drop`` of its peak while the motion goes on in the loading
+direction), aborts: the command freezes where it is (a safe hold in position) and
+``abort_reason`` names the DOF and the limit.
+'''
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationError
+import yaml
+
+from .protocol import (_pydantic_fields, AXES, DEFAULT_LIMITS, Protocol, protocol_from_dict,
+                       ProtocolError, ProtocolLimits)
+
+# hexabio_msgs/msg/LoadControlStatus constants (mirrored; tested)
+MODE_POSITION = 0
+MODE_LOAD = 1
+MODE_UNCONSTRAINED = 2
+MODES = {'position': MODE_POSITION, 'load': MODE_LOAD, 'unconstrained': MODE_UNCONSTRAINED}
+LOAD_UNITS = ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
+PosVec6 = Annotated[list[Positive], Field(min_length=6, max_length=6)]
+Vec6 = Annotated[list[Finite], Field(min_length=6, max_length=6)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra='forbid', frozen=True)
+
+
+class JointLoadParams(_Strict):
+    '''Controller parameters (SI; per-DOF lists in [x, y, z, rx, ry, rz] order).
+
+    Defaults (project choices, the thesis's Table 4.2 is not available): the rate is the
+    issue's 250 Hz; the compliance bounds span the default ovine FSU's NZ and EZ at 0.3x-3x
+    its stiffness; the initial compliance is about its EZ's (a safe start); the noise band
+    is ~3 sigma of the filtered load-cell noise at the COR; fixed_gain (the baseline) puts the
+    default FSU's elastic-zone loop near 10 1/s.
+    '''
+
+    rate: Positive = 250.0                     # Hz
+    filter_cutoff: Positive = 40.0             # Hz, 2nd-order low-pass on the measured load
+    adaptive: bool = True
+    # adaptive: gain = bandwidth * c_hat (c_hat the DOF's on-line compliance estimate), the
+    # bandwidth adapted to the tracking; fixed (adaptive false): gain = fixed_gain
+    # bandwidth_max: the loop's delay (250 Hz sampling, the 40 Hz filter, the position
+    # loop's ~25 Hz crossover: ~15 ms in all) leaves ~60 deg of phase margin near 40 1/s;
+    # measured: 120 1/s made the stiff axial DOF oscillate and diverge
+    initial_bandwidth: Positive = 10.0         # 1/s
+    bandwidth_min: Positive = 2.0
+    bandwidth_max: Positive = 40.0
+    fixed_gain: PosVec6 = [2e-4, 2e-4, 3e-5, 0.1, 0.05, 0.05]      # (m/s)/N, (rad/s)/(N*m)
+    gain_min: PosVec6 = [1e-7, 1e-7, 1e-8, 1e-4, 1e-4, 1e-4]
+    gain_max: PosVec6 = [2e-2, 2e-2, 2e-3, 20.0, 20.0, 20.0]
+    sinh_scale: PosVec6 = [5.0, 5.0, 20.0, 0.3, 0.3, 0.3]           # N, N*m
+    max_velocity: PosVec6 = [5e-3, 5e-3, 2e-3, 0.35, 0.35, 0.35]    # m/s, rad/s
+    adapt_window: Positive = 0.04              # s
+    adapt_up: Annotated[float, Field(gt=1.0, allow_inf_nan=False)] = 1.15
+    adapt_down: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.6
+    oscillation_crossings: Annotated[int, Field(ge=1)] = 2
+    noise_band: PosVec6 = [0.6, 0.6, 0.6, 0.03, 0.03, 0.03]         # N, N*m
+    tolerance: PosVec6 = [0.1, 0.1, 0.3, 0.005, 0.005, 0.005]       # N, N*m: |mean error|
+    feedforward: Annotated[float, Field(ge=0.0, le=2.0)] = 1.0      # x c_hat dL/dt
+    compliance_min: PosVec6 = [2e-7, 2e-7, 2e-8, 5e-4, 5e-4, 2e-4]  # m/N, rad/(N*m)
+    compliance_max: PosVec6 = [2e-4, 2e-4, 2e-5, 0.3, 0.1, 0.05]
+    compliance_initial: PosVec6 = [2e-5, 2e-5, 1e-6, 0.01, 0.005, 0.003]
+    motion_threshold: PosVec6 = [1e-6, 1e-6, 1e-6, 1e-4, 1e-4, 1e-4]  # m, rad per window
+    load_limit: PosVec6 = [400.0, 400.0, 2000.0, 15.0, 15.0, 15.0]  # N, N*m: abort
+    motion_limit: PosVec6 = [5e-3, 5e-3, 5e-3, 0.35, 0.35, 0.35]    # m, rad: abort
+    failure_drop: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.3     # of the peak load
+    failure_min_load: PosVec6 = [20.0, 20.0, 50.0, 1.0, 1.0, 1.0]   # N, N*m: peaks below
+    # this are not judged
+    failure_time: Positive = 0.15              # s the drop must last (not an oscillation)
+
+    @model_validator(mode='after')
+    def _ordered(self):
+        if not self.bandwidth_min <= self.initial_bandwidth <= self.bandwidth_max:
+            raise ValueError('initial_bandwidth: must lie in [bandwidth_min, bandwidth_max]')
+        for i, a in enumerate(AXES):
+            if not self.gain_min[i] <= self.gain_max[i]:
+                raise ValueError(f'gain_min.{a}: must not exceed gain_max')
+            if not (self.compliance_min[i] <= self.compliance_initial[i]
+                    <= self.compliance_max[i]):
+                raise ValueError(f'compliance_initial.{a}: must lie in [compliance_min, '
+                                 f'compliance_max]')
+        return self
+
+
+# --- load protocols ----------------------------------------------------------------------
+
+class ModeSpec(_Strict):
+    x: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
+    y: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
+    z: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
+    rx: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
+    ry: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
+    rz: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
+
+    def codes(self) -> np.ndarray:
+        return np.array([MODES[getattr(self, a)] for a in AXES], dtype=int)
+
+
+class LoadProtocolSpec(_Strict):
+    schema_version: Literal[1] = 1
+    kind: Literal['joint_load']
+    name: Annotated[str, Field(min_length=1)]
+    description: str = ''
+    primary: Literal[AXES]                    # the axis reports analyse
+    modes: ModeSpec
+    follower_load: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] = 0.0  # N
+    move_time: Annotated[float, Field(ge=0.0, allow_inf_nan=False)]  # s: follower ramp
+    preconditioning_cycles: Annotated[int, Field(strict=True, ge=0)] = 0
+    phases: Annotated[list[dict], Field(min_length=1)]  # protocol.PhaseSpec documents
+
+    @model_validator(mode='after')
+    def _waveforms_match_modes(self):
+        if self.follower_load > 0 and self.modes.z == 'position':
+            raise ValueError('follower_load needs z in load or unconstrained mode')
+        for k, ph in enumerate(self.phases):
+            for a in (ph.get('axes') or {}):
+                if getattr(self.modes, a, None) == 'unconstrained':
+                    raise ValueError(f'phases.{k}.axes.{a}: an unconstrained DOF holds zero '
+                                     f'load and takes no waveform (make it load or position)')
+        return self
+
+
+class LoadProtocol:
+    '''A validated load protocol: per-DOF modes and one target Protocol whose "offset" is, per
+    DOF, a load (N, N*m) for LOAD/UNCONSTRAINED and a motion (m, rad) for POSITION.'''
+
+    def __init__(self, spec: LoadProtocolSpec, targets: Protocol, source: str):
+        self.spec = spec
+        self.name = spec.name
+        self.source = source
+        self.modes = spec.modes.codes()
+        self.primary = AXES.index(spec.primary)
+        self.follower_load = spec.follower_load
+        self.targets = targets
+        self.duration = targets.duration
+
+    def summary(self) -> dict:
+        return {**self.targets.summary(), 'kind': 'joint_load',
+                'modes': {a: getattr(self.spec.modes, a) for a in AXES},
+                'primary': self.spec.primary, 'follower_load': self.follower_load}
+
+
+def load_protocol_from_dict(data: Any, source: str = '<dict>',
+                            load_limit: npt.ArrayLike | None = None,
+                            motion_limit: npt.ArrayLike | None = None) -> LoadProtocol:
+    '''Validate a load protocol document; ProtocolError names the field. Targets are checked
+    against load_limit (N, N*m; LOAD DOFs) and motion_limit (m, rad; POSITION DOFs).'''
+    if not isinstance(data, dict):
+        raise ProtocolError(source, [('<top level>', 'must be a mapping')])
+    try:
+        spec = LoadProtocolSpec.model_validate(data)
+    except ValidationError as err:
+        raise ProtocolError(source, _pydantic_fields(err)) from None
+    p = JointLoadParams()
+    L = np.asarray(p.load_limit if load_limit is None else load_limit, dtype=float)
+    M = np.asarray(p.motion_limit if motion_limit is None else motion_limit, dtype=float)
+    modes = spec.modes.codes()
+    limits = ProtocolLimits(tuple(np.where(modes == MODE_POSITION, M, L)),
+                            DEFAULT_LIMITS.max_step)
+    start = [0.0] * 6
+    start[2] = -spec.follower_load
+    targets = protocol_from_dict(
+        {'schema_version': 1, 'name': spec.name, 'description': spec.description,
+         'start_pose': start, 'move_time': spec.move_time,
+         'preconditioning_cycles': spec.preconditioning_cycles, 'phases': spec.phases},
+        source, limits)
+    return LoadProtocol(spec, targets, source)
+
+
+def load_load_protocol(path: str | Path, **limits) -> LoadProtocol:
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as err:
+        raise ProtocolError(str(path), [('<file>', err.strerror or str(err))]) from None
+    except yaml.YAMLError as err:
+        raise ProtocolError(str(path), [('<file>', f'not valid YAML: {err}')]) from None
+    return load_protocol_from_dict(data, str(path), **limits)
+
+
+def is_load_protocol_file(path: str | Path) -> bool:
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError):
+        return False
+    return isinstance(data, dict) and data.get('kind') == 'joint_load'
+
+
+# --- the controller ----------------------------------------------------------------------
+
+def offset_from_cor_pose(T_home_cor: np.ndarray, T_base_cor: np.ndarray) -> np.ndarray:
+    '''Protocol offset (6,) of a COR pose: position in home COR axes and X-Y-Z fixed angles
+    (R = Rz Ry Rx) of T_home_cor^-1 T_base_cor; the inverse of protocol.T_base_platform_setpoint
+    up to the platform frame.'''
+    Rh = T_home_cor[:3, :3]
+    R = Rh.T @ T_base_cor[:3, :3]
+    p = Rh.T @ (T_base_cor[:3, 3] - T_home_cor[:3, 3])
+    return np.array([p[0], p[1], p[2], math.atan2(R[2, 1], R[2, 2]),
+                     -math.asin(max(-1.0, min(1.0, R[2, 0]))), math.atan2(R[1, 0], R[0, 0])])
+
+
+class JointLoadController:
+    '''The velocity-based load controller of the module docstring, stepped at params.rate.
+
+    ``start(offset0)`` arms it at the measured offset; each ``update(target, target_rate,
+    load, offset)`` takes the protocol's targets (6,) and their rates, the measured load on
+    the specimen (6,) and the measured COR offset (6,), and returns the commanded offset
+    and its rate (6,) for the position loop. After an abort the command holds and
+    ``abort_reason`` says why.
+    '''
+
+    def __init__(self, modes: npt.ArrayLike, params: JointLoadParams | None = None):
+        self.p = params or JointLoadParams()
+        p = self.p
+        self.modes = np.asarray(modes, dtype=int).copy()
+        if self.modes.shape != (6,) or not np.isin(self.modes, list(MODES.values())).all():
+            raise ValueError(f'modes must be 6 of {sorted(MODES.values())}, got {modes!r}')
+        self.dt = 1.0 / p.rate
+        self._free = self.modes != MODE_POSITION
+        self._c0 = np.array(p.compliance_initial)
+        self._dq_min = np.array(p.motion_threshold)
+        self._gmin, self._gmax = np.array(p.gain_min), np.array(p.gain_max)
+        self._s = np.array(p.sinh_scale)
+        self._vmax = np.array(p.max_velocity)
+        self._band = np.array(p.noise_band)
+        self._tol = np.array(p.tolerance)
+        self._cmin, self._cmax = np.array(p.compliance_min), np.array(p.compliance_max)
+        self._Lmax, self._Qmax = np.array(p.load_limit), np.array(p.motion_limit)
+        self._fmin = np.array(p.failure_min_load)
+        self._nwin = max(2, int(round(p.adapt_window * p.rate)))
+        # 2nd-order Butterworth low-pass (bilinear, prewarped), direct form II transposed
+        from scipy.signal import butter
+        b, a = butter(2, p.filter_cutoff, fs=p.rate)
+        self._b, self._a = b, a
+        self.reset()
+
+    def reset(self) -> None:
+        self.bandwidth = np.full(6, self.p.initial_bandwidth)
+        self.compliance = self._c0.copy()
+        self.gain = self._gain()
+        self.q_cmd = np.zeros(6)
+        self.u = np.zeros(6)
+        self.load_filtered = np.zeros(6)
+        self.error = np.zeros(6)
+        self._z1 = self._z2 = None
+        self._k = 0
+        self._sum_e = np.zeros(6)
+        self._side = np.zeros(6)
+        self._crossings = np.zeros(6, dtype=int)
+        self._win_L0 = self._win_q0 = None
+        self._peak = np.zeros(6)
+        self._peak_q = np.zeros(6)
+        self._drop_time = np.zeros(6)
+        self.active = False
+        self.abort_reason = ''
+        self.gain_changes = 0
+
+    def start(self, offset0: npt.ArrayLike) -> None:
+        self.reset()
+        self.q_cmd = np.array(offset0, dtype=float)
+        self.active = True
+
+    def abort(self, reason: str) -> None:
+        if self.active:
+            self.active = False
+            self.abort_reason = reason
+            self.u[:] = 0.0
+
+    def _filter(self, L: np.ndarray) -> np.ndarray:
+        b, a = self._b, self._a
+        if self._z1 is None:  # start at steady state on the first sample
+            self._z1 = L * (b[1] + b[2] - a[1] - a[2])
+            self._z2 = L * (b[2] - a[2])
+            return L.copy()
+        y = b[0] * L + self._z1
+        self._z1 = b[1] * L - a[1] * y + self._z2
+        self._z2 = b[2] * L - a[2] * y
+        return y
+
+    def update(self, target: np.ndarray, target_rate: np.ndarray, load: np.ndarray,
+               offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not self.active:
+            return self.q_cmd, np.zeros(6)
+        if not (np.isfinite(load).all() and np.isfinite(offset).all()):
+            self.abort('non-finite load or pose: ' + ', '.join(
+                f'{a}' for i, a in enumerate(AXES)
+                if not (math.isfinite(load[i]) and math.isfinite(offset[i]))))
+            return self.q_cmd, np.zeros(6)
+        Lf = self._filter(load)
+        self.load_filtered = Lf
+        if self._check_limits(load, offset):
+            return self.q_cmd, np.zeros(6)
+        free = self._free
+        e = np.where(free, target - Lf, 0.0)
+        self.error = e
+        s = self._s
+        u = self.gain * s * np.sinh(np.clip(e / s, -20.0, 20.0))
+        np.clip(u, -self._vmax, self._vmax, out=u)
+        u += self.p.feedforward * self.compliance * target_rate
+        np.clip(u, -self._vmax, self._vmax, out=u)
+        u = np.where(free, u, target_rate)
+        self.u = u
+        self.q_cmd = np.where(free, self.q_cmd + u * self.dt, target)
+        self._adapt(e, Lf, offset)
+        self._check_failure(Lf, offset)
+        return self.q_cmd, u
+
+    def _check_limits(self, load: np.ndarray, offset: np.ndarray) -> bool:
+        over_L = np.abs(self.load_filtered) > self._Lmax
+        over_q = np.abs(offset) > self._Qmax
+        if over_L.any() or over_q.any():
+            i = int(np.argmax(over_L)) if over_L.any() else int(np.argmax(over_q))
+            if over_L.any():
+                self.abort(f'load limit on {AXES[i]}: |{self.load_filtered[i]:.4g}| > '
+                           f'{self._Lmax[i]:.4g} {LOAD_UNITS[i]}')
+            else:
+                self.abort(f'motion limit on {AXES[i]}: |{offset[i]:.4g}| > '
+                           f'{self._Qmax[i]:.4g} {"m" if i < 3 else "rad"}')
+            return True
+        return False
+
+    def _adapt(self, e: np.ndarray, Lf: np.ndarray, q: np.ndarray) -> None:
+        band = self._band
+        self._sum_e += e
+        side = np.where(e > band, 1.0, np.where(e < -band, -1.0, 0.0))
+        crossed = (side != 0) & (self._side != 0) & (side != self._side)
+        self._crossings += crossed
+        self._side = np.where(side != 0, side, self._side)
+        if self._win_L0 is None:
+            self._win_L0, self._win_q0 = Lf.copy(), q.copy()
+        self._k += 1
+        if self._k < self._nwin:
+            return
+        # end of a window: compliance estimate (a regularised dq/dL), then the bandwidth
+        dL = Lf - self._win_L0
+        dq = q - self._win_q0
+        moved = (np.abs(dL) > band) & (np.abs(dq) > self._dq_min)  # a loading, not noise
+        c_obs = dq * dL / (dL * dL + band * band)
+        upd = moved & (c_obs > 0)
+        if upd.any():
+            c_new = np.clip(np.where(upd, c_obs, 1.0), self._cmin, self._cmax)
+            self.compliance = np.where(upd, np.sqrt(self.compliance * c_new), self.compliance)
+        if self.p.adaptive:
+            osc = self._crossings >= self.p.oscillation_crossings
+            up = ~osc & (np.abs(self._sum_e / self._k) > self._tol)
+            bw = np.where(osc, self.bandwidth * self.p.adapt_down,
+                          np.where(up, self.bandwidth * self.p.adapt_up, self.bandwidth))
+            bw = np.clip(bw, self.p.bandwidth_min, self.p.bandwidth_max)
+            self.gain_changes += int(np.count_nonzero((bw != self.bandwidth) & self._free))
+            self.bandwidth = bw
+        self.gain = self._gain()
+        self._k = 0
+        self._sum_e[:] = 0.0
+        self._crossings[:] = 0
+        self._win_L0, self._win_q0 = Lf.copy(), q.copy()
+
+    def _gain(self) -> np.ndarray:
+        if not self.p.adaptive:
+            return np.array(self.p.fixed_gain)
+        return np.clip(self.bandwidth * self.compliance, self._gmin, self._gmax)
+
+    def _check_failure(self, Lf: np.ndarray, q: np.ndarray) -> None:
+        '''A LOAD DOF whose load fell by failure_drop of its peak (same sign) while its
+        motion went on past the motion at the peak: the specimen gave way.'''
+        load_dof = self.modes == MODE_LOAD
+        sgn = np.sign(Lf)
+        bigger = load_dof & (np.abs(Lf) > np.abs(self._peak))
+        same = np.sign(self._peak) == sgn
+        self._peak = np.where(bigger | ~same & load_dof & (np.abs(Lf) > self._fmin),
+                              Lf, self._peak)
+        self._peak_q = np.where(bigger, q, self._peak_q)
+        drop = (load_dof & (np.abs(self._peak) > self._fmin) & same
+                & (np.abs(Lf) < (1.0 - self.p.failure_drop) * np.abs(self._peak))
+                & (np.sign(self._peak) * (q - self._peak_q) > 0))
+        self._drop_time = np.where(drop, self._drop_time + self.dt, 0.0)
+        failed = self._drop_time >= self.p.failure_time
+        if failed.any():
+            i = int(np.argmax(failed))
+            self.abort(f'specimen failure on {AXES[i]}: load fell from {self._peak[i]:.4g} to '
+                       f'{Lf[i]:.4g} {LOAD_UNITS[i]} while the motion went on')
