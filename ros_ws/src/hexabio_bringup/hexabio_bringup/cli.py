@@ -21,6 +21,10 @@ SUBCOMMANDS = {
                 'preload efficiency over the workspace and the thesis load cases'),
     'preload-trials': ('hexabio_bringup.preload_trials:main',
                        'Table 3.5: dead-mass against active preload on the six protocols'),
+    'load-trial': ('hexabio_bringup.load_trials:main',
+                   'a joint load test (unconstrained, load control) on a spine specimen'),
+    'load-trials': ('hexabio_bringup.load_trials:table_main',
+                    'Table 4.3: the six unconstrained tests, adaptive vs baselines'),
 }
 
 

@@ -256,6 +256,7 @@ class JointLoadController:
             raise ValueError(f'modes must be 6 of {sorted(MODES.values())}, got {modes!r}')
         self.dt = 1.0 / p.rate
         self._free = self.modes != MODE_POSITION
+        self._load_dof = self.modes == MODE_LOAD
         self._c0 = np.array(p.compliance_initial)
         self._dq_min = np.array(p.motion_threshold)
         self._gmin, self._gmax = np.array(p.gain_min), np.array(p.gain_max)
@@ -373,7 +374,11 @@ class JointLoadController:
         # end of a window: compliance estimate (a regularised dq/dL), then the bandwidth
         dL = Lf - self._win_L0
         dq = q - self._win_q0
-        moved = (np.abs(dL) > band) & (np.abs(dq) > self._dq_min)  # a loading, not noise
+        # a loading, not noise, on a LOAD DOF: an unconstrained DOF's load changes with the
+        # others' motion (coupling) more than with its own, which corrupts dq/dL (measured:
+        # the shear DOFs' estimate fell 15x under the flexion-shear coupling), so those keep
+        # compliance_initial and adapt through the bandwidth alone
+        moved = self._load_dof & (np.abs(dL) > band) & (np.abs(dq) > self._dq_min)
         c_obs = dq * dL / (dL * dL + band * band)
         upd = moved & (c_obs > 0)
         if upd.any():

@@ -1,0 +1,434 @@
+'''Joint load trials (issue #5, Ding 2013 ch. 4): ``hexabio load-trial`` and ``load-trials``.
+
+``hexabio load-trial --protocol flexion_ry_7p5Nm --out DIR`` runs one unconstrained test of
+hexabio_control/load_protocols on the simulated rig with a spine specimen (default: the
+ovine lumbar FSU), offline, and writes DIR/<controller>/{bag, report.json,
+load_displacement.png, load_error.png}. Controllers:
+
+- ``adaptive``: the adaptive velocity-based load controller (hexabio_control.joint_load);
+- ``fixed``: the same with a fixed gain (JointLoadParams.fixed_gain), the baseline;
+- ``position``: pure position control of the primary axis (the other DOFs held, z under
+  the follower load if any), its motion the specimen's ideal response to the load.
+
+``hexabio load-trials --out DIR`` runs the six tests with and without a follower load for
+the chosen controllers and writes table43.txt / table43.json (the thesis's Table 4.3: RMS
+load error on all six axes per test).
+
+Reports (report.json): ``rms_load_error`` per axis (N, N*m) of the analysed (third) cycle,
+computed on the measured specimen/wrench low-passed as the controller sees it
+(JointLoadParams.filter_cutoff), with ``rms_load_error_raw`` (unfiltered: the load cell's
+noise, ~0.3 N and, at the COR, ~0.03 N*m, is its floor) and ``rms_load_error_true``
+(simulation ground truth) beside it; for POSITION DOFs the load itself (their target is a
+motion). The primary axis: range of motion, neutral zone and elastic-zone stiffness per
+direction, measured (sensing-frame pose, deformation coordinates of hexabio_sim.specimen)
+and true (the specimen model under ideal load control, same protocol).
+'''
+from __future__ import annotations
+
+import argparse
+from importlib import resources
+import json
+from pathlib import Path
+import sys
+import time
+from typing import Any
+import uuid
+
+import numpy as np
+from scipy.signal import butter, sosfiltfilt
+from scipy.spatial.transform import Rotation
+
+AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
+CONTROLLERS = ('adaptive', 'fixed', 'position')
+UNITS = ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')
+DISP_UNITS = ('m', 'm', 'm', 'rad', 'rad', 'rad')
+
+
+def load_protocol_dir() -> Path:
+    return Path(str(resources.files('hexabio_control') / 'load_protocols'))
+
+
+def available_load_protocols() -> list[str]:
+    return sorted(p.stem for p in load_protocol_dir().glob('*.yaml'))
+
+
+def resolve_load_protocol(arg: str, follower_load: float | None = None):
+    '''A LoadProtocol from a file path or shipped name, follower_load (N) overriding.'''
+    import yaml
+    from hexabio_control.joint_load import load_protocol_from_dict
+    from hexabio_control.protocol import ProtocolError
+
+    path = Path(arg)
+    if not (path.suffix in ('.yaml', '.yml') or path.exists()):
+        path = load_protocol_dir() / f'{arg}.yaml'
+        if not path.exists():
+            raise ProtocolError(arg, [('<name>', 'no such load protocol; shipped: '
+                                       + ', '.join(available_load_protocols()))])
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise ProtocolError(str(path), [('<file>', str(err))]) from None
+    if follower_load is not None and isinstance(data, dict):
+        data = dict(data, follower_load=follower_load)
+    return load_protocol_from_dict(data, str(path))
+
+
+# --- ground truth: the specimen under ideal control ---------------------------------------
+
+def ideal_response(lp, specimen, dt: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
+    '''(t (N,) s from the trial start, delta (N, 6)) of the specimen model under ideal
+    control of protocol lp: LOAD/UNCONSTRAINED DOFs at their target load exactly, POSITION
+    DOFs at their target motion (offset angles ~ deformation coordinates at these sizes).'''
+    from hexabio_control.joint_load import MODE_POSITION
+    t = np.arange(0.0, lp.duration, dt)
+    s = lp.targets.sample(t)
+    fixed = lp.modes == MODE_POSITION
+    load = np.where(fixed, 0.0, s.offset)
+    return t, specimen.ideal_response(load, dt, fixed, np.where(fixed, s.offset, 0.0))
+
+
+def curve_metrics(t: np.ndarray, load: np.ndarray, disp: np.ndarray, target: np.ndarray,
+                  window: tuple[float, float]) -> dict[str, Any]:
+    '''Range of motion, neutral zone and elastic-zone stiffness of one axis in one cycle.
+
+    t (N,) s; load (N,) on the specimen; disp (N,) deformation; target (N,) the load target;
+    window [t0, t1). Per direction (``pos``: positive load): range of motion = the extreme
+    deformation; neutral zone = the deformation left when the target load returns to zero
+    after that direction's peak (the laxity of the unloaded joint, Panjabi's NZ measured on
+    the third cycle); elastic-zone stiffness = the slope of a line fitted to the loading
+    part above half the peak load. ``rom`` is pos - neg; a one-directional test has None
+    for the other direction.'''
+    m = (t >= window[0]) & (t < window[1])
+    t, L, d, r = t[m], load[m], disp[m], target[m]
+    out: dict[str, Any] = {}
+    peak = np.max(np.abs(r)) if len(r) else 0.0
+    for name, sg in (('pos', 1.0), ('neg', -1.0)):
+        side = sg * r > 0.05 * peak
+        if peak <= 0 or not side.any():
+            out.update({f'rom_{name}': None, f'neutral_zone_{name}': None,
+                        f'ez_stiffness_{name}': None})
+            continue
+        out[f'rom_{name}'] = float(d[side][np.argmax(sg * d[side])])
+        # NZ: after the peak, first sample where the target is back at zero (or crossed)
+        k_peak = int(np.argmax(sg * r))
+        after = np.flatnonzero(sg * r[k_peak:] <= 0.0)
+        out[f'neutral_zone_{name}'] = float(d[k_peak + after[0]]) if len(after) else None
+        rate = np.gradient(r, t)
+        loading = side & (sg * rate > 0) & (sg * L > 0.5 * peak)
+        if np.count_nonzero(loading) >= 5 and np.ptp(d[loading]) > 0:
+            out[f'ez_stiffness_{name}'] = float(np.polyfit(d[loading], L[loading], 1)[0])
+        else:
+            out[f'ez_stiffness_{name}'] = None
+    pos, neg = out['rom_pos'], out['rom_neg']
+    out['rom'] = (pos if pos is not None else 0.0) - (neg if neg is not None else 0.0)
+    nzp, nzn = out['neutral_zone_pos'], out['neutral_zone_neg']
+    out['neutral_zone'] = None if nzp is None or nzn is None else nzp - nzn
+    return out
+
+
+# --- the report --------------------------------------------------------------------------
+
+def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
+                      filter_cutoff: float = 40.0) -> dict[str, Any]:
+    '''report.json content of a joint load trial (module docstring); writes the PNGs.
+
+    lp: the protocol run; reference: the load protocol the loads are judged against (the
+    position baseline runs a motion protocol, judged against the load test it stands in
+    for; default lp).'''
+    from hexabio_bringup.bag import read_series
+    from hexabio_bringup.report import _json_ready, _trial_start
+    from hexabio_control.joint_load import MODE_POSITION
+    from hexabio_sim.specimen import displacement  # noqa: F401 (documents the coordinates)
+
+    ref = reference or lp
+    series = read_series(bag)
+    t0, _ = _trial_start(series)
+    ns = '/hexabio'
+    wr = series[f'{ns}/specimen/wrench']
+    pose = series[f'{ns}/specimen/pose']
+    t = (wr['stamp_ns'] - t0) * 1e-9
+    L_raw = -wr['wrench']
+    fs = 1.0 / np.median(np.diff(t))
+    sos = butter(2, filter_cutoff, fs=fs, output='sos')
+    L_f = sosfiltfilt(sos, L_raw, axis=0) if len(t) > 20 else L_raw
+    tp = (pose['stamp_ns'] - t0) * 1e-9
+    delta = _deformation(specimen.T_base_neutral, pose)
+    delta = np.array([np.interp(t, tp, delta[:, i]) for i in range(6)]).T
+    target = ref.targets.sample(t).offset
+    held = ref.modes == MODE_POSITION
+    target = np.where(held, 0.0, target)
+    true = series.get(f'{ns}/sim/specimen_wrench_true')
+    window = ref.targets.analysed_intervals()[0]
+    m = (t >= window[0]) & (t < window[1])
+    if not m.any():
+        raise RuntimeError(f'{bag}: no samples in the analysed cycle {window} (aborted?)')
+
+    def rms(e):
+        return {a: float(np.sqrt(np.mean(e[m, i] ** 2))) for i, a in enumerate(AXES)}
+    report: dict[str, Any] = {
+        'protocol': lp.summary(), 'reference_protocol': ref.name,
+        'modes': {a: ('held' if held[i] else ('load' if i == ref.primary else 'unconstrained'))
+                  for i, a in enumerate(AXES)},
+        'primary': AXES[ref.primary], 'follower_load': ref.follower_load,
+        'analysed_window': list(window), 'units': dict(zip(AXES, UNITS)),
+        'rms_load_error': rms(L_f - target), 'rms_load_error_raw': rms(L_raw - target),
+        'peak_target_load': float(np.max(np.abs(target[m, ref.primary]))),
+    }
+    report['primary_rms_error_fraction'] = (report['rms_load_error'][AXES[ref.primary]]
+                                            / max(report['peak_target_load'], 1e-12))
+    if true is not None and len(true['t']):
+        tt = (true['stamp_ns'] - t0) * 1e-9
+        L_true = -np.array([np.interp(t, tt, true['wrench'][:, i]) for i in range(6)]).T
+        report['rms_load_error_true'] = rms(L_true - target)
+        report['max_load_error_true'] = {a: float(np.max(np.abs(L_true[m, i] - target[m, i])))
+                                         for i, a in enumerate(AXES)}
+    i = ref.primary
+    meas = curve_metrics(t, L_f[:, i], delta[:, i], target[:, i], window)
+    t_id, d_id = ideal_response(ref, specimen)
+    r_id = ref.targets.sample(t_id).offset[:, i]
+    ideal = curve_metrics(t_id, r_id, d_id[:, i], r_id, window)
+    report['primary_axis'] = {'measured': meas, 'true': ideal, 'units': {
+        'rom': DISP_UNITS[i], 'neutral_zone': DISP_UNITS[i],
+        'ez_stiffness': f'{UNITS[i]}/{DISP_UNITS[i]}'}}
+    report['rom_error_fraction'] = (abs(meas['rom'] - ideal['rom']) / ideal['rom']
+                                    if ideal['rom'] else None)
+    report['coupled_motion'] = {a: float(np.ptp(delta[m, k])) for k, a in enumerate(AXES)}
+    out_dir = Path(out_dir)
+    _plot(out_dir, t, L_f, target, delta, window, t_id, d_id, r_id, i, held, lp.name)
+    return _json_ready(report)
+
+
+def _deformation(T_neutral: np.ndarray, pose: dict) -> np.ndarray:
+    '''Deformation coordinates (N, 6) of PoseStamped columns (hexabio_sim.specimen).'''
+    from hexabio_kinematics.transforms import poses_from_xyzrpy
+    T = poses_from_xyzrpy(pose['xyzrpy'])
+    Rn = T_neutral[:3, :3]
+    p = (T[:, :3, 3] - T_neutral[:3, 3]) @ Rn
+    rv = Rotation.from_matrix(np.einsum('ji,njk->nik', Rn, T[:, :3, :3])).as_rotvec()
+    return np.hstack([p, rv])
+
+
+def _plot(out_dir, t, L, target, delta, window, t_id, d_id, r_id, i, held, title) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    scale = 1e3 if i < 3 else 180 / np.pi
+    unit = 'mm' if i < 3 else 'deg'
+    m = (t >= window[0]) & (t < window[1])
+    mi = (t_id >= window[0]) & (t_id < window[1])
+    fig = Figure(figsize=(7, 5), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ax.plot(d_id[mi, i] * scale, r_id[mi], lw=1.5, color='0.6', label='specimen model, ideal')
+    ax.plot(delta[m, i] * scale, L[m, i], lw=0.8, label='trial (measured, analysed cycle)')
+    ax.set_xlabel(f'{AXES[i]} ({unit})')
+    ax.set_ylabel(f'load on the specimen ({UNITS[i]})')
+    ax.set_title(f'{title}: load-displacement')
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize='small')
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_dir / 'load_displacement.png', dpi=100)
+    fig = Figure(figsize=(10, 11), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(6, 1, sharex=True)
+    for k, a in enumerate(axes):
+        a.axvspan(*window, color='0.9', zorder=0)
+        a.plot(t, L[:, k] - target[:, k], lw=0.6)
+        a.set_ylabel(f'{AXES[k]} ({UNITS[k]}){" held" if held[k] else ""}')
+        a.grid(True, lw=0.3)
+    axes[0].set_title(f'{title}: load error (filtered measured - target)')
+    axes[-1].set_xlabel('time from trial start (s)')
+    fig.savefig(out_dir / 'load_error.png', dpi=100)
+
+
+# --- running trials ----------------------------------------------------------------------
+
+def position_baseline(lp, specimen):
+    '''The load test as pure position control of its primary axis: the same waveform type
+    with the specimen's ideal motion amplitude, the other DOFs held (z stays under the
+    follower load if there is one).'''
+    from hexabio_control.joint_load import load_protocol_from_dict
+    spec = lp.spec
+    i = lp.primary
+    _, d = ideal_response(lp, specimen)
+    window_motion = d[:, i]
+    phases = []
+    for ph in spec.phases:
+        wf = dict(ph['axes'][AXES[i]])
+        sgn = np.sign(wf['amplitude'])
+        if wf['waveform'] in ('sine', 'triangle'):
+            wf['amplitude'] = float(0.5 * (window_motion.max() - window_motion.min()))
+        else:
+            wf['amplitude'] = float(window_motion.max() if sgn > 0 else window_motion.min())
+        phases.append(dict(ph, axes={AXES[i]: wf}))
+    modes = {a: 'position' for a in AXES}
+    if lp.follower_load > 0:
+        modes['z'] = 'unconstrained'
+    doc = {'kind': 'joint_load', 'name': f'{spec.name}_position', 'primary': AXES[i],
+           'description': f'position-control baseline of {spec.name}', 'modes': modes,
+           'follower_load': lp.follower_load, 'move_time': spec.move_time,
+           'preconditioning_cycles': spec.preconditioning_cycles, 'phases': phases}
+    return load_protocol_from_dict(doc, f'{lp.source} (position baseline)')
+
+
+def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_params=None,
+                   params=None, metadata: dict | None = None,
+                   progress=None) -> dict[str, Any]:
+    '''One offline trial; writes out/{bag, report.json, *.png}; returns the report.'''
+    from hexabio_bringup.offline import OfflineConfig, run_offline
+    from hexabio_control.joint_load import JointLoadParams
+    from hexabio_kinematics import default_rig
+    from hexabio_sim.params import load_sim_params
+
+    if controller not in CONTROLLERS:
+        raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
+    rig = rig or default_rig()
+    params = params or JointLoadParams()
+    if controller == 'fixed':
+        params = params.model_copy(update={'adaptive': False})
+    run = position_baseline(lp, specimen) if controller == 'position' else lp
+    out.mkdir(parents=True, exist_ok=True)
+    bag = out / 'bag'
+    if bag.exists():
+        raise FileExistsError(f'{bag} exists: choose another --out')
+    specimen.reset()
+    cfg = OfflineConfig(rig=rig, sim_params=sim_params or load_sim_params(),
+                        specimen=specimen, joint_load=params)
+    meta = {'trial_id': uuid.uuid4().hex[:12], 'protocol': run.name,
+            'protocol_source': run.source, 'controller': controller,
+            'specimen': specimen.name, 'follower_load': str(lp.follower_load),
+            'joint_load_params': params.model_dump_json(), 'mode': 'offline',
+            'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'), **(metadata or {})}
+    stats = run_offline(cfg, run, bag, meta, progress)
+    report = joint_load_report(bag, out, run, specimen, reference=lp,
+                               filter_cutoff=params.filter_cutoff)
+    report['controller'] = controller
+    report['specimen'] = specimen.name
+    report['run'] = stats
+    (out / 'report.json').write_text(json.dumps(report, indent=2, default=str))
+    return report
+
+
+def _specimen(rig, path: str | None):
+    from hexabio_sim.specimen import load_specimen
+    from hexabio_sim.spine import default_spine_path
+    return load_specimen(rig, path or default_spine_path())
+
+
+def summary_line(report: dict) -> str:
+    e = report['rms_load_error']
+    cells = ', '.join(f'{a} {e[a]:.3g} {u}' for a, u in zip(AXES, UNITS))
+    p = report['primary_axis']
+    return (f'{report["controller"]}: RMS load error {cells}; primary '
+            f'{100 * report["primary_rms_error_fraction"]:.2f} % of peak; ROM '
+            f'{p["measured"]["rom"]:.4g} (true {p["true"]["rom"]:.4g}) '
+            f'{DISP_UNITS[AXES.index(report["primary"])]}'
+            + (f'; ABORTED: {report["run"]["load_control_abort_reason"]}'
+               if report['run'].get('load_control_aborted') else ''))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='hexabio load-trial',
+                                description='Run a joint load test (offline), write its '
+                                            'bag and report.')
+    p.add_argument('--protocol', required=True,
+                   help='load protocol YAML or shipped name: '
+                        + ', '.join(available_load_protocols()))
+    p.add_argument('--out', required=True, type=Path)
+    p.add_argument('--specimen', help='specimen YAML (default: the ovine lumbar FSU)')
+    p.add_argument('--controller', default='adaptive',
+                   help=f'one of {", ".join(CONTROLLERS)}, or a comma-separated list')
+    p.add_argument('--follower-load', type=float, metavar='N',
+                   help='compressive follower load, N (overrides the protocol)')
+    p.add_argument('--offline', action='store_true',
+                   help='step the cores in this process (the only mode so far)')
+    p.add_argument('--quiet', action='store_true')
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from hexabio_bringup.trial import comma_list
+    from hexabio_control.protocol import ProtocolError
+    from hexabio_kinematics import default_rig
+    from hexabio_sim.specimen import SpecimenError
+
+    args = build_parser().parse_args(argv)
+    controllers = comma_list(args.controller)
+    bad = [c for c in controllers if c not in CONTROLLERS]
+    if bad or not controllers:
+        print(f'hexabio load-trial: --controller {args.controller!r}: each must be one of '
+              f'{", ".join(CONTROLLERS)}', file=sys.stderr)
+        return 2
+    rig = default_rig()
+    try:
+        lp = resolve_load_protocol(args.protocol, args.follower_load)
+        specimen = _specimen(rig, args.specimen)
+    except (ProtocolError, SpecimenError) as err:
+        print(f'hexabio load-trial: {err}', file=sys.stderr)
+        return 2
+    for c in controllers:
+        report = run_load_trial(lp, specimen, c, args.out / c, rig=rig)
+        print(summary_line(report))
+    return 0
+
+
+def format_table(rows: list[dict]) -> str:
+    '''Table 4.3: RMS load error on all six axes per test, one line per test and controller.'''
+    head = f'{"test":34s} {"follower":>8s} {"ctl":>8s} ' + ' '.join(
+        f'{a + " (" + u + ")":>11s}' for a, u in zip(AXES, UNITS)) + \
+        f' {"prim %":>7s} {"ROM err %":>9s}'
+    lines = [head, '-' * len(head)]
+    for r in rows:
+        if 'error' in r:
+            lines.append(f'{r["test"]:34s} {r["follower_load"]:8.0f} {r["controller"]:>8s} '
+                         f'FAILED: {r["error"]}')
+            continue
+        e = r['rms_load_error']
+        cells = ' '.join(f'{e[a]:11.4f}' + ('*' if r['modes'][a] == 'held' else ' ')
+                         for a in AXES)
+        rom = r['rom_error_fraction']
+        lines.append(f'{r["test"]:34s} {r["follower_load"]:8.0f} {r["controller"]:>8s} '
+                     f'{cells}{100 * r["primary_rms_error_fraction"]:7.2f} '
+                     f'{"" if rom is None else f"{100 * rom:9.2f}"}')
+    lines.append('* held DOF (partially unconstrained): its load, not an error')
+    return '\n'.join(lines)
+
+
+def table_main(argv: list[str] | None = None) -> int:
+    from hexabio_bringup.trial import comma_list
+    from hexabio_kinematics import default_rig
+
+    p = argparse.ArgumentParser(prog='hexabio load-trials',
+                                description='Table 4.3: the six unconstrained tests, with '
+                                            'and without a follower load (offline).')
+    p.add_argument('--out', required=True, type=Path)
+    p.add_argument('--specimen')
+    p.add_argument('--controller', default='adaptive,fixed,position')
+    p.add_argument('--follower-load', default='0,300', help='N, comma-separated')
+    p.add_argument('--tests', default=','.join(available_load_protocols()))
+    args = p.parse_args(argv)
+    rig = default_rig()
+    specimen = _specimen(rig, args.specimen)
+    rows = []
+    for name in comma_list(args.tests):
+        for F in (float(v) for v in comma_list(args.follower_load)):
+            lp = resolve_load_protocol(name, F)
+            for c in comma_list(args.controller):
+                out = args.out / f'{name}_F{F:.0f}' / c
+                try:
+                    r = run_load_trial(lp, specimen, c, out, rig=rig)
+                except RuntimeError as err:
+                    r = {'error': str(err)}
+                r.update(test=name, follower_load=F, controller=c)
+                rows.append(r)
+                print(format_table([r]).splitlines()[2], flush=True)
+    text = format_table(rows)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / 'table43.txt').write_text(text + '\n')
+    (args.out / 'table43.json').write_text(json.dumps(
+        [{k: r.get(k) for k in ('test', 'follower_load', 'controller', 'rms_load_error',
+                                'rms_load_error_raw', 'rms_load_error_true',
+                                'primary_rms_error_fraction', 'rom_error_fraction',
+                                'primary_axis', 'modes', 'error')} for r in rows], indent=2))
+    print(text)
+    return 0
