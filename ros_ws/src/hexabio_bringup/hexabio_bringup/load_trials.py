@@ -112,7 +112,10 @@ def curve_metrics(t: np.ndarray, load: np.ndarray, disp: np.ndarray, target: np.
         # NZ: after the peak, first sample where the target is back at zero (or crossed)
         k_peak = int(np.argmax(sg * r))
         after = np.flatnonzero(sg * r[k_peak:] <= 0.0)
-        out[f'neutral_zone_{name}'] = float(d[k_peak + after[0]]) if len(after) else None
+        if len(after):  # the last sample before the target crosses zero
+            out[f'neutral_zone_{name}'] = float(d[k_peak + after[0] - 1])
+        else:  # the cycle ends at zero load (within the sampling)
+            out[f'neutral_zone_{name}'] = float(d[-1]) if abs(r[-1]) < 0.05 * peak else None
         rate = np.gradient(r, t)
         loading = side & (sg * rate > 0) & (sg * L > 0.5 * peak)
         if np.count_nonzero(loading) >= 5 and np.ptp(d[loading]) > 0:

@@ -105,7 +105,8 @@ class JointLoadParams(_Strict):
     failure_drop: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.3     # of the peak load
     failure_min_load: PosVec6 = [20.0, 20.0, 50.0, 1.0, 1.0, 1.0]   # N, N*m: peaks below
     # this are not judged
-    failure_time: Positive = 0.15              # s the drop must last (not an oscillation)
+    failure_time: Positive = 0.06              # s the drop must last (an oscillation near
+    # the loop's ~20 Hz limit reverses within 25 ms)
 
     @model_validator(mode='after')
     def _ordered(self):

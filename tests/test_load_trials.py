@@ -1,0 +1,140 @@
+'''Joint load trials offline (issue #5): the real simulated rig, the spine specimen, the load
+controller, a real bag written and read back, the report.'''
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from hexabio_bringup import load_trials as lt
+from hexabio_bringup.bag import read_series
+from hexabio_control.joint_load import load_protocol_from_dict
+from hexabio_control.protocol import EVENT_ABORT
+from hexabio_kinematics import default_rig
+from hexabio_sim.specimen import specimen_from_dict
+from hexabio_sim.spine import default_spine_path
+
+RIG = default_rig()
+BASE = yaml.safe_load(default_spine_path().read_text())
+
+
+def short_flexion(amplitude=5.0, follower=0.0, frequency=0.25):
+    '''One analysed cycle after one preconditioning cycle: 2 x 4 s.'''
+    return load_protocol_from_dict({
+        'kind': 'joint_load', 'name': 'flexion_short', 'primary': 'ry',
+        'modes': {'ry': 'load'}, 'follower_load': follower, 'move_time': 0.5,
+        'preconditioning_cycles': 1,
+        'phases': [{'name': 'flexion', 'pause_before': 0.5, 'pause_after': 0.2, 'cycles': 1,
+                    'axes': {'ry': {'waveform': 'sine', 'amplitude': amplitude,
+                                    'frequency': frequency}}}]})
+
+
+def spine(doc=None):
+    return specimen_from_dict(RIG, doc or BASE, 'test')
+
+
+@pytest.fixture(scope='module')
+def adaptive(tmp_path_factory):
+    out = tmp_path_factory.mktemp('lt') / 'adaptive'
+    return out, lt.run_load_trial(short_flexion(), spine(), 'adaptive', out, rig=RIG)
+
+
+def test_adaptive_trial_report_bag_and_plots(adaptive):
+    out, r = adaptive
+    assert not r['run']['load_control_aborted'], r['run']['load_control_abort_reason']
+    assert set(r['rms_load_error']) == set(lt.AXES)
+    # the primary follows its load within 2 % of the peak, the others stay near zero load
+    assert r['peak_target_load'] == pytest.approx(5.0, rel=1e-3)
+    assert r['primary_rms_error_fraction'] < 0.02
+    for a in ('rx', 'rz'):
+        assert r['rms_load_error'][a] < 0.05
+    for a in ('y', 'z'):
+        assert r['rms_load_error'][a] < 1.0
+    # the raw error has the load cell's noise in it; the true one has not
+    assert r['rms_load_error_raw']['ry'] > r['rms_load_error_true']['ry']
+    # range of motion within 2 % of the specimen model's under ideal load control
+    meas, true = r['primary_axis']['measured'], r['primary_axis']['true']
+    assert r['rom_error_fraction'] < 0.02
+    assert meas['rom_pos'] > 0 > meas['rom_neg']
+    assert true['ez_stiffness_pos'] > 0 and meas['ez_stiffness_pos'] > 0
+    assert meas['ez_stiffness_pos'] == pytest.approx(true['ez_stiffness_pos'], rel=0.25)
+    # coupled motion: flexion moves x (the model's flexion-shear coupling)
+    assert r['coupled_motion']['x'] > 1e-5
+    assert (out / 'load_displacement.png').stat().st_size > 10_000
+    assert (out / 'load_error.png').stat().st_size > 10_000
+    assert json.loads((out / 'report.json').read_text())['controller'] == 'adaptive'
+    s = read_series(out / 'bag', ['/hexabio/load_control/status'])['/hexabio/load_control/status']
+    assert s['mode'].shape[1] == 6 and (s['mode'][:, 4] == 1).all()
+    t = s['t'] - s['t'][0]  # the controller starts after the 0.5 s settle
+    assert s['active'][t > 0.51].all() and not s['active'][t < 0.49].any()
+    assert np.isfinite(s['gain']).all() and (s['gain'] > 0).all()
+
+
+def test_position_baseline_loads_the_specimen_off_target(adaptive, tmp_path):
+    _, ra = adaptive
+    r = lt.run_load_trial(short_flexion(), spine(), 'position', tmp_path / 'p', rig=RIG)
+    assert r['modes']['rx'] == 'unconstrained'  # judged against the load test
+    assert r['protocol']['modes']['rx'] == 'position'
+    # the motion is the ideal one's amplitude, but the load is not the target's
+    assert r['primary_rms_error_fraction'] > 3 * ra['primary_rms_error_fraction']
+    assert r['rms_load_error']['x'] > ra['rms_load_error']['x']
+
+
+def test_specimen_failure_aborts_and_is_recorded(tmp_path):
+    doc = copy.deepcopy(BASE)
+    doc['axes']['ry']['failure_load'] = 3.0  # N*m on the elastic element
+    sp = spine(doc)
+    with pytest.raises(RuntimeError, match='no samples in the analysed cycle'):
+        lt.run_load_trial(short_flexion(), sp, 'adaptive', tmp_path / 'f', rig=RIG)
+    assert sp.failed_axes == ['ry']
+    ev = read_series(tmp_path / 'f' / 'bag', ['/hexabio/trial/events'])['/hexabio/trial/events']
+    aborts = [m for e, m in zip(ev['event'], ev['message']) if e == EVENT_ABORT]
+    assert len(aborts) == 1 and 'failure on ry' in aborts[0]
+
+
+def test_follower_load_holds_compression(tmp_path):
+    r = lt.run_load_trial(short_flexion(follower=300.0), spine(), 'adaptive', tmp_path / 'fl',
+                          rig=RIG)
+    assert r['follower_load'] == 300.0
+    assert r['rms_load_error']['z'] < 3.0  # around -300 N
+    # the compression stiffens the flexion: a smaller range of motion than without it
+    free = lt.ideal_response(short_flexion(), spine())[1][:, 4]
+    assert r['primary_axis']['measured']['rom'] < 0.95 * np.ptp(free)
+
+
+def test_curve_metrics_on_a_known_curve():
+    t = np.linspace(0, 10, 5001)
+    target = 10 * np.sin(2 * np.pi * 0.1 * t)
+    disp = np.where(target > 0, 0.02 + target / 200, -0.01 + target / 100)  # EZ 200 / 100
+    m = lt.curve_metrics(t, target, disp, target, (0.0, 10.0))
+    assert m['rom_pos'] == pytest.approx(0.07, rel=1e-3)
+    assert m['rom_neg'] == pytest.approx(-0.11, rel=1e-3)
+    assert m['ez_stiffness_pos'] == pytest.approx(200, rel=1e-3)
+    assert m['ez_stiffness_neg'] == pytest.approx(100, rel=1e-3)
+    assert m['neutral_zone_pos'] == pytest.approx(0.02, abs=1e-3)
+    assert m['neutral_zone_neg'] == pytest.approx(-0.01, abs=1e-3)
+
+
+def test_shipped_load_protocols_load_with_and_without_follower():
+    names = lt.available_load_protocols()
+    assert len(names) == 6
+    for n in names:
+        lp = lt.resolve_load_protocol(n, 300.0)
+        assert lp.follower_load == 300.0
+        assert lp.targets.sample([lp.targets.move_time + 0.1]).offset[0, 2] == -300.0
+        assert len(lp.targets.analysed_intervals()) == 1
+
+
+def test_cli_rejects_bad_arguments(tmp_path, capsys):
+    assert lt.main(['--protocol', 'nope', '--out', str(tmp_path)]) == 2
+    assert 'no such load protocol' in capsys.readouterr().err
+    assert lt.main(['--protocol', 'flexion_ry_7p5Nm', '--out', str(tmp_path),
+                    '--controller', 'magic']) == 2
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(yaml.safe_dump(dict(BASE, axes={'x': BASE['axes']['x']})))
+    assert lt.main(['--protocol', 'flexion_ry_7p5Nm', '--out', str(tmp_path),
+                    '--specimen', str(bad)]) == 2
+    assert 'axes.y' in capsys.readouterr().err
