@@ -603,7 +603,7 @@ def test_random_specimens_are_reproducible_per_seed_and_differ_between_seeds(rig
     assert abs((ra[0] - ra[1]) - (rc[0] - rc[1])) > 0.01 * DEG
 
 
-@pytest.mark.xfail(strict=True, reason='PyYAML parses 2.0e4 (no exponent sign) as a string; '
+@pytest.mark.xfail(strict=True, raises=TypeError, reason='PyYAML parses 2.0e4 (no exponent sign) as a string; '
                    'random_spine_dict multiplies the raw document: TypeError on the shipped '
                    'file')
 def test_random_specimen_from_the_shipped_file_as_parsed(rig, base_doc):

@@ -132,7 +132,7 @@ def curve_metrics(t: np.ndarray, load: np.ndarray, disp: np.ndarray, target: np.
 # --- the report --------------------------------------------------------------------------
 
 def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
-                      filter_cutoff: float = 40.0) -> dict[str, Any]:
+                      filter_cutoff: float = 40.0, rig=None) -> dict[str, Any]:
     '''report.json content of a joint load trial (module docstring); writes the PNGs.
 
     lp: the protocol run; reference: the load protocol the loads are judged against (the
@@ -157,6 +157,9 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
     tp = (pose['stamp_ns'] - t0) * 1e-9
     delta = _deformation(specimen.T_base_neutral, pose)
     delta = np.array([np.interp(t, tp, delta[:, i]) for i in range(6)]).T
+    if rig is not None:  # the sensing hub -> specimen mount deflection, known from the rig
+        delta_hub = delta
+        delta = delta + fixture_deflection(rig, -L_f)
     target = ref.targets.sample(t).offset
     held = ref.modes == MODE_POSITION
     target = np.where(held, 0.0, target)
@@ -195,10 +198,26 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
         'ez_stiffness': f'{UNITS[i]}/{DISP_UNITS[i]}'}}
     report['rom_error_fraction'] = (abs(meas['rom'] - ideal['rom']) / ideal['rom']
                                     if ideal['rom'] else None)
+    if rig is not None:
+        raw = curve_metrics(t, L_f[:, i], delta_hub[:, i], target[:, i], window)['rom']
+        report['primary_axis']['rom_without_fixture_correction'] = raw
     report['coupled_motion'] = {a: float(np.ptp(delta[m, k])) for k, a in enumerate(AXES)}
     out_dir = Path(out_dir)
     _plot(out_dir, t, L_f, target, delta, window, t_id, d_id, r_id, i, held, lp.name)
     return _json_ready(report)
+
+
+def fixture_deflection(rig, wrench_cor: np.ndarray) -> np.ndarray:
+    '''Deflection (N, 6) of the specimen mount from the sensing hub under the specimen's
+    wrench on the platform (N, 6) at the COR, COR axes: the platform assembly's sensing-path
+    compliance of the rig file (Ad(T_pc^-1) C_ps w_p, first order). The sensing frame measures
+    the hub, so a lab adds this to the measured COR motion (the rig's compliance correction);
+    at 300 N axial it is ~2 % of an ovine FSU's compression.'''
+    from hexabio_kinematics.transforms import force_transform, motion_transform
+    T_pc = np.asarray(rig.T_platform_cor)
+    A = motion_transform(np.linalg.inv(T_pc)) @ np.asarray(rig.platform_compliance_sensing) \
+        @ force_transform(T_pc)
+    return np.asarray(wrench_cor) @ A.T
 
 
 def _deformation(T_neutral: np.ndarray, pose: dict) -> np.ndarray:
@@ -304,7 +323,7 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
             'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'), **(metadata or {})}
     stats = run_offline(cfg, run, bag, meta, progress)
     report = joint_load_report(bag, out, run, specimen, reference=lp,
-                               filter_cutoff=params.filter_cutoff)
+                               filter_cutoff=params.filter_cutoff, rig=rig)
     report['controller'] = controller
     report['specimen'] = specimen.name
     report['run'] = stats

@@ -79,18 +79,19 @@ class JointLoadParams(_Strict):
     # adaptive: gain = bandwidth * c_hat (c_hat the DOF's on-line compliance estimate), the
     # bandwidth adapted to the tracking; fixed (adaptive false): gain = fixed_gain
     # bandwidth_max: the loop's delay (250 Hz sampling, the 40 Hz filter, the position
-    # loop's ~25 Hz crossover: ~15 ms in all) leaves ~60 deg of phase margin near 40 1/s;
-    # measured: 120 1/s made the stiff axial DOF oscillate and diverge
+    # loop's ~25 Hz crossover: ~15 ms in all) leaves ~70 deg of phase margin at 25 1/s.
+    # Measured on the default FSU: 120 1/s made the stiff axial DOF diverge; 40 1/s let it
+    # burst into oscillation entering the elastic zone (20 N peak error at 300 N; 1.6 N at 25)
     initial_bandwidth: Positive = 10.0         # 1/s
     bandwidth_min: Positive = 2.0
-    bandwidth_max: Positive = 40.0
+    bandwidth_max: Positive = 25.0
     fixed_gain: PosVec6 = [2e-4, 2e-4, 3e-5, 0.1, 0.05, 0.05]      # (m/s)/N, (rad/s)/(N*m)
     gain_min: PosVec6 = [1e-7, 1e-7, 1e-8, 1e-4, 1e-4, 1e-4]
     gain_max: PosVec6 = [2e-2, 2e-2, 2e-3, 20.0, 20.0, 20.0]
     sinh_scale: PosVec6 = [5.0, 5.0, 20.0, 0.3, 0.3, 0.3]           # N, N*m
     max_velocity: PosVec6 = [5e-3, 5e-3, 2e-3, 0.35, 0.35, 0.35]    # m/s, rad/s
     adapt_window: Positive = 0.04              # s
-    adapt_up: Annotated[float, Field(gt=1.0, allow_inf_nan=False)] = 1.15
+    adapt_up: Annotated[float, Field(gt=1.0, allow_inf_nan=False)] = 1.1
     adapt_down: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.6
     oscillation_crossings: Annotated[int, Field(ge=1)] = 2
     noise_band: PosVec6 = [0.6, 0.6, 0.6, 0.03, 0.03, 0.03]         # N, N*m
