@@ -15,10 +15,10 @@ import yaml
 
 import hexabio_control
 import hexabio_kinematics as hk
-from hexabio_control.joint_load import (AXES, is_load_protocol_file, JointLoadController,
-                                        JointLoadParams, load_load_protocol,
-                                        load_protocol_from_dict, MODE_LOAD, MODE_POSITION,
-                                        MODE_UNCONSTRAINED, MODES, offset_from_cor_pose)
+from hexabio_control.joint_load import (AXES, JointLoadController, JointLoadParams,
+                                        load_load_protocol, load_protocol_from_dict,
+                                        MODE_LOAD, MODE_POSITION, MODE_UNCONSTRAINED, MODES,
+                                        offset_from_cor_pose)
 from hexabio_control.protocol import protocol_path, ProtocolError, T_base_platform_setpoint
 from helpers.processes import REPO
 
@@ -230,16 +230,16 @@ def test_example_protocol_loads_with_its_timing_and_modes(example_doc):
     s = lp.summary()
     assert s['kind'] == 'joint_load' and s['primary'] == 'ry'
     assert s['modes'] == {a: 'load' if a == 'ry' else 'unconstrained' for a in AXES}
-    assert is_load_protocol_file(EXAMPLE)
-    assert not is_load_protocol_file(protocol_path('demo'))  # a motion protocol
-    assert not is_load_protocol_file(EXAMPLE.parent / 'missing.yaml')
+    # a motion protocol is not a load protocol
+    with pytest.raises(ProtocolError, match='kind'):
+        load_load_protocol(protocol_path('demo'))
 
 
 @pytest.mark.parametrize('path', sorted(LOAD_PROTOCOL_DIR.glob('*.yaml')), ids=lambda p: p.stem)
 def test_every_shipped_load_protocol_loads(path):
     lp = load_load_protocol(path)
     assert lp.modes[lp.primary] == MODE_LOAD  # the analysed DOF is load controlled
-    moving = [i for _, ph in enumerate(lp.targets.spec.phases) for i, _, _ in ph.axes.items()]
+    moving = [i for ph in lp.targets.spec.phases for i, _, _ in ph.axes.items()]
     assert lp.primary in moving
     assert all(lp.modes[i] != MODE_UNCONSTRAINED for i in moving)
 
@@ -319,16 +319,12 @@ def test_protocol_targets_are_checked_against_the_given_limits(example_doc):
         load_protocol_from_dict(doc, motion_limit=[5e-4, 5e-3, 5e-3, 0.35, 0.35, 0.35])
 
 
-@pytest.mark.xfail(strict=True, reason='a follower load beyond the z load limit is reported '
-                   'as start_pose.2 in m, a field the load protocol does not have')
 def test_follower_load_beyond_the_load_limit_names_the_follower_load(example_doc):
     with pytest.raises(ProtocolError) as err:
         load_protocol_from_dict(dict(example_doc, follower_load=2500.0))
     assert 'follower_load' in str(err.value) and ' N' in str(err.value), str(err.value)
 
 
-@pytest.mark.xfail(strict=True, reason='load-limit messages give the motion units (rad, m) '
-                   'for load targets (N*m, N)')
 def test_load_limit_messages_give_load_units(example_doc):
     with pytest.raises(ProtocolError) as err:
         load_protocol_from_dict(_phase_axes(example_doc, ry=dict(SINE_1, amplitude=20.0)))
@@ -342,7 +338,6 @@ def test_unreadable_load_protocol_files(tmp_path):
     bad.write_text('kind: joint_load\nmodes: {ry: [load\n')
     with pytest.raises(ProtocolError, match='not valid YAML'):
         load_load_protocol(bad)
-    assert not is_load_protocol_file(bad)
 
 
 # --- the COR offset of a pose ------------------------------------------------------------
@@ -404,9 +399,7 @@ def test_adaptive_control_is_stable_across_specimen_stiffness(scale):
     assert ctl.compliance[RY] == pytest.approx(c_true, rel=0.3)
 
 
-@pytest.mark.parametrize('delay', [DELAY, pytest.param(DELAY + 1, marks=pytest.mark.xfail(
-    strict=True, reason='a limit cycle slower than adapt_window (80 ms period, 1 crossing per '
-    '40 ms window) is not seen as an oscillation; the gain goes up instead'))])
+@pytest.mark.parametrize('delay', [DELAY, DELAY + 1])
 def test_adaptive_control_recovers_from_a_tenfold_stiffness_jump(delay):
     '''0.3x nominal, then 3x from t = 5 s (the sine's zero crossing, so the load does not
     step): NZ to EZ.'''
@@ -431,7 +424,8 @@ def test_adaptive_control_on_a_bilinear_neutral_and_elastic_zone_spring():
 
 
 def _oscillation(r, after=2.0):
-    '''Sign changes per second of the ry load error beyond 3x the filtered noise.'''
+    '''Sign changes per second of the ry load error beyond 0.1 N*m (~10x the filtered
+    noise).'''
     m = r['t'] > after
     e = r['target'][m, RY] - r['true'][m, RY]
     s = np.sign(e[np.abs(e) > 0.1])
@@ -457,9 +451,6 @@ def test_fixed_high_gain_oscillates_on_a_stiff_specimen_where_adaptive_does_not(
     assert rms_error(r_fast) < rms_error(r_slow)
 
 
-@pytest.mark.xfail(strict=True, reason='oscillation detection needs oscillation_crossings '
-                   'crossings within one adapt_window (40 ms): a 12.5 Hz oscillation raises '
-                   'the gain to bandwidth_max')
 @pytest.mark.parametrize('period', [0.08, 0.12])
 def test_a_sustained_oscillation_lowers_the_adaptive_gain(period):
     ctl = JointLoadController(FLEXION)
@@ -604,7 +595,14 @@ def test_controller_on_the_spine_specimen():
     assert r['active'].all(), ctl.abort_reason
     assert rms_error(r, after=1.0) < 0.03
     m = r['t'] > 1.0
-    assert np.abs(r['true'][m, X]).max() < 10.0  # N, against ~40 N held still
+    # the flexion drags the anterior shear along (y_x = delta_x - 0.005 delta_ry): held
+    # still, x would carry this much at the peak flexion
+    peak = np.zeros(6)
+    peak[RY] = np.abs(r['q'][:, RY]).max()
+    held = abs(load_specimen(hk.default_rig(), default_spine_path()).wrench(
+        pose_from_displacement(spec.T_base_neutral, peak), np.zeros(6))[X])
+    assert held > 10.0
+    assert np.abs(r['true'][m, X]).max() < 0.5 * held
     t = np.arange(0.0, 2.5 / f, ctl.dt)
     load = np.zeros((t.size, 6))
     load[:, RY] = AMPLITUDE * np.sin(2 * math.pi * f * t)

@@ -122,7 +122,7 @@ def test_shipped_load_protocols_load_with_and_without_follower():
     names = lt.available_load_protocols()
     assert len(names) == 6
     for n in names:
-        lp = lt.resolve_load_protocol(n, 300.0)
+        lp = lt.load_load_protocol(n, 300.0)
         assert lp.follower_load == 300.0
         assert lp.targets.sample([lp.targets.move_time + 0.1]).offset[0, 2] == -300.0
         assert len(lp.targets.analysed_intervals()) == 1

@@ -23,6 +23,8 @@ setup(
     entry_points={
         'console_scripts': [
             'leg_servo = hexabio_control.nodes.leg_servo_node:main',
+            'joint_load_controller = '
+            'hexabio_control.nodes.joint_load_controller_node:main',
         ],
     },
 )

@@ -25,6 +25,8 @@ SUBCOMMANDS = {
                    'a joint load test (unconstrained, load control) on a spine specimen'),
     'load-trials': ('hexabio_bringup.load_trials:table_main',
                     'Table 4.3: the six unconstrained tests, adaptive vs baselines'),
+    'load-robustness': ('hexabio_bringup.load_trials:robustness_main',
+                        'a load test on random specimens, adaptive vs fixed gain'),
 }
 
 

@@ -18,7 +18,7 @@ import numpy as np
 import rclpy
 from rclpy.node import Node
 
-from hexabio_bringup.graph import default_specs, Graph
+from hexabio_bringup.graph import default_specs, Graph, NodeSpec
 from hexabio_control.protocol import EVENT_TRIAL_END, EVENT_TRIAL_START, platform_setpoint
 from hexabio_kinematics.nodes.common import (BackgroundSpin, diagnostics_values, FRAMES,
                                              make_executor, QOS_EVENTS, QOS_STREAM, TOPICS)
@@ -30,9 +30,12 @@ _READY_TIMEOUT = 60.0  # s: node start-up includes loading compiled kernels
 class TrialRunner(Node):
     '''Setpoint streamer and observer of one trial.'''
 
-    def __init__(self, rig, protocol, trial_id: str, settle: float):
+    def __init__(self, rig, protocol, trial_id: str, settle: float, setpoints: bool = True):
+        '''setpoints False: another node (joint_load_controller) streams the setpoints; the
+        runner keeps the schedule, publishes the events and watches the faults.'''
         super().__init__('trial_runner')
         self.rig, self.protocol, self.trial_id, self.settle = rig, protocol, trial_id, settle
+        self.setpoints = setpoints
         self.pub_pose = self.create_publisher(PoseStamped, TOPICS['setpoint_pose'], QOS_STREAM)
         self.pub_twist = self.create_publisher(TwistStamped, TOPICS['setpoint_twist'],
                                                QOS_STREAM)
@@ -104,11 +107,12 @@ class TrialRunner(Node):
             t = now - t0
             if t > total:
                 break
-            offset, rate = self.protocol.setpoint(t - self.settle)
-            T_sp, twist = platform_setpoint(self.rig, offset, rate)
-            stamp = stamp_pair(t0_wall + t)
-            self.pub_twist.publish(twist_bytes(twist, stamp, FRAMES['base']))
-            self.pub_pose.publish(pose_bytes(T_sp, stamp, FRAMES['base']))
+            if self.setpoints:
+                offset, rate = self.protocol.setpoint(t - self.settle)
+                T_sp, twist = platform_setpoint(self.rig, offset, rate)
+                stamp = stamp_pair(t0_wall + t)
+                self.pub_twist.publish(twist_bytes(twist, stamp, FRAMES['base']))
+                self.pub_pose.publish(pose_bytes(T_sp, stamp, FRAMES['base']))
             while next_event < len(events) and events[next_event][0] <= t - self.settle:
                 t_ev, ev, phase, cycle, message = events[next_event]
                 self.event(ev, phase, cycle, message, stamp=t0_wall + self.settle + t_ev)
@@ -168,6 +172,50 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
         rclpy.try_shutdown()
     stats['wall_time'] = time.monotonic() - wall0
     stats['realtime_factor'] = 1.0
+    return stats
+
+
+def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dict,
+                         settle: float = 0.5, mode: str = 'processes', progress=None,
+                         watchdog: float | None = None) -> dict[str, Any]:
+    '''A joint load trial through the graph: the rig graph plus joint_load_controller, which
+    streams the setpoints from the trial start event on; the bag is the recorder's.
+    watchdog: the rig's stale-command watchdog, s (None: the sim parameter file's).'''
+    from hexabio_kinematics import default_rig
+    specs = default_specs(specimen_file=specimen_file, record_to=str(bag), metadata=metadata)
+    if watchdog is not None:
+        specs = [replace(s, parameters={**s.parameters, 'watchdog_timeout': float(watchdog)})
+                 if s.executable == 'sim_rig' else s for s in specs]
+    specs.append(NodeSpec('hexabio_control', 'joint_load_controller',
+                          {'protocol': lp.source, 'follower_load': float(lp.follower_load),
+                           'params_json': params.model_dump_json()},
+                          'hexabio_control.nodes.joint_load_controller_node:'
+                          'JointLoadControllerNode'))
+    rclpy.init()
+    runner = TrialRunner(default_rig(), lp.targets, metadata['trial_id'], settle,
+                         setpoints=False)
+    executor = make_executor()
+    executor.add_node(runner)
+    spin = BackgroundSpin(executor)
+    wall0 = time.monotonic()
+    try:
+        with Graph(specs, log_dir=out / 'logs', mode=mode) as graph:
+            graph.wait_ready(_READY_TIMEOUT)
+            _wait_streams(runner, graph)
+            stats = runner.stream(progress)
+            time.sleep(0.3)
+            stats['diagnostics'] = dict(runner.diagnostics)
+            stats['faults'] = runner.faults[:50]
+            stats['exit_codes'] = graph.stop()
+    finally:
+        spin.stop()
+        runner.destroy_node()
+        rclpy.try_shutdown()
+    stats['wall_time'] = time.monotonic() - wall0
+    jl = stats['diagnostics'].get('joint_load_controller', {})
+    stats['load_control_aborted'] = bool(stats.get('aborted'))
+    stats['load_control_abort_reason'] = stats.get('aborted') or ''
+    stats['load_control_final_gain'] = jl.get('gain')
     return stats
 
 

@@ -26,7 +26,6 @@ and true (the specimen model under ideal load control, same protocol).
 from __future__ import annotations
 
 import argparse
-from importlib import resources
 import json
 from pathlib import Path
 import sys
@@ -38,39 +37,12 @@ import numpy as np
 from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
+from hexabio_control.joint_load import available_load_protocols, load_load_protocol
+
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 CONTROLLERS = ('adaptive', 'fixed', 'position')
 UNITS = ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')
 DISP_UNITS = ('m', 'm', 'm', 'rad', 'rad', 'rad')
-
-
-def load_protocol_dir() -> Path:
-    return Path(str(resources.files('hexabio_control') / 'load_protocols'))
-
-
-def available_load_protocols() -> list[str]:
-    return sorted(p.stem for p in load_protocol_dir().glob('*.yaml'))
-
-
-def resolve_load_protocol(arg: str, follower_load: float | None = None):
-    '''A LoadProtocol from a file path or shipped name, follower_load (N) overriding.'''
-    import yaml
-    from hexabio_control.joint_load import load_protocol_from_dict
-    from hexabio_control.protocol import ProtocolError
-
-    path = Path(arg)
-    if not (path.suffix in ('.yaml', '.yml') or path.exists()):
-        path = load_protocol_dir() / f'{arg}.yaml'
-        if not path.exists():
-            raise ProtocolError(arg, [('<name>', 'no such load protocol; shipped: '
-                                       + ', '.join(available_load_protocols()))])
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise ProtocolError(str(path), [('<file>', str(err))]) from None
-    if follower_load is not None and isinstance(data, dict):
-        data = dict(data, follower_load=follower_load)
-    return load_protocol_from_dict(data, str(path))
 
 
 # --- ground truth: the specimen under ideal control ---------------------------------------
@@ -294,9 +266,12 @@ def position_baseline(lp, specimen):
 
 
 def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_params=None,
-                   params=None, metadata: dict | None = None,
-                   progress=None) -> dict[str, Any]:
-    '''One offline trial; writes out/{bag, report.json, *.png}; returns the report.'''
+                   params=None, metadata: dict | None = None, progress=None,
+                   mode: str = 'offline', specimen_file=None,
+                   watchdog: float | None = None) -> dict[str, Any]:
+    '''One trial, offline or through the graph (mode 'processes' or 'composed'; the
+    sim_rig node reads specimen_file, the same specimen as ``specimen``, which serves the
+    report's ground truth); writes out/{bag, report.json, *.png}; returns the report.'''
     from hexabio_bringup.offline import OfflineConfig, run_offline
     from hexabio_control.joint_load import JointLoadParams
     from hexabio_kinematics import default_rig
@@ -314,14 +289,23 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
     if bag.exists():
         raise FileExistsError(f'{bag} exists: choose another --out')
     specimen.reset()
-    cfg = OfflineConfig(rig=rig, sim_params=sim_params or load_sim_params(),
-                        specimen=specimen, joint_load=params)
     meta = {'trial_id': uuid.uuid4().hex[:12], 'protocol': run.name,
             'protocol_source': run.source, 'controller': controller,
             'specimen': specimen.name, 'follower_load': str(lp.follower_load),
-            'joint_load_params': params.model_dump_json(), 'mode': 'offline',
+            'joint_load_params': params.model_dump_json(), 'mode': mode,
             'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'), **(metadata or {})}
-    stats = run_offline(cfg, run, bag, meta, progress)
+    if mode == 'offline':
+        cfg = OfflineConfig(rig=rig, sim_params=sim_params or load_sim_params(),
+                            specimen=specimen, joint_load=params)
+        stats = run_offline(cfg, run, bag, meta, progress)
+    else:  # the graph: the sim_rig node loads the specimen from its file
+        from hexabio_bringup.graph_trial import run_graph_load_trial
+        if specimen_file is None:
+            raise ValueError('a graph trial needs specimen_file (the sim_rig node reads it)')
+        if controller == 'position':
+            raise ValueError('the position baseline runs offline only')
+        stats = run_graph_load_trial(run, str(specimen_file), params, bag, out, meta,
+                                     mode=mode, progress=progress, watchdog=watchdog)
     report = joint_load_report(bag, out, run, specimen, reference=lp,
                                filter_cutoff=params.filter_cutoff, rig=rig)
     report['controller'] = controller
@@ -363,7 +347,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--follower-load', type=float, metavar='N',
                    help='compressive follower load, N (overrides the protocol)')
     p.add_argument('--offline', action='store_true',
-                   help='step the cores in this process (the only mode so far)')
+                   help='step the cores in this process without DDS (faster than real time; '
+                        'default: the ROS graph, one process per node)')
+    p.add_argument('--composed', action='store_true',
+                   help='graph mode: all nodes in one process')
+    p.add_argument('--watchdog', type=float, metavar='S',
+                   help="graph: the rig's stale-command watchdog, s (default 0.02; a VM whose "
+                        'host preempts it for tens of ms needs more)')
     p.add_argument('--quiet', action='store_true')
     return p
 
@@ -382,14 +372,22 @@ def main(argv: list[str] | None = None) -> int:
               f'{", ".join(CONTROLLERS)}', file=sys.stderr)
         return 2
     rig = default_rig()
+    mode = 'offline' if args.offline else ('composed' if args.composed else 'processes')
+    if mode != 'offline' and 'position' in controllers:
+        print('hexabio load-trial: the position baseline runs with --offline only',
+              file=sys.stderr)
+        return 2
     try:
-        lp = resolve_load_protocol(args.protocol, args.follower_load)
+        lp = load_load_protocol(args.protocol, args.follower_load)
         specimen = _specimen(rig, args.specimen)
     except (ProtocolError, SpecimenError) as err:
         print(f'hexabio load-trial: {err}', file=sys.stderr)
         return 2
+    from hexabio_sim.spine import default_spine_path
     for c in controllers:
-        report = run_load_trial(lp, specimen, c, args.out / c, rig=rig)
+        report = run_load_trial(lp, specimen, c, args.out / c, rig=rig, mode=mode,
+                                specimen_file=args.specimen or default_spine_path(),
+                                watchdog=args.watchdog)
         print(summary_line(report))
     return 0
 
@@ -434,7 +432,7 @@ def table_main(argv: list[str] | None = None) -> int:
     rows = []
     for name in comma_list(args.tests):
         for F in (float(v) for v in comma_list(args.follower_load)):
-            lp = resolve_load_protocol(name, F)
+            lp = load_load_protocol(name, F)
             for c in comma_list(args.controller):
                 out = args.out / f'{name}_F{F:.0f}' / c
                 try:
@@ -454,3 +452,75 @@ def table_main(argv: list[str] | None = None) -> int:
                                 'primary_axis', 'modes', 'error')} for r in rows], indent=2))
     print(text)
     return 0
+
+
+def robustness_main(argv: list[str] | None = None) -> int:
+    '''hexabio load-robustness: one load test on N random specimens (hexabio_sim.spine.
+    random_spine_dict: stiffness 0.3x-3x per axis, NZ width 0.5x-2x, coupling on or off),
+    the adaptive controller against the fixed-gain one, no retuning between specimens.'''
+    from hexabio_bringup.trial import comma_list
+    from hexabio_kinematics import default_rig
+    from hexabio_sim.specimen import specimen_from_dict
+    from hexabio_sim.spine import default_spine_path, random_spine_dict
+    import yaml
+
+    p = argparse.ArgumentParser(prog='hexabio load-robustness', description=robustness_main
+                                .__doc__.split('\n\n')[0].replace('\n', ' '))
+    p.add_argument('--out', required=True, type=Path)
+    p.add_argument('--protocol', default='flexion_ry_7p5Nm')
+    p.add_argument('--n', type=int, default=8, help='random specimens (default 8)')
+    p.add_argument('--seed', type=int, default=1)
+    p.add_argument('--controller', default='adaptive,fixed')
+    p.add_argument('--follower-load', type=float)
+    args = p.parse_args(argv)
+    rig = default_rig()
+    base = yaml.safe_load(default_spine_path().read_text())
+    rng = np.random.default_rng(args.seed)
+    lp = load_load_protocol(args.protocol, args.follower_load)
+    off = [a for k, a in enumerate(AXES) if k != lp.primary]
+    rows = []
+    for n in range(args.n):
+        doc = random_spine_dict(base, rng, name=f'random-{args.seed}-{n}')
+        d = args.out / doc['name']
+        d.mkdir(parents=True, exist_ok=True)
+        (d / 'specimen.yaml').write_text(yaml.safe_dump(doc, sort_keys=False))
+        for c in comma_list(args.controller):
+            specimen = specimen_from_dict(rig, doc, str(d / 'specimen.yaml'))
+            row = {'specimen': doc['name'], 'controller': c, 'description': doc['description']}
+            try:
+                r = run_load_trial(lp, specimen, c, d / c, rig=rig)
+            except RuntimeError as err:
+                row['error'] = str(err)
+            else:
+                e = r['rms_load_error']
+                row.update(stable=not r['run'].get('load_control_aborted'),
+                           rms_load_error=e, primary_percent=100 * r['primary_rms_error_fraction'],
+                           rom_error_percent=100 * (r['rom_error_fraction'] or 0.0),
+                           off_axis_force=max(e[a] for a in off if a in 'xyz'),
+                           off_axis_moment=max(e[a] for a in off if a not in 'xyz'))
+            rows.append(row)
+            print(_robust_line(row), flush=True)
+    lines = [_robust_line(r) for r in rows]
+    by = {c: [r for r in rows if r['controller'] == c] for c in comma_list(args.controller)}
+    if 'adaptive' in by and 'fixed' in by:
+        pairs = [(a, f) for a, f in zip(by['adaptive'], by['fixed'])
+                 if 'error' not in a and 'error' not in f]
+        better = sum(a['off_axis_force'] <= f['off_axis_force']
+                     and a['off_axis_moment'] <= f['off_axis_moment'] for a, f in pairs)
+        lines.append(f'adaptive lower on both off-axis maxima for {better} of {len(pairs)} '
+                     f'specimens; completed: adaptive '
+                     f'{sum("error" not in r for r in by["adaptive"])}/{len(by["adaptive"])},'
+                     f' fixed {sum("error" not in r for r in by["fixed"])}/{len(by["fixed"])}')
+    text = '\n'.join(lines)
+    (args.out / 'robustness.txt').write_text(text + '\n')
+    (args.out / 'robustness.json').write_text(json.dumps(rows, indent=2))
+    print(text)
+    return 0
+
+
+def _robust_line(r: dict) -> str:
+    if 'error' in r:
+        return f'{r["specimen"]:18s} {r["controller"]:>8s} FAILED: {r["error"]}'
+    return (f'{r["specimen"]:18s} {r["controller"]:>8s} off-axis max {r["off_axis_force"]:.3f}'
+            f' N {r["off_axis_moment"]:.4f} N*m, primary {r["primary_percent"]:.2f} %, ROM '
+            f'error {r["rom_error_percent"]:.2f} %{"" if r["stable"] else " ABORTED"}')

@@ -21,8 +21,10 @@ low-passed against the load-cell noise) drives the rate of the commanded offset,
 second term the feed-forward, c_hat an on-line estimate of the DOF's compliance dq/dL),
 and the commanded offset integrates u. The gain adapts on line to the tracking (Fig 4.4):
 every ``adapt_window`` s, a DOF whose error crossed its noise band ``oscillation_crossings``
-times or more is oscillating and its gain drops by ``adapt_down``; one that is not but whose
-RMS error is above ``tolerance`` gains ``adapt_up``; gains stay in [gain_min, gain_max].
+times or more in the last ``oscillation_window`` s is oscillating and its bandwidth drops by
+``adapt_down``; one whose error did not cross at all but stayed on one side by more than
+``tolerance`` on average (it lags) gains ``adapt_up``; the gain is the bandwidth times the
+DOF's on-line compliance estimate, within [gain_min, gain_max].
 The stiffness of a spine changes ~10x between the neutral and the elastic zone, so a fixed
 gain either follows slowly in the NZ or oscillates in the EZ: the adaptation trades one
 against the other per DOF, without retuning for a new specimen.
@@ -34,6 +36,7 @@ direction), aborts: the command freezes where it is (a safe hold in position) an
 '''
 from __future__ import annotations
 
+from importlib import resources
 import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -44,7 +47,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationEr
 import yaml
 
 from .protocol import (_pydantic_fields, AXES, DEFAULT_LIMITS, Protocol, protocol_from_dict,
-                       ProtocolError, ProtocolLimits)
+                       ProtocolError, ProtocolLimits, UNITS)
 
 # hexabio_msgs/msg/LoadControlStatus constants (mirrored; tested)
 MODE_POSITION = 0
@@ -91,9 +94,13 @@ class JointLoadParams(_Strict):
     sinh_scale: PosVec6 = [5.0, 5.0, 20.0, 0.3, 0.3, 0.3]           # N, N*m
     max_velocity: PosVec6 = [5e-3, 5e-3, 2e-3, 0.35, 0.35, 0.35]    # m/s, rad/s
     adapt_window: Positive = 0.04              # s
+    # crossings are counted over the last oscillation_window s (several adapt windows): a
+    # limit cycle of 60-120 ms, which the loop's delay produces, crosses once per adapt
+    # window at most
+    oscillation_window: Positive = 0.25        # s
     adapt_up: Annotated[float, Field(gt=1.0, allow_inf_nan=False)] = 1.1
     adapt_down: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.6
-    oscillation_crossings: Annotated[int, Field(ge=1)] = 2
+    oscillation_crossings: Annotated[int, Field(ge=1)] = 3
     noise_band: PosVec6 = [0.6, 0.6, 0.6, 0.03, 0.03, 0.03]         # N, N*m
     tolerance: PosVec6 = [0.1, 0.1, 0.3, 0.005, 0.005, 0.005]       # N, N*m: |mean error|
     feedforward: Annotated[float, Field(ge=0.0, le=2.0)] = 1.0      # x c_hat dL/dt
@@ -200,31 +207,48 @@ def load_protocol_from_dict(data: Any, source: str = '<dict>',
                             DEFAULT_LIMITS.max_step)
     start = [0.0] * 6
     start[2] = -spec.follower_load
-    targets = protocol_from_dict(
-        {'schema_version': 1, 'name': spec.name, 'description': spec.description,
-         'start_pose': start, 'move_time': spec.move_time,
-         'preconditioning_cycles': spec.preconditioning_cycles, 'phases': spec.phases},
-        source, limits)
+    units = tuple(np.where(modes == MODE_POSITION, np.array(UNITS), np.array(LOAD_UNITS)))
+    try:
+        targets = protocol_from_dict(
+            {'schema_version': 1, 'name': spec.name, 'description': spec.description,
+             'start_pose': start, 'move_time': spec.move_time,
+             'preconditioning_cycles': spec.preconditioning_cycles, 'phases': spec.phases},
+            source, limits, units)
+    except ProtocolError as err:  # the follower load is the targets' start pose on z
+        raise ProtocolError(source, [
+            ('follower_load', f'{spec.follower_load:g} N is beyond the z load limit '
+                              f'{limits.max_offset[2]:g} N') if f == 'start_pose.2' else (f, m)
+            for f, m in err.fields]) from None
     return LoadProtocol(spec, targets, source)
 
 
-def load_load_protocol(path: str | Path, **limits) -> LoadProtocol:
-    path = Path(path)
+def load_protocol_dir() -> Path:
+    return Path(str(resources.files('hexabio_control') / 'load_protocols'))
+
+
+def available_load_protocols() -> list[str]:
+    return sorted(p.stem for p in load_protocol_dir().glob('*.yaml'))
+
+
+def load_load_protocol(arg: str | Path, follower_load: float | None = None,
+                       **limits) -> LoadProtocol:
+    '''A LoadProtocol from a file path or a shipped name (load_protocols/NAME.yaml),
+    follower_load (N) overriding the file's; limits as load_protocol_from_dict.'''
+    path = Path(arg)
+    if not (path.suffix in ('.yaml', '.yml') or path.exists()):
+        path = load_protocol_dir() / f'{arg}.yaml'
+        if not path.exists():
+            raise ProtocolError(str(arg), [('<name>', 'no such load protocol; shipped: '
+                                            + ', '.join(available_load_protocols()))])
     try:
         data = yaml.safe_load(path.read_text())
     except OSError as err:
         raise ProtocolError(str(path), [('<file>', err.strerror or str(err))]) from None
     except yaml.YAMLError as err:
         raise ProtocolError(str(path), [('<file>', f'not valid YAML: {err}')]) from None
+    if follower_load is not None and isinstance(data, dict):
+        data = dict(data, follower_load=follower_load)
     return load_protocol_from_dict(data, str(path), **limits)
-
-
-def is_load_protocol_file(path: str | Path) -> bool:
-    try:
-        data = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError):
-        return False
-    return isinstance(data, dict) and data.get('kind') == 'joint_load'
 
 
 # --- the controller ----------------------------------------------------------------------
@@ -270,6 +294,7 @@ class JointLoadController:
         self._Lmax, self._Qmax = np.array(p.load_limit), np.array(p.motion_limit)
         self._fmin = np.array(p.failure_min_load)
         self._nwin = max(2, int(round(p.adapt_window * p.rate)))
+        self._nhist = max(1, int(round(p.oscillation_window / p.adapt_window)))
         # 2nd-order Butterworth low-pass (bilinear, prewarped), direct form II transposed
         from scipy.signal import butter
         b, a = butter(2, p.filter_cutoff, fs=p.rate)
@@ -289,6 +314,8 @@ class JointLoadController:
         self._sum_e = np.zeros(6)
         self._side = np.zeros(6)
         self._crossings = np.zeros(6, dtype=int)
+        self._history = np.zeros((self._nhist, 6), dtype=int)  # crossings per past window
+        self._hk = 0
         self._win_L0 = self._win_q0 = None
         self._peak = np.zeros(6)
         self._peak_q = np.zeros(6)
@@ -387,8 +414,12 @@ class JointLoadController:
             c_new = np.clip(np.where(upd, c_obs, 1.0), self._cmin, self._cmax)
             self.compliance = np.where(upd, np.sqrt(self.compliance * c_new), self.compliance)
         if self.p.adaptive:
-            osc = self._crossings >= self.p.oscillation_crossings
-            up = ~osc & (np.abs(self._sum_e / self._k) > self._tol)
+            self._history[self._hk % self._nhist] = self._crossings
+            self._hk += 1
+            crossings = self._history.sum(axis=0)
+            osc = crossings >= self.p.oscillation_crossings
+            self._history[:, osc] = 0  # one cut per oscillation seen
+            up = (crossings == 0) & (np.abs(self._sum_e / self._k) > self._tol)
             bw = np.where(osc, self.bandwidth * self.p.adapt_down,
                           np.where(up, self.bandwidth * self.p.adapt_up, self.bandwidth))
             bw = np.clip(bw, self.p.bandwidth_min, self.p.bandwidth_max)

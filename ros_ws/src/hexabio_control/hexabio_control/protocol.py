@@ -506,9 +506,10 @@ def _pydantic_fields(err: ValidationError) -> list[tuple[str, str]]:
     return out
 
 
-def _check_limits(spec: ProtocolSpec, limits: ProtocolLimits) -> list[tuple[str, str]]:
+def _check_limits(spec: ProtocolSpec, limits: ProtocolLimits,
+                  units: tuple[str, ...] = UNITS) -> list[tuple[str, str]]:
     errors = []
-    for i, (a, u) in enumerate(zip(AXES, UNITS)):
+    for i, (a, u) in enumerate(zip(AXES, units)):
         lim, s0 = limits.max_offset[i], spec.start_pose[i]
         if abs(s0) > lim:
             errors.append((f'start_pose.{i}', f'{a} = {s0:g} {u} is beyond the limit '
@@ -519,7 +520,7 @@ def _check_limits(spec: ProtocolSpec, limits: ProtocolLimits) -> list[tuple[str,
                  else spec.preconditioning_cycles)
         motion = (n_pre + ph.cycles) * max(periods)
         for i, a, wf in ph.axes.items():
-            path, u = f'phases.{k}.axes.{a}', UNITS[i]
+            path, u = f'phases.{k}.axes.{a}', units[i]
             lim, step = limits.max_offset[i], limits.max_step[i]
             lo, hi = (spec.start_pose[i] + e for e in wf.extremes())
             if max(-lo, hi) > lim:
@@ -554,15 +555,17 @@ def _rate_field(wf: Any) -> str:
 
 
 def protocol_from_dict(data: Any, source: str = '<dict>',
-                       limits: ProtocolLimits = DEFAULT_LIMITS) -> Protocol:
-    '''Validate a parsed protocol document; raises ProtocolError naming the field.'''
+                       limits: ProtocolLimits = DEFAULT_LIMITS,
+                       units: tuple[str, ...] = UNITS) -> Protocol:
+    '''Validate a parsed protocol document; raises ProtocolError naming the field. units:
+    per axis, for the messages (a load protocol's targets are N and N*m).'''
     if not isinstance(data, dict):
         raise ProtocolError(source, [('<top level>', 'must be a mapping')])
     try:
         spec = ProtocolSpec.model_validate(data)
     except ValidationError as err:
         raise ProtocolError(source, _pydantic_fields(err)) from None
-    errors = _check_limits(spec, limits)
+    errors = _check_limits(spec, limits, units)
     if errors:
         raise ProtocolError(source, errors)
     return Protocol(spec, source=source)

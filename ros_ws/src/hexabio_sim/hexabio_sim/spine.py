@@ -27,7 +27,6 @@ specimen under ideal load control (the ground truth of a trial's range of motion
 """
 from __future__ import annotations
 
-import copy
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -182,7 +181,7 @@ class SpineSpecimen(Specimen):
         d = self._deformation(T_base_cor)
         kern.spine_linearize(d, self._prm, self._glob, self.C, self._state,
                              self._c, self._K, self._D)
-        return self._c + self.preload_wrench, self._K, self._D
+        return self._c + self.preload_wrench, self._K.copy(), self._D.copy()
 
     def wrench(self, T_base_cor: npt.ArrayLike, twist_cor: npt.ArrayLike) -> np.ndarray:
         c, K, D = self.linearization(T_base_cor, twist_cor)
@@ -246,7 +245,8 @@ def random_spine_dict(base: dict, rng: np.random.Generator,
     if not (0 < lo <= hi and 0 < nlo <= nhi):
         raise ValueError(f'ranges must be positive and ordered, got {stiffness_range}, '
                          f'{neutral_zone_range}')
-    doc = copy.deepcopy(base)
+    # validated and normalised first (YAML 1.1 reads 2.0e4 as a string; pydantic converts)
+    doc = SpineSpecimenSpec.model_validate(base).model_dump(mode='json')
     factors = {}
     for a in AXES:
         ax = doc['axes'][a]

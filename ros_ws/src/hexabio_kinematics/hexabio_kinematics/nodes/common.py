@@ -30,6 +30,8 @@ TOPICS = {
     'setpoint_pose': f'{NS}/setpoint/pose',
     'setpoint_twist': f'{NS}/setpoint/twist',
     'sim_specimen_pose_true': f'{NS}/sim/specimen_pose_true',
+    'sim_specimen_wrench_true': f'{NS}/sim/specimen_wrench_true',
+    'load_control_status': f'{NS}/load_control/status',
     'preload_solution': f'{NS}/preload/solution',
     'diagnostics': f'{NS}/diagnostics',
     'trial_events': f'{NS}/trial/events',

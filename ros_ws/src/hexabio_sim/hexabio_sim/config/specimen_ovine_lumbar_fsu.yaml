@@ -31,7 +31,7 @@
 # - damping: 1 ms times the elastic-zone stiffness (as the linear default specimen; human
 #   disc 32-2094 N*s/m axial, Izambert et al. 2003).
 # - coupling: lateral bending with axial rotation (y_rx += 0.1 delta_rz: a pure LB moment
-#   of 10 N*m couples ~0.5 deg of AR) and flexion with anterior shear (y_x += -0.005 m/rad
+#   of 10 N*m couples ~0.22 deg of AR) and flexion with anterior shear (y_x += -0.005 m/rad
 #   delta_ry: 0.09 mm of anterior translation per deg of flexion). Project choice: the
 #   coupled motions of lumbar segments are ~10-30 % of the primary one.
 schema_version: 1
@@ -41,31 +41,31 @@ description: ovine lumbar FSU, nonlinear (NZ/EZ, coupling, viscoelastic, hystere
 axes:
   x:
     neutral_zone: [1.5e-4, 1.5e-4]
-    neutral_stiffness: 2.0e4
-    elastic_stiffness: [6.234e4, 6.234e4]
+    neutral_stiffness: 2.0e+4
+    elastic_stiffness: [6.234e+4, 6.234e+4]
     stiffening: [3.25e-4, 3.25e-4]
     transition: 3.0e-5
     damping: 62.3
-    viscoelastic: {stiffness: 1.87e4, time_constant: 2.0}
-    hysteresis: {stiffness: 2.0e5, slip_load: 3.0}
+    viscoelastic: {stiffness: 1.87e+4, time_constant: 2.0}
+    hysteresis: {stiffness: 2.0e+5, slip_load: 3.0}
   y:
     neutral_zone: [1.5e-4, 1.5e-4]
-    neutral_stiffness: 2.0e4
-    elastic_stiffness: [6.234e4, 6.234e4]
+    neutral_stiffness: 2.0e+4
+    elastic_stiffness: [6.234e+4, 6.234e+4]
     stiffening: [3.25e-4, 3.25e-4]
     transition: 3.0e-5
     damping: 62.3
-    viscoelastic: {stiffness: 1.87e4, time_constant: 2.0}
-    hysteresis: {stiffness: 2.0e5, slip_load: 3.0}
+    viscoelastic: {stiffness: 1.87e+4, time_constant: 2.0}
+    hysteresis: {stiffness: 2.0e+5, slip_load: 3.0}
   z:
     neutral_zone: [5.0e-5, 1.0e-4]
-    neutral_stiffness: 2.0e5
-    elastic_stiffness: [3.072e5, 5.278e4]
+    neutral_stiffness: 2.0e+5
+    elastic_stiffness: [3.072e+5, 5.278e+4]
     stiffening: [1.75e-4, 4.5e-4]
     transition: 1.0e-5
     damping: 307.0
-    viscoelastic: {stiffness: 9.2e4, time_constant: 2.0}
-    hysteresis: {stiffness: 2.0e6, slip_load: 5.0}
+    viscoelastic: {stiffness: 9.2e+4, time_constant: 2.0}
+    hysteresis: {stiffness: 2.0e+6, slip_load: 5.0}
   rx:
     neutral_zone: [0.03491, 0.03491]
     neutral_stiffness: 15.0

@@ -69,6 +69,8 @@ class SimRigNode(Node):
                                                 QOS_STREAM)
         self.pub_truth = self.create_publisher(PoseStamped, TOPICS['sim_specimen_pose_true'],
                                                QOS_STREAM)
+        self.pub_truth_wrench = self.create_publisher(
+            WrenchStamped, TOPICS['sim_specimen_wrench_true'], QOS_STREAM)
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
         self.create_subscription(LegCommands, TOPICS['legs_command'], self._on_command,
                                  QOS_CONTROL, raw=True)
@@ -138,6 +140,8 @@ class SimRigNode(Node):
             self.pub_wrench.publish(wrench_bytes(s.wrench_load_cell, stamp, frame_lc))
             self.pub_truth.publish(pose_bytes(self.core.true_specimen_pose(), stamp,
                                               frame_base))
+            self.pub_truth_wrench.publish(wrench_bytes(self.core.true_specimen_wrench(), stamp,
+                                                       FRAMES['specimen_cor']))
             if (s.status, s.fault) != last_status:
                 last_status = (s.status, s.fault)
                 if s.fault:

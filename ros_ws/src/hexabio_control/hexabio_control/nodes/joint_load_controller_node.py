@@ -1,0 +1,187 @@
+"""joint_load_controller: joint load control (hexabio_control.joint_load) at 250 Hz.
+
+Subscribes specimen/wrench (WrenchStamped, specimen_cor) and specimen/pose (PoseStamped,
+base) from sensing_frame_estimator (newest sample only) and trial/events. Until a
+TRIAL_START event it holds the platform at home; from the event's stamp on it runs the load
+protocol (parameter ``protocol``: a load protocol file or a shipped name), each cycle turning
+the load on the specimen (the negative of specimen/wrench) and the COR pose into a pose
+setpoint for leg_servo: publishes setpoint/pose and setpoint/twist (base) and
+load_control/status. An abort (a load or motion limit, a specimen failure, a stale or
+non-finite input) holds the command where it is and publishes a FAULT and a TrialEvent
+ABORT naming the reason; after the protocol's end the command holds.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from hexabio_msgs.msg import Fault, LoadControlStatus, TrialEvent
+import numpy as np
+from rclpy.node import Node
+import yaml
+
+from hexabio_control.joint_load import (JointLoadController, JointLoadParams,
+                                        offset_from_cor_pose, load_load_protocol)
+from hexabio_control.protocol import EVENT_ABORT, EVENT_TRIAL_START, platform_setpoint
+from hexabio_kinematics import default_rig, load_rig
+from hexabio_kinematics.nodes.common import (declare, FRAMES, publish_diagnostics,
+                                             QOS_CONTROL, QOS_EVENTS, QOS_STREAM, run, TOPICS)
+from hexabio_kinematics.nodes.wire import (pose_bytes, read_pose, read_spatial, stamp_pair,
+                                           twist_bytes, WireError)
+
+def load_params(params_file: str, params_json: str) -> JointLoadParams:
+    '''JointLoadParams from a YAML file of its fields and/or a JSON object (which wins).'''
+    data: dict = {}
+    if params_file:
+        with open(params_file) as f:
+            data.update(yaml.safe_load(f) or {})
+    if params_json:
+        data.update(json.loads(params_json))
+    return JointLoadParams(**data)
+
+
+class JointLoadControllerNode(Node):
+
+    def __init__(self):
+        super().__init__('joint_load_controller')
+        rig_file = declare(self, 'rig_file', '', 'rig YAML file; empty = the default rig')
+        protocol = declare(self, 'protocol', 'flexion_ry_7p5Nm',
+                           'load protocol YAML file or shipped name')
+        follower = declare(self, 'follower_load', -1.0,
+                           'compressive follower load, N; negative: the protocol\'s')
+        params_file = declare(self, 'params_file', '',
+                              'YAML file of JointLoadParams fields; empty = defaults')
+        params_json = declare(self, 'params_json', '',
+                              'JSON object of JointLoadParams fields (over params_file)')
+        self.stale_timeout = declare(self, 'stale_timeout', 0.25,
+                                     's without a specimen/wrench or pose: abort (shorter '
+                                     'gaps hold the command)')
+        self.rig = load_rig(rig_file) if rig_file else default_rig()
+        self.lp = load_load_protocol(protocol, follower if follower >= 0 else None)
+        self.params = load_params(params_file, params_json)
+        self.ctl = JointLoadController(self.lp.modes, self.params)
+        self.T_home_cor = self.rig.T_home @ self.rig.T_platform_cor
+        self.q, self.u = np.zeros(6), np.zeros(6)
+        self.target = np.zeros(6)
+        self._wrench = self._T_cor = None
+        self._t_wrench = self._t_pose = -np.inf
+        self.t0: float | None = None  # protocol time 0, wall s
+        self.cycles = self.late = self.held = 0
+        self._last_tick = None
+        self.pub_pose = self.create_publisher(PoseStamped, TOPICS['setpoint_pose'], QOS_STREAM)
+        self.pub_twist = self.create_publisher(TwistStamped, TOPICS['setpoint_twist'],
+                                               QOS_STREAM)
+        self.pub_status = self.create_publisher(LoadControlStatus, TOPICS['load_control_status'], QOS_STREAM)
+        self.pub_event = self.create_publisher(TrialEvent, TOPICS['trial_events'], QOS_EVENTS)
+        self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
+        self.create_subscription(WrenchStamped, TOPICS['specimen_wrench'], self._on_wrench,
+                                 QOS_CONTROL, raw=True)
+        self.create_subscription(PoseStamped, TOPICS['specimen_pose'], self._on_pose,
+                                 QOS_CONTROL, raw=True)
+        self.create_subscription(TrialEvent, TOPICS['trial_events'], self._on_event,
+                                 QOS_EVENTS)
+        self.create_timer(1.0 / self.params.rate, self._tick)
+        publish_diagnostics(self, lambda: {
+            'cycles': self.cycles, 'late_cycles': self.late, 'held_cycles': self.held,
+            'active': self.ctl.active,
+            'abort_reason': self.ctl.abort_reason, 'gain': list(np.round(self.ctl.gain, 9))})
+        self.get_logger().info(f'load protocol {self.lp.name!r} ({self.lp.duration:.1f} s), '
+                               f'adaptive {self.params.adaptive}, {self.params.rate:g} Hz')
+
+    def _on_wrench(self, data: bytes) -> None:
+        try:
+            _, w = read_spatial(data, WrenchStamped)
+        except WireError:
+            return
+        self._wrench, self._t_wrench = w, time.monotonic()
+
+    def _on_pose(self, data: bytes) -> None:
+        try:
+            _, T = read_pose(data)
+        except WireError:
+            return
+        self._T_cor, self._t_pose = T, time.monotonic()
+
+    def _on_event(self, msg: TrialEvent) -> None:
+        if msg.event == EVENT_TRIAL_START and self.t0 is None:
+            self.t0 = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            self.get_logger().info('trial start: running the load protocol')
+
+    def _tick(self) -> None:
+        now_m = time.monotonic()
+        if self._last_tick is not None and now_m - self._last_tick > 1.5 / self.params.rate:
+            self.late += 1
+        self._last_tick = now_m
+        self.cycles += 1
+        now = time.time()
+        tp = None if self.t0 is None else now - self.t0
+        if tp is not None and 0.0 <= tp <= self.lp.duration and self.ctl.abort_reason == '':
+            if not self.ctl.active:
+                self.ctl.start(self.q)
+            stale = max(now_m - self._t_wrench, now_m - self._t_pose)
+            if stale > self.stale_timeout:
+                self._abort(f'stale input: no specimen/wrench or pose for {stale * 1e3:.0f} ms')
+            elif stale > 2.0 / self.params.rate:  # nothing new: hold, do not extrapolate
+                self.u = np.zeros(6)
+                self.held += 1
+            else:
+                target, rate = self.lp.targets.setpoint(tp)
+                self.target = target
+                self.q, self.u = self.ctl.update(
+                    target, rate, -self._wrench,
+                    offset_from_cor_pose(self.T_home_cor, self._T_cor))
+                if not self.ctl.active:
+                    self._abort(self.ctl.abort_reason)
+        elif self.ctl.active and tp is not None and tp > self.lp.duration:
+            self.ctl.active = False  # the protocol is over: hold
+            self.u = np.zeros(6)
+        if not self.ctl.active:
+            self.u = np.zeros(6)
+        T_sp, twist = platform_setpoint(self.rig, self.q, self.u)
+        stamp = stamp_pair(now)
+        self.pub_twist.publish(twist_bytes(twist, stamp, FRAMES['base']))
+        self.pub_pose.publish(pose_bytes(T_sp, stamp, FRAMES['base']))
+        self._publish_status(stamp)
+
+    def _publish_status(self, stamp) -> None:
+        c = self.ctl
+        m = LoadControlStatus()
+        m.header.stamp.sec, m.header.stamp.nanosec = stamp
+        m.header.frame_id = FRAMES['specimen_cor']
+        m.mode = [int(v) for v in c.modes]
+        m.target = [float(v) for v in self.target]
+        m.measured = [float(v) for v in c.load_filtered]
+        m.error = [float(v) for v in c.error]
+        m.gain = [float(v) for v in c.gain]
+        m.velocity_command = [float(v) for v in self.u]
+        if self._wrench is not None:
+            w = self._wrench
+            m.wrench_cor.force.x, m.wrench_cor.force.y, m.wrench_cor.force.z = map(float, w[:3])
+            m.wrench_cor.torque.x, m.wrench_cor.torque.y, m.wrench_cor.torque.z = \
+                map(float, w[3:])
+        m.active = bool(c.active)
+        self.pub_status.publish(m)
+
+    def _abort(self, reason: str) -> None:
+        self.ctl.abort(reason)
+        self.u = np.zeros(6)
+        self.get_logger().error(f'load control aborted: {reason}')
+        ev = TrialEvent(event=EVENT_ABORT, message=reason)
+        ev.header.stamp = self.get_clock().now().to_msg()
+        self.pub_event.publish(ev)
+        code = Fault.FAULT_SPECIMEN_FAILURE if 'failure' in reason else (
+            Fault.FAULT_STALE_SENSOR if reason.startswith('stale') else Fault.FAULT_LIMIT)
+        f = Fault(severity=Fault.SEVERITY_FAULT, code=code, source=self.get_name(),
+                  field='load_control', message=reason)
+        f.header.stamp = ev.header.stamp
+        self.pub_fault.publish(f)
+
+
+def main(args=None) -> int:
+    return run(JointLoadControllerNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
