@@ -44,7 +44,7 @@ def adaptive(tmp_path_factory):
 
 def test_adaptive_trial_report_bag_and_plots(adaptive):
     out, r = adaptive
-    assert not r['run']['load_control_aborted'], r['run']['load_control_abort_reason']
+    assert r['complete'], r['aborts']
     assert set(r['rms_load_error']) == set(lt.AXES)
     # the primary follows its load within 2 % of the peak, the others stay near zero load
     assert r['peak_target_load'] == pytest.approx(5.0, rel=1e-3)
@@ -87,9 +87,11 @@ def test_specimen_failure_aborts_and_is_recorded(tmp_path):
     doc = copy.deepcopy(BASE)
     doc['axes']['ry']['failure_load'] = 3.0  # N*m on the elastic element
     sp = spine(doc)
-    with pytest.raises(RuntimeError, match='no samples in the analysed cycle'):
-        lt.run_load_trial(short_flexion(), sp, 'adaptive', tmp_path / 'f', rig=RIG)
+    r = lt.run_load_trial(short_flexion(), sp, 'adaptive', tmp_path / 'f', rig=RIG)
     assert sp.failed_axes == ['ry']
+    assert not r['complete'] and len(r['aborts']) == 1 and 'failure on ry' in r['aborts'][0]
+    assert r['analysed_window'][1] < short_flexion().targets.analysed_intervals()[0][0]
+    assert 'ABORTED' in lt.summary_line(r)
     ev = read_series(tmp_path / 'f' / 'bag', ['/hexabio/trial/events'])['/hexabio/trial/events']
     aborts = [m for e, m in zip(ev['event'], ev['message']) if e == EVENT_ABORT]
     assert len(aborts) == 1 and 'failure on ry' in aborts[0]

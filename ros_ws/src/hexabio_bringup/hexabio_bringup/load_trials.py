@@ -113,7 +113,7 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
     from hexabio_bringup.bag import read_series
     from hexabio_bringup.report import _json_ready, _trial_start
     from hexabio_control.joint_load import MODE_POSITION
-    from hexabio_sim.specimen import displacement  # noqa: F401 (documents the coordinates)
+    from hexabio_control.protocol import EVENT_ABORT
 
     ref = reference or lp
     series = read_series(bag)
@@ -138,8 +138,15 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
     true = series.get(f'{ns}/sim/specimen_wrench_true')
     window = ref.targets.analysed_intervals()[0]
     m = (t >= window[0]) & (t < window[1])
-    if not m.any():
-        raise RuntimeError(f'{bag}: no samples in the analysed cycle {window} (aborted?)')
+    ev = series.get(f'{ns}/trial/events')
+    aborts = [] if ev is None else [str(msg) for e, msg in zip(ev['event'], ev['message'])
+                                    if e == EVENT_ABORT]
+    complete = bool(m.any()) and t[-1] >= window[1] - 0.01 and not aborts
+    if not m.any():  # aborted before the analysed cycle: what ran of the protocol
+        window = (0.0, float(t[-1]))
+        m = t >= 0.0
+        if not m.any():
+            raise RuntimeError(f'{bag}: no specimen/wrench after the trial start')
 
     def rms(e):
         return {a: float(np.sqrt(np.mean(e[m, i] ** 2))) for i, a in enumerate(AXES)}
@@ -148,7 +155,7 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
         'modes': {a: ('held' if held[i] else ('load' if i == ref.primary else 'unconstrained'))
                   for i, a in enumerate(AXES)},
         'primary': AXES[ref.primary], 'follower_load': ref.follower_load,
-        'analysed_window': list(window), 'units': dict(zip(AXES, UNITS)),
+        'complete': complete, 'aborts': aborts, 'analysed_window': list(window), 'units': dict(zip(AXES, UNITS)),
         'rms_load_error': rms(L_f - target), 'rms_load_error_raw': rms(L_raw - target),
         'peak_target_load': float(np.max(np.abs(target[m, ref.primary]))),
     }
@@ -329,8 +336,8 @@ def summary_line(report: dict) -> str:
             f'{100 * report["primary_rms_error_fraction"]:.2f} % of peak; ROM '
             f'{p["measured"]["rom"]:.4g} (true {p["true"]["rom"]:.4g}) '
             f'{DISP_UNITS[AXES.index(report["primary"])]}'
-            + (f'; ABORTED: {report["run"]["load_control_abort_reason"]}'
-               if report['run'].get('load_control_aborted') else ''))
+            + (f'; ABORTED: {"; ".join(report["aborts"])} (the analysed cycle was not '
+               f'reached: errors over what ran)' if not report['complete'] else ''))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -435,10 +442,9 @@ def table_main(argv: list[str] | None = None) -> int:
             lp = load_load_protocol(name, F)
             for c in comma_list(args.controller):
                 out = args.out / f'{name}_F{F:.0f}' / c
-                try:
-                    r = run_load_trial(lp, specimen, c, out, rig=rig)
-                except RuntimeError as err:
-                    r = {'error': str(err)}
+                r = run_load_trial(lp, specimen, c, out, rig=rig)
+                if not r['complete']:
+                    r = {'error': 'aborted: ' + '; '.join(r['aborts'])}
                 r.update(test=name, follower_load=F, controller=c)
                 rows.append(r)
                 print(format_table([r]).splitlines()[2], flush=True)
@@ -487,10 +493,9 @@ def robustness_main(argv: list[str] | None = None) -> int:
         for c in comma_list(args.controller):
             specimen = specimen_from_dict(rig, doc, str(d / 'specimen.yaml'))
             row = {'specimen': doc['name'], 'controller': c, 'description': doc['description']}
-            try:
-                r = run_load_trial(lp, specimen, c, d / c, rig=rig)
-            except RuntimeError as err:
-                row['error'] = str(err)
+            r = run_load_trial(lp, specimen, c, d / c, rig=rig)
+            if not r['complete']:
+                row['error'] = 'aborted: ' + '; '.join(r['aborts'])
             else:
                 e = r['rms_load_error']
                 row.update(stable=not r['run'].get('load_control_aborted'),

@@ -88,6 +88,12 @@ class JointLoadParams(_Strict):
     initial_bandwidth: Positive = 10.0         # 1/s
     bandwidth_min: Positive = 2.0
     bandwidth_max: Positive = 25.0
+    # and never above delay_margin / (loop_delay + the input's measured age): the graph on
+    # a loaded host can add tens of ms (an integrator loop keeps 90 deg - bandwidth * delay
+    # of phase margin; 0.4 rad leaves ~67 deg). loop_delay: the position loop's lag
+    # (~1 / (2 pi 25 Hz)), the load filter's (~sqrt(2) / (2 pi 40 Hz)) and half a cycle
+    delay_margin: Positive = 0.4               # rad
+    loop_delay: Positive = 0.0135              # s
     fixed_gain: PosVec6 = [2e-4, 2e-4, 3e-5, 0.1, 0.05, 0.05]      # (m/s)/N, (rad/s)/(N*m)
     gain_min: PosVec6 = [1e-7, 1e-7, 1e-8, 1e-4, 1e-4, 1e-4]
     gain_max: PosVec6 = [2e-2, 2e-2, 2e-3, 20.0, 20.0, 20.0]
@@ -295,6 +301,7 @@ class JointLoadController:
         self._fmin = np.array(p.failure_min_load)
         self._nwin = max(2, int(round(p.adapt_window * p.rate)))
         self._nhist = max(1, int(round(p.oscillation_window / p.adapt_window)))
+        self._age_decay = math.exp(-self.dt / 2.0)  # the measured input age forgets in ~2 s
         # 2nd-order Butterworth low-pass (bilinear, prewarped), direct form II transposed
         from scipy.signal import butter
         b, a = butter(2, p.filter_cutoff, fs=p.rate)
@@ -303,6 +310,9 @@ class JointLoadController:
 
     def reset(self) -> None:
         self.bandwidth = np.full(6, self.p.initial_bandwidth)
+        self._age = self.dt
+        self.bandwidth_cap = min(self.p.bandwidth_max,
+                                 self.p.delay_margin / (self.p.loop_delay + self._age))
         self.compliance = self._c0.copy()
         self.gain = self._gain()
         self.q_cmd = np.zeros(6)
@@ -347,7 +357,14 @@ class JointLoadController:
         return y
 
     def update(self, target: np.ndarray, target_rate: np.ndarray, load: np.ndarray,
-               offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+               offset: np.ndarray, input_age: float | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        '''input_age: how old the load and pose are, s (default one cycle); a growing age
+        lowers the bandwidth cap (see JointLoadParams.delay_margin).'''
+        age = self.dt if input_age is None else max(float(input_age), 0.0)
+        self._age = max(age, self._age * self._age_decay)  # slow to forget a late sample
+        self.bandwidth_cap = min(self.p.bandwidth_max,
+                                 self.p.delay_margin / (self.p.loop_delay + self._age))
         if not self.active:
             return self.q_cmd, np.zeros(6)
         if not (np.isfinite(load).all() and np.isfinite(offset).all()):
@@ -422,7 +439,7 @@ class JointLoadController:
             up = (crossings == 0) & (np.abs(self._sum_e / self._k) > self._tol)
             bw = np.where(osc, self.bandwidth * self.p.adapt_down,
                           np.where(up, self.bandwidth * self.p.adapt_up, self.bandwidth))
-            bw = np.clip(bw, self.p.bandwidth_min, self.p.bandwidth_max)
+            bw = np.clip(bw, self.p.bandwidth_min, max(self.p.bandwidth_min, self.bandwidth_cap))
             self.gain_changes += int(np.count_nonzero((bw != self.bandwidth) & self._free))
             self.bandwidth = bw
         self.gain = self._gain()
@@ -434,7 +451,8 @@ class JointLoadController:
     def _gain(self) -> np.ndarray:
         if not self.p.adaptive:
             return np.array(self.p.fixed_gain)
-        return np.clip(self.bandwidth * self.compliance, self._gmin, self._gmax)
+        bw = np.minimum(self.bandwidth, self.bandwidth_cap)
+        return np.clip(bw * self.compliance, self._gmin, self._gmax)
 
     def _check_failure(self, Lf: np.ndarray, q: np.ndarray) -> None:
         '''A LOAD DOF whose load fell by failure_drop of its peak (same sign) while its

@@ -67,6 +67,7 @@ class JointLoadControllerNode(Node):
         self.target = np.zeros(6)
         self._wrench = self._T_cor = None
         self._t_wrench = self._t_pose = -np.inf
+        self._stamp_wrench = 0.0
         self.t0: float | None = None  # protocol time 0, wall s
         self.cycles = self.late = self.held = 0
         self._last_tick = None
@@ -85,17 +86,17 @@ class JointLoadControllerNode(Node):
         self.create_timer(1.0 / self.params.rate, self._tick)
         publish_diagnostics(self, lambda: {
             'cycles': self.cycles, 'late_cycles': self.late, 'held_cycles': self.held,
-            'active': self.ctl.active,
+            'active': self.ctl.active, 'bandwidth_cap': round(self.ctl.bandwidth_cap, 2),
             'abort_reason': self.ctl.abort_reason, 'gain': list(np.round(self.ctl.gain, 9))})
         self.get_logger().info(f'load protocol {self.lp.name!r} ({self.lp.duration:.1f} s), '
                                f'adaptive {self.params.adaptive}, {self.params.rate:g} Hz')
 
     def _on_wrench(self, data: bytes) -> None:
         try:
-            _, w = read_spatial(data, WrenchStamped)
+            stamp, w = read_spatial(data, WrenchStamped)
         except WireError:
             return
-        self._wrench, self._t_wrench = w, time.monotonic()
+        self._wrench, self._t_wrench, self._stamp_wrench = w, time.monotonic(), stamp
 
     def _on_pose(self, data: bytes) -> None:
         try:
@@ -131,7 +132,8 @@ class JointLoadControllerNode(Node):
                 self.target = target
                 self.q, self.u = self.ctl.update(
                     target, rate, -self._wrench,
-                    offset_from_cor_pose(self.T_home_cor, self._T_cor))
+                    offset_from_cor_pose(self.T_home_cor, self._T_cor),
+                    input_age=now - self._stamp_wrench + 1.0 / self.params.rate)
                 if not self.ctl.active:
                     self._abort(self.ctl.abort_reason)
         elif self.ctl.active and tp is not None and tp > self.lp.duration:
