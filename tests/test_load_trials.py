@@ -140,3 +140,36 @@ def test_cli_rejects_bad_arguments(tmp_path, capsys):
     assert lt.main(['--protocol', 'flexion_ry_7p5Nm', '--out', str(tmp_path),
                     '--specimen', str(bad)]) == 2
     assert 'axes.y' in capsys.readouterr().err
+
+
+SHORT_DOC = {'kind': 'joint_load', 'name': 'flexion_short', 'primary': 'ry',
+             'modes': {'ry': 'load'}, 'move_time': 0.5, 'preconditioning_cycles': 1,
+             'phases': [{'name': 'flexion', 'pause_before': 0.5, 'pause_after': 0.2,
+                         'cycles': 1, 'axes': {'ry': {'waveform': 'sine', 'amplitude': 4.0,
+                                                      'frequency': 0.25}}}]}
+
+
+def test_robustness_and_table_commands_write_their_tables(tmp_path, capsys):
+    proto = tmp_path / 'short.yaml'
+    proto.write_text(yaml.safe_dump(SHORT_DOC))
+    assert lt.robustness_main(['--out', str(tmp_path / 'rob'), '--protocol', str(proto),
+                               '--n', '1', '--seed', '3']) == 0
+    rows = json.loads((tmp_path / 'rob' / 'robustness.json').read_text())
+    assert [r['controller'] for r in rows] == ['adaptive', 'fixed']
+    assert rows[0]['specimen'] == rows[1]['specimen'] == 'random-3-0'
+    spec = yaml.safe_load((tmp_path / 'rob' / 'random-3-0' / 'specimen.yaml').read_text())
+    assert spec['name'] == 'random-3-0' and 'factors' in spec['description']
+    text = (tmp_path / 'rob' / 'robustness.txt').read_text()
+    assert 'adaptive has the lower off-axis score' in text and 'of 1 specimens' in text
+    assert lt.table_main(['--out', str(tmp_path / 't'), '--tests', str(proto),
+                          '--controller', 'adaptive', '--follower-load', '0']) == 0
+    table = (tmp_path / 't' / 'table43.txt').read_text().splitlines()
+    assert table[0].split()[:3] == ['test', 'follower', 'ctl'] and len(table) == 4
+    row = json.loads((tmp_path / 't' / 'table43.json').read_text())[0]
+    assert row['controller'] == 'adaptive' and set(row['rms_load_error']) == set(lt.AXES)
+    assert f'{row["rms_load_error"]["ry"]:11.4f}' in table[2]
+
+
+def test_off_axis_score():
+    assert lt.off_axis_score({'off_axis_force': 0.25, 'off_axis_moment': 0.03}) == 1.0
+    assert lt.off_axis_score({'off_axis_force': 1.0, 'off_axis_moment': 0.0}) == 2.0

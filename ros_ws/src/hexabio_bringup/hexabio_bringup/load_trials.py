@@ -441,11 +441,11 @@ def table_main(argv: list[str] | None = None) -> int:
         for F in (float(v) for v in comma_list(args.follower_load)):
             lp = load_load_protocol(name, F)
             for c in comma_list(args.controller):
-                out = args.out / f'{name}_F{F:.0f}' / c
+                out = args.out / f'{lp.name}_F{F:.0f}' / c
                 r = run_load_trial(lp, specimen, c, out, rig=rig)
                 if not r['complete']:
                     r = {'error': 'aborted: ' + '; '.join(r['aborts'])}
-                r.update(test=name, follower_load=F, controller=c)
+                r.update(test=lp.name, follower_load=F, controller=c)
                 rows.append(r)
                 print(format_table([r]).splitlines()[2], flush=True)
     text = format_table(rows)
@@ -498,24 +498,13 @@ def robustness_main(argv: list[str] | None = None) -> int:
                 row['error'] = 'aborted: ' + '; '.join(r['aborts'])
             else:
                 e = r['rms_load_error']
-                row.update(stable=not r['run'].get('load_control_aborted'),
-                           rms_load_error=e, primary_percent=100 * r['primary_rms_error_fraction'],
+                row.update(rms_load_error=e, primary_percent=100 * r['primary_rms_error_fraction'],
                            rom_error_percent=100 * (r['rom_error_fraction'] or 0.0),
                            off_axis_force=max(e[a] for a in off if a in 'xyz'),
                            off_axis_moment=max(e[a] for a in off if a not in 'xyz'))
             rows.append(row)
             print(_robust_line(row), flush=True)
-    lines = [_robust_line(r) for r in rows]
-    by = {c: [r for r in rows if r['controller'] == c] for c in comma_list(args.controller)}
-    if 'adaptive' in by and 'fixed' in by:
-        pairs = [(a, f) for a, f in zip(by['adaptive'], by['fixed'])
-                 if 'error' not in a and 'error' not in f]
-        better = sum(a['off_axis_force'] <= f['off_axis_force']
-                     and a['off_axis_moment'] <= f['off_axis_moment'] for a, f in pairs)
-        lines.append(f'adaptive lower on both off-axis maxima for {better} of {len(pairs)} '
-                     f'specimens; completed: adaptive '
-                     f'{sum("error" not in r for r in by["adaptive"])}/{len(by["adaptive"])},'
-                     f' fixed {sum("error" not in r for r in by["fixed"])}/{len(by["fixed"])}')
+    lines = [_robust_line(r) for r in rows] + robustness_summary(rows)
     text = '\n'.join(lines)
     (args.out / 'robustness.txt').write_text(text + '\n')
     (args.out / 'robustness.json').write_text(json.dumps(rows, indent=2))
@@ -523,9 +512,40 @@ def robustness_main(argv: list[str] | None = None) -> int:
     return 0
 
 
+# the issue's off-axis targets, N and N*m: a trial's off-axis score is the larger of its
+# worst force and worst moment error, each over its target (<= 1 meets both)
+OFF_AXIS_TARGETS = (0.5, 0.03)
+
+
+def off_axis_score(row: dict) -> float:
+    return max(row['off_axis_force'] / OFF_AXIS_TARGETS[0],
+               row['off_axis_moment'] / OFF_AXIS_TARGETS[1])
+
+
+def robustness_summary(rows: list[dict]) -> list[str]:
+    '''Lines comparing adaptive and fixed per specimen (rows of robustness_main).'''
+    by: dict[str, dict[str, dict]] = {}
+    for r in rows:
+        by.setdefault(r['controller'], {})[r['specimen']] = r
+    out = []
+    for c, rs in by.items():
+        done = [r for r in rs.values() if 'error' not in r]
+        meets = sum(off_axis_score(r) <= 1 and r['primary_percent'] <= 2 for r in done)
+        out.append(f'{c}: completed {len(done)}/{len(rs)}, meets the off-axis (0.5 N, '
+                   f'0.03 N*m) and primary (2 %) targets on {meets}')
+    if 'adaptive' in by and 'fixed' in by:
+        pairs = [(a, by['fixed'][n]) for n, a in by['adaptive'].items()
+                 if n in by['fixed'] and 'error' not in a]
+        better = sum('error' in f or off_axis_score(a) < off_axis_score(f) for a, f in pairs)
+        out.append(f'adaptive has the lower off-axis score (max of force / 0.5 N and moment '
+                   f'/ 0.03 N*m) on {better} of {len(pairs)} specimens it completed '
+                   f'(a fixed-gain abort counts as worse)')
+    return out
+
+
 def _robust_line(r: dict) -> str:
     if 'error' in r:
         return f'{r["specimen"]:18s} {r["controller"]:>8s} FAILED: {r["error"]}'
     return (f'{r["specimen"]:18s} {r["controller"]:>8s} off-axis max {r["off_axis_force"]:.3f}'
-            f' N {r["off_axis_moment"]:.4f} N*m, primary {r["primary_percent"]:.2f} %, ROM '
-            f'error {r["rom_error_percent"]:.2f} %{"" if r["stable"] else " ABORTED"}')
+            f' N {r["off_axis_moment"]:.4f} N*m (score {off_axis_score(r):.2f}), primary '
+            f'{r["primary_percent"]:.2f} %, ROM error {r["rom_error_percent"]:.2f} %')
