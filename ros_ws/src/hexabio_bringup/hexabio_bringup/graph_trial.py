@@ -151,8 +151,15 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
     specs = [replace(s, parameters={**s.parameters, **loaded['servo']})
              if s.executable == 'leg_servo' else s for s in specs]
     mode = 'composed' if args.composed else 'processes'
+    return _run(specs, lambda: TrialRunner(loaded['rig'], loaded['protocol'],
+                                           metadata['trial_id'], args.settle),
+                out, mode, progress)
+
+
+def _run(specs, make_runner, out, mode: str, progress) -> dict[str, Any]:
+    '''Start the graph, wait until it streams, run the trial runner's schedule; stats.'''
     rclpy.init()
-    runner = TrialRunner(loaded['rig'], loaded['protocol'], metadata['trial_id'], args.settle)
+    runner = make_runner()
     executor = make_executor()
     executor.add_node(runner)
     spin = BackgroundSpin(executor)
@@ -191,27 +198,8 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
                            'params_json': params.model_dump_json()},
                           'hexabio_control.nodes.joint_load_controller_node:'
                           'JointLoadControllerNode'))
-    rclpy.init()
-    runner = TrialRunner(default_rig(), lp.targets, metadata['trial_id'], settle,
-                         setpoints=False)
-    executor = make_executor()
-    executor.add_node(runner)
-    spin = BackgroundSpin(executor)
-    wall0 = time.monotonic()
-    try:
-        with Graph(specs, log_dir=out / 'logs', mode=mode) as graph:
-            graph.wait_ready(_READY_TIMEOUT)
-            _wait_streams(runner, graph)
-            stats = runner.stream(progress)
-            time.sleep(0.3)
-            stats['diagnostics'] = dict(runner.diagnostics)
-            stats['faults'] = runner.faults[:50]
-            stats['exit_codes'] = graph.stop()
-    finally:
-        spin.stop()
-        runner.destroy_node()
-        rclpy.try_shutdown()
-    stats['wall_time'] = time.monotonic() - wall0
+    stats = _run(specs, lambda: TrialRunner(default_rig(), lp.targets, metadata['trial_id'],
+                                            settle, setpoints=False), out, mode, progress)
     jl = stats['diagnostics'].get('joint_load_controller', {})
     stats['load_control_aborted'] = bool(stats.get('aborted'))
     stats['load_control_abort_reason'] = stats.get('aborted') or ''

@@ -46,8 +46,8 @@ import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationError
 import yaml
 
-from .protocol import (_pydantic_fields, AXES, DEFAULT_LIMITS, Protocol, protocol_from_dict,
-                       ProtocolError, ProtocolLimits, UNITS)
+from .protocol import (_pydantic_fields, AXES, DEFAULT_LIMITS, Positive, Protocol,
+                       protocol_from_dict, ProtocolError, ProtocolLimits, UNITS)
 
 # hexabio_msgs/msg/LoadControlStatus constants (mirrored; tested)
 MODE_POSITION = 0
@@ -56,10 +56,7 @@ MODE_UNCONSTRAINED = 2
 MODES = {'position': MODE_POSITION, 'load': MODE_LOAD, 'unconstrained': MODE_UNCONSTRAINED}
 LOAD_UNITS = ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
 PosVec6 = Annotated[list[Positive], Field(min_length=6, max_length=6)]
-Vec6 = Annotated[list[Finite], Field(min_length=6, max_length=6)]
 
 
 class _Strict(BaseModel):
