@@ -440,6 +440,8 @@ def table_main(argv: list[str] | None = None) -> int:
     for name in comma_list(args.tests):
         for F in (float(v) for v in comma_list(args.follower_load)):
             lp = load_load_protocol(name, F)
+            if F > 0 and lp.primary == 2:  # a follower load on the compression test is
+                continue                   # more of the same axial load: skipped
             for c in comma_list(args.controller):
                 out = args.out / f'{lp.name}_F{F:.0f}' / c
                 r = run_load_trial(lp, specimen, c, out, rig=rig)
