@@ -263,11 +263,12 @@ def position_baseline(lp, specimen):
             wf['amplitude'] = float(window_motion.max() if sgn > 0 else window_motion.min())
         phases.append(dict(ph, axes={AXES[i]: wf}))
     modes = {a: 'position' for a in AXES}
-    if lp.follower_load > 0:
+    follower = lp.follower_load if i != 2 else 0.0  # an axial test positions z itself
+    if follower > 0:
         modes['z'] = 'unconstrained'
     doc = {'kind': 'joint_load', 'name': f'{spec.name}_position', 'primary': AXES[i],
            'description': f'position-control baseline of {spec.name}', 'modes': modes,
-           'follower_load': lp.follower_load, 'move_time': spec.move_time,
+           'follower_load': follower, 'move_time': spec.move_time,
            'preconditioning_cycles': spec.preconditioning_cycles, 'phases': phases}
     return load_protocol_from_dict(doc, f'{lp.source} (position baseline)')
 
