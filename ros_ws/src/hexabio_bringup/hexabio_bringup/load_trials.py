@@ -445,9 +445,13 @@ def table_main(argv: list[str] | None = None) -> int:
                 continue                   # more of the same axial load: skipped
             for c in comma_list(args.controller):
                 out = args.out / f'{lp.name}_F{F:.0f}' / c
-                r = run_load_trial(lp, specimen, c, out, rig=rig)
-                if not r['complete']:
-                    r = {'error': 'aborted: ' + '; '.join(r['aborts'])}
+                try:  # one trial that cannot run must not cost the table
+                    r = run_load_trial(lp, specimen, c, out, rig=rig)
+                except (ValueError, RuntimeError) as err:
+                    r = {'error': f'{type(err).__name__}: {err}'}
+                else:
+                    if not r['complete']:
+                        r = {'error': 'aborted: ' + '; '.join(r['aborts'])}
                 r.update(test=lp.name, follower_load=F, controller=c)
                 rows.append(r)
                 print(format_table([r]).splitlines()[2], flush=True)
