@@ -167,6 +167,7 @@ def test_default_params_are_valid_and_ordered():
 
 @pytest.mark.parametrize('values, field', [
     (dict(bandwidth_min=50.0), 'initial_bandwidth'),
+    (dict(filter_cutoff=125.0), 'filter_cutoff'),
     (dict(initial_bandwidth=100.0), 'initial_bandwidth'),
     (dict(gain_min=[1.0] * 6), 'gain_min.x'),
     (dict(gain_max=[2e-2, 2e-2, 2e-3, 20.0, 20.0, 1e-5]), 'gain_min.rz'),

@@ -121,6 +121,8 @@ class JointLoadParams(_Strict):
 
     @model_validator(mode='after')
     def _ordered(self):
+        if not self.filter_cutoff < 0.5 * self.rate:
+            raise ValueError('filter_cutoff: must be below half the rate (Nyquist)')
         if not self.bandwidth_min <= self.initial_bandwidth <= self.bandwidth_max:
             raise ValueError('initial_bandwidth: must lie in [bandwidth_min, bandwidth_max]')
         for i, a in enumerate(AXES):
@@ -308,8 +310,7 @@ class JointLoadController:
     def reset(self) -> None:
         self.bandwidth = np.full(6, self.p.initial_bandwidth)
         self._age = self.dt
-        self.bandwidth_cap = min(self.p.bandwidth_max,
-                                 self.p.delay_margin / (self.p.loop_delay + self._age))
+        self.bandwidth_cap = self._cap()
         self.compliance = self._c0.copy()
         self.gain = self._gain()
         self.q_cmd = np.zeros(6)
@@ -360,8 +361,7 @@ class JointLoadController:
         lowers the bandwidth cap (see JointLoadParams.delay_margin).'''
         age = self.dt if input_age is None else max(float(input_age), 0.0)
         self._age = max(age, self._age * self._age_decay)  # slow to forget a late sample
-        self.bandwidth_cap = min(self.p.bandwidth_max,
-                                 self.p.delay_margin / (self.p.loop_delay + self._age))
+        self.bandwidth_cap = self._cap()
         if not self.active:
             return self.q_cmd, np.zeros(6)
         if not (np.isfinite(load).all() and np.isfinite(offset).all()):
@@ -444,6 +444,9 @@ class JointLoadController:
         self._sum_e[:] = 0.0
         self._crossings[:] = 0
         self._win_L0, self._win_q0 = Lf.copy(), q.copy()
+
+    def _cap(self) -> float:
+        return min(self.p.bandwidth_max, self.p.delay_margin / (self.p.loop_delay + self._age))
 
     def _gain(self) -> np.ndarray:
         if not self.p.adaptive:
