@@ -190,9 +190,11 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
     watchdog: the rig's stale-command watchdog, s (None: the sim parameter file's).'''
     from hexabio_kinematics import default_rig
     specs = default_specs(specimen_file=specimen_file, record_to=str(bag), metadata=metadata)
+    rig_parameters = {'publish_wrench_truth': True}
     if watchdog is not None:
-        specs = [replace(s, parameters={**s.parameters, 'watchdog_timeout': float(watchdog)})
-                 if s.executable == 'sim_rig' else s for s in specs]
+        rig_parameters['watchdog_timeout'] = float(watchdog)
+    specs = [replace(s, parameters={**s.parameters, **rig_parameters})
+             if s.executable == 'sim_rig' else s for s in specs]
     specs.append(NodeSpec('hexabio_control', 'joint_load_controller',
                           {'protocol': lp.source, 'follower_load': float(lp.follower_load),
                            'params_json': params.model_dump_json()},

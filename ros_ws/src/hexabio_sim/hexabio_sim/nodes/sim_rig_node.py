@@ -44,6 +44,9 @@ class SimRigNode(Node):
         specimen_file = declare(self, 'specimen_file', '',
                                 'specimen YAML; empty = the default linear specimen')
         self.rate = declare(self, 'rate', 1000.0, 'publish and control rate, Hz')
+        self.wrench_truth = declare(self, 'publish_wrench_truth', False,
+                                    'also publish sim/specimen_wrench_true (1 kHz; joint load '
+                                    'trials report against it)')
         watchdog = declare(self, 'watchdog_timeout', 0.0,
                            'stale-command watchdog, s; 0 = the sim parameter file\'s')
         dead_mass = declare(self, 'dead_mass', 0.0,
@@ -70,7 +73,8 @@ class SimRigNode(Node):
         self.pub_truth = self.create_publisher(PoseStamped, TOPICS['sim_specimen_pose_true'],
                                                QOS_STREAM)
         self.pub_truth_wrench = self.create_publisher(
-            WrenchStamped, TOPICS['sim_specimen_wrench_true'], QOS_STREAM)
+            WrenchStamped, TOPICS['sim_specimen_wrench_true'], QOS_STREAM) \
+            if self.wrench_truth else None
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
         self.create_subscription(LegCommands, TOPICS['legs_command'], self._on_command,
                                  QOS_CONTROL, raw=True)
@@ -140,8 +144,9 @@ class SimRigNode(Node):
             self.pub_wrench.publish(wrench_bytes(s.wrench_load_cell, stamp, frame_lc))
             self.pub_truth.publish(pose_bytes(self.core.true_specimen_pose(), stamp,
                                               frame_base))
-            self.pub_truth_wrench.publish(wrench_bytes(self.core.true_specimen_wrench(), stamp,
-                                                       FRAMES['specimen_cor']))
+            if self.pub_truth_wrench is not None:
+                self.pub_truth_wrench.publish(wrench_bytes(self.core.true_specimen_wrench(),
+                                                           stamp, FRAMES['specimen_cor']))
             if (s.status, s.fault) != last_status:
                 last_status = (s.status, s.fault)
                 if s.fault:
