@@ -200,13 +200,8 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
                            'params_json': params.model_dump_json()},
                           'hexabio_control.nodes.joint_load_controller_node:'
                           'JointLoadControllerNode'))
-    stats = _run(specs, lambda: TrialRunner(default_rig(), lp.targets, metadata['trial_id'],
-                                            settle, setpoints=False), out, mode, progress)
-    jl = stats['diagnostics'].get('joint_load_controller', {})
-    stats['load_control_aborted'] = bool(stats.get('aborted'))
-    stats['load_control_abort_reason'] = stats.get('aborted') or ''
-    stats['load_control_final_gain'] = jl.get('gain')
-    return stats
+    return _run(specs, lambda: TrialRunner(default_rig(), lp.targets, metadata['trial_id'],
+                                           settle, setpoints=False), out, mode, progress)
 
 
 def _wait_streams(runner: TrialRunner, graph: Graph, timeout: float = 30.0) -> None:

@@ -35,7 +35,6 @@ import uuid
 
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
-from scipy.spatial.transform import Rotation
 
 from hexabio_control.joint_load import available_load_protocols, load_load_protocol
 
@@ -114,6 +113,8 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
     from hexabio_bringup.report import _json_ready, _trial_start
     from hexabio_control.joint_load import MODE_POSITION
     from hexabio_control.protocol import EVENT_ABORT
+    from hexabio_kinematics.transforms import poses_from_xyzrpy
+    from hexabio_sim.specimen import displacement
 
     ref = reference or lp
     series = read_series(bag)
@@ -127,7 +128,7 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
     sos = butter(2, filter_cutoff, fs=fs, output='sos')
     L_f = sosfiltfilt(sos, L_raw, axis=0) if len(t) > 20 else L_raw
     tp = (pose['stamp_ns'] - t0) * 1e-9
-    delta = _deformation(specimen.T_base_neutral, pose)
+    delta = displacement(specimen.T_base_neutral, poses_from_xyzrpy(pose['xyzrpy']))
     delta = np.array([np.interp(t, tp, delta[:, i]) for i in range(6)]).T
     if rig is not None:  # the sensing hub -> specimen mount deflection, known from the rig
         delta_hub = delta
@@ -155,7 +156,8 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
         'modes': {a: ('held' if held[i] else ('load' if i == ref.primary else 'unconstrained'))
                   for i, a in enumerate(AXES)},
         'primary': AXES[ref.primary], 'follower_load': ref.follower_load,
-        'complete': complete, 'aborts': aborts, 'analysed_window': list(window), 'units': dict(zip(AXES, UNITS)),
+        'complete': complete, 'aborts': aborts, 'analysed_window': list(window),
+        'units': dict(zip(AXES, UNITS)),
         'rms_load_error': rms(L_f - target), 'rms_load_error_raw': rms(L_raw - target),
         'peak_target_load': float(np.max(np.abs(target[m, ref.primary]))),
     }
@@ -191,22 +193,12 @@ def fixture_deflection(rig, wrench_cor: np.ndarray) -> np.ndarray:
     wrench on the platform (N, 6) at the COR, COR axes: the platform assembly's sensing-path
     compliance of the rig file (Ad(T_pc^-1) C_ps w_p, first order). The sensing frame measures
     the hub, so a lab adds this to the measured COR motion (the rig's compliance correction);
-    at 300 N axial it is ~2 % of an ovine FSU's compression.'''
+    the default rig's is ~0.01 um at 300 N axial, far below an ovine FSU's 0.4 mm.'''
     from hexabio_kinematics.transforms import force_transform, motion_transform
     T_pc = np.asarray(rig.T_platform_cor)
     A = motion_transform(np.linalg.inv(T_pc)) @ np.asarray(rig.platform_compliance_sensing) \
         @ force_transform(T_pc)
     return np.asarray(wrench_cor) @ A.T
-
-
-def _deformation(T_neutral: np.ndarray, pose: dict) -> np.ndarray:
-    '''Deformation coordinates (N, 6) of PoseStamped columns (hexabio_sim.specimen).'''
-    from hexabio_kinematics.transforms import poses_from_xyzrpy
-    T = poses_from_xyzrpy(pose['xyzrpy'])
-    Rn = T_neutral[:3, :3]
-    p = (T[:, :3, 3] - T_neutral[:3, 3]) @ Rn
-    rv = Rotation.from_matrix(np.einsum('ji,njk->nik', Rn, T[:, :3, :3])).as_rotvec()
-    return np.hstack([p, rv])
 
 
 def _plot(out_dir, t, L, target, delta, window, t_id, d_id, r_id, i, held, title) -> None:
@@ -252,15 +244,15 @@ def position_baseline(lp, specimen):
     spec = lp.spec
     i = lp.primary
     _, d = ideal_response(lp, specimen)
-    window_motion = d[:, i]
+    motion = d[:, i]  # the whole trial's
     phases = []
     for ph in spec.phases:
         wf = dict(ph['axes'][AXES[i]])
         sgn = np.sign(wf['amplitude'])
         if wf['waveform'] in ('sine', 'triangle'):
-            wf['amplitude'] = float(0.5 * (window_motion.max() - window_motion.min()))
+            wf['amplitude'] = float(0.5 * (motion.max() - motion.min()))
         else:
-            wf['amplitude'] = float(window_motion.max() if sgn > 0 else window_motion.min())
+            wf['amplitude'] = float(motion.max() if sgn > 0 else motion.min())
         phases.append(dict(ph, axes={AXES[i]: wf}))
     modes = {a: 'position' for a in AXES}
     follower = lp.follower_load if i != 2 else 0.0  # an axial test positions z itself

@@ -19,7 +19,8 @@ from scipy.spatial.transform import Rotation
 
 from hexabio_bringup.bag import BagWriter, TOPICS, typestore
 from hexabio_bringup.cdr import FixedLayout
-from hexabio_control.joint_load import LoadProtocol
+from hexabio_control.joint_load import (JointLoadController, JointLoadParams, LoadProtocol,
+                                        offset_from_cor_pose)
 from hexabio_control.protocol import (EVENT_ABORT, EVENT_TRIAL_END, EVENT_TRIAL_START,
                                      platform_setpoint)
 from hexabio_control.redundant_force import leg_length_and_rate, RedundantForceController
@@ -312,7 +313,6 @@ class _LoadLoop:
     HOLD_AFTER_ABORT = 0.5  # s the trial goes on holding after an abort
 
     def __init__(self, rig, cfg: OfflineConfig, protocol):
-        from hexabio_control.joint_load import JointLoadController, JointLoadParams
         self.rig, self.every = rig, cfg.load_every
         params = cfg.joint_load or JointLoadParams()
         if abs(params.rate * cfg.load_every - cfg.servo.rate) > 1e-6 * cfg.servo.rate:
@@ -325,7 +325,6 @@ class _LoadLoop:
         self.t_abort = None
 
     def setpoint(self, k: int, tp: float, target, target_rate, e):
-        from hexabio_control.joint_load import offset_from_cor_pose
         if tp >= 0.0 and k % self.every == 0:
             if not self.ctl.active and self.t_abort is None:
                 self.ctl.start(self.q)

@@ -44,10 +44,10 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationError
-import yaml
 
 from .protocol import (_pydantic_fields, AXES, DEFAULT_LIMITS, Positive, Protocol,
-                       protocol_from_dict, ProtocolError, ProtocolLimits, UNITS)
+                       protocol_from_dict, ProtocolError, ProtocolLimits, read_protocol_file,
+                       UNITS)
 
 # hexabio_msgs/msg/LoadControlStatus constants (mirrored; tested)
 MODE_POSITION = 0
@@ -245,12 +245,7 @@ def load_load_protocol(arg: str | Path, follower_load: float | None = None,
         if not path.exists():
             raise ProtocolError(str(arg), [('<name>', 'no such load protocol; shipped: '
                                             + ', '.join(available_load_protocols()))])
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise ProtocolError(str(path), [('<file>', err.strerror or str(err))]) from None
-    except yaml.YAMLError as err:
-        raise ProtocolError(str(path), [('<file>', f'not valid YAML: {err}')]) from None
+    data = read_protocol_file(path)
     if follower_load is not None and isinstance(data, dict):
         data = dict(data, follower_load=follower_load)
     return load_protocol_from_dict(data, str(path), **limits)

@@ -571,18 +571,23 @@ def protocol_from_dict(data: Any, source: str = '<dict>',
     return Protocol(spec, source=source)
 
 
-def load_protocol(path: str | Path, limits: ProtocolLimits = DEFAULT_LIMITS) -> Protocol:
-    '''Load and validate a YAML protocol file; raises ProtocolError naming the field.'''
+def read_protocol_file(path: str | Path) -> Any:
+    '''The parsed YAML of a protocol file; ProtocolError ('<file>') when it cannot be read
+    or parsed.'''
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as err:
         raise ProtocolError(str(path), [('<file>', f'cannot read: {err.strerror}')]) from None
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise ProtocolError(str(path), [('<file>', f'not valid YAML: {err}')]) from None
-    return protocol_from_dict(data, str(path), limits)
+
+
+def load_protocol(path: str | Path, limits: ProtocolLimits = DEFAULT_LIMITS) -> Protocol:
+    '''Load and validate a YAML protocol file; raises ProtocolError naming the field.'''
+    return protocol_from_dict(read_protocol_file(path), str(path), limits)
 
 
 def _protocol_dir() -> Path:

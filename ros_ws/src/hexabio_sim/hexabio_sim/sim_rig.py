@@ -209,9 +209,9 @@ class SimRig(HardwareInterface):
             self._idle += self._cycle
         if not self._constant_specimen:
             # internal states over the last cycle (about dt), then its model for this one
-            self.specimen.advance(self.true_specimen_pose(), self._x[ph.X_VCOR:ph.X_VCOR + 6],
-                                  dt)
-            self._refresh_specimen()
+            T_cor = self.true_specimen_pose()
+            self.specimen.advance(T_cor, self._x[ph.X_VCOR:ph.X_VCOR + 6], dt)
+            self._refresh_specimen(T_cor)
         if self._leg7 is not None:
             self._step_redundant(dt, command)
         n = max(1, round(dt * self._rate))
@@ -321,10 +321,12 @@ class SimRig(HardwareInterface):
         self._status = status
         self._fault = fault
 
-    def _refresh_specimen(self) -> None:
-        """The specimen's local linear model at the current state, into the step's inputs."""
-        c, K, D = self.specimen.linearization(self.true_specimen_pose(),
-                                              self._x[ph.X_VCOR:ph.X_VCOR + 6])
+    def _refresh_specimen(self, T_cor: np.ndarray | None = None) -> None:
+        """The specimen's local linear model at the current state (T_cor: its COR pose, when
+        the caller has it), into the step's inputs."""
+        c, K, D = self.specimen.linearization(
+            self.true_specimen_pose() if T_cor is None else T_cor,
+            self._x[ph.X_VCOR:ph.X_VCOR + 6])
         self._inp[ph.I_WSPEC:ph.I_WSPEC + 6] = c + self._external
         self._model.mats[ph.M_KSPEC] = K
         self._model.mats[ph.M_DSPEC] = D

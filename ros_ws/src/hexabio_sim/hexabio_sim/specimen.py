@@ -35,12 +35,14 @@ class SpecimenError(ValueError):
 
 
 def displacement(T_base_neutral: npt.ArrayLike, T_base_cor: npt.ArrayLike) -> np.ndarray:
-    """Deformation coordinates (6,) of the COR pose from neutral: [m; rad], neutral axes."""
+    """Deformation coordinates (6,) of the COR pose from neutral: [m; rad], neutral axes.
+
+    T_base_cor may be a stack (N, 4, 4): then (N, 6), one row per pose."""
     Tn = np.asarray(T_base_neutral, dtype=float)
     T = np.asarray(T_base_cor, dtype=float)
     Rn = Tn[:3, :3]
-    return np.concatenate([Rn.T @ (T[:3, 3] - Tn[:3, 3]),
-                           Rotation.from_matrix(Rn.T @ T[:3, :3]).as_rotvec()])
+    return np.concatenate([(T[..., :3, 3] - Tn[:3, 3]) @ Rn,
+                           Rotation.from_matrix(Rn.T @ T[..., :3, :3]).as_rotvec()], axis=-1)
 
 
 def pose_from_displacement(T_base_neutral: npt.ArrayLike, delta: npt.ArrayLike) -> np.ndarray:
