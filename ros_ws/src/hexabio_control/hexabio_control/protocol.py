@@ -196,8 +196,27 @@ class Hold(_Strict):
         return [0.0, self.duration], [self.amplitude, self.amplitude]
 
 
-WAVEFORMS = ('haversine', 'sine', 'triangle', 'ramp_hold', 'hold')
-Waveform = Annotated[Union[Haversine, Sine, Triangle, RampHold, Hold],
+class Table(_Strict):
+    '''A sampled trajectory (e.g. a recorded joint motion): values[k] at k * dt s of the
+    cycle, linear in between; one cycle lasts (len(values) - 1) * dt.'''
+
+    waveform: Literal['table']
+    dt: Positive  # s between samples
+    values: Annotated[list[Finite], Field(min_length=2)]  # m or rad from the start pose
+
+    @property
+    def period(self) -> float:
+        return (len(self.values) - 1) * self.dt
+
+    def extremes(self) -> tuple[float, float]:
+        return min(self.values), max(self.values)
+
+    def knots(self) -> tuple[list[float], list[float]]:
+        return [k * self.dt for k in range(len(self.values))], list(self.values)
+
+
+WAVEFORMS = ('haversine', 'sine', 'triangle', 'ramp_hold', 'hold', 'table')
+Waveform = Annotated[Union[Haversine, Sine, Triangle, RampHold, Hold, Table],
                      Field(discriminator='waveform')]
 
 
@@ -524,13 +543,13 @@ def _check_limits(spec: ProtocolSpec, limits: ProtocolLimits,
             lim, step = limits.max_offset[i], limits.max_step[i]
             lo, hi = (spec.start_pose[i] + e for e in wf.extremes())
             if max(-lo, hi) > lim:
-                errors.append((f'{path}.amplitude', f'{a} reaches {lo:g} .. {hi:g} {u} '
+                errors.append((f'{path}.{_amplitude_field(wf)}', f'{a} reaches {lo:g} .. {hi:g} {u} '
                                f'(start_pose + waveform), beyond the limit +-{lim:g} {u}'))
             term = _term(i, wf)
             first = _term_scalar(term, 0.0)[0]
             last = _end_value(term, wf, motion)
             if abs(first) > step:
-                field = 'phase' if isinstance(wf, Sine) else 'amplitude'
+                field = 'phase' if isinstance(wf, Sine) else _amplitude_field(wf)
                 errors.append((f'{path}.{field}', f'the {wf.waveform} starts at {first:g} {u} '
                                f'from the start pose: a step beyond max_step {step:g} {u}'))
             if abs(last) > step and abs(last - first) > step:  # else reported just above
@@ -551,7 +570,12 @@ def _end_value(term: tuple, wf: Any, motion: float) -> float:
 
 
 def _rate_field(wf: Any) -> str:
-    return {'ramp_hold': 'ramp_time', 'hold': 'amplitude'}.get(wf.waveform, 'frequency')
+    return {'ramp_hold': 'ramp_time', 'hold': 'amplitude', 'table': 'values'}.get(
+        wf.waveform, 'frequency')
+
+
+def _amplitude_field(wf: Any) -> str:
+    return 'values' if isinstance(wf, Table) else 'amplitude'
 
 
 def protocol_from_dict(data: Any, source: str = '<dict>',
