@@ -1,0 +1,274 @@
+'''Wrist motion reproduction: from wrist angles to platform poses (thesis sec. 5.3.4).
+
+Mounting: the forearm is potted in the fixed reaction mount, the hand (metacarpals) in the
+platform's specimen mount, so the hand moves with the platform.
+
+Registration (``register``): the cadaver's CT gives the anatomical landmarks and the bone-pin
+marker clusters in the CT frame; a static capture in the rig sees the rig's fixture markers
+(known in the base and platform frames) and the RAD (radius) and MET (3rd metacarpal)
+clusters. Cluster fits (anatomy.fit_cluster) carry the ISB forearm and hand frames and the
+wrist centre (landmark COR: the head of the capitate) from the CT into the base frame:
+
+    T_base_forearm = T_base_lab T_lab_ct(RAD) T_ct_forearm
+    T_platform_hand = T_base_platform^-1 T_base_lab T_lab_ct(MET) T_ct_hand
+
+The rig's specimen COR frame of a wrist trial (``T_platform_cor``) is the forearm's axes at
+the wrist centre: protocol offsets [x, y, z, rx, ry, rz] are then about the wrist COR in
+forearm axes (X volar, Y proximal, Z radial).
+
+Fixed-COR replay (the thesis's assumption): a command of wrist angles theta(t) turns the
+hand from its static posture theta0 about the fixed COR, R_forearm_hand = R(theta), so the
+platform moves by the rotation R(theta) R(theta0)^T about the COR and does not translate.
+``WristCommand`` is such a time history; ``protocol_dict`` turns it into a protocol file
+(the 'table' waveform) that the position loop of issue #3 runs in the graph and offline.
+'''
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+from hexabio_kinematics import anatomy
+from hexabio_kinematics.mocap import MarkerData
+from hexabio_kinematics.transforms import xyzrpy_from_poses
+import numpy as np
+import numpy.typing as npt
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation
+
+RIG_MARKERS_BASE = ('BASE1', 'BASE2', 'BASE3', 'BASE4')
+RIG_MARKERS_PLATFORM = ('PLAT1', 'PLAT2', 'PLAT3', 'PLAT4')
+CLUSTER_MARKERS = 4  # markers per bone-pin cluster: RAD1 .. RAD4
+
+
+class RegistrationError(ValueError):
+    '''The CT or the static capture cannot locate the specimen; the message says which.'''
+
+
+def cluster_names(cluster: str, n: int = CLUSTER_MARKERS) -> tuple[str, ...]:
+    return tuple(f'{cluster}{k + 1}' for k in range(n))
+
+
+def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    return T
+
+
+def _fit(reference: Mapping[str, np.ndarray], data: MarkerData, names: Sequence[str],
+         what: str, max_rms: float) -> tuple[np.ndarray, float]:
+    '''Reference -> lab pose from the mean of a static capture, and its marker rms, m.'''
+    missing = [n for n in names if n not in reference]
+    if missing:
+        raise RegistrationError(f'{what}: markers {missing} are not in the reference file')
+    data.require(names)
+    mean = np.stack([data.marker(n).mean(axis=0) for n in names])
+    fit = anatomy.fit_cluster(np.stack([reference[n] for n in names]), mean)
+    rms = float(fit.rms[0])
+    if not rms <= max_rms:
+        raise RegistrationError(f'{what}: cluster fit residual {rms * 1e3:.2f} mm exceeds '
+                                f'{max_rms * 1e3:g} mm (a marker moved or is mislabelled)')
+    return fit.T[0], rms
+
+
+@dataclass(frozen=True)
+class WristRegistration:
+    T_base_forearm: np.ndarray          # (4, 4) ISB forearm frame in the base frame
+    T_platform_hand: np.ndarray         # (4, 4) hand frame in the platform frame
+    cor_base: np.ndarray                # (3,) m, wrist COR in the base frame
+    T_base_platform_static: np.ndarray  # (4, 4) the platform at the static capture
+    T_base_lab: np.ndarray              # (4, 4) motion-capture frame in the base frame
+    residuals: dict                     # m, per fit
+    check: dict                         # the platform markers against the rig's pose
+
+    @property
+    def mount_angles(self) -> np.ndarray:
+        '''[FE, RUD, PS], rad, of the wrist as mounted (the static capture).'''
+        return anatomy.wrist_angles(self.T_base_forearm,
+                                    self.T_base_platform_static @ self.T_platform_hand)
+
+    @property
+    def T_platform_cor(self) -> np.ndarray:
+        '''The wrist COR frame (forearm axes at the COR) in the platform frame.'''
+        return anatomy.invert(self.T_base_platform_static) @ _pose(
+            self.T_base_forearm[:3, :3], self.cor_base)
+
+    def rig(self, rig):
+        '''The rig with its specimen COR at the wrist COR (forearm axes).'''
+        return rig.with_cor(self.T_platform_cor)
+
+    def platform_poses(self, angles: npt.ArrayLike) -> np.ndarray:
+        '''T_base_platform (N, 4, 4) that puts the hand at wrist angles (N, 3), rad, by a
+        rotation about the fixed COR from the static posture.'''
+        R_bf = self.T_base_forearm[:3, :3]
+        dR = R_bf @ anatomy.wrist_rotation(angles) @ anatomy.wrist_rotation(
+            self.mount_angles).T @ R_bf.T
+        D = np.zeros(dR.shape[:-2] + (4, 4))
+        D[..., :3, :3] = dR
+        D[..., :3, 3] = self.cor_base - dR @ self.cor_base
+        D[..., 3, 3] = 1.0
+        return D @ self.T_base_platform_static
+
+    def offsets(self, rig, angles: npt.ArrayLike) -> np.ndarray:
+        '''Protocol offsets (N, 6), m and rad, of the registered rig (``self.rig``) for
+        wrist angles (N, 3).'''
+        T_cor = self.platform_poses(angles) @ self.T_platform_cor
+        T_home_cor = rig.T_home @ self.T_platform_cor
+        return xyzrpy_from_poses(anatomy.invert(T_home_cor) @ T_cor)
+
+    def angles_from_platform(self, T_base_platform: npt.ArrayLike) -> np.ndarray:
+        '''Wrist angles (N, 3), rad, of platform poses (the hand rigid with the platform).'''
+        return anatomy.wrist_angles(self.T_base_forearm,
+                                    np.asarray(T_base_platform) @ self.T_platform_hand)
+
+    def summary(self) -> dict:
+        return {'mount_angles_deg': np.degrees(self.mount_angles).tolist(),
+                'cor_base': self.cor_base.tolist(),
+                'T_platform_cor': self.T_platform_cor.tolist(),
+                'fit_rms_mm': {k: v * 1e3 for k, v in self.residuals.items()},
+                **self.check}
+
+
+def register(ct: Mapping[str, np.ndarray], static: MarkerData,
+             rig_markers_base: Mapping[str, np.ndarray],
+             rig_markers_platform: Mapping[str, np.ndarray], T_base_platform: np.ndarray,
+             max_rms: float = 1.5e-3) -> WristRegistration:
+    '''Locate a cadaver wrist in the rig (module docstring). ct: landmarks and cluster
+    markers in the CT frame, m; static: the static capture in the rig; rig_markers_*: the
+    fixture markers in the base and platform frames, m; T_base_platform: the platform pose
+    the rig held during the capture (its own measurement; the platform markers check it).
+    max_rms: largest cluster residual, m.'''
+    for name in anatomy.FOREARM_LANDMARKS_CUT + anatomy.HAND_LANDMARKS + ('COR',):
+        if name not in ct:
+            raise RegistrationError(f'CT landmark {name!r} missing (have: '
+                                    f'{", ".join(sorted(ct))})')
+    T_lab_base, r_base = _fit(rig_markers_base, static, RIG_MARKERS_BASE, 'rig base markers',
+                              max_rms)
+    T_lab_platform, r_plat = _fit(rig_markers_platform, static, RIG_MARKERS_PLATFORM,
+                                  'rig platform markers', max_rms)
+    T_lab_ct_rad, r_rad = _fit(ct, static, cluster_names('RAD'), 'RAD cluster', max_rms)
+    T_lab_ct_met, r_met = _fit(ct, static, cluster_names('MET'), 'MET cluster', max_rms)
+    T_base_lab = anatomy.invert(T_lab_base)
+    T_ct_forearm = anatomy.forearm_frame({k: ct[k] for k in anatomy.FOREARM_LANDMARKS_CUT})
+    T_ct_hand = anatomy.hand_frame(ct)
+    T_base_platform = np.asarray(T_base_platform, dtype=float)
+    seen = T_base_lab @ T_lab_platform  # the platform as the markers see it
+    check = {'platform_markers_position_mm': float(
+        np.linalg.norm(seen[:3, 3] - T_base_platform[:3, 3]) * 1e3),
+        'platform_markers_angle_deg': float(np.degrees(np.linalg.norm(Rotation.from_matrix(
+            seen[:3, :3].T @ T_base_platform[:3, :3]).as_rotvec())))}
+    T_base_ct_rad = T_base_lab @ T_lab_ct_rad
+    return WristRegistration(
+        T_base_forearm=T_base_ct_rad @ T_ct_forearm,
+        T_platform_hand=anatomy.invert(T_base_platform) @ T_base_lab @ T_lab_ct_met @ T_ct_hand,
+        cor_base=T_base_ct_rad[:3, :3] @ ct['COR'] + T_base_ct_rad[:3, 3],
+        T_base_platform_static=T_base_platform, T_base_lab=T_base_lab,
+        residuals={'base': r_base, 'platform': r_plat, 'RAD': r_rad, 'MET': r_met},
+        check=check)
+
+
+# --- wrist angle commands -------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class WristCommand:
+    '''A wrist-angle trajectory: t (N,) s from the trial start, angles (N, 3) [FE, RUD, PS]
+    rad; ``phases`` (name, start, end) s; the motion is held before t[0] and after t[-1].'''
+
+    name: str
+    t: np.ndarray
+    angles: np.ndarray
+    phases: tuple[tuple[str, float, float], ...]
+
+    def at(self, t: npt.ArrayLike) -> np.ndarray:
+        t = np.clip(np.asarray(t, dtype=float), self.t[0], self.t[-1])
+        return np.stack([np.interp(t, self.t, self.angles[:, i]) for i in range(3)], axis=-1)
+
+    def motion_mask(self, t: npt.ArrayLike) -> np.ndarray:
+        '''True inside the repetitions (not during positioning or pauses).'''
+        t = np.asarray(t, dtype=float)
+        m = np.zeros(t.shape, dtype=bool)
+        for _, a, b in self.phases:
+            m |= (t >= a) & (t < b)
+        return m
+
+    def repetition(self, t: npt.ArrayLike) -> np.ndarray:
+        '''Index of the repetition at t (-1 outside), and its normalised time via phases.'''
+        t = np.asarray(t, dtype=float)
+        k = np.full(t.shape, -1)
+        for i, (_, a, b) in enumerate(self.phases):
+            k[(t >= a) & (t < b)] = i
+        return k
+
+
+def assemble(name: str, cycle: np.ndarray, cycle_time: float, repetitions: int = 3,
+             pause: float = 2.0, positioning_time: float = 2.0, dt: float = 0.01,
+             hold_ps: float | None = 0.0, start: npt.ArrayLike = (0.0, 0.0, 0.0)
+             ) -> WristCommand:
+    '''The robot input of thesis Fig 5.2: from ``start`` (rad: the mounted posture) a
+    smooth positioning move to the cycle's first sample, then ``repetitions`` cycles of
+    ``cycle_time`` s each followed by a ``pause`` s hold, and a move back to ``start``. cycle (n, 3) rad over normalised time 0-1 (its drift end-to-start is
+    removed linearly so that each repetition ends where it began); hold_ps: PS held at this
+    value, rad (None: PS follows the cycle).'''
+    cycle = np.array(cycle, dtype=float)
+    if cycle.ndim != 2 or cycle.shape[1] != 3 or len(cycle) < 4:
+        raise ValueError(f'cycle must be (n >= 4, 3), got {cycle.shape}')
+    if not (cycle_time > 0 and pause >= 0 and positioning_time > 0 and repetitions >= 1
+            and 0 < dt < cycle_time):
+        raise ValueError('assemble: cycle_time, positioning_time > 0; pause >= 0; '
+                         'repetitions >= 1; 0 < dt < cycle_time')
+    u = np.linspace(0.0, 1.0, len(cycle))
+    cycle = cycle - np.outer(u, cycle[-1] - cycle[0])
+    if hold_ps is not None:
+        cycle[:, 2] = hold_ps
+    spline = CubicSpline(u, cycle, axis=0, bc_type='periodic')
+    n_c = int(round(cycle_time / dt))
+    one = spline(np.linspace(0.0, 1.0, n_c + 1))
+    q0 = np.array(start, dtype=float)
+    n_p = int(round(positioning_time / dt))
+    s = np.linspace(0.0, 1.0, n_p + 1)
+    s = s ** 3 * (10 + s * (-15 + 6 * s))  # quintic: zero rate at both ends
+    parts = [q0 + np.outer(s, one[0] - q0)]
+    phases, t = [], n_p * dt
+    hold = np.repeat(one[-1:], int(round(pause / dt)), axis=0)
+    for r in range(repetitions):
+        parts.append(one[1:])
+        phases.append((f'repetition_{r + 1}', t, t + n_c * dt))
+        t += (n_c + len(hold)) * dt
+        parts.append(hold)
+    parts.append(one[-1] + np.outer(s[1:], q0 - one[-1]))  # back to the start posture
+    angles = np.concatenate(parts)
+    return WristCommand(name, np.arange(len(angles)) * dt, angles, tuple(phases))
+
+
+def pure_motion(axis: str, amplitude: tuple[float, float], cycle_time: float = 6.0,
+                n: int = 201, **kw) -> WristCommand:
+    '''FE or RUD alone: one cycle 0 -> +amplitude[1] -> -amplitude[0] -> 0 (rad), a sine per
+    half; the other angles 0. kw: as assemble.'''
+    i = {'FE': 0, 'RUD': 1}[axis]
+    u = np.linspace(0.0, 1.0, n)
+    s = np.sin(2 * np.pi * u)
+    cycle = np.zeros((n, 3))
+    cycle[:, i] = np.where(s >= 0, amplitude[1] * s, amplitude[0] * s)
+    return assemble(f'pure_{axis}', cycle, cycle_time, **kw)
+
+
+def protocol_dict(command: WristCommand, offsets: np.ndarray, move_time: float = 0.0
+                  ) -> dict:
+    '''A protocol document for offsets (N, 6) sampled at command.t (uniform): start_pose
+    the first offset, one phase whose 'table' axes carry the rest (hexabio_control.protocol).
+    Axes that do not move are left out.'''
+    dt = float(command.t[1] - command.t[0])
+    if not np.allclose(np.diff(command.t), dt, rtol=1e-9, atol=1e-12):
+        raise ValueError('protocol_dict: the command must be sampled uniformly')
+    q0 = offsets[0]
+    axes = {}
+    for i, a in enumerate(('x', 'y', 'z', 'rx', 'ry', 'rz')):
+        v = offsets[:, i] - q0[i]
+        if np.abs(v).max() > 1e-12:
+            axes[a] = {'waveform': 'table', 'dt': dt, 'values': [float(x) for x in v]}
+    if not axes:
+        raise ValueError('protocol_dict: the command does not move')
+    return {'schema_version': 1, 'name': command.name,
+            'description': f'wrist replay {command.name}: ' + ', '.join(
+                f'{n} {a:.3f}-{b:.3f} s' for n, a, b in command.phases),
+            'start_pose': [float(x) for x in q0], 'move_time': move_time,
+            'phases': [{'name': 'replay', 'cycles': 1, 'pause_after': 1.0, 'axes': axes}]}
