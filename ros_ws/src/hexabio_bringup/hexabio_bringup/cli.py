@@ -27,6 +27,10 @@ SUBCOMMANDS = {
                     'Table 4.3: the six unconstrained tests, adaptive vs baselines'),
     'load-robustness': ('hexabio_bringup.load_trials:robustness_main',
                         'a load test on random specimens, adaptive vs fixed gain'),
+    'wrist-data': ('hexabio_bringup.wrist_trials:data_main',
+                   'write the synthetic wrist data set: subjects hammering, cadavers'),
+    'wrist-study': ('hexabio_bringup.wrist_trials:study_main',
+                    'Table 5.2, Figs 5.5-5.10: in-vivo wrist motion replayed on cadavers'),
 }
 
 

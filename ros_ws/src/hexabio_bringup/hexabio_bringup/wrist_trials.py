@@ -41,6 +41,7 @@ from hexabio_kinematics.mocap import MarkerData, MocapError, read_c3d, read_land
     read_marker_csv, write_c3d
 
 MOTIONS = ('fe', 'rud', 'hammering')
+CARPAL = ('SCA', 'LUN', 'TRI', 'CAP')  # the carpal bones with pins (MET: the hand)
 WRENCH = f'{NS}/specimen/wrench'  # the load at the COR, COR axes
 D = np.radians
 
@@ -91,18 +92,28 @@ def _manifest(root: Path) -> dict:
 
 # --- 1. in vivo -----------------------------------------------------------------------------
 
-def helical_wander(T_forearm_hand: np.ndarray, min_angle: float) -> dict:
-    '''How far the finite helical axes of a motion wander from their best fixed centre.'''
+def helical_wander(T_forearm_hand: np.ndarray, min_angle: float,
+                   centre: np.ndarray | None = None) -> dict:
+    '''How far the finite helical axes of a motion (the hand in the forearm frame) wander
+    from their best fixed centre (the pivot point) and, if given, from ``centre`` (the fixed
+    COR the replay assumed; forearm frame, m). fixed_centre_residual: how far the motion
+    moves that centre (0 for a rotation about it).'''
     axes = anatomy.helical_axes(T_forearm_hand, min_angle)
     if len(axes.angle) < 2:
         return {'axes': int(len(axes.angle))}
     pivot = anatomy.pivot_point(axes)
     dist = anatomy.distance_to_axes(pivot, axes)
     resid = anatomy.fixed_centre_residual(T_forearm_hand, pivot)
-    return {'axes': int(len(axes.angle)), 'pivot_forearm': pivot.tolist(),
-            'axis_distance_mean': float(dist.mean()), 'axis_distance_max': float(dist.max()),
-            'fixed_centre_residual_rms': float(np.sqrt(np.mean(resid ** 2))),
-            'fixed_centre_residual_max': float(resid.max())}
+    out = {'axes': int(len(axes.angle)), 'pivot_forearm': pivot.tolist(),
+           'axis_distance_mean': float(dist.mean()), 'axis_distance_max': float(dist.max()),
+           'fixed_centre_residual_rms': float(np.sqrt(np.mean(resid ** 2))),
+           'fixed_centre_residual_max': float(resid.max())}
+    if centre is not None:
+        d = anatomy.distance_to_axes(centre, axes)
+        out.update(centre_to_pivot=float(np.linalg.norm(pivot - centre)),
+                   centre_axis_distance_mean=float(d.mean()),
+                   centre_axis_distance_max=float(d.max()))
+    return out
 
 
 def invivo_study(root: Path, params: InVivoParams = InVivoParams(),
@@ -259,28 +270,31 @@ def capture_invitro(cad: Cadaver, T_base_platform: np.ndarray, path: Path, seed:
     return path, angles
 
 
-def bone_angles(cad: Cadaver, data: MarkerData, bone: str) -> np.ndarray:
-    '''[FE, RUD, PS] (N, 3), rad, of a bone's pin cluster relative to the radius's: the
-    forearm frame of the CT carried by each cluster (0 at the CT posture).'''
-    from hexabio_control.wrist_replay import cluster_names
-    T_ct_f = anatomy.forearm_frame({k: cad.ct[k] for k in anatomy.FOREARM_LANDMARKS_CUT})
-    fits = {}
-    for c in ('RAD', bone):
-        names = cluster_names(c)
-        fits[c] = anatomy.fit_cluster(np.stack([cad.ct[n] for n in names]),
-                                      np.stack([data.marker(n) for n in names], axis=1)).T
-    return anatomy.wrist_angles(fits['RAD'] @ T_ct_f, fits[bone] @ T_ct_f)
+def _cor_forearm(cad: Cadaver) -> np.ndarray:
+    '''The CT's wrist centre (landmark COR) in the forearm frame, m.'''
+    T = anatomy.invert(anatomy.forearm_frame({k: cad.ct[k]
+                                              for k in anatomy.FOREARM_LANDMARKS_CUT}))
+    return T[:3, :3] @ cad.ct['COR'] + T[:3, 3]
 
 
-def measured_wrist_angles(cad: Cadaver, data: MarkerData) -> np.ndarray:
-    '''Wrist angles (N, 3) from the RAD and MET clusters of an in-vitro capture.'''
+def cluster_poses(cad: Cadaver, data: MarkerData, cluster: str) -> np.ndarray:
+    '''(N, 4, 4): CT -> lab pose of a bone-pin cluster per frame (NaN: < 3 markers seen).'''
     from hexabio_control.wrist_replay import cluster_names
+    names = cluster_names(cluster)
+    return anatomy.fit_cluster(np.stack([cad.ct[n] for n in names]),
+                               np.stack([data.marker(n) for n in names], axis=1)).T
+
+
+def measured_frames(cad: Cadaver, data: MarkerData) -> dict[str, np.ndarray]:
+    '''Lab poses (N, 4, 4) of the forearm and hand frames (the RAD and MET clusters
+    carrying the CT's anatomical frames) and, per carpal bone, the forearm frame of the CT
+    carried by the bone's cluster (so its angles are 0 at the CT posture).'''
     T_ct_f = anatomy.forearm_frame({k: cad.ct[k] for k in anatomy.FOREARM_LANDMARKS_CUT})
-    T_ct_h = anatomy.hand_frame(cad.ct)
-    fit = lambda c: anatomy.fit_cluster(  # noqa: E731
-        np.stack([cad.ct[n] for n in cluster_names(c)]),
-        np.stack([data.marker(n) for n in cluster_names(c)], axis=1)).T
-    return anatomy.wrist_angles(fit('RAD') @ T_ct_f, fit('MET') @ T_ct_h)
+    out = {'forearm': cluster_poses(cad, data, 'RAD') @ T_ct_f,
+           'hand': cluster_poses(cad, data, 'MET') @ anatomy.hand_frame(cad.ct)}
+    for bone in CARPAL:
+        out[bone] = cluster_poses(cad, data, bone) @ T_ct_f
+    return out
 
 
 def carpal_ratios(wrist: np.ndarray, bones: dict[str, np.ndarray], windows: dict,
@@ -333,7 +347,8 @@ def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap
                   series: dict, t0: int, s: StudyParams) -> dict:
     '''Angles, errors, loads and carpal ratios of one trial (thesis sec. 5.4).'''
     from hexabio_bringup.report import _since, MEASURED
-    measured = measured_wrist_angles(cad, capture)
+    frames = measured_frames(cad, capture)
+    measured = anatomy.wrist_angles(frames['forearm'], frames['hand'])
     cmd = command.at(t_cap)
     inside = command.motion_mask(t_cap)
     rep = command.repetition(t_cap)
@@ -349,7 +364,8 @@ def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap
     w = series[WRENCH]
     t_w = _since(w['stamp_ns'], t0)
     loads = _per_repetition(t_w, command, w['wrench'], s.n_points)
-    bones = {b: bone_angles(cad, capture, b) for b in ('SCA', 'LUN', 'TRI', 'CAP', 'MET')}
+    bones = {b: anatomy.wrist_angles(frames['forearm'], frames[b]) for b in CARPAL}
+    bones['MET'] = measured
     ratios = carpal_ratios(measured[inside], {b: a[inside] for b, a in bones.items()},
                            carpal_windows(motion, command), s.carpal_min_amplitude)
     truth_err = measured - true_angles
@@ -362,6 +378,9 @@ def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap
             'angles_per_repetition': _per_repetition(t_cap, command, measured, s.n_points),
             'command_per_repetition': _per_repetition(t_cap, command, cmd, s.n_points),
             'load_per_repetition': loads, 'carpal': ratios,
+            'helical_wander': helical_wander(
+                anatomy.invert(frames['forearm'][inside]) @ frames['hand'][inside],
+                s.helical_min_angle, _cor_forearm(cad)),
             'registration': cad.registration.summary()}
 
 

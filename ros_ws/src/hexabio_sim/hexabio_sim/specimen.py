@@ -181,12 +181,16 @@ class LinearSpecimenSpec(_Strict):
 def specimen_from_dict(rig, data: Any, source: str = '<dict>') -> Specimen:
     """Validate a parsed specimen document for rig; raises SpecimenError naming the field.
 
-    ``model: linear`` is a LinearSpecimen, ``model: spine_fsu`` a spine.SpineSpecimen."""
+    ``model: linear`` is a LinearSpecimen, ``model: spine_fsu`` a spine.SpineSpecimen,
+    ``model: wrist`` a wrist.WristSpecimen."""
     if not isinstance(data, dict):
         raise SpecimenError(f'invalid specimen file {source}: top level must be a mapping')
     if data.get('model') == 'spine_fsu':
         from .spine import spine_from_spec_dict
         return spine_from_spec_dict(rig, data, source)
+    if data.get('model') == 'wrist':
+        from .wrist import wrist_from_spec_dict
+        return wrist_from_spec_dict(rig, data, source)
     try:
         spec = LinearSpecimenSpec.model_validate(data)
     except ValidationError as err:
