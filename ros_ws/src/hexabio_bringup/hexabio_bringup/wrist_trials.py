@@ -35,7 +35,7 @@ import yaml
 
 from hexabio_bringup.report import NS
 from hexabio_kinematics import anatomy
-from hexabio_kinematics.invivo import InVivoParams, average_subjects, marker_frames, \
+from hexabio_kinematics.invivo import average_subjects, InVivoParams, lowpass, marker_frames, \
     prepare_markers, subject_cycles
 from hexabio_kinematics.mocap import MarkerData, MocapError, read_c3d, read_landmarks_csv, \
     read_marker_csv, write_c3d
@@ -56,12 +56,18 @@ class StudyParams:
     pure_cycle_time: float = 6.0       # s per FE or RUD cycle (choice)
     fe_range: tuple[float, float] = (D(20.0), D(20.0))   # rad extension, flexion (choice:
     #                                   covers the 0-15 deg windows of Fig 5.9)
-    rud_range: tuple[float, float] = (D(22.0), D(22.0))  # rad radial, ulnar (0-20 deg)
+    rud_range: tuple[float, float] = (D(18.0), D(18.0))  # rad radial, ulnar: the default
+    #                                   rig tilts 22.5 deg at most about the COR's X axis and
+    #                                   the mounting posture takes up to ~3 deg of that
+    rud_window: float = D(15.0)        # rad: Fig 5.9's RUD windows (the thesis: 20 deg)
+    fe_window: float = D(15.0)         # rad: Fig 5.9's FE windows (as the thesis)
     repetitions: int = 3
     pause: float = 2.0                 # s between repetitions
     positioning_time: float = 2.0      # s
     dt: float = 0.01                   # s between the protocol's samples
     capture_rate: float = 100.0        # Hz, in-vitro motion capture
+    capture_cutoff: float = 4.0        # Hz, low-pass of the in-vitro markers (the replay's
+    #                                    content is below 2 Hz)
     hold_ps: float = 0.0               # rad, PS held constant (thesis Fig 5.2)
     helical_min_angle: float = D(5.0)  # rad between the poses of a finite helical axis
     carpal_min_amplitude: float = D(2.0)  # rad: smaller bone rotations get no ratio
@@ -101,7 +107,7 @@ def helical_wander(T_forearm_hand: np.ndarray, min_angle: float,
     axes = anatomy.helical_axes(T_forearm_hand, min_angle)
     if len(axes.angle) < 2:
         return {'axes': int(len(axes.angle))}
-    pivot = anatomy.pivot_point(axes)
+    pivot = anatomy.pivot_point(axes, centre)
     dist = anatomy.distance_to_axes(pivot, axes)
     resid = anatomy.fixed_centre_residual(T_forearm_hand, pivot)
     out = {'axes': int(len(axes.angle)), 'pivot_forearm': pivot.tolist(),
@@ -110,9 +116,12 @@ def helical_wander(T_forearm_hand: np.ndarray, min_angle: float,
            'fixed_centre_residual_max': float(resid.max())}
     if centre is not None:
         d = anatomy.distance_to_axes(centre, axes)
+        r = anatomy.fixed_centre_residual(T_forearm_hand, centre)
         out.update(centre_to_pivot=float(np.linalg.norm(pivot - centre)),
                    centre_axis_distance_mean=float(d.mean()),
-                   centre_axis_distance_max=float(d.max()))
+                   centre_axis_distance_max=float(d.max()),
+                   centre_residual_rms=float(np.sqrt(np.mean(r ** 2))),
+                   centre_residual_max=float(r.max()))
     return out
 
 
@@ -228,6 +237,7 @@ def run_trial(cad: Cadaver, motion: str, command, out: Path, offline: bool = Tru
     from hexabio_bringup import trial as trial_cli
     from hexabio_bringup.bag import read_series
     from hexabio_bringup.report import _since, _trial_start, EVENTS, MEASURED, SETPOINT, TRUE
+    cad.registration.check_workspace(cad.rig, command)
     files = write_trial_files(cad, command, out)
     argv = ['--protocol', str(files['protocol']), '--rig', str(files['rig']),
             '--specimen', str(files['specimen']), '--out', str(out / 'trial'),
@@ -318,13 +328,13 @@ def carpal_ratios(wrist: np.ndarray, bones: dict[str, np.ndarray], windows: dict
     return out
 
 
-def carpal_windows(motion: str, command) -> dict:
-    '''The angle windows of thesis Figs 5.9 (pure motions: 0-15 deg FE, 0-20 deg RUD) and
+def carpal_windows(motion: str, command, s: StudyParams) -> dict:
+    '''The angle windows of thesis Figs 5.9 (pure motions: 0 to fe_window, rud_window) and
     5.10 (hammering: 0 to the input's extremes).'''
     if motion == 'fe':
-        return {'flexion': (0, 0.0, D(15.0)), 'extension': (0, -D(15.0), 0.0)}
+        return {'flexion': (0, 0.0, s.fe_window), 'extension': (0, -s.fe_window, 0.0)}
     if motion == 'rud':
-        return {'ulnar': (1, 0.0, D(20.0)), 'radial': (1, -D(20.0), 0.0)}
+        return {'ulnar': (1, 0.0, s.rud_window), 'radial': (1, -s.rud_window, 0.0)}
     a = command.angles[command.motion_mask(command.t)]
     return {'flexion': (0, 0.0, float(a[:, 0].max())),
             'extension': (0, float(a[:, 0].min()), 0.0),
@@ -347,7 +357,7 @@ def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap
                   series: dict, t0: int, s: StudyParams) -> dict:
     '''Angles, errors, loads and carpal ratios of one trial (thesis sec. 5.4).'''
     from hexabio_bringup.report import _since, MEASURED
-    frames = measured_frames(cad, capture)
+    frames = measured_frames(cad, lowpass(capture, s.capture_cutoff))
     measured = anatomy.wrist_angles(frames['forearm'], frames['hand'])
     cmd = command.at(t_cap)
     inside = command.motion_mask(t_cap)
@@ -367,7 +377,7 @@ def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap
     bones = {b: anatomy.wrist_angles(frames['forearm'], frames[b]) for b in CARPAL}
     bones['MET'] = measured
     ratios = carpal_ratios(measured[inside], {b: a[inside] for b, a in bones.items()},
-                           carpal_windows(motion, command), s.carpal_min_amplitude)
+                           carpal_windows(motion, command, s), s.carpal_min_amplitude)
     truth_err = measured - true_angles
     return {'specimen': cad.name, 'motion': motion,
             'rms_error_deg': np.degrees(np.sqrt(np.mean(err[inside] ** 2, axis=0))),

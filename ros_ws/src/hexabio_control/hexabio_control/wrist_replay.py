@@ -29,6 +29,7 @@ from typing import Mapping, Sequence
 
 from hexabio_kinematics import anatomy
 from hexabio_kinematics.mocap import MarkerData
+from hexabio_kinematics.kinematics import workspace_check, workspace_check_batch
 from hexabio_kinematics.transforms import xyzrpy_from_poses
 import numpy as np
 import numpy.typing as npt
@@ -114,6 +115,19 @@ class WristRegistration:
         T_cor = self.platform_poses(angles) @ self.T_platform_cor
         T_home_cor = rig.T_home @ self.T_platform_cor
         return xyzrpy_from_poses(anatomy.invert(T_home_cor) @ T_cor)
+
+    def check_workspace(self, rig, command: 'WristCommand') -> None:
+        '''Raise ValueError at the first sample of command the rig cannot reach (stroke,
+        joint angles, singularity), before anything is sent to a leg.'''
+        T = self.platform_poses(command.angles)
+        ok = workspace_check_batch(rig, T)['ok']
+        if not ok.all():
+            k = int(np.argmin(ok))
+            why = '; '.join(workspace_check(rig, T[k]).violations)
+            a = np.degrees(command.angles[k])
+            raise ValueError(f'wrist command {command.name!r} leaves the workspace at '
+                             f't = {command.t[k]:.2f} s (FE {a[0]:.1f}, RUD {a[1]:.1f}, PS '
+                             f'{a[2]:.1f} deg): {why}')
 
     def angles_from_platform(self, T_base_platform: npt.ArrayLike) -> np.ndarray:
         '''Wrist angles (N, 3), rad, of platform poses (the hand rigid with the platform).'''

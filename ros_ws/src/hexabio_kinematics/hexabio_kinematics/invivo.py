@@ -58,15 +58,19 @@ def prepare_markers(data: MarkerData, params: InVivoParams = InVivoParams()) -> 
     if data.n_frames > 1:
         data, _ = fill_gaps(data, params.max_gap)
     data.require(names)
-    if params.cutoff >= 0.5 * data.rate:
-        raise MocapError(f'{data.source}: low-pass cutoff {params.cutoff:g} Hz is not below '
-                         f'the Nyquist frequency {0.5 * data.rate:g} Hz')
-    pts = data.points
-    min_len = 3 * (2 * params.order + 1)
-    if data.n_frames > min_len:
-        sos = butter(params.order, params.cutoff, fs=data.rate, output='sos')
-        pts = sosfiltfilt(sos, pts, axis=0)
-    return data.with_points(pts)
+    return lowpass(data, params.cutoff, params.order)
+
+
+def lowpass(data: MarkerData, cutoff: float, order: int = 4) -> MarkerData:
+    '''Zero-lag Butterworth low-pass (scipy.signal.sosfiltfilt) of every marker; gaps must
+    be filled first. A trial too short for the filter's edge padding is returned as is.'''
+    if cutoff >= 0.5 * data.rate:
+        raise MocapError(f'{data.source}: low-pass cutoff {cutoff:g} Hz is not below the '
+                         f'Nyquist frequency {0.5 * data.rate:g} Hz')
+    if data.n_frames <= 3 * (2 * order + 1):
+        return data
+    sos = butter(order, cutoff, fs=data.rate, output='sos')
+    return data.with_points(sosfiltfilt(sos, data.points, axis=0))
 
 
 def marker_frames(data: MarkerData, side: str = 'right') -> tuple[np.ndarray, np.ndarray]:
