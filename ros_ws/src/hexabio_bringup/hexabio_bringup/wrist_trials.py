@@ -73,6 +73,20 @@ class StudyParams:
     carpal_min_amplitude: float = D(2.0)  # rad: smaller bone rotations get no ratio
     n_points: int = 101                # normalised time samples
 
+    def __post_init__(self):
+        for name in ('scale', 'hammering_cycle_time', 'pure_cycle_time', 'positioning_time',
+                     'dt', 'capture_rate', 'capture_cutoff'):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f'StudyParams.{name} must be > 0, got {v!r}')
+        if not (isinstance(self.repetitions, int) and self.repetitions >= 1):
+            raise ValueError(f'StudyParams.repetitions must be an integer >= 1, got '
+                             f'{self.repetitions!r}')
+        if not (np.isfinite(self.pause) and self.pause >= 0):
+            raise ValueError(f'StudyParams.pause must be >= 0, got {self.pause!r}')
+        if self.capture_cutoff >= 0.5 * self.capture_rate:
+            raise ValueError('StudyParams.capture_cutoff must be below half capture_rate')
+
 
 # --- data files -----------------------------------------------------------------------------
 
@@ -163,26 +177,43 @@ class Cadaver:
     dir: Path
     ct: dict
     registration: Any
-    rig: Any             # the rig with its COR at the wrist centre
+    rig: Any             # the trial rig: home at the static pose, COR at the wrist centre
+    rig_doc: dict        # its rig file
     truth: Any = None    # hexabio_sim.wrist_data.Cadaver (the simulation's ground truth)
     T_lab_base: Any = None
     specimen_doc: dict = field(default_factory=dict)
 
 
 def load_cadaver(root: Path, name: str, rig) -> Cadaver:
+    '''Read a cadaver's files, register it, and make its trial rig: ``rig`` with its home at
+    the static capture's platform pose (rig/static_pose.yaml) and its COR at the wrist.'''
     from hexabio_control.wrist_replay import register
+    from hexabio_kinematics import rig_from_dict
+    from hexabio_kinematics.transforms import pose_from_xyzrpy, xyzrpy_from_pose
     from hexabio_sim.wrist_data import cadaver_from_truth
     d = root / 'cadaver' / name
     ct, _ = read_landmarks_csv(d / 'ct_landmarks.csv')
     base, _ = read_landmarks_csv(root / 'rig' / 'rig_markers_base.csv')
     plat, _ = read_landmarks_csv(root / 'rig' / 'rig_markers_platform.csv')
-    reg = register(ct, read_c3d(d / 'static_rig.c3d'), base, plat, rig.T_home)
-    cad = Cadaver(name, d, ct, reg, reg.rig(rig))
-    spec = yaml.safe_load((d / 'specimen.yaml').read_text())
-    truth = yaml.safe_load((d / 'truth.yaml').read_text())
-    cad.truth, cad.T_lab_base = cadaver_from_truth(truth, spec)
-    cad.specimen_doc = simulated_specimen(cad, spec)
+    static_pose = _yaml(root / 'rig' / 'static_pose.yaml')['T_base_platform']
+    reg = register(ct, read_c3d(d / 'static_rig.c3d'), base, plat,
+                   pose_from_xyzrpy(static_pose))
+    doc = yaml.safe_load(Path(rig.source).read_text())
+    doc['name'] = f'{doc.get("name", "rig")}-{name}'
+    doc['home_pose'] = [float(v) for v in static_pose]
+    doc['frames']['T_platform_cor'] = [float(v) for v in xyzrpy_from_pose(reg.T_platform_cor)]
+    cad = Cadaver(name, d, ct, reg, rig_from_dict(doc, f'{rig.source} ({name})'), doc)
+    cad.truth, cad.T_lab_base = cadaver_from_truth(_yaml(d / 'truth.yaml'),
+                                                   _yaml(d / 'specimen.yaml'))
+    cad.specimen_doc = simulated_specimen(cad, _yaml(d / 'specimen.yaml'))
     return cad
+
+
+def _yaml(path: Path) -> Any:
+    try:
+        return yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise MocapError(f'cannot read {path}: {err}') from None
 
 
 def simulated_specimen(cad: Cadaver, spec: dict) -> dict:
@@ -199,16 +230,10 @@ def simulated_specimen(cad: Cadaver, spec: dict) -> dict:
 def write_trial_files(cad: Cadaver, command, out: Path) -> dict[str, Path]:
     '''rig.yaml (COR at the wrist centre), specimen.yaml and protocol.yaml for a trial.'''
     from hexabio_control.wrist_replay import protocol_dict
-    from hexabio_kinematics import default_rig_path
-    from hexabio_kinematics.transforms import xyzrpy_from_pose
     out.mkdir(parents=True, exist_ok=True)
-    rig_doc = yaml.safe_load(default_rig_path().read_text())
-    rig_doc['frames']['T_platform_cor'] = [float(v) for v in
-                                 xyzrpy_from_pose(cad.registration.T_platform_cor)]
-    rig_doc['name'] = f'{rig_doc.get("name", "rig")}-{cad.name}'
     files = {'rig': out / 'rig.yaml', 'specimen': out / 'specimen.yaml',
              'protocol': out / 'protocol.yaml'}
-    files['rig'].write_text(yaml.safe_dump(rig_doc, sort_keys=False))
+    files['rig'].write_text(yaml.safe_dump(cad.rig_doc, sort_keys=False))
     files['specimen'].write_text(yaml.safe_dump(cad.specimen_doc, sort_keys=False))
     proto = protocol_dict(command, cad.registration.offsets(cad.rig, command.angles))
     files['protocol'].write_text(yaml.safe_dump(proto, sort_keys=False))
@@ -273,7 +298,7 @@ def capture_invitro(cad: Cadaver, T_base_platform: np.ndarray, path: Path, seed:
     from hexabio_sim.wrist_data import SyntheticParams, invitro_capture
     specimen = wrist_from_spec_dict(cad.rig, cad.specimen_doc, cad.name)
     p = SyntheticParams(rate=study.capture_rate)
-    data, angles = invitro_capture(cad.truth, specimen, cad.rig, cad.T_lab_base,
+    data, angles = invitro_capture(cad.truth, specimen, cad.T_lab_base,
                                    T_base_platform, np.random.default_rng(seed), p,
                                    f'{cad.name}/{path.stem}')
     write_c3d(path, data)
@@ -551,6 +576,8 @@ def study_main(argv: list[str] | None = None) -> int:
     p.add_argument('--repetitions', type=int, default=StudyParams.repetitions)
     p.add_argument('--hammering-cycle-time', type=float,
                    default=StudyParams.hammering_cycle_time)
+    p.add_argument('--pure-cycle-time', type=float, default=StudyParams.pure_cycle_time)
+    p.add_argument('--pause', type=float, default=StudyParams.pause)
     p.add_argument('--watchdog', type=float, help='graph: the rig watchdog, s')
     args = p.parse_args(argv)
     motions = tuple(m for m in args.motions.split(',') if m)
@@ -559,8 +586,13 @@ def study_main(argv: list[str] | None = None) -> int:
         print(f'hexabio wrist-study: --motions: unknown {bad}; choose from {MOTIONS}',
               file=sys.stderr)
         return 2
-    study = StudyParams(repetitions=args.repetitions,
-                        hammering_cycle_time=args.hammering_cycle_time)
+    try:
+        study = StudyParams(repetitions=args.repetitions, pause=args.pause,
+                            hammering_cycle_time=args.hammering_cycle_time,
+                            pure_cycle_time=args.pure_cycle_time)
+    except ValueError as err:
+        print(f'hexabio wrist-study: {err}', file=sys.stderr)
+        return 2
     extra = ['--watchdog', str(args.watchdog)] if args.watchdog else []
     try:
         report = run_study(args.data, args.out, args.specimens.split(',') if args.specimens

@@ -1,7 +1,9 @@
 '''Wrist motion reproduction: from wrist angles to platform poses (thesis sec. 5.3.4).
 
 Mounting: the forearm is potted in the fixed reaction mount, the hand (metacarpals) in the
-platform's specimen mount, so the hand moves with the platform.
+platform's specimen mount, so the hand moves with the platform. The synthetic cadavers are
+mounted in the handshake posture (forearm horizontal, radial side up: FE is the platform's
+yaw, its largest rotation); any mounting works, the registration measures it.
 
 Registration (``register``): the cadaver's CT gives the anatomical landmarks and the bone-pin
 marker clusters in the CT frame; a static capture in the rig sees the rig's fixture markers
@@ -120,14 +122,15 @@ class WristRegistration:
         '''Raise ValueError at the first sample of command the rig cannot reach (stroke,
         joint angles, singularity), before anything is sent to a leg.'''
         T = self.platform_poses(command.angles)
-        ok = workspace_check_batch(rig, T)['ok']
-        if not ok.all():
-            k = int(np.argmin(ok))
-            why = '; '.join(workspace_check(rig, T[k]).violations)
-            a = np.degrees(command.angles[k])
-            raise ValueError(f'wrist command {command.name!r} leaves the workspace at '
-                             f't = {command.t[k]:.2f} s (FE {a[0]:.1f}, RUD {a[1]:.1f}, PS '
-                             f'{a[2]:.1f} deg): {why}')
+        for legs in ('actuator', 'sensing'):
+            ok = workspace_check_batch(rig, T, legs)['ok']
+            if not ok.all():
+                k = int(np.argmin(ok))
+                why = '; '.join(workspace_check(rig, T[k], legs).violations)
+                a = np.degrees(command.angles[k])
+                raise ValueError(f'wrist command {command.name!r} leaves the workspace at '
+                                 f't = {command.t[k]:.2f} s (FE {a[0]:.1f}, RUD {a[1]:.1f}, '
+                                 f'PS {a[2]:.1f} deg): {legs} {why}')
 
     def angles_from_platform(self, T_base_platform: npt.ArrayLike) -> np.ndarray:
         '''Wrist angles (N, 3), rad, of platform poses (the hand rigid with the platform).'''

@@ -32,6 +32,7 @@ from scipy.spatial.transform import Rotation
 import yaml
 
 from hexabio_kinematics import anatomy
+from hexabio_kinematics.transforms import xyzrpy_from_pose
 from hexabio_kinematics.mocap import MarkerData, write_c3d, write_landmarks_csv, \
     write_marker_csv
 
@@ -62,6 +63,8 @@ class SyntheticParams:
     period_range: tuple[float, float] = (0.55, 0.8)  # s per hammering cycle
     warp_range: tuple[float, float] = (0.3, 0.6)     # strike faster than the wind-up
     rud_axis_offset: float = 4e-3     # m, RUD axis distal of the FE axis (mean)
+    platform_drop: float = 0.02       # m below home for wrist work: the default rig then
+    #                                   tilts 25.5 deg about x instead of 22.5 deg
     trial_time: float = 8.0           # s per hammering trial
     static_time: float = 2.0          # s
 
@@ -271,6 +274,7 @@ class Cadaver:
     ct_angles: np.ndarray              # rad, the posture in the CT
     T_ct_forearm: np.ndarray
     specimen: dict                     # the hexabio_sim.wrist specimen document
+    T_base_platform_static: np.ndarray  # the platform while the hand was potted and captured
 
     def bone_poses(self, specimen, angles: np.ndarray) -> dict[str, np.ndarray]:
         '''T_F_bone (N, 4, 4) per cluster at wrist angles (N, 3): RAD fixed, MET the hand
@@ -298,19 +302,28 @@ class Cadaver:
                 out[name] = _apply(T_h, p) if on_hand else np.broadcast_to(p, (len(angles), 3))
         return out
 
-    def T_platform_hand(self, rig) -> np.ndarray:
-        '''The hand frame's pose in the platform (potted at the mounting posture, home).'''
+    def T_platform_hand(self) -> np.ndarray:
+        '''The hand frame's pose in the platform (potted at the mounting posture).'''
         c = self.landmarks['COR']
         T_F_h = _rot_about(c, anatomy.wrist_rotation(self.mount_angles)) @ _hand_frame0(self)
-        return anatomy.invert(rig.T_home) @ self.T_base_forearm @ T_F_h
+        return anatomy.invert(self.T_base_platform_static) @ self.T_base_forearm @ T_F_h
 
 
 def _hand_frame0(cad: Cadaver) -> np.ndarray:
     return anatomy.hand_frame({k: cad.landmarks[k] for k in anatomy.HAND_LANDMARKS})
 
 
-def random_cadaver(rng: np.random.Generator, name: str, rig, specimen: dict) -> Cadaver:
-    '''A cadaver wrist: anatomy, pins, CT pose, mounting in the rig (home), its specimen.'''
+def static_pose(rig, p: SyntheticParams) -> np.ndarray:
+    '''The platform pose of the mounting and of the static capture: home lowered by
+    p.platform_drop.'''
+    T = np.array(rig.T_home)
+    T[2, 3] -= p.platform_drop
+    return T
+
+
+def random_cadaver(rng: np.random.Generator, name: str, rig, specimen: dict,
+                   p: SyntheticParams = SyntheticParams()) -> Cadaver:
+    '''A cadaver wrist: anatomy, pins, CT pose, mounting in the rig, its specimen.'''
     forearm, hand, T0, centre = arm_geometry(rng, rng.normal(1.0, 0.07))
     lm = {k: forearm[k] for k in anatomy.FOREARM_LANDMARKS_CUT}
     lm.update({k: _apply(T0, v) for k, v in hand.items()})
@@ -320,9 +333,13 @@ def random_cadaver(rng: np.random.Generator, name: str, rig, specimen: dict) -> 
         R = Rotation.from_rotvec(rng.normal(0.0, 0.3, 3)).as_matrix()
         tip = np.array(site) + np.array([-PIN_LENGTH, 0.0, 0.0])
         clusters[bone] = tip + CLUSTER_SHAPE @ R.T
-    # nominal mounting: forearm vertical above the hand, COR at the rig's default COR
-    R_nom = np.column_stack([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])  # X, Y, Z in base
-    cor_nom = (rig.T_home @ rig.T_platform_cor)[:3, 3]
+    # nominal mounting (the handshake posture): forearm horizontal along the base's y axis,
+    # radial side up, palm towards +x, so the forearm axes are the base axes. FE, the larger
+    # motion, is then the platform's yaw (+-34 deg reach at the default COR) and RUD a tilt
+    # about x (+-22.5 deg); a vertical forearm would put both on tilts.
+    R_nom = np.eye(3)
+    T_static = static_pose(rig, p)
+    cor_nom = (T_static @ rig.T_platform_cor)[:3, 3]
     R_err = Rotation.from_rotvec(rng.normal(0.0, np.radians(1.5), 3)).as_matrix()
     R_bf = R_nom @ R_err
     T_bf = np.eye(4)
@@ -334,7 +351,7 @@ def random_cadaver(rng: np.random.Generator, name: str, rig, specimen: dict) -> 
     mount = rng.normal(0.0, np.radians(2.0), 3)
     ct_angles = rng.normal(0.0, np.radians(3.0), 3)
     spec = dict(specimen, name=name, mount_angles=[float(a) for a in mount])
-    return Cadaver(name, lm, clusters, T_bf, mount, ct_angles, T_ct, spec)
+    return Cadaver(name, lm, clusters, T_bf, mount, ct_angles, T_ct, spec, T_static)
 
 
 def ct_landmarks(cad: Cadaver, specimen, rng: np.random.Generator,
@@ -355,13 +372,13 @@ def lab_frame(rng: np.random.Generator) -> np.ndarray:
     return T
 
 
-def invitro_capture(cad: Cadaver, specimen, rig, T_lab_base: np.ndarray,
+def invitro_capture(cad: Cadaver, specimen, T_lab_base: np.ndarray,
                     T_base_platform: np.ndarray, rng: np.random.Generator,
                     p: SyntheticParams, source: str) -> tuple[MarkerData, np.ndarray]:
     '''Motion capture of the rig and the bone pins at platform poses (N, 4, 4) sampled at
     p.rate: (markers, the true wrist angles (N, 3)). The hand moves with the platform; the
     carpal bones follow the specimen's carpal kinematics.'''
-    T_base_hand = T_base_platform @ cad.T_platform_hand(rig)
+    T_base_hand = T_base_platform @ cad.T_platform_hand()
     angles = anatomy.wrist_angles(cad.T_base_forearm, T_base_hand)
     T_F_h0 = _hand_frame0(cad)
     # the MET cluster is rigid with the hand: F at 0 deg -> hand frame -> base
@@ -401,18 +418,23 @@ def write_cadavers(root: Path, rig, n_specimens: int = 8, seed: int = 7,
     from .wrist import random_wrist_dict, wrist_from_spec_dict
     rng = np.random.default_rng(seed)
     write_rig_markers(root)
+    (root / 'rig' / 'static_pose.yaml').write_text(yaml.safe_dump({
+        'description': 'the platform pose T_base_platform the rig held while the specimens '
+                       'were potted and captured (its own measurement), xyzrpy m, rad',
+        'T_base_platform': [float(v) for v in xyzrpy_from_pose(static_pose(rig, p))]}))
     out = []
     for i in range(n_specimens):
         name = f'specimen_{i + 1:02d}'
-        cad = random_cadaver(rng, name, rig, random_wrist_dict(rng))
+        cad = random_cadaver(rng, name, rig, random_wrist_dict(rng), p)
         specimen = wrist_from_spec_dict(rig, cad.specimen, name)
         d = root / 'cadaver' / name
         d.mkdir(parents=True, exist_ok=True)
         write_landmarks_csv(d / 'ct_landmarks.csv', ct_landmarks(cad, specimen, rng, p), 'ct')
         T_lab_base = lab_frame(rng)
         n = int(p.static_time * p.rate)
-        static, _ = invitro_capture(cad, specimen, rig, T_lab_base,
-                                    np.broadcast_to(rig.T_home, (n, 4, 4)), rng, p,
+        static, _ = invitro_capture(cad, specimen, T_lab_base,
+                                    np.broadcast_to(cad.T_base_platform_static, (n, 4, 4)),
+                                    rng, p,
                                     f'{name}/static_rig')
         write_c3d(d / 'static_rig.c3d', static)
         (d / 'specimen.yaml').write_text(yaml.safe_dump(cad.specimen, sort_keys=False))
@@ -426,6 +448,7 @@ def cadaver_truth(cad: Cadaver, T_lab_base: np.ndarray) -> dict:
     return {'name': cad.name, 'T_base_forearm': cad.T_base_forearm.tolist(),
             'mount_angles': cad.mount_angles.tolist(), 'ct_angles': cad.ct_angles.tolist(),
             'T_ct_forearm': cad.T_ct_forearm.tolist(), 'T_lab_base': T_lab_base.tolist(),
+            'T_base_platform_static': cad.T_base_platform_static.tolist(),
             'landmarks_forearm': {k: v.tolist() for k, v in cad.landmarks.items()},
             'clusters_forearm': {k: v.tolist() for k, v in cad.clusters.items()}}
 
@@ -437,4 +460,4 @@ def cadaver_from_truth(data: dict, specimen: dict) -> tuple[Cadaver, np.ndarray]
                                   data['landmarks_forearm'].items()},
                    {k: np.array(v) for k, v in data['clusters_forearm'].items()},
                    a('T_base_forearm'), a('mount_angles'), a('ct_angles'),
-                   a('T_ct_forearm'), specimen), a('T_lab_base')
+                   a('T_ct_forearm'), specimen, a('T_base_platform_static')), a('T_lab_base')
