@@ -113,3 +113,37 @@ def test_registration_locates_the_cadaver(data_set):
             wd.yaml.safe_load((cad.dir / 'specimen.yaml').read_text())['centre_offset'])
         assert np.linalg.norm(shift) == pytest.approx(
             np.linalg.norm(cor - cad.registration.cor_base), rel=1e-9)
+
+
+def test_landmarks_digitised_in_the_lab_frame(data_set, tmp_path):
+    '''Landmarks taken with a pointer during the static capture (frame 'lab', no CT): the
+    static capture's markers are then the clusters' reference.'''
+    import shutil
+    from hexabio_kinematics import anatomy
+    from hexabio_kinematics.mocap import write_landmarks_csv
+    root = tmp_path / 'data'
+    shutil.copytree(data_set / 'rig', root / 'rig')
+    shutil.copytree(data_set / 'cadaver' / 'specimen_01', root / 'cadaver' / 'specimen_01')
+    d = root / 'cadaver' / 'specimen_01'
+    (d / 'ct_landmarks.csv').unlink()
+    rig = default_rig()
+    truth, T_lab_base = wd.cadaver_from_truth(
+        wd.yaml.safe_load((d / 'truth.yaml').read_text()),
+        wd.yaml.safe_load((d / 'specimen.yaml').read_text()))
+    c = truth.landmarks['COR']
+    R = anatomy.wrist_rotation(truth.mount_angles)
+    T_lab_f = T_lab_base @ truth.T_base_forearm
+    lab = {}
+    for name, p in truth.landmarks.items():
+        if name in anatomy.HAND_LANDMARKS:
+            p = c + R @ (p - c)  # the hand as mounted
+        lab[name] = T_lab_f[:3, :3] @ p + T_lab_f[:3, 3]
+    write_landmarks_csv(d / 'landmarks.csv', lab, 'lab')
+    cad = wt.load_cadaver(root, 'specimen_01', rig)
+    cor = truth.T_base_forearm[:3, :3] @ c + truth.T_base_forearm[:3, 3]
+    assert np.linalg.norm(cad.registration.cor_base - cor) < 0.5e-3
+    assert np.abs(np.degrees(cad.registration.mount_angles - truth.mount_angles)).max() < 0.3
+    (d / 'landmarks.csv').write_text((d / 'landmarks.csv').read_text().replace(
+        '# frame: lab', '# frame: scanner'))
+    with pytest.raises(ValueError, match='scanner'):
+        wt.load_cadaver(root, 'specimen_01', rig)

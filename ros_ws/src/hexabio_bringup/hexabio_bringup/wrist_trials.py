@@ -186,18 +186,22 @@ class Cadaver:
 
 def load_cadaver(root: Path, name: str, rig) -> Cadaver:
     '''Read a cadaver's files, register it, and make its trial rig: ``rig`` with its home at
-    the static capture's platform pose (rig/static_pose.yaml) and its COR at the wrist.'''
-    from hexabio_control.wrist_replay import register
+    the static capture's platform pose (rig/static_pose.yaml) and its COR at the wrist.
+    Landmarks: ct_landmarks.csv (CT frame, with the pin markers) or landmarks.csv (digitised
+    in the capture's frame, 'lab').'''
+    from hexabio_control.wrist_replay import reference_landmarks, register
     from hexabio_kinematics import rig_from_dict
     from hexabio_kinematics.transforms import pose_from_xyzrpy, xyzrpy_from_pose
     from hexabio_sim.wrist_data import cadaver_from_truth
     d = root / 'cadaver' / name
-    ct, _ = read_landmarks_csv(d / 'ct_landmarks.csv')
+    static = read_c3d(d / 'static_rig.c3d')
+    lm_file = next((d / n for n in ('ct_landmarks.csv', 'landmarks.csv') if (d / n).exists()),
+                   d / 'ct_landmarks.csv')
+    ct = reference_landmarks(*read_landmarks_csv(lm_file), static)
     base, _ = read_landmarks_csv(root / 'rig' / 'rig_markers_base.csv')
     plat, _ = read_landmarks_csv(root / 'rig' / 'rig_markers_platform.csv')
     static_pose = _yaml(root / 'rig' / 'static_pose.yaml')['T_base_platform']
-    reg = register(ct, read_c3d(d / 'static_rig.c3d'), base, plat,
-                   pose_from_xyzrpy(static_pose))
+    reg = register(ct, static, base, plat, pose_from_xyzrpy(static_pose))
     doc = yaml.safe_load(Path(rig.source).read_text())
     doc['name'] = f'{doc.get("name", "rig")}-{name}'
     doc['home_pose'] = [float(v) for v in static_pose]

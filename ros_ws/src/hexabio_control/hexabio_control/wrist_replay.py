@@ -145,6 +145,25 @@ class WristRegistration:
                 **self.check}
 
 
+LAB_FRAMES = ('lab', 'mocap')  # landmark files digitised in the capture's frame
+
+
+def reference_landmarks(landmarks: Mapping[str, np.ndarray], frame: str,
+                        static: MarkerData) -> dict[str, np.ndarray]:
+    '''The reference set ``register`` takes. Landmarks from a CT (frame 'ct') carry the
+    cluster markers as the CT saw them. Landmarks digitised with a pointer during the static
+    capture (frame 'lab' or 'mocap') have no markers: the capture's mean marker positions
+    then serve as the reference, so the clusters' fits are the identity at the capture.'''
+    ref = {k: np.asarray(v, dtype=float) for k, v in landmarks.items()}
+    if frame in LAB_FRAMES:
+        for name in static.labels:
+            if name not in ref:
+                ref[name] = np.nanmean(static.marker(name), axis=0)
+    elif frame != 'ct':
+        raise RegistrationError(f'landmark frame {frame!r}: expected ct, lab or mocap')
+    return ref
+
+
 def register(ct: Mapping[str, np.ndarray], static: MarkerData,
              rig_markers_base: Mapping[str, np.ndarray],
              rig_markers_platform: Mapping[str, np.ndarray], T_base_platform: np.ndarray,
