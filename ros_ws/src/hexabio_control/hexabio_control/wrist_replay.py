@@ -58,19 +58,25 @@ def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def _fit(reference: Mapping[str, np.ndarray], data: MarkerData, names: Sequence[str],
-         what: str, max_rms: float) -> tuple[np.ndarray, float]:
-    '''Reference -> lab pose from the mean of a static capture, and its marker rms, m.'''
+         what: str, max_residual: float) -> tuple[np.ndarray, float]:
+    '''Reference -> lab pose from the mean of a static capture, and its marker rms, m. A
+    marker whose own residual exceeds max_residual (m) is named: it moved on its pin, was
+    mislabelled, or the reference is wrong.'''
     missing = [n for n in names if n not in reference]
     if missing:
         raise RegistrationError(f'{what}: markers {missing} are not in the reference file')
     data.require(names)
+    ref = np.stack([reference[n] for n in names])
     mean = np.stack([data.marker(n).mean(axis=0) for n in names])
-    fit = anatomy.fit_cluster(np.stack([reference[n] for n in names]), mean)
-    rms = float(fit.rms[0])
-    if not rms <= max_rms:
-        raise RegistrationError(f'{what}: cluster fit residual {rms * 1e3:.2f} mm exceeds '
-                                f'{max_rms * 1e3:g} mm (a marker moved or is mislabelled)')
-    return fit.T[0], rms
+    fit = anatomy.fit_cluster(ref, mean)
+    T = fit.T[0]
+    residual = np.linalg.norm(ref @ T[:3, :3].T + T[:3, 3] - mean, axis=1)
+    worst = int(np.argmax(residual))
+    if not residual[worst] <= max_residual:
+        raise RegistrationError(f'{what}: marker {names[worst]} is {residual[worst] * 1e3:.2f} '
+                                f'mm off the rigid fit (limit {max_residual * 1e3:g} mm): it '
+                                f'moved, is mislabelled, or the reference is wrong')
+    return T, float(fit.rms[0])
 
 
 @dataclass(frozen=True)
@@ -122,15 +128,16 @@ class WristRegistration:
         '''Raise ValueError at the first sample of command the rig cannot reach (stroke,
         joint angles, singularity), before anything is sent to a leg.'''
         T = self.platform_poses(command.angles)
-        for legs in ('actuator', 'sensing'):
-            ok = workspace_check_batch(rig, T, legs)['ok']
-            if not ok.all():
-                k = int(np.argmin(ok))
-                why = '; '.join(workspace_check(rig, T[k], legs).violations)
-                a = np.degrees(command.angles[k])
-                raise ValueError(f'wrist command {command.name!r} leaves the workspace at '
-                                 f't = {command.t[k]:.2f} s (FE {a[0]:.1f}, RUD {a[1]:.1f}, '
-                                 f'PS {a[2]:.1f} deg): {legs} {why}')
+        legs = ('actuator', 'sensing')
+        ok = np.array([workspace_check_batch(rig, T, s)['ok'] for s in legs])
+        if not ok.all():
+            k = int(np.argmin(ok.all(axis=0)))
+            why = '; '.join(f'{s} {v}' for s in legs
+                            for v in workspace_check(rig, T[k], s).violations)
+            a = np.degrees(command.angles[k])
+            raise ValueError(f'wrist command {command.name!r} leaves the workspace at '
+                             f't = {command.t[k]:.2f} s (FE {a[0]:.1f}, RUD {a[1]:.1f}, '
+                             f'PS {a[2]:.1f} deg): {why}')
 
     def angles_from_platform(self, T_base_platform: npt.ArrayLike) -> np.ndarray:
         '''Wrist angles (N, 3), rad, of platform poses (the hand rigid with the platform).'''
@@ -167,22 +174,25 @@ def reference_landmarks(landmarks: Mapping[str, np.ndarray], frame: str,
 def register(ct: Mapping[str, np.ndarray], static: MarkerData,
              rig_markers_base: Mapping[str, np.ndarray],
              rig_markers_platform: Mapping[str, np.ndarray], T_base_platform: np.ndarray,
-             max_rms: float = 1.5e-3) -> WristRegistration:
+             max_residual: float = 1.0e-3, max_platform_error: tuple[float, float] = (
+                 1.0e-3, np.radians(0.5))) -> WristRegistration:
     '''Locate a cadaver wrist in the rig (module docstring). ct: landmarks and cluster
     markers in the CT frame, m; static: the static capture in the rig; rig_markers_*: the
     fixture markers in the base and platform frames, m; T_base_platform: the platform pose
     the rig held during the capture (its own measurement; the platform markers check it).
-    max_rms: largest cluster residual, m.'''
+    max_residual: largest marker residual of a cluster fit, m (the capture's noise is
+    ~0.15 mm); max_platform_error: (m, rad) the platform markers may disagree with
+    T_base_platform before the registration is refused.'''
     for name in anatomy.FOREARM_LANDMARKS_CUT + anatomy.HAND_LANDMARKS + ('COR',):
         if name not in ct:
             raise RegistrationError(f'CT landmark {name!r} missing (have: '
                                     f'{", ".join(sorted(ct))})')
     T_lab_base, r_base = _fit(rig_markers_base, static, RIG_MARKERS_BASE, 'rig base markers',
-                              max_rms)
+                              max_residual)
     T_lab_platform, r_plat = _fit(rig_markers_platform, static, RIG_MARKERS_PLATFORM,
-                                  'rig platform markers', max_rms)
-    T_lab_ct_rad, r_rad = _fit(ct, static, cluster_names('RAD'), 'RAD cluster', max_rms)
-    T_lab_ct_met, r_met = _fit(ct, static, cluster_names('MET'), 'MET cluster', max_rms)
+                                  'rig platform markers', max_residual)
+    T_lab_ct_rad, r_rad = _fit(ct, static, cluster_names('RAD'), 'RAD cluster', max_residual)
+    T_lab_ct_met, r_met = _fit(ct, static, cluster_names('MET'), 'MET cluster', max_residual)
     T_base_lab = anatomy.invert(T_lab_base)
     T_ct_forearm = anatomy.forearm_frame({k: ct[k] for k in anatomy.FOREARM_LANDMARKS_CUT})
     T_ct_hand = anatomy.hand_frame(ct)
@@ -192,6 +202,14 @@ def register(ct: Mapping[str, np.ndarray], static: MarkerData,
         np.linalg.norm(seen[:3, 3] - T_base_platform[:3, 3]) * 1e3),
         'platform_markers_angle_deg': float(np.degrees(np.linalg.norm(Rotation.from_matrix(
             seen[:3, :3].T @ T_base_platform[:3, :3]).as_rotvec())))}
+    if (check['platform_markers_position_mm'] > 1e3 * max_platform_error[0] or
+            check['platform_markers_angle_deg'] > np.degrees(max_platform_error[1])):
+        raise RegistrationError(
+            f'the platform markers put the platform {check["platform_markers_position_mm"]:.2f}'
+            f' mm and {check["platform_markers_angle_deg"]:.2f} deg from the pose the rig held '
+            f'(limits {1e3 * max_platform_error[0]:g} mm, '
+            f'{np.degrees(max_platform_error[1]):g} deg): wrong static pose, or the rig '
+            f'markers moved')
     T_base_ct_rad = T_base_lab @ T_lab_ct_rad
     return WristRegistration(
         T_base_forearm=T_base_ct_rad @ T_ct_forearm,
@@ -227,7 +245,7 @@ class WristCommand:
         return m
 
     def repetition(self, t: npt.ArrayLike) -> np.ndarray:
-        '''Index of the repetition at t (-1 outside), and its normalised time via phases.'''
+        '''Index of the repetition at t (-1 outside one).'''
         t = np.asarray(t, dtype=float)
         k = np.full(t.shape, -1)
         for i, (_, a, b) in enumerate(self.phases):
@@ -247,10 +265,12 @@ def assemble(name: str, cycle: np.ndarray, cycle_time: float, repetitions: int =
     cycle = np.array(cycle, dtype=float)
     if cycle.ndim != 2 or cycle.shape[1] != 3 or len(cycle) < 4:
         raise ValueError(f'cycle must be (n >= 4, 3), got {cycle.shape}')
-    if not (cycle_time > 0 and pause >= 0 and positioning_time > 0 and repetitions >= 1
-            and 0 < dt < cycle_time):
-        raise ValueError('assemble: cycle_time, positioning_time > 0; pause >= 0; '
-                         'repetitions >= 1; 0 < dt < cycle_time')
+    if not (dt > 0 and cycle_time >= 4 * dt and pause >= 0 and positioning_time >= dt
+            and repetitions >= 1):
+        raise ValueError(f'assemble: need dt > 0, cycle_time >= 4 dt, positioning_time >= dt, '
+                         f'pause >= 0, repetitions >= 1 (got dt {dt!r}, cycle_time '
+                         f'{cycle_time!r}, positioning_time {positioning_time!r}, pause '
+                         f'{pause!r}, repetitions {repetitions!r})')
     u = np.linspace(0.0, 1.0, len(cycle))
     cycle = cycle - np.outer(u, cycle[-1] - cycle[0])
     if hold_ps is not None:
@@ -263,12 +283,12 @@ def assemble(name: str, cycle: np.ndarray, cycle_time: float, repetitions: int =
     s = np.linspace(0.0, 1.0, n_p + 1)
     s = s ** 3 * (10 + s * (-15 + 6 * s))  # quintic: zero rate at both ends
     parts = [q0 + np.outer(s, one[0] - q0)]
-    phases, t = [], n_p * dt
+    phases, i = [], n_p  # sample counts: the phase bounds are on the time grid
     hold = np.repeat(one[-1:], int(round(pause / dt)), axis=0)
     for r in range(repetitions):
         parts.append(one[1:])
-        phases.append((f'repetition_{r + 1}', t, t + n_c * dt))
-        t += (n_c + len(hold)) * dt
+        phases.append((f'repetition_{r + 1}', i * dt, (i + n_c) * dt))
+        i += n_c + len(hold)
         parts.append(hold)
     parts.append(one[-1] + np.outer(s[1:], q0 - one[-1]))  # back to the start posture
     angles = np.concatenate(parts)

@@ -220,20 +220,20 @@ def distance_to_axes(point: npt.ArrayLike, axes: HelicalAxes) -> np.ndarray:
 
 
 def pivot_point(axes: HelicalAxes, prior: npt.ArrayLike | None = None,
-                regularisation: float = 1e-3) -> np.ndarray:
+                rcond: float = 0.02) -> np.ndarray:
     '''(3,) m: the point nearest all axes in the least-squares sense, weighted by each
     axis's rotation angle (the optimal fixed centre of rotation of the motion). Along a
-    direction that all axes share (a planar motion: parallel axes) the point is not
-    determined; a weak pull (``regularisation`` of the mean weight) towards ``prior``
-    (default: the mean of the axis points) fixes it there.'''
+    direction that the axes hardly constrain (a nearly planar motion: nearly parallel
+    axes; its weight below ``rcond`` of the strongest) the point stays at ``prior``
+    (default: the mean of the axis points): a truncated pseudo-inverse about the prior.'''
     if len(axes.angle) < 2:
         raise AnatomyError('a pivot point needs at least two helical axes')
     P = np.eye(3)[None] - axes.direction[:, :, None] * axes.direction[:, None, :]
     w = axes.angle[:, None, None]
+    A = np.sum(w * P, axis=0)
+    b = np.sum(w * P @ axes.point[:, :, None], axis=0)[:, 0]
     c0 = axes.point.mean(axis=0) if prior is None else np.asarray(prior, dtype=float)
-    eps = regularisation * float(axes.angle.sum())
-    return np.linalg.solve(np.sum(w * P, axis=0) + eps * np.eye(3),
-                           np.sum(w * P @ axes.point[:, :, None], axis=0)[:, 0] + eps * c0)
+    return c0 + np.linalg.pinv(A, rcond=rcond, hermitian=True) @ (b - A @ c0)
 
 
 def fixed_centre_residual(T: npt.ArrayLike, centre: npt.ArrayLike,
