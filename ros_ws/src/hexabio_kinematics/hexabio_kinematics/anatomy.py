@@ -184,12 +184,13 @@ def helical_axes(T: npt.ArrayLike, min_angle: float = np.radians(5.0)) -> Helica
     T = np.asarray(T, dtype=float)
     valid = np.nonzero(np.isfinite(T).all(axis=(1, 2)))[0]
     R = T[valid, :3, :3]
-    pairs, i, chunk = [], 0, 256
+    pairs, i, chunk = [], 0, 64
+    cos_min = np.cos(min_angle)
     while i < len(valid) - 1:
         for j0 in range(i + 1, len(valid), chunk):
-            ang = np.linalg.norm(Rotation.from_matrix(
-                R[j0:j0 + chunk] @ R[i].T).as_rotvec(), axis=1)
-            hit = np.nonzero(ang >= min_angle)[0]
+            # cos of the angle between R_i and R_j: (trace(R_i^T R_j) - 1) / 2
+            cos = 0.5 * (np.einsum('ij,nij->n', R[i], R[j0:j0 + chunk]) - 1.0)
+            hit = np.nonzero(cos <= cos_min)[0]
             if hit.size:
                 j = j0 + hit[0]
                 pairs.append((valid[i], valid[j]))
