@@ -33,7 +33,7 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import linregress
 import yaml
 
-from hexabio_bringup.report import NS
+from hexabio_bringup.report import _json_ready, NS
 from hexabio_kinematics import anatomy
 from hexabio_kinematics.invivo import average_subjects, InVivoParams, lowpass, marker_frames, \
     prepare_markers, subject_cycles
@@ -291,7 +291,7 @@ def run_trial(cad: Cadaver, motion: str, command, out: Path, offline: bool = Tru
     result['tracking_rms'] = report['rms_tracking_error']
     result['run'] = {k: report['run'].get(k) for k in ('sim_time', 'wall_time',
                                                        'realtime_factor', 'servo_holds')}
-    (out / 'wrist.json').write_text(json.dumps(_json(result), indent=1))
+    (out / 'wrist.json').write_text(json.dumps(_json_ready(result), indent=1))
     return result
 
 
@@ -425,20 +425,6 @@ def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap
 
 # --- 4. results -----------------------------------------------------------------------------
 
-def _json(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _json(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _json(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
-
-
 def table52(results: dict[str, list[dict]]) -> dict:
     '''RMS error between command and measured angle, deg: per motion the angle(s) it
     moves, mean and SD over specimens (each the RMS over time and repetitions), and the
@@ -537,7 +523,7 @@ def run_study(root: Path, out: Path, specimens: list[str] | None = None,
     if 'hammering' in results:
         report['load_response_hammering'] = load_response(results['hammering'])
     wrist_plots.all_figures(out, avg, cmds, results, report)
-    (out / 'report.json').write_text(json.dumps(_json(report), indent=1))
+    (out / 'report.json').write_text(json.dumps(_json_ready(report), indent=1))
     (out / 'table52.txt').write_text(format_table52(t52) + '\n')
     return report
 

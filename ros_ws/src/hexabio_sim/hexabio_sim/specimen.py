@@ -178,6 +178,14 @@ class LinearSpecimenSpec(_Strict):
     preload_wrench: Vec6
 
 
+def validate_spec(model: type[BaseModel], data: Any, source: str) -> Any:
+    """data validated as a pydantic model; SpecimenError naming the file and the field."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as err:
+        raise SpecimenError(format_validation(err, f'specimen file {source}')) from None
+
+
 def specimen_from_dict(rig, data: Any, source: str = '<dict>') -> Specimen:
     """Validate a parsed specimen document for rig; raises SpecimenError naming the field.
 
@@ -191,10 +199,7 @@ def specimen_from_dict(rig, data: Any, source: str = '<dict>') -> Specimen:
     if data.get('model') == 'wrist':
         from .wrist import wrist_from_spec_dict
         return wrist_from_spec_dict(rig, data, source)
-    try:
-        spec = LinearSpecimenSpec.model_validate(data)
-    except ValidationError as err:
-        raise SpecimenError(format_validation(err, f'specimen file {source}')) from None
+    spec = validate_spec(LinearSpecimenSpec, data, source)
     return LinearSpecimen(spec.stiffness.array(), spec.damping.array(), spec.preload_wrench,
                           rig.T_home @ rig.T_platform_cor, name=spec.name)
 

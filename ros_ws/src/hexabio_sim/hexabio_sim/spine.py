@@ -33,11 +33,10 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from . import _spine_kernel as kern
-from .params import format_validation
-from .specimen import Specimen, SpecimenError
+from .specimen import Specimen, SpecimenError, validate_spec
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -218,11 +217,7 @@ class SpineSpecimen(Specimen):
 
 
 def spine_from_spec_dict(rig, data: Any, source: str) -> SpineSpecimen:
-    try:
-        spec = SpineSpecimenSpec.model_validate(data)
-    except ValidationError as err:
-        raise SpecimenError(format_validation(err, f'specimen file {source}')) from None
-    return SpineSpecimen(spec, rig.T_home @ rig.T_platform_cor)
+    return SpineSpecimen(validate_spec(SpineSpecimenSpec, data, source), rig.T_home @ rig.T_platform_cor)
 
 
 def default_spine_path() -> Path:

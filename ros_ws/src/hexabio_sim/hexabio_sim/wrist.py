@@ -56,13 +56,12 @@ from typing import Annotated, Any, Literal
 import numba as nb
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy.optimize import brentq
 from scipy.spatial.transform import Rotation
 
-from .params import format_validation
 from .physics import rotvec
-from .specimen import Specimen, SpecimenError
+from .specimen import Specimen, SpecimenError, validate_spec
 
 ANGLES = ('fe', 'rud', 'ps')
 BONES = ('SCA', 'LUN', 'TRI', 'CAP', 'MET')
@@ -420,11 +419,7 @@ def _default_carpal() -> Carpal:
 
 
 def wrist_from_spec_dict(rig, data: Any, source: str) -> WristSpecimen:
-    try:
-        spec = WristSpecimenSpec.model_validate(data)
-    except ValidationError as err:
-        raise SpecimenError(format_validation(err, f'specimen file {source}')) from None
-    return WristSpecimen(spec, rig.T_home @ rig.T_platform_cor)
+    return WristSpecimen(validate_spec(WristSpecimenSpec, data, source), rig.T_home @ rig.T_platform_cor)
 
 
 def default_wrist_path() -> Path:
