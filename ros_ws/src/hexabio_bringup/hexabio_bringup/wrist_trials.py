@@ -37,8 +37,8 @@ from hexabio_bringup.report import _json_ready, NS
 from hexabio_kinematics import anatomy
 from hexabio_kinematics.invivo import average_subjects, InVivoParams, lowpass, marker_frames, \
     prepare_markers, subject_cycles
-from hexabio_kinematics.mocap import MarkerData, MocapError, read_c3d, read_landmarks_csv, \
-    read_marker_csv, write_c3d
+from hexabio_kinematics.mocap import fill_gaps, MarkerData, MocapError, read_c3d, \
+    read_landmarks_csv, read_marker_csv, write_c3d
 
 MOTIONS = ('fe', 'rud', 'hammering')
 CARPAL = ('SCA', 'LUN', 'TRI', 'CAP')  # the carpal bones with pins (MET: the hand)
@@ -68,6 +68,7 @@ class StudyParams:
     capture_rate: float = 100.0        # Hz, in-vitro motion capture
     capture_cutoff: float = 4.0        # Hz, low-pass of the in-vitro markers (the replay's
     #                                    content is below 2 Hz)
+    max_gap: float = 0.1               # s, longest marker gap filled (mocap.fill_gaps)
     hold_ps: float = 0.0               # rad, PS held constant (thesis Fig 5.2)
     helical_min_angle: float = D(5.0)  # rad between the poses of a finite helical axis
     carpal_min_amplitude: float = D(2.0)  # rad: smaller bone rotations get no ratio
@@ -172,7 +173,8 @@ def commands(average_cycle: np.ndarray, start: np.ndarray, s: StudyParams) -> di
 
 @dataclass
 class Cadaver:
-    '''A cadaver's files, its registration and its simulated specimen.'''
+    '''A cadaver's files, its registration and, for synthetic data (truth.yaml), the
+    simulation's ground truth and specimen.'''
     name: str
     dir: Path
     ct: dict
@@ -207,9 +209,10 @@ def load_cadaver(root: Path, name: str, rig) -> Cadaver:
     doc['home_pose'] = [float(v) for v in static_pose]
     doc['frames']['T_platform_cor'] = [float(v) for v in xyzrpy_from_pose(reg.T_platform_cor)]
     cad = Cadaver(name, d, ct, reg, rig_from_dict(doc, f'{rig.source} ({name})'), doc)
-    cad.truth, cad.T_lab_base = cadaver_from_truth(_yaml(d / 'truth.yaml'),
-                                                   _yaml(d / 'specimen.yaml'))
-    cad.specimen_doc = simulated_specimen(cad, _yaml(d / 'specimen.yaml'))
+    if (d / 'truth.yaml').exists():  # synthetic data: the simulation's specimen and capture
+        cad.truth, cad.T_lab_base = cadaver_from_truth(_yaml(d / 'truth.yaml'),
+                                                       _yaml(d / 'specimen.yaml'))
+        cad.specimen_doc = simulated_specimen(cad, _yaml(d / 'specimen.yaml'))
     return cad
 
 
@@ -266,6 +269,9 @@ def run_trial(cad: Cadaver, motion: str, command, out: Path, offline: bool = Tru
     from hexabio_bringup import trial as trial_cli
     from hexabio_bringup.bag import read_series
     from hexabio_bringup.report import _since, _trial_start, EVENTS, MEASURED, SETPOINT, TRUE
+    if cad.truth is None:
+        raise ValueError(f'{cad.dir}: no truth.yaml: a simulated trial needs the synthetic '
+                         f'specimen and its truth (hexabio wrist-data)')
     cad.registration.check_workspace(cad.rig, command)
     files = write_trial_files(cad, command, out)
     argv = ['--protocol', str(files['protocol']), '--rig', str(files['rig']),
@@ -386,7 +392,7 @@ def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap
                   series: dict, t0: int, s: StudyParams) -> dict:
     '''Angles, errors, loads and carpal ratios of one trial (thesis sec. 5.4).'''
     from hexabio_bringup.report import _since, MEASURED
-    frames = measured_frames(cad, lowpass(capture, s.capture_cutoff))
+    frames = measured_frames(cad, lowpass(fill_gaps(capture, s.max_gap)[0], s.capture_cutoff))
     measured = anatomy.wrist_angles(frames['forearm'], frames['hand'])
     cmd = command.at(t_cap)
     inside = command.motion_mask(t_cap)
