@@ -40,9 +40,12 @@ TOPICS = {
 FRAMES = {'base': 'base', 'platform': 'platform', 'load_cell': 'load_cell',
           'specimen_cor': 'specimen_cor'}
 
-# 1 kHz streams: reliable (the recorder must lose nothing on loopback); 100 samples (0.1 s)
-# of history let a reader that stalls briefly catch up instead of losing samples.
-QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+# 1 kHz streams: reliable (the recorder must lose nothing on loopback); 1000 samples (1 s)
+# of writer history let a reader that stalls catch up instead of losing samples (with 100,
+# a 2-core host that starved the recorder for ~0.1-0.2 s while a node was killed lost 9-160
+# legs/state samples from the bag). Control loops subscribe with QOS_CONTROL and never see
+# this backlog.
+QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE)
 # What a control loop subscribes with: the newest sample only (a late loop must not work
 # through a backlog of stale states) and best effort, so the reliable publisher keeps no
