@@ -481,3 +481,12 @@ def test_fixed_centre_residual():
     pitch = 0.005
     res = anatomy.fixed_centre_residual(motion(steps, pitch), AXIS_C)
     np.testing.assert_allclose(res, pitch * steps, rtol=1e-9, atol=1e-15)
+
+
+def test_rotation_about_keeps_its_centre_fixed():
+    c = np.array([0.02, -0.01, 0.15])
+    R = Rotation.from_rotvec(np.random.default_rng(3).normal(0.0, 0.5, (5, 3))).as_matrix()
+    T = anatomy.rotation_about(c, R)
+    np.testing.assert_allclose(T[:, :3, :3] @ c + T[:, :3, 3], np.broadcast_to(c, (5, 3)),
+                               atol=1e-15)
+    np.testing.assert_allclose(T, np.stack([about(c, r) for r in R]), atol=1e-15)

@@ -111,11 +111,7 @@ class WristRegistration:
         R_bf = self.T_base_forearm[:3, :3]
         dR = R_bf @ anatomy.wrist_rotation(angles) @ anatomy.wrist_rotation(
             self.mount_angles).T @ R_bf.T
-        D = np.zeros(dR.shape[:-2] + (4, 4))
-        D[..., :3, :3] = dR
-        D[..., :3, 3] = self.cor_base - dR @ self.cor_base
-        D[..., 3, 3] = 1.0
-        return D @ self.T_base_platform_static
+        return anatomy.rotation_about(self.cor_base, dR) @ self.T_base_platform_static
 
     def offsets(self, rig, angles: npt.ArrayLike) -> np.ndarray:
         '''Protocol offsets (N, 6), m and rad, of the registered rig (``self.rig``) for

@@ -124,6 +124,18 @@ def invert(T: npt.ArrayLike) -> np.ndarray:
     return out
 
 
+def rotation_about(centre: npt.ArrayLike, R: npt.ArrayLike) -> np.ndarray:
+    '''Rigid motion(s) (..., 4, 4) turning by R (..., 3, 3) about the point centre (3,):
+    x -> centre + R (x - centre).'''
+    R = np.asarray(R, dtype=float)
+    c = np.asarray(centre, dtype=float)
+    T = np.zeros(R.shape[:-2] + (4, 4))
+    T[..., :3, :3] = R
+    T[..., :3, 3] = c - R @ c
+    T[..., 3, 3] = 1.0
+    return T
+
+
 class ClusterFit(NamedTuple):
     T: np.ndarray         # (N, 4, 4): reference frame -> measurement frame, per sample
     rms: np.ndarray       # (N,) m, marker residual; NaN where fewer than 3 markers were seen

@@ -255,14 +255,6 @@ RIG_PLATFORM_MARKERS = np.array([[0.14, 0.02, 0.01], [-0.05, 0.13, 0.01],
                                  [-0.11, -0.09, 0.01], [0.06, -0.12, 0.04]])
 
 
-def _rot_about(c: np.ndarray, R: np.ndarray) -> np.ndarray:
-    T = np.zeros(R.shape[:-2] + (4, 4))
-    T[..., :3, :3] = R
-    T[..., :3, 3] = c - R @ c
-    T[..., 3, 3] = 1.0
-    return T
-
-
 @dataclass(frozen=True)
 class Cadaver:
     '''The generator's truth of one cadaver specimen (frames: F forearm, base, lab).'''
@@ -284,7 +276,7 @@ class Cadaver:
         out = {'RAD': np.broadcast_to(np.eye(4), (n, 4, 4))}
         carpal = specimen.carpal_angles(angles)
         for bone in CARPAL_BONES:
-            out[bone] = _rot_about(c, anatomy.wrist_rotation(carpal[bone]))
+            out[bone] = anatomy.rotation_about(c, anatomy.wrist_rotation(carpal[bone]))
         return out
 
     def markers_forearm(self, specimen, angles: np.ndarray,
@@ -305,7 +297,7 @@ class Cadaver:
     def T_platform_hand(self) -> np.ndarray:
         '''The hand frame's pose in the platform (potted at the mounting posture).'''
         c = self.landmarks['COR']
-        T_F_h = _rot_about(c, anatomy.wrist_rotation(self.mount_angles)) @ _hand_frame0(self)
+        T_F_h = anatomy.rotation_about(c, anatomy.wrist_rotation(self.mount_angles)) @ _hand_frame0(self)
         return anatomy.invert(self.T_base_platform_static) @ self.T_base_forearm @ T_F_h
 
 
