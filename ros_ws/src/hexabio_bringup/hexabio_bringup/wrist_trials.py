@@ -29,16 +29,20 @@ import time
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 from scipy.stats import linregress
 import yaml
 
-from hexabio_bringup.report import _json_ready, NS
+from hexabio_bringup.bag import read_series
+from hexabio_bringup.report import _json_ready, _since, _trial_start, EVENTS, MEASURED, NS, \
+    SETPOINT, TRUE
+from hexabio_control.wrist_replay import cluster_names
 from hexabio_kinematics import anatomy
 from hexabio_kinematics.invivo import average_subjects, InVivoParams, lowpass, marker_frames, \
     prepare_markers, subject_cycles
 from hexabio_kinematics.mocap import fill_gaps, MarkerData, MocapError, read_c3d, \
     read_landmarks_csv, read_marker_csv, write_c3d
+from hexabio_kinematics.transforms import poses_from_xyzrpy
+from hexabio_sim.params import read_yaml
 
 MOTIONS = ('fe', 'rud', 'hammering')
 CARPAL = ('SCA', 'LUN', 'TRI', 'CAP')  # the carpal bones with pins (MET: the hand)
@@ -100,12 +104,13 @@ def read_markers(path: Path) -> MarkerData:
     raise MocapError(f'{path}: unknown marker file type (expected .c3d or .csv)')
 
 
+def _yaml(path: Path) -> Any:
+    return read_yaml(path, MocapError, 'wrist data file')
+
+
 def _manifest(root: Path) -> dict:
     path = root / 'invivo' / 'manifest.yaml'
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise MocapError(f'cannot read {path}: {err}') from None
+    doc = _yaml(path)
     if not isinstance(doc, dict) or not isinstance(doc.get('subjects'), list):
         raise MocapError(f'{path}: expected a mapping with a list "subjects"')
     return doc
@@ -204,7 +209,7 @@ def load_cadaver(root: Path, name: str, rig) -> Cadaver:
     plat, _ = read_landmarks_csv(root / 'rig' / 'rig_markers_platform.csv')
     static_pose = _yaml(root / 'rig' / 'static_pose.yaml')['T_base_platform']
     reg = register(ct, static, base, plat, pose_from_xyzrpy(static_pose))
-    doc = yaml.safe_load(Path(rig.source).read_text())
+    doc = read_yaml(rig.source, MocapError, 'rig file')
     doc['name'] = f'{doc.get("name", "rig")}-{name}'
     doc['home_pose'] = [float(v) for v in static_pose]
     doc['frames']['T_platform_cor'] = [float(v) for v in xyzrpy_from_pose(reg.T_platform_cor)]
@@ -214,13 +219,6 @@ def load_cadaver(root: Path, name: str, rig) -> Cadaver:
                                                        _yaml(d / 'specimen.yaml'))
         cad.specimen_doc = simulated_specimen(cad, _yaml(d / 'specimen.yaml'))
     return cad
-
-
-def _yaml(path: Path) -> Any:
-    try:
-        return yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise MocapError(f'cannot read {path}: {err}') from None
 
 
 def simulated_specimen(cad: Cadaver, spec: dict) -> dict:
@@ -247,14 +245,6 @@ def write_trial_files(cad: Cadaver, command, out: Path) -> dict[str, Path]:
     return files
 
 
-def _poses(series: dict) -> np.ndarray:
-    T = np.zeros((len(series['t']), 4, 4))
-    T[:, :3, :3] = Rotation.from_quat(series['quaternion']).as_matrix()
-    T[:, :3, 3] = series['xyzrpy'][:, :3]
-    T[:, 3, 3] = 1.0
-    return T
-
-
 def _resample_poses(t_src: np.ndarray, T: np.ndarray, t: np.ndarray) -> np.ndarray:
     '''Poses at times t by nearest sample (the source is 1 kHz, the capture 100 Hz).'''
     i = np.clip(np.searchsorted(t_src, t), 0, len(t_src) - 1)
@@ -267,8 +257,6 @@ def run_trial(cad: Cadaver, motion: str, command, out: Path, offline: bool = Tru
     '''Replay one command on one cadaver (``hexabio trial``), capture the bone pins and
     analyse the trial; returns its results (also out/wrist.json).'''
     from hexabio_bringup import trial as trial_cli
-    from hexabio_bringup.bag import read_series
-    from hexabio_bringup.report import _since, _trial_start, EVENTS, MEASURED, SETPOINT, TRUE
     if cad.truth is None:
         raise ValueError(f'{cad.dir}: no truth.yaml: a simulated trial needs the synthetic '
                          f'specimen and its truth (hexabio wrist-data)')
@@ -288,7 +276,7 @@ def run_trial(cad: Cadaver, motion: str, command, out: Path, offline: bool = Tru
     true = series[TRUE]
     t_true = _since(true['stamp_ns'], t0)
     t_cap = np.arange(0.0, command.t[-1], 1.0 / study.capture_rate)
-    T_cor = _resample_poses(t_true, _poses(true), t_cap)
+    T_cor = _resample_poses(t_true, poses_from_xyzrpy(true['xyzrpy']), t_cap)
     T_plat = T_cor @ anatomy.invert(cad.registration.T_platform_cor)
     capture, true_angles = capture_invitro(cad, T_plat, out / f'invitro_{motion}.c3d', seed,
                                            study)
@@ -324,7 +312,6 @@ def _cor_forearm(cad: Cadaver) -> np.ndarray:
 
 def cluster_poses(cad: Cadaver, data: MarkerData, cluster: str) -> np.ndarray:
     '''(N, 4, 4): CT -> lab pose of a bone-pin cluster per frame (NaN: < 3 markers seen).'''
-    from hexabio_control.wrist_replay import cluster_names
     names = cluster_names(cluster)
     return anatomy.fit_cluster(np.stack([cad.ct[n] for n in names]),
                                np.stack([data.marker(n) for n in names], axis=1)).T
@@ -391,7 +378,6 @@ def _per_repetition(t: np.ndarray, command, values: np.ndarray, n: int) -> np.nd
 def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap, true_angles,
                   series: dict, t0: int, s: StudyParams) -> dict:
     '''Angles, errors, loads and carpal ratios of one trial (thesis sec. 5.4).'''
-    from hexabio_bringup.report import _since, MEASURED
     frames = measured_frames(cad, lowpass(fill_gaps(capture, s.max_gap)[0], s.capture_cutoff))
     measured = anatomy.wrist_angles(frames['forearm'], frames['hand'])
     cmd = command.at(t_cap)
@@ -402,7 +388,7 @@ def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap
     # the rig's own view: its estimated COR pose
     est = series[MEASURED]
     t_est = _since(est['stamp_ns'], t0)
-    T_plat = _poses(est) @ anatomy.invert(cad.registration.T_platform_cor)
+    T_plat = poses_from_xyzrpy(est['xyzrpy']) @ anatomy.invert(cad.registration.T_platform_cor)
     rig_angles = cad.registration.angles_from_platform(T_plat)
     m_est = command.motion_mask(t_est)
     rig_err = rig_angles[m_est] - command.at(t_est[m_est])

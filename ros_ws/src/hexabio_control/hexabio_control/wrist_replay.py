@@ -30,13 +30,15 @@ from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 from hexabio_kinematics import anatomy
-from hexabio_kinematics.mocap import MarkerData
 from hexabio_kinematics.kinematics import workspace_check, workspace_check_batch
+from hexabio_kinematics.mocap import MarkerData
 from hexabio_kinematics.transforms import xyzrpy_from_poses
 import numpy as np
 import numpy.typing as npt
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
+
+from .protocol import _quintic, AXES
 
 RIG_MARKERS_BASE = ('BASE1', 'BASE2', 'BASE3', 'BASE4')
 RIG_MARKERS_PLATFORM = ('PLAT1', 'PLAT2', 'PLAT3', 'PLAT4')
@@ -234,11 +236,7 @@ class WristCommand:
 
     def motion_mask(self, t: npt.ArrayLike) -> np.ndarray:
         '''True inside the repetitions (not during positioning or pauses).'''
-        t = np.asarray(t, dtype=float)
-        m = np.zeros(t.shape, dtype=bool)
-        for _, a, b in self.phases:
-            m |= (t >= a) & (t < b)
-        return m
+        return self.repetition(t) >= 0
 
     def repetition(self, t: npt.ArrayLike) -> np.ndarray:
         '''Index of the repetition at t (-1 outside one).'''
@@ -255,9 +253,10 @@ def assemble(name: str, cycle: np.ndarray, cycle_time: float, repetitions: int =
              ) -> WristCommand:
     '''The robot input of thesis Fig 5.2: from ``start`` (rad: the mounted posture) a
     smooth positioning move to the cycle's first sample, then ``repetitions`` cycles of
-    ``cycle_time`` s each followed by a ``pause`` s hold, and a move back to ``start``. cycle (n, 3) rad over normalised time 0-1 (its drift end-to-start is
-    removed linearly so that each repetition ends where it began); hold_ps: PS held at this
-    value, rad (None: PS follows the cycle).'''
+    ``cycle_time`` s each followed by a ``pause`` s hold, and a move back to ``start``.
+    cycle (n, 3) rad over normalised time 0-1 (its drift end-to-start is removed linearly so
+    that each repetition ends where it began); hold_ps: PS held at this value, rad (None: PS
+    follows the cycle).'''
     cycle = np.array(cycle, dtype=float)
     if cycle.ndim != 2 or cycle.shape[1] != 3 or len(cycle) < 4:
         raise ValueError(f'cycle must be (n >= 4, 3), got {cycle.shape}')
@@ -276,8 +275,7 @@ def assemble(name: str, cycle: np.ndarray, cycle_time: float, repetitions: int =
     one = spline(np.linspace(0.0, 1.0, n_c + 1))
     q0 = np.array(start, dtype=float)
     n_p = int(round(positioning_time / dt))
-    s = np.linspace(0.0, 1.0, n_p + 1)
-    s = s ** 3 * (10 + s * (-15 + 6 * s))  # quintic: zero rate at both ends
+    s, _ = _quintic(np.linspace(0.0, 1.0, n_p + 1))  # zero rate at both ends
     parts = [q0 + np.outer(s, one[0] - q0)]
     phases, i = [], n_p  # sample counts: the phase bounds are on the time grid
     hold = np.repeat(one[-1:], int(round(pause / dt)), axis=0)
@@ -313,7 +311,7 @@ def protocol_dict(command: WristCommand, offsets: np.ndarray, move_time: float =
         raise ValueError('protocol_dict: the command must be sampled uniformly')
     q0 = offsets[0]
     axes = {}
-    for i, a in enumerate(('x', 'y', 'z', 'rx', 'ry', 'rz')):
+    for i, a in enumerate(AXES):
         v = offsets[:, i] - q0[i]
         if np.abs(v).max() > 1e-12:
             axes[a] = {'waveform': 'table', 'dt': dt, 'values': [float(x) for x in v]}
