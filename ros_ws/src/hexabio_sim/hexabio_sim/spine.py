@@ -36,12 +36,10 @@ import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from . import _spine_kernel as kern
+from .params import Finite, NonNegative, Positive
 from .specimen import Specimen, SpecimenError, validate_spec
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
-NonNegative = Annotated[float, Field(allow_inf_nan=False, ge=0.0)]
 Pair = Annotated[list[Positive], Field(min_length=2, max_length=2)]
 Vec6 = Annotated[list[Finite], Field(min_length=6, max_length=6)]
 
@@ -217,7 +215,8 @@ class SpineSpecimen(Specimen):
 
 
 def spine_from_spec_dict(rig, data: Any, source: str) -> SpineSpecimen:
-    return SpineSpecimen(validate_spec(SpineSpecimenSpec, data, source), rig.T_home @ rig.T_platform_cor)
+    return SpineSpecimen(validate_spec(SpineSpecimenSpec, data, source),
+                         rig.T_home @ rig.T_platform_cor)
 
 
 def default_spine_path() -> Path:

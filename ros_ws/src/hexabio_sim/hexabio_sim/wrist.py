@@ -48,30 +48,27 @@ metacarpal) is the wrist angle itself.
 """
 from __future__ import annotations
 
-import math
+import functools
 from importlib import resources
+import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+from hexabio_kinematics import anatomy
 import numba as nb
 import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy.optimize import brentq
-from scipy.spatial.transform import Rotation
 
+from .params import Finite, NonNegative, Positive, PositiveVec3, read_yaml, Vec3
 from .physics import rotvec
 from .specimen import Specimen, SpecimenError, validate_spec
 
 ANGLES = ('fe', 'rud', 'ps')
 BONES = ('SCA', 'LUN', 'TRI', 'CAP', 'MET')
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
-NonNegative = Annotated[float, Field(allow_inf_nan=False, ge=0.0)]
 Pair = Annotated[list[Positive], Field(min_length=2, max_length=2)]
 RatioPair = Annotated[list[NonNegative], Field(min_length=2, max_length=2)]
-Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
-PositiveVec3 = Annotated[list[Positive], Field(min_length=3, max_length=3)]
 NonNegativeVec3 = Annotated[list[NonNegative], Field(min_length=3, max_length=3)]
 
 
@@ -340,7 +337,7 @@ class WristSpecimen(Specimen):
         self._prm = prm
         self._trans = np.array([spec.translational_stiffness, spec.translational_damping,
                                 spec.centre_offset], dtype=float)
-        self.R_mount = Rotation.from_euler('ZXY', spec.mount_angles).as_matrix()
+        self.R_mount = anatomy.wrist_rotation(spec.mount_angles)
 
     def _eval(self, T_base_cor, twist_cor, jac):
         return wrist_eval(self.T_base_neutral, np.ascontiguousarray(T_base_cor, dtype=float),
@@ -359,7 +356,7 @@ class WristSpecimen(Specimen):
         """JCS [FE, RUD, PS] (rad) of the hand at COR pose(s) T (4, 4) or (N, 4, 4)."""
         T = np.asarray(T_base_cor, dtype=float)
         R = self.T_base_neutral[:3, :3].T @ T[..., :3, :3] @ self.R_mount
-        return Rotation.from_matrix(R).as_euler('ZXY')
+        return anatomy.joint_angles(R)
 
     def elastic_moment(self, angle: int, theta: npt.ArrayLike) -> np.ndarray:
         """Resistive moment M_i(theta) (N*m) of JCS angle i (0 FE, 1 RUD, 2 PS)."""
@@ -407,19 +404,15 @@ def carpal_angles(wrist_angles: npt.ArrayLike, carpal: Carpal | None = None
     return out
 
 
-_DEFAULT_CARPAL: list[Carpal] = []
-
-
+@functools.cache
 def _default_carpal() -> Carpal:
-    if not _DEFAULT_CARPAL:
-        from .params import read_yaml
-        doc = read_yaml(default_wrist_path(), SpecimenError, 'specimen file')
-        _DEFAULT_CARPAL.append(WristSpecimenSpec.model_validate(doc).carpal)
-    return _DEFAULT_CARPAL[0]
+    doc = read_yaml(default_wrist_path(), SpecimenError, 'specimen file')
+    return WristSpecimenSpec.model_validate(doc).carpal
 
 
 def wrist_from_spec_dict(rig, data: Any, source: str) -> WristSpecimen:
-    return WristSpecimen(validate_spec(WristSpecimenSpec, data, source), rig.T_home @ rig.T_platform_cor)
+    return WristSpecimen(validate_spec(WristSpecimenSpec, data, source),
+                         rig.T_home @ rig.T_platform_cor)
 
 
 def default_wrist_path() -> Path:
@@ -439,7 +432,6 @@ def random_wrist_dict(rng: np.random.Generator, base: dict | None = None,
     centre_offset gets uniform +-3 mm per axis; every carpal ratio and coupling its own
     factor uniform in [0.85, 1.15]. mount_angles and reference_moment stay."""
     if base is None:
-        from .params import read_yaml
         base = read_yaml(default_wrist_path(), SpecimenError, 'specimen file')
     doc = WristSpecimenSpec.model_validate(base).model_dump(mode='json')
     u = rng.uniform
