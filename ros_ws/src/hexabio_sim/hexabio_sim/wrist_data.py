@@ -268,21 +268,26 @@ class Cadaver:
     specimen: dict                     # the hexabio_sim.wrist specimen document
     T_base_platform_static: np.ndarray  # the platform while the hand was potted and captured
 
-    def bone_poses(self, specimen, angles: np.ndarray) -> dict[str, np.ndarray]:
-        '''T_F_bone (N, 4, 4) per cluster at wrist angles (N, 3): RAD fixed, MET the hand
-        about the COR, the carpal bones by the specimen's carpal kinematics.'''
+    def bone_poses(self, specimen, angles: np.ndarray,
+                   T_forearm_hand: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        '''T_F_bone (N, 4, 4) per cluster at wrist angles (N, 3): RAD fixed, the carpal
+        bones by the specimen's carpal kinematics, MET the hand: rotated about the COR, or
+        where T_forearm_hand (N, 4, 4) puts the hand frame.'''
         c = self.landmarks['COR']
         n = len(angles)
         out = {'RAD': np.broadcast_to(np.eye(4), (n, 4, 4))}
         carpal = specimen.carpal_angles(angles)
         for bone in CARPAL_BONES:
             out[bone] = anatomy.rotation_about(c, anatomy.wrist_rotation(carpal[bone]))
+        if T_forearm_hand is not None:
+            out['MET'] = T_forearm_hand @ anatomy.invert(_hand_frame0(self))
         return out
 
-    def markers_forearm(self, specimen, angles: np.ndarray,
-                        with_landmarks: bool = False) -> dict[str, np.ndarray]:
-        '''Cluster markers (N, 3) in F at wrist angles (N, 3) (+ landmarks for the CT).'''
-        poses = self.bone_poses(specimen, angles)
+    def markers_forearm(self, specimen, angles: np.ndarray, with_landmarks: bool = False,
+                        T_forearm_hand: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        '''Cluster markers (N, 3) in F at wrist angles (N, 3) (+ landmarks for the CT);
+        T_forearm_hand: as bone_poses.'''
+        poses = self.bone_poses(specimen, angles, T_forearm_hand)
         out = {}
         for bone, pts in self.clusters.items():
             for k, p in enumerate(pts):
@@ -290,14 +295,15 @@ class Cadaver:
         if with_landmarks:
             T_h = poses['MET']
             for name, p in self.landmarks.items():
-                on_hand = name in ('MC3H', 'MC3B', 'MC2H', 'MC5H')
+                on_hand = name in anatomy.HAND_LANDMARKS
                 out[name] = _apply(T_h, p) if on_hand else np.broadcast_to(p, (len(angles), 3))
         return out
 
     def T_platform_hand(self) -> np.ndarray:
         '''The hand frame's pose in the platform (potted at the mounting posture).'''
         c = self.landmarks['COR']
-        T_F_h = anatomy.rotation_about(c, anatomy.wrist_rotation(self.mount_angles)) @ _hand_frame0(self)
+        T_F_h = (anatomy.rotation_about(c, anatomy.wrist_rotation(self.mount_angles))
+                 @ _hand_frame0(self))
         return anatomy.invert(self.T_base_platform_static) @ self.T_base_forearm @ T_F_h
 
 
@@ -370,21 +376,14 @@ def invitro_capture(cad: Cadaver, specimen, T_lab_base: np.ndarray,
     '''Motion capture of the rig and the bone pins at platform poses (N, 4, 4) sampled at
     p.rate: (markers, the true wrist angles (N, 3)). The hand moves with the platform; the
     carpal bones follow the specimen's carpal kinematics.'''
-    T_base_hand = T_base_platform @ cad.T_platform_hand()
-    angles = anatomy.wrist_angles(cad.T_base_forearm, T_base_hand)
-    T_F_h0 = _hand_frame0(cad)
-    # the MET cluster is rigid with the hand: F at 0 deg -> hand frame -> base
+    T_forearm_hand = anatomy.invert(cad.T_base_forearm) @ T_base_platform @ \
+        cad.T_platform_hand()
+    angles = anatomy.joint_angles(T_forearm_hand[:, :3, :3])
     T_lab_F = T_lab_base @ cad.T_base_forearm
-    local = cad.markers_forearm(specimen, angles)
+    # the MET cluster is rigid with the hand, the hand with the platform
+    local = cad.markers_forearm(specimen, angles, T_forearm_hand=T_forearm_hand)
     n = len(angles)
-    out = {}
-    for name, pts in local.items():
-        if name.startswith('MET'):
-            k = int(name[3:]) - 1
-            p_h = _apply(anatomy.invert(T_F_h0), cad.clusters['MET'][k])
-            out[name] = _apply(T_lab_base @ T_base_hand, p_h)
-        else:
-            out[name] = pts @ T_lab_F[:3, :3].T + T_lab_F[:3, 3]
+    out = {name: pts @ T_lab_F[:3, :3].T + T_lab_F[:3, 3] for name, pts in local.items()}
     for k, q in enumerate(RIG_BASE_MARKERS):
         out[f'BASE{k + 1}'] = np.broadcast_to(_apply(T_lab_base, q), (n, 3))
     for k, q in enumerate(RIG_PLATFORM_MARKERS):
