@@ -543,8 +543,9 @@ def _check_limits(spec: ProtocolSpec, limits: ProtocolLimits,
             lim, step = limits.max_offset[i], limits.max_step[i]
             lo, hi = (spec.start_pose[i] + e for e in wf.extremes())
             if max(-lo, hi) > lim:
-                errors.append((f'{path}.{_amplitude_field(wf)}', f'{a} reaches {lo:g} .. {hi:g} {u} '
-                               f'(start_pose + waveform), beyond the limit +-{lim:g} {u}'))
+                errors.append((f'{path}.{_amplitude_field(wf)}', f'{a} reaches {lo:g} .. '
+                               f'{hi:g} {u} (start_pose + waveform), beyond the limit '
+                               f'+-{lim:g} {u}'))
             term = _term(i, wf)
             first = _term_scalar(term, 0.0)[0]
             last = _end_value(term, wf, motion)
