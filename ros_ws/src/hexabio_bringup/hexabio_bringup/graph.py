@@ -21,7 +21,7 @@ name the node gives itself (by default the executable's name): readiness is chec
 from __future__ import annotations
 
 import argparse
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 import json
 import os
 from pathlib import Path
@@ -268,11 +268,14 @@ class Graph:
 def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: str = '',
                   controller: str = '', record_to: str | Path = '',
                   metadata: dict[str, Any] | None = None,
-                  active_preload: bool = False) -> list[NodeSpec]:
+                  active_preload: bool = False, clock: str = 'lockstep') -> list[NodeSpec]:
     '''The rig graph: recorder (when ``record_to`` names a bag directory), sim_rig,
     sensing_frame_estimator, leg_servo, and with ``active_preload`` the preload_optimiser
     (leg_servo then force-controls the redundant leg). Empty arguments leave the nodes'
-    defaults.'''
+    defaults. ``clock`` 'lockstep': sim_rig steps when the loop has answered and every node
+    runs on simulation time (use_sim_time); 'realtime': the wall clock.'''
+    if clock not in ('lockstep', 'realtime'):
+        raise GraphError(f"clock must be 'lockstep' or 'realtime', not {clock!r}")
     def given(**values):
         return {k: str(v) for k, v in values.items() if v}
 
@@ -299,7 +302,15 @@ def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: 
                                  {'output': str(record_to),
                                   'metadata': json.dumps(metadata or {})},
                                  'hexabio_bringup.nodes.recorder_node:RecorderNode'))
-    return specs
+    return with_clock(specs, clock)
+
+
+def with_clock(specs: list[NodeSpec], clock: str) -> list[NodeSpec]:
+    '''sim_rig's clock parameter, and use_sim_time on every node in lockstep.'''
+    sim_time = {'use_sim_time': True} if clock == 'lockstep' else {}
+    return [replace(s, parameters={**s.parameters, **sim_time,
+                                   **({'clock': clock} if s.executable == 'sim_rig' else {})})
+            for s in specs]
 
 
 def _interrupt(*_) -> None:

@@ -1,9 +1,16 @@
 '''A trial through the ROS graph: start the nodes, wait until ready, stream the setpoints.
 
 The trial process itself is a node (``trial_runner``): it publishes setpoint/twist and
-setpoint/pose at 1 kHz on a fixed schedule and the trial events, watches faults (a FAULT
-aborts the trial) and collects the simulated rig's cycle diagnostics. The recorder node
-writes the bag; stopping the graph closes it.
+setpoint/pose and the trial events, watches faults (a FAULT aborts the trial) and collects
+the nodes' diagnostics. The recorder node writes the bag; stopping the graph closes it.
+
+Two clocks (``hexabio trial --clock``):
+- ``lockstep`` (default): every node on simulation time. The runner grants sim_rig its
+  steps on sim/run_until, at most LOCKSTEP_WINDOW ahead of /clock, and publishes each
+  step's setpoint (hexabio_control.protocol.SetpointStream, as offline) and event
+  (protocol.trial_events) stamped in simulation time before the rig reaches it. The trial is
+  exactly the offline runner's steps, and its report equals offline's.
+- ``realtime``: setpoints at 1 kHz on the wall clock, as a hardware rig runs.
 '''
 from __future__ import annotations
 
@@ -12,30 +19,44 @@ import time
 from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
+import json
+
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from hexabio_msgs.msg import Fault, LegStates, TrialEvent
 import numpy as np
 import rclpy
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Int64, String
 
 from hexabio_bringup.graph import default_specs, Graph, NodeSpec
-from hexabio_control.protocol import EVENT_TRIAL_END, EVENT_TRIAL_START, platform_setpoint
+from hexabio_bringup.recording import STATUS_TOPIC
+from hexabio_control.protocol import (EVENT_TRIAL_END, EVENT_TRIAL_START, platform_setpoint,
+                                      SetpointStream, trial_events)
+from hexabio_kinematics.lockstep import LOAD_SETPOINT, StepClock
 from hexabio_kinematics.nodes.common import (BackgroundSpin, diagnostics_values, FRAMES,
                                              make_executor, QOS_EVENTS, QOS_STREAM, TOPICS)
 from hexabio_kinematics.nodes.wire import pose_bytes, stamp_pair, twist_bytes
 
 _READY_TIMEOUT = 60.0  # s: node start-up includes loading compiled kernels
+CLOCKS = ('lockstep', 'realtime')
+LOCKSTEP_WINDOW = 50  # steps the runner grants (and streams setpoints) ahead of /clock
+_GRANT_EVERY = 10     # steps between grants
+_END_TIMEOUT = 60.0   # wall s for the recorder to catch up after the last step
 
 
 class TrialRunner(Node):
     '''Setpoint streamer and observer of one trial.'''
 
-    def __init__(self, rig, protocol, trial_id: str, settle: float, setpoints: bool = True):
+    def __init__(self, rig, protocol, trial_id: str, settle: float, setpoints: bool = True,
+                 clock: str = 'lockstep'):
         '''setpoints False: another node (joint_load_controller) streams the setpoints; the
         runner keeps the schedule, publishes the events and watches the faults.'''
         super().__init__('trial_runner')
         self.rig, self.protocol, self.trial_id, self.settle = rig, protocol, trial_id, settle
         self.setpoints = setpoints
+        self.lockstep = clock == 'lockstep'
         self.pub_pose = self.create_publisher(PoseStamped, TOPICS['setpoint_pose'], QOS_STREAM)
         self.pub_twist = self.create_publisher(TwistStamped, TOPICS['setpoint_twist'],
                                                QOS_STREAM)
@@ -55,6 +76,91 @@ class TrialRunner(Node):
         self.create_subscription(Fault, TOPICS['faults'], self._on_fault, QOS_EVENTS)
         self.create_subscription(DiagnosticArray, TOPICS['diagnostics'], self._on_diag,
                                  QOS_EVENTS)
+        self.recorder_status: dict = {}
+        self.create_subscription(String, STATUS_TOPIC, self._on_recorder_status, QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        if self.lockstep:
+            self.steps = StepClock()
+            self.n_steps = self.steps.steps(settle + protocol.duration)
+            self.step_now = -1  # the newest step on /clock
+            self._granted = self._streamed = -1
+            self._events = trial_events(protocol, settle)
+            self._next_event = 0
+            self._stream = SetpointStream(rig, protocol, self.steps, settle)
+            self.pub_grant = self.create_publisher(Int64, TOPICS['sim_run_until'], QOS_EVENTS)
+            self.create_subscription(ClockMsg, TOPICS['clock'], self._on_clock, 10)
+
+    def _on_recorder_status(self, msg: String) -> None:
+        self.recorder_status = json.loads(msg.data)
+
+    # ---- lockstep ----------------------------------------------------------------------
+    def _on_clock(self, msg: ClockMsg) -> None:
+        k = self.steps.step_of(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+        self.step_now = k
+        if self.streaming and not self.abort:
+            self._feed(k)
+
+    def _feed(self, k: int) -> None:
+        '''Setpoints and events up to LOCKSTEP_WINDOW steps ahead of step k, and the grant.'''
+        last = min(k + LOCKSTEP_WINDOW, self.n_steps - 1)
+        base = FRAMES['base']
+        if self.setpoints:
+            for j in range(self._streamed + 1, last + 1):
+                T_sp, twist = self._stream.at(j)
+                stamp = self.steps.stamp_pair(j)
+                self.pub_twist.publish(twist_bytes(twist, stamp, base))
+                self.pub_pose.publish(pose_bytes(T_sp, stamp, base))
+        self._streamed = max(self._streamed, last)
+        t_ns = self.steps.stamp_ns(k)
+        while (self._next_event < len(self._events)
+               and self._events[self._next_event][0] <= t_ns):
+            ns, ev, phase, cycle, message = self._events[self._next_event]
+            self.event(ev, phase, cycle, message, stamp_ns=ns)
+            self._next_event += 1
+        if last > self._granted and (last - self._granted >= _GRANT_EVERY
+                                     or last == self.n_steps - 1):
+            self.pub_grant.publish(Int64(data=last))
+            self._granted = last
+
+    def stream_lockstep(self, progress: Callable[[float, float], None] | None
+                        ) -> dict[str, Any]:
+        '''Run the trial's steps in lockstep; returns when the rig has run the last step (or
+        a fault aborted the trial) and the recorder has written it.'''
+        for sub in self._start_watch:
+            self.destroy_subscription(sub)
+        self._start_watch = []
+        self.streaming = True
+        wall0 = time.monotonic()
+        self._feed(0)
+        last, next_report = self.n_steps - 1, 0.0
+        while not self.abort and self.step_now < last:
+            time.sleep(0.02)
+            t = max(self.step_now, 0) * self.steps.dt
+            if progress is not None and t >= next_report:
+                progress(t, self.n_steps * self.steps.dt)
+                next_report += 1.0
+        wall = time.monotonic() - wall0
+        if self.abort:  # the rig runs out its grant, then stops
+            end_ns = self.steps.stamp_ns(max(self.step_now, 0))
+            self.event(EVENT_TRIAL_END, message=self.abort, stamp_ns=end_ns)
+        self._wait_recorded()
+        steps = self.step_now + 1
+        return {'clock': 'lockstep', 'steps': steps, 'sim_time': steps * self.steps.dt,
+                'stream_wall_time': wall,
+                'realtime_factor': steps * self.steps.dt / wall if wall > 0 else None,
+                'aborted': self.abort}
+
+    def _wait_recorded(self) -> None:
+        '''Until the recorder has written every sample the rig published (its status).'''
+        topic = TOPICS['legs_state']
+        deadline = time.monotonic() + _END_TIMEOUT
+        while time.monotonic() < deadline:
+            written = self.recorder_status.get('topics', {}).get(topic, 0)
+            if written >= self.step_now + 1:
+                time.sleep(0.3)  # the topics after legs/state in the same take
+                return
+            time.sleep(0.05)
 
     def _on_legs(self, _msg) -> None:
         self.legs_seen += 1
@@ -72,11 +178,13 @@ class TrialRunner(Node):
         self.diagnostics.update(diagnostics_values(msg))
 
     def event(self, event: int, phase: str = '', cycle: int = 0, message: str = '',
-              stamp: float | None = None) -> None:
-        '''Publish a TrialEvent stamped now or at ``stamp`` (wall time, s).'''
+              stamp: float | None = None, stamp_ns: int | None = None) -> None:
+        '''Publish a TrialEvent stamped now, at ``stamp`` (wall time, s) or ``stamp_ns``.'''
         m = TrialEvent(event=event, trial_id=self.trial_id, phase=phase,
                        cycle=max(int(cycle), 0), message=message)
-        if stamp is None:
+        if stamp_ns is not None:
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        elif stamp is None:
             m.header.stamp = self.get_clock().now().to_msg()
         else:
             m.header.stamp.sec, m.header.stamp.nanosec = stamp_pair(stamp)
@@ -140,7 +248,7 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
     specs = default_specs(rig_file=args.rig or '', sim_params_file=args.sim_params or '',
                           specimen_file=args.specimen or '', controller=controller,
                           record_to=str(bag), metadata=metadata,
-                          active_preload=args.preload_mode == 'active')
+                          active_preload=args.preload_mode == 'active', clock=args.clock)
     rig_parameters = {'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout}
     if args.preload_mode == 'dead_mass':
         rig_parameters['dead_mass'] = float(args.dead_mass)
@@ -152,7 +260,8 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
              if s.executable == 'leg_servo' else s for s in specs]
     mode = 'composed' if args.composed else 'processes'
     return _run(specs, lambda: TrialRunner(loaded['rig'], loaded['protocol'],
-                                           metadata['trial_id'], args.settle),
+                                           metadata['trial_id'], args.settle,
+                                           clock=args.clock),
                 out, mode, progress)
 
 
@@ -167,9 +276,13 @@ def _run(specs, make_runner, out, mode: str, progress) -> dict[str, Any]:
     try:
         with Graph(specs, log_dir=out / 'logs', mode=mode) as graph:
             graph.wait_ready(_READY_TIMEOUT)
-            _wait_streams(runner, graph)
-            stats = runner.stream(progress)
-            time.sleep(0.3)  # the last samples reach the recorder
+            if runner.lockstep:
+                _wait_lockstep_ready(runner, graph)
+                stats = runner.stream_lockstep(progress)
+            else:
+                _wait_streams(runner, graph)
+                stats = runner.stream(progress)
+                time.sleep(0.3)  # the last samples reach the recorder
             stats['diagnostics'] = dict(runner.diagnostics)
             stats['faults'] = runner.faults[:50]
             stats['exit_codes'] = graph.stop()
@@ -178,7 +291,8 @@ def _run(specs, make_runner, out, mode: str, progress) -> dict[str, Any]:
         runner.destroy_node()
         rclpy.try_shutdown()
     stats['wall_time'] = time.monotonic() - wall0
-    stats['realtime_factor'] = 1.0
+    stats.setdefault('clock', 'realtime')
+    stats.setdefault('realtime_factor', 1.0)
     return stats
 
 
@@ -202,6 +316,38 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
                           'JointLoadControllerNode'))
     return _run(specs, lambda: TrialRunner(default_rig(), lp.targets, metadata['trial_id'],
                                            settle, setpoints=False), out, mode, progress)
+
+
+# what the recorder must have matched a publisher of before the first lockstep step
+_RECORDED_BEFORE_START = ('legs/state', 'legs/command', 'load_cell/wrench', 'platform/pose',
+                          'specimen/pose', 'sim/specimen_pose_true', 'trial/events')
+
+
+def _wait_lockstep_ready(runner: TrialRunner, graph: Graph, timeout: float = 30.0) -> None:
+    '''Until every subscription the first step needs has matched its publisher: the
+    recorder's (from its status), leg_servo's and the recorder's setpoint subscriptions and
+    sim_rig's grant subscription (from the runner's publishers). sim_rig itself waits for
+    its state's subscriptions before step 0.'''
+    needed = [f'/hexabio/{t}' for t in _RECORDED_BEFORE_START]
+    if runner.setpoints:
+        needed += ['/hexabio/setpoint/pose', '/hexabio/setpoint/twist']
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if not all(graph.alive().values()):
+            raise RuntimeError(f'a node died while starting: {graph.alive()}')
+        matched = runner.recorder_status.get('publishers', {})
+        missing = [t for t in needed if matched.get(t, 0) < 1]
+        if runner.setpoints and runner.pub_pose.get_subscription_count() < 2:
+            missing.append('setpoint/pose subscribers (leg_servo, recorder)')
+        if runner.pub_grant.get_subscription_count() < 1:
+            missing.append('sim/run_until subscriber (sim_rig)')
+        if runner.pub_event.get_subscription_count() < 1:
+            missing.append('trial/events subscriber (recorder)')
+        if not missing:
+            time.sleep(0.3)
+            return
+        time.sleep(0.05)
+    raise TimeoutError(f'lockstep graph not ready after {timeout:.0f} s: waiting for {missing}')
 
 
 def _wait_streams(runner: TrialRunner, graph: Graph, timeout: float = 30.0) -> None:

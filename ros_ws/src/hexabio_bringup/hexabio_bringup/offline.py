@@ -19,16 +19,15 @@ from scipy.spatial.transform import Rotation
 
 from hexabio_bringup.bag import BagWriter, TOPICS, typestore
 from hexabio_bringup.cdr import FixedLayout
-from hexabio_control.joint_load import (JointLoadController, JointLoadParams, LoadProtocol,
-                                        offset_from_cor_pose)
-from hexabio_control.protocol import (EVENT_ABORT, EVENT_TRIAL_END, EVENT_TRIAL_START,
-                                     platform_setpoint)
-from hexabio_control.redundant_force import leg_length_and_rate, RedundantForceController
+from hexabio_control.joint_load import JointLoadParams, LoadProtocol, LoadStep
+from hexabio_control.protocol import platform_setpoint, SetpointStream, trial_events
 from hexabio_control.servo import LegServo, ServoParams
+from hexabio_control.servo_step import ServoStep
 from hexabio_kinematics.estimator import EstimatorParams, SensingFrameEstimator
-from hexabio_preload.dynamics import InverseDynamics, platform_wrench_from_load_cell
-from hexabio_preload.optimizer import PreloadOptimizer, PreloadParams
-from hexabio_sim.hardware import LegCommand, MODE_HOLD, MODE_POSITION
+from hexabio_kinematics.lockstep import LOAD_SETPOINT, PRELOAD_SOLUTION, StepClock
+from hexabio_kinematics.transforms import through_wire
+from hexabio_preload.optimizer import PreloadParams, PreloadStep
+from hexabio_sim.hardware import LegCommand, MODE_HOLD
 from hexabio_sim.sim_rig import SimRig
 
 NS = '/hexabio'
@@ -53,22 +52,15 @@ class OfflineConfig:
     # (sim_params must then carry the mass: hexabio_sim.params.with_dead_mass)
     preload: str = 'none'
     preload_params: Any = None        # hexabio_preload PreloadParams (default: its defaults)
-    preload_every: int = 4            # cycles per preload solve (1 kHz / 4 = 250 Hz)
-    # joint load control (a LoadProtocol trial): the controller's parameters; it runs every
-    # load_every cycles (1 kHz / 4 = 250 Hz) as the joint_load_controller node does
+    # joint load control (a LoadProtocol trial): the controller's parameters; it runs on
+    # the due steps of hexabio_kinematics.lockstep.LOAD_SETPOINT, as the node does
     joint_load: Any = None            # hexabio_control.joint_load JointLoadParams
-    load_every: int = 4
 
     def __post_init__(self):
         if self.preload not in PRELOAD_MODES:
             raise ValueError(f'preload must be one of {PRELOAD_MODES}, got {self.preload!r}')
         if self.preload == 'active' and self.rig.redundant_leg is None:
             raise ValueError(f'preload active: rig {self.rig.name!r} has no redundant_leg')
-        if not (isinstance(self.preload_every, int) and self.preload_every >= 1):
-            raise ValueError(f'preload_every must be an integer >= 1, got '
-                             f'{self.preload_every!r}')
-        if not (isinstance(self.load_every, int) and self.load_every >= 1):
-            raise ValueError(f'load_every must be an integer >= 1, got {self.load_every!r}')
         if not (isinstance(self.record_every, int) and self.record_every >= 1):
             raise ValueError(f'record_every must be an integer >= 1, got {self.record_every!r}')
         if not (isinstance(self.latency_cycles, int) and self.latency_cycles >= 0):
@@ -212,7 +204,7 @@ def _write_topic(bag: BagWriter, store, name: str, frame_id: str, t_stamp: np.nd
     columns = {'header.stamp.sec': ns // 1_000_000_000,
                'header.stamp.nanosec': ns % 1_000_000_000, **columns}
     bag.add_topic(topic, TOPICS[topic])
-    bag.write_block(topic, np.round(t_log * 1e9).astype(np.int64), layout.encode_rows(columns))
+    bag.write_columns(topic, np.round(t_log * 1e9).astype(np.int64), layout, columns)
 
 
 def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any],
@@ -225,45 +217,50 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
     rig = cfg.rig
     load = None
     if isinstance(protocol, LoadProtocol):
-        load = _LoadLoop(rig, cfg, protocol)
+        load = protocol
         protocol = protocol.targets
     sim = SimRig(rig, cfg.sim_params, cfg.specimen)
     sim.configure()
     if cfg.external_wrench_cor is not None:
         sim.set_external_wrench(cfg.external_wrench_cor)
-    est = SensingFrameEstimator(rig, cfg.estimator)
-    servo = LegServo(rig, cfg.servo)
-    dt = 1.0 / cfg.servo.rate
-    n = int(np.ceil((cfg.settle_time + protocol.duration) / dt)) + 1
+    clock = StepClock.from_rate(cfg.servo.rate, cfg.latency_cycles)
+    if load is not None:
+        load = _LoadLoop(rig, cfg, load, clock)
+    step = ServoStep(rig, LegServo(rig, cfg.servo), SensingFrameEstimator(rig, cfg.estimator),
+                     cfg.preload == 'active')
+    servo, est = step.servo, step.estimator
+    dt = clock.dt
+    n = clock.steps(cfg.settle_time + protocol.duration)
     n_rec = (n + cfg.record_every - 1) // cfg.record_every
     store = typestore()
     rec = _Recording(n_rec, None if load is None else load.ctl.modes)
-    active = _ActivePreload(rig, cfg) if cfg.preload == 'active' else None
+    setpoints = SetpointStream(rig, protocol, clock, cfg.settle_time)
+    active = _ActivePreload(rig, cfg, clock) if cfg.preload == 'active' else None
     crossings, last_sign, slack_cycles = np.zeros(6, dtype=int), np.zeros(6), 0
     pending: deque[LegCommand] = deque()
     holds = rejected = 0
     wall0 = time.perf_counter()
     next_report = 0.0
     for k in range(n):
-        t = k * dt
+        t = clock.time(k)
         s = sim.read(t, dt)
-        e = est.update(t, s.sensing_length, s.wrench_load_cell)
-        j = k % _BLOCK
-        if j == 0:  # the protocol for the next block of cycles, vectorised
-            ahead = protocol.sample(dt * np.arange(k, k + _BLOCK) - cfg.settle_time)
-        if load is None:
-            T_sp, twist_sp = platform_setpoint(rig, ahead.offset[j], ahead.velocity[j])
+        if load is None:  # the trial runner's setpoint for this step, through the wire
+            T_sp, twist_sp = setpoints.at(k)
+            rejected += bool(step.set_setpoint(t, through_wire(T_sp), twist_sp))
         else:
-            T_sp, twist_sp = load.setpoint(k, t - cfg.settle_time, ahead.offset[j],
-                                           ahead.velocity[j], e)
-        if servo.set_setpoint(T_sp, twist_sp):
-            rejected += 1
-        out = servo.update(s.actuator_length, s.actuator_velocity,
-                           e.T_base_platform if e.ok else None,
-                           e.twist_platform if e.ok else None, e.wrench_cor)
+            load.before_step(k, step)
+            T_sp = servo.setpoint_pose
+        if active is not None:
+            active.before_step(k, step)
+        r = step.step(t, s.actuator_length, s.actuator_velocity, s.sensing_length,
+                      s.redundant_force, s.wrench_load_cell)
+        e, out = r.estimate, r.command
+        if load is not None:
+            load.after_step(k, t - cfg.settle_time, e)
+        if active is not None:
+            active.after_step(k, e, s.wrench_load_cell)
         holds += out.mode == MODE_HOLD
-        red = (MODE_HOLD, 0.0, 0.0) if active is None or not e.ok else active.update(
-            k, e.T_base_platform, e.twist_platform, s.wrench_load_cell, s.redundant_force)
+        red = r.redundant
         pending.append(LegCommand(stamp=t, mode=out.mode, length=out.length,
                                   velocity=out.velocity, force=out.force,
                                   redundant_mode=red[0], redundant_length=red[1],
@@ -306,85 +303,91 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
 
 
 class _LoadLoop:
-    '''The joint load controller as the joint_load_controller node runs it: every
-    load_every cycles it reads the estimator's COR pose and wrench and makes a new setpoint,
-    which the cycles in between move on along its rate (as leg_servo does in the graph).'''
+    '''The joint_load_controller node's cycle (hexabio_control.joint_load.LoadStep) with
+    the graph's delays: the setpoint made from due state j reaches the servo at step j + 1
+    (through the wire) and is moved on along its twist until the next one.'''
 
     HOLD_AFTER_ABORT = 0.5  # s the trial goes on holding after an abort
 
-    def __init__(self, rig, cfg: OfflineConfig, protocol):
-        self.rig, self.every = rig, cfg.load_every
+    def __init__(self, rig, cfg: OfflineConfig, protocol, clock):
         params = cfg.joint_load or JointLoadParams()
-        if abs(params.rate * cfg.load_every - cfg.servo.rate) > 1e-6 * cfg.servo.rate:
-            params = params.model_copy(update={'rate': cfg.servo.rate / cfg.load_every})
-        self.ctl = JointLoadController(protocol.modes, params)
-        self.T_home_cor = rig.T_home @ rig.T_platform_cor
-        self.q, self.u = np.zeros(6), np.zeros(6)
-        self.target = np.zeros(6)
-        self.t_update = 0.0
-        self.t_abort = None
+        rate = cfg.servo.rate / LOAD_SETPOINT.every
+        if abs(params.rate - rate) > 1e-6 * rate:
+            params = params.model_copy(update={'rate': rate})
+        self.clock = clock
+        self.core = LoadStep(rig, protocol, params, clock, clock.seconds(
+            int(round(cfg.settle_time * 1e9))))
+        self.ctl = self.core.ctl
+        self._made: dict[int, tuple] = {}
+        self._used = -1
 
-    def setpoint(self, k: int, tp: float, target, target_rate, e):
-        if tp >= 0.0 and k % self.every == 0:
-            if not self.ctl.active and self.t_abort is None:
-                self.ctl.start(self.q)
-            if self.ctl.active and e.ok:
-                self.target = target
-                self.q, self.u = self.ctl.update(
-                    target, target_rate, -e.wrench_cor,
-                    offset_from_cor_pose(self.T_home_cor, e.T_base_cor))
-            elif self.ctl.active:  # no estimate: hold
-                self.ctl.abort('sensing-frame estimate lost')
-            if not self.ctl.active:
-                self.u = np.zeros(6)
-                if self.t_abort is None:
-                    self.t_abort = tp
-            self.t_update = tp
-        return platform_setpoint(self.rig, self.q + self.u * (tp - self.t_update), self.u)
+    @property
+    def target(self):
+        return self.core.target
+
+    def before_step(self, k: int, step) -> None:
+        j = LOAD_SETPOINT.source(k)
+        if j >= 0 and j != self._used:
+            T, twist = self._made.pop(j)
+            step.set_setpoint(self.clock.time(j), through_wire(T), twist)
+            self._used = j
+
+    def after_step(self, k: int, e) -> None:
+        if not LOAD_SETPOINT.due(k):
+            return
+        if e.ok:
+            self._made[k] = self.core.update(k, e.wrench_cor, through_wire(e.T_base_cor))
+        else:
+            self.core.abort(k, 'sensing-frame estimate lost')
+            self._made[k] = platform_setpoint(self.core.rig, self.core.q, self.core.u)
 
     def done(self, tp: float) -> bool:
         """True once the hold after an abort is over (tp: protocol time, s)."""
-        return self.t_abort is not None and tp >= self.t_abort + self.HOLD_AFTER_ABORT
+        t = self.core.abort_time
+        return t is not None and tp >= t + self.HOLD_AFTER_ABORT
 
     def abort_event(self) -> tuple[float, str] | None:
-        return None if self.t_abort is None else (self.t_abort, self.ctl.abort_reason)
+        t = self.core.abort_time
+        return None if t is None else (t, self.ctl.abort_reason)
 
     def stats(self) -> dict:
-        return {'load_control_aborted': self.t_abort is not None,
+        return {'load_control_aborted': self.core.abort_time is not None,
                 'load_control_abort_reason': self.ctl.abort_reason,
-                'load_control_abort_time': self.t_abort,
+                'load_control_abort_time': self.core.abort_time,
                 'load_control_final_gain': self.ctl.gain.tolist(),
                 'load_control_gain_changes': self.ctl.gain_changes}
 
 
 class _ActivePreload:
-    '''The preload optimiser (every preload_every cycles) and the redundant leg's force
-    control (every cycle), as the preload_optimiser node and leg_servo run them.'''
+    '''The preload_optimiser node's cycle (hexabio_preload.optimizer.PreloadStep) with the
+    graph's delays: the demand solved on due state j is used by the servo's force control
+    of the redundant leg from step j + 1 on.'''
 
-    def __init__(self, rig, cfg: OfflineConfig):
-        self.rig, self.every = rig, cfg.preload_every
-        self.optimizer = PreloadOptimizer(InverseDynamics(rig),
-                                          cfg.preload_params or PreloadParams())
-        self.force = RedundantForceController(rig.redundant_leg)
-        self.demand = None
-        self.infeasible = 0
+    def __init__(self, rig, cfg: OfflineConfig, clock):
+        self.rig, self.clock = rig, clock
+        self.core = PreloadStep(rig, cfg.preload_params or PreloadParams())
+        self._made: dict[int, float] = {}
+        self._used = -1
         self.min_leg_force = np.inf
 
-    def update(self, k: int, T, twist, wrench_lc, force_measured) -> tuple[int, float, float]:
-        if k % self.every == 0 or self.demand is None:
-            sol = self.optimizer.update(T, twist, np.zeros(6),
-                                        platform_wrench_from_load_cell(self.rig, T, wrench_lc))
-            self.infeasible += not sol.ok
-            if sol.ok or self.demand is None:
-                self.demand = float(sol.forces[6]) if sol.ok else \
-                    self.rig.redundant_leg.force_limits[1]
+    def before_step(self, k: int, step) -> None:
+        j = PRELOAD_SOLUTION.source(k)
+        if j >= 0 and j != self._used and j in self._made:
+            step.set_preload(self._made.pop(j))
+            self._used = j
+
+    def after_step(self, k: int, e, wrench_lc) -> None:
+        if not e.ok:
+            return
+        self.core.observe_twist(self.clock.time(k), e.twist_platform)
+        if PRELOAD_SOLUTION.due(k):
+            sol = self.core.solve(through_wire(e.T_base_platform), e.twist_platform,
+                                  wrench_lc)
+            self._made[k] = float(sol.forces[6])
             self.min_leg_force = min(self.min_leg_force, float(sol.forces[:6].min()))
-        L7, L7_rate = leg_length_and_rate(self.rig.redundant_leg, T, twist)
-        x_cmd, v_ff = self.force.update(self.demand, force_measured, L7, L7_rate)
-        return MODE_POSITION, x_cmd, v_ff
 
     def stats(self) -> dict:
-        return {'preload_infeasible_solves': self.infeasible,
+        return {'preload_infeasible_solves': self.core.optimizer.infeasible_count,
                 'preload_min_predicted_leg_force': self.min_leg_force}
 
 
@@ -397,17 +400,7 @@ def _write_events(bag: BagWriter, store, protocol, t0: float, metadata: dict,
     Header = store.types['std_msgs/msg/Header']
     Time = store.types['builtin_interfaces/msg/Time']
     trial_id = str(metadata.get('trial_id', ''))
-    events = list(protocol.events())
-    if not any(ev.event == EVENT_TRIAL_START for ev in events):
-        events.insert(0, (0.0, EVENT_TRIAL_START, '', 0, ''))
-    if not any(ev[1] == EVENT_TRIAL_END for ev in events):
-        events.append((protocol.duration, EVENT_TRIAL_END, '', 0, ''))
-    if abort is not None:  # the trial ended at the abort: no events after it
-        events = [ev for ev in events if ev[0] <= abort[0]]
-        events.append((abort[0], EVENT_ABORT, '', 0, abort[1]))
-    for t, event, phase, cycle, message in events:
-        ns = int(round((t + t0) * 1e9))
+    for ns, event, phase, cycle, message in trial_events(protocol, t0, abort):
         msg = Event(header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=''),
-                    event=event, trial_id=trial_id, phase=phase, cycle=max(cycle, 0),
-                    message=message)
+                    event=event, trial_id=trial_id, phase=phase, cycle=cycle, message=message)
         bag.write_raw(topic, ns, bytes(store.serialize_cdr(msg, msgtype)))

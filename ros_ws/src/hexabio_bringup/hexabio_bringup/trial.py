@@ -54,6 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', required=True, type=Path, help='output directory')
     p.add_argument('--offline', action='store_true',
                    help='step the cores in this process without DDS (faster than real time)')
+    p.add_argument('--clock', choices=('lockstep', 'realtime'), default='lockstep',
+                   help='graph mode: lockstep (default: simulation time, the rig steps when '
+                        'the loop has answered; results as --offline) or realtime (the wall '
+                        'clock, as a hardware rig runs)')
     p.add_argument('--composed', action='store_true',
                    help='graph mode: all nodes in one process instead of one per node')
     p.add_argument('--external-load', type=float, nargs=6, metavar='W',
@@ -146,6 +150,7 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
         'protocol_source': protocol.source, 'rig': rig.name, 'rig_source': rig.source,
         'specimen': str(args.specimen or 'default'), 'controller': controller,
         'mode': 'offline' if args.offline else ('composed' if args.composed else 'processes'),
+        'clock': 'offline' if args.offline else args.clock,
         'external_load': json.dumps(args.external_load), 'preload': args.preload_mode,
         'servo_params': json.dumps(loaded['servo']),
         'preload_smoothing': json.dumps(args.preload_smoothing),

@@ -45,7 +45,8 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationError
 
-from .protocol import (_pydantic_fields, AXES, DEFAULT_LIMITS, Positive, Protocol,
+from .protocol import (_pydantic_fields, AXES, DEFAULT_LIMITS, platform_setpoint, Positive,
+                       Protocol, SetpointStream,
                        protocol_from_dict, ProtocolError, ProtocolLimits, read_protocol_file,
                        UNITS)
 
@@ -468,3 +469,47 @@ class JointLoadController:
             i = int(np.argmax(failed))
             self.abort(f'specimen failure on {AXES[i]}: load fell from {self._peak[i]:.4g} to '
                        f'{Lf[i]:.4g} {LOAD_UNITS[i]} while the motion went on')
+
+
+class LoadStep:
+    '''joint_load_controller's cycle, as the node (lockstep) and the offline runner run it:
+    on each due state (hexabio_kinematics.lockstep.LOAD_SETPOINT) the load on the specimen
+    and the COR pose of that state make a platform setpoint, stamped with the state's time
+    and used by leg_servo from the next step on.
+
+    t0: the trial start (protocol time 0), s of simulation time. Until then, and after the
+    protocol or an abort, the command holds where it is.'''
+
+    def __init__(self, rig, lp: LoadProtocol, params: JointLoadParams, clock, t0: float):
+        self.rig, self.lp, self.clock, self.t0 = rig, lp, clock, t0
+        self.ctl = JointLoadController(lp.modes, params)
+        self.T_home_cor = rig.T_home @ rig.T_platform_cor
+        self.targets = SetpointStream(rig, lp.targets, clock, t0)
+        self.q, self.u, self.target = np.zeros(6), np.zeros(6), np.zeros(6)
+        self.abort_time: float | None = None  # protocol time of an abort, s
+
+    def update(self, k: int, wrench_cor, T_base_cor) -> tuple[np.ndarray, np.ndarray]:
+        '''State k's wrench of the specimen on the platform (estimator, at the COR) and COR
+        pose -> platform setpoint pose and twist (base).'''
+        tp = self.clock.time(k) - self.t0
+        ctl = self.ctl
+        if 0.0 <= tp <= self.lp.duration and ctl.abort_reason == '':
+            if not ctl.active:
+                ctl.start(self.q)
+            target, rate = self.targets.offset_and_rate(k)
+            self.target = target
+            self.q, self.u = ctl.update(target, rate, -np.asarray(wrench_cor),
+                                        offset_from_cor_pose(self.T_home_cor, T_base_cor))
+            if not ctl.active:
+                self.abort_time = tp
+        elif ctl.active and tp > self.lp.duration:
+            ctl.active = False  # the protocol is over: hold
+        if not ctl.active:
+            self.u = np.zeros(6)
+        return platform_setpoint(self.rig, self.q, self.u)
+
+    def abort(self, k: int, reason: str) -> None:
+        if self.ctl.active:
+            self.ctl.abort(reason)
+            self.abort_time = self.clock.time(k) - self.t0
+            self.u = np.zeros(6)

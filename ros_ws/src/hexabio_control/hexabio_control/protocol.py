@@ -734,3 +734,49 @@ def _platform_setpoint_pin(rig: Any, offset: npt.ArrayLike,
     w = T_home_cor[:3, :3] @ w_local
     v_cor = T_home_cor[:3, :3] @ dq[:3]
     return T, np.concatenate((v_cor - pin.skew(w) @ r, w))
+
+
+class SetpointStream:
+    '''The platform setpoint of each step of a trial: the protocol at step k's time less
+    ``settle`` (s of home hold first), evaluated in blocks of BLOCK steps aligned on
+    multiples of BLOCK. The trial runner node and the offline runner both read it, so they
+    compute each setpoint with the same arithmetic (a vectorised evaluation of a different
+    set of times may round differently in the last bit).'''
+
+    BLOCK = 4096
+
+    def __init__(self, rig: Any, protocol: Protocol, clock, settle: float):
+        self.rig, self.protocol, self.clock, self.settle = rig, protocol, clock, settle
+        self._block = -1
+        self._samples = None
+
+    def offset_and_rate(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        '''COR offset and its rate (6,) at step k.'''
+        b, j = divmod(k, self.BLOCK)
+        if b != self._block:
+            self._samples = self.protocol.sample(
+                self.clock.times(b * self.BLOCK, self.BLOCK) - self.settle)
+            self._block = b
+        return self._samples.offset[j], self._samples.velocity[j]
+
+    def at(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        '''Platform pose (4, 4) and twist (6,) in base at step k.'''
+        return platform_setpoint(self.rig, *self.offset_and_rate(k))
+
+
+def trial_events(protocol: Protocol, settle: float,
+                 abort: tuple[float, str] | None = None) -> list[tuple[int, int, str, int, str]]:
+    '''The trial's events as (stamp_ns, event, phase, cycle, message), stamps from the start
+    of the settling hold (protocol time 0 is ``settle`` s in); with an abort (protocol time,
+    reason) the events after it are dropped and EVENT_ABORT ends the list. The trial runner
+    publishes these and the offline runner records them.'''
+    events = list(protocol.events())
+    if not any(ev[1] == EVENT_TRIAL_START for ev in events):
+        events.insert(0, (0.0, EVENT_TRIAL_START, '', 0, ''))
+    if not any(ev[1] == EVENT_TRIAL_END for ev in events):
+        events.append((protocol.duration, EVENT_TRIAL_END, '', 0, ''))
+    if abort is not None:
+        events = [ev for ev in events if ev[0] <= abort[0]]
+        events.append((abort[0], EVENT_ABORT, '', 0, abort[1]))
+    return [(int(round((t + settle) * 1e9)), int(event), str(phase), max(int(cycle), 0),
+             str(message)) for t, event, phase, cycle, message in events]

@@ -196,6 +196,11 @@ class LegServo:
         self._T_sp_given = T_sp
         return ''
 
+    @property
+    def setpoint_pose(self) -> np.ndarray | None:
+        """The platform pose setpoint in use (4x4, base), None before the first."""
+        return self._T_sp
+
     def advance_setpoint(self, dt: float) -> bool:
         """Move the last accepted setpoint on along its own twist by dt s (a first-order
         hold: p + v dt, exp(w dt) R, twist and acceleration unchanged), for a setpoint

@@ -35,7 +35,8 @@ import numpy.typing as npt
 from scipy import sparse
 
 from hexabio_preload import _kernels as K
-from hexabio_preload.dynamics import InverseDynamics, PreloadModelError
+from hexabio_preload.dynamics import (InverseDynamics, PayloadParams,
+                                      platform_wrench_from_load_cell, PreloadModelError)
 
 OK, INFEASIBLE, INVALID = 0, 1, 2
 STATUS_NAMES = {OK: 'ok', INFEASIBLE: 'infeasible', INVALID: 'invalid input'}
@@ -322,3 +323,33 @@ def _context(model: InverseDynamics, params: PreloadParams) -> np.ndarray:
 def _t_bounds(model: InverseDynamics) -> tuple[float, float]:
     lo7, hi7 = model.rig.redundant_leg.force_limits
     return -hi7, -lo7  # f7 = -t
+
+
+class PreloadStep:
+    """The preload_optimiser node's cycle, as the node (lockstep) and the offline runner
+    run it: the platform acceleration is the low-passed derivative of every twist sample
+    (first order, ``accel_filter_frequency`` Hz); a solve takes a state's pose, twist and
+    load-cell wrench."""
+
+    def __init__(self, rig, params: PreloadParams = PreloadParams(),
+                 accel_filter_frequency: float = 20.0):
+        if not accel_filter_frequency > 0:
+            raise ValueError(f'accel_filter_frequency: must be > 0 Hz, got '
+                             f'{accel_filter_frequency!r}')
+        self.rig = rig
+        self.optimizer = PreloadOptimizer(InverseDynamics(rig, PayloadParams()), params)
+        self.f_acc = accel_filter_frequency
+        self.accel = np.zeros(6)
+        self._twist = self._stamp = None
+
+    def observe_twist(self, stamp: float, twist: np.ndarray) -> None:
+        if self._twist is not None:
+            h = stamp - self._stamp
+            if 0.0 < h < 0.1:
+                a = 1.0 - np.exp(-2 * np.pi * self.f_acc * h)
+                self.accel += a * ((twist - self._twist) / h - self.accel)
+        self._twist, self._stamp = twist, stamp
+
+    def solve(self, T_base_platform, twist, wrench_load_cell):
+        w_ext = platform_wrench_from_load_cell(self.rig, T_base_platform, wrench_load_cell)
+        return self.optimizer.update(T_base_platform, twist, self.accel, w_ext)

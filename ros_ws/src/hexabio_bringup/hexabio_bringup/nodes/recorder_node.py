@@ -3,9 +3,11 @@
 Every discovery_period s it polls the ROS graph and subscribes to each new matching topic
 that has a publisher, with the type that topic advertises and raw CDR (no deserializing):
 reliable unless a publisher is best effort, transient_local when all publishers are, and
-KEEP_ALL. Every take_period s it takes all that has arrived and writes each message with
-its receive time (the middleware's reception timestamp, system clock, ns); the trial
-metadata goes into the bag's custom_data.
+KEEP_ALL. Every take_period s (wall clock) it takes all that has arrived and writes each
+message with its receive time (the middleware's reception timestamp, system clock, ns) or,
+on simulation time (use_sim_time, the lockstep graph), with its header stamp (simulation
+time; a type without a header gets the node's simulation clock); the trial metadata goes
+into the bag's custom_data.
 
 Why poll: the subscriptions belong to a companion node (``<name>_io``) that no executor
 spins, so messages wait in the middleware's queue instead of waking the executor one by one.
@@ -34,6 +36,7 @@ import sys
 import time
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -48,6 +51,7 @@ from hexabio_bringup.recording import (check_output, DEFAULT_TOPICS_REGEX, parse
                                        RecorderConfigError, status_json, STATUS_TOPIC,
                                        topic_filter)
 from hexabio_kinematics.nodes.common import declare, make_executor, run
+from hexabio_kinematics.nodes.wire import stamp_ns
 
 STATUS_PERIOD = 1.0  # s
 TAKE_LIMIT = 1000  # messages per topic per take: a backlog cannot starve the timers
@@ -81,6 +85,7 @@ class RecorderNode(Node):
         self._dropped = 0
         self._last_matched: dict[str, int] = {}
         self._bag = None
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
         if not open_bag:
             return
         self._bag = BagWriter(check_output(output), meta)
@@ -90,9 +95,10 @@ class RecorderNode(Node):
         self._discover()
         self.get_logger().info(f'recording {len(self._recorded)} topics to '
                                f'{self._bag.path}')
-        self.create_timer(discovery, self._discover)
-        self.create_timer(take, self.take)
-        self.create_timer(STATUS_PERIOD, self._publish_status)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)  # simulation time may stand still
+        self.create_timer(discovery, self._discover, clock=wall)
+        self.create_timer(take, self.take, clock=wall)
+        self.create_timer(STATUS_PERIOD, self._publish_status, clock=wall)
 
     @property
     def messages(self) -> int:
@@ -127,7 +133,8 @@ class RecorderNode(Node):
         subscription = self._io.create_subscription(
             cls, topic, lambda *_: None, qos, raw=True,
             event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-        self._recorded[topic] = (subscription, cls, _lost_counter(subscription))
+        self._recorded[topic] = (subscription, cls, _lost_counter(subscription),
+                                 self._sim_time and _stamped(cls))
         self.get_logger().info(f'recording {topic} ({type_name}, '
                                f'{qos.reliability.name.lower()})')
 
@@ -135,7 +142,7 @@ class RecorderNode(Node):
         '''Write what has arrived (at most TAKE_LIMIT per topic); returns how many.'''
         taken = 0
         write = self._bag.write_raw
-        for topic, (subscription, cls, _lost) in self._recorded.items():
+        for topic, (subscription, cls, _lost, stamped) in self._recorded.items():
             handle = subscription.handle
             with handle:
                 for _ in range(TAKE_LIMIT):
@@ -143,13 +150,19 @@ class RecorderNode(Node):
                     if got is None:
                         break
                     data, info = got
-                    write(topic, info.get('received_timestamp') or time.time_ns(), data)
+                    if stamped:
+                        t = stamp_ns(data)
+                    elif self._sim_time:
+                        t = self.get_clock().now().nanoseconds
+                    else:
+                        t = info.get('received_timestamp') or time.time_ns()
+                    write(topic, t, data)
                     taken += 1
         return taken
 
     def _count_lost(self) -> None:
         lost = 0
-        for _sub, _cls, event in self._recorded.values():
+        for _sub, _cls, event, _ in self._recorded.values():
             if event is not None:
                 with event:
                     lost += event.take_event().total_count
@@ -182,7 +195,7 @@ class RecorderNode(Node):
         if self._bag is None or self._bag.closed:
             return
         self._count_lost()
-        for _sub, _cls, event in self._recorded.values():
+        for _sub, _cls, event, _ in self._recorded.values():
             if event is not None:
                 event.destroy_when_not_in_use()
         self._io.destroy_node()
@@ -190,6 +203,12 @@ class RecorderNode(Node):
         self._publish_status('closed')
         self.get_logger().info(f'closed {self._bag.path}: {self.messages} messages on '
                                f'{len(self._recorded)} topics, {self._dropped} lost')
+
+
+def _stamped(cls) -> bool:
+    """Does the type's CDR lead with a stamp (a std_msgs/Header or a builtin Time)?"""
+    first = next(iter(cls.get_fields_and_field_types().values()), '')
+    return first in ('std_msgs/Header', 'builtin_interfaces/Time')
 
 
 def _lost_counter(subscription):

@@ -19,6 +19,7 @@ the graph: on a 2-core VM the six-process graph with the preload_optimiser is ov
 """
 from __future__ import annotations
 
+from collections import deque
 import sys
 
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
@@ -27,19 +28,19 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from hexabio_control.redundant_force import leg_length_and_rate, RedundantForceController
-from hexabio_control.servo import (CONTROLLERS, LegServo, MODE_HOLD, MODE_POSITION,
-                                   ServoParams)
+from hexabio_control.servo import CONTROLLERS, LegServo, MODE_HOLD, ServoParams
+from hexabio_control.servo_step import ServoStep
 from hexabio_control.warmup import prime
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.estimator import SensingFrameEstimator
+from hexabio_kinematics.lockstep import PRELOAD_SOLUTION, SETPOINT_EVERY_STEP, StepClock
 from hexabio_kinematics.warmup import prime_estimator
 from hexabio_kinematics.nodes.common import (BurstLog, declare, estimator_parameters,
-                                             publish_diagnostics, QOS_CONTROL, QOS_EVENTS,
-                                             QOS_STREAM, run,
-                                             TOPICS)
+                                             lockstep_enabled, publish_diagnostics,
+                                             QOS_CONTROL, QOS_EVENTS, QOS_LOCKSTEP,
+                                             QOS_STREAM, run, step_rate, TOPICS)
 from hexabio_kinematics.nodes.wire import (leg_commands_bytes, LegStatesView, read_pose,
-                                           read_spatial, WireError)
+                                           read_spatial, stamp_ns, WireError)
 
 _TUNABLE = ('kp', 'ki', 'kd', 'blend_frequency', 'max_velocity', 'max_force')
 
@@ -71,37 +72,51 @@ class LegServoNode(Node):
             'a setpoint stamped up to this long (s) before the leg state being answered is '
             'moved on along its twist to the state\'s stamp; older ones are used as they are')
         estimator = estimator_parameters(self)
+        self.setpoint_rate = step_rate(self, 'setpoint', SETPOINT_EVERY_STEP,
+                                       'the setpoint (trial runner: every state, at once)')
+        self.preload_rate = step_rate(self, 'preload', PRELOAD_SOLUTION,
+                                      'the preload solution')
+        self.lockstep = lockstep_enabled(self)
         self.rig = load_rig(rig_file) if rig_file else default_rig()
-        self.core = LegServo(self.rig, ServoParams(**values))  # raises naming a bad value
-        self.estimator = SensingFrameEstimator(self.rig, estimator)
-        prime(self.rig, (self.core.params.controller,))  # kernels loaded before the loop
+        self.clock = StepClock.from_rate(ServoParams().rate)
+        core = LegServo(self.rig, ServoParams(**values))  # raises naming a bad value
+        self.step = ServoStep(self.rig, core, SensingFrameEstimator(self.rig, estimator),
+                              self.preload, self.hold_limit)
+        prime(self.rig, (core.params.controller,))  # kernels loaded before the loop
         prime_estimator(self.rig, estimator)
         self._burst = BurstLog(self.get_logger())
         self._wrench_lc = np.zeros(6)
         self._sp_twist = np.zeros(6)
-        self._sp_stamp = None  # stamp of the last accepted setpoint, s
+        # lockstep: the states waiting for their inputs, and the inputs by stamp (ns)
+        self._states: deque = deque()
+        self._sp_poses: dict[int, np.ndarray] = {}
+        self._sp_twists: dict[int, np.ndarray] = {}
+        self._wrenches: dict[int, np.ndarray] = {}
+        self._preloads: dict[int, float] = {}
+        self._sp_used = self._preload_used = -1
+        qos = QOS_LOCKSTEP if self.lockstep else QOS_CONTROL
         self.pub_cmd = self.create_publisher(LegCommands, TOPICS['legs_command'], QOS_STREAM)
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
         self.create_subscription(TwistStamped, TOPICS['setpoint_twist'], self._on_sp_twist,
-                                 QOS_CONTROL, raw=True)
+                                 qos, raw=True)
         self.create_subscription(PoseStamped, TOPICS['setpoint_pose'], self._on_sp_pose,
-                                 QOS_CONTROL, raw=True)
-        self.create_subscription(LegStates, TOPICS['legs_state'], self._on_legs, QOS_CONTROL,
+                                 qos, raw=True)
+        self.create_subscription(LegStates, TOPICS['legs_state'], self._on_legs, qos,
                                  raw=True)
         self._wrench_sub = None
         self._watch_wrench()
-        self._force_ctrl = None
-        self._preload_demand = None
         if self.preload:
-            if self.rig.redundant_leg is None:
-                raise ValueError(f'active_preload: rig {self.rig.name!r} has no redundant_leg')
-            self._force_ctrl = RedundantForceController(self.rig.redundant_leg)
             self.create_subscription(PreloadSolution, TOPICS['preload_solution'],
-                                     self._on_preload, QOS_CONTROL)
+                                     self._on_preload, qos)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.commands_sent = 0
         publish_diagnostics(self, self._counts, lambda: self.core.counters.last_reason or 'ok')
-        self.get_logger().info(f'{self.core.params.controller} servo on rig {self.rig.name!r}')
+        self.get_logger().info(f'{core.params.controller} servo on rig {self.rig.name!r}'
+                               f'{" (lockstep)" if self.lockstep else ""}')
+
+    @property
+    def core(self) -> LegServo:
+        return self.step.servo
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {}
@@ -117,8 +132,9 @@ class LegServoNode(Node):
         except (TypeError, ValueError) as err:
             return SetParametersResult(successful=False, reason=str(err))
         prime(self.rig, (new.controller,))
-        self.core = LegServo(self.rig, new)  # a new controller starts from a clean state
-        self.estimator.reset()
+        # a new controller starts from a clean state
+        self.step.servo = LegServo(self.rig, new)
+        self.step.estimator.reset()
         self._watch_wrench()
         return SetParametersResult(successful=True)
 
@@ -127,8 +143,8 @@ class LegServoNode(Node):
         (a 1 kHz callback costs CPU the rig's loop needs)."""
         if self.core.params.controller == 'dynamics_pd' and self._wrench_sub is None:
             self._wrench_sub = self.create_subscription(
-                WrenchStamped, TOPICS['load_cell_wrench'], self._on_wrench, QOS_CONTROL,
-                raw=True)
+                WrenchStamped, TOPICS['load_cell_wrench'], self._on_wrench,
+                QOS_LOCKSTEP if self.lockstep else QOS_CONTROL, raw=True)
 
     # ---- inputs (raw CDR: see nodes/wire.py) -----------------------------------------
     def _refused(self, topic: str, err: Exception) -> None:
@@ -137,9 +153,15 @@ class LegServoNode(Node):
 
     def _on_sp_twist(self, data: bytes) -> None:
         try:
-            self._sp_twist = read_spatial(data, TwistStamped)[1]
+            twist = read_spatial(data, TwistStamped)[1]
         except WireError as err:
             self._refused('setpoint/twist', err)
+            return
+        if self.lockstep:
+            self._sp_twists[stamp_ns(data)] = twist
+            self._run_ready()
+        else:
+            self._sp_twist = twist
 
     def _on_sp_pose(self, data: bytes) -> None:
         try:
@@ -147,10 +169,15 @@ class LegServoNode(Node):
         except WireError as err:
             self._refused('setpoint/pose', err)
             return
-        why = self.core.set_setpoint(T, self._sp_twist)
-        if not why:
-            self._sp_stamp = stamp
-        elif self._burst.report('setpoint', why):
+        if self.lockstep:
+            self._sp_poses[stamp_ns(data)] = T
+            self._run_ready()
+        else:
+            self._set_setpoint(stamp, T, self._sp_twist)
+
+    def _set_setpoint(self, stamp: float, T, twist) -> None:
+        why = self.step.set_setpoint(stamp, T, twist)
+        if why and self._burst.report('setpoint', why):
             self._fault(Fault.FAULT_INVALID_INPUT, 'setpoint/pose', why)
 
     def _on_wrench(self, data: bytes) -> None:
@@ -159,48 +186,89 @@ class LegServoNode(Node):
         except WireError as err:
             self._refused('load_cell/wrench', err)
             return
-        if np.isfinite(w).all():
+        if not np.isfinite(w).all():
+            if self._burst.report('load_cell/wrench', 'non-finite wrench refused'):
+                self._fault(Fault.FAULT_INVALID_INPUT, 'load_cell/wrench', 'non-finite wrench')
+            w = self._wrench_lc  # the last good one
+        if self.lockstep:
+            self._wrenches[stamp_ns(data)] = w
+            self._run_ready()
+        else:
             self._wrench_lc = w
-        elif self._burst.report('load_cell/wrench', 'non-finite wrench refused'):
-            self._fault(Fault.FAULT_INVALID_INPUT, 'load_cell/wrench', 'non-finite wrench')
 
     def _on_preload(self, msg) -> None:
-        if np.isfinite(msg.redundant_force):
-            self._preload_demand = msg.redundant_force  # held or new: always feasible
-
-    def _redundant(self, legs, est) -> tuple[int, float, float]:
-        """(mode, nut position, velocity) for the redundant leg: force control toward the
-        optimiser's demand while the platform estimate is good, else hold."""
-        if (self._force_ctrl is None or self._preload_demand is None or not est.ok
-                or not np.isfinite(legs.redundant_force)):
-            return MODE_HOLD, 0.0, 0.0
-        L7, L7_rate = leg_length_and_rate(self.rig.redundant_leg, est.T_base_platform,
-                                          est.twist_platform)
-        x_cmd, v_ff = self._force_ctrl.update(self._preload_demand, legs.redundant_force,
-                                              L7, L7_rate)
-        return MODE_POSITION, x_cmd, v_ff
+        if self.lockstep:
+            self._preloads[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = \
+                msg.redundant_force
+            self._run_ready()
+        else:
+            self.step.set_preload(msg.redundant_force)  # held or new: always feasible
 
     # ---- the cycle ------------------------------------------------------------------
     def _on_legs(self, data: bytes) -> None:
-        """Estimate the platform from this state's sensing legs, run the servo, answer."""
         try:
             legs = LegStatesView(data)
         except WireError as err:
             self._refused('legs/state', err)
             return
-        est = self.estimator.update(legs.stamp, legs.sensing_length, self._wrench_lc)
-        if self._sp_stamp is not None:  # the setpoint at this state's time, not at arrival
-            lag = legs.stamp - self._sp_stamp
-            if 0.0 < lag <= self.hold_limit:
-                self.core.advance_setpoint(lag)
+        if self.lockstep:
+            self._states.append(legs)
+            self._run_ready()
+        else:
+            self._answer(legs, self._wrench_lc)
+
+    def _run_ready(self) -> None:
+        """Lockstep: answer each waiting state whose inputs have all arrived, in order."""
+        clock = self.clock
+        while self._states:
+            legs = self._states[0]
+            k = legs.stamp_ns // clock.period_ns
+            wrench = self._wrench_lc
+            if self._wrench_sub is not None:
+                wrench = self._wrenches.get(clock.stamp_ns(k))
+                if wrench is None:
+                    return
+            sp = None
+            if self.setpoint_rate is not None:
+                j = self.setpoint_rate.source(k)
+                if j >= 0 and j != self._sp_used:
+                    ns = clock.stamp_ns(j)
+                    if ns not in self._sp_poses or ns not in self._sp_twists:
+                        return
+                    sp = (j, ns)
+            pre = None
+            if self.preload and self.preload_rate is not None:
+                j = self.preload_rate.source(k)
+                if j >= 0 and j != self._preload_used:
+                    ns = clock.stamp_ns(j)
+                    if ns not in self._preloads:
+                        return
+                    pre = (j, ns)
+            self._states.popleft()
+            if sp is not None:
+                j, ns = sp
+                self._set_setpoint(clock.time(j), self._sp_poses[ns], self._sp_twists[ns])
+                self._sp_used = j
+                _drop_through(self._sp_poses, ns)
+                _drop_through(self._sp_twists, ns)
+            if pre is not None:
+                j, ns = pre
+                self.step.set_preload(self._preloads[ns])
+                self._preload_used = j
+                _drop_through(self._preloads, ns)
+            self._wrenches.pop(clock.stamp_ns(k), None)
+            self._answer(legs, wrench)
+
+    def _answer(self, legs, wrench_lc) -> None:
+        """Estimate the platform from this state's sensing legs, run the servo, answer."""
+        r = self.step.step(legs.stamp, legs.actuator_length, legs.actuator_velocity,
+                           legs.sensing_length, legs.redundant_force, wrench_lc)
+        est, out = r.estimate, r.command
         if not est.ok and self._burst.report('sensing FK', est.error):
             self._fault(Fault.FAULT_INVALID_INPUT, 'sensing_length', est.error)
-        out = self.core.update(legs.actuator_length, legs.actuator_velocity,
-                               est.T_base_platform if est.ok else None,
-                               est.twist_platform if est.ok else None, est.wrench_cor)
         if out.mode == MODE_HOLD and out.reason and self._burst.report('hold', out.reason):
             self._fault(Fault.FAULT_LIMIT, '', f'holding: {out.reason}', Fault.SEVERITY_WARN)
-        r_mode, r_len, r_vel = self._redundant(legs, est)
+        r_mode, r_len, r_vel = r.redundant
         self.pub_cmd.publish(leg_commands_bytes(legs.stamp_pair, out.mode, out.length,
                                                 out.velocity, out.force, r_mode,
                                                 legs.sequence, r_len, r_vel))
@@ -217,11 +285,18 @@ class LegServoNode(Node):
         c = self.core.counters
         return {'commands_sent': self.commands_sent, 'holds': c.holds,
                 'rejected_setpoints': c.rejected_setpoints, 'saturated': c.saturated,
-                'fk_failures': self.estimator.fk_failures,
+                'fk_failures': self.step.estimator.fk_failures,
+                'waiting_states': len(self._states),
                 'controller': self.core.params.controller}
 
     def close(self) -> None:
         self._burst.flush()
+
+
+def _drop_through(inputs: dict, ns: int) -> None:
+    """Forget the inputs stamped at or before ns (they are used or superseded)."""
+    for key in [key for key in inputs if key <= ns]:
+        del inputs[key]
 
 
 def main(args=None) -> int:

@@ -36,6 +36,8 @@ TOPICS = {
     'diagnostics': f'{NS}/diagnostics',
     'trial_events': f'{NS}/trial/events',
     'faults': f'{NS}/faults',
+    'sim_run_until': f'{NS}/sim/run_until',
+    'clock': '/clock',
 }
 FRAMES = {'base': 'base', 'platform': 'platform', 'load_cell': 'load_cell',
           'specimen_cor': 'specimen_cor'}
@@ -52,6 +54,11 @@ QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 # acknowledgement state for it (the recorder's reliable subscription still gets all).
 QOS_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.BEST_EFFORT)
+# What a loop subscribes with in lockstep (use_sim_time): every sample, in order. The
+# publisher waits for the loop's answer before the next sample, so the queue never grows,
+# except for setpoints the trial runner streams ahead of the clock.
+QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                          reliability=ReliabilityPolicy.RELIABLE)
 QOS_EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE)
 
@@ -78,6 +85,24 @@ def estimator_parameters(node: Node):
     meas_r = declare(node, 'measurement_std_rotation', d.measurement_std[1],
                      'sensing-frame orientation noise, rad')
     return EstimatorParams(measurement_std=(meas_t, meas_r), accel_std=(accel_t, accel_r))
+
+
+def lockstep_enabled(node: Node) -> bool:
+    """A node runs in lockstep when it runs on simulation time (use_sim_time): then
+    sim_rig steps only when the loop has answered, and a loop takes every sample in order
+    and waits for each input its step needs (hexabio_kinematics.lockstep)."""
+    return bool(node.get_parameter('use_sim_time').value)
+
+
+def step_rate(node: Node, name: str, default, what: str):
+    """Declare ``<name>_every`` and ``<name>_delay`` (lockstep.Rate) and return the Rate."""
+    from hexabio_kinematics.lockstep import Rate
+
+    every = declare(node, f'{name}_every', default.every,
+                    f'lockstep: {what} is made on every Nth state (0: do not wait for it)')
+    delay = declare(node, f'{name}_delay', default.delay,
+                    f'lockstep: steps after its state that {what} is used from')
+    return None if every == 0 else Rate(every, delay)
 
 
 # ---- logging ----------------------------------------------------------------------------
@@ -119,8 +144,10 @@ class BurstLog:
 def publish_diagnostics(node: Node, values: Callable[[], dict[str, Any]],
                         message: Callable[[], str] = lambda: 'ok', period: float = 1.0):
     """Publish the node's counters as one DiagnosticStatus (name = node name) on
-    /hexabio/diagnostics every `period` s; returns the timer."""
+    /hexabio/diagnostics every `period` s of the wall (steady) clock, whichever clock the
+    node runs on; returns the timer."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.clock import Clock, ClockType
 
     pub = node.create_publisher(DiagnosticArray, TOPICS['diagnostics'], QOS_EVENTS)
 
@@ -134,7 +161,7 @@ def publish_diagnostics(node: Node, values: Callable[[], dict[str, Any]],
         msg.status = [st]
         pub.publish(msg)
 
-    return node.create_timer(period, tick)
+    return node.create_timer(period, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def diagnostics_values(msg) -> dict[str, dict[str, str]]:

@@ -2,10 +2,13 @@
 
 Subscribes legs/state (LegStates) and load_cell/wrench (WrenchStamped, load_cell frame);
 on every leg state publishes platform/pose, platform/twist (base), specimen/pose (base) and
-specimen/wrench (specimen_cor), stamped with the leg state's stamp.
+specimen/wrench (specimen_cor), stamped with the leg state's stamp. In lockstep
+(use_sim_time) it takes every state in order and pairs it with the load-cell wrench of the
+same stamp; otherwise it uses the newest wrench.
 """
 from __future__ import annotations
 
+from collections import deque
 import sys
 
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
@@ -17,11 +20,11 @@ from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.estimator import SensingFrameEstimator
 from hexabio_kinematics.warmup import prime_estimator
 from hexabio_kinematics.nodes.common import (BurstLog, declare, estimator_parameters, FRAMES,
-                                             publish_diagnostics, QOS_CONTROL, QOS_EVENTS,
-                                             QOS_STREAM,
-                                             run, TOPICS)
+                                             lockstep_enabled, publish_diagnostics,
+                                             QOS_CONTROL, QOS_EVENTS, QOS_LOCKSTEP,
+                                             QOS_STREAM, run, TOPICS)
 from hexabio_kinematics.nodes.wire import (LegStatesView, pose_bytes, read_spatial,
-                                           twist_bytes, WireError, wrench_bytes)
+                                           stamp_ns, twist_bytes, WireError, wrench_bytes)
 
 
 class SensingFrameEstimatorNode(Node):
@@ -34,6 +37,10 @@ class SensingFrameEstimatorNode(Node):
         self.core = SensingFrameEstimator(self.rig, params)
         prime_estimator(self.rig, params)  # kernels loaded before the first sample
         self._wrench = np.zeros(6)
+        self.lockstep = lockstep_enabled(self)
+        self._states: deque = deque()  # lockstep: states waiting for their wrench
+        self._wrenches: dict[int, np.ndarray] = {}
+        qos = QOS_LOCKSTEP if self.lockstep else QOS_CONTROL
         self._burst = BurstLog(self.get_logger())
         self.pub_platform_pose = self.create_publisher(PoseStamped, TOPICS['platform_pose'],
                                                        QOS_STREAM)
@@ -45,8 +52,8 @@ class SensingFrameEstimatorNode(Node):
             WrenchStamped, TOPICS['specimen_wrench'], QOS_STREAM)
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
         self.create_subscription(WrenchStamped, TOPICS['load_cell_wrench'], self._on_wrench,
-                                 QOS_CONTROL, raw=True)
-        self.create_subscription(LegStates, TOPICS['legs_state'], self._on_legs, QOS_CONTROL,
+                                 qos, raw=True)
+        self.create_subscription(LegStates, TOPICS['legs_state'], self._on_legs, qos,
                                  raw=True)
         self.estimates = 0
         publish_diagnostics(self, lambda: {'estimates': self.estimates,
@@ -65,6 +72,9 @@ class SensingFrameEstimatorNode(Node):
             self._wrench = w
         elif self._burst.report('load_cell/wrench', why):
             self._fault(Fault.FAULT_INVALID_INPUT, 'load_cell/wrench', why)
+        if self.lockstep and w is not None:
+            self._wrenches[stamp_ns(data)] = self._wrench  # a refused one: the last good
+            self._run_ready()
 
     def _on_legs(self, data: bytes) -> None:
         try:
@@ -73,7 +83,23 @@ class SensingFrameEstimatorNode(Node):
             if self._burst.report('legs/state', str(err)):
                 self._fault(Fault.FAULT_INVALID_INPUT, 'legs/state', str(err))
             return
-        est = self.core.update(legs.stamp, legs.sensing_length, self._wrench)
+        if self.lockstep:
+            self._states.append(legs)
+            self._run_ready()
+        else:
+            self._estimate(legs, self._wrench)
+
+    def _run_ready(self) -> None:
+        while self._states:
+            legs = self._states[0]
+            w = self._wrenches.pop(legs.stamp_ns, None)
+            if w is None:
+                return
+            self._states.popleft()
+            self._estimate(legs, w)
+
+    def _estimate(self, legs, wrench) -> None:
+        est = self.core.update(legs.stamp, legs.sensing_length, wrench)
         if not est.ok:
             if self._burst.report('sensing FK', est.error):
                 self._fault(Fault.FAULT_INVALID_INPUT, 'sensing_length', est.error)

@@ -24,7 +24,8 @@ import struct
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from hexabio_msgs.msg import LegCommands, LegStates
 import numpy as np
-import pinocchio as pin
+
+from hexabio_kinematics.transforms import pose_from_wire, pose_to_wire
 
 _ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR little-endian
 _PRIMITIVES = {  # rosidl type -> (struct code, size)
@@ -175,15 +176,22 @@ def stamp_pair(t: float) -> tuple[int, int]:
     return ns // 1_000_000_000, ns % 1_000_000_000
 
 
+def stamp_ns(data: bytes) -> int:
+    """The header stamp of any stamped message's CDR payload, int ns (the header leads)."""
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+_STAMP = struct.Struct('<iI')
+
+
 def _spatial(cls, frame_id: str, stamp: tuple[int, int], v) -> bytes:
     return codec(cls, frame_id).pack((*stamp, *v.tolist()))
 
 
 def pose_bytes(T: np.ndarray, stamp: tuple[int, int], frame_id: str) -> bytes:
     """4x4 -> geometry_msgs/PoseStamped CDR."""
-    q = pin.Quaternion(T[:3, :3])
-    return codec(PoseStamped, frame_id).pack(
-        (*stamp, float(T[0, 3]), float(T[1, 3]), float(T[2, 3]), q.x, q.y, q.z, q.w))
+    return codec(PoseStamped, frame_id).pack((*stamp, *pose_to_wire(T)))
 
 
 def twist_bytes(v: np.ndarray, stamp: tuple[int, int], frame_id: str) -> bytes:
@@ -200,15 +208,7 @@ def read_pose(data: bytes) -> tuple[float, np.ndarray]:
     """PoseStamped CDR -> (stamp s, 4x4); the quaternion is normalised, a zero or
     non-finite one gives a NaN pose (the caller refuses it)."""
     v = codec(PoseStamped).unpack(data)
-    T = np.eye(4)
-    q = np.array(v[5:9])
-    n = float(np.sqrt(q @ q))
-    if not (n > 0.0 and np.isfinite(n)):
-        T[:3, :3] = np.nan
-    else:
-        T[:3, :3] = pin.Quaternion(v[8] / n, v[5] / n, v[6] / n, v[7] / n).matrix()
-    T[:3, 3] = v[2:5]
-    return v[0] + 1e-9 * v[1], T
+    return v[0] + 1e-9 * v[1], pose_from_wire(v[2:9])
 
 
 def read_spatial(data: bytes, cls) -> tuple[float, np.ndarray]:
@@ -220,7 +220,7 @@ def read_spatial(data: bytes, cls) -> tuple[float, np.ndarray]:
 class LegStatesView:
     """A LegStates payload's fields as numpy arrays (SI, as in the message)."""
 
-    __slots__ = ('stamp', 'stamp_pair', 'actuator_length', 'actuator_velocity',
+    __slots__ = ('stamp', 'stamp_pair', 'stamp_ns', 'actuator_length', 'actuator_velocity',
                  'actuator_force', 'sensing_length', 'sensing_velocity', 'redundant_length',
                  'redundant_velocity', 'redundant_force', 'status', 'sequence')
 
@@ -228,6 +228,7 @@ class LegStatesView:
         v = codec(LegStates).unpack(data)
         self.stamp_pair = (v[0], v[1])
         self.stamp = v[0] + 1e-9 * v[1]
+        self.stamp_ns = v[0] * 1_000_000_000 + v[1]
         a = np.array(v[2:32])
         self.actuator_length, self.actuator_velocity, self.actuator_force = a[0:6], a[6:12], \
             a[12:18]

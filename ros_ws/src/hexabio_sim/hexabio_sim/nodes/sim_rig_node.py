@@ -1,12 +1,24 @@
-"""sim_rig: the simulated rig as a node, in real time at 1 kHz.
+"""sim_rig: the simulated rig as a node at 1 kHz, in lockstep (default) or in real time.
 
-Each cycle, on a precise schedule (the FPGA's clock): read the sensors and publish
-legs/state, load_cell/wrench and the ground truth sim/specimen_pose_true, stamped with the
-scheduled sample time; then apply the newest leg command that arrived (if any) and advance
-the physics by one period. The watchdog in the core brakes the legs when commands stop.
-Cycle statistics go to /hexabio/diagnostics once a second: cycles, late cycles (no command
-for the previous sample yet), overruns and the sensor-to-command latency (state published
--> its command received).
+``clock:=lockstep`` (simulation time; run every node with use_sim_time): sim_rig publishes
+/clock and step k's sample (legs/state with sequence k, load_cell/wrench, the ground truth),
+stamped k periods from 0, then waits for leg_servo's command for that state (the loop's
+answer: leg_servo itself waits for every input its step needs) before it advances the
+physics one period, with the command ``command_latency`` steps old (hexabio_kinematics.
+lockstep). It steps only up to the last step granted on sim/run_until (std_msgs/Int64;
+parameter ``run_until`` grants steps from the start, e.g. for a standalone rig). A host that
+is slow or preempted changes how long a run takes, never its result. No command for
+``lockstep_timeout`` wall seconds is a FAULT naming the step (a node lost): the physics stays
+frozen, so nothing moves.
+
+``clock:=realtime``: each cycle, on a precise schedule (the FPGA's clock): read the sensors
+and publish, stamped with the scheduled sample time (wall clock); then apply the newest leg
+command that arrived (if any) and advance the physics by one period. The watchdog in the
+core brakes the legs when commands stop.
+
+Cycle statistics go to /hexabio/diagnostics once a second (wall clock): cycles, late cycles
+(no command for the previous sample yet), overruns and the sensor-to-command latency (state
+published -> its command received).
 """
 from __future__ import annotations
 
@@ -14,15 +26,22 @@ import sys
 import threading
 import time
 
+from collections import deque
+
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from hexabio_msgs.msg import Fault, LegCommands, LegStates
 import numpy as np
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Int64
 
 from hexabio_kinematics import default_rig, load_rig
+from hexabio_kinematics.lockstep import StepClock
 from hexabio_kinematics.nodes.common import (declare, FRAMES, publish_diagnostics,
-                                             QOS_CONTROL, QOS_EVENTS, QOS_STREAM, run, TOPICS)
+                                             QOS_CONTROL, QOS_EVENTS, QOS_LOCKSTEP,
+                                             QOS_STREAM, run, TOPICS)
 from hexabio_kinematics.nodes.wire import (LegCommandsView, legs_state_bytes, pose_bytes,
                                            stamp_pair, WireError, wrench_bytes)
 from hexabio_sim.hardware import LegCommand, STATUS_FAULT
@@ -44,6 +63,20 @@ class SimRigNode(Node):
         specimen_file = declare(self, 'specimen_file', '',
                                 'specimen YAML; empty = the default linear specimen')
         self.rate = declare(self, 'rate', 1000.0, 'publish and control rate, Hz')
+        self.clock_mode = declare(self, 'clock', 'lockstep',
+                                  "'lockstep': simulation time, one step per answered state "
+                                  "(/clock; nodes use_sim_time); 'realtime': the wall clock")
+        self.lockstep_timeout = declare(self, 'lockstep_timeout', 10.0,
+                                        'lockstep: wall s without the answer to a state '
+                                        'before a FAULT (a node lost)')
+        run_until = declare(self, 'run_until', -1,
+                            'lockstep: steps granted from the start (the last step to run; '
+                            '-1: none until sim/run_until grants them)')
+        if self.clock_mode not in ('lockstep', 'realtime'):
+            raise ValueError(f"clock: must be 'lockstep' or 'realtime', not "
+                             f"{self.clock_mode!r}")
+        if not self.lockstep_timeout > 0:
+            raise ValueError(f'lockstep_timeout: must be > 0 s, not {self.lockstep_timeout}')
         self.wrench_truth = declare(self, 'publish_wrench_truth', False,
                                     'also publish sim/specimen_wrench_true (1 kHz; joint load '
                                     'trials report against it)')
@@ -76,35 +109,143 @@ class SimRigNode(Node):
             WrenchStamped, TOPICS['sim_specimen_wrench_true'], QOS_STREAM) \
             if self.wrench_truth else None
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
-        self.create_subscription(LegCommands, TOPICS['legs_command'], self._on_command,
-                                 QOS_CONTROL, raw=True)
+        self.lockstep = self.clock_mode == 'lockstep'
         self._lock = threading.Lock()
         self._cmd: LegCommand | None = None
         self._cmd_seq = -1
         self._published_at = np.zeros(_RING)
         self._latency: list[float] = []
         self.cycles = self.late = self.overruns = self.invalid_messages = 0
+        self._last_status = None
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
         publish_diagnostics(self, self.diagnostics, lambda: self.core.fault or 'ok')
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name='sim_rig_loop', daemon=True)
-        self._thread.start()
-        self.get_logger().info(f'simulating rig {self.rig.name!r} at {self.rate:g} Hz')
+        if self.lockstep:
+            self.steps = StepClock.from_rate(self.rate)
+            self.k = 0  # the step whose state is out (or next out)
+            self._waiting_since: float | None = None  # wall s the state went out
+            self._run_until = run_until
+            self._pending: deque[LegCommand | None] = deque()
+            self._timed_out = False
+            self.wait_max = 0.0
+            self.pub_clock = self.create_publisher(ClockMsg, TOPICS['clock'], 10)
+            self._sub_command = self.create_subscription(
+                LegCommands, TOPICS['legs_command'], self._on_answer, QOS_LOCKSTEP, raw=True)
+            self.create_subscription(Int64, TOPICS['sim_run_until'], self._on_run_until,
+                                     QOS_EVENTS)
+            self.create_timer(0.1, self._check_answer, clock=wall)
+            self._publish_clock()
+            self._maybe_step()
+        else:
+            self.create_subscription(LegCommands, TOPICS['legs_command'], self._on_command,
+                                     QOS_CONTROL, raw=True)
+            self._thread = threading.Thread(target=self._loop, name='sim_rig_loop',
+                                            daemon=True)
+            self._thread.start()
+        self.get_logger().info(f'simulating rig {self.rig.name!r} at {self.rate:g} Hz, '
+                               f'{self.clock_mode}')
 
-    def _on_command(self, data: bytes) -> None:
-        received = time.monotonic()
+    # ---- lockstep ----------------------------------------------------------------------
+    def _publish_clock(self) -> None:
+        m = ClockMsg()
+        m.clock.sec, m.clock.nanosec = self.steps.stamp_pair(self.k)
+        self.pub_clock.publish(m)
+
+    def _on_run_until(self, msg: Int64) -> None:
+        if msg.data > self._run_until:
+            self._run_until = int(msg.data)
+            self._maybe_step()
+
+    def _maybe_step(self) -> None:
+        """Send step k's state if it is granted and not out yet (step 0: once every
+        subscription to the state and publisher of commands in the graph has matched ours,
+        so that nothing of the trial is lost to discovery)."""
+        if self._waiting_since is None and self.k <= self._run_until and not self._timed_out:
+            if self.k == 0 and not self._matched():
+                return  # _check_answer retries
+            self._publish_clock()
+            self._sample(self.k, self.steps.time(self.k), self.steps.stamp_pair(self.k))
+            self._waiting_since = time.monotonic()
+
+    def _on_answer(self, data: bytes) -> None:
+        """The command for step k: advance the physics one period and send step k + 1."""
+        cmd, seq = self._command(data)
+        if cmd is None or self._waiting_since is None or seq != self.k:
+            return  # refused, or not the answer awaited (a duplicate, or no state out)
+        now = time.monotonic()
+        self.wait_max = max(self.wait_max, now - self._waiting_since)
+        self._latency.append(now - self._waiting_since)
+        if len(self._latency) > 40000:
+            del self._latency[:20000]
+        self._pending.append(cmd)
+        applied = (self._pending.popleft() if len(self._pending) > self.steps.command_latency
+                   else None)
+        self.core.write(self.steps.time(self.k), self.steps.dt, applied)
+        self.k += 1
+        self.cycles = self.k
+        self._waiting_since = None
+        self._maybe_step()
+
+    def _matched(self) -> bool:
+        state, command = TOPICS['legs_state'], TOPICS['legs_command']
+        return (self.count_publishers(command) >= 1
+                and self._sub_command.get_publisher_count() >= self.count_publishers(command)
+                and self.pub_state.get_subscription_count() >= self.count_subscribers(state))
+
+    def _check_answer(self) -> None:
+        """Wall-clock check: a state unanswered for lockstep_timeout is a lost loop."""
+        since = self._waiting_since
+        if since is None:
+            self._maybe_step()
+            return
+        if self._timed_out:
+            return
+        waited = time.monotonic() - since
+        if waited > self.lockstep_timeout:
+            self._timed_out = True
+            text = (f'stale command: no answer to step {self.k} for {waited:.1f} s '
+                    '(leg_servo or an input it waits for is lost); simulation stopped')
+            self._publish_fault(text, Fault.FAULT_NODE_LOST, Fault.SEVERITY_FAULT,
+                                self.steps.stamp_pair(self.k))
+
+    # ---- both clocks -------------------------------------------------------------------
+    def _command(self, data: bytes) -> tuple[LegCommand | None, int]:
+        """legs/command CDR -> (LegCommand, sequence); (None, -1) when refused."""
         try:
             msg = LegCommandsView(data)
         except WireError as err:
             self.invalid_messages += 1
             self.get_logger().warning(f'legs/command refused: {err}', throttle_duration_sec=1.0)
+            return None, -1
+        return LegCommand(stamp=msg.stamp, mode=msg.mode, length=msg.length,
+                          velocity=msg.velocity, force=msg.force,
+                          redundant_mode=msg.redundant_mode,
+                          redundant_length=msg.redundant_length,
+                          redundant_velocity=msg.redundant_velocity,
+                          redundant_force=msg.redundant_force), msg.sequence
+
+    def _sample(self, seq: int, t: float, stamp: tuple[int, int]):
+        """Read the rig at t and publish step seq's sample; returns the state."""
+        s = self.core.read(t, 1.0 / self.rate)  # = StepClock.dt
+        self.pub_state.publish(legs_state_bytes(stamp, s, seq))
+        self.pub_wrench.publish(wrench_bytes(s.wrench_load_cell, stamp, FRAMES['load_cell']))
+        self.pub_truth.publish(pose_bytes(self.core.true_specimen_pose(), stamp,
+                                          FRAMES['base']))
+        if self.pub_truth_wrench is not None:
+            self.pub_truth_wrench.publish(wrench_bytes(self.core.true_specimen_wrench(),
+                                                       stamp, FRAMES['specimen_cor']))
+        if (s.status, s.fault) != self._last_status:
+            self._last_status = (s.status, s.fault)
+            if s.fault:
+                self._fault(s.fault, s.status, stamp)
+        return s
+
+    # ---- real time ---------------------------------------------------------------------
+    def _on_command(self, data: bytes) -> None:
+        received = time.monotonic()
+        cmd, seq = self._command(data)
+        if cmd is None:
             return
-        seq = msg.sequence
-        cmd = LegCommand(stamp=msg.stamp, mode=msg.mode, length=msg.length,
-                         velocity=msg.velocity, force=msg.force,
-                         redundant_mode=msg.redundant_mode,
-                         redundant_length=msg.redundant_length,
-                         redundant_velocity=msg.redundant_velocity,
-                         redundant_force=msg.redundant_force)
         with self._lock:
             if seq > self._cmd_seq:
                 self._cmd, self._cmd_seq = cmd, seq
@@ -124,10 +265,8 @@ class SimRigNode(Node):
         advances the physics over the whole elapsed time, counting the skipped cycles as
         overruns. Simulated time stays wall time."""
         dt = 1.0 / self.rate
-        frame_lc, frame_base = FRAMES['load_cell'], FRAMES['base']
         t0_wall = time.time()
         t0 = time.monotonic()
-        last_status = None
         k_prev, seq = -1, 0
         while not self._stop.is_set():
             delay = t0 + (k_prev + 1) * dt - time.monotonic()
@@ -136,21 +275,8 @@ class SimRigNode(Node):
             k = max(k_prev + 1, int((time.monotonic() - t0) / dt))
             self.overruns += k - k_prev - 1 if k_prev >= 0 else 0
             t = k * dt
-            s = self.core.read(t, dt)
-            stamp = stamp_pair(t0_wall + t)
-            state = legs_state_bytes(stamp, s, seq)
             self._published_at[seq % _RING] = time.monotonic()
-            self.pub_state.publish(state)
-            self.pub_wrench.publish(wrench_bytes(s.wrench_load_cell, stamp, frame_lc))
-            self.pub_truth.publish(pose_bytes(self.core.true_specimen_pose(), stamp,
-                                              frame_base))
-            if self.pub_truth_wrench is not None:
-                self.pub_truth_wrench.publish(wrench_bytes(self.core.true_specimen_wrench(),
-                                                           stamp, FRAMES['specimen_cor']))
-            if (s.status, s.fault) != last_status:
-                last_status = (s.status, s.fault)
-                if s.fault:
-                    self._fault(s.fault, s.status)
+            self._sample(seq, t, stamp_pair(t0_wall + t))
             with self._lock:
                 cmd, answered = self._cmd, self._cmd_seq
                 self._cmd = None
@@ -162,13 +288,17 @@ class SimRigNode(Node):
             k_prev = k
             seq += 1
 
-    def _fault(self, text: str, status: int) -> None:
+    def _fault(self, text: str, status: int, stamp: tuple[int, int]) -> None:
         code = (Fault.FAULT_STALE_COMMAND if text.startswith('stale') else
                 Fault.FAULT_LIMIT if text.startswith('limit') else Fault.FAULT_INVALID_INPUT)
-        f = Fault(severity=Fault.SEVERITY_FAULT if status == STATUS_FAULT or
-                  code == Fault.FAULT_STALE_COMMAND else Fault.SEVERITY_WARN,
-                  code=code, source=self.get_name(), field='', message=text)
-        f.header.stamp = self.get_clock().now().to_msg()
+        self._publish_fault(text, code, Fault.SEVERITY_FAULT if status == STATUS_FAULT or
+                            code == Fault.FAULT_STALE_COMMAND else Fault.SEVERITY_WARN, stamp)
+
+    def _publish_fault(self, text: str, code: int, severity: int,
+                       stamp: tuple[int, int]) -> None:
+        f = Fault(severity=severity, code=code, source=self.get_name(), field='',
+                  message=text)
+        f.header.stamp.sec, f.header.stamp.nanosec = stamp  # the sample's time
         self.pub_fault.publish(f)
         self.get_logger().warning(text)
 
@@ -182,11 +312,14 @@ class SimRigNode(Node):
                                    else float('nan')),
                 'invalid_commands': self.core.invalid_command_count,
                 'invalid_messages': self.invalid_messages,
-                'status': self.core.status}
+                'status': self.core.status, 'clock': self.clock_mode,
+                **({'step': self.k, 'granted': self._run_until,
+                    'answer_wait_max_ms': self.wait_max * 1e3} if self.lockstep else {})}
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=1.0)
+        if not self.lockstep:
+            self._thread.join(timeout=1.0)
         self.get_logger().info(f'stopped: {self.diagnostics()}')
 
 
