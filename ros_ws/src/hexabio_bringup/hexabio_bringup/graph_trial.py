@@ -30,8 +30,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Int64, String
 
-from hexabio_bringup.graph import default_specs, Graph, NodeSpec
+from hexabio_bringup.graph import default_specs, Graph, NodeSpec, with_clock
 from hexabio_bringup.recording import STATUS_TOPIC
+from hexabio_control.joint_load import abort_end_step
 from hexabio_control.protocol import (EVENT_TRIAL_END, EVENT_TRIAL_START, platform_setpoint,
                                       SetpointStream, trial_events)
 from hexabio_kinematics.lockstep import LOAD_SETPOINT, StepClock
@@ -84,9 +85,9 @@ class TrialRunner(Node):
             self.steps = StepClock()
             self.n_steps = self.steps.steps(settle + protocol.duration)
             self.step_now = -1  # the newest step on /clock
+            self.last_step = self.n_steps - 1
+            self.load_abort: tuple[float, str] | None = None
             self._granted = self._streamed = -1
-            self._events = trial_events(protocol, settle)
-            self._next_event = 0
             self._stream = SetpointStream(rig, protocol, self.steps, settle)
             self.pub_grant = self.create_publisher(Int64, TOPICS['sim_run_until'], QOS_EVENTS)
             self.create_subscription(ClockMsg, TOPICS['clock'], self._on_clock, 10)
@@ -103,7 +104,7 @@ class TrialRunner(Node):
 
     def _feed(self, k: int) -> None:
         '''Setpoints and events up to LOCKSTEP_WINDOW steps ahead of step k, and the grant.'''
-        last = min(k + LOCKSTEP_WINDOW, self.n_steps - 1)
+        last = min(k + LOCKSTEP_WINDOW, self.last_step)
         base = FRAMES['base']
         if self.setpoints:
             for j in range(self._streamed + 1, last + 1):
@@ -112,14 +113,8 @@ class TrialRunner(Node):
                 self.pub_twist.publish(twist_bytes(twist, stamp, base))
                 self.pub_pose.publish(pose_bytes(T_sp, stamp, base))
         self._streamed = max(self._streamed, last)
-        t_ns = self.steps.stamp_ns(k)
-        while (self._next_event < len(self._events)
-               and self._events[self._next_event][0] <= t_ns):
-            ns, ev, phase, cycle, message = self._events[self._next_event]
-            self.event(ev, phase, cycle, message, stamp_ns=ns)
-            self._next_event += 1
         if last > self._granted and (last - self._granted >= _GRANT_EVERY
-                                     or last == self.n_steps - 1):
+                                     or last == self.last_step):
             self.pub_grant.publish(Int64(data=last))
             self._granted = last
 
@@ -133,17 +128,22 @@ class TrialRunner(Node):
         self.streaming = True
         wall0 = time.monotonic()
         self._feed(0)
-        last, next_report = self.n_steps - 1, 0.0
-        while not self.abort and self.step_now < last:
+        next_report = 0.0
+        while not self.abort and self.step_now < self.last_step:
             time.sleep(0.02)
             t = max(self.step_now, 0) * self.steps.dt
             if progress is not None and t >= next_report:
                 progress(t, self.n_steps * self.steps.dt)
                 next_report += 1.0
         wall = time.monotonic() - wall0
-        if self.abort:  # the rig runs out its grant, then stops
-            end_ns = self.steps.stamp_ns(max(self.step_now, 0))
-            self.event(EVENT_TRIAL_END, message=self.abort, stamp_ns=end_ns)
+        time.sleep(0.1)  # a grant in flight: the rig runs it out, then stops
+        # The events, stamped in simulation time, once the trial's end is known (the
+        # recorder writes them at their stamps): an abort ends the list, as offline.
+        abort = self.load_abort
+        if self.abort:
+            abort = (self.steps.time(max(self.step_now, 0)) - self.settle, self.abort)
+        for ns, ev, phase, cycle, message in trial_events(self.protocol, self.settle, abort):
+            self.event(ev, phase, cycle, message, stamp_ns=ns)
         self._wait_recorded()
         steps = self.step_now + 1
         return {'clock': 'lockstep', 'steps': steps, 'sim_time': steps * self.steps.dt,
@@ -171,7 +171,17 @@ class TrialRunner(Node):
     def _on_fault(self, msg: Fault) -> None:
         text = f'{msg.source}: {msg.message}'
         self.faults.append(text)
-        if msg.severity == Fault.SEVERITY_FAULT and self.streaming and not self.abort:
+        if msg.severity != Fault.SEVERITY_FAULT or not self.streaming or self.abort:
+            return
+        if (self.lockstep and msg.source == 'joint_load_controller'
+                and self.load_abort is None):
+            # the trial holds on for HOLD_AFTER_ABORT, as offline: its last step is known
+            t0 = StepClock.seconds(int(round(self.settle * 1e9)))
+            t_abort = StepClock.seconds(msg.header.stamp.sec * 1_000_000_000
+                                        + msg.header.stamp.nanosec) - t0
+            self.load_abort = (t_abort, msg.message)
+            self.last_step = min(self.last_step, abort_end_step(self.steps, t0, t_abort))
+        else:
             self.abort = text
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
@@ -298,24 +308,30 @@ def _run(specs, make_runner, out, mode: str, progress) -> dict[str, Any]:
 
 def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dict,
                          settle: float = 0.5, mode: str = 'processes', progress=None,
-                         watchdog: float | None = None) -> dict[str, Any]:
+                         watchdog: float | None = None,
+                         clock: str = 'lockstep') -> dict[str, Any]:
     '''A joint load trial through the graph: the rig graph plus joint_load_controller, which
-    streams the setpoints from the trial start event on; the bag is the recorder's.
+    streams the setpoints from the trial start on; the bag is the recorder's.
     watchdog: the rig's stale-command watchdog, s (None: the sim parameter file's).'''
     from hexabio_kinematics import default_rig
-    specs = default_specs(specimen_file=specimen_file, record_to=str(bag), metadata=metadata)
     rig_parameters = {'publish_wrench_truth': True}
     if watchdog is not None:
         rig_parameters['watchdog_timeout'] = float(watchdog)
-    specs = [replace(s, parameters={**s.parameters, **rig_parameters})
-             if s.executable == 'sim_rig' else s for s in specs]
+    servo_parameters = ({'setpoint_every': LOAD_SETPOINT.every,
+                         'setpoint_delay': LOAD_SETPOINT.delay} if clock == 'lockstep' else {})
+    specs = default_specs(specimen_file=specimen_file, record_to=str(bag), metadata=metadata,
+                          clock=clock)
     specs.append(NodeSpec('hexabio_control', 'joint_load_controller',
                           {'protocol': lp.source, 'follower_load': float(lp.follower_load),
-                           'params_json': params.model_dump_json()},
+                           'params_json': params.model_dump_json(), 'start_time': settle},
                           'hexabio_control.nodes.joint_load_controller_node:'
                           'JointLoadControllerNode'))
+    specs = with_clock([replace(s, parameters={
+        **s.parameters, **(rig_parameters if s.executable == 'sim_rig' else {}),
+        **(servo_parameters if s.executable == 'leg_servo' else {})}) for s in specs], clock)
     return _run(specs, lambda: TrialRunner(default_rig(), lp.targets, metadata['trial_id'],
-                                           settle, setpoints=False), out, mode, progress)
+                                           settle, setpoints=False, clock=clock),
+                out, mode, progress)
 
 
 # what the recorder must have matched a publisher of before the first lockstep step

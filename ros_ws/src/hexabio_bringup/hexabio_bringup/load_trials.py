@@ -268,7 +268,7 @@ def position_baseline(lp, specimen):
 def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_params=None,
                    params=None, metadata: dict | None = None, progress=None,
                    mode: str = 'offline', specimen_file=None,
-                   watchdog: float | None = None) -> dict[str, Any]:
+                   watchdog: float | None = None, clock: str = 'lockstep') -> dict[str, Any]:
     '''One trial, offline or through the graph (mode 'processes' or 'composed'; the
     sim_rig node reads specimen_file, the same specimen as ``specimen``, which serves the
     report's ground truth); writes out/{bag, report.json, *.png}; returns the report.'''
@@ -305,7 +305,8 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
         if controller == 'position':
             raise ValueError('the position baseline runs offline only')
         stats = run_graph_load_trial(run, str(specimen_file), params, bag, out, meta,
-                                     mode=mode, progress=progress, watchdog=watchdog)
+                                     mode=mode, progress=progress, watchdog=watchdog,
+                                     clock=clock)
     report = joint_load_report(bag, out, run, specimen, reference=lp,
                                filter_cutoff=params.filter_cutoff, rig=rig)
     report['controller'] = controller
@@ -351,6 +352,9 @@ def build_parser() -> argparse.ArgumentParser:
                         'default: the ROS graph, one process per node)')
     p.add_argument('--composed', action='store_true',
                    help='graph mode: all nodes in one process')
+    p.add_argument('--clock', choices=('lockstep', 'realtime'), default='lockstep',
+                   help='graph mode: lockstep (default: simulation time, results as '
+                        '--offline) or realtime (the wall clock)')
     p.add_argument('--watchdog', type=float, metavar='S',
                    help="graph: the rig's stale-command watchdog, s (default 0.02; a VM whose "
                         'host preempts it for tens of ms needs more)')
@@ -387,7 +391,7 @@ def main(argv: list[str] | None = None) -> int:
     for c in controllers:
         report = run_load_trial(lp, specimen, c, args.out / c, rig=rig, mode=mode,
                                 specimen_file=args.specimen or default_spine_path(),
-                                watchdog=args.watchdog)
+                                watchdog=args.watchdog, clock=args.clock)
         print(summary_line(report))
     return 0
 

@@ -19,7 +19,8 @@ from scipy.spatial.transform import Rotation
 
 from hexabio_bringup.bag import BagWriter, TOPICS, typestore
 from hexabio_bringup.cdr import FixedLayout
-from hexabio_control.joint_load import JointLoadParams, LoadProtocol, LoadStep
+from hexabio_control.joint_load import (abort_end_step, JointLoadParams, LoadProtocol,
+                                        LoadStep)
 from hexabio_control.protocol import platform_setpoint, SetpointStream, trial_events
 from hexabio_control.servo import LegServo, ServoParams
 from hexabio_control.servo_step import ServoStep
@@ -249,14 +250,14 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
             rejected += bool(step.set_setpoint(t, through_wire(T_sp), twist_sp))
         else:
             load.before_step(k, step)
-            T_sp = servo.setpoint_pose
+            T_sp = rig.T_home if servo.setpoint_pose is None else servo.setpoint_pose
         if active is not None:
             active.before_step(k, step)
         r = step.step(t, s.actuator_length, s.actuator_velocity, s.sensing_length,
                       s.redundant_force, s.wrench_load_cell)
         e, out = r.estimate, r.command
         if load is not None:
-            load.after_step(k, t - cfg.settle_time, e)
+            load.after_step(k, e)
         if active is not None:
             active.after_step(k, e, s.wrench_load_cell)
         holds += out.mode == MODE_HOLD
@@ -277,7 +278,7 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
             crossed = ~in_gap & (last_sign != 0) & (f_sign != last_sign)
             crossings += crossed
             last_sign = np.where(in_gap, last_sign, f_sign)
-        if load is not None and load.done(t - cfg.settle_time):
+        if load is not None and load.done(k):
             break
         if progress is not None and t >= next_report:
             progress(t, n * dt)
@@ -306,8 +307,6 @@ class _LoadLoop:
     '''The joint_load_controller node's cycle (hexabio_control.joint_load.LoadStep) with
     the graph's delays: the setpoint made from due state j reaches the servo at step j + 1
     (through the wire) and is moved on along its twist until the next one.'''
-
-    HOLD_AFTER_ABORT = 0.5  # s the trial goes on holding after an abort
 
     def __init__(self, rig, cfg: OfflineConfig, protocol, clock):
         params = cfg.joint_load or JointLoadParams()
@@ -341,10 +340,10 @@ class _LoadLoop:
             self.core.abort(k, 'sensing-frame estimate lost')
             self._made[k] = platform_setpoint(self.core.rig, self.core.q, self.core.u)
 
-    def done(self, tp: float) -> bool:
-        """True once the hold after an abort is over (tp: protocol time, s)."""
+    def done(self, k: int) -> bool:
+        """True at the last step of the hold after an abort."""
         t = self.core.abort_time
-        return t is not None and tp >= t + self.HOLD_AFTER_ABORT
+        return t is not None and k >= abort_end_step(self.clock, self.core.t0, t)
 
     def abort_event(self) -> tuple[float, str] | None:
         t = self.core.abort_time

@@ -471,6 +471,19 @@ class JointLoadController:
                        f'{Lf[i]:.4g} {LOAD_UNITS[i]} while the motion went on')
 
 
+HOLD_AFTER_ABORT = 0.5  # s a joint load trial goes on holding after an abort
+
+
+def abort_end_step(clock, t0: float, abort_time: float,
+                   hold: float = HOLD_AFTER_ABORT) -> int:
+    '''The last step of a trial whose load control aborted at protocol time abort_time
+    (s; t0: the trial start, s of simulation time): the first step ``hold`` s later.'''
+    k = max(int((t0 + abort_time) / clock.dt) - 2, 0)
+    while clock.time(k) - t0 < abort_time + hold:
+        k += 1
+    return k
+
+
 class LoadStep:
     '''joint_load_controller's cycle, as the node (lockstep) and the offline runner run it:
     on each due state (hexabio_kinematics.lockstep.LOAD_SETPOINT) the load on the specimen

@@ -9,6 +9,12 @@ setpoint for leg_servo: publishes setpoint/pose and setpoint/twist (base) and
 load_control/status. An abort (a load or motion limit, a specimen failure, a stale or
 non-finite input) holds the command where it is and publishes a FAULT and a TrialEvent
 ABORT naming the reason; after the protocol's end the command holds.
+
+In lockstep (use_sim_time) it runs hexabio_control.joint_load.LoadStep on the states of its
+due steps (hexabio_kinematics.lockstep.LOAD_SETPOINT: specimen/wrench and specimen/pose of
+the same stamp) instead of a timer, from the simulation time ``start_time`` on; each
+setpoint is stamped with its state's time, and leg_servo waits for it. An abort there is a
+FAULT (stamped with the state) that the trial runner turns into the ABORT event.
 """
 from __future__ import annotations
 
@@ -22,14 +28,16 @@ import numpy as np
 from rclpy.node import Node
 import yaml
 
-from hexabio_control.joint_load import (JointLoadController, JointLoadParams,
+from hexabio_control.joint_load import (JointLoadController, JointLoadParams, LoadStep,
                                         offset_from_cor_pose, load_load_protocol)
 from hexabio_control.protocol import EVENT_ABORT, EVENT_TRIAL_START, platform_setpoint
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.nodes.common import (declare, FRAMES, publish_diagnostics,
-                                             QOS_CONTROL, QOS_EVENTS, QOS_STREAM, run, TOPICS)
-from hexabio_kinematics.nodes.wire import (pose_bytes, read_pose, read_spatial, stamp_pair,
-                                           twist_bytes, WireError)
+from hexabio_kinematics.lockstep import LOAD_SETPOINT, StepClock
+from hexabio_kinematics.nodes.common import (declare, FRAMES, lockstep_enabled,
+                                             publish_diagnostics, QOS_CONTROL, QOS_EVENTS,
+                                             QOS_LOCKSTEP, QOS_STREAM, run, TOPICS)
+from hexabio_kinematics.nodes.wire import (pose_bytes, read_pose, read_spatial, stamp_ns,
+                                           stamp_pair, twist_bytes, WireError)
 
 def load_params(params_file: str, params_json: str) -> JointLoadParams:
     '''JointLoadParams from a YAML file of its fields and/or a JSON object (which wins).'''
@@ -58,10 +66,25 @@ class JointLoadControllerNode(Node):
         self.stale_timeout = declare(self, 'stale_timeout', 0.25,
                                      's without a specimen/wrench or pose: abort (shorter '
                                      'gaps hold the command)')
+        start_time = declare(self, 'start_time', 0.5,
+                             'lockstep: simulation time of the trial start (protocol time 0), s')
         self.rig = load_rig(rig_file) if rig_file else default_rig()
         self.lp = load_load_protocol(protocol, follower if follower >= 0 else None)
         self.params = load_params(params_file, params_json)
-        self.ctl = JointLoadController(self.lp.modes, self.params)
+        self.lockstep = lockstep_enabled(self)
+        self.clock = StepClock()
+        if self.lockstep:
+            if abs(self.params.rate * LOAD_SETPOINT.every - 1.0 / self.clock.dt) > 1e-6:
+                raise ValueError(f'params_json: rate must be {1.0 / self.clock.dt / 4:g} Hz '
+                                 'in lockstep (the due steps of LOAD_SETPOINT)')
+            self.load_step = LoadStep(self.rig, self.lp, self.params, self.clock,
+                                      StepClock.seconds(int(round(start_time * 1e9))))
+            self.ctl = self.load_step.ctl
+            self._next_due = 0
+            self._wrenches: dict[int, np.ndarray] = {}
+            self._poses: dict[int, np.ndarray] = {}
+        else:
+            self.ctl = JointLoadController(self.lp.modes, self.params)
         self.T_home_cor = self.rig.T_home @ self.rig.T_platform_cor
         self.q, self.u = np.zeros(6), np.zeros(6)
         self.target = np.zeros(6)
@@ -77,13 +100,15 @@ class JointLoadControllerNode(Node):
         self.pub_status = self.create_publisher(LoadControlStatus, TOPICS['load_control_status'], QOS_STREAM)
         self.pub_event = self.create_publisher(TrialEvent, TOPICS['trial_events'], QOS_EVENTS)
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
+        qos = QOS_LOCKSTEP if self.lockstep else QOS_CONTROL
         self.create_subscription(WrenchStamped, TOPICS['specimen_wrench'], self._on_wrench,
-                                 QOS_CONTROL, raw=True)
+                                 qos, raw=True)
         self.create_subscription(PoseStamped, TOPICS['specimen_pose'], self._on_pose,
-                                 QOS_CONTROL, raw=True)
-        self.create_subscription(TrialEvent, TOPICS['trial_events'], self._on_event,
-                                 QOS_EVENTS)
-        self.create_timer(1.0 / self.params.rate, self._tick)
+                                 qos, raw=True)
+        if not self.lockstep:
+            self.create_subscription(TrialEvent, TOPICS['trial_events'], self._on_event,
+                                     QOS_EVENTS)
+            self.create_timer(1.0 / self.params.rate, self._tick)
         publish_diagnostics(self, lambda: {
             'cycles': self.cycles, 'late_cycles': self.late, 'held_cycles': self.held,
             'active': self.ctl.active, 'bandwidth_cap': round(self.ctl.bandwidth_cap, 2),
@@ -97,6 +122,9 @@ class JointLoadControllerNode(Node):
         except WireError:
             return
         self._wrench, self._t_wrench, self._stamp_wrench = w, time.monotonic(), stamp
+        if self.lockstep:
+            self._wrenches[stamp_ns(data)] = w
+            self._run_ready()
 
     def _on_pose(self, data: bytes) -> None:
         try:
@@ -104,6 +132,33 @@ class JointLoadControllerNode(Node):
         except WireError:
             return
         self._T_cor, self._t_pose = T, time.monotonic()
+        if self.lockstep:
+            self._poses[stamp_ns(data)] = T
+            self._run_ready()
+
+    def _run_ready(self) -> None:
+        """Lockstep: each due step once its wrench and pose are in, in order."""
+        while True:
+            k = self._next_due
+            ns = self.clock.stamp_ns(k)
+            if ns not in self._wrenches or ns not in self._poses:
+                return
+            w, T = self._wrenches[ns], self._poses[ns]
+            for d in (self._wrenches, self._poses):
+                for key in [key for key in d if key <= ns]:
+                    del d[key]
+            self._next_due += LOAD_SETPOINT.every
+            was_active = self.ctl.active
+            T_sp, twist = self.load_step.update(k, w, T)
+            self.q, self.u, self.target = self.load_step.q, self.load_step.u, \
+                self.load_step.target
+            self.cycles += 1
+            stamp = self.clock.stamp_pair(k)
+            self.pub_twist.publish(twist_bytes(twist, stamp, FRAMES['base']))
+            self.pub_pose.publish(pose_bytes(T_sp, stamp, FRAMES['base']))
+            self._publish_status(stamp)
+            if was_active and self.ctl.abort_reason and self.load_step.abort_time is not None:
+                self._fault_abort(self.ctl.abort_reason, stamp)
 
     def _on_event(self, msg: TrialEvent) -> None:
         if msg.event == EVENT_TRIAL_START and self.t0 is None:
@@ -169,15 +224,18 @@ class JointLoadControllerNode(Node):
     def _abort(self, reason: str) -> None:
         self.ctl.abort(reason)
         self.u = np.zeros(6)
-        self.get_logger().error(f'load control aborted: {reason}')
         ev = TrialEvent(event=EVENT_ABORT, message=reason)
         ev.header.stamp = self.get_clock().now().to_msg()
         self.pub_event.publish(ev)
+        self._fault_abort(reason, (ev.header.stamp.sec, ev.header.stamp.nanosec))
+
+    def _fault_abort(self, reason: str, stamp: tuple[int, int]) -> None:
+        self.get_logger().error(f'load control aborted: {reason}')
         code = Fault.FAULT_SPECIMEN_FAILURE if 'failure' in reason else (
             Fault.FAULT_STALE_SENSOR if reason.startswith('stale') else Fault.FAULT_LIMIT)
         f = Fault(severity=Fault.SEVERITY_FAULT, code=code, source=self.get_name(),
                   field='load_control', message=reason)
-        f.header.stamp = ev.header.stamp
+        f.header.stamp.sec, f.header.stamp.nanosec = stamp
         self.pub_fault.publish(f)
 
 

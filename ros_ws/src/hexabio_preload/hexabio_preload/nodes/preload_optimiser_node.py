@@ -10,9 +10,15 @@ leg forces it predicts, the smallest margin to the backlash-free bound and the s
 Infeasible demands name the leg (violated_leg: 0..5, 6 = the redundant leg), inputs older
 than stale_timeout or non-finite are refused: either way the last feasible preload is
 published again (never NaN).
+
+In lockstep (use_sim_time) it runs on the states of its due steps instead of a timer
+(hexabio_kinematics.lockstep.PRELOAD_SOLUTION): every twist in order feeds the
+acceleration filter, and a due step's pose, twist and load-cell wrench make the solution,
+stamped with that state's time (leg_servo waits for it).
 """
 from __future__ import annotations
 
+from collections import deque
 import sys
 import time
 
@@ -22,12 +28,13 @@ import numpy as np
 from rclpy.node import Node
 
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.nodes.common import (BurstLog, declare, publish_diagnostics,
-                                             QOS_CONTROL, QOS_STREAM, run, TOPICS)
-from hexabio_kinematics.nodes.wire import read_pose, read_spatial, stamp_pair, WireError
-from hexabio_preload.dynamics import (InverseDynamics, PayloadParams,
-                                      platform_wrench_from_load_cell)
-from hexabio_preload.optimizer import PreloadOptimizer, PreloadParams
+from hexabio_kinematics.lockstep import PRELOAD_SOLUTION, StepClock
+from hexabio_kinematics.nodes.common import (BurstLog, declare, lockstep_enabled,
+                                             publish_diagnostics, QOS_CONTROL, QOS_LOCKSTEP,
+                                             QOS_STREAM, run, TOPICS)
+from hexabio_kinematics.nodes.wire import (read_pose, read_spatial, stamp_ns, stamp_pair,
+                                           WireError)
+from hexabio_preload.optimizer import PreloadParams, PreloadStep
 from hexabio_preload.warmup import prime
 
 
@@ -55,32 +62,37 @@ class PreloadOptimiserNode(Node):
         if not (rate > 0 and f_acc > 0 and self.stale_timeout > 0):
             raise ValueError('rate, accel_filter_frequency and stale_timeout must be > 0')
         self.rig = load_rig(rig_file) if rig_file else default_rig()
-        self.model = InverseDynamics(self.rig, PayloadParams())
-        self.core = PreloadOptimizer(self.model, params)
+        self.step = PreloadStep(self.rig, params, f_acc)
+        self.core = self.step.optimizer
         prime(self.rig, params)  # kernels loaded before the first cycle
+        self.lockstep = lockstep_enabled(self)
+        self.clock = StepClock()
+        self._twists: deque = deque()  # lockstep: (stamp ns, twist) in order
+        self._poses: dict[int, np.ndarray] = {}
+        self._wrenches: dict[int, np.ndarray] = {}
         self._solver_code = (PreloadSolutionMsg.SOLVER_QP if params.solver == 'osqp'
                              else PreloadSolutionMsg.SOLVER_CLOSED_FORM)
         self.dt = 1.0 / rate
-        self._f_acc = f_acc
-        self._T = self._twist = self._twist_stamp = None
+        self._T = self._twist = None
         self._pose_time = self._wrench_time = -np.inf
-        self._accel = np.zeros(6)
         self._wrench_lc = np.zeros(6)
         self._burst = BurstLog(self.get_logger())
         self.pub = self.create_publisher(PreloadSolutionMsg, TOPICS['preload_solution'],
                                          QOS_STREAM)
+        qos = QOS_LOCKSTEP if self.lockstep else QOS_CONTROL
         self.create_subscription(PoseStamped, TOPICS['platform_pose'], self._on_pose,
-                                 QOS_CONTROL, raw=True)
+                                 qos, raw=True)
         self.create_subscription(TwistStamped, TOPICS['platform_twist'], self._on_twist,
-                                 QOS_CONTROL, raw=True)
+                                 qos, raw=True)
         self.create_subscription(WrenchStamped, TOPICS['load_cell_wrench'], self._on_wrench,
-                                 QOS_CONTROL, raw=True)
+                                 qos, raw=True)
         self.solves = 0
         # timer cycles, those starting more than half a period late, the longest gap (s)
         self.cycles = self.late_cycles = 0
         self.max_gap = 0.0
         self._last_cycle = None
-        self.create_timer(self.dt, self._cycle)
+        if not self.lockstep:
+            self.create_timer(self.dt, self._cycle)
         publish_diagnostics(self, lambda: {
             'solves': self.solves, 'infeasible': self.core.infeasible_count,
             'invalid': self.core.invalid_count, 'cycles': self.cycles,
@@ -95,6 +107,10 @@ class PreloadOptimiserNode(Node):
             self._pose_time = time.monotonic()
         except WireError as err:
             self._burst.report('platform/pose', str(err))
+            return
+        if self.lockstep:
+            self._poses[stamp_ns(data)] = self._T
+            self._run_ready()
 
     def _on_twist(self, data: bytes) -> None:
         try:
@@ -102,12 +118,12 @@ class PreloadOptimiserNode(Node):
         except WireError as err:
             self._burst.report('platform/twist', str(err))
             return
-        if self._twist is not None and self._twist_stamp is not None:
-            h = stamp - self._twist_stamp
-            if 0.0 < h < 0.1:
-                a = 1.0 - np.exp(-2 * np.pi * self._f_acc * h)
-                self._accel += a * ((tw - self._twist) / h - self._accel)
-        self._twist, self._twist_stamp = tw, stamp
+        if self.lockstep:
+            self._twists.append((stamp_ns(data), tw))
+            self._run_ready()
+        else:
+            self.step.observe_twist(stamp, tw)
+            self._twist = tw
 
     def _on_wrench(self, data: bytes) -> None:
         try:
@@ -115,6 +131,29 @@ class PreloadOptimiserNode(Node):
             self._wrench_time = time.monotonic()
         except WireError as err:
             self._burst.report('load_cell/wrench', str(err))
+            return
+        if self.lockstep:
+            self._wrenches[stamp_ns(data)] = self._wrench_lc
+            self._run_ready()
+
+    def _run_ready(self) -> None:
+        """Lockstep: each twist in order; a due step once its pose and wrench are in."""
+        while self._twists:
+            ns, tw = self._twists[0]
+            k = ns // self.clock.period_ns
+            due = PRELOAD_SOLUTION.due(k)
+            if due and (ns not in self._poses or ns not in self._wrenches):
+                return
+            self._twists.popleft()
+            self.step.observe_twist(self.clock.time(k), tw)
+            if due:
+                t0 = time.perf_counter()
+                T, w = self._poses.pop(ns), self._wrenches.pop(ns)
+                sol = self.step.solve(T, tw, w)
+                self._publish(sol, sol.message, self.clock.stamp_pair(k), t0)
+            for d in (self._poses, self._wrenches):  # those of non-due steps
+                for key in [key for key in d if key <= ns]:
+                    del d[key]
 
     # ---- the cycle ------------------------------------------------------------------
     def _cycle(self) -> None:
@@ -136,13 +175,15 @@ class PreloadOptimiserNode(Node):
             message = f'stale input: {", ".join(stale)}'
             sol = self.core.hold(message)
         else:
-            w_ext = platform_wrench_from_load_cell(self.rig, T, self._wrench_lc)
-            sol = self.core.update(T, self._twist, self._accel, w_ext)
+            sol = self.step.solve(T, self._twist, self._wrench_lc)
             message = sol.message
+        self._publish(sol, message, stamp_pair(time.time()), t0)
+
+    def _publish(self, sol, message: str, stamp: tuple[int, int], t0: float) -> None:
         if message:
             self._burst.report('preload', message)
         m = PreloadSolutionMsg()
-        m.header.stamp.sec, m.header.stamp.nanosec = stamp_pair(time.time())
+        m.header.stamp.sec, m.header.stamp.nanosec = stamp
         m.header.frame_id = 'base'
         m.status = sol.status  # the message's STATUS_* (tests/test_msgs.py)
         m.solver = self._solver_code
