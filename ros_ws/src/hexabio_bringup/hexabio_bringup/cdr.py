@@ -85,19 +85,28 @@ class FixedLayout:
         self._offsets.append(self._pos)
         self._pos += size
 
-    def encode_rows(self, columns: dict[str, np.ndarray]) -> np.ndarray:
+    def encode_rows(self, columns: dict[str, np.ndarray],
+                    out: np.ndarray | None = None) -> np.ndarray:
         '''The CDR payloads (with the encapsulation header) of the rows of the columns, as
-        an (N, 4 + size) uint8 array.'''
+        an (N, 4 + size) uint8 array.
+
+        ``out``: an (N, 4 + size) uint8 array of zeros to encode into instead (its rows may
+        be strided, e.g. the payload field of a block of bag records: the messages are then
+        encoded where the file needs them, with no copy); it is returned.
+        '''
         missing = set(self._names) - set(columns)
         if missing:
             raise KeyError(f'{self.msgtype}: missing columns {sorted(missing)}')
         n = len(next(iter(columns.values())))
-        rows = np.zeros(n, dtype=self.dtype)
+        if out is None:
+            out = np.zeros((n, 4 + self.size), dtype=np.uint8)
+        elif out.shape != (n, 4 + self.size) or out.dtype != np.uint8 or out.strides[1] != 1:
+            raise ValueError(f'{self.msgtype}: out must be ({n}, {4 + self.size}) uint8 with '
+                             f'contiguous rows, not {out.shape} {out.dtype} {out.strides}')
+        out[:, :4] = np.frombuffer(_HEADER, dtype=np.uint8)
+        rows = out[:, 4:].view(self.dtype)[:, 0]  # the message fields, in place
         for name in self._names:
             rows[name] = columns[name]
-        out = np.empty((n, 4 + self.size), dtype=np.uint8)
-        out[:, :4] = np.frombuffer(_HEADER, dtype=np.uint8)
-        out[:, 4:] = rows.view(np.uint8).reshape(n, self.size)
         for offset, part in self._fixed:
             out[:, 4 + offset:4 + offset + len(part)] = np.frombuffer(part, dtype=np.uint8)
         return out
