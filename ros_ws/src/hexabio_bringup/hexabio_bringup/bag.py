@@ -8,6 +8,7 @@ message's ``header.stamp`` is when its data was valid. Series are in s and SI un
 from __future__ import annotations
 
 from functools import lru_cache
+from importlib.metadata import version
 import json
 import os
 from pathlib import Path
@@ -16,8 +17,8 @@ import threading
 from typing import Any, Iterable
 
 import numpy as np
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.interfaces import MessageDefinitionFormat
+from rosbags.rosbag2 import CompressionMode, Reader, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, get_types_from_msg, Stores
 from ruamel.yaml import YAML
 from scipy.spatial.transform import Rotation
@@ -91,111 +92,279 @@ def typestore(directory: str | Path | None = None):
 
 
 # -- writing ---------------------------------------------------------------------------------
-_MESSAGE = struct.Struct('<BQHIQQ')  # MCAP Message record: opcode, length, channel, seq, times
-_CHUNK_LIMIT = 2**20  # bytes: rosbags' chunk size
+# The MCAP file is written by _McapStorage below, plugged into rosbags' rosbag2 Writer, which
+# keeps the rosbag2 layer: connections, type definitions and hashes, QoS, custom_data and
+# metadata.yaml (and the same YAML in the file's 'rosbag2' metadata record). _McapStorage
+# writes the records rosbags' McapWriter writes, in the same order and chunking, so the file
+# is the one rosbags writes, byte for byte (tests/test_bag_writer.py compares them); it only
+# does the work differently: a message is one struct call into a bytearray, a block of
+# fixed-size messages is one numpy record array written to the file as it is, and a message
+# index is one array. rosbags' own writer spends ~7 us per message in BytesIO and
+# int.to_bytes calls.
+_MAGIC = b'\x89MCAP0\r\n'
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
+_OP_MESSAGE_INDEX, _OP_CHUNK_INDEX, _OP_STATISTICS, _OP_METADATA = 7, 8, 11, 12
+_OP_METADATA_INDEX, _OP_SUMMARY_OFFSET, _OP_DATA_END = 13, 14, 15
+_RECORD = struct.Struct('<BQ')  # opcode, record length
+# a Message record up to its payload: opcode, length, channel, sequence (0, as rosbags), log
+# time, publish time (the log time, as rosbags)
+_MESSAGE = struct.Struct('<BQHIQQ')
+_CHUNK_LIMIT = 2**20  # bytes: a chunk closes after the message that takes it past (rosbags')
+_NO_TIME = 2**63 - 1  # start time of a chunk without messages (rosbags')
 
 
-class FastMcapWriter(McapWriter):
-    """rosbags' MCAP storage writer with the per-message work done in one struct call, a
-    block of fixed-size messages written at once (numpy) and the message indexes packed in
-    one call: the same file, bytes for bytes, in a fraction of the time (rosbags spends
-    ~7 us per message in BytesIO and int.to_bytes calls)."""
+def _string(text: str) -> bytes:
+    data = text.encode()
+    return struct.pack('<I', len(data)) + data
 
-    def write(self, connection, timestamp: int, data) -> None:
-        chunk = self.chunk
-        if timestamp < self.message_start_time:
-            self.message_start_time = timestamp
-        if timestamp > self.message_end_time:
-            self.message_end_time = timestamp
-        self.channel_stats[connection.id] += 1
-        if timestamp < chunk.message_start_time:
-            chunk.message_start_time = timestamp
-        if timestamp > chunk.message_end_time:
-            chunk.message_end_time = timestamp
-        bio = chunk.bio
-        chunk.msgs[connection.id].append((timestamp, bio.tell()))
-        bio.write(_MESSAGE.pack(0x05, 22 + len(data), connection.id, 0, timestamp, timestamp))
-        bio.write(data)
-        if bio.tell() > _CHUNK_LIMIT:
-            self.close_chunk()
 
-    def write_block(self, connection, timestamps: np.ndarray, payloads: np.ndarray) -> None:
-        """Messages of one connection: timestamps (n,) int ns, payloads (n, size) uint8."""
-        n, size = payloads.shape
-        rec = np.dtype([('op', 'u1'), ('len', '<u8'), ('cid', '<u2'), ('seq', '<u4'),
-                        ('log', '<u8'), ('pub', '<u8'), ('data', 'u1', (size,))])
+def _record(opcode: int, body: bytes) -> bytes:
+    return _RECORD.pack(opcode, len(body)) + body
+
+
+@lru_cache(maxsize=None)
+def _message_dtype(size: int) -> np.dtype:
+    """_MESSAGE and a payload of ``size`` bytes as a packed numpy record."""
+    return np.dtype([('head', 'u1', (15,)), ('log_time', '<u8'), ('publish_time', '<u8'),
+                     ('data', 'u1', (size,))])
+
+
+def _message_records(n: int, size: int) -> np.ndarray:
+    """n MCAP Message records (zeros) whose ``data`` field, (n, size) uint8, takes the
+    payloads; _McapStorage.write_records fills in the rest."""
+    return np.zeros(n, dtype=_message_dtype(size))  # fresh pages: zeroed for free
+
+
+class _ChannelIndex:
+    """One channel's (log time, offset in the chunk) pairs in a chunk: a Message Index."""
+
+    __slots__ = ('blocks', 'pending')
+
+    def __init__(self):
+        self.blocks: list[np.ndarray] = []  # (m, 2) uint64
+        self.pending: list[int] = []        # t, offset, t, offset, ... of single messages
+
+    def add_block(self, t_ns: np.ndarray, offsets: np.ndarray) -> None:
+        self._flush()
+        block = np.empty((len(t_ns), 2), dtype='<u8')
+        block[:, 0], block[:, 1] = t_ns, offsets
+        self.blocks.append(block)
+
+    def _flush(self) -> None:
+        if self.pending:
+            self.blocks.append(np.array(self.pending, dtype='<u8'))
+            self.pending = []
+
+    def tobytes(self) -> bytes:
+        self._flush()
+        return b''.join(b.tobytes() for b in self.blocks)
+
+
+class _Chunk:
+    """The chunk being filled: its records as buffers in file order, its message indexes."""
+
+    __slots__ = ('start', 'end', 'size', 'parts', 'tail', 'index')
+
+    def __init__(self):
+        self.start, self.end, self.size = _NO_TIME, 0, 0
+        self.parts: list = []        # bytes-like, in order; then tail
+        self.tail = bytearray()      # records written one by one since the last block
+        self.index: dict[int, _ChannelIndex] = {}  # by first message in this chunk
+
+    def append(self, record: bytes) -> None:
+        self.tail += record
+        self.size += len(record)
+
+
+class _McapStorage:
+    """rosbags' StorageWriter for MCAP (rosbags.rosbag2.Writer.STORAGE_PLUGINS), fast.
+
+    Writes ``<bag>/<bag name>.mcap`` uncompressed, as rosbags' McapWriter does by default
+    (measured on a demo trial's 47 MiB: lz4 would cost ~50 ms and zstd ~85 ms, more than
+    the ~20 ms the whole file takes to write). ``write`` takes one message, ``write_records``
+    n messages of one channel at once (_message_records). The per-channel counts and the
+    time range are kept here (``counts``, ``time_range``): _Rosbag2Writer hands them to
+    rosbags' Writer at close, for metadata.yaml.
+    """
+
+    def __init__(self, path: Path, compression) -> None:
+        if compression != CompressionMode.NONE:  # BagWriter bypasses Writer.write, which
+            # compresses messages; chunk compression is not implemented (nor needed: above)
+            raise BagError(f'bag compression {compression!r} is not implemented')
+        self.path = path / f'{path.name}.mcap'
+        self._file = self.path.open('xb')
+        self._file.write(_MAGIC + _record(_OP_HEADER, _string('ros2')
+                                          + _string(f'rosbags-{version("rosbags")}')))
+        self._schemas: dict[str, tuple[int, bytes]] = {}  # msgtype -> (id, record)
+        self._channels: list[bytes] = []
+        self._chunk_indexes: list[bytes] = []
+        self._time_range = [_NO_TIME, 0]  # of the closed chunks
+        self.counts: dict[int, int] = {}
+        self._chunk = _Chunk()
+
+    def add_msgtype(self, connection) -> None:
+        encoding = 'ros2msg' if connection.msgdef.format == MessageDefinitionFormat.MSG \
+            else 'ros2idl'
+        sid = len(self._schemas) + 1
+        record = _record(_OP_SCHEMA, struct.pack('<H', sid) + _string(connection.msgtype)
+                         + _string(encoding) + _string(connection.msgdef.data))
+        self._schemas[connection.msgtype] = (sid, record)
+        self._chunk.append(record)
+
+    def add_connection(self, connection, offered_qos_profiles: str) -> None:
+        metadata = _string('offered_qos_profiles') + _string(offered_qos_profiles)
+        record = _record(_OP_CHANNEL, struct.pack('<HH', connection.id,
+                                                  self._schemas[connection.msgtype][0])
+                         + _string(connection.topic)
+                         + _string(connection.ext.serialization_format)
+                         + struct.pack('<I', len(metadata)) + metadata)
+        self._channels.append(record)
+        self.counts[connection.id] = 0
+        self._chunk.append(record)
+
+    def write(self, connection, timestamp: int, data: bytes | memoryview) -> None:
+        """One message: timestamp int ns (log and publish time), data its bytes."""
+        chunk = self._chunk
+        cid = connection.id
+        size = len(data) if type(data) is bytes else memoryview(data).nbytes
+        record = _MESSAGE.pack(_OP_MESSAGE, _MESSAGE.size - 9 + size, cid, 0, timestamp,
+                               timestamp)  # struct.error if a time is not a uint64
+        index = chunk.index.get(cid)
+        if index is None:
+            index = chunk.index[cid] = _ChannelIndex()
+        index.pending += (timestamp, chunk.size)
+        chunk.tail += record
+        chunk.tail += data
+        chunk.size += _MESSAGE.size + size
+        if timestamp < chunk.start:
+            chunk.start = timestamp
+        if timestamp > chunk.end:
+            chunk.end = timestamp
+        self.counts[cid] += 1
+        if chunk.size > _CHUNK_LIMIT:
+            self._close_chunk()
+
+    def write_records(self, connection, t_ns: np.ndarray, records: np.ndarray) -> None:
+        """Messages of one channel: t_ns (n,) int ns, records (n,) from _message_records
+        with their payloads in (the rest is filled in here); the file of the same messages
+        written one by one with write()."""
+        n = len(records)
+        t = np.asarray(t_ns, dtype=np.int64).reshape(n)
+        if n and t.min() < 0:
+            raise BagError(f'{connection.topic}: log time {int(t.min())} ns before the epoch')
+        cid = connection.id
+        step = records.itemsize
+        records['head'] = np.frombuffer(_MESSAGE.pack(_OP_MESSAGE, step - 9, cid, 0, 0, 0),
+                                        dtype=np.uint8)[:15]
+        records['log_time'] = records['publish_time'] = t
         a = 0
         while a < n:
-            chunk = self.chunk
-            # as many as write() would put in this chunk: it closes the chunk after the
-            # first message that takes it past the limit
-            m = min(n - a, max(0, _CHUNK_LIMIT - chunk.bio.tell()) // rec.itemsize + 1)
-            t = np.asarray(timestamps[a:a + m], dtype=np.int64)
-            block = np.empty(m, dtype=rec)
-            block['op'], block['len'], block['cid'], block['seq'] = 0x05, 22 + size, \
-                connection.id, 0
-            block['log'] = block['pub'] = t
-            block['data'] = payloads[a:a + m]
-            lo, hi = int(t.min()), int(t.max())
-            self.message_start_time = min(self.message_start_time, lo)
-            self.message_end_time = max(self.message_end_time, hi)
-            chunk.message_start_time = min(chunk.message_start_time, lo)
-            chunk.message_end_time = max(chunk.message_end_time, hi)
-            self.channel_stats[connection.id] += m
-            offsets = chunk.bio.tell() + rec.itemsize * np.arange(m)
-            chunk.msgs[connection.id].extend(zip(t.tolist(), offsets.tolist()))
-            chunk.bio.write(block.tobytes())
-            if chunk.bio.tell() > _CHUNK_LIMIT:
-                self.close_chunk()
+            chunk = self._chunk
+            # as many as write() would put in this chunk: up to the first past the limit
+            m = min(n - a, max(0, _CHUNK_LIMIT - chunk.size) // step + 1)
+            tm = t[a:a + m]
+            index = chunk.index.get(cid)
+            if index is None:
+                index = chunk.index[cid] = _ChannelIndex()
+            index.add_block(tm, chunk.size + step * np.arange(m))
+            if chunk.tail:
+                chunk.parts.append(chunk.tail)
+                chunk.tail = bytearray()
+            chunk.parts.append(records[a:a + m])
+            chunk.size += step * m
+            chunk.start = min(chunk.start, int(tm.min()))
+            chunk.end = max(chunk.end, int(tm.max()))
+            self.counts[cid] += m
+            if chunk.size > _CHUNK_LIMIT:
+                self._close_chunk()
             a += m
 
-    def close_chunk(self) -> None:
-        """rosbags' close_chunk (same records), with each channel's message index packed in
-        one numpy call instead of two int.to_bytes calls per message."""
-        from io import BytesIO
+    def time_range(self) -> tuple[int, int]:
+        """(first, last) log time written, ns; (2**63 - 1, 0) before any message."""
+        return (min(self._time_range[0], self._chunk.start),
+                max(self._time_range[1], self._chunk.end))
 
-        from rosbags.rosbag2.storage_mcap import (PendingChunk, write_record, write_string,
-                                                  write_uint16, write_uint32, write_uint64)
-        chunk = self.chunk
-        rec = BytesIO()
-        write_uint64(rec, chunk.message_start_time)
-        write_uint64(rec, chunk.message_end_time)
-        write_uint64(rec, chunk.bio.tell())
-        write_uint32(rec, 0)
-        compressed = self.compressor(chunk.bio.getvalue())
-        write_string(rec, self.compression)
-        write_uint64(rec, len(compressed))
-        rec.write(compressed)
-        chunk_start = self.bio.tell()
-        write_record(self.bio, 0x06, rec)
-        chunk_end = self.bio.tell()
+    def _close_chunk(self) -> None:
+        chunk, f = self._chunk, self._file
+        if chunk.tail:
+            chunk.parts.append(chunk.tail)
+        head = struct.pack('<QQQI', chunk.start, chunk.end, chunk.size, 0) + _string('') \
+            + struct.pack('<Q', chunk.size)  # no crc (0), no compression, as rosbags
+        chunk_start = f.tell()
+        f.write(_RECORD.pack(_OP_CHUNK, len(head) + chunk.size) + head)
+        for part in chunk.parts:
+            f.write(part)
+        chunk_end = f.tell()
         offsets = []
-        for cid, msgs in chunk.msgs.items():
-            offsets.append((cid, self.bio.tell()))
-            rec = BytesIO()
-            write_uint16(rec, cid)
-            write_uint32(rec, len(msgs) * 16)
-            rec.write(np.asarray(msgs, dtype='<u8').tobytes())
-            write_record(self.bio, 0x07, rec)
-        rec = BytesIO()
-        write_uint64(rec, chunk.message_start_time)
-        write_uint64(rec, chunk.message_end_time)
-        write_uint64(rec, chunk_start)
-        write_uint64(rec, chunk_end - chunk_start)
-        write_uint32(rec, len(offsets) * 10)
-        for cid, offset in offsets:
-            write_uint16(rec, cid)
-            write_uint64(rec, offset)
-        write_uint64(rec, self.bio.tell() - chunk_end)
-        write_string(rec, self.compression)
-        write_uint64(rec, len(compressed))
-        write_uint64(rec, chunk.bio.tell())
-        self.chunks.append(rec)
-        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), type(chunk.msgs)(list))
+        for cid, index in chunk.index.items():
+            offsets.append(struct.pack('<HQ', cid, f.tell()))
+            data = index.tobytes()
+            f.write(_record(_OP_MESSAGE_INDEX, struct.pack('<HI', cid, len(data)) + data))
+        self._chunk_indexes.append(_record(_OP_CHUNK_INDEX, (
+            struct.pack('<QQQQI', chunk.start, chunk.end, chunk_start, chunk_end - chunk_start,
+                        10 * len(offsets)) + b''.join(offsets)
+            + struct.pack('<Q', f.tell() - chunk_end) + _string('')
+            + struct.pack('<QQ', chunk.size, chunk.size))))
+        self._time_range = list(self.time_range())
+        self._chunk = _Chunk()
+
+    def close(self, version: int, metadata: str) -> None:
+        """The last chunk, the metadata record (``metadata``: rosbag2's YAML), the summary
+        (schemas, channels, chunk indexes, metadata index, statistics), summary offsets and
+        the footer, as rosbags writes them."""
+        del version  # rosbags writes the same MCAP for rosbag2 v8 and v9
+        if self._chunk.size:
+            self._close_chunk()
+        f = self._file
+        metadata_start = f.tell()
+        entry = _string('serialized_metadata') + _string(metadata)
+        f.write(_record(_OP_METADATA, _string('rosbag2') + struct.pack('<I', len(entry))
+                        + entry))
+        metadata_end = f.tell()
+        f.write(_record(_OP_DATA_END, struct.pack('<I', 0)))
+        groups = []  # (opcode, start, end) of the summary's record groups
+        for opcode, records in ((_OP_SCHEMA, [r for _, r in self._schemas.values()]),
+                                (_OP_CHANNEL, self._channels),
+                                (_OP_CHUNK_INDEX, self._chunk_indexes)):
+            start = f.tell()
+            f.write(b''.join(records))
+            groups.append((opcode, start, f.tell()))
+        summary_start = groups[0][1]
+        start = f.tell()
+        f.write(_record(_OP_METADATA_INDEX, struct.pack('<QQ', metadata_start,
+                                                        metadata_end - metadata_start)
+                        + _string('rosbag2')))
+        groups.append((_OP_METADATA_INDEX, start, f.tell()))
+        first, last = self.time_range()
+        start = f.tell()
+        f.write(_record(_OP_STATISTICS, struct.pack(
+            '<QHIIIIQQI', sum(self.counts.values()), len(self._schemas), len(self._channels),
+            0, 1, len(self._chunk_indexes), first, last, 10 * len(self.counts))
+            + b''.join(struct.pack('<HQ', cid, n) for cid, n in sorted(self.counts.items()))))
+        groups.append((_OP_STATISTICS, start, f.tell()))
+        offsets_start = f.tell()
+        f.write(b''.join(_record(_OP_SUMMARY_OFFSET, struct.pack('<BQQ', op, a, b - a))
+                         for op, a, b in groups if b != a))
+        f.write(_record(_OP_FOOTER, struct.pack('<QQI', summary_start, offsets_start, 0))
+                + _MAGIC)
+        f.close()
+
+    def abort(self) -> None:
+        """Close the file as it is (no summary: readers may refuse it)."""
+        self._file.close()
 
 
-class _FastWriter(Writer):
-    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: FastMcapWriter}
+class _Rosbag2Writer(Writer):
+    """rosbags' rosbag2 writer on _McapStorage; BagWriter writes messages to the storage
+    itself, so the counts and time range reach the writer at close (metadata.yaml)."""
+
+    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _McapStorage}
+
+    def close(self) -> None:
+        if isinstance(self.storage, _McapStorage):
+            self.counts.update(self.storage.counts)
+            self.min_timestamp, self.max_timestamp = self.storage.time_range()
+        super().close()
 
 
 def _custom_value(value: Any) -> str:
@@ -207,7 +376,9 @@ class BagWriter:
 
     Values of ``metadata`` that are not str are JSON-encoded. ``write`` serializes a rosbags
     message object (CDR); ``write_raw`` takes CDR bytes, e.g. from rclpy's
-    ``serialize_message`` (the two are interchangeable). Times are int ns (log time).
+    ``serialize_message`` (the two are interchangeable); ``write_block`` (payload arrays)
+    and ``write_columns`` (cdr.FixedLayout columns) write n fixed-size messages of a topic
+    at once, the same bytes as n write_raw calls. Times are int ns (log time).
 
     ``close()`` is idempotent and may be called from a signal handler or another thread:
     when it interrupts a write in progress on the same thread it is deferred until that write
@@ -219,10 +390,11 @@ class BagWriter:
                  store=None):
         self.path = Path(path)
         self._store = store or typestore()
-        self._writer = _FastWriter(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer = _Rosbag2Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         for key, value in (metadata or {}).items():
             self._writer.set_custom_data(str(key), _custom_value(value))
         self._writer.open()
+        self._storage: _McapStorage = self._writer.storage
         self._connections: dict[str, Any] = {}
         self._lock = threading.Lock()
         self._local = threading.local()
@@ -236,7 +408,7 @@ class BagWriter:
     @property
     def counts(self) -> dict[str, int]:
         '''Messages written per topic.'''
-        return {t: self._writer.counts[c.id] for t, c in self._connections.items()}
+        return {t: self._storage.counts[c.id] for t, c in self._connections.items()}
 
     def set_metadata(self, key: str, value: Any) -> None:
         '''Add or replace a custom_data entry (written at close).'''
@@ -264,7 +436,7 @@ class BagWriter:
         '''Serialize and write a rosbags message; declares the topic on first use.'''
         data = self._store.serialize_cdr(msg, msg.__msgtype__)
         with self._locked('write'):
-            self._writer.write(self._add(topic, msg.__msgtype__), int(t_ns), data)
+            self._write(self._add(topic, msg.__msgtype__), t_ns, data)
 
     def write_raw(self, topic: str, t_ns: int, data: bytes | memoryview) -> None:
         '''Write CDR bytes to a topic declared with add_topic.'''
@@ -272,7 +444,14 @@ class BagWriter:
             conn = self._connections.get(topic)
             if conn is None:
                 raise BagError(f'write_raw to undeclared topic {topic}: call add_topic')
-            self._writer.write(conn, int(t_ns), data)
+            self._write(conn, t_ns, data)
+
+    def _write(self, conn, t_ns: int, data) -> None:
+        try:
+            self._storage.write(conn, int(t_ns), data)
+        except struct.error:
+            raise BagError(f'{conn.topic}: log time {t_ns!r} ns is not in [0, 2**64) ns') \
+                from None
 
     def write_block(self, topic: str, t_ns: np.ndarray, payloads: np.ndarray) -> None:
         '''Write n messages of a declared topic at once: t_ns (n,) int ns, payloads
@@ -281,13 +460,31 @@ class BagWriter:
             conn = self._connections.get(topic)
             if conn is None:
                 raise BagError(f'write_block to undeclared topic {topic}: call add_topic')
-            if not len(t_ns):
-                return
-            w = self._writer
-            w.storage.write_block(conn, t_ns, payloads)
-            w.counts[conn.id] += len(t_ns)
-            w.min_timestamp = min(w.min_timestamp, int(np.min(t_ns)))
-            w.max_timestamp = max(w.max_timestamp, int(np.max(t_ns)))
+            payloads = np.asarray(payloads)
+            if payloads.dtype != np.uint8 or payloads.ndim != 2 \
+                    or len(payloads) != len(t_ns):
+                raise BagError(f'write_block to {topic}: payloads must be ({len(t_ns)}, size) '
+                               f'uint8, not {payloads.shape} {payloads.dtype}')
+            records = _message_records(len(payloads), payloads.shape[1])
+            records['data'] = payloads
+            self._storage.write_records(conn, t_ns, records)
+
+    def write_columns(self, topic: str, t_ns: np.ndarray, layout,
+                      columns: dict[str, np.ndarray]) -> None:
+        '''Write n messages of a declared topic from columns: t_ns (n,) int ns, ``layout``
+        the topic's cdr.FixedLayout, ``columns`` {field path: (n,) or (n, k) array} (see
+        FixedLayout.encode_rows). The bytes of write_block(topic, t_ns,
+        layout.encode_rows(columns)), encoded straight into the file's records.'''
+        with self._locked('write_columns'):
+            conn = self._connections.get(topic)
+            if conn is None:
+                raise BagError(f'write_columns to undeclared topic {topic}: call add_topic')
+            if layout.msgtype != conn.msgtype:
+                raise BagError(f'write_columns to {topic} ({conn.msgtype}) with a layout of '
+                               f'{layout.msgtype}')
+            records = _message_records(len(t_ns), 4 + layout.size)
+            layout.encode_rows(columns, out=records['data'])
+            self._storage.write_records(conn, t_ns, records)
 
     def close(self) -> None:
         '''Finish the file (index, summary, metadata.yaml). Idempotent; see the class doc.'''
