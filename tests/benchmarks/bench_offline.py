@@ -10,15 +10,20 @@ and prints, per run: simulated time, the loop's wall time (run stats 'loop_wall_
 bag's wall time (everything after the loop: encoding, writing, close), messages written, us
 per message and the overall real-time factor (simulated time over loop + bag). The bag time
 is split into its parts by wrapping, in this process only, the calls run_offline makes:
-CDR encoding (FixedLayout.encode_rows, with the quaternions of _pose), BagWriter.write_block
-and write_raw, and BagWriter.__init__ + close. A short warm-up run loads the numba caches
-first (~0.1 s, not counted). The machine is shared: compare medians over repeats.
+CDR encoding (FixedLayout.encode_rows, with the quaternions of _pose), writing
+(BagWriter.write_block, write_columns and write_raw, less the encoding inside them) and
+BagWriter.__init__ + close; the rest of the bag time is the columns' assembly in
+offline._Recording.write and the events. The compiled kernels are loaded first (numba
+caches, not counted) and each run's bag is deleted after it (a page cache full of earlier
+bags was measured to slow the next one's writes several-fold). The machine is shared:
+compare medians over repeats, and only runs made side by side.
 """
 from __future__ import annotations
 
 import argparse
 import functools
 from pathlib import Path
+import shutil
 import tempfile
 import time
 
@@ -27,18 +32,25 @@ import numpy as np
 PARTS = ('encode', 'write', 'open+close')
 
 
-def _timed(owner, name: str, acc: dict[str, float], part: str) -> None:
-    """Wrap owner.name so that its wall time adds to acc[part] (calls inside other timed
-    calls still count once per part)."""
-    inner = getattr(owner, name)
+def _timed(owner, name: str, acc: dict[str, float], part: str, stack: list[str]) -> None:
+    """Wrap owner.name (if it has one) so that its wall time adds to acc[part], less the
+    time of timed calls inside it (those count for their own parts)."""
+    inner = getattr(owner, name, None)
+    if inner is None:
+        return
 
     @functools.wraps(inner)
     def wrapper(*args, **kwargs):
+        stack.append(part)
         t0 = time.perf_counter()
         try:
             return inner(*args, **kwargs)
         finally:
-            acc[part] += time.perf_counter() - t0
+            dt = time.perf_counter() - t0
+            stack.pop()
+            acc[part] += dt
+            if stack:
+                acc[stack[-1]] -= dt
     setattr(owner, name, wrapper)
 
 
@@ -46,12 +58,16 @@ def _instrument() -> dict[str, float]:
     from hexabio_bringup import bag as bag_mod, cdr, offline
 
     acc = dict.fromkeys(PARTS, 0.0)
-    _timed(cdr.FixedLayout, 'encode_rows', acc, 'encode')
-    _timed(offline, '_pose', acc, 'encode')  # quaternions from the rotation matrices
-    _timed(bag_mod.BagWriter, 'write_block', acc, 'write')
-    _timed(bag_mod.BagWriter, 'write_raw', acc, 'write')
-    _timed(bag_mod.BagWriter, '__init__', acc, 'open+close')
-    _timed(bag_mod.BagWriter, 'close', acc, 'open+close')
+    stack: list[str] = []
+    for owner, name, part in (
+            (cdr.FixedLayout, 'encode_rows', 'encode'),
+            (offline, '_pose', 'encode'),  # quaternions from the rotation matrices (scipy)
+            (bag_mod.BagWriter, 'write_block', 'write'),
+            (bag_mod.BagWriter, 'write_columns', 'write'),  # encodes inside: 'encode'
+            (bag_mod.BagWriter, 'write_raw', 'write'),
+            (bag_mod.BagWriter, '__init__', 'open+close'),
+            (bag_mod.BagWriter, 'close', 'open+close')):
+        _timed(owner, name, acc, part, stack)
     return acc
 
 
@@ -119,13 +135,16 @@ def main(argv: list[str] | None = None) -> None:
             out = Path(tmp) / f'run{r}'
             out.mkdir()
             fig = run(args.protocol, out, args.controller)
+            shutil.rmtree(out)
             fig.update(acc)
+            fig['other'] = fig['bag'] - sum(acc.values())
             rows.append(fig)
             n = fig['messages']
             print(f'run {r}: simulated {fig["sim"]:.2f} s; loop {fig["loop"]:.3f} s '
                   f'({fig["sim"] / fig["loop"]:.1f}x); bag {fig["bag"]:.3f} s '
                   f'(encode {fig["encode"]:.3f}, write {fig["write"]:.3f}, '
-                  f'open+close {fig["open+close"]:.3f}); {n} messages, '
+                  f'open+close {fig["open+close"]:.3f}, other {fig["other"]:.3f}); '
+                  f'{n} messages, '
                   f'{fig["bag"] / n * 1e6:.2f} us per message, '
                   f'{fig["bytes"] / 2**20:.1f} MiB; '
                   f'real-time factor {fig["sim"] / (fig["loop"] + fig["bag"]):.1f}x')
@@ -135,7 +154,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f'  simulated time       {med["sim"]:8.2f} s')
     print(f'  loop wall time       {med["loop"]:8.3f} s   ({med["sim"] / med["loop"]:.1f}x)')
     print(f'  bag write wall time  {med["bag"]:8.3f} s   (encode {med["encode"]:.3f}, '
-          f'write {med["write"]:.3f}, open+close {med["open+close"]:.3f})')
+          f'write {med["write"]:.3f}, open+close {med["open+close"]:.3f}, '
+          f'other {med["other"]:.3f})')
     print(f'  messages written     {n:8.0f}')
     print(f'  us per message       {med["bag"] / n * 1e6:8.2f}   (bag wall time / messages)')
     print(f'  bag size             {med["bytes"] / 2**20:8.1f} MiB')
