@@ -59,6 +59,7 @@ class ReferenceSimRig(SimRig):
             self._hold(STATUS_FAULT, f'invalid command: {err}')
             return
         self._idle = 0.0
+        self._since_command = 0.0
         inp = self._inp
         inp[ph.I_MODE] = cmd.mode
         inp[ph.I_LEN:ph.I_LEN + 6] = cmd.length

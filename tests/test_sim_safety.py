@@ -1,4 +1,5 @@
-"""Safe hold of the simulated rig: command validation, watchdog, stroke limit."""
+"""Safe hold of the simulated rig: command validation, watchdog, stroke limit, and every
+command bounded in time at the drive."""
 import math
 
 import numpy as np
@@ -8,8 +9,8 @@ import hexabio_kinematics as hk
 from hexabio_sim.hardware import (LegCommand, LegLimits, MODE_FORCE, MODE_HOLD, MODE_POSITION,
                                   MODE_VELOCITY, STATUS_FAULT, STATUS_HOLDING, STATUS_OK,
                                   validate_command)
-from hexabio_sim.params import load_sim_params
-from hexabio_sim.sim_rig import SimRig
+from hexabio_sim.params import load_sim_params, with_watchdog
+from hexabio_sim.sim_rig import PVT_HORIZON, SimRig
 from hexabio_sim.specimen import load_specimen
 
 DT = 1e-3
@@ -174,3 +175,65 @@ def test_a_nut_leaving_the_stroke_brakes_all_legs(rig):
     for _ in range(10):
         state = cycle(sim, None)
     np.testing.assert_array_equal(sim.true_nut_lengths(), L)
+
+
+def _stall_after(sim, command, cycles=60, stall=150):
+    """`cycles` cycles of command, then `stall` cycles without one: the nut lengths (6,)
+    and velocities (6,) when the stall starts, the nut lengths after it and the last state."""
+    for _ in range(cycles):
+        state = cycle(sim, command)
+    L0, v0 = sim.true_nut_lengths(), state.actuator_velocity
+    for _ in range(stall):
+        state = cycle(sim, None)
+    return L0, v0, sim.true_nut_lengths(), state
+
+
+def _stopping_bound(params, v):
+    """|travel| (6,), m, of nuts at velocity v (6,) that run on PVT_HORIZON, then stop at
+    the drive's peak force (a_max = peak force / reflected mass, ~10.7 m/s^2)."""
+    a_max = params.drive.peak_force / params.drive.reflected_mass
+    return np.abs(v) * PVT_HORIZON + v * v / (2 * a_max)
+
+
+@pytest.mark.parametrize('v', [0.1, -0.1, 0.2])
+def test_a_velocity_command_stops_after_the_horizon_through_a_stall(rig, v):
+    """A velocity command runs PVT_HORIZON after the last command, then the drive stops at
+    its torque limit and holds zero speed: over a 150 ms stall (watchdog 0.5 s, not firing)
+    the legs move at most v * horizon + the stopping distance v^2 / (2 a_max), not the
+    v * 150 ms (30 mm at 0.2 m/s) of an unbounded command."""
+    p = with_watchdog(load_sim_params(), 0.5)
+    sim = SimRig(rig, p, load_specimen(rig))
+    sim.configure()
+    L0, v0, L1, state = _stall_after(sim, velocity_command(v))
+    np.testing.assert_allclose(v0, v, rtol=0.01)
+    moved = L1 - L0
+    assert np.all(np.sign(moved) == np.sign(v))
+    assert np.all(np.abs(moved) <= _stopping_bound(p, v0)), moved
+    assert (state.status, state.fault) == (STATUS_OK, '')  # stopped, not braked
+    np.testing.assert_allclose(state.actuator_velocity, 0.0, atol=1e-6)
+    np.testing.assert_allclose(sim.true_nut_lengths(), L1, atol=0.1e-6)  # and holds there
+
+
+def test_the_watchdog_still_brakes_a_stopped_velocity_command(rig, sim):
+    L0, v0, L1, state = _stall_after(sim, velocity_command(0.1), stall=40)
+    assert state.status == STATUS_HOLDING
+    assert state.fault.startswith('stale command: no leg command for 2')
+    assert np.all(np.abs(L1 - L0) <= _stopping_bound(sim.params, v0))
+
+
+def test_a_force_command_becomes_a_zero_speed_stop_after_the_horizon(rig):
+    """A force command pushing the unloaded platform up (300 N over its weight per leg)
+    accelerates it for as long as it lasts; past the horizon the drive brings the nuts to
+    rest at its torque limit and holds them there."""
+    p = with_watchdog(load_sim_params(), 0.5)
+    sim = SimRig(rig, p)
+    sim.configure()
+    cmd = LegCommand(0.0, MODE_FORCE, force=sim.true_leg_forces() + 300.0)
+    L0, v0, L1, state = _stall_after(sim, cmd, cycles=20)
+    assert np.all(v0 > 1e-3)  # moving up, accelerating
+    assert np.all(np.abs(L1 - L0) <= _stopping_bound(p, v0)), L1 - L0
+    assert (state.status, state.fault) == (STATUS_OK, '')  # stopped, not braked
+    np.testing.assert_allclose(state.actuator_velocity, 0.0, atol=1e-6)
+    for _ in range(20):
+        cycle(sim, None)
+    np.testing.assert_allclose(sim.true_nut_lengths(), L1, atol=0.1e-6)

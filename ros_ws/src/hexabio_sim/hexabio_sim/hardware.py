@@ -19,6 +19,8 @@ MODE_HOLD = 0      # brake and hold the current length; setpoints ignored
 MODE_POSITION = 1  # length (moving on at the velocity until the next command), force ff
 MODE_VELOCITY = 2  # velocity, with force feed-forward
 MODE_FORCE = 3     # axial force (motor torque)
+# every mode but HOLD drives the legs for sim_rig.PVT_HORIZON after its command at most, then
+# the drive stops at zero speed (SimRig; a driver's command timeout)
 MODES = (MODE_HOLD, MODE_POSITION, MODE_VELOCITY, MODE_FORCE)
 
 STATUS_OK = 0

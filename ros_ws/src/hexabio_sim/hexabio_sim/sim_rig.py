@@ -16,6 +16,12 @@ itself late and catches up) adds one cycle, not its whole dt, so a rig that was 
 does not blame the command stream. A later valid command releases the hold
 (a MODE_HOLD command keeps the legs held) and clears the fault; ``fault_count`` and
 ``invalid_command_count`` keep the history.
+
+Every command is bounded in time at the drive, whatever its mode: PVT_HORIZON after the
+last command a POSITION reference stops moving on, a VELOCITY setpoint steps to zero and a
+FORCE command becomes a zero-speed stop with its force as feed-forward; the drive's
+velocity loop brings the nut to rest at its torque limit and holds it there (a servo
+drive's zero-speed stop), until the next command or the watchdog's brake.
 """
 from __future__ import annotations
 
@@ -32,8 +38,9 @@ from . import physics as ph
 from . import redundant_leg as RL
 from .redundant_leg import RedundantLegModel
 from .hardware import (accept_command_into, command_arrays, HardwareInterface, HardwareState,
-                       LegCommand, MODE_HOLD, MODE_POSITION, redundant_error, STATUS_FAULT,
-                       STATUS_HOLDING, STATUS_OK, violation_message)
+                       LegCommand, MODE_FORCE, MODE_HOLD, MODE_POSITION, MODE_VELOCITY,
+                       redundant_error, STATUS_FAULT, STATUS_HOLDING, STATUS_OK,
+                       violation_message)
 from .params import load_sim_params, SimParams
 from .sensors import (Encoders, LoadCell, read_sensors, read_sensors_consts, RS_FACT, RS_LACT,
                       RS_LSEN, RS_VACT, RS_VSEN, RS_WLC)
@@ -41,8 +48,8 @@ from .specimen import LinearSpecimen, no_specimen, Specimen
 
 _TIME_EPS = 1e-9  # s, tolerance of clock comparisons (the clock is a float sum of dt)
 _MAX_CATCH_UP_SAMPLES = 64  # load-cell samples computed at most per read
-PVT_HORIZON = 2e-3  # s: a position command's reference moves on this long at most (two
-#                     1 kHz periods: the command after next is late)
+PVT_HORIZON = 2e-3  # s: a command drives the legs this long at most (two 1 kHz periods:
+#                     the command after next is late), then the drive stops
 
 
 class SimulationError(RuntimeError):
@@ -216,17 +223,17 @@ class SimRig(HardwareInterface):
             self._step_redundant(dt, command)
         n = max(1, round(dt * self._rate))
         m = self._model
-        # a position command's reference moves on at its velocity for PVT_HORIZON at most,
-        # then stops (the drive holds there): a late or missing command must not be
-        # extrapolated without bound (measured: a 50 ms stall with a saturated command ran
-        # the platform 4 mm off in z)
+        # a command drives the legs for PVT_HORIZON at most, then the drive stops (the
+        # position reference stops moving on; a velocity or force command becomes a
+        # zero-speed stop): a late or missing command must not be extrapolated without bound
+        # (measured: a 50 ms stall with a saturated position command ran the platform 4 mm
+        # off in z; a velocity command ran leg 0 30 mm in 150 ms)
         pvt_left = PVT_HORIZON - self._since_command
-        if (self._inp[ph.I_MODE] == MODE_POSITION and pvt_left < dt
-                and self._inp[ph.I_VEL:ph.I_VEL + 6].any()):
+        if pvt_left < dt and self._drives_on():
             n1 = min(n, max(0, round(pvt_left * self._rate)))
             code = ph.step(n1, dt / n, self._x, m.prm, m.geo, m.mats, m.frames,
                            self._inp) if n1 else ph.STEP_OK
-            self._inp[ph.I_VEL:ph.I_VEL + 6] = 0.0
+            self._stop_drives()
             if code == ph.STEP_OK and n > n1:
                 code = ph.step(n - n1, dt / n, self._x, m.prm, m.geo, m.mats, m.frames,
                                self._inp)
@@ -242,6 +249,23 @@ class SimRig(HardwareInterface):
             L = self._x[ph.X_LNUT + code]
             self._hold(STATUS_FAULT, f'limit: actuator leg {code} length {L:.6f} m left the '
                                      f'stroke [{lo}, {hi}] m')
+
+    def _drives_on(self) -> bool:
+        """True while the command in the inputs would move the legs on by itself."""
+        mode = self._inp[ph.I_MODE]
+        return mode == MODE_FORCE or (mode != MODE_HOLD
+                                      and bool(self._inp[ph.I_VEL:ph.I_VEL + 6].any()))
+
+    def _stop_drives(self) -> None:
+        """The command's horizon is over: POSITION references stop moving on, a VELOCITY
+        setpoint steps to zero, a FORCE command becomes a zero-speed stop (VELOCITY 0, its
+        force the feed-forward, the integrator set so that the torque does not jump)."""
+        inp, x = self._inp, self._x
+        if inp[ph.I_MODE] == MODE_FORCE:
+            inp[ph.I_MODE] = MODE_VELOCITY
+            x[ph.X_INTEG:ph.X_INTEG + 6] = (x[ph.X_TORQUE:ph.X_TORQUE + 6]
+                                            - inp[ph.I_FORCE:ph.I_FORCE + 6] / self._gamma)
+        inp[ph.I_VEL:ph.I_VEL + 6] = 0.0
 
     # --- the redundant leg ------------------------------------------------------------------
 
