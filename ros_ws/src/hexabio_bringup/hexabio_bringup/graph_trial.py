@@ -67,6 +67,9 @@ class TrialRunner(Node):
         self.abort: str = ''
         self.streaming = False  # faults abort the trial only once the protocol runs
         self.diagnostics: dict[str, dict[str, str]] = {}  # node -> its last counters
+        self.graph: Graph | None = None  # watched while the trial runs
+        self.nodes_lost: list[str] = []
+        self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
         # 1 kHz streams, watched only until the trial starts (each callback costs CPU the
         # rig's loop needs on a 2-core machine)
         self._start_watch = [
@@ -129,7 +132,7 @@ class TrialRunner(Node):
         wall0 = time.monotonic()
         self._feed(0)
         next_report = 0.0
-        while not self.abort and self.step_now < self.last_step:
+        while self.watch_graph() and self.step_now < self.last_step:
             time.sleep(0.02)
             t = max(self.step_now, 0) * self.steps.dt
             if progress is not None and t >= next_report:
@@ -146,21 +149,34 @@ class TrialRunner(Node):
             self.event(ev, phase, cycle, message, stamp_ns=ns)
         self._wait_recorded()
         steps = self.step_now + 1
-        return {'clock': 'lockstep', 'steps': steps, 'sim_time': steps * self.steps.dt,
-                'stream_wall_time': wall,
+        return {'clock': 'lockstep', 'steps': steps, 'steps_expected': self.n_steps,
+                'sim_time': steps * self.steps.dt, 'stream_wall_time': wall,
                 'realtime_factor': steps * self.steps.dt / wall if wall > 0 else None,
-                'aborted': self.abort}
+                'aborted': self.abort, 'nodes_lost': self.nodes_lost}
 
     def _wait_recorded(self) -> None:
-        '''Until the recorder has written every sample the rig published (its status).'''
-        topic = TOPICS['legs_state']
+        '''Until the recorder has written every sample of the trial (its status): the rig's,
+        the servo's and the runner's streams one per step, the estimator's one per estimate
+        (its diagnostics) once it has worked through the last state.'''
+        n = self.step_now + 1
+        per_step = ['legs_state', 'legs_command', 'load_cell_wrench', 'sim_specimen_pose_true']
+        if self.setpoints:
+            per_step += ['setpoint_pose', 'setpoint_twist']
+        estimates = ['platform_pose', 'platform_twist', 'specimen_pose', 'specimen_wrench']
         deadline = time.monotonic() + _END_TIMEOUT
         while time.monotonic() < deadline:
-            written = self.recorder_status.get('topics', {}).get(topic, 0)
-            if written >= self.step_now + 1:
-                time.sleep(0.3)  # the topics after legs/state in the same take
+            if self.graph is not None and not self.graph.alive().get('recorder', True):
+                return
+            written = self.recorder_status.get('topics', {})
+            est = self.diagnostics.get('sensing_frame_estimator', {})
+            estimated = int(est.get('estimates', 0))
+            done = estimated if estimated + int(est.get('fk_failures', 0)) >= n else -1
+            if (all(written.get(TOPICS[t], 0) >= n for t in per_step)
+                    and all(written.get(TOPICS[t], 0) >= done >= 0 for t in estimates)):
                 return
             time.sleep(0.05)
+        self.get_logger().warning(f'the recorder had not written the trial after '
+                                  f'{_END_TIMEOUT:.0f} s: {self.recorder_status.get("topics")}')
 
     def _on_legs(self, _msg) -> None:
         self.legs_seen += 1
@@ -183,6 +199,27 @@ class TrialRunner(Node):
             self.last_step = min(self.last_step, abort_end_step(self.steps, t0, t_abort))
         else:
             self.abort = text
+
+    def watch_graph(self) -> bool:
+        '''False (and the trial aborted, with a FAULT_NODE_LOST) once a node of the graph has
+        died: a trial without its rig, estimator, servo or recorder says so.'''
+        if self.graph is None or self.abort:
+            return not self.abort
+        lost = [n for n, ok in self.graph.alive().items() if not ok]
+        if not lost:
+            return True
+        self.nodes_lost = lost
+        self.abort = f'node lost: {", ".join(lost)}'
+        f = Fault(severity=Fault.SEVERITY_FAULT, code=Fault.FAULT_NODE_LOST,
+                  source=self.get_name(), field=','.join(lost), message=self.abort)
+        if self.lockstep:
+            f.header.stamp.sec, f.header.stamp.nanosec = self.steps.stamp_pair(
+                max(self.step_now, 0))
+        else:
+            f.header.stamp = self.get_clock().now().to_msg()
+        self.pub_fault.publish(f)
+        self.faults.append(f'{self.get_name()}: {self.abort}')
+        return False
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         self.diagnostics.update(diagnostics_values(msg))
@@ -238,13 +275,15 @@ class TrialRunner(Node):
             if progress is not None and t >= next_report:
                 progress(t, total)
                 next_report += 1.0
+            if k % 100 == 0:
+                self.watch_graph()
             k = max(k + 1, int((now - t0) / dt))  # skip missed slots, never burst
         self.event(EVENT_TRIAL_END, message=self.abort or 'completed')
         p = np.array(periods[1:])
         return {'setpoint_period_mean_s': float(p.mean()) if p.size else None,
                 'setpoint_period_max_s': float(p.max()) if p.size else None,
                 'setpoint_late_fraction': float((p > 1.5 * dt).mean()) if p.size else None,
-                'aborted': self.abort}
+                'aborted': self.abort, 'nodes_lost': self.nodes_lost}
 
 
 # ServoParams fields leg_servo declares as ROS parameters (hexabio trial --servo-param)
@@ -264,6 +303,12 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
         rig_parameters['dead_mass'] = float(args.dead_mass)
     if args.external_load:
         rig_parameters['external_wrench'] = [float(v) for v in args.external_load]
+    if args.fault_stalls or args.fault_drops:
+        if args.clock != 'realtime':
+            raise ValueError('--fault-stalls/--fault-drops: real time only (--clock realtime)')
+        rig_parameters.update(fault_stall_probability=float(args.fault_stalls),
+                              fault_drop_probability=float(args.fault_drops),
+                              fault_seed=int(args.fault_seed))
     specs = [replace(s, parameters={**s.parameters, **rig_parameters})
              if s.executable == 'sim_rig' else s for s in specs]
     specs = [replace(s, parameters={**s.parameters, **loaded['servo']})
@@ -286,6 +331,7 @@ def _run(specs, make_runner, out, mode: str, progress) -> dict[str, Any]:
     try:
         with Graph(specs, log_dir=out / 'logs', mode=mode) as graph:
             graph.wait_ready(_READY_TIMEOUT)
+            runner.graph = graph
             if runner.lockstep:
                 _wait_lockstep_ready(runner, graph)
                 stats = runner.stream_lockstep(progress)

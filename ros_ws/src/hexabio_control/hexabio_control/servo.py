@@ -236,6 +236,11 @@ class LegServo:
         return 'setpoint twist: must be 6 finite numbers'
 
     # ---- control ---------------------------------------------------------------------
+    def hold(self, actuator_length: npt.ArrayLike, reason: str) -> ServoCommand:
+        """A hold at the legs' lengths for a reason found outside the servo law (a stale
+        state, an oscillation), counted with the servo's own."""
+        return self._hold(np.nan_to_num(np.asarray(actuator_length, dtype=float)), reason)
+
     def _hold(self, L_now: np.ndarray, reason: str) -> ServoCommand:
         self.counters.holds += 1
         self.counters.last_reason = reason

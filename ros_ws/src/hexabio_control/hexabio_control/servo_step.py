@@ -6,16 +6,81 @@ Each cycle: the sensing-frame estimator core runs on the state's sensing legs; t
 setpoint, stamped up to ``hold_limit`` before the state, is moved on along its twist to
 the state's stamp; the servo law runs; with active preload the redundant leg is
 force-controlled toward the preload optimiser's newest demand.
+
+Two guards hold the legs before a loop that lost its timing hurts a specimen:
+- ``stale_state_limit(params)``: the oldest leg state the loop may act on, from its delay
+  margin (the leg_servo node refuses older states on the wall clock: a real-time rig);
+- ``OscillationGuard``: a pose error whose peaks grow window after window is a loop going
+  unstable; it holds long before the error reaches the servo's pose-error limit.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
 from hexabio_control.redundant_force import leg_length_and_rate, RedundantForceController
-from hexabio_control.servo import LegServo, MODE_HOLD, MODE_POSITION, ServoCommand
+from hexabio_control.servo import (LegServo, MODE_HOLD, MODE_POSITION, pose_error,
+                                   ServoCommand, ServoParams)
 from hexabio_kinematics.estimator import Estimate, SensingFrameEstimator
+
+
+def stale_state_limit(params: ServoParams, safety: float = 2.0) -> float:
+    """The age (s, from the state's stamp) beyond which leg_servo must not act on a state.
+
+    The position loop is an integrator kp/s with the PI zero at ki/kp: crossover w = kp
+    (rad/s), phase margin pi/2 - atan(ki / kp / w) less the 1.5 samples of the sampled loop
+    (one of computation, half of the hold). Its delay margin is what is left, divided by w;
+    a state older than 1/``safety`` of it is refused. Default gains: 3.9 ms.
+    """
+    w = params.kp
+    margin = math.pi / 2 - math.atan(params.ki / params.kp / w) - w * 1.5 / params.rate
+    if margin <= 0:
+        raise ValueError(f'kp {params.kp:g} 1/s leaves no phase margin at {params.rate:g} Hz')
+    return margin / w / safety
+
+
+class OscillationGuard:
+    """Trips when the platform's pose error (setpoint - measured, translation m and rotation
+    rad, each scaled by the servo's pose-error limit) has peaks that grow by ``growth`` or
+    more in ``windows`` consecutive windows of ``window`` s, the last above ``floor`` (a
+    fraction of the limit): a loop going unstable, caught before the limit."""
+
+    def __init__(self, params: ServoParams, window: float = 0.02, growth: float = 1.5,
+                 windows: int = 3, floor: float = 0.05):
+        self.scale = 1.0 / np.array([params.max_pose_error[0]] * 3
+                                    + [params.max_pose_error[1]] * 3)
+        self.n = max(int(round(window * params.rate)), 1)
+        self.growth, self.windows, self.floor = growth, windows, floor
+        self.reset()
+
+    def reset(self) -> None:
+        self._peak = 0.0
+        self._count = 0
+        self._last_peak = None
+        self._grown = 0
+        self.tripped = ''
+
+    def update(self, T_setpoint, T_measured) -> str:
+        """'' or why the loop is oscillating (then it stays tripped until reset())."""
+        if self.tripped or T_setpoint is None or T_measured is None:
+            return self.tripped
+        e = float(np.abs(pose_error(T_setpoint, T_measured) * self.scale).max())
+        self._peak = max(self._peak, e)
+        self._count += 1
+        if self._count < self.n:
+            return ''
+        peak, self._peak, self._count = self._peak, 0.0, 0
+        last, self._last_peak = self._last_peak, peak
+        if last is not None and peak >= self.growth * max(last, 1e-12):
+            self._grown += 1
+        else:
+            self._grown = 0
+        if self._grown >= self.windows and peak > self.floor:
+            self.tripped = (f'oscillation: pose error grew {self.windows} windows running '
+                            f'to {peak:.0%} of the hold limit')
+        return self.tripped
 
 
 @dataclass
@@ -33,6 +98,7 @@ class ServoStep:
         if active_preload and rig.redundant_leg is None:
             raise ValueError(f'active_preload: rig {rig.name!r} has no redundant_leg')
         self.rig, self.servo, self.estimator = rig, servo, estimator
+        self.guard = OscillationGuard(servo.params)
         self.hold_limit = hold_limit
         self.force = RedundantForceController(rig.redundant_leg) if active_preload else None
         self.preload_demand: float | None = None
@@ -57,10 +123,18 @@ class ServoStep:
             if 0.0 < lag <= self.hold_limit:
                 self.servo.advance_setpoint(lag)
         ok = est.ok
+        why = self.guard.update(self.servo.setpoint_pose, est.T_base_platform if ok else None)
+        if why:
+            return self.hold(actuator_length, why, est)
         out = self.servo.update(actuator_length, actuator_velocity,
                                 est.T_base_platform if ok else None,
                                 est.twist_platform if ok else None, est.wrench_cor)
         return StepResult(out, est, self._redundant(est, redundant_force))
+
+    def hold(self, actuator_length, reason: str, est: Estimate | None = None) -> StepResult:
+        """A hold of the six legs (and the redundant one) for ``reason``, counted."""
+        return StepResult(self.servo.hold(actuator_length, reason), est,
+                          (MODE_HOLD, 0.0, 0.0))
 
     def _redundant(self, est: Estimate, force_measured: float) -> tuple[int, float, float]:
         """Force control toward the optimiser's demand while the estimate is good, else

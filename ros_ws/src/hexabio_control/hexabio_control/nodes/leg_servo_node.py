@@ -20,7 +20,9 @@ the graph: on a 2-core VM the six-process graph with the preload_optimiser is ov
 from __future__ import annotations
 
 from collections import deque
+import json
 import sys
+import time
 
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from hexabio_msgs.msg import Fault, LegCommands, LegStates, PreloadSolution
@@ -29,7 +31,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from hexabio_control.servo import CONTROLLERS, LegServo, MODE_HOLD, ServoParams
-from hexabio_control.servo_step import ServoStep
+from hexabio_control.servo_step import ServoStep, stale_state_limit
 from hexabio_control.warmup import prime
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.estimator import SensingFrameEstimator
@@ -71,6 +73,10 @@ class LegServoNode(Node):
             self, 'setpoint_hold_limit', 0.02,
             'a setpoint stamped up to this long (s) before the leg state being answered is '
             'moved on along its twist to the state\'s stamp; older ones are used as they are')
+        max_age = declare(self, 'max_state_age', 0.0,
+                          'real time: a leg state older than this (s, wall clock against its '
+                          'stamp) is not acted on: the legs hold; 0 = from the loop\'s delay '
+                          'margin (servo_step.stale_state_limit)')
         estimator = estimator_parameters(self)
         self.setpoint_rate = step_rate(self, 'setpoint', SETPOINT_EVERY_STEP,
                                        'the setpoint (trial runner: every state, at once)')
@@ -82,6 +88,10 @@ class LegServoNode(Node):
         core = LegServo(self.rig, ServoParams(**values))  # raises naming a bad value
         self.step = ServoStep(self.rig, core, SensingFrameEstimator(self.rig, estimator),
                               self.preload, self.hold_limit)
+        if not (max_age >= 0 and np.isfinite(max_age)):
+            raise ValueError(f'max_state_age: must be >= 0 s, not {max_age}')
+        self.max_state_age = max_age or stale_state_limit(core.params)
+        self.stale_states = 0
         prime(self.rig, (core.params.controller,))  # kernels loaded before the loop
         prime_estimator(self.rig, estimator)
         self._burst = BurstLog(self.get_logger())
@@ -214,8 +224,17 @@ class LegServoNode(Node):
         if self.lockstep:
             self._states.append(legs)
             self._run_ready()
-        else:
-            self._answer(legs, self._wrench_lc)
+            return
+        age = time.time() - legs.stamp
+        if age > self.max_state_age:  # acting on it could drive an unstable loop: hold
+            self.stale_states += 1
+            why = (f'stale state: {age * 1e3:.1f} ms old (limit '
+                   f'{self.max_state_age * 1e3:.1f} ms)')
+            if self._burst.report('stale state', why):
+                self._fault(Fault.FAULT_STALE_SENSOR, 'legs/state', why, Fault.SEVERITY_WARN)
+            self._publish(legs, self.step.hold(legs.actuator_length, 'stale state'))
+            return
+        self._answer(legs, self._wrench_lc)
 
     def _run_ready(self) -> None:
         """Lockstep: answer each waiting state whose inputs have all arrived, in order."""
@@ -268,6 +287,10 @@ class LegServoNode(Node):
             self._fault(Fault.FAULT_INVALID_INPUT, 'sensing_length', est.error)
         if out.mode == MODE_HOLD and out.reason and self._burst.report('hold', out.reason):
             self._fault(Fault.FAULT_LIMIT, '', f'holding: {out.reason}', Fault.SEVERITY_WARN)
+        self._publish(legs, r)
+
+    def _publish(self, legs, r) -> None:
+        out = r.command
         r_mode, r_len, r_vel = r.redundant
         self.pub_cmd.publish(leg_commands_bytes(legs.stamp_pair, out.mode, out.length,
                                                 out.velocity, out.force, r_mode,
@@ -284,9 +307,10 @@ class LegServoNode(Node):
     def _counts(self) -> dict:
         c = self.core.counters
         return {'commands_sent': self.commands_sent, 'holds': c.holds,
+                'holds_by_reason': json.dumps(c.by_reason),
                 'rejected_setpoints': c.rejected_setpoints, 'saturated': c.saturated,
                 'fk_failures': self.step.estimator.fk_failures,
-                'waiting_states': len(self._states),
+                'waiting_states': len(self._states), 'stale_states': self.stale_states,
                 'controller': self.core.params.controller}
 
     def close(self) -> None:

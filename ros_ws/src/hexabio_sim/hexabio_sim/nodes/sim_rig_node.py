@@ -43,7 +43,8 @@ from hexabio_kinematics.nodes.common import (declare, FRAMES, publish_diagnostic
                                              QOS_CONTROL, QOS_EVENTS, QOS_LOCKSTEP,
                                              QOS_STREAM, run, TOPICS)
 from hexabio_kinematics.nodes.wire import (LegCommandsView, legs_state_bytes, pose_bytes,
-                                           stamp_pair, WireError, wrench_bytes)
+                                           stamp_ns, stamp_pair, WireError, wrench_bytes)
+from hexabio_sim.faults import FaultInjection
 from hexabio_sim.hardware import LegCommand, STATUS_FAULT
 from hexabio_sim.params import load_sim_params, with_dead_mass, with_watchdog
 from hexabio_sim.sim_rig import SimRig
@@ -69,9 +70,25 @@ class SimRigNode(Node):
         self.lockstep_timeout = declare(self, 'lockstep_timeout', 10.0,
                                         'lockstep: wall s without the answer to a state '
                                         'before a FAULT (a node lost)')
+        self.window = declare(self, 'lockstep_window', 200,
+                              'lockstep: steps the estimator (platform/pose) may lag the rig '
+                              'by; the rig waits beyond it, so its writer history (1000) never '
+                              'overflows and nothing is lost')
         run_until = declare(self, 'run_until', -1,
                             'lockstep: steps granted from the start (the last step to run; '
                             '-1: none until sim/run_until grants them)')
+        inject = FaultInjection(
+            stall_probability=declare(self, 'fault_stall_probability', 0.0,
+                                      'real time, fault injection: probability that a '
+                                      "cycle's state stalls on its way to the loop"),
+            stall_min=declare(self, 'fault_stall_min', 0.02, 'shortest stall, s'),
+            stall_max=declare(self, 'fault_stall_max', 0.1, 'longest stall, s'),
+            drop_probability=declare(self, 'fault_drop_probability', 0.0,
+                                     'probability that a command is dropped'),
+            seed=declare(self, 'fault_seed', 0, 'seed of the injected faults'))
+        self.inject = inject if (inject.stall_probability or inject.drop_probability) else None
+        self._stall_until = 0.0
+        self.stalls = self.dropped = 0
         if self.clock_mode not in ('lockstep', 'realtime'):
             raise ValueError(f"clock: must be 'lockstep' or 'realtime', not "
                              f"{self.clock_mode!r}")
@@ -133,6 +150,9 @@ class SimRigNode(Node):
                 LegCommands, TOPICS['legs_command'], self._on_answer, QOS_LOCKSTEP, raw=True)
             self.create_subscription(Int64, TOPICS['sim_run_until'], self._on_run_until,
                                      QOS_EVENTS)
+            self._followed = -1  # the newest step the estimator has published
+            self.create_subscription(PoseStamped, TOPICS['platform_pose'], self._on_follower,
+                                     QOS_CONTROL, raw=True)
             self.create_timer(0.1, self._check_answer, clock=wall)
             self._publish_clock()
             self._maybe_step()
@@ -163,9 +183,17 @@ class SimRigNode(Node):
         if self._waiting_since is None and self.k <= self._run_until and not self._timed_out:
             if self.k == 0 and not self._matched():
                 return  # _check_answer retries
+            if (self.k - self._followed > self.window
+                    and self.count_publishers(TOPICS['platform_pose'])):
+                return  # _on_follower resumes
             self._publish_clock()
             self._sample(self.k, self.steps.time(self.k), self.steps.stamp_pair(self.k))
             self._waiting_since = time.monotonic()
+
+    def _on_follower(self, data: bytes) -> None:
+        self._followed = stamp_ns(data) // self.steps.period_ns
+        if self._waiting_since is None:
+            self._maybe_step()
 
     def _on_answer(self, data: bytes) -> None:
         """The command for step k: advance the physics one period and send step k + 1."""
@@ -224,10 +252,12 @@ class SimRigNode(Node):
                           redundant_velocity=msg.redundant_velocity,
                           redundant_force=msg.redundant_force), msg.sequence
 
-    def _sample(self, seq: int, t: float, stamp: tuple[int, int]):
-        """Read the rig at t and publish step seq's sample; returns the state."""
+    def _sample(self, seq: int, t: float, stamp: tuple[int, int], publish: bool = True):
+        """Read the rig at t and publish step seq's sample (the state only when
+        ``publish``: an injected stall holds it back); returns the state."""
         s = self.core.read(t, 1.0 / self.rate)  # = StepClock.dt
-        self.pub_state.publish(legs_state_bytes(stamp, s, seq))
+        if publish:
+            self.pub_state.publish(legs_state_bytes(stamp, s, seq))
         self.pub_wrench.publish(wrench_bytes(s.wrench_load_cell, stamp, FRAMES['load_cell']))
         self.pub_truth.publish(pose_bytes(self.core.true_specimen_pose(), stamp,
                                           FRAMES['base']))
@@ -245,6 +275,9 @@ class SimRigNode(Node):
         received = time.monotonic()
         cmd, seq = self._command(data)
         if cmd is None:
+            return
+        if self.inject is not None and self.inject.at(seq).drop:
+            self.dropped += 1
             return
         with self._lock:
             if seq > self._cmd_seq:
@@ -275,8 +308,13 @@ class SimRigNode(Node):
             k = max(k_prev + 1, int((time.monotonic() - t0) / dt))
             self.overruns += k - k_prev - 1 if k_prev >= 0 else 0
             t = k * dt
-            self._published_at[seq % _RING] = time.monotonic()
-            self._sample(seq, t, stamp_pair(t0_wall + t))
+            now = time.monotonic()
+            self._published_at[seq % _RING] = now
+            stall = self.inject.at(seq).stall if self.inject is not None else 0.0
+            if stall and now >= self._stall_until:  # the link to the loop stalls
+                self._stall_until = now + stall
+                self.stalls += 1
+            self._sample(seq, t, stamp_pair(t0_wall + t), publish=now >= self._stall_until)
             with self._lock:
                 cmd, answered = self._cmd, self._cmd_seq
                 self._cmd = None
@@ -313,6 +351,8 @@ class SimRigNode(Node):
                 'invalid_commands': self.core.invalid_command_count,
                 'invalid_messages': self.invalid_messages,
                 'status': self.core.status, 'clock': self.clock_mode,
+                'interlock_trips': getattr(self.core, 'interlock_trips', 0),
+                'injected_stalls': self.stalls, 'injected_drops': self.dropped,
                 **({'step': self.k, 'granted': self._run_until,
                     'answer_wait_max_ms': self.wait_max * 1e3} if self.lockstep else {})}
 
