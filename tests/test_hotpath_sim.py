@@ -44,6 +44,7 @@ class ReferenceSimRig(SimRig):
             for _ in range(min(due, _MAX_CATCH_UP_SAMPLES)):
                 self._w_lc = self._load_cell.sample(x[ph.X_WCOR:ph.X_WCOR + 6])
             self._lc_next += due
+            self._check_interlock()
         r7 = (math.nan,) * 3 if self._leg7 is None else self._redundant_sensors()
         return HardwareState(
             stamp=now, redundant_length=r7[0], redundant_velocity=r7[1],

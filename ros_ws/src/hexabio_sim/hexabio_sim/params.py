@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 import yaml
 
@@ -93,6 +94,9 @@ class LimitParams(_Strict):
     max_leg_velocity: Positive  # m/s
     max_leg_force: Positive     # N
     watchdog_timeout: Positive  # s
+    # |wrench| at the specimen COR, specimen_cor axes, [fx, fy, fz, mx, my, mz] (N, N*m),
+    # beyond which the interlock brakes the legs (SimRig)
+    specimen_load: PositiveVec6
 
 
 class SensingEncoderParams(_Strict):
@@ -200,6 +204,55 @@ def with_watchdog(params: SimParams, timeout: float) -> SimParams:
     data = params.model_dump()
     data['limits']['watchdog_timeout'] = timeout
     return sim_params_from_dict(data, 'watchdog_timeout override')
+
+
+def with_specimen_load_limits(params: SimParams, limits: npt.ArrayLike) -> SimParams:
+    """A copy with limits.specimen_load = limits, validated.
+
+    Parameters
+    ----------
+    params : SimParams
+        The parameters to copy.
+    limits : array_like
+        Six |wrench| limits at the specimen COR, specimen_cor axes, [fx, fy, fz, mx, my, mz],
+        N and N*m, each finite and > 0.
+
+    Raises
+    ------
+    SimParamsError
+        Naming limits.specimen_load (and the item) when limits is not six such numbers.
+    """
+    values = _numbers('limits.specimen_load', limits)
+    data = params.model_dump()
+    data['limits']['specimen_load'] = values
+    return sim_params_from_dict(data, 'specimen_load override')
+
+
+def specimen_load_limits(specimen: Any) -> np.ndarray | None:
+    """The load limits a specimen carries (its ``load_limits``: six |wrench| limits at the
+    COR, N and N*m, as limits.specimen_load), validated; None when it carries none.
+
+    The hook for specimen files with their own limits: no shipped specimen has any yet.
+    SimRig's interlock takes the smaller of these and limits.specimen_load, per axis.
+    """
+    limits = getattr(specimen, 'load_limits', None)
+    if limits is None:
+        return None
+    name = f'specimen {getattr(specimen, "name", "?")!r} load_limits'
+    values = np.array(_numbers(name, limits))
+    if values.shape != (6,) or not (np.isfinite(values).all() and (values > 0.0).all()):
+        raise SimParamsError(f'{name} must be six finite numbers > 0 (N, N*m), got '
+                             f'{values.tolist()}')
+    values.setflags(write=False)
+    return values
+
+
+def _numbers(name: str, values: Any) -> list[float]:
+    """values as a list of floats; SimParamsError naming the field when it is not numbers."""
+    try:
+        return [float(v) for v in values]
+    except (TypeError, ValueError):
+        raise SimParamsError(f'{name} must be six numbers (N, N*m), got {values!r}') from None
 
 
 def default_sim_params_path() -> Path:

@@ -22,17 +22,31 @@ last command a POSITION reference stops moving on, a VELOCITY setpoint steps to 
 FORCE command becomes a zero-speed stop with its force as feed-forward; the drive's
 velocity loop brings the nut to rest at its torque limit and holds it there (a servo
 drive's zero-speed stop), until the next command or the watchdog's brake.
+
+Specimen-protection interlock (the FPGA's: it runs on the rig's own cycle, whoever else is
+late). read() makes the load-cell samples, so read() checks the newest one, expressed at
+the specimen COR (specimen_cor axes), against ``specimen_load_limits`` (per axis the
+smaller of params.limits.specimen_load and the specimen's own, params.specimen_load_limits).
+When one |component| exceeds its limit the state read() returns is STATUS_FAULT with a fault
+such as 'limit: specimen load fz -812.3 N beyond +-800 N (interlock)', the legs brake from
+the write() that follows (the same cycle) and ``interlock_trips`` counts it. The trip
+latches: commands do not move the legs until a valid MODE_HOLD command arrives while the
+newest reading is within the limits (a reset that starts no motion, as ISO 13849-1 asks of
+a manual reset); motion commands then release the legs as usual. The interlock sees what
+the cell reads, clipped at the cell's full scale.
 """
 from __future__ import annotations
 
 import math
 import time
 
+import numba as nb
 import numpy as np
 import numpy.typing as npt
 
 from hexabio_kinematics.kinematics import inverse_kinematics
 from hexabio_kinematics.rig import Rig
+from hexabio_kinematics.transforms import force_transform
 
 from . import physics as ph
 from . import redundant_leg as RL
@@ -41,7 +55,7 @@ from .hardware import (accept_command_into, command_arrays, HardwareInterface, H
                        LegCommand, MODE_FORCE, MODE_HOLD, MODE_POSITION, MODE_VELOCITY,
                        redundant_error, STATUS_FAULT, STATUS_HOLDING, STATUS_OK,
                        violation_message)
-from .params import load_sim_params, SimParams
+from .params import load_sim_params, SimParams, specimen_load_limits
 from .sensors import (Encoders, LoadCell, read_sensors, read_sensors_consts, RS_FACT, RS_LACT,
                       RS_LSEN, RS_VACT, RS_VSEN, RS_WLC)
 from .specimen import LinearSpecimen, no_specimen, Specimen
@@ -50,10 +64,28 @@ _TIME_EPS = 1e-9  # s, tolerance of clock comparisons (the clock is a float sum 
 _MAX_CATCH_UP_SAMPLES = 64  # load-cell samples computed at most per read
 PVT_HORIZON = 2e-3  # s: a command drives the legs this long at most (two 1 kHz periods:
 #                     the command after next is late), then the drive stops
+WRENCH_AXES = (('fx', 'N'), ('fy', 'N'), ('fz', 'N'), ('mx', 'N*m'), ('my', 'N*m'),
+               ('mz', 'N*m'))
 
 
 class SimulationError(RuntimeError):
     """The physics produced a non-finite state (a bug or absurd parameters)."""
+
+
+@nb.njit(cache=True, nogil=True)
+def worst_load_axis(X_limit_cor_lc: np.ndarray, wrench_load_cell: np.ndarray) -> int:
+    """The axis (0-5, [fx .. mz]) of a load-cell wrench (6,) furthest beyond its limit at
+    the COR, -1 when none is beyond. X_limit_cor_lc (6, 6): the force transform load cell ->
+    COR with row i divided by axis i's limit (the interlock's check, ~0.5 us; numpy's
+    matrix product, abs and argmax cost ~2 us of each read)."""
+    worst, axis = 1.0, -1
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += X_limit_cor_lc[i, j] * wrench_load_cell[j]
+        if abs(s) > worst:
+            worst, axis = abs(s), i
+    return axis
 
 
 def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -96,6 +128,14 @@ class SimRig(HardwareInterface):
         self._res_sen = self.params.sensing_encoder.resolution
         self._lc_period = 1.0 / self.params.load_cell.sample_rate
         self._T_lc_cor = np.linalg.inv(rig.T_platform_load_cell) @ rig.T_platform_cor
+        self._X_cor_lc = force_transform(np.linalg.inv(rig.T_platform_cor)
+                                         @ rig.T_platform_load_cell)
+        limits = np.array(self.params.limits.specimen_load, dtype=float)
+        own = specimen_load_limits(self.specimen)
+        self._load_limits = limits if own is None else np.minimum(limits, own)
+        self._load_limits.setflags(write=False)
+        self._X_limit_cor_lc = np.ascontiguousarray(self._X_cor_lc
+                                                    / self._load_limits[:, None])
         # a LinearSpecimen's linear model is itself: set once, not per cycle
         self._constant_specimen = type(self.specimen) is LinearSpecimen
         self._external = np.zeros(6)
@@ -147,6 +187,8 @@ class SimRig(HardwareInterface):
         self._cycle = math.inf  # the shortest write() dt so far: one cycle
         self.invalid_command_count = 0
         self.fault_count = 0
+        self.interlock_trips = 0
+        self._interlock = ''  # the latched interlock's fault, '' when not latched
         self._load_cell = LoadCell(self.params.load_cell, self._T_lc_cor,
                                    np.random.default_rng(self.params.seed))
         self._w_lc = self._load_cell.reset(x[ph.X_WCOR:ph.X_WCOR + 6])
@@ -194,6 +236,8 @@ class SimRig(HardwareInterface):
         out = np.empty((6, 6))
         read_sensors(self._x, elapsed, self._enc, self._sensor_consts, noise, k, n_lc,
                      lc.filter_state, self._w_lc, out)
+        if due > 0:
+            self._check_interlock()
         # positional: HardwareState's field order (the keyword call costs 1 us more)
         r7 = (_NAN, _NAN, _NAN) if self._leg7 is None else self._redundant_sensors()
         return HardwareState(now, out[RS_LACT], out[RS_VACT], out[RS_FACT], out[RS_LSEN],
@@ -208,6 +252,8 @@ class SimRig(HardwareInterface):
         self._cycle = min(self._cycle, dt)
         if command is not None:
             self._accept(command)
+            if self._interlock:
+                self._keep_interlock(command)
         elif self._idle is not None and self._fault == '':
             if self._idle > self._limits_timeout() + _TIME_EPS:
                 self._hold(STATUS_HOLDING,
@@ -338,6 +384,33 @@ class SimRig(HardwareInterface):
         self._status = STATUS_HOLDING if cmd.mode == MODE_HOLD else STATUS_OK
         self._fault = ''
 
+    def _check_interlock(self) -> None:
+        """Trip the interlock (brake, STATUS_FAULT, latched) when the newest load-cell
+        sample at the COR is beyond the specimen load limits on any axis."""
+        if self._interlock:
+            return
+        i = worst_load_axis(self._X_limit_cor_lc, self._w_lc)
+        if i >= 0:
+            axis, unit = WRENCH_AXES[i]
+            wrench_cor = self._X_cor_lc @ self._w_lc
+            self._interlock = (f'limit: specimen load {axis} {wrench_cor[i]:.1f} {unit} beyond '
+                               f'+-{self._load_limits[i]:g} {unit} (interlock)')
+            self.interlock_trips += 1
+            self._hold(STATUS_FAULT, self._interlock)
+
+    def _keep_interlock(self, cmd: LegCommand) -> None:
+        """While the interlock is latched: a valid MODE_HOLD command with the newest reading
+        within the limits resets it (the legs stay held); any other valid command is held
+        with the interlock's fault (an invalid one keeps its own)."""
+        if self._fault:
+            return  # invalid: held, with its fault
+        if cmd.mode == MODE_HOLD and worst_load_axis(self._X_limit_cor_lc, self._w_lc) < 0:
+            self._interlock = ''
+            return
+        self._inp[ph.I_MODE] = MODE_HOLD
+        self._status = STATUS_FAULT
+        self._fault = self._interlock
+
     def _hold(self, status: int, fault: str) -> None:
         self._inp[ph.I_MODE] = MODE_HOLD
         if fault and fault != self._fault:
@@ -374,6 +447,17 @@ class SimRig(HardwareInterface):
     @property
     def fault(self) -> str:
         return self._fault
+
+    @property
+    def specimen_load_limits(self) -> np.ndarray:
+        """The interlock's |wrench| limits (6,) at the COR, specimen_cor axes, N and N*m."""
+        return self._load_limits
+
+    @property
+    def interlock_latched(self) -> bool:
+        """True from an interlock trip until its reset (a MODE_HOLD command within the
+        limits)."""
+        return bool(self._interlock)
 
     def set_external_wrench(self, w_cor: npt.ArrayLike) -> None:
         """An extra constant wrench (6,) on the platform at the COR, COR axes (N, N m), on top

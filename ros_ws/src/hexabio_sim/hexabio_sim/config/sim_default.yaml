@@ -71,6 +71,22 @@ limits:
   max_leg_force: 9000.0
   # Stale-command watchdog: brake and hold after 20 ms without a command (architecture.md).
   watchdog_timeout: 0.02
+  # Specimen-protection interlock (SimRig, the FPGA's): the legs brake when the load cell's
+  # reading, expressed at the specimen COR, exceeds one of these |fx|, |fy|, |fz| (N), |mx|,
+  # |my|, |mz| (N*m). It is the rig's envelope: a trial narrows it for its specimen
+  # (params.with_specimen_load_limits). Shear 2 kN and moments 100 N*m: the envelope of a
+  # 6-DOF spine tester (Wilke et al. 2016: 10 kN axial, 2 kN shear, 100 N*m; human lumbar
+  # segments were tested to 1029 N shear and 95 N*m, J Biomech 1986;19:79,
+  # physical-parameters.md sections 1 and 3). Axial 25 kN: this 20 kN rig's design load with
+  # 25 % margin, so that the thesis's 20 kN FEA case (hold_home --external-load 0 0 -20000
+  # 0 0 0) runs under the default. Measured offline (decoupled and siso), the shipped
+  # position protocols reach 126 N shear, 1.0 kN axial and 18 N*m on the linear default
+  # specimen and 201 N, 51 N, 1.3 N*m on the wrist; spec_sine_1mm_1deg reaches 166 N,
+  # 1.4 kN and 7.6 N*m on the ovine FSU, whose load protocols apply 7.5 N*m (twist_z_6deg
+  # on it, 158 N*m against its 1.3 deg at 10 N*m, would trip). The interlock sees only
+  # what the cell reads: the Omega160 below clips at 6250 N in z, so with it the axial limit
+  # cannot trip (a 20 kN load reads -6250 N); shear and moments are within its range.
+  specimen_load: [2000.0, 2000.0, 25000.0, 100.0, 100.0, 100.0]
 
 sensing_encoder:
   # Linear encoders of the unloaded sensing legs: 0.1 um (common resolution of exposed
