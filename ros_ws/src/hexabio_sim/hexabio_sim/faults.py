@@ -2,8 +2,9 @@
 
 ``FaultInjection(stall_probability, stall_min, stall_max, drop_probability, seed).at(k)``
 says what happens in cycle k: ``InjectedFault(stall, drop)``, a stall of ``stall`` seconds
-(0.0 in most cycles) and whether the cycle's command is dropped. A node sleeps for the stall
-and discards a dropped command; this module only decides, it never sleeps.
+(0.0 in most cycles) and whether the cycle's command is dropped. A node stalls that long
+(sleeps, or holds its output back) and discards a dropped command; this module only
+decides, it never sleeps.
 
 Each cycle stalls with probability stall_probability, for a length uniform in
 [stall_min, stall_max], and drops its command with probability drop_probability,
