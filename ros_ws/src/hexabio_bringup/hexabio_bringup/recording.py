@@ -10,6 +10,9 @@ from typing import Any, Callable, Iterable
 
 DEFAULT_TOPICS_REGEX = '^/hexabio/'
 STATUS_TOPIC = '/hexabio/recorder/status'
+# lockstep's step grants: flow control of the runner's, as timing-dependent as diagnostics
+# are but with nothing to tell afterwards
+GRANT_TOPIC = '/hexabio/sim/run_until'
 ROSOUT = '/rosout'
 
 
@@ -48,9 +51,10 @@ def check_output(path: str) -> Path:
 
 
 def topic_filter(regex: str, record_rosout: bool = False,
-                 exclude: Iterable[str] = (STATUS_TOPIC,)) -> Callable[[str], bool]:
+                 exclude: Iterable[str] = (STATUS_TOPIC, GRANT_TOPIC)) -> Callable[[str], bool]:
     '''A predicate on topic names: matches ``regex`` (re.search), or is /rosout when
-    ``record_rosout``, and is not in ``exclude`` (by default the recorder's own status).'''
+    ``record_rosout``, and is not in ``exclude`` (by default the recorder's own status and
+    lockstep's step grants).'''
     try:
         pattern = re.compile(regex)
     except re.error as err:
