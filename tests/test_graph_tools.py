@@ -142,8 +142,14 @@ def test_default_specs_name_the_rig_graph():
                                             'leg_servo']
     assert all(s.plugin.count(':') == 1 for s in specs)
     by_name = {s.node_name: s.parameters for s in specs}
-    assert by_name['leg_servo'] == {'rig_file': 'rig.yaml', 'controller': 'decoupled'}
-    assert by_name['recorder'] == {'output': 'out/bag', 'metadata': '{"protocol": "sine"}'}
+    assert by_name['leg_servo'] == {'rig_file': 'rig.yaml', 'controller': 'decoupled',
+                                    'use_sim_time': True}
+    assert by_name['recorder'] == {'output': 'out/bag', 'metadata': '{"protocol": "sine"}',
+                                   'use_sim_time': True}
+    assert by_name['sim_rig']['clock'] == 'lockstep'
+    realtime = {s.node_name: s.parameters for s in default_specs(clock='realtime')}
+    assert realtime['sim_rig']['clock'] == 'realtime'
+    assert not any('use_sim_time' in p for p in realtime.values())
     assert 'recorder' not in [s.node_name for s in default_specs()]
 
 

@@ -1,11 +1,11 @@
 '''A joint load trial through the ROS graph (one process per node, the joint_load_controller
 streaming the setpoints), against the same trial offline: the bag, the status topic, the
-report; the accuracy is judged when the host lets the rig keep its 1 kHz.'''
+report; in lockstep (the default) the graph's report is the offline one.'''
 import json
-import warnings
 
 from hexabio_bringup import load_trials as lt
 from hexabio_bringup.bag import read_series
+from hexabio_bringup.compare import report_differences
 from hexabio_control.joint_load import load_protocol_from_dict
 from hexabio_kinematics import default_rig
 from hexabio_sim.specimen import load_specimen
@@ -26,27 +26,18 @@ def test_graph_load_trial_against_offline(install_dir, tmp_path):
     for mode in ('offline', 'processes'):
         specimen = load_specimen(rig, default_spine_path())
         reports[mode] = lt.run_load_trial(lp, specimen, 'adaptive', tmp_path / mode, rig=rig,
-                                          mode=mode, specimen_file=default_spine_path(),
-                                          watchdog=0.2)
+                                          mode=mode, specimen_file=default_spine_path())
     o, g = reports['offline'], reports['processes']
     assert o['complete'] and o['primary_rms_error_fraction'] < 0.02
+    differences = report_differences(o, g, 1e-9)  # lockstep: the offline report
+    assert not differences, differences[:10]
+    assert g['run']['clock'] == 'lockstep' and g['run']['steps'] == o['run']['cycles']
     s = read_series(tmp_path / 'processes' / 'bag', ['/hexabio/load_control/status',
                                                      '/hexabio/sim/specimen_wrench_true'])
     status = s['/hexabio/load_control/status']
-    assert len(status['t']) > 100 and status['active'].any()
+    assert len(status['t']) == (g['run']['steps'] - 1) // 4 + 1  # one per due step
+    assert status['active'].any()
     assert (status['mode'][:, 4] == 1).all()
-    assert len(s['/hexabio/sim/specimen_wrench_true']['t']) > 1000
+    assert len(s['/hexabio/sim/specimen_wrench_true']['t']) == g['run']['steps']
     diag = g['run']['diagnostics']
-    assert int(diag['joint_load_controller']['cycles']) > 100
-    rig_timing = diag['sim_rig']
-    starved = float(rig_timing['overruns']) > 0.1 * float(rig_timing['cycles'])
-    if g['complete']:
-        assert g['primary_rms_error_fraction'] < 0.1 or starved, (g['rms_load_error'],
-                                                                  rig_timing)
-    else:
-        # an abort must be one of the controller's safe holds, and only on a starved host
-        assert starved, (g['aborts'], rig_timing)
-        assert all(('limit' in a or 'stale' in a) for a in g['aborts']), g['aborts']
-    if starved:
-        warnings.warn(f'graph load trial on a starved host ({rig_timing}): accuracy not '
-                      f'judged; aborts {g["aborts"]}')
+    assert int(diag['joint_load_controller']['cycles']) == len(status['t'])

@@ -1,83 +1,46 @@
-"""Trials through the real ROS graph (one process per node): end to end, safety (kill
-leg_servo -> watchdog hold, bag reads back), NaN setpoints, and agreement with the offline
-run.
-
-The graph-vs-offline trial runs with a 0.25 s watchdog: this virtual machine's host
-preempts it for up to ~20 ms at times (tests/benchmarks/bench_latency.py measures it), which
-trips the default 20 ms watchdog now and then and aborts a trial. The kill test keeps the
-default 20 ms: it is what it checks.
+"""Trials through the real ROS graph (one process per node): the demo in lockstep equals
+the offline run; on the wall clock (a hardware rig's way), safety: kill leg_servo -> watchdog
+hold and the bag reads back, NaN setpoints refused.
 """
 import json
 import threading
 import time
-import warnings
 
 from hexabio_msgs.msg import Fault, LegCommands, LegStates
 import numpy as np
-import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 import hexabio_kinematics as hk
 from hexabio_bringup import trial
 from hexabio_bringup.bag import read_bag, read_metadata
+from hexabio_bringup.compare import report_differences
 from hexabio_bringup.graph import default_specs, Graph
 from hexabio_bringup.graph_trial import TrialRunner
 from hexabio_control.protocol import load_protocol, protocol_path
-from hexabio_control.servo import ServoParams
 from hexabio_kinematics.nodes.common import (BackgroundSpin, make_executor, QOS_EVENTS,
                                              QOS_STREAM, TOPICS)
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 
 
-def test_graph_and_offline_runs_of_a_protocol_agree(tmp_path, install_dir):
+def test_graph_and_offline_runs_of_the_demo_agree(tmp_path, install_dir):
+    """The main job: the demo through the lockstep graph gives the offline report."""
     reports = {}
     for mode in ('graph', 'offline'):
         out = tmp_path / mode
-        args = ['--protocol', 'demo', '--controller', 'decoupled', '--quiet', '--out', str(out),
-                '--watchdog', '0.25']
+        args = ['--protocol', 'demo', '--controller', 'decoupled', '--quiet', '--out', str(out)]
         assert trial.main(args + (['--offline'] if mode == 'offline' else [])) == 0
         reports[mode] = json.loads((out / 'report.json').read_text())
     g, o = reports['graph'], reports['offline']
-    assert g['run']['aborted'] == ''
-    # Same protocol, same physics: the setpoints follow the protocol in both, and the
-    # specimen tracks it in both. The graph's error is what its timing costs, and that is
-    # the host's: 20-45 % of its cycles are late here (the hypervisor preempts the VM; see
-    # bench_latency.py); measured 2-7 um and 0.002-0.005 deg RMS on a quiet host, 45 um in
-    # z with another job on both cores, against the offline run's 0.1-0.7 um and
-    # 1e-5-6e-4 deg. So the graph is held to 20 % of each axis's peak motion: a wrong
-    # frame, sign, time origin or a stalled loop fails it, the host's jitter does not.
-    # When the host starves the rig itself (measured: 65 % late cycles, 63 % of its cycles
-    # overrun, in one CI run), the sampled loop sees delays of tens of ms and can degrade or
-    # diverge; then what must hold is the safety: past its pose-error limit the servo holds.
-    protocol = load_protocol(protocol_path('demo'))
-    peak = np.abs(protocol.sample(np.arange(0.0, protocol.duration, 1e-3)).offset).max(axis=0)
-    rig_timing = g['run']['diagnostics']['sim_rig']
-    starved = float(rig_timing['overruns']) > 0.25 * float(rig_timing['cycles'])
-    tracked = True
-    for k, a in enumerate(AXES):
-        floor = 10e-6 if a in 'xyz' else np.radians(0.01)
-        assert o['rms_tracking_error_true'][a] < max(0.01 * peak[k], floor / 10), a
-        within = g['rms_tracking_error_true'][a] < max(0.2 * peak[k], floor)
-        assert within or starved, (a, rig_timing)
-        tracked &= within
-    if not tracked:
-        # a starved host: tracking is not judged, safety is. A loop that diverged past the
-        # servo's pose-error limit (with 1.5x room for the COR's lever arm) must have held
-        # there; one that degraded but stayed inside it (measured: 29 % overruns, 157 um
-        # RMS in x) need not.
-        limit_t, limit_r = ServoParams().max_pose_error
-        peak = g['peak_tracking_error']
-        beyond = [a for a in AXES
-                  if peak[a] is None or peak[a] > 1.5 * (limit_t if a in 'xyz' else limit_r)]
-        held = any('pose error' in f and 'beyond the limit' in f for f in g['run']['faults'])
-        assert held or not beyond, (beyond, g['run']['faults'])
-        warnings.warn(f'graph trial on a starved host ({rig_timing}): tracking not judged')
-    assert g['command_vs_protocol_peak'] == pytest.approx(o['command_vs_protocol_peak'],
-                                                          rel=0.02, abs=1e-5)
+    assert g['valid'] and o['valid'] and g['run']['aborted'] == ''
+    differences = report_differences(o, g, 1e-9)
+    assert not differences, differences[:10]
+    for a in AXES:  # and the figures are the rig's: sub-micrometre, as README states
+        assert o['rms_tracking_error_true'][a] < (2e-6 if a in 'xyz' else np.radians(0.001))
     meta = read_metadata(tmp_path / 'graph' / 'bag')
     assert meta['mode'] == 'processes' and meta['controller'] == 'decoupled'
+    assert meta['clock'] == 'lockstep'
 
 
 class _Watcher:
@@ -111,10 +74,11 @@ def test_killing_leg_servo_mid_trial_holds_the_rig_and_the_bag_reads_back(tmp_pa
     rig = hk.default_rig()
     protocol = load_protocol(protocol_path('demo'))
     bag = tmp_path / 'bag'
-    specs = default_specs(controller='decoupled', record_to=bag, metadata={'test': 'kill'})
+    specs = default_specs(controller='decoupled', record_to=bag, metadata={'test': 'kill'},
+                          clock='realtime')
     watcher = _Watcher()
     rclpy.init()
-    runner = TrialRunner(rig, protocol, 'kill-test', settle=0.5)
+    runner = TrialRunner(rig, protocol, 'kill-test', settle=0.5, clock='realtime')
     spin = BackgroundSpin(make_executor())
     spin.executor.add_node(runner)
     try:
@@ -164,7 +128,8 @@ def test_killing_leg_servo_mid_trial_holds_the_rig_and_the_bag_reads_back(tmp_pa
 
 def test_nan_setpoints_are_refused_and_nothing_unsafe_reaches_a_leg(tmp_path, install_dir):
     from geometry_msgs.msg import PoseStamped
-    specs = [s for s in default_specs(controller='decoupled') if s.executable != 'recorder']
+    specs = [s for s in default_specs(controller='decoupled', clock='realtime')
+             if s.executable != 'recorder']
     watcher = _Watcher()
     pub = watcher.node.create_publisher(PoseStamped, TOPICS['setpoint_pose'], QOS_STREAM)
     with Graph(specs, tmp_path / 'logs') as graph:

@@ -3,14 +3,13 @@
 replay on the simulated rig, in-vitro capture as C3D, Table 5.2, loads, carpal ratios,
 figures), and one replay through the ROS graph.'''
 import json
-import warnings
 
 import numpy as np
 import pytest
 
 from helpers.processes import run
 from hexabio_bringup import wrist_trials as wt
-from hexabio_bringup.bag import read_series
+from hexabio_bringup.compare import report_differences
 from hexabio_kinematics import default_rig
 from hexabio_kinematics.mocap import read_c3d
 from hexabio_sim import wrist_data as wd
@@ -76,31 +75,28 @@ def test_study_refuses_bad_options(data_set, tmp_path):
 
 
 def test_graph_replay(install_dir, data_set, tmp_path):
-    '''One hammering repetition through the ROS graph (one process per node). The chain is
-    checked always; the accuracy when the host let the rig keep its 1 kHz (a starved host
-    makes leg_servo hold on its pose-error limit, as designed).'''
+    '''One hammering repetition through the lockstep ROS graph (one process per node) and
+    offline: the same trial report and the same wrist results (the in-vitro capture is
+    seeded alike), and within the Table 5.2 target.'''
     rig = default_rig()
     cad = wt.load_cadaver(data_set, 'specimen_02', rig)
     avg = wt.invivo_study(data_set)['average']
-    study = wt.StudyParams(repetitions=1, pause=0.5, hammering_cycle_time=4.0,
-                           positioning_time=3.0)
+    study = wt.StudyParams(repetitions=1, pause=0.5, hammering_cycle_time=2.0,
+                           positioning_time=1.5)
     cmd = wt.commands(avg.mean, cad.registration.mount_angles, study)['hammering']
-    result = wt.run_trial(cad, 'hammering', cmd, tmp_path / 'graph', offline=False,
-                          study=study, extra_args=['--watchdog', '0.2'])
-    report = json.loads((tmp_path / 'graph' / 'trial' / 'report.json').read_text())
-    assert report['events']['by_event'].get('EVENT_TRIAL_END') == 1
-    series = read_series(tmp_path / 'graph' / 'trial' / 'bag', ['/hexabio/specimen/wrench'])
-    assert len(series['/hexabio/specimen/wrench']['t']) > 1000
+    results, reports = {}, {}
+    for mode in ('offline', 'graph'):
+        results[mode] = wt.run_trial(cad, 'hammering', cmd, tmp_path / mode,
+                                     offline=mode == 'offline', study=study)
+        reports[mode] = json.loads((tmp_path / mode / 'trial' / 'report.json').read_text())
+    differences = report_differences(reports['offline'], reports['graph'], 1e-9)
+    assert not differences, differences[:10]
+    assert reports['graph']['events']['by_event'].get('EVENT_TRIAL_END') == 1
+    np.testing.assert_allclose(results['graph']['rms_error_deg'],
+                               results['offline']['rms_error_deg'], rtol=1e-6)
     capture = read_c3d(tmp_path / 'graph' / 'invitro_hammering.c3d')
     assert capture.n_frames == pytest.approx(cmd.t[-1] * 100.0, abs=2)
-    assert np.isfinite(result['rms_error_deg']).all()
-    rig_timing = report['run']['diagnostics']['sim_rig']
-    held = [f for f in report['run']['faults'] if 'pose error' in f]
-    if held:
-        warnings.warn(f'graph replay on a starved host ({rig_timing}; {held}): accuracy not '
-                      f'judged (RMS {result["rms_error_deg"]} deg)')
-        return
-    assert max(result['rms_error_deg'][:2]) <= 1.0
+    assert max(results['graph']['rms_error_deg'][:2]) <= 1.0
 
 
 def test_workspace_is_checked_before_anything_moves(data_set, tmp_path):

@@ -163,6 +163,10 @@ class TrialRunner(Node):
         if self.setpoints:
             per_step += ['setpoint_pose', 'setpoint_twist']
         estimates = ['platform_pose', 'platform_twist', 'specimen_pose', 'specimen_wrench']
+        due = {}  # a joint load trial: the controller's stream, one per due step
+        if not self.setpoints:
+            per_step.append('sim_specimen_wrench_true')
+            due['load_control_status'] = (n - 1) // LOAD_SETPOINT.every + 1
         deadline = time.monotonic() + _END_TIMEOUT
         while time.monotonic() < deadline:
             if self.graph is not None and not self.graph.alive().get('recorder', True):
@@ -172,7 +176,8 @@ class TrialRunner(Node):
             estimated = int(est.get('estimates', 0))
             done = estimated if estimated + int(est.get('fk_failures', 0)) >= n else -1
             if (all(written.get(TOPICS[t], 0) >= n for t in per_step)
-                    and all(written.get(TOPICS[t], 0) >= done >= 0 for t in estimates)):
+                    and all(written.get(TOPICS[t], 0) >= done >= 0 for t in estimates)
+                    and all(written.get(TOPICS[t], 0) >= c for t, c in due.items())):
                 return
             time.sleep(0.05)
         self.get_logger().warning(f'the recorder had not written the trial after '
