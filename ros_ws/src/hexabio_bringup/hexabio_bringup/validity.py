@@ -1,0 +1,306 @@
+"""Is a trial a valid measurement? The reasons it is not, read from its report.
+
+A trial is valid when its figures measure what its protocol asked of the rig, on a run that
+did what the report says. Each reason names its number and its cause:
+
+- the run aborted (a FAULT while the protocol streamed, a lost node);
+- leg_servo held (its safe hold: a pose error beyond its limit, a non-finite input, an
+  oscillation ...), counted per reason; the holds before the first setpoint ('no setpoint
+  yet') are not a reason: a joint load trial's first step has none by design;
+- a FAULT on /hexabio/faults, or the offline rig ending in a fault;
+- a node of the graph exited with a non-zero code, was killed or was lost;
+- real time (``run['clock'] == 'realtime'``): more than LATE_FRACTION_LIMIT of the rig's
+  cycles late: the loop the figures describe is not the 1 kHz loop;
+- lockstep: fewer steps than the protocol's, or legs/state samples missing from the bag;
+- no measured sample in an analysed cycle (nothing was measured).
+A joint load trial is also invalid when it did not complete its analysed cycle or its
+controller aborted.
+
+Which invalid trials fail a command (exit status 1, the reasons on the last line of its
+output; every report.json has ``valid`` and ``invalid_reasons`` whatever the rule):
+
+- ``hexabio trial``, ``hexabio load-trial``, ``hexabio preload-trials``, ``hexabio
+  wrist-study``: any invalid trial. Each trial they run is a measurement the command reports
+  (preload-trials compares dead mass with active preload: both are under test).
+- ``hexabio load-trials`` and ``hexabio load-robustness`` compare the adaptive load
+  controller with baselines that are expected to miss the targets or abort (Table 4.3: the
+  fixed gain aborts axial rotation under a follower load). Any invalid trial of the
+  controller under test fails them; a baseline's (BASELINE_CONTROLLERS) trial that its own
+  control made invalid (its controller aborted or did not complete, leg_servo held, the rig
+  faulted, nothing was measured) is a result: its row is marked and the command goes on. A
+  baseline trial whose run itself failed (a node, the host's timing, the recording) fails
+  the command as any trial does, and so does a trial that could not run at all.
+
+Pure: no rclpy; reports are the dicts hexabio_bringup.trial.run_one and
+hexabio_bringup.load_trials.run_load_trial write to report.json.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from typing import Any, Iterable
+
+from hexabio_kinematics.lockstep import StepClock
+
+LATE_FRACTION_LIMIT = 0.05  # of the rig's cycles late, real-time clock
+NO_SETPOINT = 'no setpoint yet'  # hexabio_control.servo's hold before the first setpoint
+BASELINE_CONTROLLERS = ('fixed', 'position')  # hexabio_bringup.load_trials' baselines
+LEG_STATE = '/hexabio/legs/state'
+NO_SAMPLE_WARNING = 'no measured sample falls in an analysed cycle'  # make_report's
+INVALID_MARK = '*invalid*'  # the tables' marker of a trial that is not valid
+
+# the kinds of reason: what the trial's control did, and what its run did
+_OUTCOME, _RUN = 'outcome', 'run'
+
+
+def trial_validity(report: dict[str, Any]) -> list[str]:
+    """The reasons a position trial's report is not valid; empty when it is.
+
+    Parameters
+    ----------
+    report : dict
+        A ``hexabio trial`` report (hexabio_bringup.report.make_report's dict with the
+        runner's statistics under 'run').
+
+    Returns
+    -------
+    list of str
+        One short sentence per reason, naming the number and the cause.
+    """
+    return [text for _, text in _trial_reasons(report)]
+
+
+def load_trial_validity(report: dict[str, Any]) -> list[str]:
+    """The reasons a joint load trial's report is not valid; empty when it is.
+
+    Parameters
+    ----------
+    report : dict
+        A joint load report (hexabio_bringup.load_trials.joint_load_report's dict with the
+        runner's statistics under 'run').
+
+    Returns
+    -------
+    list of str
+        One short sentence per reason, naming the number and the cause.
+    """
+    return [text for _, text in _load_reasons(report)]
+
+
+def load_table_failures(report: dict[str, Any], baseline: bool) -> list[str]:
+    """The reasons a joint load trial fails a table command (load-trials, load-robustness).
+
+    baseline False (the controller under test): every reason of load_trial_validity.
+    baseline True: only the reasons its run failed for (a node, the host's timing, the
+    recording); what its own control did (an abort, a hold, a rig fault) is a result.
+    """
+    return [text for kind, text in _load_reasons(report) if not baseline or kind == _RUN]
+
+
+def mark(report: dict[str, Any], reasons: list[str]) -> dict[str, Any]:
+    """Set report['valid'] and report['invalid_reasons'] from reasons; returns report."""
+    report['valid'] = not reasons
+    report['invalid_reasons'] = list(reasons)
+    return report
+
+
+def reasons_of(report: dict[str, Any]) -> list[str]:
+    """The invalid_reasons a report carries, or trial_validity's for an older report that
+    has a 'run' but no verdict (none for one that has neither)."""
+    if 'invalid_reasons' in report:
+        return list(report['invalid_reasons'] or [])
+    return trial_validity(report) if 'run' in report else []
+
+
+def invalid_line(prog: str, label: str, reasons: Iterable[str]) -> str:
+    """'hexabio trial: decoupled: invalid: leg_servo held 6512 cycles (pose error)'."""
+    return f'{prog}: {label}: invalid: {"; ".join(reasons)}'
+
+
+def exit_status(prog: str, failures: dict[str, list[str]]) -> int:
+    """1 after writing one invalid_line per failing label to stderr, last (stdout flushed
+    first, so that they stay the last lines of the output); 0 when nothing fails."""
+    failing = {label: r for label, r in failures.items() if r}
+    if not failing:
+        return 0
+    sys.stdout.flush()
+    for label, reasons in failing.items():
+        print(invalid_line(prog, label, reasons), file=sys.stderr, flush=True)
+    return 1
+
+
+# -- the reasons -----------------------------------------------------------------------------
+def _trial_reasons(report: dict) -> list[tuple[str, str]]:
+    run = report.get('run') or {}
+    out = _run_reasons(run, report)
+    out += _fault_reasons(report, run)
+    samples = report.get('samples_analysed')
+    if samples == 0 or NO_SAMPLE_WARNING in (report.get('warnings') or []):
+        out.append((_OUTCOME, f'no measured sample falls in an analysed cycle '
+                              f'({samples or 0} samples analysed)'))
+    return _ordered(out)
+
+
+def _load_reasons(report: dict) -> list[tuple[str, str]]:
+    run = report.get('run') or {}
+    out: list[tuple[str, str]] = []
+    aborts = [str(a) for a in report.get('aborts') or []]
+    if aborts:
+        out.append((_OUTCOME, f'the load controller aborted: {"; ".join(aborts)}'))
+    elif report.get('complete') is False:
+        window = report.get('analysed_window') or []
+        end = f' at {float(window[1]):.1f} s' if len(window) == 2 else ''
+        out.append((_OUTCOME, f'the trial ended before its analysed cycle{end}'))
+    out += _run_reasons(run, report, load_aborted=bool(aborts))
+    return _ordered(out)
+
+
+def _ordered(reasons: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """Without repeats, in the order found."""
+    seen, out = set(), []
+    for kind, text in reasons:
+        if text not in seen:
+            seen.add(text)
+            out.append((kind, text))
+    return out
+
+
+def _run_reasons(run: dict, report: dict, load_aborted: bool = False
+                 ) -> list[tuple[str, str]]:
+    out: list[tuple[str, str]] = []
+    aborted = str(run.get('aborted') or '')
+    if aborted:
+        # a joint load trial through the real-time graph: the runner aborts on the load
+        # controller's FAULT, which is the load controller's own abort
+        own = aborted.startswith('joint_load_controller:')
+        if not (own and load_aborted):
+            out.append((_OUTCOME if own else _RUN, f'the run aborted: {aborted}'))
+    lost = [str(n) for n in run.get('nodes_lost') or []]
+    if lost and not aborted.startswith('node lost'):
+        out.append((_RUN, f'{len(lost)} node{"s" if len(lost) > 1 else ""} lost during '
+                          f'the trial: {", ".join(lost)}'))
+    for name, code in (run.get('exit_codes') or {}).items():
+        if code is None:
+            out.append((_RUN, f'node {name} was killed (it has no exit code)'))
+        elif code != 0:
+            out.append((_RUN, f'node {name} exited with code {code}'))
+    out += _hold_reasons(run)
+    if run.get('sim_fault') or run.get('sim_status') == 2:
+        fault = run.get('sim_fault') or 'STATUS_FAULT'
+        out.append((_OUTCOME, f'the rig ended the trial in a fault: {fault}'))
+    clock = run.get('clock')
+    if clock == 'realtime':
+        out += _realtime_reasons(run)
+    elif clock == 'lockstep':
+        out += _lockstep_reasons(run, report, aborted or load_aborted)
+    return out
+
+
+def _hold_reasons(run: dict) -> list[tuple[str, str]]:
+    """leg_servo's holds, per reason, without the holds before the first setpoint."""
+    counters = run.get('servo_counters') or {}  # offline: the servo's own
+    diag = (run.get('diagnostics') or {}).get('leg_servo') or {}  # graph: its last counters
+    by_reason = counters.get('by_reason')
+    if by_reason is None and diag.get('holds_by_reason') is not None:
+        try:
+            by_reason = dict(json.loads(diag['holds_by_reason'])
+                             if isinstance(diag['holds_by_reason'], str)
+                             else diag['holds_by_reason'])
+        except (ValueError, TypeError):
+            by_reason = None
+    if by_reason is not None:
+        counts = {str(k): int(_number(v) or 0) for k, v in by_reason.items()
+                  if str(k) != NO_SETPOINT}
+        counts = {k: v for k, v in sorted(counts.items(), key=lambda kv: -kv[1]) if v > 0}
+        total = sum(counts.values())
+        if not total:
+            return []
+        why = (next(iter(counts)) if len(counts) == 1 else
+               ', '.join(f'{k} {v}' for k, v in counts.items()))
+        return [(_OUTCOME, f'leg_servo held {_cycles(total)} ({why})')]
+    # an older report: the total only, which counts the holds before the first setpoint
+    holds = next((h for h in (_number(diag.get('holds')), _number(counters.get('holds')),
+                              _number(run.get('servo_holds'))) if h is not None), None)
+    if holds:
+        return [(_OUTCOME, f'leg_servo held {_cycles(int(holds))} (reasons not reported: '
+                           'the count includes any before the first setpoint)')]
+    return []
+
+
+def _cycles(n: int) -> str:
+    return f'{n} cycle{"s" if n != 1 else ""}'
+
+
+def _fault_reasons(report: dict, run: dict) -> list[tuple[str, str]]:
+    """FAULT-severity entries of the report's /hexabio/faults, the abort's own left out."""
+    faults = report.get('faults') or {}
+    count = int((faults.get('by_severity') or {}).get('SEVERITY_FAULT', 0))
+    if not count:
+        return []
+    aborted = str(run.get('aborted') or '')
+    listed = [f for f in faults.get('list') or [] if f.get('severity') == 'SEVERITY_FAULT']
+    others = [f for f in listed if aborted not in (f'{f.get("source")}: {f.get("message")}',
+                                                   str(f.get('message')))]
+    n = count - (len(listed) - len(others))
+    if n <= 0:
+        return []
+    if not others:  # beyond the report's list
+        return [(_OUTCOME, f'{n} FAULT{"s" if n > 1 else ""} reported')]
+    first = f'{others[0].get("source")}: {others[0].get("message")}'
+    return [(_OUTCOME, f'1 FAULT reported: {first}' if n == 1 else
+             f'{n} FAULTs reported, the first {first}')]
+
+
+def _realtime_reasons(run: dict) -> list[tuple[str, str]]:
+    rig = (run.get('diagnostics') or {}).get('sim_rig') or {}
+    late = _number(rig.get('late_fraction'))
+    if late is None:
+        return [(_RUN, "real time: sim_rig reported no cycle timing (the rig's lateness "
+                       'is unknown)')]
+    if late > LATE_FRACTION_LIMIT:
+        return [(_RUN, f"real time: {100 * late:.1f} % of the rig's cycles late (limit "
+                       f'{100 * LATE_FRACTION_LIMIT:g} %)')]
+    return []
+
+
+def _lockstep_reasons(run: dict, report: dict, aborted: bool) -> list[tuple[str, str]]:
+    out = []
+    steps = _number(run.get('steps'))
+    expected = _number(run.get('steps_expected')) or _protocol_steps(report)
+    if steps is not None and expected and steps < expected and not aborted:
+        out.append((_RUN, f"lockstep: the rig ran {int(steps)} of the protocol's "
+                          f'{int(expected)} steps'))
+    timing = (report.get('timing') or {}).get(LEG_STATE)
+    if timing:
+        messages = int(timing.get('messages', 0))
+        if steps is not None and messages < steps:
+            out.append((_RUN, f'lockstep: the bag holds {messages} of the {int(steps)} '
+                              'legs/state samples the rig published'))
+        seq = timing.get('sequence') or {}
+        missing = int(seq.get('missing', 0))
+        if missing:
+            out.append((_RUN, f'lockstep: {missing} legs/state sequence numbers missing from '
+                              f'the bag ({int(seq.get("gaps", 0))} gaps)'))
+    return out
+
+
+def _protocol_steps(report: dict) -> int | None:
+    """Steps of settle + protocol (hexabio_kinematics.lockstep.StepClock.steps), when the
+    report has both."""
+    meta = report.get('metadata') or {}
+    duration = _number((report.get('protocol') or {}).get('duration'))
+    settle = _number(meta.get('settle_time'))
+    if duration is None or settle is None:
+        return None
+    period = _number(meta.get('control_period')) or 1e-3
+    return StepClock.from_rate(1.0 / period).steps(settle + duration)
+
+
+def _number(value: Any) -> float | None:
+    """A finite float from a number or a numeric string (diagnostics are strings)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
