@@ -335,8 +335,10 @@ def format_table(reports: dict[str, dict], key: str = 'rms_tracking_error',
     reports: {label: report} (make_report's dict or a loaded report.json); x, y, z in um,
     rx, ry, rz in deg. Each report after the baseline (default: the first) gets a column of
     the percent reduction per axis, (baseline - it) / baseline x 100, and its mean over the
-    axes in the last row.
+    axes in the last row. A trial that is not valid (its report's invalid_reasons,
+    hexabio_bringup.validity) is marked *invalid* in the head, its reasons in a footnote.
     '''
+    from hexabio_bringup.validity import INVALID_MARK, reasons_of
     labels = list(reports)
     if not labels:
         return ''
@@ -344,13 +346,18 @@ def format_table(reports: dict[str, dict], key: str = 'rms_tracking_error',
     others = [lb for lb in labels if lb != base]
     scale = [1e6] * 3 + [180.0 / math.pi] * 3
     units = ['um'] * 3 + ['deg'] * 3
+    invalid = {lb: reasons_of(reports[lb]) for lb in labels}
+    invalid = {lb: r for lb, r in invalid.items() if r}
 
     def value(label, axis):
         v = reports[label][key].get(axis)
         return math.nan if v is None else float(v) * scale[AXES.index(axis)]
 
-    head = ['axis', base] + others + (['reduction (%)'] if len(others) == 1 else
-                                      [f'reduction {o} (%)' for o in others])
+    def named(label):
+        return f'{label} {INVALID_MARK}' if label in invalid else label
+
+    head = ['axis', named(base)] + [named(o) for o in others] + (
+        ['reduction (%)'] if len(others) == 1 else [f'reduction {o} (%)' for o in others])
     rows, reductions = [], {o: [] for o in others}
     for j, axis in enumerate(AXES):
         b = value(base, axis)
@@ -371,8 +378,12 @@ def format_table(reports: dict[str, dict], key: str = 'rms_tracking_error',
                          for i, (c, w) in enumerate(zip(cells, widths)))
 
     title = f'{key.replace("_", " ")} per axis'
+    notes = [f'{INVALID_MARK} {lb}: {"; ".join(r)}' for lb, r in invalid.items()]
+    if notes:
+        notes.append(f'{INVALID_MARK}: not a valid trial: its figures, and the reductions '
+                     'that involve it, are not results')
     return '\n'.join([title, line(head), '  '.join('-' * w for w in widths)]
-                     + [line(r) for r in rows])
+                     + [line(r) for r in rows] + notes)
 
 
 def _num(v: float) -> str:

@@ -6,6 +6,10 @@
 
 With several controllers the protocol runs once per controller (DIR/<controller>/) and
 DIR/comparison.txt holds the thesis Table 2.7-style comparison of their RMS errors.
+
+Every report.json says whether the trial is a valid measurement (``valid``,
+``invalid_reasons``: hexabio_bringup.validity); the command exits 1 when any trial is not,
+its reasons on the last line of the output.
 '''
 from __future__ import annotations
 
@@ -20,6 +24,7 @@ import uuid
 
 import numpy as np
 
+from hexabio_bringup import validity
 from hexabio_control.protocol import load_protocol, protocol_path, ProtocolError
 from hexabio_control.servo import CONTROLLERS, ServoParams
 
@@ -44,7 +49,14 @@ def _protocol(arg: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='hexabio trial', description=__doc__.split('\n')[0])
+    p = argparse.ArgumentParser(
+        prog='hexabio trial', description=__doc__.split('\n')[0],
+        epilog='Exit status: 0 when every trial is valid; 1 when any is not (it aborted, '
+               'leg_servo held, a FAULT was reported, the rig faulted, a node exited or was '
+               f'lost, real time with more than {100 * validity.LATE_FRACTION_LIMIT:g} % of '
+               "the rig's cycles late, lockstep steps or samples missing, nothing measured "
+               'in an analysed cycle: the reasons are in its report.json and on the last '
+               'line of the output); 2 for bad arguments.')
     p.add_argument('--protocol', required=True, help='protocol YAML file or shipped name')
     p.add_argument('--rig', help='rig YAML file (default: the shipped default rig)')
     p.add_argument('--specimen', help='specimen YAML file (default: the linear default)')
@@ -155,6 +167,7 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
         'servo_params': json.dumps(loaded['servo']),
         'preload_smoothing': json.dumps(args.preload_smoothing),
         'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout,
+        'settle_time': args.settle,
         'project_revision': project_revision(),
         'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'),
     }
@@ -184,21 +197,29 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
                                 _progress(args.quiet))
     if not args.quiet:
         print(file=sys.stderr)
+    stats.setdefault('clock', metadata['clock'])
     report = make_report(bag, out, protocol, rig)
     report['run'] = stats
+    validity.mark(report, validity.trial_validity(report))
     (out / 'report.json').write_text(json.dumps(report, indent=2, default=str))
     return report
 
 
 def summary(report: dict[str, Any]) -> str:
+    """One line: valid or not, the RMS tracking errors, the real-time factor, the clock."""
     e = report['rms_tracking_error']
     run = report.get('run', {})
     if any(v is None for v in e.values()):
-        return f'no analysed samples (aborted: {run.get("aborted") or "no"})'
-    line = ', '.join(f'{a} {e[a] * (1e6 if a in "xyz" else 180 / np.pi):.3g}'
-                     f'{" um" if a in "xyz" else " deg"}' for a in e)
-    return (f'RMS tracking error: {line}; '
-            f'{run.get("realtime_factor", float("nan")):.1f}x real time')
+        figures = 'no analysed samples'
+    else:
+        figures = 'RMS tracking error: ' + ', '.join(
+            f'{a} {e[a] * (1e6 if a in "xyz" else 180 / np.pi):.3g}'
+            f'{" um" if a in "xyz" else " deg"}' for a in e)
+    factor = run.get('realtime_factor')
+    speed = f'{factor:.2f}x real time' if isinstance(factor, (int, float)) else \
+        'real time factor unknown'
+    verdict = 'valid' if report.get('valid', True) else 'INVALID'
+    return f'{verdict}: {figures}; {speed}, clock {run.get("clock", "unknown")}'
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -253,13 +274,17 @@ def main(argv: list[str] | None = None) -> int:
             except (FileExistsError, ValueError) as err:
                 print(f'hexabio trial: {err}', file=sys.stderr)
                 return 2
-            print(f'{name}: {summary(reports[name])}\n  report: {out / "report.json"}')
+            print(f'{name}: {summary(reports[name])}; report {out / "report.json"}',
+                  flush=True)
+            for reason in reports[name]['invalid_reasons']:
+                print(f'  invalid: {reason}', flush=True)
     if len(reports) > 1:
         from hexabio_bringup.report import format_table
         table = format_table(reports)
         (args.out / 'comparison.txt').write_text(table + '\n')
         print(table)
-    return 0
+    return validity.exit_status('hexabio trial', {n: r['invalid_reasons']
+                                                  for n, r in reports.items()})
 
 
 if __name__ == '__main__':
