@@ -21,7 +21,14 @@ noise, ~0.3 N and, at the COR, ~0.03 N*m, is its floor) and ``rms_load_error_tru
 (simulation ground truth) beside it; for POSITION DOFs the load itself (their target is a
 motion). The primary axis: range of motion, neutral zone and elastic-zone stiffness per
 direction, measured (sensing-frame pose, deformation coordinates of hexabio_sim.specimen)
-and true (the specimen model under ideal load control, same protocol).
+and true (the specimen model under ideal load control, same protocol). ``valid`` and
+``invalid_reasons``: hexabio_bringup.validity.load_trial_validity.
+
+Exit status (hexabio_bringup.validity): ``load-trial`` exits 1 when any trial it ran is
+invalid. ``load-trials`` and ``load-robustness`` compare the adaptive controller with the
+baselines: they mark every invalid row and exit 1 when a trial of the controller under test
+is invalid, when a trial could not run, or when a baseline's run itself failed; a
+baseline's own abort (the fixed gain on axial rotation under a follower load) is a result.
 '''
 from __future__ import annotations
 
@@ -36,10 +43,22 @@ import uuid
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
+from hexabio_bringup import validity
 from hexabio_control.joint_load import available_load_protocols, load_load_protocol
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 CONTROLLERS = ('adaptive', 'fixed', 'position')
+BASELINES = validity.BASELINE_CONTROLLERS  # expected to miss the targets, or to abort
+# the exit rule of the table commands (hexabio_bringup.validity), their --help epilog
+TABLE_EXIT_RULE = (
+    'Every invalid trial is marked *invalid* (its reasons in a footnote and in its '
+    'report.json). Exit status 1 when a trial of the controller under test (adaptive) is '
+    f"invalid, when a trial could not run, or when a baseline's ({', '.join(BASELINES)}) "
+    'run itself failed (a node, the timing, the recording); a baseline that its own control '
+    'made invalid (it aborted on a limit, leg_servo held, the rig faulted) is a result, as '
+    "the fixed gain's abort of axial rotation under a follower load is: the row is marked "
+    'and the exit status stays 0. The reasons of a failure are on the last line of the '
+    'output.')
 UNITS = ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')
 DISP_UNITS = ('m', 'm', 'm', 'rad', 'rad', 'rad')
 
@@ -309,9 +328,11 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
                                      clock=clock)
     report = joint_load_report(bag, out, run, specimen, reference=lp,
                                filter_cutoff=params.filter_cutoff, rig=rig)
+    stats.setdefault('clock', 'offline')  # the graph runner names its own
     report['controller'] = controller
     report['specimen'] = specimen.name
     report['run'] = stats
+    validity.mark(report, validity.load_trial_validity(report))
     (out / 'report.json').write_text(json.dumps(report, indent=2, default=str))
     return report
 
@@ -331,13 +352,22 @@ def summary_line(report: dict) -> str:
             f'{p["measured"]["rom"]:.4g} (true {p["true"]["rom"]:.4g}) '
             f'{DISP_UNITS[AXES.index(report["primary"])]}'
             + (f'; ABORTED: {"; ".join(report["aborts"])} (the analysed cycle was not '
-               f'reached: errors over what ran)' if not report['complete'] else ''))
+               f'reached: errors over what ran)' if not report['complete'] else '')
+            + ('; valid' if report.get('valid', True) else
+               f'; INVALID: {"; ".join(report["invalid_reasons"])}'))
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='hexabio load-trial',
                                 description='Run a joint load test (offline), write its '
-                                            'bag and report.')
+                                            'bag and report.',
+                                epilog='Exit status: 1 when any trial it ran is invalid (its '
+                                       'controller aborted or did not complete the analysed '
+                                       'cycle, leg_servo held, the rig faulted, a node failed, '
+                                       'the timing failed: hexabio_bringup.validity), baselines '
+                                       'included: each is a trial asked for; the reasons are '
+                                       'in report.json and on the last line. 2 for bad '
+                                       'arguments.')
     p.add_argument('--protocol', required=True,
                    help='load protocol YAML or shipped name: '
                         + ', '.join(available_load_protocols()))
@@ -388,12 +418,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f'hexabio load-trial: {err}', file=sys.stderr)
         return 2
     from hexabio_sim.spine import default_spine_path
+    failures = {}
     for c in controllers:
         report = run_load_trial(lp, specimen, c, args.out / c, rig=rig, mode=mode,
                                 specimen_file=args.specimen or default_spine_path(),
                                 watchdog=args.watchdog, clock=args.clock)
-        print(summary_line(report))
-    return 0
+        print(summary_line(report), flush=True)
+        failures[f'{lp.name} {c}'] = report['invalid_reasons']
+    return validity.exit_status('hexabio load-trial', failures)
 
 
 def format_table(rows: list[dict]) -> str:
@@ -403,9 +435,10 @@ def format_table(rows: list[dict]) -> str:
         f' {"prim %":>7s} {"ROM err %":>9s}'
     lines = [head, '-' * len(head)]
     for r in rows:
+        mark = f'  {validity.INVALID_MARK}' if r.get('invalid_reasons') else ''
         if 'error' in r:
             lines.append(f'{r["test"]:34s} {r["follower_load"]:8.0f} {r["controller"]:>8s} '
-                         f'FAILED: {r["error"]}')
+                         f'FAILED: {r["error"]}{mark}')
             continue
         e = r['rms_load_error']
         cells = ' '.join(f'{e[a]:11.4f}' + ('*' if r['modes'][a] == 'held' else ' ')
@@ -413,9 +446,32 @@ def format_table(rows: list[dict]) -> str:
         rom = r['rom_error_fraction']
         lines.append(f'{r["test"]:34s} {r["follower_load"]:8.0f} {r["controller"]:>8s} '
                      f'{cells}{100 * r["primary_rms_error_fraction"]:7.2f} '
-                     f'{"" if rom is None else f"{100 * rom:9.2f}"}')
+                     f'{"" if rom is None else f"{100 * rom:9.2f}"}{mark}')
     lines.append('* held DOF (partially unconstrained): its load, not an error')
+    lines += _invalid_notes(rows, lambda r: f'{r["test"]} F{r["follower_load"]:.0f} '
+                                            f'{r["controller"]}')
     return '\n'.join(lines)
+
+
+def _invalid_notes(rows: list[dict], label) -> list[str]:
+    """Footnotes of a table's invalid rows: each row's reasons, then the rule."""
+    notes = [f'{validity.INVALID_MARK} {label(r)}: {"; ".join(r["invalid_reasons"])}'
+             for r in rows if r.get('invalid_reasons')]
+    if notes:
+        notes.append(f'{validity.INVALID_MARK}: not a valid trial (its figures are not a '
+                     f'result); a baseline\'s ({", ".join(BASELINES)}) own abort is a '
+                     'reported result')
+    return notes
+
+
+def _table_row_verdict(r: dict, report: dict | None) -> list[str]:
+    """Set a table row's valid / invalid_reasons (from its report, or its error when it
+    could not run); returns the reasons it fails its table command for."""
+    if report is None:
+        validity.mark(r, [r['error']])
+        return [r['error']]
+    validity.mark(r, report['invalid_reasons'])
+    return validity.load_table_failures(report, r['controller'] in BASELINES)
 
 
 def table_main(argv: list[str] | None = None) -> int:
@@ -424,7 +480,8 @@ def table_main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog='hexabio load-trials',
                                 description='Table 4.3: the six unconstrained tests, with '
-                                            'and without a follower load (offline).')
+                                            'and without a follower load (offline).',
+                                epilog=TABLE_EXIT_RULE)
     p.add_argument('--out', required=True, type=Path)
     p.add_argument('--specimen')
     p.add_argument('--controller', default='adaptive,fixed,position')
@@ -433,7 +490,7 @@ def table_main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     rig = default_rig()
     specimen = _specimen(rig, args.specimen)
-    rows = []
+    rows, failures = [], {}
     for name in comma_list(args.tests):
         for F in (float(v) for v in comma_list(args.follower_load)):
             lp = load_load_protocol(name, F)
@@ -441,14 +498,16 @@ def table_main(argv: list[str] | None = None) -> int:
                 continue                   # more of the same axial load: skipped
             for c in comma_list(args.controller):
                 out = args.out / f'{lp.name}_F{F:.0f}' / c
+                report = None
                 try:  # one trial that cannot run must not cost the table
-                    r = run_load_trial(lp, specimen, c, out, rig=rig)
+                    r = report = run_load_trial(lp, specimen, c, out, rig=rig)
                 except (ValueError, RuntimeError) as err:
                     r = {'error': f'{type(err).__name__}: {err}'}
                 else:
                     if not r['complete']:
                         r = {'error': 'aborted: ' + '; '.join(r['aborts'])}
                 r.update(test=lp.name, follower_load=F, controller=c)
+                failures[f'{lp.name} F{F:.0f} {c}'] = _table_row_verdict(r, report)
                 rows.append(r)
                 print(format_table([r]).splitlines()[2], flush=True)
     text = format_table(rows)
@@ -458,9 +517,10 @@ def table_main(argv: list[str] | None = None) -> int:
         [{k: r.get(k) for k in ('test', 'follower_load', 'controller', 'rms_load_error',
                                 'rms_load_error_raw', 'rms_load_error_true',
                                 'primary_rms_error_fraction', 'rom_error_fraction',
-                                'primary_axis', 'modes', 'error')} for r in rows], indent=2))
+                                'primary_axis', 'modes', 'error', 'valid',
+                                'invalid_reasons')} for r in rows], indent=2))
     print(text)
-    return 0
+    return validity.exit_status('hexabio load-trials', failures)
 
 
 def robustness_main(argv: list[str] | None = None) -> int:
@@ -474,7 +534,8 @@ def robustness_main(argv: list[str] | None = None) -> int:
     import yaml
 
     p = argparse.ArgumentParser(prog='hexabio load-robustness', description=robustness_main
-                                .__doc__.split('\n\n')[0].replace('\n', ' '))
+                                .__doc__.split('\n\n')[0].replace('\n', ' '),
+                                epilog=TABLE_EXIT_RULE)
     p.add_argument('--out', required=True, type=Path)
     p.add_argument('--protocol', default='flexion_ry_7p5Nm')
     p.add_argument('--n', type=int, default=8, help='random specimens (default 8)')
@@ -487,7 +548,7 @@ def robustness_main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(args.seed)
     lp = load_load_protocol(args.protocol, args.follower_load)
     off = [a for k, a in enumerate(AXES) if k != lp.primary]
-    rows = []
+    rows, failures = [], {}
     for n in range(args.n):
         doc = random_spine_dict(base, rng, name=f'random-{args.seed}-{n}')
         d = args.out / doc['name']
@@ -497,6 +558,7 @@ def robustness_main(argv: list[str] | None = None) -> int:
             specimen = specimen_from_dict(rig, doc, str(d / 'specimen.yaml'))
             row = {'specimen': doc['name'], 'controller': c, 'description': doc['description']}
             r = run_load_trial(lp, specimen, c, d / c, rig=rig)
+            failures[f'{doc["name"]} {c}'] = _table_row_verdict(row, r)
             if not r['complete']:
                 row['error'] = 'aborted: ' + '; '.join(r['aborts'])
             else:
@@ -507,12 +569,13 @@ def robustness_main(argv: list[str] | None = None) -> int:
                            off_axis_moment=max(e[a] for a in off if a not in 'xyz'))
             rows.append(row)
             print(_robust_line(row), flush=True)
-    lines = [_robust_line(r) for r in rows] + robustness_summary(rows)
+    lines = [_robust_line(r) for r in rows] + robustness_summary(rows) + _invalid_notes(
+        rows, lambda r: f'{r["specimen"]} {r["controller"]}')
     text = '\n'.join(lines)
     (args.out / 'robustness.txt').write_text(text + '\n')
     (args.out / 'robustness.json').write_text(json.dumps(rows, indent=2))
     print(text)
-    return 0
+    return validity.exit_status('hexabio load-robustness', failures)
 
 
 # the issue's off-axis targets, N and N*m: a trial's off-axis score is the larger of its
@@ -533,7 +596,8 @@ def robustness_summary(rows: list[dict]) -> list[str]:
     out = []
     for c, rs in by.items():
         done = [r for r in rs.values() if 'error' not in r]
-        meets = sum(off_axis_score(r) <= 1 and r['primary_percent'] <= 2 for r in done)
+        meets = sum(off_axis_score(r) <= 1 and r['primary_percent'] <= 2
+                    for r in done if r.get('valid', True))
         out.append(f'{c}: completed {len(done)}/{len(rs)}, meets the off-axis (0.5 N, '
                    f'0.03 N*m) and primary (2 %) targets on {meets}')
     if 'adaptive' in by and 'fixed' in by:
@@ -547,8 +611,9 @@ def robustness_summary(rows: list[dict]) -> list[str]:
 
 
 def _robust_line(r: dict) -> str:
+    mark = f'  {validity.INVALID_MARK}' if r.get('invalid_reasons') else ''
     if 'error' in r:
-        return f'{r["specimen"]:18s} {r["controller"]:>8s} FAILED: {r["error"]}'
+        return f'{r["specimen"]:18s} {r["controller"]:>8s} FAILED: {r["error"]}{mark}'
     return (f'{r["specimen"]:18s} {r["controller"]:>8s} off-axis max {r["off_axis_force"]:.3f}'
             f' N {r["off_axis_moment"]:.4f} N*m (score {off_axis_score(r):.2f}), primary '
-            f'{r["primary_percent"]:.2f} %, ROM error {r["rom_error_percent"]:.2f} %')
+            f'{r["primary_percent"]:.2f} %, ROM error {r["rom_error_percent"]:.2f} %{mark}')
