@@ -12,6 +12,10 @@ every servo gain set, then writes DIR/table35.json and DIR/table35.txt:
 The default gain sets: the shipped servo (decoupled, 25 Hz crossover) and the same loop at
 50 Hz (kp and ki scaled, the integral corner kept at 3 Hz), the gain the thesis says active
 preload permits. Every number in the output is computed from the trials' bags.
+
+Both modes are under test, so every trial must be valid (hexabio_bringup.validity): an
+invalid one is marked in the table and the command exits 1, its reasons on the last line.
+A limit cycle is a result, not a reason.
 '''
 from __future__ import annotations
 
@@ -21,6 +25,7 @@ import math
 import sys
 from pathlib import Path
 
+from hexabio_bringup import validity
 from hexabio_bringup.report import AXES
 
 PROTOCOLS = ('shear_x_1mm', 'shear_y_1mm', 'compression_z_0p4mm', 'bending_x_6deg',
@@ -32,8 +37,13 @@ GAINS = {  # name -> --servo-param values
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='hexabio preload-trials',
-                                description=__doc__.split('\n')[0])
+    p = argparse.ArgumentParser(
+        prog='hexabio preload-trials', description=__doc__.split('\n')[0],
+        epilog='Exit status: 1 when any trial is invalid (hexabio trial\'s rule: it aborted, '
+               'leg_servo held, the rig faulted ...; dead mass and active preload are both '
+               'under test), after the whole table is written with the invalid trials marked '
+               '*invalid*; the reasons on the last line. A limit cycle on the backlash is a '
+               'result. 2 for bad arguments.')
     p.add_argument('--out', required=True, type=Path, help='output directory')
     p.add_argument('--protocols', default=','.join(PROTOCOLS),
                    help='comma-separated protocol names or files (default: the six of '
@@ -70,12 +80,14 @@ def summarise(reports: dict[str, dict], analysed: list[str], limit_cycle: float)
         run = rep.get('run', {})
         crossings = run.get('backlash_crossings_per_leg', [])
         per_s = max(crossings, default=0) / max(run.get('sim_time', 0.0), 1e-9)
+        reasons = validity.reasons_of(rep)
         out['modes'][mode] = {
             'rms_tracking_error': rep['rms_tracking_error'],
             'rms_tracking_error_true': rep.get('rms_tracking_error_true'),
             'backlash_crossings_per_leg': crossings,
             'limit_cycle': per_s > limit_cycle,
             'servo_holds': run.get('servo_holds'),
+            'valid': not reasons, 'invalid_reasons': reasons,
         }
     base, last = modes[0], modes[-1]
     e0, e1 = reports[base]['rms_tracking_error'], reports[last]['rms_tracking_error']
@@ -101,10 +113,16 @@ def format_summary(table: dict) -> str:
         head = ['protocol', 'mode'] + [f'{a} ({scale[a][1]})' for a in AXES] + \
             ['max crossings/leg']
         rows = []
+        notes = []
         for name, res in protocols.items():
             for mode, m in res['modes'].items():
                 e = m['rms_tracking_error']
-                rows.append([name, mode] + [
+                label = mode
+                if m.get('invalid_reasons'):
+                    label = f'{mode} {validity.INVALID_MARK}'
+                    notes.append(f'{validity.INVALID_MARK} {name} {mode}: '
+                                 + '; '.join(m['invalid_reasons']))
+                rows.append([name, label] + [
                     '-' if e[a] is None else f'{e[a] * scale[a][0]:.4g}' for a in AXES] +
                     [str(max(m['backlash_crossings_per_leg'], default=0))
                      + (' (limit cycle)' if m['limit_cycle'] else '')])
@@ -113,6 +131,9 @@ def format_summary(table: dict) -> str:
         widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
         for r in [head] + rows:
             lines.append('  '.join(c.ljust(w) for c, w in zip(r, widths)))
+        if notes:
+            lines += notes + [f'{validity.INVALID_MARK}: not a valid trial: its figures, and '
+                              'the comparison with it, are not results']
         lines.append('')
     return '\n'.join(lines)
 
@@ -138,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         for p in trial.comma_list(args.protocols):
             out = args.out / g / Path(p).stem
             code = trial.main(_trial_args(args, p, GAINS[g], out))
-            if code:
+            if code not in (0, 1):  # 1: a trial is invalid, marked in the table
                 return code
             reports = {m: json.loads((out / f'{args.controller}-{m}' / 'report.json')
                                      .read_text()) for m in modes} if len(modes) > 1 else \
@@ -155,7 +176,9 @@ def main(argv: list[str] | None = None) -> int:
     text = format_summary(table)
     (args.out / 'table35.txt').write_text(text + '\n')
     print(text)
-    return 0
+    return validity.exit_status('hexabio preload-trials', {
+        f'{g} {name} {mode}': m['invalid_reasons'] for g, protocols in table['gains'].items()
+        for name, res in protocols.items() for mode, m in res['modes'].items()})
 
 
 if __name__ == '__main__':
