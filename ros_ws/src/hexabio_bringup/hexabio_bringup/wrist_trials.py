@@ -17,6 +17,11 @@ subjects hammering (C3D and CSV), 8 cadavers (CT landmarks, static capture in th
 4. results: Table 5.2 (RMS angle errors over time, repetitions and specimens), the 6-DOF
    load response at the wrist COR (Fig 5.8), carpal-to-wrist rotation ratios with R^2
    (Figs 5.9, 5.10) and the figures, in OUT/report.json, OUT/table52.txt and PNGs.
+
+Every replay is a trial of the study, so every one must be valid (hexabio_bringup.validity,
+the rule of ``hexabio trial``): an invalid one is marked in Table 5.2, listed in
+report.json's ``invalid_trials``, leaves the target unmet, and the command exits 1 with its
+reasons on the last line.
 '''
 from __future__ import annotations
 
@@ -32,6 +37,7 @@ import numpy as np
 from scipy.stats import linregress
 import yaml
 
+from hexabio_bringup import validity
 from hexabio_bringup.bag import read_series
 from hexabio_bringup.report import _json_ready, _since, _trial_start, EVENTS, MEASURED, NS, \
     SETPOINT, TRUE
@@ -284,7 +290,9 @@ def run_trial(cad: Cadaver, motion: str, command, out: Path, offline: bool = Tru
                            series, t0, study)
     result['tracking_rms'] = report['rms_tracking_error']
     result['run'] = {k: report['run'].get(k) for k in ('sim_time', 'wall_time',
-                                                       'realtime_factor', 'servo_holds')}
+                                                       'realtime_factor', 'servo_holds',
+                                                       'clock')}
+    validity.mark(result, report['invalid_reasons'])
     (out / 'wrist.json').write_text(json.dumps(_json_ready(result), indent=1))
     return result
 
@@ -426,10 +434,11 @@ def table52(results: dict[str, list[dict]]) -> dict:
     for motion, rows in results.items():
         per_spec = np.array([r['rms_error_deg'] for r in rows])
         per_rep = np.array([r['rms_error_per_repetition_deg'] for r in rows])  # (S, R, 3)
+        invalid = [r['specimen'] for r in rows if r.get('invalid_reasons')]
         for i in moved[motion]:
             a = anatomy.WRIST_ANGLES[i]
             out[f'{motion}/{a}'] = {
-                'specimens': len(rows),
+                'specimens': len(rows), 'invalid_specimens': invalid,
                 'mean': float(per_spec[:, i].mean()),
                 'sd_over_specimens': float(per_spec[:, i].std(ddof=1)) if len(rows) > 1
                 else 0.0,
@@ -444,10 +453,18 @@ def format_table52(t: dict) -> str:
     lines = ['Table 5.2: RMS error between command and measured wrist angle (deg)',
              f'{"motion/angle":18s} {"mean":>6s} {"SD spec":>8s} {"max":>6s} '
              f'{"SD reps":>8s}  per repetition']
+    notes = {}
     for k, v in t.items():
         reps = ' '.join(f'{x:.3f}' for x in v['per_repetition_mean'])
+        invalid = v.get('invalid_specimens') or []
         lines.append(f'{k:18s} {v["mean"]:6.3f} {v["sd_over_specimens"]:8.3f} '
-                     f'{v["max"]:6.3f} {v["sd_over_repetitions"]:8.3f}  {reps}')
+                     f'{v["max"]:6.3f} {v["sd_over_repetitions"]:8.3f}  {reps}'
+                     + (f'  {validity.INVALID_MARK}' if invalid else ''))
+        if invalid:
+            notes[k.split('/')[0]] = invalid
+    lines += [f'{validity.INVALID_MARK} {motion}: invalid trials of {", ".join(names)} '
+              '(their reasons in report.json): the row is not a result'
+              for motion, names in notes.items()]
     return '\n'.join(lines)
 
 
@@ -504,12 +521,16 @@ def run_study(root: Path, out: Path, specimens: list[str] | None = None,
                                                  motion), study=study,
                                              extra_args=extra_args))
     t52 = table52(results)
+    invalid = [{'specimen': r['specimen'], 'motion': r['motion'],
+                'invalid_reasons': r['invalid_reasons']}
+               for rows in results.values() for r in rows if r.get('invalid_reasons')]
     report = {'data': str(root), 'mode': 'offline' if offline else 'graph',
               'specimens': names, 'motions': list(motions), 'params': asdict(study),
               'invivo': avg.summary(), 'helical_wander_invivo': wander_summary(vivo['wander']),
               'helical_wander': vivo['wander'], 'table52': t52,
-              'targets': {'rms_error_deg_max': 1.0,
-                          'met': all(v['max'] <= 1.0 for v in t52.values())},
+              'valid': not invalid, 'invalid_trials': invalid,
+              'targets': {'rms_error_deg_max': 1.0,  # met by valid trials only
+                          'met': not invalid and all(v['max'] <= 1.0 for v in t52.values())},
               'carpal': {m: carpal_summary(r) for m, r in results.items()},
               'wall_time': time.monotonic() - wall0}
     if 'hammering' in results:
@@ -548,7 +569,13 @@ def data_main(argv: list[str] | None = None) -> int:
 
 
 def study_main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog='hexabio wrist-study', description=__doc__.split('\n')[0])
+    p = argparse.ArgumentParser(
+        prog='hexabio wrist-study', description=__doc__.split('\n')[0],
+        epilog='Exit status: 1 when any replay is invalid (hexabio trial\'s rule: it aborted, '
+               'leg_servo held, the rig faulted, a node failed, the timing failed ...): every '
+               'replay is a trial of the study; the invalid ones are marked in Table 5.2, '
+               'their reasons in report.json and on the last line. 2 for bad arguments or '
+               'data.')
     p.add_argument('data', type=Path, help='data set (hexabio wrist-data)')
     p.add_argument('--out', type=Path, required=True)
     p.add_argument('--specimens', help='comma-separated names (default: all)')
@@ -589,4 +616,6 @@ def study_main(argv: list[str] | None = None) -> int:
               f'distance from the best fixed centre; fixed-centre residual '
               f'{w["fixed_centre_residual_rms"]["mean_mm"]:.2f} mm RMS')
     print(f'report: {args.out / "report.json"}')
-    return 0
+    return validity.exit_status('hexabio wrist-study', {
+        f'{t["specimen"]} {t["motion"]}': t['invalid_reasons']
+        for t in report['invalid_trials']})
