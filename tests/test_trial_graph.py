@@ -116,7 +116,8 @@ def test_killing_leg_servo_mid_trial_holds_the_rig_and_the_bag_reads_back(tmp_pa
     assert sorted(seqs) == list(range(min(seqs), max(seqs) + 1)) and len(seqs) > 1000
     # the rig held from the stale fault to the end, and braked legs do not move: the last
     # 0.5 s of the bag (every sample: the recorder loses none)
-    assert all(m.status == LegStates.STATUS_HOLDING for m in states[-500:])
+    assert all(m.status == LegStates.STATUS_HOLDING for m in states[-500:]), sorted(
+        {m.status for m in states[-500:]})
     lengths = np.array([m.actuator_length for m in states[-500:]])
     assert np.ptp(lengths, axis=0).max() < 1e-7
     from mcap.reader import make_reader

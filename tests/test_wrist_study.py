@@ -9,7 +9,7 @@ import pytest
 
 from helpers.processes import run
 from hexabio_bringup import wrist_trials as wt
-from hexabio_bringup.compare import report_differences
+from hexabio_bringup.compare import report_differences, RUN_KEYS
 from hexabio_kinematics import default_rig
 from hexabio_kinematics.mocap import read_c3d
 from hexabio_sim import wrist_data as wd
@@ -89,7 +89,9 @@ def test_graph_replay(install_dir, data_set, tmp_path):
         results[mode] = wt.run_trial(cad, 'hammering', cmd, tmp_path / mode,
                                      offline=mode == 'offline', study=study)
         reports[mode] = json.loads((tmp_path / mode / 'trial' / 'report.json').read_text())
-    differences = report_differences(reports['offline'], reports['graph'], 1e-9)
+    # the same files, written to each run's own directory
+    differences = report_differences(reports['offline'], reports['graph'], 1e-9,
+                                     RUN_KEYS + ('source',))
     assert not differences, differences[:10]
     assert reports['graph']['events']['by_event'].get('EVENT_TRIAL_END') == 1
     np.testing.assert_allclose(results['graph']['rms_error_deg'],

@@ -42,20 +42,25 @@ def stale_state_limit(params: ServoParams, safety: float = 2.0) -> float:
 
 
 class OscillationGuard:
-    """Trips when the platform's pose error (setpoint - measured, translation m and rotation
-    rad, each scaled by the servo's pose-error limit) has peaks that grow by ``growth`` or
+    """Trips when the oscillating part of the platform's pose error grows: the error
+    (setpoint - measured, translation m and rotation rad, each scaled by the servo's
+    pose-error limit) less its ``cutoff`` Hz low-pass, whose peaks grow by ``growth`` or
     more in ``windows`` consecutive windows of ``window`` s, the last above ``floor`` (a
-    fraction of the limit): a loop going unstable, caught before the limit."""
+    fraction of the limit). A loop going unstable rings near its crossover (tens of Hz)
+    and is caught long before the limit; a loop that only lags a motion of a few Hz has a
+    smooth error, which the low-pass takes out."""
 
-    def __init__(self, params: ServoParams, window: float = 0.02, growth: float = 1.5,
-                 windows: int = 3, floor: float = 0.05):
+    def __init__(self, params: ServoParams, window: float = 0.02, growth: float = 1.25,
+                 windows: int = 3, floor: float = 0.05, cutoff: float = 5.0):
         self.scale = 1.0 / np.array([params.max_pose_error[0]] * 3
                                     + [params.max_pose_error[1]] * 3)
         self.n = max(int(round(window * params.rate)), 1)
+        self.alpha = 1.0 - math.exp(-2 * math.pi * cutoff / params.rate)
         self.growth, self.windows, self.floor = growth, windows, floor
         self.reset()
 
     def reset(self) -> None:
+        self._smooth = None
         self._peak = 0.0
         self._count = 0
         self._last_peak = None
@@ -66,8 +71,11 @@ class OscillationGuard:
         """'' or why the loop is oscillating (then it stays tripped until reset())."""
         if self.tripped or T_setpoint is None or T_measured is None:
             return self.tripped
-        e = float(np.abs(pose_error(T_setpoint, T_measured) * self.scale).max())
-        self._peak = max(self._peak, e)
+        e = pose_error(T_setpoint, T_measured) * self.scale
+        if self._smooth is None:
+            self._smooth = e
+        self._smooth = self._smooth + self.alpha * (e - self._smooth)
+        self._peak = max(self._peak, float(np.abs(e - self._smooth).max()))
         self._count += 1
         if self._count < self.n:
             return ''
@@ -78,8 +86,8 @@ class OscillationGuard:
         else:
             self._grown = 0
         if self._grown >= self.windows and peak > self.floor:
-            self.tripped = (f'oscillation: pose error grew {self.windows} windows running '
-                            f'to {peak:.0%} of the hold limit')
+            self.tripped = (f'oscillation: the pose error rang up {self.windows} windows '
+                            f'running to {peak:.0%} of the hold limit')
         return self.tripped
 
 

@@ -46,7 +46,8 @@ from hexabio_kinematics.nodes.wire import (LegCommandsView, legs_state_bytes, po
                                            stamp_ns, stamp_pair, WireError, wrench_bytes)
 from hexabio_sim.faults import FaultInjection
 from hexabio_sim.hardware import LegCommand, STATUS_FAULT
-from hexabio_sim.params import load_sim_params, with_dead_mass, with_watchdog
+from hexabio_sim.params import (load_sim_params, with_dead_mass, with_specimen_load_limits,
+                                with_watchdog)
 from hexabio_sim.sim_rig import SimRig
 from hexabio_sim.specimen import load_specimen
 from hexabio_sim.warmup import prime
@@ -101,6 +102,9 @@ class SimRigNode(Node):
                            'stale-command watchdog, s; 0 = the sim parameter file\'s')
         dead_mass = declare(self, 'dead_mass', 0.0,
                             'kg added at the platform origin (dead-mass preload)')
+        load_limits = declare(self, 'specimen_load_limits', [0.0] * 6,
+                              'interlock: |fx| |fy| |fz| N, |mx| |my| |mz| N*m at the COR '
+                              'beyond which the legs brake; all 0 = the sim parameter file\'s')
         external = declare(self, 'external_wrench', [0.0] * 6,
                            'constant wrench on the specimen at the COR, N and N*m')
         self.rig = load_rig(rig_file) if rig_file else default_rig()
@@ -109,6 +113,8 @@ class SimRigNode(Node):
             params = with_watchdog(params, watchdog)  # raises naming a bad value
         if dead_mass:
             params = with_dead_mass(params, dead_mass)
+        if any(load_limits):
+            params = with_specimen_load_limits(params, load_limits)  # raises naming a bad one
         specimen = load_specimen(self.rig, specimen_file or None)
         prime(self.rig, params, specimen)  # kernels loaded before the loop starts
         self.core = SimRig(self.rig, params, specimen)

@@ -1,0 +1,119 @@
+"""Real time (``--clock realtime``, as a hardware rig runs) on a host that misses deadlines:
+the specimen is never loaded beyond the rig's limit by more than one cycle's change, the
+platform never strays beyond the servo's hold threshold, and the trial's exit code and
+report say what happened (issue #13, part 3).
+
+The graph is starved on purpose: a CPU hog beside it and sim_rig's own fault injection
+(state stalls of 20-100 ms on a few cycles in a thousand, dropped commands). Whatever the
+host does, every stall is ridden through or ends in a named hold.
+"""
+import json
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+import hexabio_kinematics as hk
+from hexabio_bringup.bag import read_series
+from hexabio_control.servo import ServoParams
+from hexabio_kinematics.nodes.common import TOPICS
+
+from helpers.processes import REPO, run
+
+PROTOCOL = """\
+name: realtime_sine
+start_pose: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+move_time: 0.5
+preconditioning_cycles: 1
+phases:
+  - name: sine
+    pause_before: 0.2
+    pause_after: 0.2
+    cycles: 3
+    axes:
+      x: {waveform: sine, amplitude: 0.001, frequency: 1.0}
+"""
+DEFAULT_LIMITS = np.array([2000.0, 2000.0, 25000.0, 100.0, 100.0, 100.0])
+
+
+@pytest.fixture
+def protocol(tmp_path):
+    path = tmp_path / 'realtime_sine.yaml'
+    path.write_text(PROTOCOL)
+    return path
+
+
+def _trial(tmp_path, protocol, *args):
+    out = tmp_path / 'trial'
+    r = run('hexabio', 'trial', '--protocol', protocol, '--clock', 'realtime',
+            '--controller', 'decoupled', '--quiet', '--out', out, *args, timeout=300)
+    assert r.returncode in (0, 1), r.stderr[-3000:]
+    report = json.loads((out / 'report.json').read_text())
+    return r, report, out
+
+
+def _check_safe_and_truthful(r, report, out, limits) -> dict:
+    """The safety and the report's truth, whatever the host did; returns figures."""
+    s = read_series(out / 'bag', [TOPICS['specimen_wrench'], TOPICS['faults']])
+    w = s[TOPICS['specimen_wrench']]['wrench']  # the specimen's wrench at the COR
+    assert len(w) > 100
+    step = np.abs(np.diff(w, axis=0)).max(axis=0)  # the largest change in one cycle
+    peak = np.abs(w).max(axis=0)
+    assert (peak <= limits + step).all(), (peak, limits, step)
+    limit_t, limit_r = ServoParams().max_pose_error
+    one_cycle = ServoParams().max_velocity * 1e-3  # a leg's motion in one cycle, m
+    lever = 0.5  # m: the COR's lever arm from the platform, generously
+    for a, v in report['peak_tracking_error_true'].items():
+        bound = (limit_t + lever * limit_r if a in 'xyz' else limit_r) + one_cycle * 10
+        assert v is not None and v <= bound, (a, v, bound)
+    holds = [f for f in report['faults']['list']
+             if f['severity'] == 'SEVERITY_FAULT' or f['message'].startswith('holding')]
+    stale = [f for f in report['faults']['list'] if 'stale' in f['message']]
+    if r.returncode == 0:
+        assert report['valid'] and not report['invalid_reasons']
+        assert not [f for f in report['faults']['list'] if f['severity'] == 'SEVERITY_FAULT']
+    else:
+        assert not report['valid'] and report['invalid_reasons']
+        last = r.stderr.strip().splitlines()[-1]
+        assert 'invalid' in last, last
+    diag = report['run']['diagnostics']['sim_rig']
+    return {'late_fraction': float(diag['late_fraction']), 'holds': len(holds),
+            'stale': len(stale), 'stalls': int(diag['injected_stalls']),
+            'drops': int(diag['injected_drops']), 'valid': report['valid'],
+            'reasons': report['invalid_reasons'], 'peak_load': peak.tolist()}
+
+
+def test_the_interlock_brakes_the_legs_at_the_specimen_load_limit(tmp_path, install_dir,
+                                                                   protocol):
+    # 1 mm of x shear on the ~1000 N/mm linear specimen would load it ~1 kN: 300 N stops it
+    limits = DEFAULT_LIMITS.copy()
+    limits[0] = 300.0
+    r, report, out = _trial(tmp_path, protocol, '--load-limits', *limits)
+    figures = _check_safe_and_truthful(r, report, out, limits)
+    assert r.returncode == 1
+    tripped = [f['message'] for f in report['faults']['list'] if '(interlock)' in f['message']]
+    if tripped:  # it names the axis, value and limit
+        assert 'fx' in tripped[0] and '300 N' in tripped[0], tripped
+        assert any('interlock' in why for why in report['invalid_reasons'])
+    else:  # the loop held for another named reason before the load got there
+        assert figures['peak_load'][0] < limits[0], figures
+        warnings.warn(f'interlock not reached: the trial held first ({figures["reasons"]})')
+
+
+def test_a_starved_graph_holds_safely_and_says_so(tmp_path, install_dir, protocol):
+    hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'], cwd=REPO)
+    try:
+        r, report, out = _trial(tmp_path, protocol, '--fault-stalls', '0.003',
+                                '--fault-drops', '0.01', '--fault-seed', '3')
+    finally:
+        hog.kill()
+        hog.wait()
+    figures = _check_safe_and_truthful(r, report, out, DEFAULT_LIMITS)
+    assert figures['stalls'] > 0 or figures['reasons'], figures  # faults were injected
+    if figures['stalls']:
+        # a 20-100 ms stall outlasts the rig's 20 ms watchdog: ridden through only if the
+        # watchdog held and a fresh command released it; either way it is named
+        assert r.returncode == 1 and any('stale' in why for why in figures['reasons']), figures
+    warnings.warn(f'starved real-time graph: {figures}')
