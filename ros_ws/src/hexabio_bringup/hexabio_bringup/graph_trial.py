@@ -303,7 +303,9 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
                           specimen_file=args.specimen or '', controller=controller,
                           record_to=str(bag), metadata=metadata,
                           active_preload=args.preload_mode == 'active', clock=args.clock)
-    rig_parameters = {'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout}
+    rig_parameters = {'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout,
+                      'specimen_load_limits': [float(v) for v in
+                                               loaded['sim_params'].limits.specimen_load]}
     if args.preload_mode == 'dead_mass':
         rig_parameters['dead_mass'] = float(args.dead_mass)
     if args.external_load:
