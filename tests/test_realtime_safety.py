@@ -17,6 +17,7 @@ import pytest
 
 import hexabio_kinematics as hk
 from hexabio_bringup.bag import read_series
+from hexabio_bringup.report import cor_offsets, interpolate_command, wrap_angles
 from hexabio_control.servo import ServoParams
 from hexabio_kinematics.nodes.common import TOPICS
 
@@ -56,18 +57,25 @@ def _trial(tmp_path, protocol, *args):
 
 def _check_safe_and_truthful(r, report, out, limits) -> dict:
     """The safety and the report's truth, whatever the host did; returns figures."""
-    s = read_series(out / 'bag', [TOPICS['specimen_wrench'], TOPICS['faults']])
+    s = read_series(out / 'bag', [TOPICS['specimen_wrench'], TOPICS['setpoint_pose'],
+                                  TOPICS['sim_specimen_pose_true']])
     w = s[TOPICS['specimen_wrench']]['wrench']  # the specimen's wrench at the COR
     assert len(w) > 100
     step = np.abs(np.diff(w, axis=0)).max(axis=0)  # the largest change in one cycle
     peak = np.abs(w).max(axis=0)
     assert (peak <= limits + step).all(), (peak, limits, step)
+    # the true COR pose against the command, over the whole trial (holds included)
+    rig = hk.default_rig()
+    sp, true = s[TOPICS['setpoint_pose']], s[TOPICS['sim_specimen_pose_true']]
+    q_cmd = cor_offsets(rig, sp['xyzrpy'], 'platform')
+    q_true = cor_offsets(rig, true['xyzrpy'], 'cor')
+    q_at, inside = interpolate_command(sp['stamp_ns'] * 1e-9, q_cmd, true['stamp_ns'] * 1e-9)
+    excursion = np.abs(wrap_angles(q_true[inside] - q_at[inside])).max(axis=0)
     limit_t, limit_r = ServoParams().max_pose_error
     one_cycle = ServoParams().max_velocity * 1e-3  # a leg's motion in one cycle, m
     lever = 0.5  # m: the COR's lever arm from the platform, generously
-    for a, v in report['peak_tracking_error_true'].items():
-        bound = (limit_t + lever * limit_r if a in 'xyz' else limit_r) + one_cycle * 10
-        assert v is not None and v <= bound, (a, v, bound)
+    bound = np.r_[[limit_t + lever * limit_r + one_cycle] * 3, [limit_r] * 3]
+    assert (excursion <= bound).all(), (excursion, bound)
     holds = [f for f in report['faults']['list']
              if f['severity'] == 'SEVERITY_FAULT' or f['message'].startswith('holding')]
     stale = [f for f in report['faults']['list'] if 'stale' in f['message']]
@@ -82,20 +90,21 @@ def _check_safe_and_truthful(r, report, out, limits) -> dict:
     return {'late_fraction': float(diag['late_fraction']), 'holds': len(holds),
             'stale': len(stale), 'stalls': int(diag['injected_stalls']),
             'drops': int(diag['injected_drops']), 'valid': report['valid'],
-            'reasons': report['invalid_reasons'], 'peak_load': peak.tolist()}
+            'reasons': report['invalid_reasons'], 'peak_load': peak.tolist(),
+            'excursion': excursion.tolist()}
 
 
 def test_the_interlock_brakes_the_legs_at_the_specimen_load_limit(tmp_path, install_dir,
                                                                    protocol):
-    # 1 mm of x shear on the ~1000 N/mm linear specimen would load it ~1 kN: 300 N stops it
+    # 1 mm of x shear loads the linear default specimen to ~125 N: 60 N stops it half-way
     limits = DEFAULT_LIMITS.copy()
-    limits[0] = 300.0
+    limits[0] = 60.0
     r, report, out = _trial(tmp_path, protocol, '--load-limits', *limits)
     figures = _check_safe_and_truthful(r, report, out, limits)
     assert r.returncode == 1
     tripped = [f['message'] for f in report['faults']['list'] if '(interlock)' in f['message']]
     if tripped:  # it names the axis, value and limit
-        assert 'fx' in tripped[0] and '300 N' in tripped[0], tripped
+        assert 'fx' in tripped[0] and '60 N' in tripped[0], tripped
         assert any('interlock' in why for why in report['invalid_reasons'])
     else:  # the loop held for another named reason before the load got there
         assert figures['peak_load'][0] < limits[0], figures
