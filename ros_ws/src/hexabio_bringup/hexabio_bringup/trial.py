@@ -89,6 +89,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the rig's stale-command watchdog, s (default: the sim parameter "
                         "file's, 0.02); a virtual machine whose host preempts it for tens "
                         "of ms needs more for graph trials")
+    p.add_argument('--load-limits', type=float, nargs=6, metavar='L',
+                   help="the rig's specimen-protection interlock for this trial: |fx| |fy| "
+                        "|fz| N, |mx| |my| |mz| N*m at the COR (default: the sim parameter "
+                        "file's)")
+    p.add_argument('--fault-stalls', type=float, default=0.0, metavar='P',
+                   help='real time, fault injection: probability per cycle that the rig\'s '
+                        'state stalls 20-100 ms on its way to the loop (sim_rig)')
+    p.add_argument('--fault-drops', type=float, default=0.0, metavar='P',
+                   help='real time, fault injection: probability that a command is dropped')
+    p.add_argument('--fault-seed', type=int, default=0, help='seed of the injected faults')
     p.add_argument('--servo-param', action='append', default=[], metavar='KEY=VALUE',
                    help='a leg servo gain or limit (hexabio_control.servo.ServoParams), '
                         'e.g. kp=314.16; repeatable')
@@ -124,13 +134,16 @@ def servo_overrides(items: list[str]) -> dict[str, float]:
 
 def _load(args) -> dict[str, Any]:
     import hexabio_kinematics as hk
-    from hexabio_sim.params import load_sim_params, with_watchdog
+    from hexabio_sim.params import (load_sim_params, with_specimen_load_limits,
+                                    with_watchdog)
     from hexabio_sim.specimen import load_specimen
 
     rig = hk.load_rig(args.rig) if args.rig else hk.default_rig()
     params = load_sim_params(args.sim_params)
     if args.watchdog is not None:
         params = with_watchdog(params, args.watchdog)
+    if args.load_limits is not None:
+        params = with_specimen_load_limits(params, args.load_limits)
     servo = servo_overrides(args.servo_param)
     for c in CONTROLLERS:  # the overrides must make valid parameters
         ServoParams(controller=c, **servo)
