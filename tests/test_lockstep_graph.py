@@ -9,10 +9,12 @@ nodes' pinocchio ones: a last-bit difference in the recorded poses).
 """
 import json
 import os
+import re
 from pathlib import Path
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -146,17 +148,25 @@ def test_a_node_lost_mid_trial_fails_the_trial(tmp_path, install_dir, victim):
     process = subprocess.Popen(
         [sys.executable, '-m', 'hexabio_bringup.cli', 'trial', '--protocol', 'demo',
          '--controller', 'decoupled', '--out', str(out)],
-        cwd=REPO, env=os.environ.copy(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True)
+        cwd=REPO, env=os.environ.copy(), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    chunks: list[bytes] = []
+    reader = threading.Thread(target=lambda: chunks.extend(iter(
+        lambda: os.read(process.stderr.fileno(), 4096), b'')), daemon=True)
+    reader.start()
     try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not list(out.glob('bag/*.mcap')):
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline:  # mid-trial: 3 s simulated (the progress line)
+            shown = re.findall(rb'([0-9.]+) / [0-9.]+ s simulated', b''.join(chunks))
+            if shown and float(shown[-1]) >= 3.0:
+                break
             time.sleep(0.2)
-        time.sleep(3.0)  # mid-trial
         pids = [pid for pid, cmd in _children(process.pid) if f'/{victim} ' in cmd + ' ']
         assert pids, _children(process.pid)
         os.kill(pids[0], signal.SIGKILL)
-        stdout, stderr = process.communicate(timeout=180)
+        stdout = process.stdout.read().decode()
+        process.wait(timeout=180)
+        reader.join(10)
+        stderr = b''.join(chunks).decode(errors='replace')
     finally:
         if process.poll() is None:
             process.kill()

@@ -173,9 +173,12 @@ class TrialRunner(Node):
                 return
             written = self.recorder_status.get('topics', {})
             est = self.diagnostics.get('sensing_frame_estimator', {})
+            servo = self.diagnostics.get('leg_servo', {})  # counters that saw the last step
+            servo_done = (int(servo.get('commands_sent', 0)) >= n or self.graph is None
+                          or not self.graph.alive().get('leg_servo', False))
             estimated = int(est.get('estimates', 0))
             done = estimated if estimated + int(est.get('fk_failures', 0)) >= n else -1
-            if (all(written.get(TOPICS[t], 0) >= n for t in per_step)
+            if (servo_done and all(written.get(TOPICS[t], 0) >= n for t in per_step)
                     and all(written.get(TOPICS[t], 0) >= done >= 0 for t in estimates)
                     and all(written.get(TOPICS[t], 0) >= c for t, c in due.items())):
                 return

@@ -211,9 +211,16 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
     if not args.quiet:
         print(file=sys.stderr)
     stats.setdefault('clock', metadata['clock'])
-    report = make_report(bag, out, protocol, rig)
+    try:
+        report = make_report(bag, out, protocol, rig)
+        unreadable = []
+    except Exception as err:  # noqa: BLE001 - a lost recorder leaves no readable bag
+        report = {'bag': str(bag), 'metadata': metadata, 'protocol': protocol.summary(),
+                  'rms_tracking_error': dict.fromkeys(('x', 'y', 'z', 'rx', 'ry', 'rz')),
+                  'samples_analysed': 0, 'faults': {'count': 0, 'list': []}, 'warnings': []}
+        unreadable = [f'no report: the bag cannot be read ({type(err).__name__}: {err})']
     report['run'] = stats
-    validity.mark(report, validity.trial_validity(report))
+    validity.mark(report, unreadable + validity.trial_validity(report))
     (out / 'report.json').write_text(json.dumps(report, indent=2, default=str))
     return report
 
@@ -287,6 +294,10 @@ def main(argv: list[str] | None = None) -> int:
             except (FileExistsError, ValueError) as err:
                 print(f'hexabio trial: {err}', file=sys.stderr)
                 return 2
+            except (RuntimeError, TimeoutError) as err:  # the graph did not come up
+                print(f'hexabio trial: {name}: invalid: the graph did not run the trial: '
+                      f'{err}', file=sys.stderr)
+                return 1
             print(f'{name}: {summary(reports[name])}; report {out / "report.json"}',
                   flush=True)
             for reason in reports[name]['invalid_reasons']:
