@@ -350,6 +350,11 @@ def _run(specs, make_runner, out, mode: str, progress) -> dict[str, Any]:
                 stats = runner.stream(progress)
                 time.sleep(0.3)  # the last samples reach the recorder
             stats['diagnostics'] = dict(runner.diagnostics)
+            stats['cpu_time_s'] = {'recorder': runner.recorder_status.get('cpu_time_s'),
+                                   'trial_runner': time.process_time(),
+                                   **{n: float(d['cpu_time_s'])
+                                      for n, d in runner.diagnostics.items()
+                                      if 'cpu_time_s' in d}}
             stats['faults'] = runner.faults[:50]
             stats['exit_codes'] = graph.stop()
     finally:

@@ -70,7 +70,8 @@ def topic_filter(regex: str, record_rosout: bool = False,
 
 
 def status_json(bag: Path, counts: dict[str, int], publishers: dict[str, int], dropped: int,
-                skipped: dict[str, str], state: str = 'recording') -> str:
+                skipped: dict[str, str], state: str = 'recording',
+                cpu_time: float | None = None) -> str:
     '''The status report: bag path, topics (name -> messages written), their number, the
     publishers each subscription has matched (name -> count: wait for yours before
     publishing, or the first messages may arrive before the recorder knows the publisher),
@@ -78,5 +79,5 @@ def status_json(bag: Path, counts: dict[str, int], publishers: dict[str, int], d
     return json.dumps({
         'state': state, 'bag': str(bag), 'topic_count': len(counts),
         'messages': sum(counts.values()), 'dropped': dropped, 'topics': counts,
-        'publishers': publishers, 'skipped': skipped,
+        'publishers': publishers, 'skipped': skipped, 'cpu_time_s': cpu_time,
     }, sort_keys=True)

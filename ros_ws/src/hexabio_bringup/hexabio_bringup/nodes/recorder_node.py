@@ -179,7 +179,8 @@ class RecorderNode(Node):
             self._count_lost()
         publishers = {} if self._bag.closed else self._matched()
         self._status_pub.publish(String(data=status_json(
-            self._bag.path, self._bag.counts, publishers, self._dropped, self._skipped, state)))
+            self._bag.path, self._bag.counts, publishers, self._dropped, self._skipped, state,
+            time.process_time())))
 
     def drain(self, quiet: float = 0.2, limit: float = 5.0) -> None:
         '''Take until nothing arrived for ``quiet`` s (at most ``limit`` s).'''

@@ -145,7 +145,7 @@ def publish_diagnostics(node: Node, values: Callable[[], dict[str, Any]],
                         message: Callable[[], str] = lambda: 'ok', period: float = 1.0):
     """Publish the node's counters as one DiagnosticStatus (name = node name) on
     /hexabio/diagnostics every `period` s of the wall (steady) clock, whichever clock the
-    node runs on; returns the timer."""
+    node runs on, with the process's CPU time so far (cpu_time_s); returns the timer."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from rclpy.clock import Clock, ClockType
 
@@ -157,7 +157,7 @@ def publish_diagnostics(node: Node, values: Callable[[], dict[str, Any]],
         st = DiagnosticStatus(name=node.get_name(), level=DiagnosticStatus.OK,
                               message=message())
         st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
-                     for k, v in values().items()]
+                     for k, v in {**values(), 'cpu_time_s': time.process_time()}.items()]
         msg.status = [st]
         pub.publish(msg)
 
