@@ -59,7 +59,7 @@ def graph(mode: str, seconds: float, controller: str) -> dict[str, float]:
     from hexabio_kinematics.nodes.common import (BackgroundSpin, diagnostics_values,
                                                  make_executor, QOS_EVENTS, TOPICS)
 
-    specs = default_specs(controller=controller)
+    specs = default_specs(controller=controller, clock='realtime')
     last: dict[str, dict[str, str]] = {}
     rclpy.init()
     node = rclpy.create_node('bench_latency')
