@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 import yaml
 
 from . import _kernels as K
-from .transforms import pose_from_xyzrpy
+from .transforms import cross, pose_from_xyzrpy
 
 LegSet = Literal['actuator', 'sensing']
 
@@ -161,7 +161,7 @@ class RedundantLeg:
         d = p + r - self.base_point
         L = float(np.sqrt(d @ d))
         u = d / L
-        return L, float(u @ (v + np.cross(w, r))), u
+        return L, float(u @ (v + cross(w, r))), u  # np.cross costs ~45 us a call
 
 
 def _redundant_leg(spec: RedundantLegSpec | None) -> RedundantLeg | None:

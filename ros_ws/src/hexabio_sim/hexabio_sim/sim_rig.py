@@ -46,7 +46,7 @@ import numpy.typing as npt
 
 from hexabio_kinematics.kinematics import inverse_kinematics
 from hexabio_kinematics.rig import Rig
-from hexabio_kinematics.transforms import force_transform
+from hexabio_kinematics.transforms import cross, force_transform
 
 from . import physics as ph
 from . import redundant_leg as RL
@@ -341,8 +341,8 @@ class SimRig(HardwareInterface):
         ub = R.T @ u
         F = leg.force
         self._inp[ph.I_WPLAT:ph.I_WPLAT + 3] = F * ub
-        self._inp[ph.I_WPLAT + 3:ph.I_WPLAT + 6] = F * np.cross(self.rig.redundant_leg
-                                                                  .platform_point, ub)
+        self._inp[ph.I_WPLAT + 3:ph.I_WPLAT + 6] = F * cross(self.rig.redundant_leg
+                                                               .platform_point, ub)
 
     def _redundant_sensors(self) -> tuple[float, float, float]:
         leg = self._leg7
