@@ -324,6 +324,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--composed', action='store_true',
                         help='all nodes in one process (one GIL) instead of one each')
     parser.add_argument('--controller', default='', help='leg_servo controller')
+    parser.add_argument('--clock', choices=('realtime', 'lockstep'), default='realtime',
+                        help='realtime (default: a live rig to send setpoints to by hand) or '
+                             'lockstep (simulation time: sim_rig steps only as far as '
+                             'sim/run_until grants, as hexabio trial does)')
     parser.add_argument('--rig', default='', help='rig YAML file (default: the default rig)')
     parser.add_argument('--sim-params', default='', help='simulation parameters YAML file')
     parser.add_argument('--specimen', default='', help='specimen YAML file')
@@ -341,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
                                      ('sim_params_file', args.sim_params),
                                      ('specimen_file', args.specimen)) if v}, **extra}
     specs = default_specs(args.rig, args.sim_params, args.specimen, args.controller,
-                          args.record, metadata)
+                          args.record, metadata, clock=args.clock)
     for sig in (signal.SIGINT, signal.SIGTERM):  # SIGINT too: a script's '&' ignores it
         signal.signal(sig, _interrupt)
     graph = Graph(specs, args.log_dir, COMPOSED if args.composed else PROCESSES)

@@ -167,10 +167,10 @@ class LegServoNode(Node):
         except WireError as err:
             self._refused('setpoint/twist', err)
             return
-        if self.lockstep:
+        if self.lockstep and self.setpoint_rate is not None:
             self._sp_twists[stamp_ns(data)] = twist
             self._run_ready()
-        else:
+        else:  # the newest setpoint, whenever it comes
             self._sp_twist = twist
 
     def _on_sp_pose(self, data: bytes) -> None:
@@ -179,7 +179,7 @@ class LegServoNode(Node):
         except WireError as err:
             self._refused('setpoint/pose', err)
             return
-        if self.lockstep:
+        if self.lockstep and self.setpoint_rate is not None:
             self._sp_poses[stamp_ns(data)] = T
             self._run_ready()
         else:

@@ -11,6 +11,10 @@ is slow or preempted changes how long a run takes, never its result. No command 
 ``lockstep_timeout`` wall seconds is a FAULT naming the step (a node lost): the physics stays
 frozen, so nothing moves.
 
+Standalone (``ros2 run`` without a trial runner): every node with ``use_sim_time:=true``,
+sim_rig with ``run_until:=N`` (N steps granted), and leg_servo with ``setpoint_every:=0``
+unless something publishes a setpoint for every step; or ``clock:=realtime`` throughout.
+
 ``clock:=realtime``: each cycle, on a precise schedule (the FPGA's clock): read the sensors
 and publish, stamped with the scheduled sample time (wall clock); then apply the newest leg
 command that arrived (if any) and advance the physics by one period. The watchdog in the
