@@ -31,7 +31,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from hexabio_control.servo import CONTROLLERS, LegServo, MODE_HOLD, ServoParams
-from hexabio_control.servo_step import ServoStep, stale_state_limit
+from hexabio_control.servo_step import OscillationGuard, ServoStep, stale_state_limit
 from hexabio_control.warmup import prime
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.estimator import SensingFrameEstimator
@@ -144,6 +144,7 @@ class LegServoNode(Node):
         prime(self.rig, (new.controller,))
         # a new controller starts from a clean state
         self.step.servo = LegServo(self.rig, new)
+        self.step.guard = OscillationGuard(new)
         self.step.estimator.reset()
         self._watch_wrench()
         return SetParametersResult(successful=True)
