@@ -369,13 +369,16 @@ def _run(specs, make_runner, out, mode: str, progress) -> dict[str, Any]:
 
 def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dict,
                          settle: float = 0.5, mode: str = 'processes', progress=None,
-                         watchdog: float | None = None,
-                         clock: str = 'lockstep') -> dict[str, Any]:
+                         watchdog: float | None = None, clock: str = 'lockstep',
+                         load_limits=None) -> dict[str, Any]:
     '''A joint load trial through the graph: the rig graph plus joint_load_controller, which
     streams the setpoints from the trial start on; the bag is the recorder's.
-    watchdog: the rig's stale-command watchdog, s (None: the sim parameter file's).'''
+    watchdog: the rig's stale-command watchdog, s (None: the sim parameter file's);
+    load_limits: its specimen-load interlock (6,), N and N*m (None: the file's).'''
     from hexabio_kinematics import default_rig
     rig_parameters = {'publish_wrench_truth': True}
+    if load_limits is not None:  # the rig's interlock, N and N*m at the COR
+        rig_parameters['specimen_load_limits'] = [float(v) for v in load_limits]
     if watchdog is not None:
         rig_parameters['watchdog_timeout'] = float(watchdog)
     servo_parameters = ({'setpoint_every': LOAD_SETPOINT.every,

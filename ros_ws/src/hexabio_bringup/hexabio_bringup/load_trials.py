@@ -284,6 +284,12 @@ def position_baseline(lp, specimen):
     return load_protocol_from_dict(doc, f'{lp.source} (position baseline)')
 
 
+# The rig's specimen-load interlock in a joint load trial: this many times the controller's
+# own abort limit (JointLoadParams.load_limit, on the filtered load): a backstop that brakes
+# the legs whatever the controller does, clear of the raw reading's noise and transients.
+INTERLOCK_MARGIN = 2.0
+
+
 def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_params=None,
                    params=None, metadata: dict | None = None, progress=None,
                    mode: str = 'offline', specimen_file=None,
@@ -294,7 +300,7 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
     from hexabio_bringup.offline import OfflineConfig, run_offline
     from hexabio_control.joint_load import JointLoadParams
     from hexabio_kinematics import default_rig
-    from hexabio_sim.params import load_sim_params
+    from hexabio_sim.params import load_sim_params, with_specimen_load_limits
 
     if controller not in CONTROLLERS:
         raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
@@ -313,9 +319,12 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
             'specimen': specimen.name, 'follower_load': str(lp.follower_load),
             'joint_load_params': params.model_dump_json(), 'mode': mode,
             'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'), **(metadata or {})}
+    # the rig's interlock backs the controller's own load limit up, on the raw reading
+    interlock = INTERLOCK_MARGIN * np.asarray(params.load_limit, dtype=float)
     if mode == 'offline':
-        cfg = OfflineConfig(rig=rig, sim_params=sim_params or load_sim_params(),
-                            specimen=specimen, joint_load=params)
+        cfg = OfflineConfig(rig=rig, sim_params=with_specimen_load_limits(
+            sim_params or load_sim_params(), interlock), specimen=specimen,
+            joint_load=params)
         stats = run_offline(cfg, run, bag, meta, progress)
     else:  # the graph: the sim_rig node loads the specimen from its file
         from hexabio_bringup.graph_trial import run_graph_load_trial
@@ -325,7 +334,7 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
             raise ValueError('the position baseline runs offline only')
         stats = run_graph_load_trial(run, str(specimen_file), params, bag, out, meta,
                                      mode=mode, progress=progress, watchdog=watchdog,
-                                     clock=clock)
+                                     clock=clock, load_limits=interlock)
     report = joint_load_report(bag, out, run, specimen, reference=lp,
                                filter_cutoff=params.filter_cutoff, rig=rig)
     stats.setdefault('clock', 'offline')  # the graph runner names its own
