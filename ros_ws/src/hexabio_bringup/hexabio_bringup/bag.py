@@ -99,8 +99,9 @@ def typestore(directory: str | Path | None = None):
 # is the one rosbags writes, byte for byte (tests/test_bag_writer.py compares them); it only
 # does the work differently: a message is one struct call into a bytearray, a block of
 # fixed-size messages is one numpy record array written to the file as it is, and a message
-# index is one array. rosbags' own writer spends ~7 us per message in BytesIO and
-# int.to_bytes calls.
+# index is one array. Measured (60 000 messages of ~100 bytes): rosbags' Writer.write
+# 2.7 us per message (BytesIO and int.to_bytes calls), BagWriter.write_raw 1.5 us; a demo
+# trial's 301 531 messages in blocks: 0.14 s in all, encoding and close included.
 _MAGIC = b'\x89MCAP0\r\n'
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
 _OP_MESSAGE_INDEX, _OP_CHUNK_INDEX, _OP_STATISTICS, _OP_METADATA = 7, 8, 11, 12
