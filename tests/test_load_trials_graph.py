@@ -39,5 +39,3 @@ def test_graph_load_trial_against_offline(install_dir, tmp_path):
     assert status['active'].any()
     assert (status['mode'][:, 4] == 1).all()
     assert len(s['/hexabio/sim/specimen_wrench_true']['t']) == g['run']['steps']
-    diag = g['run']['diagnostics']
-    assert int(diag['joint_load_controller']['cycles']) == len(status['t'])

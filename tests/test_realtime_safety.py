@@ -64,12 +64,18 @@ def _check_safe_and_truthful(r, report, out, limits) -> dict:
     step = np.abs(np.diff(w, axis=0)).max(axis=0)  # the largest change in one cycle
     peak = np.abs(w).max(axis=0)
     assert (peak <= limits + step).all(), (peak, limits, step)
-    # the true COR pose against the command, over the whole trial (holds included)
+    # the true COR pose against the command, over the whole trial (holds included); with no
+    # setpoint at all (the trial ended before streaming), against home
     rig = hk.default_rig()
-    sp, true = s[TOPICS['setpoint_pose']], s[TOPICS['sim_specimen_pose_true']]
-    q_cmd = cor_offsets(rig, sp['xyzrpy'], 'platform')
+    sp, true = s.get(TOPICS['setpoint_pose']), s[TOPICS['sim_specimen_pose_true']]
     q_true = cor_offsets(rig, true['xyzrpy'], 'cor')
-    q_at, inside = interpolate_command(sp['stamp_ns'] * 1e-9, q_cmd, true['stamp_ns'] * 1e-9)
+    q_at, inside = np.zeros_like(q_true), np.zeros(len(q_true), dtype=bool)
+    if sp is not None and len(sp['t']):
+        q_at, inside = interpolate_command(sp['stamp_ns'] * 1e-9,
+                                           cor_offsets(rig, sp['xyzrpy'], 'platform'),
+                                           true['stamp_ns'] * 1e-9)
+    if not inside.any():  # no command in the truth's time span: the rig held home
+        q_at, inside = np.zeros_like(q_true), np.ones(len(q_true), dtype=bool)
     excursion = np.abs(wrap_angles(q_true[inside] - q_at[inside])).max(axis=0)
     limit_t, limit_r = ServoParams().max_pose_error
     one_cycle = ServoParams().max_velocity * 1e-3  # a leg's motion in one cycle, m
@@ -86,10 +92,10 @@ def _check_safe_and_truthful(r, report, out, limits) -> dict:
         assert not report['valid'] and report['invalid_reasons']
         last = r.stderr.strip().splitlines()[-1]
         assert 'invalid' in last, last
-    diag = report['run']['diagnostics']['sim_rig']
-    return {'late_fraction': float(diag['late_fraction']), 'holds': len(holds),
-            'stale': len(stale), 'stalls': int(diag['injected_stalls']),
-            'drops': int(diag['injected_drops']), 'valid': report['valid'],
+    diag = report['run']['diagnostics'].get('sim_rig', {})  # none on a host starved enough
+    return {'late_fraction': float(diag.get('late_fraction', 'nan')), 'holds': len(holds),
+            'stale': len(stale), 'stalls': int(diag.get('injected_stalls', 0)),
+            'drops': int(diag.get('injected_drops', 0)), 'valid': report['valid'],
             'reasons': report['invalid_reasons'], 'peak_load': peak.tolist(),
             'excursion': excursion.tolist()}
 

@@ -147,12 +147,14 @@ class TrialRunner(Node):
             abort = (self.steps.time(max(self.step_now, 0)) - self.settle, self.abort)
         for ns, ev, phase, cycle, message in trial_events(self.protocol, self.settle, abort):
             self.event(ev, phase, cycle, message, stamp_ns=ns)
+        self.recorder_short: dict = {}
         self._wait_recorded()
         steps = self.step_now + 1
         return {'clock': 'lockstep', 'steps': steps, 'steps_expected': self.n_steps,
                 'sim_time': steps * self.steps.dt, 'stream_wall_time': wall,
                 'realtime_factor': steps * self.steps.dt / wall if wall > 0 else None,
-                'aborted': self.abort, 'nodes_lost': self.nodes_lost}
+                'aborted': self.abort, 'nodes_lost': self.nodes_lost,
+                'recorder_short': self.recorder_short}
 
     def _wait_recorded(self) -> None:
         '''Until the recorder has written every sample of the trial (its status): the rig's,
@@ -183,6 +185,9 @@ class TrialRunner(Node):
                     and all(written.get(TOPICS[t], 0) >= c for t, c in due.items())):
                 return
             time.sleep(0.05)
+        short = {t: written.get(TOPICS[t], 0) for t in per_step + list(due)
+                 if written.get(TOPICS[t], 0) < max(n, due.get(t, 0))}
+        self.recorder_short = short or {'diagnostics': 'no final counters'}
         self.get_logger().warning(f'the recorder had not written the trial after '
                                   f'{_END_TIMEOUT:.0f} s: {self.recorder_status.get("topics")}')
 
@@ -296,7 +301,7 @@ class TrialRunner(Node):
 
 # ServoParams fields leg_servo declares as ROS parameters (hexabio trial --servo-param)
 GRAPH_SERVO_PARAMS = ('kp', 'ki', 'kd', 'blend_frequency', 'pd_frequency', 'max_velocity',
-                      'max_force')
+                      'max_force', 'oscillation_growth')
 
 
 def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, metadata,

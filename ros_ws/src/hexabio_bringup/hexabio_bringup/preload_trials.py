@@ -32,7 +32,10 @@ PROTOCOLS = ('shear_x_1mm', 'shear_y_1mm', 'compression_z_0p4mm', 'bending_x_6de
              'bending_y_6deg', 'twist_z_6deg')
 GAINS = {  # name -> --servo-param values
     'default': {},
-    'high': {'kp': 2 * math.pi * 50.0, 'ki': 2 * math.pi * 50.0 * 2 * math.pi * 3.0},
+    # the study measures the backlash limit cycle at this gain: leg_servo's oscillation
+    # guard, which would hold the rig as it rings up, is off
+    'high': {'kp': 2 * math.pi * 50.0, 'ki': 2 * math.pi * 50.0 * 2 * math.pi * 3.0,
+             'oscillation_growth': 0.0},
 }
 
 

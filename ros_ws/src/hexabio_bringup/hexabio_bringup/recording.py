@@ -13,6 +13,10 @@ STATUS_TOPIC = '/hexabio/recorder/status'
 # lockstep's step grants: flow control of the runner's, as timing-dependent as diagnostics
 # are but with nothing to tell afterwards
 GRANT_TOPIC = '/hexabio/sim/run_until'
+# the recorder's own progress (std_msgs/Int64: the newest stamp, ns, it has written of every
+# stream in PROGRESS_TOPICS it records): in lockstep sim_rig waits for it
+PROGRESS_TOPIC = '/hexabio/recorder/progress'
+PROGRESS_TOPICS = ('/hexabio/legs/state', '/hexabio/platform/pose')
 ROSOUT = '/rosout'
 
 
@@ -51,10 +55,11 @@ def check_output(path: str) -> Path:
 
 
 def topic_filter(regex: str, record_rosout: bool = False,
-                 exclude: Iterable[str] = (STATUS_TOPIC, GRANT_TOPIC)) -> Callable[[str], bool]:
+                 exclude: Iterable[str] = (STATUS_TOPIC, GRANT_TOPIC, PROGRESS_TOPIC)
+                 ) -> Callable[[str], bool]:
     '''A predicate on topic names: matches ``regex`` (re.search), or is /rosout when
     ``record_rosout``, and is not in ``exclude`` (by default the recorder's own status and
-    lockstep's step grants).'''
+    progress and lockstep's step grants).'''
     try:
         pattern = re.compile(regex)
     except re.error as err:

@@ -180,6 +180,10 @@ def _run_reasons(run: dict, report: dict, load_aborted: bool = False
     if lost and not aborted.startswith('node lost'):
         out.append((_RUN, f'{len(lost)} node{"s" if len(lost) > 1 else ""} lost during '
                           f'the trial: {", ".join(lost)}'))
+    short = run.get('recorder_short') or {}
+    if short:
+        out.append((_RUN, 'the recorder did not write the whole trial: '
+                          + ', '.join(f'{t} {c}' for t, c in short.items())))
     for name, code in (run.get('exit_codes') or {}).items():
         if code is None:
             out.append((_RUN, f'node {name} was killed (it has no exit code)'))

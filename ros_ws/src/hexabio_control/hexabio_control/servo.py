@@ -78,6 +78,9 @@ class ServoParams:
     max_force: float = 9000.0            # N per leg
     stroke_margin: float = 1e-3          # m kept from each stroke end
     max_pose_error: tuple[float, float] = (5e-3, 0.05)  # m, rad: beyond this -> hold
+    # servo_step.OscillationGuard: hold when the ringing part of the pose error grows by this
+    # factor in each of three 20 ms windows (0: no guard, e.g. to study a limit cycle)
+    oscillation_growth: float = 1.25
 
     def __post_init__(self):
         if self.controller not in CONTROLLERS:
@@ -87,6 +90,10 @@ class ServoParams:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f'{name} must be a positive finite number, got {v!r}')
+        if not (np.isfinite(self.oscillation_growth) and (self.oscillation_growth == 0
+                                                          or self.oscillation_growth > 1)):
+            raise ValueError(f'oscillation_growth must be 0 (off) or > 1, got '
+                             f'{self.oscillation_growth!r}')
         for name in ('ki', 'kd', 'integral_limit', 'stroke_margin'):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):

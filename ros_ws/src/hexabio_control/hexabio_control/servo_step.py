@@ -46,12 +46,14 @@ class OscillationGuard:
     (setpoint - measured, translation m and rotation rad, each scaled by the servo's
     pose-error limit) less its ``cutoff`` Hz low-pass, whose peaks grow by ``growth`` or
     more in ``windows`` consecutive windows of ``window`` s, the last above ``floor`` (a
-    fraction of the limit). A loop going unstable rings near its crossover (tens of Hz)
+    fraction of the limit; growth is ServoParams.oscillation_growth, 0 turns it off). A
+    loop going unstable rings near its crossover (tens of Hz)
     and is caught long before the limit; a loop that only lags a motion of a few Hz has a
     smooth error, which the low-pass takes out."""
 
-    def __init__(self, params: ServoParams, window: float = 0.02, growth: float = 1.25,
-                 windows: int = 3, floor: float = 0.05, cutoff: float = 5.0):
+    def __init__(self, params: ServoParams, window: float = 0.02, windows: int = 3,
+                 floor: float = 0.05, cutoff: float = 5.0):
+        growth = params.oscillation_growth  # 0: off
         self.scale = 1.0 / np.array([params.max_pose_error[0]] * 3
                                     + [params.max_pose_error[1]] * 3)
         self.n = max(int(round(window * params.rate)), 1)
@@ -69,7 +71,7 @@ class OscillationGuard:
 
     def update(self, T_setpoint, T_measured) -> str:
         """'' or why the loop is oscillating (then it stays tripped until reset())."""
-        if self.tripped or T_setpoint is None or T_measured is None:
+        if self.tripped or not self.growth or T_setpoint is None or T_measured is None:
             return self.tripped
         e = pose_error(T_setpoint, T_measured) * self.scale
         if self._smooth is None:

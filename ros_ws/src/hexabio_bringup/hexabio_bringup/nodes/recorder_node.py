@@ -18,6 +18,11 @@ overwrites messages (measured: a 1.5 s stall lost 500, none reported). KEEP_ALL 
 Fast DDS's default 5000 unread messages per topic (5 s at 1 kHz); beyond that the middleware
 reports the loss, counted in the status as 'dropped'.
 
+On simulation time it also publishes its progress (/hexabio/recorder/progress, Int64: the
+newest stamp, ns, it has written of both legs/state and platform/pose): in lockstep sim_rig
+waits when it runs too far ahead, so no publisher's history (1000 samples) overflows
+while the recorder is starved.
+
 Ready signal: 'recording' in the log after the first discovery pass, and the latched topic
 /hexabio/recorder/status (std_msgs/String, transient_local): JSON with the bag path, the
 topics recorded and messages written per topic, the publishers each has matched, the total
@@ -43,13 +48,13 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
-from std_msgs.msg import String
+from std_msgs.msg import Int64, String
 
 from hexabio_bringup.bag import BagError, BagWriter
 from hexabio_bringup.introspection import message_class, publisher_qos
 from hexabio_bringup.recording import (check_output, DEFAULT_TOPICS_REGEX, parse_metadata,
-                                       RecorderConfigError, status_json, STATUS_TOPIC,
-                                       topic_filter)
+                                       PROGRESS_TOPIC, PROGRESS_TOPICS, RecorderConfigError,
+                                       status_json, STATUS_TOPIC, topic_filter)
 from hexabio_kinematics.nodes.common import declare, make_executor, run
 from hexabio_kinematics.nodes.wire import stamp_ns
 
@@ -92,6 +97,9 @@ class RecorderNode(Node):
         self._io = rclpy.create_node(f'{self.get_name()}_io', context=self.context,
                                      enable_rosout=False, start_parameter_services=False)
         self._status_pub = self.create_publisher(String, STATUS_TOPIC, QOS_STATUS)
+        self._last_ns: dict[str, int] = {}  # topic -> the newest stamp written (sim time)
+        self._progress_pub = self.create_publisher(Int64, PROGRESS_TOPIC, 10) \
+            if self._sim_time else None
         self._discover()
         self.get_logger().info(f'recording {len(self._recorded)} topics to '
                                f'{self._bag.path}')
@@ -152,12 +160,18 @@ class RecorderNode(Node):
                     data, info = got
                     if stamped:
                         t = stamp_ns(data)
+                        self._last_ns[topic] = t
                     elif self._sim_time:
                         t = self.get_clock().now().nanoseconds
                     else:
                         t = info.get('received_timestamp') or time.time_ns()
                     write(topic, t, data)
                     taken += 1
+        if taken and self._progress_pub is not None:
+            followed = [self._last_ns.get(t, -1) for t in PROGRESS_TOPICS
+                        if t in self._recorded]
+            if followed:
+                self._progress_pub.publish(Int64(data=min(followed)))
         return taken
 
     def _count_lost(self) -> None:

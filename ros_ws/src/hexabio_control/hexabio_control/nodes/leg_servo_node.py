@@ -44,7 +44,8 @@ from hexabio_kinematics.nodes.common import (BurstLog, declare, estimator_parame
 from hexabio_kinematics.nodes.wire import (leg_commands_bytes, LegStatesView, read_pose,
                                            read_spatial, stamp_ns, WireError)
 
-_TUNABLE = ('kp', 'ki', 'kd', 'blend_frequency', 'max_velocity', 'max_force')
+_TUNABLE = ('kp', 'ki', 'kd', 'blend_frequency', 'max_velocity', 'max_force',
+            'oscillation_growth')
 
 
 class LegServoNode(Node):
@@ -66,6 +67,10 @@ class LegServoNode(Node):
             'max_velocity': declare(self, 'max_velocity', d.max_velocity,
                                     'leg velocity limit, m/s'),
             'max_force': declare(self, 'max_force', d.max_force, 'leg force limit, N'),
+            'oscillation_growth': declare(
+                self, 'oscillation_growth', d.oscillation_growth,
+                'hold when the ringing pose error grows by this factor in three 20 ms '
+                'windows running (0: no oscillation guard)'),
         }
         self.preload = declare(self, 'active_preload', False,
                                "command the redundant leg's force from preload/solution")

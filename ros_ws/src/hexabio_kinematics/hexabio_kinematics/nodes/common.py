@@ -37,6 +37,7 @@ TOPICS = {
     'trial_events': f'{NS}/trial/events',
     'faults': f'{NS}/faults',
     'sim_run_until': f'{NS}/sim/run_until',
+    'recorder_progress': f'{NS}/recorder/progress',
     'clock': '/clock',
 }
 FRAMES = {'base': 'base', 'platform': 'platform', 'load_cell': 'load_cell',

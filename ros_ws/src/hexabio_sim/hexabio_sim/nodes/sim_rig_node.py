@@ -4,7 +4,8 @@
 /clock and step k's sample (legs/state with sequence k, load_cell/wrench, the ground truth),
 stamped k periods from 0, then waits for leg_servo's command for that state (the loop's
 answer: leg_servo itself waits for every input its step needs) before it advances the
-physics one period, with the command ``command_latency`` steps old (hexabio_kinematics.
+physics one period (and while the estimator or the recorder lag it by more than
+lockstep_window or recorder_window steps: nothing of the trial is lost), with the command ``command_latency`` steps old (hexabio_kinematics.
 lockstep). It steps only up to the last step granted on sim/run_until (std_msgs/Int64;
 parameter ``run_until`` grants steps from the start, e.g. for a standalone rig). A host that
 is slow or preempted changes how long a run takes, never its result. No command for
@@ -79,6 +80,9 @@ class SimRigNode(Node):
                               'lockstep: steps the estimator (platform/pose) may lag the rig '
                               'by; the rig waits beyond it, so its writer history (1000) never '
                               'overflows and nothing is lost')
+        self.recorder_window = declare(self, 'recorder_window', 500,
+                                       'lockstep: steps the recorder (its progress topic) '
+                                       'may lag the rig by')
         run_until = declare(self, 'run_until', -1,
                             'lockstep: steps granted from the start (the last step to run; '
                             '-1: none until sim/run_until grants them)')
@@ -163,6 +167,8 @@ class SimRigNode(Node):
             self._followed = -1  # the newest step the estimator has published
             self.create_subscription(PoseStamped, TOPICS['platform_pose'], self._on_follower,
                                      QOS_CONTROL, raw=True)
+            self._recorded = -1  # the newest step the recorder has written
+            self.create_subscription(Int64, TOPICS['recorder_progress'], self._on_recorded, 10)
             self.create_timer(0.1, self._check_answer, clock=wall)
             self._publish_clock()
             self._maybe_step()
@@ -196,12 +202,20 @@ class SimRigNode(Node):
             if (self.k - self._followed > self.window
                     and self.count_publishers(TOPICS['platform_pose'])):
                 return  # _on_follower resumes
+            if (self.k - self._recorded > self.recorder_window
+                    and self.count_publishers(TOPICS['recorder_progress'])):
+                return  # _on_recorded resumes
             self._publish_clock()
             self._sample(self.k, self.steps.time(self.k), self.steps.stamp_pair(self.k))
             self._waiting_since = time.monotonic()
 
     def _on_follower(self, data: bytes) -> None:
         self._followed = stamp_ns(data) // self.steps.period_ns
+        if self._waiting_since is None:
+            self._maybe_step()
+
+    def _on_recorded(self, msg: Int64) -> None:
+        self._recorded = msg.data // self.steps.period_ns
         if self._waiting_since is None:
             self._maybe_step()
 
