@@ -1,11 +1,14 @@
 '''Offline trial: the graph's core objects stepped in one process, no DDS.
 
-Each 1 kHz cycle does what the nodes do, in their order: the rig is read (sim_rig), the
-sensing frame estimates the pose (sensing_frame_estimator), the protocol gives the setpoint
-(trial runner) and the servo computes the command (leg_servo), which reaches the rig
-``latency_cycles`` later (1 by default: in the graph the command answering a state is
-applied at the next sample). The same topics as in the graph are recorded to a bag, so
-one report serves both; stamps are simulation time from 0.
+Each 1 kHz step does what the lockstep graph's nodes do, with the graph's delays
+(hexabio_kinematics.lockstep, docs/architecture.md *Clocks*): the rig is read (sim_rig),
+the trial runner's setpoint for the step (SetpointStream) or the joint load controller's
+from an earlier due state (LoadStep) reaches the servo through the wire's pose conversion,
+leg_servo's cycle runs (ServoStep: estimator, servo, the redundant leg's force toward the
+preload optimiser's last demand, PreloadStep), and its command reaches the rig
+``latency_cycles`` later (1 by default). The same topics as in the graph are recorded to
+a bag, stamped in simulation time from 0, so one report serves both and a lockstep graph
+trial's report equals this one's.
 '''
 from __future__ import annotations
 
@@ -33,7 +36,6 @@ from hexabio_sim.sim_rig import SimRig
 
 NS = '/hexabio'
 PRELOAD_MODES = ('none', 'active', 'dead_mass')  # OfflineConfig.preload, hexabio trial
-_BLOCK = 4096  # cycles whose protocol setpoints are evaluated at once
 
 
 @dataclass
