@@ -45,6 +45,7 @@ CLOCKS = ('lockstep', 'realtime')
 LOCKSTEP_WINDOW = 50  # steps the runner grants (and streams setpoints) ahead of /clock
 _GRANT_EVERY = 10     # steps between grants
 _END_TIMEOUT = 60.0   # wall s for the recorder to catch up after the last step
+_STALL_TIMEOUT = 30.0  # wall s without a step: the trial is aborted
 
 
 class TrialRunner(Node):
@@ -132,8 +133,14 @@ class TrialRunner(Node):
         wall0 = time.monotonic()
         self._feed(0)
         next_report = 0.0
+        last_step, last_change = self.step_now, time.monotonic()
         while self.watch_graph() and self.step_now < self.last_step:
             time.sleep(0.02)
+            if self.step_now != last_step:
+                last_step, last_change = self.step_now, time.monotonic()
+            elif time.monotonic() - last_change > _STALL_TIMEOUT:  # sim_rig's own is 10 s
+                self.abort = (f'lockstep stalled: no step for {_STALL_TIMEOUT:.0f} s at step '
+                              f'{self.step_now} (sim_rig: {self.diagnostics.get("sim_rig")})')
             t = max(self.step_now, 0) * self.steps.dt
             if progress is not None and t >= next_report:
                 progress(t, self.n_steps * self.steps.dt)

@@ -94,7 +94,13 @@ class SensingFrameEstimatorNode(Node):
             legs = self._states[0]
             w = self._wrenches.pop(legs.stamp_ns, None)
             if w is None:
-                return
+                if not any(ns > legs.stamp_ns for ns in self._wrenches):
+                    return  # not here yet
+                # a later one came first: this one is lost (reliable streams keep order)
+                w = self._wrench
+                self._fault(Fault.FAULT_INVALID_INPUT, 'load_cell/wrench',
+                            f'lockstep: the wrench of step stamped {legs.stamp_ns} ns was lost; '
+                            'the last one used', Fault.SEVERITY_FAULT)
             self._states.popleft()
             self._estimate(legs, w)
 
@@ -112,8 +118,9 @@ class SensingFrameEstimatorNode(Node):
         self.pub_platform_twist.publish(twist_bytes(est.twist_platform, stamp, base))
         self.estimates += 1
 
-    def _fault(self, code: int, field: str, message: str) -> None:
-        f = Fault(severity=Fault.SEVERITY_WARN, code=code, source=self.get_name(),
+    def _fault(self, code: int, field: str, message: str,
+               severity: int = Fault.SEVERITY_WARN) -> None:
+        f = Fault(severity=severity, code=code, source=self.get_name(),
                   field=field, message=message)
         f.header.stamp = self.get_clock().now().to_msg()
         self.pub_fault.publish(f)

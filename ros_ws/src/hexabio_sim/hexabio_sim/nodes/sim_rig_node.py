@@ -158,6 +158,7 @@ class SimRigNode(Node):
             self._run_until = run_until
             self._pending: deque[LegCommand | None] = deque()
             self._timed_out = False
+            self._blocked_since: float | None = None
             self.wait_max = 0.0
             self.pub_clock = self.create_publisher(ClockMsg, TOPICS['clock'], 10)
             self._sub_command = self.create_subscription(
@@ -239,17 +240,37 @@ class SimRigNode(Node):
         self._maybe_step()
 
     def _matched(self) -> bool:
-        state, command = TOPICS['legs_state'], TOPICS['legs_command']
+        """Has every subscription in the graph to what the rig publishes matched its
+        publisher, and every publisher of commands its subscription? (A sample sent before
+        would be lost, and a lockstep node waiting for it would wait for ever.)"""
+        command = TOPICS['legs_command']
+        pubs = [self.pub_state, self.pub_wrench, self.pub_truth, self.pub_truth_wrench]
         return (self.count_publishers(command) >= 1
                 and self._sub_command.get_publisher_count() >= self.count_publishers(command)
-                and self.pub_state.get_subscription_count() >= self.count_subscribers(state))
+                and all(p.get_subscription_count() >= self.count_subscribers(p.topic_name)
+                        for p in pubs if p is not None))
 
     def _check_answer(self) -> None:
-        """Wall-clock check: a state unanswered for lockstep_timeout is a lost loop."""
+        """Wall-clock check: a state unanswered for lockstep_timeout is a lost loop, and so
+        is a granted step that waits that long for the estimator or the recorder."""
         since = self._waiting_since
         if since is None:
             self._maybe_step()
+            if self._waiting_since is None and self.k <= self._run_until:
+                self._blocked_since = self._blocked_since or time.monotonic()
+                blocked = time.monotonic() - self._blocked_since
+                if blocked > self.lockstep_timeout and not self._timed_out:
+                    self._timed_out = True
+                    self._publish_fault(
+                        f'stale command: step {self.k} waited {blocked:.1f} s for its '
+                        f'subscribers to match or for the estimator (step '
+                        f'{self._followed}) or the recorder (step {self._recorded}) to '
+                        'catch up; simulation stopped', Fault.FAULT_NODE_LOST,
+                        Fault.SEVERITY_FAULT, self.steps.stamp_pair(self.k))
+            else:
+                self._blocked_since = None
             return
+        self._blocked_since = None
         if self._timed_out:
             return
         waited = time.monotonic() - since
