@@ -58,7 +58,7 @@ def _trial(tmp_path, protocol, *args):
 def _check_safe_and_truthful(r, report, out, limits) -> dict:
     """The safety and the report's truth, whatever the host did; returns figures."""
     s = read_series(out / 'bag', [TOPICS['specimen_wrench'], TOPICS['setpoint_pose'],
-                                  TOPICS['sim_specimen_pose_true']])
+                                  TOPICS['sim_specimen_pose_true'], TOPICS['specimen_pose']])
     w = s[TOPICS['specimen_wrench']]['wrench']  # the specimen's wrench at the COR
     assert len(w) > 100
     step = np.abs(np.diff(w, axis=0)).max(axis=0)  # the largest change in one cycle
@@ -67,7 +67,8 @@ def _check_safe_and_truthful(r, report, out, limits) -> dict:
     # the true COR pose against the command, over the whole trial (holds included); with no
     # setpoint at all (the trial ended before streaming), against home
     rig = hk.default_rig()
-    sp, true = s.get(TOPICS['setpoint_pose']), s[TOPICS['sim_specimen_pose_true']]
+    sp = s.get(TOPICS['setpoint_pose'])
+    true = s.get(TOPICS['sim_specimen_pose_true']) or s[TOPICS['specimen_pose']]
     q_true = cor_offsets(rig, true['xyzrpy'], 'cor')
     q_at, inside = np.zeros_like(q_true), np.zeros(len(q_true), dtype=bool)
     if sp is not None and len(sp['t']):

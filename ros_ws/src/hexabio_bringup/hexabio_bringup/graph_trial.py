@@ -448,8 +448,11 @@ def _wait_streams(runner: TrialRunner, graph: Graph, timeout: float = 30.0) -> N
     while time.monotonic() < t_end:
         if not all(graph.alive().values()):
             raise RuntimeError(f'a node died while starting: {graph.alive()}')
+        recorded = runner.recorder_status.get('publishers', {})
         if (runner.legs_seen > 10 and runner.pose_seen > 10
-                and runner.pub_pose.get_subscription_count() >= 2):  # servo + recorder
+                and runner.pub_pose.get_subscription_count() >= 2  # servo + recorder
+                and all(recorded.get(f'/hexabio/{t}', 0) >= 1 for t in _RECORDED_BEFORE_START
+                        if t != 'trial/events')):
             return
         time.sleep(0.05)
     raise TimeoutError(f'graph not streaming after {timeout:.0f} s: legs/state '

@@ -58,6 +58,7 @@ from hexabio_sim.specimen import load_specimen
 from hexabio_sim.warmup import prime
 
 _RING = 4096  # publish times kept for latency matching, cycles
+MATCH_SETTLE = 0.5  # s every subscription has been matched before lockstep's step 0
 
 
 class SimRigNode(Node):
@@ -159,6 +160,7 @@ class SimRigNode(Node):
             self._pending: deque[LegCommand | None] = deque()
             self._timed_out = False
             self._blocked_since: float | None = None
+            self._matched_since: float | None = None
             self.wait_max = 0.0
             self.pub_clock = self.create_publisher(ClockMsg, TOPICS['clock'], 10)
             self._sub_command = self.create_subscription(
@@ -198,7 +200,7 @@ class SimRigNode(Node):
         subscription to the state and publisher of commands in the graph has matched ours,
         so that nothing of the trial is lost to discovery)."""
         if self._waiting_since is None and self.k <= self._run_until and not self._timed_out:
-            if self.k == 0 and not self._matched():
+            if self.k == 0 and not self._settled():
                 return  # _check_answer retries
             if (self.k - self._followed > self.window
                     and self.count_publishers(TOPICS['platform_pose'])):
@@ -238,6 +240,16 @@ class SimRigNode(Node):
         self.cycles = self.k
         self._waiting_since = None
         self._maybe_step()
+
+    def _settled(self) -> bool:
+        """Matched (below) for MATCH_SETTLE s running: a reader that has just matched may
+        not yet take a writer's first sample (measured: the recorder once missed step 0's
+        state though both sides showed the match)."""
+        if not self._matched():
+            self._matched_since = None
+            return False
+        self._matched_since = self._matched_since or time.monotonic()
+        return time.monotonic() - self._matched_since >= MATCH_SETTLE
 
     def _matched(self) -> bool:
         """Has every subscription in the graph to what the rig publishes matched its
