@@ -37,7 +37,8 @@ from hexabio_control.protocol import (EVENT_TRIAL_END, EVENT_TRIAL_START, platfo
                                       SetpointStream, trial_events)
 from hexabio_kinematics.lockstep import LOAD_SETPOINT, StepClock
 from hexabio_kinematics.nodes.common import (BackgroundSpin, diagnostics_values, FRAMES,
-                                             make_executor, QOS_EVENTS, QOS_STREAM, TOPICS)
+                                             make_executor, QOS_EVENTS, QOS_STREAM, stream_qos,
+                                             TOPICS)
 from hexabio_kinematics.nodes.wire import pose_bytes, stamp_pair, twist_bytes
 
 _READY_TIMEOUT = 60.0  # s: node start-up includes loading compiled kernels
@@ -59,9 +60,9 @@ class TrialRunner(Node):
         self.rig, self.protocol, self.trial_id, self.settle = rig, protocol, trial_id, settle
         self.setpoints = setpoints
         self.lockstep = clock == 'lockstep'
-        self.pub_pose = self.create_publisher(PoseStamped, TOPICS['setpoint_pose'], QOS_STREAM)
-        self.pub_twist = self.create_publisher(TwistStamped, TOPICS['setpoint_twist'],
-                                               QOS_STREAM)
+        qos = stream_qos(clock == 'lockstep')
+        self.pub_pose = self.create_publisher(PoseStamped, TOPICS['setpoint_pose'], qos)
+        self.pub_twist = self.create_publisher(TwistStamped, TOPICS['setpoint_twist'], qos)
         self.pub_event = self.create_publisher(TrialEvent, TOPICS['trial_events'], QOS_EVENTS)
         self.legs_seen = self.pose_seen = 0
         self.faults: list[str] = []

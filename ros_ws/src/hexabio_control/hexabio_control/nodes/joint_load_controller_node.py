@@ -35,7 +35,7 @@ from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.lockstep import LOAD_SETPOINT, StepClock
 from hexabio_kinematics.nodes.common import (declare, FRAMES, lockstep_enabled,
                                              publish_diagnostics, QOS_CONTROL, QOS_EVENTS,
-                                             QOS_LOCKSTEP, QOS_STREAM, run, TOPICS)
+                                             QOS_LOCKSTEP, run, stream_qos, TOPICS)
 from hexabio_kinematics.nodes.wire import (pose_bytes, read_pose, read_spatial, stamp_ns,
                                            stamp_pair, twist_bytes, WireError)
 
@@ -94,10 +94,12 @@ class JointLoadControllerNode(Node):
         self.t0: float | None = None  # protocol time 0, wall s
         self.cycles = self.late = self.held = 0
         self._last_tick = None
-        self.pub_pose = self.create_publisher(PoseStamped, TOPICS['setpoint_pose'], QOS_STREAM)
+        self.qos_stream = stream_qos(self.lockstep)
+        self.pub_pose = self.create_publisher(PoseStamped, TOPICS['setpoint_pose'], self.qos_stream)
         self.pub_twist = self.create_publisher(TwistStamped, TOPICS['setpoint_twist'],
-                                               QOS_STREAM)
-        self.pub_status = self.create_publisher(LoadControlStatus, TOPICS['load_control_status'], QOS_STREAM)
+                                               self.qos_stream)
+        self.pub_status = self.create_publisher(LoadControlStatus,
+                                                TOPICS['load_control_status'], self.qos_stream)
         self.pub_event = self.create_publisher(TrialEvent, TOPICS['trial_events'], QOS_EVENTS)
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
         qos = QOS_LOCKSTEP if self.lockstep else QOS_CONTROL

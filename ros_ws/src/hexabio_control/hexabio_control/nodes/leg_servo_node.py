@@ -40,7 +40,7 @@ from hexabio_kinematics.warmup import prime_estimator
 from hexabio_kinematics.nodes.common import (BurstLog, declare, estimator_parameters,
                                              lockstep_enabled, publish_diagnostics,
                                              QOS_CONTROL, QOS_EVENTS, QOS_LOCKSTEP,
-                                             QOS_STREAM, run, step_rate, TOPICS)
+                                             run, stream_qos, step_rate, TOPICS)
 from hexabio_kinematics.nodes.wire import (leg_commands_bytes, LegStatesView, read_pose,
                                            read_spatial, stamp_ns, WireError)
 
@@ -110,7 +110,8 @@ class LegServoNode(Node):
         self._preloads: dict[int, float] = {}
         self._sp_used = self._preload_used = -1
         qos = QOS_LOCKSTEP if self.lockstep else QOS_CONTROL
-        self.pub_cmd = self.create_publisher(LegCommands, TOPICS['legs_command'], QOS_STREAM)
+        self.qos_stream = stream_qos(self.lockstep)
+        self.pub_cmd = self.create_publisher(LegCommands, TOPICS['legs_command'], self.qos_stream)
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
         self.create_subscription(TwistStamped, TOPICS['setpoint_twist'], self._on_sp_twist,
                                  qos, raw=True)

@@ -14,7 +14,7 @@ from typing import Any, Callable
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import ParameterDescriptor
 
@@ -58,8 +58,18 @@ QOS_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 # What a loop subscribes with in lockstep (use_sim_time): every sample, in order. The
 # publisher waits for the loop's answer before the next sample, so the queue never grows,
 # except for setpoints the trial runner streams ahead of the clock.
+# Transient local, as the streams' publishers are in lockstep: a reader that matched late
+# (a loaded host) still gets the first samples, so no node waits for ever for one.
 QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                          reliability=ReliabilityPolicy.RELIABLE)
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+QOS_STREAM_LOCKSTEP = QOS_LOCKSTEP
+
+
+def stream_qos(lockstep: bool) -> QoSProfile:
+    """What a node publishes its streams with: QOS_STREAM, or in lockstep the same kept
+    for late-matching readers too."""
+    return QOS_STREAM_LOCKSTEP if lockstep else QOS_STREAM
 QOS_EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE)
 

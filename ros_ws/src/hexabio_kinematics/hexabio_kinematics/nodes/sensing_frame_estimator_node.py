@@ -22,7 +22,7 @@ from hexabio_kinematics.warmup import prime_estimator
 from hexabio_kinematics.nodes.common import (BurstLog, declare, estimator_parameters, FRAMES,
                                              lockstep_enabled, publish_diagnostics,
                                              QOS_CONTROL, QOS_EVENTS, QOS_LOCKSTEP,
-                                             QOS_STREAM, run, TOPICS)
+                                             run, stream_qos, TOPICS)
 from hexabio_kinematics.nodes.wire import (LegStatesView, pose_bytes, read_spatial,
                                            stamp_ns, twist_bytes, WireError, wrench_bytes)
 
@@ -42,14 +42,15 @@ class SensingFrameEstimatorNode(Node):
         self._wrenches: dict[int, np.ndarray] = {}
         qos = QOS_LOCKSTEP if self.lockstep else QOS_CONTROL
         self._burst = BurstLog(self.get_logger())
+        self.qos_stream = stream_qos(self.lockstep)
         self.pub_platform_pose = self.create_publisher(PoseStamped, TOPICS['platform_pose'],
-                                                       QOS_STREAM)
+                                                       self.qos_stream)
         self.pub_platform_twist = self.create_publisher(TwistStamped, TOPICS['platform_twist'],
-                                                        QOS_STREAM)
+                                                        self.qos_stream)
         self.pub_specimen_pose = self.create_publisher(PoseStamped, TOPICS['specimen_pose'],
-                                                       QOS_STREAM)
+                                                       self.qos_stream)
         self.pub_specimen_wrench = self.create_publisher(
-            WrenchStamped, TOPICS['specimen_wrench'], QOS_STREAM)
+            WrenchStamped, TOPICS['specimen_wrench'], self.qos_stream)
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
         self.create_subscription(WrenchStamped, TOPICS['load_cell_wrench'], self._on_wrench,
                                  qos, raw=True)

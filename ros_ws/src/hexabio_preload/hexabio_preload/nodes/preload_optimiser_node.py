@@ -31,7 +31,7 @@ from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.lockstep import PRELOAD_SOLUTION, StepClock
 from hexabio_kinematics.nodes.common import (BurstLog, declare, lockstep_enabled,
                                              publish_diagnostics, QOS_CONTROL, QOS_LOCKSTEP,
-                                             QOS_STREAM, run, TOPICS)
+                                             run, stream_qos, TOPICS)
 from hexabio_kinematics.nodes.wire import (read_pose, read_spatial, stamp_ns, stamp_pair,
                                            WireError)
 from hexabio_preload.optimizer import PreloadParams, PreloadStep
@@ -77,8 +77,9 @@ class PreloadOptimiserNode(Node):
         self._pose_time = self._wrench_time = -np.inf
         self._wrench_lc = np.zeros(6)
         self._burst = BurstLog(self.get_logger())
+        self.qos_stream = stream_qos(self.lockstep)
         self.pub = self.create_publisher(PreloadSolutionMsg, TOPICS['preload_solution'],
-                                         QOS_STREAM)
+                                         self.qos_stream)
         qos = QOS_LOCKSTEP if self.lockstep else QOS_CONTROL
         self.create_subscription(PoseStamped, TOPICS['platform_pose'], self._on_pose,
                                  qos, raw=True)

@@ -5,12 +5,12 @@
 stamped k periods from 0, then waits for leg_servo's command for that state (the loop's
 answer: leg_servo itself waits for every input its step needs) before it advances the
 physics one period (and while the estimator or the recorder lag it by more than
-lockstep_window or recorder_window steps: nothing of the trial is lost), with the command ``command_latency`` steps old (hexabio_kinematics.
-lockstep). It steps only up to the last step granted on sim/run_until (std_msgs/Int64;
-parameter ``run_until`` grants steps from the start, e.g. for a standalone rig). A host that
-is slow or preempted changes how long a run takes, never its result. No command for
-``lockstep_timeout`` wall seconds is a FAULT naming the step (a node lost): the physics stays
-frozen, so nothing moves.
+lockstep_window or recorder_window steps: nothing of the trial is lost), with the command
+``command_latency`` steps old (hexabio_kinematics.lockstep). It steps only up to the last
+step granted on sim/run_until (std_msgs/Int64; parameter ``run_until`` grants steps from the
+start, e.g. for a standalone rig). A host that is slow or preempted changes how long a run
+takes, never its result. No command for ``lockstep_timeout`` wall seconds is a FAULT naming
+the step (a node lost): the physics stays frozen, so nothing moves.
 
 Standalone (``ros2 run`` without a trial runner): every node with ``use_sim_time:=true``,
 sim_rig with ``run_until:=N`` (N steps granted), and leg_servo with ``setpoint_every:=0``
@@ -46,7 +46,7 @@ from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.lockstep import StepClock
 from hexabio_kinematics.nodes.common import (declare, FRAMES, publish_diagnostics,
                                              QOS_CONTROL, QOS_EVENTS, QOS_LOCKSTEP,
-                                             QOS_STREAM, run, TOPICS)
+                                             run, stream_qos, TOPICS)
 from hexabio_kinematics.nodes.wire import (LegCommandsView, legs_state_bytes, pose_bytes,
                                            stamp_ns, stamp_pair, WireError, wrench_bytes)
 from hexabio_sim.faults import FaultInjection
@@ -132,13 +132,14 @@ class SimRigNode(Node):
             raise ValueError('external_wrench: must be 6 finite numbers (N, N*m)')
         if np.any(external):
             self.core.set_external_wrench(np.array(external, dtype=float))
-        self.pub_state = self.create_publisher(LegStates, TOPICS['legs_state'], QOS_STREAM)
+        self.qos_stream = stream_qos(self.clock_mode == 'lockstep')
+        self.pub_state = self.create_publisher(LegStates, TOPICS['legs_state'], self.qos_stream)
         self.pub_wrench = self.create_publisher(WrenchStamped, TOPICS['load_cell_wrench'],
-                                                QOS_STREAM)
+                                                self.qos_stream)
         self.pub_truth = self.create_publisher(PoseStamped, TOPICS['sim_specimen_pose_true'],
-                                               QOS_STREAM)
+                                               self.qos_stream)
         self.pub_truth_wrench = self.create_publisher(
-            WrenchStamped, TOPICS['sim_specimen_wrench_true'], QOS_STREAM) \
+            WrenchStamped, TOPICS['sim_specimen_wrench_true'], self.qos_stream) \
             if self.wrench_truth else None
         self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
         self.lockstep = self.clock_mode == 'lockstep'
