@@ -33,7 +33,7 @@ from hexabio_control.joint_load import (JointLoadController, JointLoadParams, Lo
 from hexabio_control.protocol import EVENT_ABORT, EVENT_TRIAL_START, platform_setpoint
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.lockstep import LOAD_SETPOINT, StepClock
-from hexabio_kinematics.nodes.common import (declare, FRAMES, lockstep_enabled,
+from hexabio_kinematics.nodes.common import (declare, drop_through, FRAMES, lockstep_enabled,
                                              publish_diagnostics, QOS_CONTROL, QOS_EVENTS,
                                              QOS_LOCKSTEP, run, stream_qos, TOPICS)
 from hexabio_kinematics.nodes.wire import (pose_bytes, read_pose, read_spatial, stamp_ns,
@@ -146,9 +146,8 @@ class JointLoadControllerNode(Node):
             if ns not in self._wrenches or ns not in self._poses:
                 return
             w, T = self._wrenches[ns], self._poses[ns]
-            for d in (self._wrenches, self._poses):
-                for key in [key for key in d if key <= ns]:
-                    del d[key]
+            drop_through(self._wrenches, ns)
+            drop_through(self._poses, ns)
             self._next_due += LOAD_SETPOINT.every
             was_active = self.ctl.active
             T_sp, twist = self.load_step.update(k, w, T)

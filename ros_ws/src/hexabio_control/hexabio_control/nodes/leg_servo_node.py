@@ -37,7 +37,8 @@ from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.estimator import SensingFrameEstimator
 from hexabio_kinematics.lockstep import PRELOAD_SOLUTION, SETPOINT_EVERY_STEP, StepClock
 from hexabio_kinematics.warmup import prime_estimator
-from hexabio_kinematics.nodes.common import (BurstLog, declare, estimator_parameters,
+from hexabio_kinematics.nodes.common import (BurstLog, declare, drop_through,
+                                             estimator_parameters,
                                              lockstep_enabled, publish_diagnostics,
                                              QOS_CONTROL, QOS_EVENTS, QOS_LOCKSTEP,
                                              run, stream_qos, step_rate, TOPICS)
@@ -275,13 +276,13 @@ class LegServoNode(Node):
                 j, ns = sp
                 self._set_setpoint(clock.time(j), self._sp_poses[ns], self._sp_twists[ns])
                 self._sp_used = j
-                _drop_through(self._sp_poses, ns)
-                _drop_through(self._sp_twists, ns)
+                drop_through(self._sp_poses, ns)
+                drop_through(self._sp_twists, ns)
             if pre is not None:
                 j, ns = pre
                 self.step.set_preload(self._preloads[ns])
                 self._preload_used = j
-                _drop_through(self._preloads, ns)
+                drop_through(self._preloads, ns)
             self._wrenches.pop(clock.stamp_ns(k), None)
             self._answer(legs, wrench)
 
@@ -322,12 +323,6 @@ class LegServoNode(Node):
 
     def close(self) -> None:
         self._burst.flush()
-
-
-def _drop_through(inputs: dict, ns: int) -> None:
-    """Forget the inputs stamped at or before ns (they are used or superseded)."""
-    for key in [key for key in inputs if key <= ns]:
-        del inputs[key]
 
 
 def main(args=None) -> int:

@@ -105,6 +105,13 @@ def lockstep_enabled(node: Node) -> bool:
     return bool(node.get_parameter('use_sim_time').value)
 
 
+def drop_through(inputs: dict, ns: int) -> None:
+    """Lockstep: forget the inputs (stamp ns -> value) stamped at or before ns (used or
+    superseded)."""
+    for key in [key for key in inputs if key <= ns]:
+        del inputs[key]
+
+
 def step_rate(node: Node, name: str, default, what: str):
     """Declare ``<name>_every`` and ``<name>_delay`` (lockstep.Rate) and return the Rate."""
     from hexabio_kinematics.lockstep import Rate

@@ -29,7 +29,7 @@ from rclpy.node import Node
 
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.lockstep import PRELOAD_SOLUTION, StepClock
-from hexabio_kinematics.nodes.common import (BurstLog, declare, lockstep_enabled,
+from hexabio_kinematics.nodes.common import (BurstLog, declare, drop_through, lockstep_enabled,
                                              publish_diagnostics, QOS_CONTROL, QOS_LOCKSTEP,
                                              run, stream_qos, TOPICS)
 from hexabio_kinematics.nodes.wire import (read_pose, read_spatial, stamp_ns, stamp_pair,
@@ -152,9 +152,8 @@ class PreloadOptimiserNode(Node):
                 T, w = self._poses.pop(ns), self._wrenches.pop(ns)
                 sol = self.step.solve(T, tw, w)
                 self._publish(sol, sol.message, self.clock.stamp_pair(k), t0)
-            for d in (self._poses, self._wrenches):  # those of non-due steps
-                for key in [key for key in d if key <= ns]:
-                    del d[key]
+            drop_through(self._poses, ns)  # those of non-due steps too
+            drop_through(self._wrenches, ns)
 
     # ---- the cycle ------------------------------------------------------------------
     def _cycle(self) -> None:
