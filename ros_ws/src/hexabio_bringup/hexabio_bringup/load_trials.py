@@ -130,16 +130,20 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
     position baseline runs a motion protocol, judged against the load test it stands in
     for; default lp).'''
     from hexabio_bringup.bag import read_series
-    from hexabio_bringup.report import json_ready, _trial_start
+    from hexabio_bringup.report import EVENTS, json_ready, SETPOINT, _trial_start
     from hexabio_control.joint_load import MODE_POSITION
     from hexabio_control.protocol import EVENT_ABORT
     from hexabio_kinematics.transforms import poses_from_xyzrpy
     from hexabio_sim.specimen import displacement
 
     ref = reference or lp
-    series = read_series(bag)
-    t0, _ = _trial_start(series)
     ns = '/hexabio'
+    # the topics it uses only (the bag's 1 kHz leg streams are most of its messages)
+    series = read_series(bag, [f'{ns}/specimen/wrench', f'{ns}/specimen/pose',
+                               f'{ns}/sim/specimen_wrench_true', EVENTS])
+    if EVENTS not in series:  # no trial start event: the first setpoint starts it
+        series.update(read_series(bag, [SETPOINT]))
+    t0, _ = _trial_start(series)
     wr = series[f'{ns}/specimen/wrench']
     pose = series[f'{ns}/specimen/pose']
     t = (wr['stamp_ns'] - t0) * 1e-9
