@@ -298,10 +298,16 @@ INTERLOCK_MARGIN = 2.0
 def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_params=None,
                    params=None, metadata: dict | None = None, progress=None,
                    mode: str = 'offline', specimen_file=None,
-                   watchdog: float | None = None, clock: str = 'lockstep') -> dict[str, Any]:
+                   watchdog: float | None = None, clock: str = 'lockstep',
+                   preload: str = 'active') -> dict[str, Any]:
     '''One trial, offline or through the graph (mode 'processes' or 'composed'; the
     sim_rig node reads specimen_file, the same specimen as ``specimen``, which serves the
-    report's ground truth); writes out/{bag, report.json, *.png}; returns the report.'''
+    report's ground truth); writes out/{bag, report.json, *.png}; returns the report.
+
+    preload: 'active' (the rig as designed: the redundant leg keeps every actuator leg's
+    force one-signed, so the ballscrews' 20 um backlash never opens) or 'none'. Measured on
+    a human cervical unit in flexion under 300 N: the true axial load error 3.29 N RMS
+    without the preload, 0.90 N with it (the stiff disc turns um of backlash into N).'''
     from hexabio_bringup.feasibility import check_trial
     from hexabio_bringup.offline import OfflineConfig, run_offline
     from hexabio_control.joint_load import JointLoadParams
@@ -321,7 +327,7 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
     trial_params = with_specimen_load_limits(sim_params or load_sim_params(), interlock)
     # before anything moves (ProtocolError): the targets against the legs, the load cell and
     # the interlock, the POSITION DOFs against the workspace (hexabio_bringup.feasibility)
-    check_trial(rig, run, trial_params, ServoParams())
+    check_trial(rig, run, trial_params, ServoParams(), preload == 'active')
     out.mkdir(parents=True, exist_ok=True)
     bag = out / 'bag'
     if bag.exists():
@@ -330,11 +336,11 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
     meta = {'trial_id': uuid.uuid4().hex[:12], 'protocol': run.name,
             'protocol_source': run.source, 'controller': controller,
             'specimen': specimen.name, 'follower_load': str(lp.follower_load),
-            'joint_load_params': params.model_dump_json(), 'mode': mode,
+            'joint_load_params': params.model_dump_json(), 'mode': mode, 'preload': preload,
             'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'), **(metadata or {})}
     if mode == 'offline':
         cfg = OfflineConfig(rig=rig, sim_params=trial_params, specimen=specimen,
-                            joint_load=params)
+                            joint_load=params, preload=preload)
         stats = run_offline(cfg, run, bag, meta, progress)
     else:  # the graph: the sim_rig node loads the specimen from its file
         from hexabio_bringup.graph_trial import run_graph_load_trial
@@ -344,7 +350,7 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
             raise ValueError('the position baseline runs offline only')
         stats = run_graph_load_trial(run, str(specimen_file), params, bag, out, meta,
                                      mode=mode, progress=progress, watchdog=watchdog,
-                                     clock=clock, load_limits=interlock)
+                                     clock=clock, load_limits=interlock, preload=preload)
     report = joint_load_report(bag, out, run, specimen, reference=lp,
                                filter_cutoff=params.filter_cutoff, rig=rig)
     stats.setdefault('clock', 'offline')  # the graph runner names its own
@@ -407,6 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--watchdog', type=float, metavar='S',
                    help="graph: the rig's stale-command watchdog, s (default 0.02; a VM whose "
                         'host preempts it for tens of ms needs more)')
+    p.add_argument('--preload', choices=('active', 'none'), default='active',
+                   help='the redundant leg: active (default: the preload optimiser keeps '
+                        "every leg's force one-signed, no backlash) or none")
     p.add_argument('--quiet', action='store_true')
     return p
 
@@ -442,7 +451,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             report = run_load_trial(lp, specimen, c, args.out / c, rig=rig, mode=mode,
                                     specimen_file=args.specimen or default_spine_path(),
-                                    watchdog=args.watchdog, clock=args.clock)
+                                    watchdog=args.watchdog, clock=args.clock,
+                                    preload=args.preload)
         except ProtocolError as err:  # beyond the rig: refused before anything moved
             print(f'hexabio load-trial: {err}', file=sys.stderr)
             return 2
