@@ -425,6 +425,66 @@ def test_failure_past_the_failure_load_drops_the_stiffness_for_good(rig, valid_d
     assert np.array(s.linearization(T, V)[1])[RY, RY] < 0.3 * K_before[RY, RY]
 
 
+def _z_at_axial_load(spec, load):
+    """The z deformation at which the axial elastic load is load, N (bisection)."""
+    lo, hi = -5e-3, 5e-3
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if spec.elastic_curve(2, mid)[0] < load else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def _ry_at_elastic_load(spec, load, m=1.0):
+    """The ry deformation at which m f_ry is load, N*m (bisection)."""
+    lo, hi = 0.0, 30 * DEG
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if m * spec.elastic_curve(RY, mid)[0] < load else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def test_failure_compares_the_compression_stiffened_elastic_load(rig, valid_doc):
+    """Under a 500 N axial compression the ry elastic element carries m f_ry, m ~ 2.11: a
+    5 N*m failure load fails it once m f_ry passes 5 N*m, where f_ry alone is ~2.4 N*m (the
+    load before stiffening would not fail it before ~10.5 N*m of stiffened load)."""
+    s = specimen_from_dict(rig, edited(valid_doc, 'axes.ry.failure_load', 5.0))
+    cs = valid_doc['compression_stiffening']
+    m = 1 + cs['gain'] * (1 - math.exp(-500.0 / cs['force_scale']))
+    assert m == pytest.approx(2.11, abs=0.01)
+    z500 = _z_at_axial_load(s, -500.0)
+    th_stiffened = _ry_at_elastic_load(s, 5.0, m)  # m f = 5 N*m
+    th_unstiffened = _ry_at_elastic_load(s, 5.0)   # f = 5 N*m
+    assert th_stiffened < 0.8 * th_unstiffened
+    V = np.zeros(6)
+
+    def at(theta, z=z500):
+        return pose_from_displacement(s.T_base_neutral, [0, 0, z, 0, theta, 0])
+
+    for k in range(1, 201):  # compress first: z alone never fails ry
+        s.advance(at(0.0, k / 200 * z500), V, 1e-3)
+    assert s.failed_axes == []
+    # ramp ry in 0.01 deg steps up to halfway between the two thresholds
+    steps = np.arange(0.01, 0.5 * (th_stiffened + th_unstiffened) / DEG, 0.01) * DEG
+    failed_at = None
+    for theta in steps:
+        s.advance(at(theta), V, 1e-3)
+        if s.failed_axes and failed_at is None:
+            failed_at = theta
+    assert s.failed_axes == ['ry']
+    assert failed_at is not None
+    # it failed at the first step past m f = 5 N*m, with f itself well below 5 N*m
+    assert m * s.elastic_curve(RY, failed_at)[0] > 5.0
+    assert m * s.elastic_curve(RY, failed_at - 0.01 * DEG)[0] <= 5.0
+    assert s.elastic_curve(RY, failed_at)[0] < 0.5 * 5.0
+    # the same ramp without the compression fails only where f passes 5 N*m
+    s.reset()
+    for theta in steps:
+        s.advance(at(theta, 0.0), V, 1e-3)
+    assert s.failed_axes == []
+    _load_ry_to(s, 1.02 * th_unstiffened)
+    assert s.failed_axes == ['ry']
+
+
 def test_without_a_failure_load_nothing_fails(spec):
     _load_ry_to(spec, 10 * DEG)
     assert spec.failed_axes == []

@@ -104,6 +104,13 @@ def axial_creep(glob, state):
 
 
 @nb.njit(**_JIT)
+def stiffening_factor(glob, f_axial):
+    """m = 1 + gain (1 - exp(-Fc / scale)), Fc = max(0, -f_axial) the axial compression, N."""
+    fc = -f_axial if f_axial < 0.0 else 0.0
+    return 1.0 + glob[G_GAIN] * (1.0 - math.exp(-fc / glob[G_SCALE]))
+
+
+@nb.njit(**_JIT)
 def spine_linearize(delta, prm, glob, C, state, c, K, D):
     """Local model wrench ~= c - K delta - D V at delta, internal states frozen.
 
@@ -126,7 +133,7 @@ def spine_linearize(delta, prm, glob, C, state, c, K, D):
     # axial compression stiffens the others
     fc = -f[AXIAL] if f[AXIAL] < 0.0 else 0.0
     e = math.exp(-fc / glob[G_SCALE])
-    m = 1.0 + glob[G_GAIN] * (1.0 - e)
+    m = 1.0 + glob[G_GAIN] * (1.0 - e)  # stiffening_factor's, e kept for dm
     dm = -glob[G_GAIN] * e / glob[G_SCALE] * (fp[AXIAL] if f[AXIAL] < 0.0 else 0.0)  # dm/dy_z
     for i in range(6):
         if prm[P_STIFFEN, i] > 0.5 and i != AXIAL:
@@ -167,7 +174,9 @@ def spine_linearize(delta, prm, glob, C, state, c, K, D):
 @nb.njit(**_JIT)
 def spine_advance(delta, dt, prm, glob, C, state):
     """Internal states on by dt at deformation delta; returns the number of axes that failed
-    in this step (their elastic load passed P_FAIL).
+    in this step (their elastic load passed P_FAIL: m f_i on the axes that compression
+    stiffens, m at the axial load before this step's creep update, as spine_linearize; f_i
+    elsewhere).
 
     Poro branch j (Kelvin element in series with the axial elastic element, driven by its
     load F): w_j -> compliance_j F with PORO_TAU_OUT while w_j decreases (compresses
@@ -177,9 +186,10 @@ def spine_advance(delta, dt, prm, glob, C, state):
     failed = 0
     n_poro = int(glob[G_N_PORO])
     w = axial_creep(glob, state)
+    elastic_axis(prm, AXIAL, y[AXIAL] - w, fe)
+    load = fe[0] * (glob[G_RESIDUAL] if state[S_FAILED, AXIAL] > 0.5 else 1.0)
+    m = stiffening_factor(glob, load)  # the elastic elements' loads are m f_i (failure)
     if n_poro > 0:
-        elastic_axis(prm, AXIAL, y[AXIAL] - w, fe)
-        load = fe[0] * (glob[G_RESIDUAL] if state[S_FAILED, AXIAL] > 0.5 else 1.0)
         for j in range(n_poro):
             b = G_PORO + PORO_WIDTH * j
             target = glob[b + PORO_COMPLIANCE] * load
@@ -198,6 +208,8 @@ def spine_advance(delta, dt, prm, glob, C, state):
                 state[S_Z, i] = y[i] + lim
         if state[S_FAILED, i] < 0.5:
             elastic_axis(prm, i, y[i] - w if i == AXIAL else y[i], fe)
+            if prm[P_STIFFEN, i] > 0.5 and i != AXIAL:
+                fe[0] *= m
             if abs(fe[0]) > prm[P_FAIL, i]:
                 state[S_FAILED, i] = 1.0
                 failed += 1

@@ -18,8 +18,9 @@ with f(u) = knz u + kez (s + s^2 / (2 xs)), s ~ max(0, |u| - nz) smoothed over t
 transition width (per direction: nz, kez and xs differ for negative and positive u), and
 m = 1 + gain (1 - exp(-Fc / scale)) the stiffening by the axial compression Fc = max(0,
 -f_z) (for the axes that have it; Gardner-Morse & Stokes 2004). The wrench on the platform
-is -C^T G (plus the file's constant preload_wrench). An axis whose elastic load exceeds its
-failure_load fails: its elastic stiffness drops to failure_residual for good.
+is -C^T G (plus the file's constant preload_wrench). An axis whose elastic load, m * f_i
+with the compression stiffening (f_i on z and on axes without it), exceeds its failure_load
+fails: its elastic stiffness drops to failure_residual for good.
 
 Optional poro-viscoelastic axial branch (``poroelastic``; absent: none, the model above
 unchanged). The disc's slow creep is fluid flowing out of it under load and back in at rest
