@@ -135,12 +135,21 @@ def _scale_axis(ax: dict, k: float) -> None:
     ax['hysteresis'] = dict(ax['hysteresis'], stiffness=ax['hysteresis']['stiffness'] * k)
 
 
+def spine_class(cls: str | SpineClass) -> SpineClass:
+    """The class named cls (ValueError naming it and the known ones if unknown)."""
+    if isinstance(cls, SpineClass):
+        return cls
+    if cls not in CLASSES:
+        raise ValueError(f'unknown specimen class {cls!r}; known: {", ".join(CLASSES)}')
+    return CLASSES[cls]
+
+
 def random_class_spine(base: dict, cls: str | SpineClass, rng: np.random.Generator,
                        name: str | None = None) -> dict:
     """A spine_fsu document of class cls drawn with rng; base: the ovine default document
     (its translational axes and coupling are the template). The document's ``description``
     names the class and every drawn value; failure loads are dropped."""
-    c = CLASSES[cls] if isinstance(cls, str) else cls
+    c = spine_class(cls)
     doc = SpineSpecimenSpec.model_validate(base).model_dump(mode='json')
     doc.pop('poroelastic', None)
 
@@ -204,9 +213,10 @@ def class_specimens(base: dict, n_per_class: int, seed: int,
     """[(class, document)]: n_per_class draws of each class, reproducible from seed (each
     class its own stream, keyed by its name: adding a class leaves the others' draws)."""
     out = []
-    for cname in classes or list(CLASSES):
-        if cname not in CLASSES:
-            raise ValueError(f'unknown specimen class {cname!r}; known: {", ".join(CLASSES)}')
+    names = classes or list(CLASSES)
+    for cname in names:  # every name checked before anything is drawn
+        spine_class(cname)
+    for cname in names:
         rng = np.random.default_rng([seed, zlib.crc32(cname.encode())])
         for n in range(n_per_class):
             out.append((cname, random_class_spine(base, cname, rng,
