@@ -11,7 +11,8 @@ import yaml
 
 from hexabio_bringup import load_trials as lt
 from hexabio_bringup.bag import read_series
-from hexabio_control.joint_load import load_protocol_from_dict
+from hexabio_bringup.validity import INVALID_MARK
+from hexabio_control.joint_load import JointLoadParams, load_protocol_from_dict
 from hexabio_control.protocol import EVENT_ABORT
 from hexabio_kinematics import default_rig
 from hexabio_sim.specimen import specimen_from_dict
@@ -149,18 +150,9 @@ SHORT_DOC = {'kind': 'joint_load', 'name': 'flexion_short', 'primary': 'ry',
                                                       'frequency': 0.25}}}]}
 
 
-def test_robustness_and_table_commands_write_their_tables(tmp_path, capsys):
+def test_the_table_command_writes_its_table(tmp_path, capsys):
     proto = tmp_path / 'short.yaml'
     proto.write_text(yaml.safe_dump(SHORT_DOC))
-    assert lt.robustness_main(['--out', str(tmp_path / 'rob'), '--protocol', str(proto),
-                               '--n', '1', '--seed', '3']) == 0
-    rows = json.loads((tmp_path / 'rob' / 'robustness.json').read_text())
-    assert [r['controller'] for r in rows] == ['adaptive', 'fixed']
-    assert rows[0]['specimen'] == rows[1]['specimen'] == 'random-3-0'
-    spec = yaml.safe_load((tmp_path / 'rob' / 'random-3-0' / 'specimen.yaml').read_text())
-    assert spec['name'] == 'random-3-0' and 'factors' in spec['description']
-    text = (tmp_path / 'rob' / 'robustness.txt').read_text()
-    assert 'adaptive has the lower off-axis score' in text and 'of 1 specimens' in text
     assert lt.table_main(['--out', str(tmp_path / 't'), '--tests', str(proto),
                           '--controller', 'adaptive', '--follower-load', '0']) == 0
     table = (tmp_path / 't' / 'table43.txt').read_text().splitlines()
@@ -170,6 +162,25 @@ def test_robustness_and_table_commands_write_their_tables(tmp_path, capsys):
     assert f'{row["rms_load_error"]["ry"]:11.4f}' in table[2]
 
 
-def test_off_axis_score():
-    assert lt.off_axis_score({'off_axis_force': 0.25, 'off_axis_moment': 0.03}) == 1.0
-    assert lt.off_axis_score({'off_axis_force': 1.0, 'off_axis_moment': 0.0}) == 2.0
+def test_an_abort_before_any_load_reports_no_percentage_of_it(tmp_path):
+    '''The controller aborts while the 300 N follower load ramps in (z's load limit set to
+    160 N), before the primary is loaded: the analysed window's peak target is 0, so there
+    is no percentage of it (this printed 6e13 %), and report.json has JSON booleans.'''
+    limit = list(JointLoadParams().load_limit)
+    limit[2] = 160.0  # N: the interlock (2x) still clears the follower load
+    out = tmp_path / 'early'
+    r = lt.run_load_trial(short_flexion(follower=300.0), spine(), 'adaptive', out, rig=RIG,
+                          params=JointLoadParams(load_limit=limit))
+    assert r['aborts'] and 'load limit on z' in r['aborts'][0]
+    assert r['peak_target_load'] == 0.0 and r['primary_rms_error_fraction'] is None
+    assert 'primary n/a of peak' in lt.summary_line(r)
+    row = dict(r, test='flexion_short', follower_load=300.0)
+    assert lt.format_table([row]).splitlines()[2].split()[-2:] == ['n/a', INVALID_MARK]
+    # the off-axis pairs: every DOF but the primary (ry), force and moment apart
+    e = r['rms_load_error_true']
+    assert r['off_axis_rms_true'] == {'force': max(e['x'], e['y'], e['z']),
+                                      'moment': max(e['rx'], e['rz'])}
+    saved = json.loads((out / 'report.json').read_text())
+    assert saved['complete'] is False and saved['valid'] is False
+    assert saved['run']['load_control_aborted'] is True
+    assert saved['primary_rms_error_fraction'] is None

@@ -209,6 +209,25 @@ def test_load_trials_are_invalid_when_incomplete_aborted_or_their_run_failed():
         "real time: 30.0 % of the rig's cycles late (limit 5 %)"]
 
 
+def test_a_load_trial_that_never_reached_its_load_is_invalid():
+    """Below 80 % of its peak target in the analysed cycle, its errors are fractions of a
+    load the specimen never saw."""
+    low = dict(load_report(), primary='ry', units={'ry': 'N*m'}, peak_target_load=7.5,
+               peak_primary_load=5.9)
+    assert load_trial_validity(low) == [
+        'the primary load on ry reached 5.9 N*m, 79 % of its peak target 7.5 N*m (at least '
+        '80 % needed)']
+    assert load_table_failures(dict(low, controller='fixed'), baseline=True) == []
+    assert load_trial_validity(dict(low, peak_primary_load=6.0)) == []
+    # an aborted trial is judged on its abort, not on the load of what ran
+    aborted = dict(low, complete=False, aborts=['load limit on z: |-163.9| > 160 N'])
+    assert load_trial_validity(aborted) == [
+        'the load controller aborted: load limit on z: |-163.9| > 160 N']
+    # no peak (an older report, or none asked for): not judged on it
+    assert load_trial_validity(dict(low, peak_target_load=0.0)) == []
+    assert load_trial_validity(load_report()) == []
+
+
 def test_a_baseline_abort_is_a_result_of_the_table_and_its_broken_run_is_not():
     aborted = load_report('fixed')
     aborted.update(complete=False, aborts=['load limit on rz: |18.97| > 15 N*m'])

@@ -27,8 +27,9 @@ SUBCOMMANDS = {
                    'a joint load test (unconstrained, load control) on a spine specimen'),
     'load-trials': ('hexabio_bringup.load_trials:table_main',
                     'Table 4.3: the six unconstrained tests, adaptive vs baselines'),
-    'load-robustness': ('hexabio_bringup.load_trials:robustness_main',
-                        'a load test on random specimens, adaptive vs fixed gain'),
+    'load-robustness': ('hexabio_bringup.load_robustness:robustness_main',
+                        'the robustness benchmark: load tests on random specimens of each '
+                        'class, adaptive vs baselines'),
     'wrist-data': ('hexabio_bringup.wrist_trials:data_main',
                    'write the synthetic wrist data set: subjects hammering, cadavers'),
     'wrist-study': ('hexabio_bringup.wrist_trials:study_main',

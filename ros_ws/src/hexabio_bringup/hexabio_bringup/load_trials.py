@@ -1,5 +1,7 @@
 '''Joint load trials (issue #5, Ding 2013 ch. 4): ``hexabio load-trial`` and ``load-trials``.
 
+(``hexabio load-robustness``, the benchmark on specimen classes, is load_robustness.py.)
+
 ``hexabio load-trial --protocol flexion_ry_7p5Nm --out DIR`` runs one unconstrained test of
 hexabio_control/load_protocols on the simulated rig with a spine specimen (default: the
 ovine lumbar FSU), offline, and writes DIR/<controller>/{bag, report.json,
@@ -19,7 +21,13 @@ computed on the measured specimen/wrench low-passed as the controller sees it
 (JointLoadParams.filter_cutoff), with ``rms_load_error_raw`` (unfiltered: the load cell's
 noise, ~0.3 N and, at the COR, ~0.03 N*m, is its floor) and ``rms_load_error_true``
 (simulation ground truth) beside it; for POSITION DOFs the load itself (their target is a
-motion). The primary axis: range of motion, neutral zone and elastic-zone stiffness per
+motion). ``off_axis_rms`` / ``off_axis_rms_true``: the largest of these RMS errors over the
+off-axis DOFs (not the primary, not held), ``force`` N and ``moment`` N*m (0 when no DOF of
+that kind is off-axis). ``primary_rms_error_fraction``: the primary's RMS error over the
+analysed window's peak target (None when that peak is 0: an abort before any load);
+``peak_primary_load``: the filtered measured primary load's extreme in the direction of that
+peak (validity: a trial that reaches less than 80 % of its peak target is invalid). The
+primary axis: range of motion, neutral zone and elastic-zone stiffness per
 direction, measured (sensing-frame pose, deformation coordinates of hexabio_sim.specimen)
 and true (the specimen model under ideal load control, same protocol). ``valid`` and
 ``invalid_reasons``: hexabio_bringup.validity.load_trial_validity.
@@ -45,7 +53,6 @@ from scipy.signal import butter, sosfiltfilt
 
 from hexabio_bringup import validity
 from hexabio_control.joint_load import available_load_protocols, load_load_protocol
-from hexabio_control.protocol import ProtocolError
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 CONTROLLERS = ('adaptive', 'fixed', 'position')
@@ -175,6 +182,11 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
 
     def rms(e):
         return {a: float(np.sqrt(np.mean(e[m, i] ** 2))) for i, a in enumerate(AXES)}
+    i = ref.primary
+    peak_target = float(np.max(np.abs(target[m, i])))
+    k_peak = int(np.argmax(np.abs(target[m, i])))
+    side = 1.0 if target[m, i][k_peak] >= 0 else -1.0  # the direction of the peak target
+    off_axis = [a for k, a in enumerate(AXES) if k != i and not held[k]]
     report: dict[str, Any] = {
         'protocol': lp.summary(), 'reference_protocol': ref.name,
         'modes': {a: ('held' if held[i] else ('load' if i == ref.primary else 'unconstrained'))
@@ -183,17 +195,20 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
         'complete': complete, 'aborts': aborts, 'analysed_window': list(window),
         'units': dict(zip(AXES, UNITS)),
         'rms_load_error': rms(L_f - target), 'rms_load_error_raw': rms(L_raw - target),
-        'peak_target_load': float(np.max(np.abs(target[m, ref.primary]))),
+        'peak_target_load': peak_target,
+        'peak_primary_load': float(side * np.max(side * L_f[m, i])),
     }
-    report['primary_rms_error_fraction'] = (report['rms_load_error'][AXES[ref.primary]]
-                                            / max(report['peak_target_load'], 1e-12))
+    # a fraction of a load that was asked for: none before any load (an early abort)
+    report['primary_rms_error_fraction'] = (report['rms_load_error'][AXES[i]] / peak_target
+                                            if peak_target > 0 else None)
+    report['off_axis_rms'] = off_axis_max(report['rms_load_error'], off_axis)
     if true is not None and len(true['t']):
         tt = (true['stamp_ns'] - t0) * 1e-9
         L_true = -np.array([np.interp(t, tt, true['wrench'][:, i]) for i in range(6)]).T
         report['rms_load_error_true'] = rms(L_true - target)
-        report['max_load_error_true'] = {a: float(np.max(np.abs(L_true[m, i] - target[m, i])))
-                                         for i, a in enumerate(AXES)}
-    i = ref.primary
+        report['max_load_error_true'] = {a: float(np.max(np.abs(L_true[m, k] - target[m, k])))
+                                         for k, a in enumerate(AXES)}
+        report['off_axis_rms_true'] = off_axis_max(report['rms_load_error_true'], off_axis)
     meas = curve_metrics(t, L_f[:, i], delta[:, i], target[:, i], window)
     t_id, d_id = ideal_response(ref, specimen)
     r_id = ref.targets.sample(t_id).offset[:, i]
@@ -210,6 +225,18 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
     out_dir = Path(out_dir)
     _plot(out_dir, t, L_f, target, delta, window, t_id, d_id, r_id, i, held, lp.name)
     return json_ready(report)
+
+
+def off_axis_max(rms_error: dict[str, float], off_axis: list[str]) -> dict[str, float]:
+    '''{'force': N, 'moment': N*m}: the largest RMS error over the off_axis DOFs of each
+    kind (0.0 when none of that kind is off-axis).'''
+    return {'force': max([rms_error[a] for a in off_axis if a in AXES[:3]], default=0.0),
+            'moment': max([rms_error[a] for a in off_axis if a in AXES[3:]], default=0.0)}
+
+
+def percent(fraction: float | None, width: int = 0) -> str:
+    '''A fraction as a percentage with 2 decimals, 'n/a' for None, right-aligned in width.'''
+    return f'{"n/a" if fraction is None else f"{100 * fraction:.2f}":>{width}s}'
 
 
 def fixture_deflection(rig, wrench_cor: np.ndarray) -> np.ndarray:
@@ -308,12 +335,10 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
     force one-signed, so the ballscrews' 20 um backlash never opens) or 'none'. Measured on
     a human cervical unit in flexion under 300 N: the true axial load error 3.29 N RMS
     without the preload, 0.90 N with it (the stiff disc turns um of backlash into N).'''
-    from hexabio_bringup.feasibility import check_trial
     from hexabio_bringup.offline import OfflineConfig, run_offline
+    from hexabio_bringup.report import json_ready
     from hexabio_control.joint_load import JointLoadParams
-    from hexabio_control.servo import ServoParams
     from hexabio_kinematics import default_rig
-    from hexabio_sim.params import load_sim_params, with_specimen_load_limits
 
     if controller not in CONTROLLERS:
         raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
@@ -322,12 +347,7 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
     if controller == 'fixed':
         params = params.model_copy(update={'adaptive': False})
     run = position_baseline(lp, specimen) if controller == 'position' else lp
-    # the rig's interlock backs the controller's own load limit up, on the raw reading
-    interlock = INTERLOCK_MARGIN * np.asarray(params.load_limit, dtype=float)
-    trial_params = with_specimen_load_limits(sim_params or load_sim_params(), interlock)
-    # before anything moves (ProtocolError): the targets against the legs, the load cell and
-    # the interlock, the POSITION DOFs against the workspace (hexabio_bringup.feasibility)
-    check_trial(rig, run, trial_params, ServoParams(), preload == 'active')
+    interlock, trial_params = check_load_trial(rig, run, params, sim_params, preload)
     out.mkdir(parents=True, exist_ok=True)
     bag = out / 'bag'
     if bag.exists():
@@ -358,8 +378,28 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
     report['specimen'] = specimen.name
     report['run'] = stats
     validity.mark(report, validity.load_trial_validity(report))
+    # JSON values only (a numpy bool through default=str was the string "False")
+    report = json_ready(report)
     (out / 'report.json').write_text(json.dumps(report, indent=2, default=str))
     return report
+
+
+def check_load_trial(rig, lp, params=None, sim_params=None, preload: str = 'active'):
+    '''(interlock (6,) N and N*m, the trial's sim parameters) of a load trial running lp;
+    raises ProtocolError before anything moves when the rig cannot run it: the targets
+    against the legs, the load cell and the interlock, the POSITION DOFs against the
+    workspace (hexabio_bringup.feasibility).'''
+    from hexabio_bringup.feasibility import check_trial
+    from hexabio_control.joint_load import JointLoadParams
+    from hexabio_control.servo import ServoParams
+    from hexabio_sim.params import load_sim_params, with_specimen_load_limits
+
+    params = params or JointLoadParams()
+    # the rig's interlock backs the controller's own load limit up, on the raw reading
+    interlock = INTERLOCK_MARGIN * np.asarray(params.load_limit, dtype=float)
+    trial_params = with_specimen_load_limits(sim_params or load_sim_params(), interlock)
+    check_trial(rig, lp, trial_params, ServoParams(), preload == 'active')
+    return interlock, trial_params
 
 
 def _specimen(rig, path: str | None):
@@ -372,8 +412,9 @@ def summary_line(report: dict) -> str:
     e = report['rms_load_error']
     cells = ', '.join(f'{a} {e[a]:.3g} {u}' for a, u in zip(AXES, UNITS))
     p = report['primary_axis']
+    primary = report['primary_rms_error_fraction']
     return (f'{report["controller"]}: RMS load error {cells}; primary '
-            f'{100 * report["primary_rms_error_fraction"]:.2f} % of peak; ROM '
+            f'{percent(primary)}{"" if primary is None else " %"} of peak; ROM '
             f'{p["measured"]["rom"]:.4g} (true {p["true"]["rom"]:.4g}) '
             f'{DISP_UNITS[AXES.index(report["primary"])]}'
             + (f'; ABORTED: {"; ".join(report["aborts"])} (the analysed cycle was not '
@@ -478,8 +519,8 @@ def format_table(rows: list[dict]) -> str:
                          for a in AXES)
         rom = r['rom_error_fraction']
         lines.append(f'{r["test"]:34s} {r["follower_load"]:8.0f} {r["controller"]:>8s} '
-                     f'{cells}{100 * r["primary_rms_error_fraction"]:7.2f} '
-                     f'{"" if rom is None else f"{100 * rom:9.2f}"}{mark}')
+                     f'{cells}{percent(r["primary_rms_error_fraction"], 7)} '
+                     f'{"" if rom is None else percent(rom, 9)}{mark}')
     lines.append('* held DOF (partially unconstrained): its load, not an error')
     lines += _invalid_notes(rows, lambda r: f'{r["test"]} F{r["follower_load"]:.0f} '
                                             f'{r["controller"]}')
@@ -554,103 +595,3 @@ def table_main(argv: list[str] | None = None) -> int:
                                 'invalid_reasons')} for r in rows], indent=2))
     print(text)
     return validity.exit_status('hexabio load-trials', failures)
-
-
-def robustness_main(argv: list[str] | None = None) -> int:
-    '''hexabio load-robustness: one load test on N random specimens (hexabio_sim.spine.
-    random_spine_dict: stiffness 0.3x-3x per axis, NZ width 0.5x-2x, coupling on or off),
-    the adaptive controller against the fixed-gain one, no retuning between specimens.'''
-    from hexabio_bringup.trial import comma_list
-    from hexabio_kinematics import default_rig
-    from hexabio_sim.specimen import specimen_from_dict
-    from hexabio_sim.spine import default_spine_path, random_spine_dict
-    import yaml
-
-    p = argparse.ArgumentParser(prog='hexabio load-robustness', description=robustness_main
-                                .__doc__.split('\n\n')[0].replace('\n', ' '),
-                                epilog=TABLE_EXIT_RULE)
-    p.add_argument('--out', required=True, type=Path)
-    p.add_argument('--protocol', default='flexion_ry_7p5Nm')
-    p.add_argument('--n', type=int, default=8, help='random specimens (default 8)')
-    p.add_argument('--seed', type=int, default=1)
-    p.add_argument('--controller', default='adaptive,fixed')
-    p.add_argument('--follower-load', type=float)
-    args = p.parse_args(argv)
-    rig = default_rig()
-    base = yaml.safe_load(default_spine_path().read_text())
-    rng = np.random.default_rng(args.seed)
-    lp = load_load_protocol(args.protocol, args.follower_load)
-    off = [a for k, a in enumerate(AXES) if k != lp.primary]
-    rows, failures = [], {}
-    for n in range(args.n):
-        doc = random_spine_dict(base, rng, name=f'random-{args.seed}-{n}')
-        d = args.out / doc['name']
-        d.mkdir(parents=True, exist_ok=True)
-        (d / 'specimen.yaml').write_text(yaml.safe_dump(doc, sort_keys=False))
-        for c in comma_list(args.controller):
-            specimen = specimen_from_dict(rig, doc, str(d / 'specimen.yaml'))
-            row = {'specimen': doc['name'], 'controller': c, 'description': doc['description']}
-            try:
-                r = run_load_trial(lp, specimen, c, d / c, rig=rig)
-            except ProtocolError as err:  # beyond the rig (feasibility): for every specimen
-                print(f'hexabio load-robustness: {err}', file=sys.stderr)
-                return 2
-            failures[f'{doc["name"]} {c}'] = _table_row_verdict(row, r)
-            if not r['complete']:
-                row['error'] = 'aborted: ' + '; '.join(r['aborts'])
-            else:
-                e = r['rms_load_error']
-                row.update(rms_load_error=e, primary_percent=100 * r['primary_rms_error_fraction'],
-                           rom_error_percent=100 * (r['rom_error_fraction'] or 0.0),
-                           off_axis_force=max(e[a] for a in off if a in 'xyz'),
-                           off_axis_moment=max(e[a] for a in off if a not in 'xyz'))
-            rows.append(row)
-            print(_robust_line(row), flush=True)
-    lines = [_robust_line(r) for r in rows] + robustness_summary(rows) + _invalid_notes(
-        rows, lambda r: f'{r["specimen"]} {r["controller"]}')
-    text = '\n'.join(lines)
-    (args.out / 'robustness.txt').write_text(text + '\n')
-    (args.out / 'robustness.json').write_text(json.dumps(rows, indent=2))
-    print(text)
-    return validity.exit_status('hexabio load-robustness', failures)
-
-
-# the issue's off-axis targets, N and N*m: a trial's off-axis score is the larger of its
-# worst force and worst moment error, each over its target (<= 1 meets both)
-OFF_AXIS_TARGETS = (0.5, 0.03)
-
-
-def off_axis_score(row: dict) -> float:
-    return max(row['off_axis_force'] / OFF_AXIS_TARGETS[0],
-               row['off_axis_moment'] / OFF_AXIS_TARGETS[1])
-
-
-def robustness_summary(rows: list[dict]) -> list[str]:
-    '''Lines comparing adaptive and fixed per specimen (rows of robustness_main).'''
-    by: dict[str, dict[str, dict]] = {}
-    for r in rows:
-        by.setdefault(r['controller'], {})[r['specimen']] = r
-    out = []
-    for c, rs in by.items():
-        done = [r for r in rs.values() if 'error' not in r]
-        meets = sum(off_axis_score(r) <= 1 and r['primary_percent'] <= 2
-                    for r in done if r.get('valid', True))
-        out.append(f'{c}: completed {len(done)}/{len(rs)}, meets the off-axis (0.5 N, '
-                   f'0.03 N*m) and primary (2 %) targets on {meets}')
-    if 'adaptive' in by and 'fixed' in by:
-        pairs = [(a, by['fixed'][n]) for n, a in by['adaptive'].items()
-                 if n in by['fixed'] and 'error' not in a]
-        better = sum('error' in f or off_axis_score(a) < off_axis_score(f) for a, f in pairs)
-        out.append(f'adaptive has the lower off-axis score (max of force / 0.5 N and moment '
-                   f'/ 0.03 N*m) on {better} of {len(pairs)} specimens it completed '
-                   f'(a fixed-gain abort counts as worse)')
-    return out
-
-
-def _robust_line(r: dict) -> str:
-    mark = f'  {validity.INVALID_MARK}' if r.get('invalid_reasons') else ''
-    if 'error' in r:
-        return f'{r["specimen"]:18s} {r["controller"]:>8s} FAILED: {r["error"]}{mark}'
-    return (f'{r["specimen"]:18s} {r["controller"]:>8s} off-axis max {r["off_axis_force"]:.3f}'
-            f' N {r["off_axis_moment"]:.4f} N*m (score {off_axis_score(r):.2f}), primary '
-            f'{r["primary_percent"]:.2f} %, ROM error {r["rom_error_percent"]:.2f} %{mark}')

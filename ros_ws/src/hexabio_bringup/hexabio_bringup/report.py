@@ -179,6 +179,8 @@ def json_ready(x: Any) -> Any:
         return [json_ready(v) for v in x]
     if isinstance(x, np.ndarray):
         return json_ready(x.tolist())
+    if isinstance(x, np.bool_):  # json.dumps refuses it; default=str wrote "False"
+        return bool(x)
     if isinstance(x, (np.floating, float)):
         return float(x) if math.isfinite(x) else None
     if isinstance(x, np.integer):

@@ -15,7 +15,9 @@ did what the report says. Each reason names its number and its cause:
 - lockstep: fewer steps than the protocol's, or legs/state samples missing from the bag;
 - no measured sample in an analysed cycle (nothing was measured).
 A joint load trial is also invalid when it did not complete its analysed cycle or its
-controller aborted.
+controller aborted, or when its primary load (filtered, measured) never reached
+REACHED_FRACTION of its peak target in the analysed cycle (its errors would be fractions of a
+load the specimen never saw).
 
 Which invalid trials fail a command (exit status 1, the reasons on the last line of its
 output; every report.json has ``valid`` and ``invalid_reasons`` whatever the rule):
@@ -50,6 +52,7 @@ BASELINE_CONTROLLERS = ('fixed', 'position')  # hexabio_bringup.load_trials' bas
 LEG_STATE = '/hexabio/legs/state'
 NO_SAMPLE_WARNING = 'no measured sample falls in an analysed cycle'  # make_report's
 INVALID_MARK = '*invalid*'  # the tables' marker of a trial that is not valid
+REACHED_FRACTION = 0.8  # of a joint load trial's peak target its primary load must reach
 
 # the kinds of reason: what the trial's control did, and what its run did
 _OUTCOME, _RUN = 'outcome', 'run'
@@ -153,8 +156,24 @@ def _load_reasons(report: dict) -> list[tuple[str, str]]:
         window = report.get('analysed_window') or []
         end = f' at {float(window[1]):.1f} s' if len(window) == 2 else ''
         out.append((_OUTCOME, f'the trial ended before its analysed cycle{end}'))
+    else:
+        out += _reached_reasons(report)
     out += _run_reasons(run, report, load_aborted=bool(aborts))
     return _ordered(out)
+
+
+def _reached_reasons(report: dict) -> list[tuple[str, str]]:
+    """A completed load trial whose primary load stayed below REACHED_FRACTION of its peak
+    target (a report without peak_primary_load, older, is not judged on it)."""
+    peak, reached = (_number(report.get(k)) for k in ('peak_target_load', 'peak_primary_load'))
+    if peak is None or reached is None or peak <= 0 or reached >= REACHED_FRACTION * peak:
+        return []
+    primary = str(report.get('primary') or '')
+    unit = (report.get('units') or {}).get(primary, '')
+    unit = f' {unit}' if unit else ''
+    return [(_OUTCOME, f'the primary load{" on " + primary if primary else ""} reached '
+                       f'{reached:.4g}{unit}, {100 * reached / peak:.0f} % of its peak target '
+                       f'{peak:.4g}{unit} (at least {100 * REACHED_FRACTION:.0f} % needed)')]
 
 
 def _ordered(reasons: list[tuple[str, str]]) -> list[tuple[str, str]]:
