@@ -171,7 +171,7 @@ def test_default_params_are_valid_and_ordered():
     (dict(initial_bandwidth=100.0), 'initial_bandwidth'),
     (dict(gain_min=[1.0] * 6), 'gain_min.x'),
     (dict(gain_max=[2e-2, 2e-2, 2e-3, 20.0, 20.0, 1e-5]), 'gain_min.rz'),
-    (dict(compliance_initial=[2e-5, 2e-5, 1e-6, 0.01, 0.5, 0.003]), 'compliance_initial.ry'),
+    (dict(compliance_initial=[2e-5, 2e-5, 1e-6, 0.01, 5.0, 0.003]), 'compliance_initial.ry'),
     (dict(compliance_min=[2e-7, 2e-7, 2e-8, 5e-4, 5e-4, 0.01]), 'compliance_initial.rz'),
     (dict(rate=-250.0), 'rate'),
     (dict(rate=math.nan), 'rate'),

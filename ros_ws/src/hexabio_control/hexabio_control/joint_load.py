@@ -108,17 +108,46 @@ class JointLoadParams(_Strict):
     noise_band: PosVec6 = [0.6, 0.6, 0.6, 0.03, 0.03, 0.03]         # N, N*m
     tolerance: PosVec6 = [0.1, 0.1, 0.3, 0.005, 0.005, 0.005]       # N, N*m: |mean error|
     feedforward: Annotated[float, Field(ge=0.0, le=2.0)] = 1.0      # x c_hat dL/dt
+    # the rate handed to the position loop with the offset (its velocity feed-forward) is
+    # the feed-forward part of the commanded rate only: the feedback part carries the
+    # filtered load-cell noise times the gain, which the servo's velocity feed-forward turned
+    # into leg jitter (measured: 0.25 um of 30 Hz axial jitter, 1-3 N on a stiff disc under
+    # a follower load); the offset integrates the whole rate, so the feedback still acts
+    # the compliance bounds span the specimen classes of hexabio_sim.spine_family (a lax
+    # cervical NZ ~0.5 rad/(N*m), shear ~3e-4 m/N; a stiff lumbar EZ under a follower load)
     compliance_min: PosVec6 = [2e-7, 2e-7, 2e-8, 5e-4, 5e-4, 2e-4]  # m/N, rad/(N*m)
-    compliance_max: PosVec6 = [2e-4, 2e-4, 2e-5, 0.3, 0.1, 0.05]
+    compliance_max: PosVec6 = [1e-3, 1e-3, 2e-5, 1.0, 1.0, 1.0]
     compliance_initial: PosVec6 = [2e-5, 2e-5, 1e-6, 0.01, 0.005, 0.003]
     motion_threshold: PosVec6 = [1e-6, 1e-6, 1e-6, 1e-4, 1e-4, 1e-4]  # m, rad per window
+    # a LOAD DOF's compliance is observed over the span in which its load changed by
+    # estimate_load_step x noise_band (scale-free: a 1.5 N*m test observes as well as a
+    # 7.5 N*m one; a fixed 40 ms window saw 0.02 N*m of a 1.5 N*m sine, inside the noise,
+    # and read the compliance 3-10x low), at most estimate_max_time s; a lower observation
+    # is taken at once (the specimen stiffened: a too-high gain diverges), a higher one
+    # half-way in log (a too-low gain only lags)
+    estimate_load_step: Annotated[float, Field(ge=1.0, allow_inf_nan=False)] = 3.0
+    estimate_max_time: Positive = 1.0          # s
+    # an UNCONSTRAINED DOF's load changes with the others' motion (coupling) more than with
+    # its own, so its compliance is not observed (it adapts through the bandwidth alone);
+    # its coupled motion is fed forward instead: per LOAD DOF p,
+    # the motion ratio r = (dq_i - c_i dL_i) / dq_p that would have held its load over the
+    # last estimate span (smoothed by coupling_smoothing), times p's commanded rate
+    # off by default: measured on the human lumbar draw in flexion under 300 N it closed a
+    # z-rx loop that rang at ~7 Hz (true axial error 0.69 -> 2.7 N); on the cervical draw it
+    # halved the coupled x error (0.27 -> 0.13 N)
+    coupling_feedforward: bool = False
+    coupling_smoothing: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
+    coupling_max: Annotated[list[Positive], Field(min_length=2, max_length=2)] = [1.0, 0.05]
+    # |r| bounds: [same kind (m/m, rad/rad), translation per rotation (m/rad)]; a rotation
+    # per translation is bounded by 1 / the second
     load_limit: PosVec6 = [400.0, 400.0, 2000.0, 15.0, 15.0, 15.0]  # N, N*m: abort
     motion_limit: PosVec6 = [5e-3, 5e-3, 5e-3, 0.35, 0.35, 0.35]    # m, rad: abort
     failure_drop: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.3     # of the peak load
     failure_min_load: PosVec6 = [20.0, 20.0, 50.0, 1.0, 1.0, 1.0]   # N, N*m: peaks below
     # this are not judged
-    failure_time: Positive = 0.06              # s the drop must last (an oscillation near
-    # the loop's ~20 Hz limit reverses within 25 ms)
+    failure_time: Positive = 0.05              # s the drop must last, the motion going on
+    # in the loading direction throughout it (an oscillation near the loop's ~20 Hz limit
+    # reverses within 25 ms: a controller divergence, never a specimen failure)
 
     @model_validator(mode='after')
     def _ordered(self):
@@ -284,6 +313,16 @@ class JointLoadController:
         self.dt = 1.0 / p.rate
         self._free = self.modes != MODE_POSITION
         self._load_dof = self.modes == MODE_LOAD
+        self._uncon = self.modes == MODE_UNCONSTRAINED
+        self._est_dL = p.estimate_load_step * np.array(p.noise_band)
+        self._n_est_max = max(1, int(round(p.estimate_max_time / p.adapt_window)))
+        rot = np.arange(6) >= 3  # |r| bounds per (free i, load j) pair, coupling_max
+        same = rot[:, None] == rot[None, :]
+        self._rmax = np.where(same, p.coupling_max[0],
+                              np.where(~rot[:, None] & rot[None, :], p.coupling_max[1],
+                                       1.0 / p.coupling_max[1]))
+        self._ff_pairs = (self._uncon[:, None] & self._load_dof[None, :]
+                          if p.coupling_feedforward else np.zeros((6, 6), dtype=bool))
         self._c0 = np.array(p.compliance_initial)
         self._dq_min = np.array(p.motion_threshold)
         self._gmin, self._gmax = np.array(p.gain_min), np.array(p.gain_max)
@@ -311,6 +350,7 @@ class JointLoadController:
         self.gain = self._gain()
         self.q_cmd = np.zeros(6)
         self.u = np.zeros(6)
+        self.rate_out = np.zeros(6)
         self.load_filtered = np.zeros(6)
         self.error = np.zeros(6)
         self._z1 = self._z2 = None
@@ -321,9 +361,13 @@ class JointLoadController:
         self._history = np.zeros((self._nhist, 6), dtype=int)  # crossings per past window
         self._hk = 0
         self._win_L0 = self._win_q0 = None
+        self._anchor_L = self._anchor_q = None  # (6, 6): row j, DOF j's estimate span start
+        self._anchor_age = np.zeros(6, dtype=int)  # windows since
+        self.coupling = np.zeros((6, 6))  # r[i, j]: free DOF i's motion per LOAD DOF j's
         self._peak = np.zeros(6)
         self._peak_q = np.zeros(6)
         self._drop_time = np.zeros(6)
+        self._drop_q = np.zeros(6)  # the furthest motion (loading sense) during a drop
         self.active = False
         self.abort_reason = ''
         self.gain_changes = 0
@@ -338,6 +382,7 @@ class JointLoadController:
             self.active = False
             self.abort_reason = reason
             self.u[:] = 0.0
+            self.rate_out[:] = 0.0
 
     def _filter(self, L: np.ndarray) -> np.ndarray:
         b, a = self._b, self._a
@@ -375,23 +420,34 @@ class JointLoadController:
         s = self._s
         u = self.gain * s * np.sinh(np.clip(e / s, -20.0, 20.0))
         np.clip(u, -self._vmax, self._vmax, out=u)
-        u += self.p.feedforward * self.compliance * target_rate
+        ff = self.p.feedforward * self.compliance * target_rate
+        u += ff
         np.clip(u, -self._vmax, self._vmax, out=u)
+        if self._ff_pairs.any():  # the free DOFs' coupled motion, per LOAD DOF rate (its
+            # feed-forward part: its feedback's noise would become the free DOFs' jitter)
+            coupled = self.coupling @ np.where(self._load_dof, ff, 0.0)
+            u += coupled
+            ff += coupled
+            np.clip(u, -self._vmax, self._vmax, out=u)
         u = np.where(free, u, target_rate)
         self.u = u
         self.q_cmd = np.where(free, self.q_cmd + u * self.dt, target)
+        self.rate_out = np.where(free, np.clip(ff, -self._vmax, self._vmax), u)
         self._adapt(e, Lf, offset)
         self._check_failure(Lf, offset)
-        return self.q_cmd, u
+        return self.q_cmd, self.rate_out
 
     def _check_limits(self, load: np.ndarray, offset: np.ndarray) -> bool:
         over_L = np.abs(self.load_filtered) > self._Lmax
         over_q = np.abs(offset) > self._Qmax
         if over_L.any() or over_q.any():
             i = int(np.argmax(over_L)) if over_L.any() else int(np.argmax(over_q))
+            osc = (self._history.sum(axis=0) + self._crossings)[i] >= 2
+            cause = 'controller divergence: ' if osc and self._free[i] else ''
             if over_L.any():
-                self.abort(f'load limit on {AXES[i]}: |{self.load_filtered[i]:.4g}| > '
-                           f'{self._Lmax[i]:.4g} {LOAD_UNITS[i]}')
+                self.abort(f'{cause}load limit on {AXES[i]}: |{self.load_filtered[i]:.4g}| > '
+                           f'{self._Lmax[i]:.4g} {LOAD_UNITS[i]}'
+                           + (' while its load error oscillates' if cause else ''))
             else:
                 self.abort(f'motion limit on {AXES[i]}: |{offset[i]:.4g}| > '
                            f'{self._Qmax[i]:.4g} {"m" if i < 3 else "rad"}')
@@ -405,24 +461,12 @@ class JointLoadController:
         crossed = (side != 0) & (self._side != 0) & (side != self._side)
         self._crossings += crossed
         self._side = np.where(side != 0, side, self._side)
-        if self._win_L0 is None:
-            self._win_L0, self._win_q0 = Lf.copy(), q.copy()
+        if self._anchor_L is None:
+            self._anchor_L, self._anchor_q = np.tile(Lf, (6, 1)), np.tile(q, (6, 1))
         self._k += 1
         if self._k < self._nwin:
             return
-        # end of a window: compliance estimate (a regularised dq/dL), then the bandwidth
-        dL = Lf - self._win_L0
-        dq = q - self._win_q0
-        # a loading, not noise, on a LOAD DOF: an unconstrained DOF's load changes with the
-        # others' motion (coupling) more than with its own, which corrupts dq/dL (measured:
-        # the shear DOFs' estimate fell 15x under the flexion-shear coupling), so those keep
-        # compliance_initial and adapt through the bandwidth alone
-        moved = self._load_dof & (np.abs(dL) > band) & (np.abs(dq) > self._dq_min)
-        c_obs = dq * dL / (dL * dL + band * band)
-        upd = moved & (c_obs > 0)
-        if upd.any():
-            c_new = np.clip(np.where(upd, c_obs, 1.0), self._cmin, self._cmax)
-            self.compliance = np.where(upd, np.sqrt(self.compliance * c_new), self.compliance)
+        self._estimate(Lf, q)
         if self.p.adaptive:
             self._history[self._hk % self._nhist] = self._crossings
             self._hk += 1
@@ -439,7 +483,36 @@ class JointLoadController:
         self._k = 0
         self._sum_e[:] = 0.0
         self._crossings[:] = 0
-        self._win_L0, self._win_q0 = Lf.copy(), q.copy()
+
+    def _estimate(self, Lf: np.ndarray, q: np.ndarray) -> None:
+        '''A LOAD DOF's compliance over the span its load changed by estimate_load_step
+        noise bands in (JointLoadParams), and the free DOFs' coupled-motion ratios over it.'''
+        self._anchor_age += 1
+        d = np.arange(6)
+        dL = Lf - self._anchor_L[d, d]
+        dq = q - self._anchor_q[d, d]
+        done = np.abs(dL) >= self._est_dL
+        moved = self._load_dof & done & (np.abs(dq) > self._dq_min)
+        c_obs = dq / np.where(dL == 0.0, 1.0, dL)
+        upd = moved & (c_obs > 0)
+        if upd.any():  # lower at once (stiffening), higher half-way in log (lag only)
+            c_new = np.clip(np.where(upd, c_obs, 1.0), self._cmin, self._cmax)
+            c_up = np.sqrt(self.compliance * c_new)
+            self.compliance = np.where(upd, np.where(c_new < self.compliance, c_new, c_up),
+                                       self.compliance)
+        for j in np.flatnonzero(moved & self._ff_pairs.any(axis=0)):
+            # over j's span: the motion each free DOF i needed to hold its load, per j's
+            dqs = q - self._anchor_q[j]
+            need = dqs - self.compliance * (Lf - self._anchor_L[j])
+            col = self._ff_pairs[:, j]
+            r = np.clip(need / dqs[j], -self._rmax[:, j], self._rmax[:, j])
+            a = self.p.coupling_smoothing
+            self.coupling[col, j] += a * (r[col] - self.coupling[col, j])
+        reset = done | (self._anchor_age >= self._n_est_max)
+        if reset.any():
+            self._anchor_L[reset] = Lf
+            self._anchor_q[reset] = q
+            self._anchor_age[reset] = 0
 
     def _cap(self) -> float:
         return min(self.p.bandwidth_max, self.p.delay_margin / (self.p.loop_delay + self._age))
@@ -460,9 +533,16 @@ class JointLoadController:
         self._peak = np.where(bigger | ~same & load_dof & (np.abs(Lf) > self._fmin),
                               Lf, self._peak)
         self._peak_q = np.where(bigger, q, self._peak_q)
+        ahead = np.sign(self._peak) * q  # the motion in the loading sense
         drop = (load_dof & (np.abs(self._peak) > self._fmin) & same
                 & (np.abs(Lf) < (1.0 - self.p.failure_drop) * np.abs(self._peak))
-                & (np.sign(self._peak) * (q - self._peak_q) > 0))
+                & (ahead > np.sign(self._peak) * self._peak_q))
+        # the motion must go on, never back by more than the motion threshold, throughout
+        # the drop: a control transient or an oscillation moves back and forth
+        going_on = ahead > self._drop_q - self._dq_min
+        drop &= going_on | (self._drop_time == 0.0)
+        self._drop_q = np.where(drop, np.where(self._drop_time == 0.0, ahead,
+                                               np.maximum(self._drop_q, ahead)), 0.0)
         self._drop_time = np.where(drop, self._drop_time + self.dt, 0.0)
         failed = self._drop_time >= self.p.failure_time
         if failed.any():
