@@ -25,8 +25,8 @@ motion). ``off_axis_rms`` / ``off_axis_rms_true``: the largest of these RMS erro
 off-axis DOFs (not the primary, not held), ``force`` N and ``moment`` N*m (0 when no DOF of
 that kind is off-axis). ``primary_rms_error_fraction``: the primary's RMS error over the
 analysed window's peak target (None when that peak is 0: an abort before any load);
-``peak_primary_load``: the filtered measured primary load's extreme in the direction of that
-peak (validity: a trial that reaches less than 80 % of its peak target is invalid). The
+``peak_primary_load``: how far the filtered measured primary load went in the direction of
+that peak, a magnitude as peak_target_load (a 500 N compression reached: 500; validity: a trial that reaches less than 80 % of its peak target is invalid). The
 primary axis: range of motion, neutral zone and elastic-zone stiffness per
 direction, measured (sensing-frame pose, deformation coordinates of hexabio_sim.specimen)
 and true (the specimen model under ideal load control, same protocol). ``valid`` and
@@ -196,7 +196,7 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
         'units': dict(zip(AXES, UNITS)),
         'rms_load_error': rms(L_f - target), 'rms_load_error_raw': rms(L_raw - target),
         'peak_target_load': peak_target,
-        'peak_primary_load': float(side * np.max(side * L_f[m, i])),
+        'peak_primary_load': float(np.max(side * L_f[m, i])),
     }
     # a fraction of a load that was asked for: none before any load (an early abort)
     report['primary_rms_error_fraction'] = (report['rms_load_error'][AXES[i]] / peak_target

@@ -109,10 +109,12 @@ class JointLoadParams(_Strict):
     tolerance: PosVec6 = [0.1, 0.1, 0.3, 0.005, 0.005, 0.005]       # N, N*m: |mean error|
     feedforward: Annotated[float, Field(ge=0.0, le=2.0)] = 1.0      # x c_hat dL/dt
     # the rate handed to the position loop with the offset (its velocity feed-forward) is
-    # the feed-forward part of the commanded rate only: the feedback part carries the
-    # filtered load-cell noise times the gain, which the servo's velocity feed-forward turned
-    # into leg jitter (measured: 0.25 um of 30 Hz axial jitter, 1-3 N on a stiff disc under
-    # a follower load); the offset integrates the whole rate, so the feedback still acts
+    # the feed-forward part of the commanded rate plus its feedback part low-passed at
+    # rate_filter (1st order): raw, the feedback part carries the filtered load-cell noise
+    # times the gain, which the servo's velocity feed-forward turned into leg jitter
+    # (measured: 0.25 um of 30 Hz axial jitter, 1-3 N on a stiff disc under a follower
+    # load); the offset integrates the whole rate
+    rate_filter: Positive = 5.0                # Hz
     # the compliance bounds span the specimen classes of hexabio_sim.spine_family (a lax
     # cervical NZ ~0.5 rad/(N*m), shear ~3e-4 m/N; a stiff lumbar EZ under a follower load)
     compliance_min: PosVec6 = [2e-7, 2e-7, 2e-8, 5e-4, 5e-4, 2e-4]  # m/N, rad/(N*m)
@@ -314,6 +316,7 @@ class JointLoadController:
         self._free = self.modes != MODE_POSITION
         self._load_dof = self.modes == MODE_LOAD
         self._uncon = self.modes == MODE_UNCONSTRAINED
+        self._rate_a = 1.0 - math.exp(-2.0 * math.pi * p.rate_filter * self.dt)
         self._est_dL = p.estimate_load_step * np.array(p.noise_band)
         self._n_est_max = max(1, int(round(p.estimate_max_time / p.adapt_window)))
         rot = np.arange(6) >= 3  # |r| bounds per (free i, load j) pair, coupling_max
@@ -351,6 +354,7 @@ class JointLoadController:
         self.q_cmd = np.zeros(6)
         self.u = np.zeros(6)
         self.rate_out = np.zeros(6)
+        self._fb_rate = np.zeros(6)  # the feedback part of the rate, low-passed
         self.load_filtered = np.zeros(6)
         self.error = np.zeros(6)
         self._z1 = self._z2 = None
@@ -432,7 +436,9 @@ class JointLoadController:
         u = np.where(free, u, target_rate)
         self.u = u
         self.q_cmd = np.where(free, self.q_cmd + u * self.dt, target)
-        self.rate_out = np.where(free, np.clip(ff, -self._vmax, self._vmax), u)
+        fb = self._fb_rate + self._rate_a * (u - ff - self._fb_rate)
+        self._fb_rate = fb
+        self.rate_out = np.where(free, np.clip(ff + fb, -self._vmax, self._vmax), u)
         self._adapt(e, Lf, offset)
         self._check_failure(Lf, offset)
         return self.q_cmd, self.rate_out
