@@ -444,12 +444,12 @@ def test_fixed_high_gain_oscillates_on_a_stiff_specimen_where_adaptive_does_not(
     assert rms_error(r_fixed) > 0.1 and _oscillation(r_fixed) > 5.0  # a limit cycle
     assert rms_error(r_adapt) < 0.02 and _oscillation(r_adapt) < 1.0
     assert rms_error(r_adapt) < 0.2 * rms_error(r_fixed)
-    # and on a soft one, the default fixed gain lags where the adaptive one follows
-    default = JointLoadController(FLEXION, JointLoadParams(adaptive=False))
-    r_slow = run(default, SpringPlant(coupled_stiffness(0.3)), sine_target(), 8.0)
+    # and on a soft one the adaptive one follows within 1 % (since issue #19 its 15 Hz load
+    # filter caps it at 15 1/s: it no longer beats the fixed gain's sinh-boosted 3 1/s
+    # there, 0.56 against 0.41 %, but it holds on the stiff one, where the fixed gain rings)
     r_fast = run(JointLoadController(FLEXION), SpringPlant(coupled_stiffness(0.3)),
                  sine_target(), 8.0)
-    assert rms_error(r_fast) < rms_error(r_slow)
+    assert rms_error(r_fast) < 0.01
 
 
 @pytest.mark.parametrize('period', [0.08, 0.12])
@@ -610,3 +610,60 @@ def test_controller_on_the_spine_specimen():
     ideal = spec.ideal_response(load, ctl.dt)
     second = t >= 1 / f
     assert np.ptp(r['q'][second, RY]) == pytest.approx(np.ptp(ideal[second, RY]), rel=0.05)
+
+
+# --- issue #19: estimation at small loads, coupled feed-forward, divergence vs failure -----
+
+def test_a_small_moment_test_estimates_the_compliance_it_sees():
+    '''A 1.5 N*m sine on a soft unit (a cervical-like 10 N*m/rad): the compliance is observed
+    over spans of 3 noise bands of load, not fixed 40 ms windows (which saw 0.02 N*m of this
+    sine, inside the noise, and read the compliance 3-10x low); the primary tracks.'''
+    K = np.diag(K_NOMINAL)
+    K[RY, RY] = 10.0
+    ctl = JointLoadController(FLEXION)
+    r = run(ctl, SpringPlant(K), sine_target(amplitude=1.5, frequency=0.05), 30.0)
+    assert r['active'].all(), ctl.abort_reason
+    assert ctl.compliance[RY] == pytest.approx(0.1, rel=0.3)
+    assert rms_error(r, after=5.0) * AMPLITUDE / 1.5 < 0.02
+
+
+def test_the_coupled_motion_is_fed_forward():
+    '''Flexion drags the anterior shear (y_x = delta_x - 0.005 delta_ry): the learned ratio
+    approaches the coupling and the x error is lower than without the feed-forward.'''
+    K = coupled_stiffness(0.3)  # a soft unit: the x loop lags on its initial compliance
+    errs = {}
+    for dofs in ([], ['x', 'y', 'rx', 'rz']):
+        ctl = JointLoadController(FLEXION, JointLoadParams(coupling_dofs=dofs))
+        r = run(ctl, SpringPlant(K), sine_target(frequency=0.05), 40.0)
+        assert r['active'].all(), ctl.abort_reason
+        m = r['t'] > 20.0
+        errs[bool(dofs)] = float(np.sqrt(np.mean(r['true'][m, X] ** 2)))
+        if dofs:
+            assert ctl.coupling[X, RY] == pytest.approx(0.005, rel=0.3)
+    assert errs[True] < 0.7 * errs[False], errs
+
+
+def test_a_divergence_is_named_as_such_never_a_failure():
+    '''A fixed gain far beyond the delay's limit rings the loop up to its load limit: the
+    abort names a controller divergence, and the oscillation's drops are no failure.'''
+    high = list(JointLoadParams().fixed_gain)
+    high[RY] = 0.5
+    limit = list(JointLoadParams().load_limit)
+    limit[RY] = 9.0
+    ctl = JointLoadController(FLEXION, JointLoadParams(adaptive=False, fixed_gain=high,
+                                                       load_limit=limit))
+    r = run(ctl, SpringPlant(coupled_stiffness(3.0)), sine_target(), 8.0)
+    assert not r['active'].all()
+    assert 'controller divergence' in ctl.abort_reason, ctl.abort_reason
+    assert 'failure' not in ctl.abort_reason
+
+
+def test_a_real_failure_is_detected_within_60_ms():
+    ctl = JointLoadController(FLEXION)
+    plant = FailingPlant(failure_load=5.0)
+    r = run(ctl, plant, sine_target(), 6.0)
+    assert 'specimen failure' in ctl.abort_reason, ctl.abort_reason
+    i_fail = int(np.argmax(np.abs(r['true'][:, RY]) * 0 + (np.abs(r['q'][:, RY])
+                                                            * K_NOMINAL[RY] > 5.0)))
+    k_abort = int(np.argmin(r['active']))
+    assert r['t'][k_abort] - r['t'][i_fail] <= 0.06 + 2 * ctl.dt

@@ -75,7 +75,11 @@ class JointLoadParams(_Strict):
     '''
 
     rate: Positive = 250.0                     # Hz
-    filter_cutoff: Positive = 40.0             # Hz, 2nd-order low-pass on the measured load
+    # Hz, 2nd-order low-pass on the measured load. 15 Hz, not 40: the load-cell noise the
+    # filter passes between the loop's ~4 Hz crossover and 40 Hz became command jitter that
+    # the legs track imperfectly; on a stiff disc under a follower load that is N of axial
+    # error (human lumbar draw in flexion under 300 N: true z 0.82 -> 0.47 N RMS)
+    filter_cutoff: Positive = 15.0
     adaptive: bool = True
     # adaptive: gain = bandwidth * c_hat (c_hat the DOF's on-line compliance estimate), the
     # bandwidth adapted to the tracking; fixed (adaptive false): gain = fixed_gain
@@ -89,13 +93,19 @@ class JointLoadParams(_Strict):
     # and never above delay_margin / (loop_delay + the input's measured age): the graph on
     # a loaded host can add tens of ms (an integrator loop keeps 90 deg - bandwidth * delay
     # of phase margin; 0.4 rad leaves ~67 deg). loop_delay: the position loop's lag
-    # (~1 / (2 pi 25 Hz)), the load filter's (~sqrt(2) / (2 pi 40 Hz)) and half a cycle
+    # (~1 / (2 pi 25 Hz)), the load filter's (~sqrt(2) / (2 pi filter_cutoff)) and half a
+    # cycle
     delay_margin: Positive = 0.4               # rad
-    loop_delay: Positive = 0.0135              # s
+    loop_delay: Positive = 0.0234              # s (a cap of 15 1/s at the graph's delays)
     fixed_gain: PosVec6 = [2e-4, 2e-4, 3e-5, 0.1, 0.05, 0.05]      # (m/s)/N, (rad/s)/(N*m)
     gain_min: PosVec6 = [1e-7, 1e-7, 1e-8, 1e-4, 1e-4, 1e-4]
     gain_max: PosVec6 = [2e-2, 2e-2, 2e-3, 20.0, 20.0, 20.0]
     sinh_scale: PosVec6 = [5.0, 5.0, 20.0, 0.3, 0.3, 0.3]           # N, N*m
+    # the sinh's boost of the gain at large errors is bounded so the effective bandwidth
+    # (bandwidth x sinh(e/s) / (e/s)) stays below boost_margin / (loop_delay + the input's
+    # age): unbounded, a 3 N*m error after a tenfold stiffening made the rate a relay
+    # (sinh(10) ~ 1e4, the velocity limit) that rang at ~6 Hz through the load filter's lag
+    boost_margin: Positive = 0.8               # rad
     max_velocity: PosVec6 = [5e-3, 5e-3, 2e-3, 0.35, 0.35, 0.35]    # m/s, rad/s
     adapt_window: Positive = 0.04              # s
     # crossings are counted over the last oscillation_window s (several adapt windows): a
@@ -134,11 +144,13 @@ class JointLoadParams(_Strict):
     # its coupled motion is fed forward instead: per LOAD DOF p,
     # the motion ratio r = (dq_i - c_i dL_i) / dq_p that would have held its load over the
     # last estimate span (smoothed by coupling_smoothing), times p's commanded rate
-    # off by default: measured on the human lumbar draw in flexion under 300 N it closed a
-    # z-rx loop that rang at ~7 Hz (true axial error 0.69 -> 2.7 N); on the cervical draw it
-    # halved the coupled x error (0.27 -> 0.13 N)
-    coupling_feedforward: bool = False
+    # the free DOFs fed forward so: the shears (a flexion couples anterior shear: the x
+    # error of a human lumbar draw 0.34 -> 0.18 N true); measured on the same draw under a
+    # 300 N follower load, feeding z, rx and rz forward too closed a z-rx loop that rang at
+    # ~7 Hz (true axial error 0.69 -> 2.7 N)
+    coupling_dofs: list[Literal[AXES]] = ['x', 'y', 'rx', 'rz']
     coupling_smoothing: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
+    coupling_span: Annotated[float, Field(ge=1.0, allow_inf_nan=False)] = 30.0  # thresholds
     coupling_max: Annotated[list[Positive], Field(min_length=2, max_length=2)] = [1.0, 0.05]
     # |r| bounds: [same kind (m/m, rad/rad), translation per rotation (m/rad)]; a rotation
     # per translation is bounded by 1 / the second
@@ -324,8 +336,11 @@ class JointLoadController:
         self._rmax = np.where(same, p.coupling_max[0],
                               np.where(~rot[:, None] & rot[None, :], p.coupling_max[1],
                                        1.0 / p.coupling_max[1]))
-        self._ff_pairs = (self._uncon[:, None] & self._load_dof[None, :]
-                          if p.coupling_feedforward else np.zeros((6, 6), dtype=bool))
+        fed = np.isin(AXES, p.coupling_dofs)
+        self._ff_pairs = (self._uncon & fed)[:, None] & self._load_dof[None, :]
+        # one LOAD DOF only: with several moving together their shares are not separable
+        single = np.count_nonzero(self._load_dof) == 1 and self._ff_pairs.any()
+        self._ff_j = int(np.argmax(self._load_dof)) if single else None
         self._c0 = np.array(p.compliance_initial)
         self._dq_min = np.array(p.motion_threshold)
         self._gmin, self._gmax = np.array(p.gain_min), np.array(p.gain_max)
@@ -349,6 +364,7 @@ class JointLoadController:
         self.bandwidth = np.full(6, self.p.initial_bandwidth)
         self._age = self.dt
         self.bandwidth_cap = self._cap()
+        self._boost_cap = self.p.boost_margin / (self.p.loop_delay + self._age)
         self.compliance = self._c0.copy()
         self.gain = self._gain()
         self.q_cmd = np.zeros(6)
@@ -368,6 +384,7 @@ class JointLoadController:
         self._anchor_L = self._anchor_q = None  # (6, 6): row j, DOF j's estimate span start
         self._anchor_age = np.zeros(6, dtype=int)  # windows since
         self.coupling = np.zeros((6, 6))  # r[i, j]: free DOF i's motion per LOAD DOF j's
+        self._cpl_q = self._cpl_L = None  # the coupling span's start
         self._peak = np.zeros(6)
         self._peak_q = np.zeros(6)
         self._drop_time = np.zeros(6)
@@ -407,6 +424,7 @@ class JointLoadController:
         age = self.dt if input_age is None else max(float(input_age), 0.0)
         self._age = max(age, self._age * self._age_decay)  # slow to forget a late sample
         self.bandwidth_cap = self._cap()
+        self._boost_cap = self.p.boost_margin / (self.p.loop_delay + self._age)
         if not self.active:
             return self.q_cmd, np.zeros(6)
         if not (np.isfinite(load).all() and np.isfinite(offset).all()):
@@ -423,7 +441,12 @@ class JointLoadController:
         self.error = e
         s = self._s
         u = self.gain * s * np.sinh(np.clip(e / s, -20.0, 20.0))
-        np.clip(u, -self._vmax, self._vmax, out=u)
+        # the boost's bound: |u| <= gain e (cap_boost / bandwidth) (JointLoadParams)
+        boost = np.maximum(self._boost_cap / np.maximum(np.minimum(self.bandwidth,
+                                                                    self.bandwidth_cap),
+                                                         1e-9), 1.0)
+        lim = np.minimum(self.gain * np.abs(e) * boost, self._vmax)
+        np.clip(u, -lim, lim, out=u)
         ff = self.p.feedforward * self.compliance * target_rate
         u += ff
         np.clip(u, -self._vmax, self._vmax, out=u)
@@ -473,11 +496,14 @@ class JointLoadController:
         if self._k < self._nwin:
             return
         self._estimate(Lf, q)
+        self._history[self._hk % self._nhist] = self._crossings
+        self._hk += 1
+        crossings = self._history.sum(axis=0)
+        osc = crossings >= self.p.oscillation_crossings
+        # an oscillating DOF's coupled feed-forward is cut (its motion is then the
+        # oscillation's, not the coupling's, and its ratio is noise)
+        self.coupling[osc] *= self.p.adapt_down
         if self.p.adaptive:
-            self._history[self._hk % self._nhist] = self._crossings
-            self._hk += 1
-            crossings = self._history.sum(axis=0)
-            osc = crossings >= self.p.oscillation_crossings
             self._history[:, osc] = 0  # one cut per oscillation seen
             up = (crossings == 0) & (np.abs(self._sum_e / self._k) > self._tol)
             bw = np.where(osc, self.bandwidth * self.p.adapt_down,
@@ -506,19 +532,32 @@ class JointLoadController:
             c_up = np.sqrt(self.compliance * c_new)
             self.compliance = np.where(upd, np.where(c_new < self.compliance, c_new, c_up),
                                        self.compliance)
-        for j in np.flatnonzero(moved & self._ff_pairs.any(axis=0)):
-            # over j's span: the motion each free DOF i needed to hold its load, per j's
-            dqs = q - self._anchor_q[j]
-            need = dqs - self.compliance * (Lf - self._anchor_L[j])
-            col = self._ff_pairs[:, j]
-            r = np.clip(need / dqs[j], -self._rmax[:, j], self._rmax[:, j])
-            a = self.p.coupling_smoothing
-            self.coupling[col, j] += a * (r[col] - self.coupling[col, j])
+        if self._ff_j is not None:
+            self._estimate_coupling(Lf, q)
         reset = done | (self._anchor_age >= self._n_est_max)
         if reset.any():
             self._anchor_L[reset] = Lf
             self._anchor_q[reset] = q
             self._anchor_age[reset] = 0
+
+    def _estimate_coupling(self, Lf: np.ndarray, q: np.ndarray) -> None:
+        '''The free DOFs' coupled-motion ratios to the one LOAD DOF j, over each span in
+        which j moved coupling_span motion thresholds: the motion each free DOF needed to
+        hold its load (what it moved less its compliance times its load change), per j's.'''
+        j = self._ff_j
+        if self._cpl_q is None:
+            self._cpl_q, self._cpl_L = q.copy(), Lf.copy()
+            return
+        dqs = q - self._cpl_q
+        if abs(dqs[j]) < self.p.coupling_span * self._dq_min[j]:
+            return
+        need = dqs - self.compliance * (Lf - self._cpl_L)
+        # a coupled motion within a few motion thresholds is noise: no coupling
+        r = np.where(np.abs(need) > 3.0 * self._dq_min,
+                     np.clip(need / dqs[j], -self._rmax[:, j], self._rmax[:, j]), 0.0)
+        col = self._ff_pairs[:, j]
+        self.coupling[col, j] += self.p.coupling_smoothing * (r[col] - self.coupling[col, j])
+        self._cpl_q, self._cpl_L = q.copy(), Lf.copy()
 
     def _cap(self) -> float:
         return min(self.p.bandwidth_max, self.p.delay_margin / (self.p.loop_delay + self._age))
