@@ -379,6 +379,7 @@ class JointLoadController:
         self._side = np.zeros(6)
         self._crossings = np.zeros(6, dtype=int)
         self._history = np.zeros((self._nhist, 6), dtype=int)  # crossings per past window
+        self._seen = np.zeros((self._nhist, 6), dtype=int)  # the same, never cleared by a cut
         self._hk = 0
         self._win_L0 = self._win_q0 = None
         self._anchor_L = self._anchor_q = None  # (6, 6): row j, DOF j's estimate span start
@@ -497,6 +498,7 @@ class JointLoadController:
             return
         self._estimate(Lf, q)
         self._history[self._hk % self._nhist] = self._crossings
+        self._seen[self._hk % self._nhist] = self._crossings
         self._hk += 1
         crossings = self._history.sum(axis=0)
         osc = crossings >= self.p.oscillation_crossings
@@ -505,11 +507,21 @@ class JointLoadController:
         self.coupling[osc] *= self.p.adapt_down
         if self.p.adaptive:
             self._history[:, osc] = 0  # one cut per oscillation seen
-            up = (crossings == 0) & (np.abs(self._sum_e / self._k) > self._tol)
+            # a lag: no crossing at all over the oscillation window (a cut clears the
+            # crossings it counted, not what was seen: a ~10 Hz oscillation's half period
+            # outlasts one window, which then read as a lag and undid the cut)
+            up = (self._seen.sum(axis=0) == 0) & (np.abs(self._sum_e / self._k) > self._tol)
             bw = np.where(osc, self.bandwidth * self.p.adapt_down,
                           np.where(up, self.bandwidth * self.p.adapt_up, self.bandwidth))
             bw = np.clip(bw, self.p.bandwidth_min, max(self.p.bandwidth_min, self.bandwidth_cap))
-            self.gain_changes += int(np.count_nonzero((bw != self.bandwidth) & self._free))
+            # an UNCONSTRAINED DOF still oscillating at the lowest bandwidth is far stiffer
+            # than its initial compliance says (a stiff unit's sticking hysteresis: its loop
+            # rang at ~10 Hz, the delay's phase crossover): its compliance comes down
+            floor = self._uncon & osc & (self.bandwidth <= self.p.bandwidth_min)
+            self.compliance = np.where(floor, np.maximum(self.compliance * self.p.adapt_down,
+                                                         self._cmin), self.compliance)
+            self.gain_changes += int(np.count_nonzero(((bw != self.bandwidth) | floor)
+                                                      & self._free))
             self.bandwidth = bw
         self.gain = self._gain()
         self._k = 0
