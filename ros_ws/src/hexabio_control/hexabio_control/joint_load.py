@@ -353,6 +353,8 @@ class JointLoadController:
         self._fmin = np.array(p.failure_min_load)
         self._nwin = max(2, int(round(p.adapt_window * p.rate)))
         self._nhist = max(1, int(round(p.oscillation_window / p.adapt_window)))
+        A = np.vander(np.arange(self._nwin, dtype=float), 2)  # a window's linear trend
+        self._detrend = A @ np.linalg.pinv(A)
         self._age_decay = math.exp(-self.dt / 2.0)  # the measured input age forgets in ~2 s
         # 2nd-order Butterworth low-pass (bilinear, prewarped), direct form II transposed
         from scipy.signal import butter
@@ -380,6 +382,8 @@ class JointLoadController:
         self._crossings = np.zeros(6, dtype=int)
         self._history = np.zeros((self._nhist, 6), dtype=int)  # crossings per past window
         self._seen = np.zeros((self._nhist, 6), dtype=int)  # the same, never cleared by a cut
+        self._wq = np.zeros((self._nwin, 6))  # this window's offsets and loads
+        self._wL = np.zeros((self._nwin, 6))
         self._hk = 0
         self._win_L0 = self._win_q0 = None
         self._anchor_L = self._anchor_q = None  # (6, 6): row j, DOF j's estimate span start
@@ -493,6 +497,8 @@ class JointLoadController:
         self._side = np.where(side != 0, side, self._side)
         if self._anchor_L is None:
             self._anchor_L, self._anchor_q = np.tile(Lf, (6, 1)), np.tile(q, (6, 1))
+        self._wq[self._k] = q
+        self._wL[self._k] = Lf
         self._k += 1
         if self._k < self._nwin:
             return
@@ -514,12 +520,19 @@ class JointLoadController:
             bw = np.where(osc, self.bandwidth * self.p.adapt_down,
                           np.where(up, self.bandwidth * self.p.adapt_up, self.bandwidth))
             bw = np.clip(bw, self.p.bandwidth_min, max(self.p.bandwidth_min, self.bandwidth_cap))
-            # an UNCONSTRAINED DOF still oscillating at the lowest bandwidth is far stiffer
-            # than its initial compliance says (a stiff unit's sticking hysteresis: its loop
-            # rang at ~10 Hz, the delay's phase crossover): its compliance comes down
-            floor = self._uncon & osc & (self.bandwidth <= self.p.bandwidth_min)
-            self.compliance = np.where(floor, np.maximum(self.compliance * self.p.adapt_down,
-                                                         self._cmin), self.compliance)
+            # an UNCONSTRAINED DOF that oscillates shows its own small-signal compliance:
+            # in its own limit cycle its motion is its own, not the coupling's, so the
+            # window's detrended motion over its detrended load bounds its compliance from
+            # above (a stiff unit's sticking hysteresis rang its rx, rz loops at ~10 Hz, the
+            # delay's phase crossover, on an initial compliance 5-10x its own)
+            floor = self._uncon & osc
+            if floor.any():
+                qd = self._wq - self._detrend @ self._wq
+                Ld = self._wL - self._detrend @ self._wL
+                c_osc = np.ptp(qd, axis=0) / np.maximum(np.ptp(Ld, axis=0), band)
+                self.compliance = np.where(floor, np.clip(np.minimum(self.compliance, c_osc),
+                                                          self._cmin, self._cmax),
+                                           self.compliance)
             self.gain_changes += int(np.count_nonzero(((bw != self.bandwidth) | floor)
                                                       & self._free))
             self.bandwidth = bw
