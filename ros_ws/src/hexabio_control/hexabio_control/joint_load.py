@@ -533,8 +533,15 @@ class JointLoadController:
                 self.compliance = np.where(floor, np.clip(np.minimum(self.compliance, c_osc),
                                                           self._cmin, self._cmax),
                                            self.compliance)
-            self.gain_changes += int(np.count_nonzero(((bw != self.bandwidth) | floor)
-                                                      & self._free))
+            # and regains it, up to its initial one, when it lags at the bandwidth's cap (a
+            # transient's bound otherwise stayed: a lumbar draw's rx then lagged the coupled
+            # motion through axial rotation's neutral zone, 0.042 N*m)
+            regain = (self._uncon & up & (self.bandwidth >= self.bandwidth_cap)
+                      & (self.compliance < self._c0))
+            self.compliance = np.where(regain, np.minimum(self.compliance * self.p.adapt_up,
+                                                          self._c0), self.compliance)
+            self.gain_changes += int(np.count_nonzero(((bw != self.bandwidth) | floor
+                                                       | regain) & self._free))
             self.bandwidth = bw
         self.gain = self._gain()
         self._k = 0
