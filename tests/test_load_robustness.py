@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -282,3 +283,59 @@ def test_a_run_missing_the_required_share_exits_1_saying_so_last(tmp_path, capsy
     rows = json.loads((out / 'robustness.json').read_text())
     assert [r['specimen'] for r in rows] == ['stiff-1-0', 'stiff-1-1']
     assert all(r['targets']['off_axis'] and not r['targets']['off_axis_true'] for r in rows)
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
+def test_killing_the_command_ends_its_workers(tmp_path):
+    '''SIGKILL of the command (a CI timeout, a killed terminal) must not leave its worker
+    processes running their trials: they ended with it (PR_SET_PDEATHSIG), and so does the
+    pool's resource tracker.'''
+    import os
+    import signal
+    import subprocess
+    import time
+    p = subprocess.Popen(['hexabio', 'load-robustness', '--out', str(tmp_path / 'k'),
+                          '--classes', 'human_lumbar', '--n-per-class', '1',
+                          '--tests', 'flexion_ry_7p5Nm', '--controller', 'adaptive',
+                          '--jobs', '2'], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, start_new_session=True)
+    kids: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        started = tmp_path / 'k'
+        # two workers and the tracker, and a trial started (its worker is past its setup)
+        while time.monotonic() < deadline and not (len(kids) >= 3
+                                                   and list(started.glob('*/*/adaptive'))):
+            time.sleep(0.5)
+            kids = _children(p.pid)
+        assert len(kids) >= 3, kids
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(timeout=10)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and any(_alive(k) for k in kids):
+            time.sleep(0.2)
+        assert not [k for k in kids if _alive(k)]
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+        for k in kids:
+            if _alive(k):
+                os.kill(k, signal.SIGKILL)

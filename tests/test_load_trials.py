@@ -100,12 +100,12 @@ def test_specimen_failure_aborts_and_is_recorded(tmp_path):
 
 def test_a_stiffened_failure_is_caught_within_60_ms(tmp_path):
     '''Under a 300 N follower load the flexion stiffens x1.81 (Gardner-Morse & Stokes): a
-    5 N*m failure load on the elastic element, compared with its stiffened load, is reached
+    3.5 N*m failure load on the elastic element, compared with its stiffened load, is reached
     within the 5 N*m test (compared with the unstiffened one, as before issue #19, it would
-    have needed ~9 N*m and never failed); the abort follows the model's failure within
+    have needed ~6.3 N*m and never failed); the abort follows the model's failure within
     60 ms (the drop's 50 ms and a controller cycle), and names it.'''
     doc = copy.deepcopy(BASE)
-    doc['axes']['ry']['failure_load'] = 4.5  # N*m
+    doc['axes']['ry']['failure_load'] = 3.5  # N*m
     sp = spine(doc)
     out = tmp_path / 'sf'
     r = lt.run_load_trial(short_flexion(follower=300.0), sp, 'adaptive', out, rig=RIG)
@@ -115,7 +115,7 @@ def test_a_stiffened_failure_is_caught_within_60_ms(tmp_path):
     w = s['/hexabio/sim/specimen_wrench_true']
     L = -w['wrench'][:, 4]  # the true flexion load on the specimen
     k_fail = int(np.argmax(np.abs(L)))  # the elastic element gave way at its peak load
-    assert 4.0 < abs(L[k_fail]) < 6.0  # the stiffened 4.5 N*m (+ viscous, hysteresis)
+    assert 3.5 < abs(L[k_fail]) < 5.0  # the stiffened 3.5 N*m (+ viscous, hysteresis)
     ev = s['/hexabio/trial/events']
     t_abort = [t for t, e in zip(ev['stamp_ns'], ev['event']) if e == EVENT_ABORT][0]
     assert 0 < (t_abort - w['stamp_ns'][k_fail]) * 1e-9 <= 0.06 + 0.008

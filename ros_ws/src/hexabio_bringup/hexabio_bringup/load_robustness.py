@@ -460,6 +460,20 @@ def _plan(args) -> tuple[list[dict], dict[str, dict]] | str:
     return jobs, docs
 
 
+def _die_with_parent() -> None:
+    '''A worker ends when the command does, however it ends (a SIGTERM or SIGKILL of the
+    command left its workers running their trials): Linux's PR_SET_PDEATHSIG.'''
+    import ctypes
+    import signal
+    import os
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the pool's own shutdown only
+        return
+    if os.getppid() == 1:  # the command died before this worker asked
+        os._exit(1)
+
+
 def robustness_main(argv: list[str] | None = None) -> int:
     """hexabio load-robustness (module docstring)."""
     import yaml
@@ -501,7 +515,8 @@ def robustness_main(argv: list[str] | None = None) -> int:
             finished(n, *run_job(job))
     else:
         ctx = multiprocessing.get_context('spawn')  # no forked numba / BLAS threads
-        with ProcessPoolExecutor(min(args.jobs, len(jobs)), mp_context=ctx) as pool:
+        with ProcessPoolExecutor(min(args.jobs, len(jobs)), mp_context=ctx,
+                                 initializer=_die_with_parent) as pool:
             futures = {pool.submit(run_job, job): n for n, job in enumerate(jobs)}
             try:
                 for fut in as_completed(futures):
