@@ -339,3 +339,31 @@ def test_killing_the_command_ends_its_workers(tmp_path):
         for k in kids:
             if _alive(k):
                 os.kill(k, signal.SIGKILL)
+
+
+# the fixed seed set (spine_family.TEST_SEED, one specimen a class) over the six Table 4.1
+# tests with and without a 300 N follower load (the compression test without): 55 runs.
+# Measured at issue #19's end: FIXED_SET_MEETS of them meet every target; the misses are the
+# ones its closing note lists (a cervical unit's flexion: the rig's 10-12 Hz axial jitter
+# against its 2.9e6 N/m sticking disc, 0.57-0.67 N true; a degenerated unit's flexion under
+# 300 N, 0.53 N of coupled shear; a coupled unit's flexion, 0.55-0.61 N of coupled shear).
+# The test guards that share (2 runs of slack for a platform's rounding) and the targets
+# every run meets.
+FIXED_SET_MEETS = 50
+
+
+def test_the_fixed_seed_set_over_the_six_table_4_1_tests(tmp_path):
+    from hexabio_control.joint_load import available_load_protocols
+    from hexabio_sim.spine_family import TEST_SEED
+    out = tmp_path / 'fixed'
+    lr.robustness_main(['--out', str(out), '--n-per-class', '1', '--seed', str(TEST_SEED),
+                        '--tests', ','.join(available_load_protocols()),
+                        '--controller', 'adaptive', '--jobs', '2', '--keep-bags', 'none'])
+    rows = json.loads((out / 'robustness.json').read_text())
+    assert len(rows) == 5 * 11
+    assert all(r['targets']['completed'] for r in rows), [r['dir'] for r in rows
+                                                           if not r['targets']['completed']]
+    assert not any(r['false_alarm'] for r in rows)
+    assert all(r['targets']['primary'] and r['targets']['rom'] for r in rows)
+    assert sum(r['meets'] for r in rows) >= FIXED_SET_MEETS - 2
+    assert max(r['off_axis_score_true'] for r in rows) < 1.5
