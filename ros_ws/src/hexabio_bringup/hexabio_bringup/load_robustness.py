@@ -213,10 +213,6 @@ def _pair(off: dict | None) -> str:
     return 'n/a' if off is None else f'{off["force"]:.3f} N {off["moment"]:.4f} N*m'
 
 
-def _percent(fraction: float | None) -> str:
-    return 'n/a' if fraction is None else f'{lt.percent(fraction)} %'
-
-
 def robust_line(r: dict) -> str:
     """One run: its label, verdict and figures (printed as it finishes, and in the list of
     failing runs)."""
@@ -229,8 +225,8 @@ def robust_line(r: dict) -> str:
     text = (f'{_label(r)}: {verdict}; off-axis {_pair(r.get("off_axis_rms"))} (true '
             f'{_pair(r.get("off_axis_rms_true"))}, score '
             f'{"n/a" if score is None else f"{score:.2f}"}), primary '
-            f'{_percent(r["primary_rms_error_fraction"])}, ROM error '
-            f'{_percent(r["rom_error_fraction"])}')
+            f'{lt.percent(r["primary_rms_error_fraction"], unit=True)}, ROM error '
+            f'{lt.percent(r["rom_error_fraction"], unit=True)}')
     if r.get('aborts'):
         text += f'; ABORTED: {"; ".join(r["aborts"])}'
         if r['false_alarm']:

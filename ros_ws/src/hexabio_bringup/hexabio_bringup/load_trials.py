@@ -26,10 +26,10 @@ off-axis DOFs (not the primary, not held), ``force`` N and ``moment`` N*m (0 whe
 that kind is off-axis). ``primary_rms_error_fraction``: the primary's RMS error over the
 analysed window's peak target (None when that peak is 0: an abort before any load);
 ``peak_primary_load``: how far the filtered measured primary load went in the direction of
-that peak, a magnitude as peak_target_load (a 500 N compression reached: 500; validity: a trial that reaches less than 80 % of its peak target is invalid). The
-primary axis: range of motion, neutral zone and elastic-zone stiffness per
-direction, measured (sensing-frame pose, deformation coordinates of hexabio_sim.specimen)
-and true (the specimen model under ideal load control, same protocol). ``valid`` and
+that peak, a magnitude as peak_target_load (a 500 N compression reached: 500; validity: a
+trial that reaches less than 80 % of its peak target is invalid). The primary axis: range
+of motion, neutral zone and elastic-zone stiffness per direction, measured (sensing-frame
+pose, deformation coordinates of hexabio_sim.specimen) and true (the specimen model under ideal load control, same protocol). ``valid`` and
 ``invalid_reasons``: hexabio_bringup.validity.load_trial_validity.
 
 Exit status (hexabio_bringup.validity): ``load-trial`` exits 1 when any trial it ran is
@@ -234,9 +234,11 @@ def off_axis_max(rms_error: dict[str, float], off_axis: list[str]) -> dict[str, 
             'moment': max([rms_error[a] for a in off_axis if a in AXES[3:]], default=0.0)}
 
 
-def percent(fraction: float | None, width: int = 0) -> str:
-    '''A fraction as a percentage with 2 decimals, 'n/a' for None, right-aligned in width.'''
-    return f'{"n/a" if fraction is None else f"{100 * fraction:.2f}":>{width}s}'
+def percent(fraction: float | None, width: int = 0, unit: bool = False) -> str:
+    '''A fraction as a percentage with 2 decimals (and ' %' with unit), 'n/a' for None,
+    right-aligned in width.'''
+    text = 'n/a' if fraction is None else f'{100 * fraction:.2f}{" %" if unit else ""}'
+    return f'{text:>{width}s}'
 
 
 def fixture_deflection(rig, wrench_cor: np.ndarray) -> np.ndarray:
@@ -414,7 +416,7 @@ def summary_line(report: dict) -> str:
     p = report['primary_axis']
     primary = report['primary_rms_error_fraction']
     return (f'{report["controller"]}: RMS load error {cells}; primary '
-            f'{percent(primary)}{"" if primary is None else " %"} of peak; ROM '
+            f'{percent(primary, unit=True)} of peak; ROM '
             f'{p["measured"]["rom"]:.4g} (true {p["true"]["rom"]:.4g}) '
             f'{DISP_UNITS[AXES.index(report["primary"])]}'
             + (f'; ABORTED: {"; ".join(report["aborts"])} (the analysed cycle was not '

@@ -140,14 +140,14 @@ class JointLoadParams(_Strict):
     estimate_load_step: Annotated[float, Field(ge=1.0, allow_inf_nan=False)] = 3.0
     estimate_max_time: Positive = 1.0          # s
     # an UNCONSTRAINED DOF's load changes with the others' motion (coupling) more than with
-    # its own, so its compliance is not observed (it adapts through the bandwidth alone);
-    # its coupled motion is fed forward instead: per LOAD DOF p,
-    # the motion ratio r = (dq_i - c_i dL_i) / dq_p that would have held its load over the
-    # last estimate span (smoothed by coupling_smoothing), times p's commanded rate
-    # the free DOFs fed forward so: the shears (a flexion couples anterior shear: the x
-    # error of a human lumbar draw 0.34 -> 0.18 N true); measured on the same draw under a
-    # 300 N follower load, feeding z, rx and rz forward too closed a z-rx loop that rang at
-    # ~7 Hz (true axial error 0.69 -> 2.7 N)
+    # its own, so its compliance is not observed so; its coupled motion is fed forward
+    # instead: with one LOAD DOF p, the motion ratio r = (dq_i - c_i dL_i) / dq_p that would
+    # have held its load over each span in which p moved coupling_span motion thresholds
+    # (smoothed by coupling_smoothing), times the feed-forward part of p's rate. The DOFs
+    # fed forward so (coupling_dofs): the shears (a flexion couples anterior shear: the x
+    # error of a human lumbar draw 0.34 -> 0.18 N true) and the coupled rotations (a
+    # coupled unit's rz in lateral bending 0.091 -> 0.024 N*m); feeding z forward too closed
+    # a z-rx loop that rang at ~7 Hz (true axial error 0.69 -> 2.7 N)
     coupling_dofs: list[Literal[AXES]] = ['x', 'y', 'rx', 'rz']
     coupling_smoothing: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
     coupling_span: Annotated[float, Field(ge=1.0, allow_inf_nan=False)] = 30.0  # thresholds
@@ -366,7 +366,6 @@ class JointLoadController:
         self.bandwidth = np.full(6, self.p.initial_bandwidth)
         self._age = self.dt
         self.bandwidth_cap = self._cap()
-        self._boost_cap = self.p.boost_margin / (self.p.loop_delay + self._age)
         self.compliance = self._c0.copy()
         self.gain = self._gain()
         self.q_cmd = np.zeros(6)
@@ -385,7 +384,6 @@ class JointLoadController:
         self._wq = np.zeros((self._nwin, 6))  # this window's offsets and loads
         self._wL = np.zeros((self._nwin, 6))
         self._hk = 0
-        self._win_L0 = self._win_q0 = None
         self._anchor_L = self._anchor_q = None  # (6, 6): row j, DOF j's estimate span start
         self._anchor_age = np.zeros(6, dtype=int)  # windows since
         self.coupling = np.zeros((6, 6))  # r[i, j]: free DOF i's motion per LOAD DOF j's
@@ -429,7 +427,6 @@ class JointLoadController:
         age = self.dt if input_age is None else max(float(input_age), 0.0)
         self._age = max(age, self._age * self._age_decay)  # slow to forget a late sample
         self.bandwidth_cap = self._cap()
-        self._boost_cap = self.p.boost_margin / (self.p.loop_delay + self._age)
         if not self.active:
             return self.q_cmd, np.zeros(6)
         if not (np.isfinite(load).all() and np.isfinite(offset).all()):
@@ -446,10 +443,10 @@ class JointLoadController:
         self.error = e
         s = self._s
         u = self.gain * s * np.sinh(np.clip(e / s, -20.0, 20.0))
-        # the boost's bound: |u| <= gain e (cap_boost / bandwidth) (JointLoadParams)
-        boost = np.maximum(self._boost_cap / np.maximum(np.minimum(self.bandwidth,
-                                                                    self.bandwidth_cap),
-                                                         1e-9), 1.0)
+        # the boost's bound: |u| <= gain e (boost_margin / delay) / bandwidth (JointLoadParams)
+        boost_cap = self.p.boost_margin / (self.p.loop_delay + self._age)
+        boost = np.maximum(boost_cap / np.maximum(np.minimum(self.bandwidth, self.bandwidth_cap),
+                                                  1e-9), 1.0)
         lim = np.minimum(self.gain * np.abs(e) * boost, self._vmax)
         np.clip(u, -lim, lim, out=u)
         ff = self.p.feedforward * self.compliance * target_rate

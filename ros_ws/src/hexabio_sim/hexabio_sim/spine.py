@@ -277,6 +277,16 @@ def disc_creep_spine_path() -> Path:
 
 # --- random specimens ---------------------------------------------------------------------
 
+def scale_axis_stiffness(ax: dict, k: float) -> None:
+    """Every stiffness and damping of one axis document (AxisSpec's dict) x k, in place; the
+    relaxation times and the zones' extents stay."""
+    ax['neutral_stiffness'] *= k
+    ax['elastic_stiffness'] = [v * k for v in ax['elastic_stiffness']]
+    ax['damping'] *= k
+    ax['viscoelastic'] = dict(ax['viscoelastic'], stiffness=ax['viscoelastic']['stiffness'] * k)
+    ax['hysteresis'] = dict(ax['hysteresis'], stiffness=ax['hysteresis']['stiffness'] * k)
+
+
 def random_spine_dict(base: dict, rng: np.random.Generator,
                       stiffness_range: tuple[float, float] = (0.3, 3.0),
                       neutral_zone_range: tuple[float, float] = (0.5, 2.0),
@@ -299,11 +309,7 @@ def random_spine_dict(base: dict, rng: np.random.Generator,
         kf = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
         nf = float(np.exp(rng.uniform(np.log(nlo), np.log(nhi))))
         factors[a] = {'stiffness': kf, 'neutral_zone': nf}
-        ax['neutral_stiffness'] = ax['neutral_stiffness'] * kf
-        ax['elastic_stiffness'] = [v * kf for v in ax['elastic_stiffness']]
-        ax['damping'] = ax['damping'] * kf
-        ax['viscoelastic'] = dict(ax['viscoelastic'], stiffness=ax['viscoelastic']['stiffness'] * kf)
-        ax['hysteresis'] = dict(ax['hysteresis'], stiffness=ax['hysteresis']['stiffness'] * kf)
+        scale_axis_stiffness(ax, kf)
         ax['neutral_zone'] = [v * nf for v in ax['neutral_zone']]
         ax['transition'] = ax['transition'] * nf
         ax.pop('failure_load', None)

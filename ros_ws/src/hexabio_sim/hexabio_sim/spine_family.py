@@ -11,8 +11,9 @@ default's (whose calibration is in specimen_ovine_lumbar_fsu.yaml).
 Calibration of a rotational direction (ROM theta at moment M, NZ a from neutral, as the
 ovine file): the stiffening length is half the elastic-zone width w = theta - a, so
 f(theta) = knz theta + 2 kez w = M - slip; the NZ stiffness knz carries a share psi of M at
-the ROM (15-35 %, as the ovine file's LB, FE and AR do); the hysteresis slip load is 2.5 % of M, its stiffness 10x
-knz; the viscoelastic branch 30 % of kez relaxing in 2 s; damping 1 ms x kez.
+the ROM (15-35 %, as the ovine file's LB, FE and AR do); the hysteresis slip load is 2.5 %
+of M, its stiffness 10x knz; the viscoelastic branch 30 % of kez relaxing in 2 s; damping
+1 ms x kez.
 
 Sources of the ranges (the numbers are in CLASSES; "weak" as physical-parameters.md):
 - human lumbar: ROM at 10 N*m and NZ of L3-4 to L5-S1 (Yamamoto et al. 1989 Spine
@@ -49,7 +50,7 @@ import zlib
 
 import numpy as np
 
-from .spine import SpineSpecimenSpec
+from .spine import scale_axis_stiffness, SpineSpecimenSpec
 
 DEG = math.pi / 180.0
 ROT = ('rx', 'ry', 'rz')
@@ -126,15 +127,6 @@ def _calibrate(ax: dict, rom: tuple[float, float], nz: tuple[float, float], M: f
               hysteresis={'stiffness': 10.0 * knz, 'slip_load': slip})
 
 
-def _scale_axis(ax: dict, k: float) -> None:
-    """Every stiffness and damping of a translational axis x k (relaxation times kept)."""
-    ax['neutral_stiffness'] *= k
-    ax['elastic_stiffness'] = [v * k for v in ax['elastic_stiffness']]
-    ax['damping'] *= k
-    ax['viscoelastic'] = dict(ax['viscoelastic'], stiffness=ax['viscoelastic']['stiffness'] * k)
-    ax['hysteresis'] = dict(ax['hysteresis'], stiffness=ax['hysteresis']['stiffness'] * k)
-
-
 def spine_class(cls: str | SpineClass) -> SpineClass:
     """The class named cls (ValueError naming it and the known ones if unknown)."""
     if isinstance(cls, SpineClass):
@@ -190,7 +182,7 @@ def random_class_spine(base: dict, cls: str | SpineClass, rng: np.random.Generat
     for a, r in (('x', c.shear_factor), ('y', c.shear_factor), ('z', c.axial_factor)):
         k = u(r)
         drawn[f'{a}_factor'] = k
-        _scale_axis(doc['axes'][a], k)
+        scale_axis_stiffness(doc['axes'][a], k)
         doc['axes'][a].pop('failure_load', None)
     coupling = {(e['axis'], e['to']): e['coefficient'] for e in doc['coupling']}
     for pair, r in c.coupling.items():
