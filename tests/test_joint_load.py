@@ -667,3 +667,26 @@ def test_a_real_failure_is_detected_within_60_ms():
                                                             * K_NOMINAL[RY] > 5.0)))
     k_abort = int(np.argmin(r['active']))
     assert r['t'][k_abort] - r['t'][i_fail] <= 0.06 + 2 * ctl.dt
+
+
+def test_a_strong_two_way_coupling_is_identified_and_held():
+    '''Lateral bending on a unit whose LB and AR couple both ways with the same sign (the
+    coupled class's hardest draws): each free DOF's two local stiffnesses are identified by
+    least squares, so the learned coupled motion approaches -K_zx / K_zz and rz's own
+    compliance 1 / K_zz; the rz load stays near zero, far nearer than without them.'''
+    C = np.eye(6)
+    C[RX, RZ], C[RZ, RX] = 0.45, 0.35
+    K = C.T @ np.diag(K_NOMINAL * [1, 1, 1, 0.5, 1, 1]) @ C
+    lb = modes(rx=MODE_LOAD)
+    errs = {}
+    for dofs in ([], ['x', 'y', 'rx', 'rz']):
+        ctl = JointLoadController(lb, JointLoadParams(coupling_dofs=dofs))
+        r = run(ctl, SpringPlant(K), sine_target(axis=RX, frequency=0.05), 40.0)
+        assert r['active'].all(), ctl.abort_reason
+        m = r['t'] > 20.0
+        errs[bool(dofs)] = float(np.sqrt(np.mean(r['true'][m, RZ] ** 2)))
+        if dofs:
+            assert ctl.coupling[RZ, RX] == pytest.approx(-K[RZ, RX] / K[RZ, RZ], rel=0.1)
+            assert ctl.compliance[RZ] == pytest.approx(1.0 / K[RZ, RZ], rel=0.3)
+    assert errs[True] < 0.03, errs
+    assert errs[True] < 0.3 * errs[False], errs

@@ -140,20 +140,36 @@ class JointLoadParams(_Strict):
     estimate_load_step: Annotated[float, Field(ge=1.0, allow_inf_nan=False)] = 3.0
     estimate_max_time: Positive = 1.0          # s
     # an UNCONSTRAINED DOF's load changes with the others' motion (coupling) more than with
-    # its own, so its compliance is not observed so; its coupled motion is fed forward
-    # instead: with one LOAD DOF p, the motion ratio r = (dq_i - c_i dL_i) / dq_p that would
-    # have held its load over each span in which p moved coupling_span motion thresholds
-    # (smoothed by coupling_smoothing), times the feed-forward part of p's rate. The DOFs
-    # fed forward so (coupling_dofs): the shears (a flexion couples anterior shear: the x
-    # error of a human lumbar draw 0.34 -> 0.18 N true) and the coupled rotations (a
-    # coupled unit's rz in lateral bending 0.091 -> 0.024 N*m); feeding z forward too closed
-    # a z-rx loop that rang at ~7 Hz (true axial error 0.69 -> 2.7 N)
+    # its own, so its compliance is not observed as a LOAD DOF's is. With one LOAD DOF p, each
+    # fed-forward free DOF i (coupling_dofs) identifies the two local stiffnesses of its
+    # load, dL_i = K_ip dq_p + K_ii dq_i, by recursive least squares over the adapt windows'
+    # increments (forgetting factor coupling_forgetting; the motion filtered as the load is,
+    # so both are seen with the same lag). Its coupled motion holds its load when dq_i = r dq_p,
+    # r = -K_ip / K_ii, fed forward times the feed-forward part of p's rate, and its own
+    # compliance is 1 / K_ii. Its own feedback and oscillation excite dq_i apart from dq_p,
+    # which is what separates the two. The DOFs fed forward: the shears (a flexion couples
+    # anterior shear) and the coupled rotations (lateral bending with axial rotation); z is
+    # not (feeding it forward closed a z-rx loop that rang at ~7 Hz).
     coupling_dofs: list[Literal[AXES]] = ['x', 'y', 'rx', 'rz']
-    coupling_smoothing: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
+    coupling_forgetting: Annotated[float, Field(gt=0.5, lt=1.0)] = 0.95  # per adapt window
+    # windows whose motion is below a motion threshold on both DOFs carry no information
+    # (the estimate holds). r is taken from the fit while K_ii's standard error (the fit's
+    # residual over the information in dq_i apart from dq_p) is below coupling_confidence
+    # of K_ii: motions along one line (a free DOF that only follows) identify K_ip + r K_ii,
+    # not the two, and a stiff shear's own motion is within the noise. Otherwise r is the
+    # motion the DOF needed to hold its load (what it moved less its compliance times its
+    # load change) per p's over each span in which p moved coupling_span motion thresholds,
+    # smoothed by coupling_smoothing. The compliance is 1 / (K_ii + 2 standard errors), and
+    # rises at most adapt_up a window (falls at once); r moves at most coupling_step of its
+    # bound a window: an estimate that turns never throws the free DOF
+    coupling_confidence: Annotated[float, Field(gt=0.0, le=1.0)] = 0.3
+    coupling_step: Annotated[float, Field(gt=0.0, le=1.0)] = 0.1
     coupling_span: Annotated[float, Field(ge=1.0, allow_inf_nan=False)] = 30.0  # thresholds
-    coupling_max: Annotated[list[Positive], Field(min_length=2, max_length=2)] = [1.0, 0.05]
+    coupling_smoothing: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
+    coupling_max: Annotated[list[Positive], Field(min_length=2, max_length=2)] = [3.0, 0.05]
     # |r| bounds: [same kind (m/m, rad/rad), translation per rotation (m/rad)]; a rotation
-    # per translation is bounded by 1 / the second
+    # per translation is bounded by 1 / the second. A coupled unit's free lateral bending in
+    # axial rotation moves up to 1.7x the primary (its LB is the softer: coupled-1-4)
     load_limit: PosVec6 = [400.0, 400.0, 2000.0, 15.0, 15.0, 15.0]  # N, N*m: abort
     motion_limit: PosVec6 = [5e-3, 5e-3, 5e-3, 0.35, 0.35, 0.35]    # m, rad: abort
     failure_drop: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.3     # of the peak load
@@ -297,6 +313,8 @@ def load_load_protocol(arg: str | Path, follower_load: float | None = None,
 
 # --- the controller ----------------------------------------------------------------------
 
+_RLS_RIDGE = 1.0  # the stiffness estimates' ridge: one window's motion of one threshold
+
 def offset_from_cor_pose(T_home_cor: np.ndarray, T_base_cor: np.ndarray) -> np.ndarray:
     '''Protocol offset (6,) of a COR pose: position in home COR axes and X-Y-Z fixed angles
     (R = Rz Ry Rx) of T_home_cor^-1 T_base_cor; the inverse of protocol.T_base_platform_setpoint
@@ -387,7 +405,18 @@ class JointLoadController:
         self._anchor_L = self._anchor_q = None  # (6, 6): row j, DOF j's estimate span start
         self._anchor_age = np.zeros(6, dtype=int)  # windows since
         self.coupling = np.zeros((6, 6))  # r[i, j]: free DOF i's motion per LOAD DOF j's
-        self._cpl_q = self._cpl_L = None  # the coupling span's start
+        # per free DOF i: [K_ip, K_ii] (scaled by the motion thresholds and noise bands),
+        # the weighted sums of the regressors' products and of regressor times load, and
+        # the informative windows seen
+        self._rls_K = np.zeros((6, 2))
+        self._rls_S = np.zeros((6, 2, 2))
+        self._rls_b = np.zeros((6, 2))
+        self._rls_e2 = np.ones(6)  # the fit's mean square residual (scaled)
+        self._rls_se = np.full(6, np.inf)  # K_ii's standard error (scaled)
+        self._rls_q = self._rls_L = None  # the last window's filtered motion and load
+        self._r_span = np.zeros(6)  # the free DOFs' ratios over motion spans
+        self._span_q = self._span_L = None  # the span's start
+        self._zq1 = self._zq2 = None  # the motion's filter state
         self._peak = np.zeros(6)
         self._peak_q = np.zeros(6)
         self._drop_time = np.zeros(6)
@@ -409,15 +438,15 @@ class JointLoadController:
             self.rate_out[:] = 0.0
 
     def _filter(self, L: np.ndarray) -> np.ndarray:
-        b, a = self._b, self._a
-        if self._z1 is None:  # start at steady state on the first sample
-            self._z1 = L * (b[1] + b[2] - a[1] - a[2])
-            self._z2 = L * (b[2] - a[2])
-            return L.copy()
-        y = b[0] * L + self._z1
-        self._z1 = b[1] * L - a[1] * y + self._z2
-        self._z2 = b[2] * L - a[2] * y
+        y, self._z1, self._z2 = self._lowpass(L, self._z1, self._z2)
         return y
+
+    def _lowpass(self, x: np.ndarray, z1, z2):
+        b, a = self._b, self._a
+        if z1 is None:  # start at steady state on the first sample
+            return x.copy(), x * (b[1] + b[2] - a[1] - a[2]), x * (b[2] - a[2])
+        y = b[0] * x + z1
+        return y, b[1] * x - a[1] * y + z2, b[2] * x - a[2] * y
 
     def update(self, target: np.ndarray, target_rate: np.ndarray, load: np.ndarray,
                offset: np.ndarray, input_age: float | None = None
@@ -436,6 +465,9 @@ class JointLoadController:
             return self.q_cmd, np.zeros(6)
         Lf = self._filter(load)
         self.load_filtered = Lf
+        if self._ff_j is not None:  # the motion as the load is seen, for the estimates
+            self._q_filtered, self._zq1, self._zq2 = self._lowpass(offset, self._zq1,
+                                                                   self._zq2)
         if self._check_limits(load, offset):
             return self.q_cmd, np.zeros(6)
         free = self._free
@@ -453,8 +485,9 @@ class JointLoadController:
         u += ff
         np.clip(u, -self._vmax, self._vmax, out=u)
         if self._ff_pairs.any():  # the free DOFs' coupled motion, per LOAD DOF rate (its
-            # feed-forward part: its feedback's noise would become the free DOFs' jitter)
-            coupled = self.coupling @ np.where(self._load_dof, ff, 0.0)
+            # feed-forward part and its feedback part low-passed as the servo's rate is:
+            # the raw feedback's noise would become the free DOFs' jitter)
+            coupled = self.coupling @ np.where(self._load_dof, ff + self._fb_rate, 0.0)
             u += coupled
             ff += coupled
             np.clip(u, -self._vmax, self._vmax, out=u)
@@ -505,9 +538,6 @@ class JointLoadController:
         self._hk += 1
         crossings = self._history.sum(axis=0)
         osc = crossings >= self.p.oscillation_crossings
-        # an oscillating DOF's coupled feed-forward is cut (its motion is then the
-        # oscillation's, not the coupling's, and its ratio is noise)
-        self.coupling[osc] *= self.p.adapt_down
         if self.p.adaptive:
             self._history[:, osc] = 0  # one cut per oscillation seen
             # a lag: no crossing at all over the oscillation window (a cut clears the
@@ -570,23 +600,69 @@ class JointLoadController:
             self._anchor_age[reset] = 0
 
     def _estimate_coupling(self, Lf: np.ndarray, q: np.ndarray) -> None:
-        '''The free DOFs' coupled-motion ratios to the one LOAD DOF j, over each span in
-        which j moved coupling_span motion thresholds: the motion each free DOF needed to
-        hold its load (what it moved less its compliance times its load change), per j's.'''
-        j = self._ff_j
-        if self._cpl_q is None:
-            self._cpl_q, self._cpl_L = q.copy(), Lf.copy()
+        '''The fed-forward free DOFs' local stiffnesses [K_ip, K_ii] to the one LOAD DOF p
+        and their own motion, by recursive least squares over this window's increments of
+        the filtered motion and load; from them the coupled-motion ratios r = -K_ip / K_ii
+        and the free DOFs' own compliances; r over motion spans where the fit does not
+        separate K_ip from K_ii (JointLoadParams.coupling_forgetting).'''
+        j, qf = self._ff_j, self._q_filtered
+        rows = self._ff_pairs[:, j]
+        if self._rls_q is None:
+            self._rls_q, self._rls_L = qf.copy(), Lf.copy()
+            self._span_q, self._span_L = q.copy(), Lf.copy()
             return
-        dqs = q - self._cpl_q
-        if abs(dqs[j]) < self.p.coupling_span * self._dq_min[j]:
-            return
-        need = dqs - self.compliance * (Lf - self._cpl_L)
-        # a coupled motion within a few motion thresholds is noise: no coupling
-        r = np.where(np.abs(need) > 3.0 * self._dq_min,
-                     np.clip(need / dqs[j], -self._rmax[:, j], self._rmax[:, j]), 0.0)
-        col = self._ff_pairs[:, j]
-        self.coupling[col, j] += self.p.coupling_smoothing * (r[col] - self.coupling[col, j])
-        self._cpl_q, self._cpl_L = q.copy(), Lf.copy()
+        dqs = q - self._span_q
+        if abs(dqs[j]) >= self.p.coupling_span * self._dq_min[j]:
+            need = dqs - self.compliance * (Lf - self._span_L)
+            # a coupled motion within a few motion thresholds is noise: no coupling
+            r = np.where(np.abs(need) > 3.0 * self._dq_min, need / dqs[j], 0.0)
+            self._r_span += self.p.coupling_smoothing * (r - self._r_span)
+            self._span_q, self._span_L = q.copy(), Lf.copy()
+        dq = (qf - self._rls_q) / self._dq_min  # scaled: motion thresholds, noise bands
+        dL = (Lf - self._rls_L) / self._band
+        self._rls_q, self._rls_L = qf.copy(), Lf.copy()
+        x = np.stack([np.full(6, dq[j]), dq], axis=1)  # row i's regressor [dq_p, dq_i]
+        upd = rows & ((abs(dq[j]) > 1.0) | (np.abs(dq) > 1.0))
+        if upd.any():
+            # exponentially weighted least squares in information form, a ridge towards
+            # the last estimate: the direction the motions do not excite (dq_i = r dq_p)
+            # keeps its estimate instead of winding up
+            lam, w = self.p.coupling_forgetting, upd[:, None]
+            res = dL - np.einsum('ij,ij->i', x, self._rls_K)
+            self._rls_e2 = np.where(upd, lam * self._rls_e2 + (1.0 - lam) * res ** 2,
+                                    self._rls_e2)
+            S = np.where(w[:, :, None], lam * self._rls_S + x[:, :, None] * x[:, None, :],
+                         self._rls_S)
+            b = np.where(w, lam * self._rls_b + x * dL[:, None], self._rls_b)
+            A = S + _RLS_RIDGE * np.eye(2)
+            rhs = b + _RLS_RIDGE * self._rls_K
+            det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+            K0 = (A[:, 1, 1] * rhs[:, 0] - A[:, 0, 1] * rhs[:, 1]) / det
+            K1 = (A[:, 0, 0] * rhs[:, 1] - A[:, 1, 0] * rhs[:, 0]) / det
+            self._rls_K = np.where(w, np.stack([K0, K1], axis=1), self._rls_K)
+            self._rls_S, self._rls_b = S, b
+            self._rls_se = np.where(upd, np.sqrt(self._rls_e2 * A[:, 0, 0] / det),
+                                    self._rls_se)
+        Ks, se = self._rls_K[:, 1], self._rls_se
+        ok = rows & (Ks > 0.0) & (se < self.p.coupling_confidence * Ks)
+        K_ip = self._rls_K[:, 0] * self._band / self._dq_min[j]
+        r = np.where(ok, -K_ip / np.where(ok, Ks * self._band / self._dq_min, 1.0),
+                     self._r_span)
+        rmax, step = self._rmax[:, j], self.p.coupling_step * self._rmax[:, j]
+        r = np.clip(np.clip(r, -rmax, rmax), self.coupling[:, j] - step,
+                    self.coupling[:, j] + step)
+        self.coupling[rows, j] = r[rows]
+        # the compliance: 1 / (K_ii + 2 standard errors), the stiffness's upper bound (so
+        # never the higher compliance, which would make the gain too high); a K_ii that is
+        # poorly known (a free DOF in its neutral zone: small and noisy) still shows that
+        # the DOF is softer than its bound
+        known = rows & np.isfinite(se)
+        if known.any():
+            K_hi = np.where(known, (np.maximum(Ks, 0.0) + 2.0 * se) * self._band
+                            / self._dq_min, 1.0)
+            c = np.minimum(np.clip(1.0 / K_hi, self._cmin, self._cmax),
+                           self.compliance * self.p.adapt_up)
+            self.compliance = np.where(known, c, self.compliance)
 
     def _cap(self) -> float:
         return min(self.p.bandwidth_max, self.p.delay_margin / (self.p.loop_delay + self._age))
