@@ -141,27 +141,27 @@ class JointLoadParams(_Strict):
     estimate_max_time: Positive = 1.0          # s
     # an UNCONSTRAINED DOF's load changes with the others' motion (coupling) more than with
     # its own, so its compliance is not observed as a LOAD DOF's is. With one LOAD DOF p, each
-    # fed-forward free DOF i (coupling_dofs) identifies the two local stiffnesses of its
-    # load, dL_i = K_ip dq_p + K_ii dq_i, by recursive least squares over the adapt windows'
-    # increments (forgetting factor coupling_forgetting; the motion filtered as the load is,
-    # so both are seen with the same lag). Its coupled motion holds its load when dq_i = r dq_p,
-    # r = -K_ip / K_ii, fed forward times the feed-forward part of p's rate, and its own
-    # compliance is 1 / K_ii. Its own feedback and oscillation excite dq_i apart from dq_p,
-    # which is what separates the two. The DOFs fed forward: the shears (a flexion couples
-    # anterior shear) and the coupled rotations (lateral bending with axial rotation); z is
-    # not (feeding it forward closed a z-rx loop that rang at ~7 Hz).
+    # free DOF i of coupling_dofs fits the two local stiffnesses of its load, dL_i = K_ip dq_p
+    # + K_ii dq_i, by exponentially weighted least squares over the adapt windows' increments
+    # (forgetting coupling_forgetting a window; the motion low-passed as the load is, so
+    # both are seen with the same lag; windows in which neither moved a motion threshold
+    # carry no information). Its own feedback and oscillation move it apart from p, which
+    # separates the two. From the fit:
+    # - its coupled motion r = -K_ip / K_ii per p's, fed forward on p's rate (its feed-
+    #   forward part and its feedback part low-passed at rate_filter), while K_ii's standard
+    #   error is below coupling_confidence of K_ii. Motions along one line (a free DOF that
+    #   only follows) identify K_ip + r K_ii, not the two, and a stiff shear's own motion is
+    #   within the noise: then r is the motion it needed to hold its load (what it moved
+    #   less its compliance times its load change) per p's over each span in which p moved
+    #   coupling_span motion thresholds, smoothed by coupling_smoothing;
+    # - its compliance 1 / (K_ii + 2 standard errors), the stiffness's upper bound;
+    # - r moves at most coupling_step of its bound a window, the compliance rises at most
+    #   adapt_up a window (falls at once): an estimate that turns never throws the DOF.
+    # The DOFs fitted so: the shears (a flexion couples anterior shear) and the coupled
+    # rotations (lateral bending with axial rotation); z is not (feeding it forward closed
+    # a z-rx loop that rang at ~7 Hz, true axial error 0.69 -> 2.7 N)
     coupling_dofs: list[Literal[AXES]] = ['x', 'y', 'rx', 'rz']
     coupling_forgetting: Annotated[float, Field(gt=0.5, lt=1.0)] = 0.95  # per adapt window
-    # windows whose motion is below a motion threshold on both DOFs carry no information
-    # (the estimate holds). r is taken from the fit while K_ii's standard error (the fit's
-    # residual over the information in dq_i apart from dq_p) is below coupling_confidence
-    # of K_ii: motions along one line (a free DOF that only follows) identify K_ip + r K_ii,
-    # not the two, and a stiff shear's own motion is within the noise. Otherwise r is the
-    # motion the DOF needed to hold its load (what it moved less its compliance times its
-    # load change) per p's over each span in which p moved coupling_span motion thresholds,
-    # smoothed by coupling_smoothing. The compliance is 1 / (K_ii + 2 standard errors), and
-    # rises at most adapt_up a window (falls at once); r moves at most coupling_step of its
-    # bound a window: an estimate that turns never throws the free DOF
     coupling_confidence: Annotated[float, Field(gt=0.0, le=1.0)] = 0.3
     coupling_step: Annotated[float, Field(gt=0.0, le=1.0)] = 0.1
     coupling_span: Annotated[float, Field(ge=1.0, allow_inf_nan=False)] = 30.0  # thresholds
@@ -313,7 +313,7 @@ def load_load_protocol(arg: str | Path, follower_load: float | None = None,
 
 # --- the controller ----------------------------------------------------------------------
 
-_RLS_RIDGE = 1.0  # the stiffness estimates' ridge: one window's motion of one threshold
+_FIT_RIDGE = 1.0  # the stiffness estimates' ridge: one window's motion of one threshold
 
 def offset_from_cor_pose(T_home_cor: np.ndarray, T_base_cor: np.ndarray) -> np.ndarray:
     '''Protocol offset (6,) of a COR pose: position in home COR axes and X-Y-Z fixed angles
@@ -405,15 +405,14 @@ class JointLoadController:
         self._anchor_L = self._anchor_q = None  # (6, 6): row j, DOF j's estimate span start
         self._anchor_age = np.zeros(6, dtype=int)  # windows since
         self.coupling = np.zeros((6, 6))  # r[i, j]: free DOF i's motion per LOAD DOF j's
-        # per free DOF i: [K_ip, K_ii] (scaled by the motion thresholds and noise bands),
-        # the weighted sums of the regressors' products and of regressor times load, and
-        # the informative windows seen
-        self._rls_K = np.zeros((6, 2))
-        self._rls_S = np.zeros((6, 2, 2))
-        self._rls_b = np.zeros((6, 2))
-        self._rls_e2 = np.ones(6)  # the fit's mean square residual (scaled)
-        self._rls_se = np.full(6, np.inf)  # K_ii's standard error (scaled)
-        self._rls_q = self._rls_L = None  # the last window's filtered motion and load
+        # per free DOF i: the fit [K_ip, K_ii] (scaled by the motion thresholds and noise
+        # bands), the weighted sums of the regressors' products and of regressor times load
+        self._fit_K = np.zeros((6, 2))
+        self._fit_S = np.zeros((6, 2, 2))
+        self._fit_b = np.zeros((6, 2))
+        self._fit_e2 = np.ones(6)  # the fit's mean square residual (scaled)
+        self._fit_se = np.full(6, np.inf)  # K_ii's standard error (scaled)
+        self._fit_q = self._fit_L = None  # the last window's filtered motion and load
         self._r_span = np.zeros(6)  # the free DOFs' ratios over motion spans
         self._span_q = self._span_L = None  # the span's start
         self._zq1 = self._zq2 = None  # the motion's filter state
@@ -605,14 +604,14 @@ class JointLoadController:
 
     def _estimate_coupling(self, Lf: np.ndarray, q: np.ndarray) -> None:
         '''The fed-forward free DOFs' local stiffnesses [K_ip, K_ii] to the one LOAD DOF p
-        and their own motion, by recursive least squares over this window's increments of
+        and their own motion, by weighted least squares over this window's increments of
         the filtered motion and load; from them the coupled-motion ratios r = -K_ip / K_ii
         and the free DOFs' own compliances; r over motion spans where the fit does not
         separate K_ip from K_ii (JointLoadParams.coupling_forgetting).'''
         j, qf = self._ff_j, self._q_filtered
         rows = self._ff_pairs[:, j]
-        if self._rls_q is None:
-            self._rls_q, self._rls_L = qf.copy(), Lf.copy()
+        if self._fit_q is None:
+            self._fit_q, self._fit_L = qf.copy(), Lf.copy()
             self._span_q, self._span_L = q.copy(), Lf.copy()
             return
         dqs = q - self._span_q
@@ -622,9 +621,9 @@ class JointLoadController:
             r = np.where(np.abs(need) > 3.0 * self._dq_min, need / dqs[j], 0.0)
             self._r_span += self.p.coupling_smoothing * (r - self._r_span)
             self._span_q, self._span_L = q.copy(), Lf.copy()
-        dq = (qf - self._rls_q) / self._dq_min  # scaled: motion thresholds, noise bands
-        dL = (Lf - self._rls_L) / self._band
-        self._rls_q, self._rls_L = qf.copy(), Lf.copy()
+        dq = (qf - self._fit_q) / self._dq_min  # scaled: motion thresholds, noise bands
+        dL = (Lf - self._fit_L) / self._band
+        self._fit_q, self._fit_L = qf.copy(), Lf.copy()
         x = np.stack([np.full(6, dq[j]), dq], axis=1)  # row i's regressor [dq_p, dq_i]
         upd = rows & ((abs(dq[j]) > 1.0) | (np.abs(dq) > 1.0))
         if upd.any():
@@ -632,24 +631,24 @@ class JointLoadController:
             # the last estimate: the direction the motions do not excite (dq_i = r dq_p)
             # keeps its estimate instead of winding up
             lam, w = self.p.coupling_forgetting, upd[:, None]
-            res = dL - np.einsum('ij,ij->i', x, self._rls_K)
-            self._rls_e2 = np.where(upd, lam * self._rls_e2 + (1.0 - lam) * res ** 2,
-                                    self._rls_e2)
-            S = np.where(w[:, :, None], lam * self._rls_S + x[:, :, None] * x[:, None, :],
-                         self._rls_S)
-            b = np.where(w, lam * self._rls_b + x * dL[:, None], self._rls_b)
-            A = S + _RLS_RIDGE * np.eye(2)
-            rhs = b + _RLS_RIDGE * self._rls_K
+            res = dL - np.einsum('ij,ij->i', x, self._fit_K)
+            self._fit_e2 = np.where(upd, lam * self._fit_e2 + (1.0 - lam) * res ** 2,
+                                    self._fit_e2)
+            S = np.where(w[:, :, None], lam * self._fit_S + x[:, :, None] * x[:, None, :],
+                         self._fit_S)
+            b = np.where(w, lam * self._fit_b + x * dL[:, None], self._fit_b)
+            A = S + _FIT_RIDGE * np.eye(2)
+            rhs = b + _FIT_RIDGE * self._fit_K
             det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
             K0 = (A[:, 1, 1] * rhs[:, 0] - A[:, 0, 1] * rhs[:, 1]) / det
             K1 = (A[:, 0, 0] * rhs[:, 1] - A[:, 1, 0] * rhs[:, 0]) / det
-            self._rls_K = np.where(w, np.stack([K0, K1], axis=1), self._rls_K)
-            self._rls_S, self._rls_b = S, b
-            self._rls_se = np.where(upd, np.sqrt(self._rls_e2 * A[:, 0, 0] / det),
-                                    self._rls_se)
-        Ks, se = self._rls_K[:, 1], self._rls_se
+            self._fit_K = np.where(w, np.stack([K0, K1], axis=1), self._fit_K)
+            self._fit_S, self._fit_b = S, b
+            self._fit_se = np.where(upd, np.sqrt(self._fit_e2 * A[:, 0, 0] / det),
+                                    self._fit_se)
+        Ks, se = self._fit_K[:, 1], self._fit_se
         ok = rows & (Ks > 0.0) & (se < self.p.coupling_confidence * Ks)
-        K_ip = self._rls_K[:, 0] * self._band / self._dq_min[j]
+        K_ip = self._fit_K[:, 0] * self._band / self._dq_min[j]
         r = np.where(ok, -K_ip / np.where(ok, Ks * self._band / self._dq_min, 1.0),
                      self._r_span)
         rmax, step = self._rmax[:, j], self.p.coupling_step * self._rmax[:, j]
