@@ -423,7 +423,6 @@ class JointLoadController:
         self.active = False
         self.abort_reason = ''
         self.gain_changes = 0
-        self._lagging = np.zeros(6, dtype=bool)  # lagged at the bandwidth's cap last window
 
     def start(self, offset0: npt.ArrayLike) -> None:
         self.reset()
@@ -563,8 +562,8 @@ class JointLoadController:
             # and regains it, up to its initial one, when it lags at the bandwidth's cap (a
             # transient's bound otherwise stayed: a lumbar draw's rx then lagged the coupled
             # motion through axial rotation's neutral zone, 0.042 N*m)
-            self._lagging = up & (self.bandwidth >= self.bandwidth_cap)
-            regain = self._uncon & self._lagging & (self.compliance < self._c0)
+            regain = (self._uncon & up & (self.bandwidth >= self.bandwidth_cap)
+                      & (self.compliance < self._c0))
             self.compliance = np.where(regain, np.minimum(self.compliance * self.p.adapt_up,
                                                           self._c0), self.compliance)
             self.gain_changes += int(np.count_nonzero(((bw != self.bandwidth) | floor
@@ -586,12 +585,9 @@ class JointLoadController:
         moved = self._load_dof & done & (np.abs(dq) > self._dq_min)
         c_obs = dq / np.where(dL == 0.0, 1.0, dL)
         upd = moved & (c_obs > 0)
-        if upd.any():  # lower at once (stiffening), higher half-way in log (lag only), or
-            # at once while the DOF lags at the bandwidth's cap (a cervical unit's flexion
-            # after its peak: the sticking hysteresis read 10x stiff, and half-way steps
-            # left a 1 s lag of 0.12 N*m, 2.1 % primary error)
+        if upd.any():  # lower at once (stiffening), higher half-way in log (lag only)
             c_new = np.clip(np.where(upd, c_obs, 1.0), self._cmin, self._cmax)
-            c_up = np.where(self._lagging, c_new, np.sqrt(self.compliance * c_new))
+            c_up = np.sqrt(self.compliance * c_new)
             self.compliance = np.where(upd, np.where(c_new < self.compliance, c_new, c_up),
                                        self.compliance)
         if self._ff_j is not None:
