@@ -344,12 +344,11 @@ def test_killing_the_command_ends_its_workers(tmp_path):
 # the fixed seed set (spine_family.TEST_SEED, one specimen a class) over the six Table 4.1
 # tests with and without a 300 N follower load (the compression test without): 55 runs.
 # Measured at issue #19's end: FIXED_SET_MEETS of them meet every target; the misses are the
-# ones its closing note lists (a cervical unit's flexion: the rig's 10-12 Hz axial jitter
-# against its 2.9e6 N/m sticking disc, 0.57-0.67 N true; a degenerated unit's flexion under
-# 300 N, 0.53 N of coupled shear; a coupled unit's flexion, 0.55-0.61 N of coupled shear).
-# The test guards that share (2 runs of slack for a platform's rounding) and the targets
-# every run meets.
-FIXED_SET_MEETS = 50
+# cervical unit's flexion with and without the follower load (true z 0.55 and 0.63 N, the
+# filtered 0.32-0.37 N: the primary's ~10 Hz command jitter, which the legs track imperfectly,
+# against its 2.9e6 N/m sticking disc). The test guards that share (2 runs of slack for a
+# platform's rounding) and the targets every run meets.
+FIXED_SET_MEETS = 53
 
 
 def test_the_fixed_seed_set_over_the_six_table_4_1_tests(tmp_path):
