@@ -315,6 +315,7 @@ def load_load_protocol(arg: str | Path, follower_load: float | None = None,
 
 _FIT_RIDGE = 1.0  # the stiffness estimates' ridge: one window's motion of one threshold
 
+
 def offset_from_cor_pose(T_home_cor: np.ndarray, T_base_cor: np.ndarray) -> np.ndarray:
     '''Protocol offset (6,) of a COR pose: position in home COR axes and X-Y-Z fixed angles
     (R = Rz Ry Rx) of T_home_cor^-1 T_base_cor; the inverse of protocol.T_base_platform_setpoint
