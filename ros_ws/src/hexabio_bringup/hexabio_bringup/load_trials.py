@@ -29,8 +29,9 @@ analysed window's peak target (None when that peak is 0: an abort before any loa
 that peak, a magnitude as peak_target_load (a 500 N compression reached: 500; validity: a
 trial that reaches less than 80 % of its peak target is invalid). The primary axis: range
 of motion, neutral zone and elastic-zone stiffness per direction, measured (sensing-frame
-pose, deformation coordinates of hexabio_sim.specimen) and true (the specimen model under ideal load control, same protocol). ``valid`` and
-``invalid_reasons``: hexabio_bringup.validity.load_trial_validity.
+pose, deformation coordinates of hexabio_sim.specimen) and true (the specimen model under
+ideal load control, same protocol). ``valid`` and ``invalid_reasons``:
+hexabio_bringup.validity.load_trial_validity.
 
 Exit status (hexabio_bringup.validity): ``load-trial`` exits 1 when any trial it ran is
 invalid. ``load-trials`` and ``load-robustness`` compare the adaptive controller with the

@@ -656,10 +656,9 @@ class JointLoadController:
         # never the higher compliance, which would make the gain too high); a K_ii that is
         # poorly known (a free DOF in its neutral zone: small and noisy) still shows that
         # the DOF is softer than its bound
-        known = rows & np.isfinite(se)
+        known = rows & np.isfinite(se)  # (the others' se is inf: their c is discarded)
         if known.any():
-            K_hi = np.where(known, (np.maximum(Ks, 0.0) + 2.0 * se) * self._band
-                            / self._dq_min, 1.0)
+            K_hi = (np.maximum(Ks, 0.0) + 2.0 * se) * self._band / self._dq_min
             c = np.minimum(np.clip(1.0 / K_hi, self._cmin, self._cmax),
                            self.compliance * self.p.adapt_up)
             self.compliance = np.where(known, c, self.compliance)
