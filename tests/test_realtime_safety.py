@@ -1,5 +1,5 @@
 """Real time (``--clock realtime``, as a hardware rig runs) on a host that misses deadlines:
-the specimen is never loaded beyond the rig's limit by more than one cycle's change, the
+the specimen is never loaded beyond the rig's limit by more than the load cell's lag, the
 platform never strays beyond the servo's hold threshold, and the trial's exit code and
 report say what happened (issue #13, part 3).
 
@@ -61,7 +61,10 @@ def _check_safe_and_truthful(r, report, out, limits) -> dict:
                                   TOPICS['sim_specimen_pose_true'], TOPICS['specimen_pose']])
     w = s[TOPICS['specimen_wrench']]['wrench']  # the specimen's wrench at the COR
     assert len(w) > 100
-    step = np.abs(np.diff(w, axis=0)).max(axis=0)  # the largest change in one cycle
+    # the largest change over three samples: the interlock brakes at the first filtered
+    # sample beyond the limit, and the cell's 200 Hz filter goes on rising for its ~2 ms lag
+    # after it (seen: 53.4, 65.8, 66.0 N on a 60 N limit after a late servo's catch-up step)
+    step = np.abs(w[3:] - w[:-3]).max(axis=0)
     peak = np.abs(w).max(axis=0)
     assert (peak <= limits + step).all(), (peak, limits, step)
     # the true COR pose against the command, over the whole trial (holds included); with no

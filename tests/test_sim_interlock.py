@@ -83,6 +83,27 @@ def test_driving_into_the_specimen_brakes_on_the_first_sample_beyond_the_limit(r
     assert sim.interlock_trips == 1
 
 
+@pytest.mark.parametrize('late', [0.030, 0.100])
+def test_a_late_host_cycle_does_not_carry_the_legs_past_the_limit(rig, late):
+    """A real-time host loop that runs late writes one long cycle (the whole elapsed time)
+    with a position command 2 mm beyond the legs (they drive there at their servo's speed
+    for the whole cycle): the interlock still checks every load-cell sample inside it, so the
+    legs brake at the first one beyond the limit, not at the end of the late cycle, and the
+    specimen's true load stops within the cell filter's lag of the limit, as on time."""
+    sim = make_sim(rig)
+    state = sim.read(0.0, DT)
+    L = state.actuator_length
+    true_fz = []
+    for _ in range(3):  # late cycles only
+        sim.write(sim.sim_time, late, LegCommand(0.0, MODE_POSITION, length=L + 2e-3))
+        state = sim.read(sim.sim_time, late)
+        true_fz.append(abs(sim.true_specimen_wrench()[2]))
+    assert state.status == STATUS_FAULT and state.fault.endswith('(interlock)')
+    assert sim.interlock_trips == 1
+    assert LIMITS[2] < abs(fault_value(state)) < 1.5 * LIMITS[2]  # a sample, not the end
+    assert max(true_fz) < 2.0 * LIMITS[2], true_fz  # 2269 N without the check
+
+
 def test_the_interlock_latches_until_a_hold_command_within_the_limits(rig):
     """An external load step trips it; motion commands and a MODE_HOLD command while the
     load is still on keep it latched, so does unloading alone (no restart without a reset);

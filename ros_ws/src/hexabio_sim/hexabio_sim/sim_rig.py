@@ -268,7 +268,7 @@ class SimRig(HardwareInterface):
         if self._leg7 is not None:
             self._step_redundant(dt, command)
         n = max(1, round(dt * self._rate))
-        m = self._model
+        h = dt / n
         # a command drives the legs for PVT_HORIZON at most, then the drive stops (the
         # position reference stops moving on; a velocity or force command becomes a
         # zero-speed stop): a late or missing command must not be extrapolated without bound
@@ -277,14 +277,12 @@ class SimRig(HardwareInterface):
         pvt_left = PVT_HORIZON - self._since_command
         if pvt_left < dt and self._drives_on():
             n1 = min(n, max(0, round(pvt_left * self._rate)))
-            code = ph.step(n1, dt / n, self._x, m.prm, m.geo, m.mats, m.frames,
-                           self._inp) if n1 else ph.STEP_OK
+            code = self._step(n1, h, self._time) if n1 else ph.STEP_OK
             self._stop_drives()
             if code == ph.STEP_OK and n > n1:
-                code = ph.step(n - n1, dt / n, self._x, m.prm, m.geo, m.mats, m.frames,
-                               self._inp)
+                code = self._step(n - n1, h, self._time + n1 * h)
         else:
-            code = ph.step(n, dt / n, self._x, m.prm, m.geo, m.mats, m.frames, self._inp)
+            code = self._step(n, h, self._time)
         self._since_command += dt
         self._time += dt
         if code == ph.STEP_NOT_FINITE:
@@ -295,6 +293,33 @@ class SimRig(HardwareInterface):
             L = self._x[ph.X_LNUT + code]
             self._hold(STATUS_FAULT, f'limit: actuator leg {code} length {L:.6f} m left the '
                                      f'stroke [{lo}, {hi}] m')
+
+    def _step(self, n: int, h: float, t_start: float) -> int:
+        """ph.step n substeps of h s from simulated time t_start. Across a late cycle (one
+        that spans a load-cell sample before its end) the interlock is checked at every such
+        sample, as the rig's FPGA checks each one whatever the host loop does: a late loop
+        must not carry the legs past the specimen load limit for the whole cycle (measured:
+        a 30 ms cycle with a position command 2 mm ahead tripped a 300 N fz limit at 2269 N
+        without the check; with it at 362 N, as 1 ms cycles do at 360 N). The sample at the
+        cycle's end is left to read()."""
+        m, x, inp = self._model, self._x, self._inp
+        done = 0
+        while not self._interlock:
+            # substeps to the next load-cell sample; none before the end: step the rest
+            j = math.ceil((self._lc_next * self._lc_period - t_start) / h - 1e-6)
+            if j >= n:
+                break
+            if j > done:
+                code = ph.step(j - done, h, x, m.prm, m.geo, m.mats, m.frames, inp)
+                done = j
+                if code != ph.STEP_OK:
+                    return code
+            self._w_lc[:] = self._load_cell.sample(x[ph.X_WCOR:ph.X_WCOR + 6])
+            self._lc_next += 1
+            self._check_interlock()
+        if done >= n:
+            return ph.STEP_OK
+        return ph.step(n - done, h, x, m.prm, m.geo, m.mats, m.frames, inp)
 
     def _drives_on(self) -> bool:
         """True while the command in the inputs would move the legs on by itself."""
