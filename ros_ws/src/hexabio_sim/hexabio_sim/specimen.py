@@ -190,7 +190,7 @@ def specimen_from_dict(rig, data: Any, source: str = '<dict>') -> Specimen:
     """Validate a parsed specimen document for rig; raises SpecimenError naming the field.
 
     ``model: linear`` is a LinearSpecimen, ``model: spine_fsu`` a spine.SpineSpecimen,
-    ``model: wrist`` a wrist.WristSpecimen."""
+    ``model: wrist`` a wrist.WristSpecimen, ``model: knee`` a knee.KneeSpecimen."""
     if not isinstance(data, dict):
         raise SpecimenError(f'invalid specimen file {source}: top level must be a mapping')
     if data.get('model') == 'spine_fsu':
@@ -202,6 +202,9 @@ def specimen_from_dict(rig, data: Any, source: str = '<dict>') -> Specimen:
     if data.get('model') == 'tibia_construct':  # hexabio_sim.tibia.TibiaConstructSpecimen
         from .tibia import tibia_from_spec_dict
         return tibia_from_spec_dict(rig, data, source)
+    if data.get('model') == 'knee':  # hexabio_sim.knee.KneeSpecimen
+        from .knee import knee_from_spec_dict
+        return knee_from_spec_dict(rig, data, source)
     spec = validate_spec(LinearSpecimenSpec, data, source)
     return LinearSpecimen(spec.stiffness.array(), spec.damping.array(), spec.preload_wrench,
                           rig.T_home @ rig.T_platform_cor, name=spec.name)

@@ -30,7 +30,12 @@ def prime(rig, params=None, specimen=None) -> None:
 
 def main() -> None:
     t0 = time.perf_counter()
-    prime(default_rig())
+    rig = default_rig()
+    prime(rig)
+    from hexabio_sim.knee import default_knee_path  # the knee's kernels (_knee_kernel)
+    knee = load_specimen(rig, default_knee_path())
+    knee.linearization(knee.T_base_neutral, np.zeros(6))
+    knee.contacts(knee.T_base_neutral)
     print(f'hexabio_sim: kernels ready in {time.perf_counter() - t0:.1f} s')
 
 
