@@ -15,10 +15,10 @@ import yaml
 
 import hexabio_control
 import hexabio_kinematics as hk
+from hexabio_control.joint_frames import offset_from_cor_pose
 from hexabio_control.joint_load import (AXES, JointLoadController, JointLoadParams,
                                         load_load_protocol, load_protocol_from_dict,
-                                        MODE_LOAD, MODE_POSITION, MODE_UNCONSTRAINED, MODES,
-                                        offset_from_cor_pose)
+                                        MODE_LOAD, MODE_POSITION, MODE_UNCONSTRAINED, MODES)
 from hexabio_control.protocol import protocol_path, ProtocolError, T_base_platform_setpoint
 from helpers.processes import REPO
 

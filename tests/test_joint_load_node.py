@@ -15,7 +15,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from hexabio_msgs.msg import Fault, LoadControlStatus, TrialEvent
 import hexabio_kinematics as hk
-from hexabio_control.joint_load import offset_from_cor_pose
+from hexabio_control.joint_frames import offset_from_cor_pose
 from hexabio_kinematics.nodes.common import QOS_EVENTS, QOS_STREAM, TOPICS
 from hexabio_kinematics.nodes.wire import pose_bytes, read_pose, stamp_pair, wrench_bytes
 

@@ -28,8 +28,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--cycles', type=int, default=5000)
     args = ap.parse_args()
-    from hexabio_control.joint_load import (JointLoadController, load_load_protocol,
-                                            offset_from_cor_pose)
+    from hexabio_control.joint_frames import offset_from_cor_pose
+    from hexabio_control.joint_load import JointLoadController, load_load_protocol
     from hexabio_control.protocol import platform_setpoint
     from hexabio_kinematics import default_rig
     from hexabio_sim.specimen import load_specimen, pose_from_displacement

@@ -135,7 +135,7 @@ class CycleAnalysis:
     """
 
     def __init__(self, lp, settle: float, rig, snapshot_cycles=(), snapshot_every: int = 10):
-        from hexabio_control.joint_load import offset_from_cor_pose
+        from hexabio_control.joint_frames import offset_from_cor_pose
         self._offset = offset_from_cor_pose
         self.T_home_cor = rig.T_home @ rig.T_platform_cor
         self.settle = settle

@@ -254,11 +254,12 @@ LOAD_CELL_CHANNELS = ('Fx', 'Fy', 'Fz', 'Tx', 'Ty', 'Tz')
 LOAD_UNITS = ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')
 
 
-def load_problems(rig: Any, load_protocol: Any, env: Envelope,
-                  capacity: Any) -> list[tuple[str, str]]:
+def load_problems(rig: Any, load_protocol: Any, env: Envelope, capacity: Any,
+                  load_map: np.ndarray | None = None) -> list[tuple[str, str]]:
     '''The (field, message) of the first target load beyond each limit of a joint_load
     LoadProtocol: the legs' force at home (capacity: a hexabio_preload LoadCapacity), the
-    load cell's full scale, the specimen-load interlock; [] when it fits.'''
+    load cell's full scale, the specimen-load interlock; [] when it fits. load_map (6, 6):
+    the COR load of a JCS protocol's loads (joint_frames.JcsCoordinates.cor_load_map).'''
     from hexabio_control.joint_load import MODE_POSITION
     targets = load_protocol.targets
     loading = load_protocol.modes != MODE_POSITION
@@ -272,6 +273,8 @@ def load_problems(rig: Any, load_protocol: Any, env: Envelope,
         t = np.arange(start, min(start + CHUNK, n)) * env.period
         s = targets.sample(t)
         loads = np.where(loading, s.offset, 0.0)  # N, N*m applied to the specimen
+        if load_map is not None:  # a JCS protocol's loads at the COR (at home)
+            loads = loads @ load_map.T
         checks = []
         if 'legs' not in found:
             f = f0 + loads @ F
@@ -303,19 +306,28 @@ def load_problems(rig: Any, load_protocol: Any, env: Envelope,
 _checked: dict[tuple, tuple] = {}  # (ids, envelope) -> (the objects, to keep the ids valid)
 
 
-def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None) -> list[str]:
+def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
+          joint_frames: Any = None) -> list[str]:
     '''Raise ProtocolError naming the phase, the time and the limit when the rig cannot run
     the protocol (a protocol.Protocol, or a joint_load.LoadProtocol with capacity a
     LoadCapacity); else return the notes (the redundant leg's limits, passed in a trial that
     does not drive it). A protocol once passed on a rig with an envelope is not checked
-    again.'''
-    key = (id(rig), id(protocol), env)
+    again. A ``coordinates: jcs`` load protocol needs joint_frames: its position targets are
+    checked through the joint's JCS (joint_load.check_jcs_targets), its loads at the COR.'''
+    key = (id(rig), id(protocol), env, id(joint_frames))
     if key in _checked:
         return list(_checked[key][2])
     notes: list[str] = []
     targets = getattr(protocol, 'targets', None)
     if targets is None:
         problems = motion_problems(rig, protocol, env, notes=notes)
+    elif getattr(protocol, 'coordinates', 'cor') == 'jcs':
+        from hexabio_control.joint_frames import coordinates_for
+        from hexabio_control.joint_load import check_jcs_targets
+        coords = coordinates_for(rig, protocol, joint_frames)
+        check_jcs_targets(protocol, coords, None, rig)
+        problems = ([] if capacity is None else
+                    load_problems(rig, protocol, env, capacity, coords.cor_load_map()))
     else:
         from hexabio_control.joint_load import MODE_POSITION
         problems = motion_problems(rig, targets, env, protocol.modes == MODE_POSITION, notes)
@@ -338,9 +350,9 @@ def load_capacity(rig: Any, sim_params: Any) -> Any:
 
 
 def check_trial(rig: Any, protocol: Any, sim_params: Any, servo: Any,
-                redundant_leg: bool = False) -> list[str]:
+                redundant_leg: bool = False, joint_frames: Any = None) -> list[str]:
     '''check() with the envelope of a trial's sim parameters and servo parameters (and, for
     a load protocol, the rig's load capacity); redundant_leg: the trial drives the
     redundant leg (active preload), so its limits refuse too.'''
     cap = load_capacity(rig, sim_params) if hasattr(protocol, 'targets') else None
-    return check(rig, protocol, envelope(sim_params, servo, redundant_leg), cap)
+    return check(rig, protocol, envelope(sim_params, servo, redundant_leg), cap, joint_frames)

@@ -391,12 +391,16 @@ def _run(specs, make_runner, out, mode: str, progress, bag=None) -> dict[str, An
 def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dict,
                          settle: float = 0.5, mode: str = 'processes', progress=None,
                          watchdog: float | None = None, clock: str = 'lockstep',
-                         load_limits=None, preload: str = 'none') -> dict[str, Any]:
+                         load_limits=None, preload: str = 'none',
+                         joint_frames_file: str | None = None,
+                         ilc_params_file: str | None = None) -> dict[str, Any]:
     '''A joint load trial through the graph: the rig graph plus joint_load_controller, which
     streams the setpoints from the trial start on; the bag is the recorder's.
     watchdog: the rig's stale-command watchdog, s (None: the sim parameter file's);
     load_limits: its specimen-load interlock (6,), N and N*m (None: the file's);
-    preload: 'active' runs the preload optimiser on the redundant leg, 'none' leaves it.'''
+    preload: 'active' runs the preload optimiser on the redundant leg, 'none' leaves it;
+    joint_frames_file: the joint's landmarks (a coordinates: jcs protocol); ilc_params_file:
+    learn the repeated cycles (hexabio_control.ilc, lockstep).'''
     from hexabio_kinematics import default_rig
     rig_parameters = {'publish_wrench_truth': True}
     if load_limits is not None:  # the rig's interlock, N and N*m at the COR
@@ -409,7 +413,9 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
                           clock=clock, active_preload=preload == 'active')
     specs.append(NodeSpec('hexabio_control', 'joint_load_controller',
                           {'protocol': lp.source, 'follower_load': float(lp.follower_load),
-                           'params_json': params.model_dump_json(), 'start_time': settle},
+                           'params_json': params.model_dump_json(), 'start_time': settle,
+                           'joint_frames_file': joint_frames_file or '',
+                           'ilc_params_file': ilc_params_file or ''},
                           'hexabio_control.nodes.joint_load_controller_node:'
                           'JointLoadControllerNode'))
     specs = with_clock([replace(s, parameters={

@@ -29,7 +29,7 @@ from hexabio_bringup.bag import BagWriter, graph_offered_qos, TOPICS, typestore
 from hexabio_bringup.cdr import FixedLayout
 from hexabio_control.joint_load import (abort_end_step, JointLoadParams, LoadProtocol,
                                         LoadStep)
-from hexabio_control.protocol import platform_setpoint, SetpointStream, trial_events
+from hexabio_control.protocol import SetpointStream, trial_events
 from hexabio_control.servo import LegServo, ServoParams
 from hexabio_control.servo_step import ServoStep
 from hexabio_kinematics.estimator import EstimatorParams, SensingFrameEstimator
@@ -63,6 +63,8 @@ class OfflineConfig:
     # joint load control (a LoadProtocol trial): the controller's parameters; it runs on
     # the due steps of hexabio_kinematics.lockstep.LOAD_SETPOINT, as the node does
     joint_load: Any = None            # hexabio_control.joint_load JointLoadParams
+    joint_frames: Any = None          # hexabio_control.joint_frames.JointFrames (jcs)
+    ilc: Any = None                   # hexabio_control.ilc.ILCParams: learn the cycles
     # long trials: record_windows, [t0, t1) s of simulation time recorded one cycle in
     # record_every; outside them one cycle in record_between (0: none). None: one cycle in
     # record_every throughout. flush_rows > 0: the recorded cycles go to the bag every
@@ -243,7 +245,8 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
     or None). A protocol the rig cannot run raises ProtocolError before anything moves
     (hexabio_bringup.feasibility).'''
     from hexabio_bringup.feasibility import check_trial
-    check_trial(cfg.rig, protocol, cfg.sim_params, cfg.servo, cfg.preload == 'active')
+    check_trial(cfg.rig, protocol, cfg.sim_params, cfg.servo, cfg.preload == 'active',
+                cfg.joint_frames)
     rig = cfg.rig
     load = None
     if isinstance(protocol, LoadProtocol):
@@ -413,7 +416,7 @@ class _LoadLoop:
             params = params.model_copy(update={'rate': rate})
         self.clock = clock
         self.core = LoadStep(rig, protocol, params, clock, clock.seconds(
-            int(round(cfg.settle_time * 1e9))))
+            int(round(cfg.settle_time * 1e9))), cfg.joint_frames, cfg.ilc)
         self.ctl = self.core.ctl
         self._made: dict[int, tuple] = {}
         self._used = -1
@@ -436,7 +439,7 @@ class _LoadLoop:
             self._made[k] = self.core.update(k, e.wrench_cor, through_wire(e.T_base_cor))
         else:
             self.core.abort(k, 'sensing-frame estimate lost')
-            self._made[k] = platform_setpoint(self.core.rig, self.core.q, self.core.u)
+            self._made[k] = self.core.hold_setpoint()
 
     def done(self, k: int) -> bool:
         """True at the last step of the hold after an abort."""
@@ -452,7 +455,9 @@ class _LoadLoop:
                 'load_control_abort_reason': self.ctl.abort_reason,
                 'load_control_abort_time': self.core.abort_time,
                 'load_control_final_gain': self.ctl.gain.tolist(),
-                'load_control_gain_changes': self.ctl.gain_changes}
+                'load_control_gain_changes': self.ctl.gain_changes,
+                **({} if self.core.learning is None
+                   else {'ilc': self.core.learning.summary()})}
 
 
 class _ActivePreload:

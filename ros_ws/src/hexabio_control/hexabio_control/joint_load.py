@@ -45,7 +45,8 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationError
 
-from .protocol import (_pydantic_fields, AXES, DEFAULT_LIMITS, platform_setpoint, Positive,
+from .joint_frames import coordinates_for, offset_from_cor_pose
+from .protocol import (_pydantic_fields, AXES, DEFAULT_LIMITS, Positive,
                        Protocol, SetpointStream,
                        protocol_from_dict, ProtocolError, ProtocolLimits, read_protocol_file,
                        UNITS)
@@ -209,22 +210,72 @@ class ModeSpec(_Strict):
         return np.array([MODES[getattr(self, a)] for a in AXES], dtype=int)
 
 
+# a JCS protocol's DOF names (hexabio_kinematics.jcs.JCS_COORDINATES) in the slots of AXES
+JCS_DOFS = ('medial_shift', 'anterior_drawer', 'distraction', 'flexion', 'varus', 'internal')
+
+
+def _jcs_names_to_slots(data: Any) -> Any:
+    """A ``coordinates: jcs`` document with its DOFs named as in the JCS (modes, primary,
+    each phase's axes) rewritten onto the slots x..rz (the controller's six DOFs)."""
+    if not (isinstance(data, dict) and data.get('coordinates') == 'jcs'):
+        return data
+    slot = dict(zip(JCS_DOFS, AXES))
+    out = dict(data)
+
+    def rename(d, where):
+        if not isinstance(d, dict):
+            return d
+        bad = [k for k in d if k not in slot]
+        if bad:
+            raise ValueError(f'{where}: {bad[0]!r} is not a JCS DOF (one of '
+                             f'{", ".join(JCS_DOFS)})')
+        return {slot[k]: v for k, v in d.items()}
+    for key in ('modes', 'start'):
+        if key in out:
+            out[key] = rename(out[key], key)
+    if isinstance(out.get('primary'), str):
+        if out['primary'] not in slot:
+            raise ValueError(f'primary: {out["primary"]!r} is not a JCS DOF (one of '
+                             f'{", ".join(JCS_DOFS)})')
+        out['primary'] = slot[out['primary']]
+    if isinstance(out.get('phases'), list):
+        out['phases'] = [dict(ph, axes=rename(ph.get('axes'), f'phases.{k}.axes'))
+                         if isinstance(ph, dict) and 'axes' in ph else ph
+                         for k, ph in enumerate(out['phases'])]
+    return out
+
+
 class LoadProtocolSpec(_Strict):
     schema_version: Literal[1] = 1
     kind: Literal['joint_load']
     name: Annotated[str, Field(min_length=1)]
     description: str = ''
+    # cor: the DOFs are the COR's (x, y, z, rx, ry, rz); jcs: a knee's joint coordinate
+    # system (JCS_DOFS, hexabio_control.joint_frames), named so in the document
+    coordinates: Literal['cor', 'jcs'] = 'cor'
     primary: Literal[AXES]                    # the axis reports analyse
     modes: ModeSpec
     follower_load: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] = 0.0  # N
+    # POSITION DOFs' start (m, rad; their waveforms are from it): offsets from home for
+    # cor, absolute JCS values for jcs (the move of move_time goes there from home)
+    start: dict[Literal[AXES], Annotated[float, Field(allow_inf_nan=False)]] = {}
     move_time: Annotated[float, Field(ge=0.0, allow_inf_nan=False)]  # s: follower ramp
     preconditioning_cycles: Annotated[int, Field(strict=True, ge=0)] = 0
     phases: Annotated[list[dict], Field(min_length=1)]  # protocol.PhaseSpec documents
+
+    @model_validator(mode='before')
+    @classmethod
+    def _jcs_names(cls, data: Any) -> Any:
+        return _jcs_names_to_slots(data)
 
     @model_validator(mode='after')
     def _waveforms_match_modes(self):
         if self.follower_load > 0 and self.modes.z == 'position':
             raise ValueError('follower_load needs z in load or unconstrained mode')
+        for a in self.start:
+            if getattr(self.modes, a) != 'position':
+                raise ValueError(f'start.{a}: only a POSITION DOF has a start (a LOAD one '
+                                 f'starts at zero load)')
         for k, ph in enumerate(self.phases):
             for a in (ph.get('axes') or {}):
                 if getattr(self.modes, a, None) == 'unconstrained':
@@ -246,11 +297,14 @@ class LoadProtocol:
         self.follower_load = spec.follower_load
         self.targets = targets
         self.duration = targets.duration
+        self.coordinates = spec.coordinates
+        self.dof_names = JCS_DOFS if spec.coordinates == 'jcs' else AXES
 
     def summary(self) -> dict:
         return {**self.targets.summary(), 'kind': 'joint_load',
-                'modes': {a: getattr(self.spec.modes, a) for a in AXES},
-                'primary': self.spec.primary, 'follower_load': self.follower_load}
+                'coordinates': self.coordinates,
+                'modes': {n: getattr(self.spec.modes, a) for n, a in zip(self.dof_names, AXES)},
+                'primary': self.dof_names[self.primary], 'follower_load': self.follower_load}
 
 
 def load_protocol_from_dict(data: Any, source: str = '<dict>',
@@ -268,10 +322,13 @@ def load_protocol_from_dict(data: Any, source: str = '<dict>',
     L = np.asarray(p.load_limit if load_limit is None else load_limit, dtype=float)
     M = np.asarray(p.motion_limit if motion_limit is None else motion_limit, dtype=float)
     modes = spec.modes.codes()
+    if spec.coordinates == 'jcs':  # absolute JCS values: checked from home at the trial
+        M = np.array([0.1, 0.1, 0.1, math.pi, math.pi / 2, math.pi])  # (check_jcs_targets)
     limits = ProtocolLimits(tuple(np.where(modes == MODE_POSITION, M, L)),
                             DEFAULT_LIMITS.max_step)
-    start = [0.0] * 6
-    start[2] = -spec.follower_load
+    start = [spec.start.get(a, 0.0) for a in AXES]
+    if modes[2] != MODE_POSITION:
+        start[2] = -spec.follower_load
     units = tuple(np.where(modes == MODE_POSITION, np.array(UNITS), np.array(LOAD_UNITS)))
     try:
         targets = protocol_from_dict(
@@ -314,17 +371,6 @@ def load_load_protocol(arg: str | Path, follower_load: float | None = None,
 # --- the controller ----------------------------------------------------------------------
 
 _FIT_RIDGE = 1.0  # the stiffness estimates' ridge: one window's motion of one threshold
-
-
-def offset_from_cor_pose(T_home_cor: np.ndarray, T_base_cor: np.ndarray) -> np.ndarray:
-    '''Protocol offset (6,) of a COR pose: position in home COR axes and X-Y-Z fixed angles
-    (R = Rz Ry Rx) of T_home_cor^-1 T_base_cor; the inverse of protocol.T_base_platform_setpoint
-    up to the platform frame.'''
-    Rh = T_home_cor[:3, :3]
-    R = Rh.T @ T_base_cor[:3, :3]
-    p = Rh.T @ (T_base_cor[:3, 3] - T_home_cor[:3, 3])
-    return np.array([p[0], p[1], p[2], math.atan2(R[2, 1], R[2, 2]),
-                     -math.asin(max(-1.0, min(1.0, R[2, 0]))), math.atan2(R[1, 0], R[0, 0])])
 
 
 class JointLoadController:
@@ -700,6 +746,95 @@ class JointLoadController:
                        f'{Lf[i]:.4g} {LOAD_UNITS[i]} while the motion went on')
 
 
+class CycleLearning:
+    '''Iterative learning control (hexabio_control.ilc) of a load protocol's repeated
+    cycles, on top of the joint load controller: the protocol's phase with the most cycles
+    (two at least) is learned, cycle by cycle from its first; during a cycle the LOAD DOFs'
+    targets (and their rates) carry the correction learned from the cycles before, and at
+    its end the cycle's error (the target without the correction against the measured load)
+    updates it. The correction is clipped to the controller's load limits.'''
+
+    def __init__(self, lp: LoadProtocol, params: JointLoadParams, ilc_params):
+        from .ilc import IterativeLearning
+        phase = max(lp.targets.phases, key=lambda p: p.preconditioning_cycles + p.cycles)
+        n = phase.preconditioning_cycles + phase.cycles
+        if n < 2:
+            raise ValueError(f'ilc: the protocol {lp.name} repeats no cycle (its phases have '
+                             f'one cycle each): nothing to learn')
+        self.phase, self.n_cycles = phase, n
+        self.mask = lp.modes == MODE_LOAD
+        self.ilc = IterativeLearning(ilc_params, self.mask, phase.period,
+                                     np.asarray(params.load_limit, dtype=float),
+                                     units=LOAD_UNITS)
+        self._cycle = -1
+        self._rows: list[tuple] = []
+
+    def update(self, tp: float, target: np.ndarray, rate: np.ndarray, load: np.ndarray,
+               offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        '''The learned target and rate at protocol time tp (s) given the protocol's.'''
+        ph = self.phase
+        c = int(math.floor((tp - ph.motion_start) / ph.period)) if tp >= ph.motion_start \
+            else -1
+        if c != self._cycle:
+            self._finish()
+            self._cycle = c if 0 <= c < self.n_cycles else -1
+        if self._cycle < 0:
+            return target, rate
+        t_phase = tp - ph.motion_start - c * ph.period
+        self._rows.append((t_phase, target.copy(), np.where(self.mask, load, offset)))
+        return (target + self.ilc.correction(t_phase, target),
+                rate + self.ilc.correction_rate(t_phase))
+
+    def _finish(self) -> None:
+        """The cycle that ran learns (one with too few samples, cut by an abort, does not)."""
+        rows, self._rows = self._rows, []
+        if self._cycle < 0 or len(rows) < self.ilc.params.min_samples:
+            return
+        t = np.array([r[0] for r in rows])
+        self.ilc.end_cycle(t, np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
+
+    def summary(self) -> dict:
+        self._finish()
+        self._cycle = -1
+        return {'phase': self.phase.name, 'cycles': self.n_cycles, **self.ilc.summary()}
+
+
+def position_targets(lp: LoadProtocol, coords) -> tuple[np.ndarray, Protocol]:
+    '''(home (6,), targets): a JCS protocol's POSITION targets are absolute JCS values, the
+    controller's offsets are from home: its targets less home on those DOFs (zeros for the
+    COR's coordinates), and the target protocol whose move starts at home.'''
+    home = np.where(lp.modes == MODE_POSITION, getattr(coords, 'q_home', np.zeros(6)), 0.0)
+    return home, (lp.targets.with_initial_offset(home) if home.any() else lp.targets)
+
+
+def check_jcs_targets(lp: LoadProtocol, coords, params: JointLoadParams | None, rig=None,
+                      dt: float = 0.01) -> None:
+    '''Before a JCS trial moves: its POSITION targets from this joint's home within the
+    controller's motion limits (params given), and (rig given) the COR poses they ask for (the free DOFs at
+    home) inside the rig's workspace. ProtocolError names the DOF, the time and the limit.'''
+    home, targets = position_targets(lp, coords)
+    held = lp.modes == MODE_POSITION
+    t = np.arange(0.0, lp.duration + dt, dt)
+    q = np.where(held, targets.sample(t).offset - home, 0.0)
+    over = np.abs(q) > (np.inf if params is None else np.asarray(params.motion_limit))
+    if over.any():
+        k, i = np.argwhere(over)[0]
+        raise ProtocolError(lp.source, [(f'phases.axes.{lp.dof_names[i]}', (
+            f'{q[k, i]:.4g} {UNITS[i]} from the joint\'s home at t = {t[k]:.2f} s, beyond '
+            f'the motion limit +-{params.motion_limit[i]:g} {UNITS[i]}'))])
+    if rig is None:
+        return
+    from hexabio_kinematics.workspace import violated
+    T_home_cor = rig.T_home @ rig.T_platform_cor
+    for k in range(0, len(t), max(1, int(round(0.1 / dt)))):
+        bad = violated(rig, offset_from_cor_pose(T_home_cor, coords.cor_pose(q[k])))
+        if bad:
+            i = int(np.argmax(np.abs(q[k]) * held))
+            raise ProtocolError(lp.source, [(f'phases.axes.{lp.dof_names[i]}', (
+                f'{coords.absolute(q[k])[i]:.4g} {UNITS[i]} at t = {t[k]:.2f} s needs a '
+                f'pose outside the rig\'s workspace ({bad[0]})'))])
+
+
 HOLD_AFTER_ABORT = 0.5  # s a joint load trial goes on holding after an abort
 
 
@@ -720,15 +855,21 @@ class LoadStep:
     and used by leg_servo from the next step on.
 
     t0: the trial start (protocol time 0), s of simulation time. Until then, and after the
-    protocol or an abort, the command holds where it is.'''
+    protocol or an abort, the command holds where it is. frames: the joint's anatomical
+    frames (joint_frames.JointFrames), which a ``coordinates: jcs`` protocol needs: its DOFs
+    are then the JCS's (joint_frames.JcsCoordinates), its POSITION targets absolute JCS
+    values, reached from home in the protocol's move.'''
 
-    def __init__(self, rig, lp: LoadProtocol, params: JointLoadParams, clock, t0: float):
+    def __init__(self, rig, lp: LoadProtocol, params: JointLoadParams, clock, t0: float,
+                 frames=None, ilc=None):
         self.rig, self.lp, self.clock, self.t0 = rig, lp, clock, t0
         self.ctl = JointLoadController(lp.modes, params)
-        self.T_home_cor = rig.T_home @ rig.T_platform_cor
-        self.targets = SetpointStream(rig, lp.targets, clock, t0)
+        self.coords = coordinates_for(rig, lp, frames)
+        self._home, targets = position_targets(lp, self.coords)
+        self.targets = SetpointStream(rig, targets, clock, t0)
         self.q, self.u, self.target = np.zeros(6), np.zeros(6), np.zeros(6)
         self.abort_time: float | None = None  # protocol time of an abort, s
+        self.learning = None if ilc is None else CycleLearning(lp, params, ilc)
 
     def update(self, k: int, wrench_cor, T_base_cor) -> tuple[np.ndarray, np.ndarray]:
         '''State k's wrench of the specimen on the platform (estimator, at the COR) and COR
@@ -739,16 +880,23 @@ class LoadStep:
             if not ctl.active:
                 ctl.start(self.q)
             target, rate = self.targets.offset_and_rate(k)
+            target = target - self._home
+            load, offset = self.coords.measure(wrench_cor, T_base_cor)
+            if self.learning is not None:  # the target, learned over the cycles
+                target, rate = self.learning.update(tp, target, rate, load, offset)
             self.target = target
-            self.q, self.u = ctl.update(target, rate, -np.asarray(wrench_cor),
-                                        offset_from_cor_pose(self.T_home_cor, T_base_cor))
+            self.q, self.u = ctl.update(target, rate, load, offset)
             if not ctl.active:
                 self.abort_time = tp
         elif ctl.active and tp > self.lp.duration:
             ctl.active = False  # the protocol is over: hold
         if not ctl.active:
             self.u = np.zeros(6)
-        return platform_setpoint(self.rig, self.q, self.u)
+        return self.coords.setpoint(self.q, self.u)
+
+    def hold_setpoint(self) -> tuple[np.ndarray, np.ndarray]:
+        """The platform setpoint that holds the last command (no rate)."""
+        return self.coords.setpoint(self.q, np.zeros(6))
 
     def abort(self, k: int, reason: str) -> None:
         if self.ctl.active:

@@ -338,6 +338,26 @@ class KneeSpecimen(Specimen):
         P, F = self.contacts(T_base_cor, twist_cor)
         return tray_seat(self.spec.tray, P, F)
 
+    def landmarks(self, rng: np.random.Generator | None = None,
+                  noise: float = 0.0) -> tuple[dict, dict]:
+        """(femur, tibia) landmarks (name -> (3,) m) in the home COR frame, as a lab
+        digitises them with the knee mounted and the rig at home (hexabio_kinematics.jcs's
+        names), each with isotropic Gaussian digitising noise of SD noise, m (rng needed
+        then). Their frames are the model's own: the femur's at its fixed pose, the tibia's
+        the COR frame."""
+        s = 1.0 if self.side == 'right' else -1.0
+        Tf = self.T_neutral_femur
+
+        def at(T, p):
+            p = T[:3, :3] @ np.asarray(p, dtype=float) + T[:3, 3]
+            return p + (rng.normal(0.0, noise, 3) if noise else 0.0)
+        femur = {'FHC': at(Tf, [0.0, 0.0, 0.42]), 'FLE': at(Tf, [0.0, -0.042 * s, 0.0]),
+                 'FME': at(Tf, [0.0, 0.042 * s, 0.0])}
+        I = np.eye(4)
+        tibia = {'TLC': at(I, [0.0, -0.036 * s, 0.0]), 'TMC': at(I, [0.0, 0.036 * s, 0.0]),
+                 'LM': at(I, [0.0, -0.030 * s, -0.38]), 'MM': at(I, [0.0, 0.030 * s, -0.38])}
+        return femur, tibia
+
     def summary(self) -> dict:
         """The specimen's home: mount flexion, the five settled coordinates, its wrench."""
         T_home = self.T_base_neutral

@@ -28,9 +28,11 @@ import numpy as np
 from rclpy.node import Node
 import yaml
 
+from hexabio_control.ilc import load_ilc_params
+from hexabio_control.joint_frames import coordinates_for, read_joint_frames
 from hexabio_control.joint_load import (JointLoadController, JointLoadParams, LoadStep,
-                                        offset_from_cor_pose, load_load_protocol)
-from hexabio_control.protocol import EVENT_ABORT, EVENT_TRIAL_START, platform_setpoint
+                                        load_load_protocol, position_targets)
+from hexabio_control.protocol import EVENT_ABORT, EVENT_TRIAL_START
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.health import ALIVE, ERROR, late_rule, Rule, VALUE
 from hexabio_kinematics.lockstep import LOAD_SETPOINT, StepClock
@@ -83,6 +85,14 @@ class JointLoadControllerNode(Node):
         self.rig = load_rig(rig_file) if rig_file else default_rig()
         self.lp = load_load_protocol(protocol, follower if follower >= 0 else None)
         self.params = load_params(params_file, params_json)
+        frames_file = declare(self, 'joint_frames_file', '',
+                              'joint frames YAML (the knee\'s landmarks; a coordinates: jcs '
+                              'protocol needs it); empty = none')
+        frames = read_joint_frames(frames_file) if frames_file else None
+        ilc_file = declare(self, 'ilc_params_file', '',
+                           'YAML file of ILCParams fields: learn the repeated cycles '
+                           '(lockstep); empty = no learning')
+        ilc = load_ilc_params(ilc_file) if ilc_file else None
         self.lockstep = lockstep_enabled(self)
         self.clock = StepClock()
         if self.lockstep:
@@ -90,14 +100,20 @@ class JointLoadControllerNode(Node):
                 raise ValueError(f'params_json: rate must be {1.0 / self.clock.dt / 4:g} Hz '
                                  'in lockstep (the due steps of LOAD_SETPOINT)')
             self.load_step = LoadStep(self.rig, self.lp, self.params, self.clock,
-                                      StepClock.seconds(int(round(start_time * 1e9))))
+                                      StepClock.seconds(int(round(start_time * 1e9))), frames,
+                                      ilc)
             self.ctl = self.load_step.ctl
+            self.coords = self.load_step.coords
             self._next_due = 0
             self._wrenches: dict[int, np.ndarray] = {}
             self._poses: dict[int, np.ndarray] = {}
         else:
+            if ilc is not None:
+                raise ValueError('ilc_params_file: learning runs in lockstep only (a cycle '
+                                 'on the wall clock is not a repeatable cycle)')
             self.ctl = JointLoadController(self.lp.modes, self.params)
-        self.T_home_cor = self.rig.T_home @ self.rig.T_platform_cor
+            self.coords = coordinates_for(self.rig, self.lp, frames)
+        self._home, self._targets = position_targets(self.lp, self.coords)
         self.q, self.u = np.zeros(6), np.zeros(6)
         self.target = np.zeros(6)
         self._wrench = self._T_cor = None
@@ -127,10 +143,19 @@ class JointLoadControllerNode(Node):
             'cycles': self.cycles, 'late_cycles': self.late, 'held_cycles': self.held,
             'active': self.ctl.active, 'bandwidth_cap': round(self.ctl.bandwidth_cap, 2),
             'abort_reason': self.ctl.abort_reason, 'aborted': int(bool(self.ctl.abort_reason)),
-            'gain': list(np.round(self.ctl.gain, 9))},
+            'gain': list(np.round(self.ctl.gain, 9)), **self._learning_diagnostics()},
             rules=JOINT_LOAD_HEALTH, hardware_id=self.rig.name)
         self.get_logger().info(f'load protocol {self.lp.name!r} ({self.lp.duration:.1f} s), '
                                f'adaptive {self.params.adaptive}, {self.params.rate:g} Hz')
+
+    def _learning_diagnostics(self) -> dict:
+        learning = getattr(getattr(self, 'load_step', None), 'learning', None)
+        if learning is None:
+            return {}
+        ilc = learning.ilc
+        return {'ilc_cycles': ilc.cycles, 'ilc_learning': int(ilc.learning),
+                'ilc_best_cycle': -1 if ilc.best_cycle is None else ilc.best_cycle,
+                'ilc_stop_reason': ilc.stop_reason or ''}
 
     def _on_wrench(self, data: bytes) -> None:
         try:
@@ -198,11 +223,12 @@ class JointLoadControllerNode(Node):
                 self.u = np.zeros(6)
                 self.held += 1
             else:
-                target, rate = self.lp.targets.setpoint(tp)
+                target, rate = self._targets.setpoint(tp)
+                target = target - self._home
                 self.target = target
+                load, offset = self.coords.measure(self._wrench, self._T_cor)
                 self.q, self.u = self.ctl.update(
-                    target, rate, -self._wrench,
-                    offset_from_cor_pose(self.T_home_cor, self._T_cor),
+                    target, rate, load, offset,
                     input_age=now - self._stamp_wrench + 1.0 / self.params.rate)
                 if not self.ctl.active:
                     self._abort(self.ctl.abort_reason)
@@ -211,7 +237,7 @@ class JointLoadControllerNode(Node):
             self.u = np.zeros(6)
         if not self.ctl.active:
             self.u = np.zeros(6)
-        T_sp, twist = platform_setpoint(self.rig, self.q, self.u)
+        T_sp, twist = self.coords.setpoint(self.q, self.u)
         stamp = stamp_pair(now)
         self.pub_twist.publish(twist_bytes(twist, stamp, FRAMES['base']))
         self.pub_pose.publish(pose_bytes(T_sp, stamp, FRAMES['base']))

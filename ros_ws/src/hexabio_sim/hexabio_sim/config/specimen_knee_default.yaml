@@ -20,14 +20,16 @@
 #   deg flexion (tests/test_knee_specimen.py checks them).
 # - screw-home: 10 deg of internal rotation, scale 20 deg (Wilson et al. 2000 J Biomech
 #   33:465); IE spring 8 N*m/rad (choice: the IE neutral zone is wide, +-15-20 deg at 3 N*m).
-# - mount_flexion 15 deg: the rig's tilt range is +-14.5 deg about home (hexabio spec), so a
-#   knee potted at 15 deg spans 0.5-29.5 deg of flexion, the stance phase's range.
+# - mount_flexion 12 deg: the rig's tilt about home is limited (+-14.5 deg about the COR's
+#   y axis, hexabio spec; the redundant leg's platform joint binds), so a knee potted at 12
+#   deg spans -2 to 25 deg of flexion (hexabio_kinematics.workspace, the free DOFs at home):
+#   the stance phase of gait to 55 % of the cycle.
 schema_version: 1
 name: cadaver-knee-default
 model: knee
 description: human cadaver knee, right (contact, ten ligament bundles, screw-home)
 side: right
-mount_flexion: 0.2618   # rad (15 deg)
+mount_flexion: 0.2094   # rad (12 deg)
 home_compression: 5.0   # N
 articulation:
   medial:

@@ -17,7 +17,7 @@ name: cadaver-knee-tray
 model: knee
 description: cadaver knee with a cementless CR tibial tray, right
 side: right
-mount_flexion: 0.2618   # rad (15 deg)
+mount_flexion: 0.2094   # rad (12 deg)
 home_compression: 5.0   # N
 articulation:
   medial:

@@ -1,0 +1,132 @@
+"""A knee's stance-phase gait load profile as a hybrid (position + load) JCS protocol.
+
+Source: the load-controlled knee wear simulator standard ISO 14243-1:2009 (Implants for
+surgery - Wear of total knee-joint prostheses - Part 1: loading and displacement parameters
+for wear-testing machines with load control), whose curves are derived from in-vivo gait
+data. Its extremes are used as published: axial force 168 N (swing) to 2600 N (two stance
+peaks), flexion 0 to 58 deg, AP force -265 to +110 N, IE torque -1 to +6 N*m. The key
+points in between (``KEY_POINTS``, percent of the gait cycle) are our digitisation of the
+curves' shapes, accurate to a few percent of the cycle and of the peak; a lab that tests for
+conformity replaces them with the standard's table (``stance_cycle(key_points=...)``).
+
+Signs, as hexabio_kinematics.jcs: flexion +; the AP force is the anterior force on the tibia
+(+); the IE torque the internal-rotation moment on the tibia (+); the axial force is
+compressive, a negative distraction load.
+
+The rig cannot flex a knee to the swing phase's 58 deg (its tilt range is about +-14.5 deg
+about home), and the standard's cycle is for a wear machine that can. The protocol is the
+stance phase (heel strike to ``stance_end``, 55 % of the cycle by default: flexion 0-22 deg)
+followed by a return to the cycle's start under the swing's 168 N, in ``return_fraction`` of
+the stance's time (a cosine blend of every DOF), so the cycle repeats without a step. Time is
+stretched by ``time_scale`` (quasi-static: a 1 s gait cycle over 10 s by default, as the
+rig's load loop, ~4 Hz, follows).
+
+DOFs: flexion in position; compression (distraction), AP force (anterior_drawer) and IE
+torque (internal) in load; medial shift and varus unconstrained (zero load), the knee's own.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+# percent of the gait cycle -> value (ISO 14243-1:2009's curves, digitised; see above)
+KEY_POINTS: dict[str, tuple[tuple[float, float], ...]] = {
+    # deg
+    'flexion': ((0, 0.0), (6, 8.0), (13, 16.0), (22, 13.0), (35, 5.0), (40, 4.0),
+                (45, 6.0), (52, 14.0), (57, 27.0), (62, 40.0), (72, 58.0), (85, 35.0),
+                (100, 0.0)),
+    # N, compressive
+    'axial_force': ((0, 168.0), (6, 1000.0), (13, 2600.0), (22, 1700.0), (30, 1200.0),
+                    (38, 1700.0), (45, 2600.0), (52, 1400.0), (57, 450.0), (62, 168.0),
+                    (100, 168.0)),
+    # N, anterior force on the tibia
+    'ap_force': ((0, 0.0), (6, -180.0), (13, -265.0), (22, -120.0), (30, 20.0), (40, 110.0),
+                 (50, 90.0), (57, 30.0), (62, 0.0), (100, 0.0)),
+    # N*m, internal-rotation moment on the tibia
+    'ie_torque': ((0, 0.0), (6, 1.5), (13, -1.0), (22, 1.0), (35, 4.0), (45, 6.0), (52, 3.5),
+                  (57, 1.0), (62, 0.0), (100, 0.0)),
+}
+SOURCE = ('ISO 14243-1:2009 (load-controlled knee wear simulators), key points digitised '
+          'from its curves; extremes as published: axial 168-2600 N, flexion 0-58 deg, AP '
+          '-265..+110 N, IE -1..+6 N*m')
+
+
+def _curve(points) -> PchipInterpolator:
+    x, y = np.array(points, dtype=float).T
+    return PchipInterpolator(x, y)  # shape-preserving: no overshoot between key points
+
+
+def stance_cycle(stance_end: float = 55.0, return_fraction: float = 0.35,
+                 dt: float = 0.01, time_scale: float = 10.0, gait_cycle: float = 1.0,
+                 key_points: dict | None = None) -> dict[str, np.ndarray]:
+    """One protocol cycle sampled every dt s: {'t' (N,) s, 'percent' (N,) of the gait cycle
+    (NaN in the return), 'flexion' rad, 'axial_force' N (compressive), 'ap_force' N,
+    'ie_torque' N*m}. The stance, 0..stance_end % of a gait_cycle-second cycle, lasts
+    stance_end / 100 * gait_cycle * time_scale s; the return return_fraction of that."""
+    if not 0.0 < stance_end <= 62.0:
+        raise ValueError(f'stance_end: {stance_end} % must be in (0, 62] (toe-off at ~62 %)')
+    if not (0.05 <= return_fraction <= 2.0 and dt > 0 and time_scale > 0 and gait_cycle > 0):
+        raise ValueError('return_fraction in [0.05, 2], dt, time_scale and gait_cycle > 0')
+    kp = KEY_POINTS if key_points is None else key_points
+    curves = {k: _curve(v) for k, v in kp.items()}
+    T_stance = stance_end / 100.0 * gait_cycle * time_scale
+    T_return = return_fraction * T_stance
+    n_s = max(2, int(round(T_stance / dt)))
+    n_r = max(2, int(round(T_return / dt)))
+    pct = np.linspace(0.0, stance_end, n_s + 1)[:-1]
+    out = {k: c(pct) for k, c in curves.items()}
+    # the return: from the stance's end to the cycle's start, a cosine blend
+    end = {k: float(c(stance_end)) for k, c in curves.items()}
+    start = {k: float(c(0.0)) for k, c in curves.items()}
+    s = 0.5 - 0.5 * np.cos(np.pi * np.arange(n_r + 1) / n_r)
+    for k in out:
+        out[k] = np.concatenate([out[k], end[k] + (start[k] - end[k]) * s])
+    out['flexion'] = np.radians(out['flexion'])
+    out['percent'] = np.concatenate([pct, np.full(n_r + 1, np.nan)])
+    out['t'] = np.arange(n_s + n_r + 1) * (T_stance + T_return) / (n_s + n_r)
+    return out
+
+
+def gait_protocol_dict(cycles: int = 10, name: str = 'knee_gait_stance',
+                       move_time: float = 2.0, pause: float = 1.0, **cycle_args: Any) -> dict:
+    """The JCS load protocol document (hexabio_control.joint_load, ``coordinates: jcs``) of
+    ``cycles`` repeats of stance_cycle(**cycle_args), the first not preconditioning: ILC
+    learns from the first on. The move ramps the flexion from home to heel strike's and the
+    compression to the swing's 168 N (the follower load) in move_time s."""
+    c = stance_cycle(**cycle_args)
+    dt = float(c['t'][1] - c['t'][0])
+    F0 = float(c['axial_force'][0])
+
+    def table(values, offset=0.0):
+        return {'waveform': 'table', 'dt': dt,
+                'values': [round(float(v) - offset, 9) for v in values]}
+    return {
+        'schema_version': 1, 'kind': 'joint_load', 'name': name,
+        'description': f'stance phase of gait, {SOURCE}; {cycles} cycles of '
+                       f'{c["t"][-1]:.2f} s',
+        'coordinates': 'jcs', 'primary': 'distraction',
+        'modes': {'flexion': 'position', 'distraction': 'load', 'anterior_drawer': 'load',
+                  'internal': 'load'},
+        'start': {'flexion': float(c['flexion'][0])},
+        'follower_load': F0, 'move_time': move_time, 'preconditioning_cycles': 0,
+        'phases': [{'name': 'stance', 'pause_before': pause, 'pause_after': pause,
+                    'cycles': int(cycles), 'axes': {
+                        'flexion': table(c['flexion'], c['flexion'][0]),
+                        # distraction load = -compression, from the follower's -F0
+                        'distraction': table(-c['axial_force'], -F0),
+                        'anterior_drawer': table(c['ap_force']),
+                        'internal': table(c['ie_torque'])}}],
+    }
+
+
+def percent_of_cycle(t_phase: np.ndarray, cycle: dict[str, np.ndarray]) -> np.ndarray:
+    """Percent of the gait cycle at phase times t_phase (s) of a stance_cycle (NaN in the
+    return)."""
+    t, pct = cycle['t'], cycle['percent']
+    stance = np.isfinite(pct)
+    t_end = t[stance][-1] + (t[1] - t[0])
+    p = np.interp(t_phase, t[stance], pct[stance])
+    return np.where((t_phase >= 0) & (t_phase < t_end), p, math.nan)
