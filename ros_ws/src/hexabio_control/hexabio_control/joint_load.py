@@ -810,8 +810,9 @@ def position_targets(lp: LoadProtocol, coords) -> tuple[np.ndarray, Protocol]:
 def check_jcs_targets(lp: LoadProtocol, coords, params: JointLoadParams | None, rig=None,
                       dt: float = 0.01) -> None:
     '''Before a JCS trial moves: its POSITION targets from this joint's home within the
-    controller's motion limits (params given), and (rig given) the COR poses they ask for (the free DOFs at
-    home) inside the rig's workspace. ProtocolError names the DOF, the time and the limit.'''
+    controller's motion limits (params given), and (rig given) the COR poses they ask for
+    (the free DOFs at home) inside the rig's workspace. ProtocolError names the DOF, the
+    time and the limit.'''
     home, targets = position_targets(lp, coords)
     held = lp.modes == MODE_POSITION
     t = np.arange(0.0, lp.duration + dt, dt)

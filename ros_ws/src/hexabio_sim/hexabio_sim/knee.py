@@ -374,9 +374,10 @@ def tray_seat(tray: TraySpec, P: np.ndarray, F: np.ndarray) -> dict[str, float]:
 
     Unknowns: the tray's normal displacement w and tilts (tx about x, ty about y) at the
     footprint's centre; the gap at a seat point (x, y) is g = w + tx y - ty x (> 0: lifted
-    off). The seat is a grid of cells (``grid``, their centres); each pushes the tray up with k dA max(0, -g) (pulls with at most its
-    tensile strength times dA while g > 0, then lets go). Active-set Newton: exact for a
-    given contact set, repeated until the set is stable."""
+    off). The seat is a grid of cells (``grid``, their centres); each pushes the tray up
+    with k dA max(0, -g) while compressed, and holds it down in tension with k dA g up to
+    its tensile strength times dA (then with that strength). Active-set Newton: exact for a
+    given set of points in their linear range, repeated until the set is stable."""
     a, b, h = tray.half_length, tray.half_width, tray.insert_height
     nx, ny = tray.grid
     xs = (np.arange(nx) + 0.5) * (2 * a / nx) - a  # cell centres (the midpoint rule)
