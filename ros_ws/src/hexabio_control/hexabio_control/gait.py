@@ -17,7 +17,8 @@ The rig cannot flex a knee to the swing phase's 58 deg (its tilt range is about 
 about home), and the standard's cycle is for a wear machine that can. The protocol is the
 stance phase (heel strike to ``stance_end``, 55 % of the cycle by default: flexion 0-22 deg)
 followed by a return to the cycle's start under the swing's 168 N, in ``return_fraction`` of
-the stance's time (a cosine blend of every DOF), so the cycle repeats without a step. Time is
+the stance's time (a cubic Hermite segment per DOF that leaves and arrives with the stance's
+own rates), so the cycle repeats without a step in a target or in its rate. Time is
 stretched by ``time_scale`` (quasi-static: a 1 s gait cycle over 10 s by default, as the
 rig's load loop, ~4 Hz, follows).
 
@@ -59,9 +60,16 @@ def _curve(points) -> PchipInterpolator:
     return PchipInterpolator(x, y)  # shape-preserving: no overshoot between key points
 
 
+def _hermite(v0: float, m0: float, v1: float, m1: float, n: int) -> np.ndarray:
+    """n + 1 samples of the cubic from v0 (slope m0 per unit of the piece) to v1 (m1)."""
+    s = np.arange(n + 1) / n
+    return ((2 * s ** 3 - 3 * s ** 2 + 1) * v0 + (s ** 3 - 2 * s ** 2 + s) * m0
+            + (-2 * s ** 3 + 3 * s ** 2) * v1 + (s ** 3 - s ** 2) * m1)
+
+
 def stance_cycle(stance_end: float = 55.0, return_fraction: float = 0.35,
                  dt: float = 0.01, time_scale: float = 10.0, gait_cycle: float = 1.0,
-                 key_points: dict | None = None) -> dict[str, np.ndarray]:
+                 key_points: dict | None = None, ramp: float = 2.5) -> dict[str, np.ndarray]:
     """One protocol cycle sampled every dt s: {'t' (N,) s, 'percent' (N,) of the gait cycle
     (NaN in the return), 'flexion' rad, 'axial_force' N (compressive), 'ap_force' N,
     'ie_torque' N*m}. The stance, 0..stance_end % of a gait_cycle-second cycle, lasts
@@ -78,12 +86,27 @@ def stance_cycle(stance_end: float = 55.0, return_fraction: float = 0.35,
     n_r = max(2, int(round(T_return / dt)))
     pct = np.linspace(0.0, stance_end, n_s + 1)[:-1]
     out = {k: c(pct) for k, c in curves.items()}
-    # the return: from the stance's end to the cycle's start, a cosine blend
-    end = {k: float(c(stance_end)) for k, c in curves.items()}
-    start = {k: float(c(0.0)) for k, c in curves.items()}
-    s = 0.5 - 0.5 * np.cos(np.pi * np.arange(n_r + 1) / n_r)
-    for k in out:
-        out[k] = np.concatenate([out[k], end[k] + (start[k] - end[k]) * s])
+    # the return: from the stance's end to the cycle's start in three cubic Hermite pieces
+    # that leave and arrive with the stance's own rates (a step in a target's rate at heel
+    # strike is a step in the legs' acceleration: it rang the servo's position loop). The
+    # first and last last ``ramp`` percent of the gait cycle: each brings its DOF to rest
+    # at a third of its rate times its length beyond the end it joins (the monotone limit:
+    # no overshoot within it); the middle joins the two rests with zero rates.
+    T_pct = T_stance / stance_end  # s per percent of the gait cycle
+    T_ramp = ramp * T_pct
+    if not 2 * T_ramp < T_return:
+        raise ValueError(f'ramp: 2 x {ramp} % of the cycle must be shorter than the return')
+    n_a = max(2, int(round(T_ramp / dt)))
+    n_m = max(2, n_r - 2 * n_a)
+    for k, c in curves.items():
+        d = c.derivative()
+        v0, v1 = float(c(stance_end)), float(c(0.0))
+        m0, m1 = float(d(stance_end)) / T_pct * T_ramp, float(d(0.0)) / T_pct * T_ramp
+        r0, r1 = v0 + m0 / 3.0, v1 - m1 / 3.0
+        out[k] = np.concatenate([out[k], _hermite(v0, m0, r0, 0.0, n_a),
+                                 _hermite(r0, 0.0, r1, 0.0, n_m)[1:],
+                                 _hermite(r1, 0.0, v1, m1, n_a)[1:]])
+    n_r = 2 * n_a + n_m  # the return's steps (its samples: n_r + 1, the last the start's)
     out['flexion'] = np.radians(out['flexion'])
     out['percent'] = np.concatenate([pct, np.full(n_r + 1, np.nan)])
     out['t'] = np.arange(n_s + n_r + 1) * (T_stance + T_return) / (n_s + n_r)
@@ -91,11 +114,14 @@ def stance_cycle(stance_end: float = 55.0, return_fraction: float = 0.35,
 
 
 def gait_protocol_dict(cycles: int = 10, name: str = 'knee_gait_stance',
-                       move_time: float = 2.0, pause: float = 1.0, **cycle_args: Any) -> dict:
+                       move_time: float = 2.0, pause: float = 1.0,
+                       preconditioning_cycles: int = 1, **cycle_args: Any) -> dict:
     """The JCS load protocol document (hexabio_control.joint_load, ``coordinates: jcs``) of
-    ``cycles`` repeats of stance_cycle(**cycle_args), the first not preconditioning: ILC
-    learns from the first on. The move ramps the flexion from home to heel strike's and the
-    compression to the swing's 168 N (the follower load) in move_time s."""
+    preconditioning_cycles + cycles repeats of stance_cycle(**cycle_args): ILC learns from
+    the first analysed cycle on (the first cycle after a rest, measured: its AP force error
+    was 20 N RMS, the next ones' 40-50 N, with the same loop: the joint enters the cycle
+    from the return, not from rest). The move ramps the flexion from home to heel strike's
+    and the compression to the swing's 168 N (the follower load) in move_time s."""
     c = stance_cycle(**cycle_args)
     dt = float(c['t'][1] - c['t'][0])
     F0 = float(c['axial_force'][0])
@@ -111,7 +137,8 @@ def gait_protocol_dict(cycles: int = 10, name: str = 'knee_gait_stance',
         'modes': {'flexion': 'position', 'distraction': 'load', 'anterior_drawer': 'load',
                   'internal': 'load'},
         'start': {'flexion': float(c['flexion'][0])},
-        'follower_load': F0, 'move_time': move_time, 'preconditioning_cycles': 0,
+        'follower_load': F0, 'move_time': move_time,
+        'preconditioning_cycles': int(preconditioning_cycles),
         'phases': [{'name': 'stance', 'pause_before': pause, 'pause_after': pause,
                     'cycles': int(cycles), 'axes': {
                         'flexion': table(c['flexion'], c['flexion'][0]),

@@ -116,6 +116,10 @@ class ILCParams(BaseModel):
     patience: Annotated[int, Field(strict=True, ge=1)] = 2        # cycles without improvement
     divergence_factor: Annotated[float, Field(allow_inf_nan=False, gt=1.0)] = 1.5  # x best
     max_cycles: Optional[Annotated[int, Field(strict=True, ge=2)]] = None  # cycles observed
+    # the DOFs that learn when a load protocol's cycles are learned (joint_load.CycleLearning),
+    # by the protocol's DOF names (x..rz, or a JCS protocol's: distraction, ...); None: every
+    # LOAD DOF
+    dofs: Optional[list[str]] = None
     min_samples: Annotated[int, Field(strict=True, ge=2)] = 10    # a cycle's fewest samples
     # the longest gap between a cycle's samples (and to its ends), as a fraction of the
     # period: across a longer gap the interpolant would cut off a feature of the waveform

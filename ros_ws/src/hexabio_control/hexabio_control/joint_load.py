@@ -428,6 +428,11 @@ class JointLoadController:
         self.reset()
 
     def reset(self) -> None:
+        # per DOF, the bandwidth the adaptation may not rise above (it falls on an
+        # oscillation and regains up to it): a learning layer on top (CycleLearning) sets it
+        # to the loop's bandwidth when learning starts, so that the loop the correction is
+        # learned on does not speed up as its error shrinks (seen: it rang at ~11 Hz)
+        self.bandwidth_ceiling = np.full(6, np.inf)
         self.bandwidth = np.full(6, self.p.initial_bandwidth)
         self._age = self.dt
         self.bandwidth_cap = self._cap()
@@ -544,7 +549,7 @@ class JointLoadController:
         self._fb_rate = fb
         self.rate_out = np.where(free, np.clip(ff + fb, -self._vmax, self._vmax), u)
         self._adapt(e, Lf, offset)
-        self._check_failure(Lf, offset)
+        self._check_failure(Lf, offset, target)
         return self.q_cmd, self.rate_out
 
     def _check_limits(self, load: np.ndarray, offset: np.ndarray) -> bool:
@@ -593,6 +598,7 @@ class JointLoadController:
             bw = np.where(osc, self.bandwidth * self.p.adapt_down,
                           np.where(up, self.bandwidth * self.p.adapt_up, self.bandwidth))
             bw = np.clip(bw, self.p.bandwidth_min, max(self.p.bandwidth_min, self.bandwidth_cap))
+            bw = np.minimum(bw, np.maximum(self.bandwidth_ceiling, self.p.bandwidth_min))
             # an UNCONSTRAINED DOF that oscillates shows its own small-signal compliance:
             # in its own limit cycle its motion is its own, not the coupling's, so the
             # window's detrended motion over its detrended load bounds its compliance from
@@ -718,9 +724,11 @@ class JointLoadController:
         bw = np.minimum(self.bandwidth, self.bandwidth_cap)
         return np.clip(bw * self.compliance, self._gmin, self._gmax)
 
-    def _check_failure(self, Lf: np.ndarray, q: np.ndarray) -> None:
-        '''A LOAD DOF whose load fell by failure_drop of its peak (same sign) while its
-        motion went on past the motion at the peak: the specimen gave way.'''
+    def _check_failure(self, Lf: np.ndarray, q: np.ndarray, target: np.ndarray) -> None:
+        '''A LOAD DOF whose load fell by failure_drop of its peak (same sign), and short of
+        its target by as much, while its motion went on past the motion at the peak: the
+        specimen gave way (a load that falls with its target, as a gait profile's AP force
+        does while the joint's coupled motion goes on, is not a failure).'''
         load_dof = self.modes == MODE_LOAD
         sgn = np.sign(Lf)
         bigger = load_dof & (np.abs(Lf) > np.abs(self._peak))
@@ -731,6 +739,8 @@ class JointLoadController:
         ahead = np.sign(self._peak) * q  # the motion in the loading sense
         drop = (load_dof & (np.abs(self._peak) > self._fmin) & same
                 & (np.abs(Lf) < (1.0 - self.p.failure_drop) * np.abs(self._peak))
+                & (np.sign(self._peak) * (target - Lf) > self.p.failure_drop
+                   * np.abs(self._peak))
                 & (ahead > np.sign(self._peak) * self._peak_q))
         # the motion must go on, never back by more than the motion threshold, throughout
         # the drop: a control transient or an oscillation moves back and forth
@@ -748,21 +758,30 @@ class JointLoadController:
 
 class CycleLearning:
     '''Iterative learning control (hexabio_control.ilc) of a load protocol's repeated
-    cycles, on top of the joint load controller: the protocol's phase with the most cycles
-    (two at least) is learned, cycle by cycle from its first; during a cycle the LOAD DOFs'
+    cycles, on top of the joint load controller: the protocol's phase with the most analysed
+    cycles (two at least) is learned, cycle by cycle from its first analysed one (its
+    preconditioning cycles settle the specimen and the loop first); during a cycle the LOAD DOFs'
     targets (and their rates) carry the correction learned from the cycles before, and at
     its end the cycle's error (the target without the correction against the measured load)
     updates it. The correction is clipped to the controller's load limits.'''
 
     def __init__(self, lp: LoadProtocol, params: JointLoadParams, ilc_params):
         from .ilc import IterativeLearning
-        phase = max(lp.targets.phases, key=lambda p: p.preconditioning_cycles + p.cycles)
-        n = phase.preconditioning_cycles + phase.cycles
-        if n < 2:
-            raise ValueError(f'ilc: the protocol {lp.name} repeats no cycle (its phases have '
-                             f'one cycle each): nothing to learn')
-        self.phase, self.n_cycles = phase, n
+        phase = max(lp.targets.phases, key=lambda p: p.cycles)
+        if phase.cycles < 2:
+            raise ValueError(f'ilc: the protocol {lp.name} repeats no analysed cycle (its '
+                             f'phases have one each): nothing to learn')
+        self.phase, self.n_cycles = phase, phase.cycles
+        self._first = phase.motion_start + phase.preconditioning_cycles * phase.period
         self.mask = lp.modes == MODE_LOAD
+        if ilc_params.dofs is not None:
+            names = list(lp.dof_names)
+            bad = [d for d in ilc_params.dofs if d not in names
+                   or lp.modes[names.index(d)] != MODE_LOAD]
+            if bad:
+                raise ValueError(f'ilc dofs: {bad[0]!r} is not a LOAD DOF of {lp.name} (its '
+                                 f'LOAD DOFs: {[n for n, m in zip(names, self.mask) if m]})')
+            self.mask = np.isin(names, ilc_params.dofs)
         self.ilc = IterativeLearning(ilc_params, self.mask, phase.period,
                                      np.asarray(params.load_limit, dtype=float),
                                      units=LOAD_UNITS)
@@ -770,27 +789,34 @@ class CycleLearning:
         self._rows: list[tuple] = []
 
     def update(self, tp: float, target: np.ndarray, rate: np.ndarray, load: np.ndarray,
-               offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        '''The learned target and rate at protocol time tp (s) given the protocol's.'''
+               offset: np.ndarray, ctl: JointLoadController | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        '''The learned target and rate at protocol time tp (s) given the protocol's. From
+        the first learned cycle on, ctl's learned DOFs do not raise their bandwidth above
+        what it was then: the loop the correction is learned on stays.'''
         ph = self.phase
-        c = int(math.floor((tp - ph.motion_start) / ph.period)) if tp >= ph.motion_start \
-            else -1
+        c = int(math.floor((tp - self._first) / ph.period)) if tp >= self._first else -1
         if c != self._cycle:
             self._finish()
             self._cycle = c if 0 <= c < self.n_cycles else -1
+            if ctl is not None and self._cycle >= 1:
+                ctl.bandwidth_ceiling = np.where(self.mask & np.isinf(ctl.bandwidth_ceiling),
+                                                 ctl.bandwidth, ctl.bandwidth_ceiling)
         if self._cycle < 0:
             return target, rate
-        t_phase = tp - ph.motion_start - c * ph.period
+        t_phase = tp - self._first - c * ph.period
         self._rows.append((t_phase, target.copy(), np.where(self.mask, load, offset)))
         return (target + self.ilc.correction(t_phase, target),
                 rate + self.ilc.correction_rate(t_phase))
 
     def _finish(self) -> None:
-        """The cycle that ran learns (one with too few samples, cut by an abort, does not)."""
+        """The cycle that ran learns; one cut short (an abort, the trial's end) does not."""
         rows, self._rows = self._rows, []
         if self._cycle < 0 or len(rows) < self.ilc.params.min_samples:
             return
         t = np.array([r[0] for r in rows])
+        if self.phase.period - t[-1] > self.ilc.params.max_gap * self.phase.period:
+            return
         self.ilc.end_cycle(t, np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
 
     def summary(self) -> dict:
@@ -884,7 +910,7 @@ class LoadStep:
             target = target - self._home
             load, offset = self.coords.measure(wrench_cor, T_base_cor)
             if self.learning is not None:  # the target, learned over the cycles
-                target, rate = self.learning.update(tp, target, rate, load, offset)
+                target, rate = self.learning.update(tp, target, rate, load, offset, ctl)
             self.target = target
             self.q, self.u = ctl.update(target, rate, load, offset)
             if not ctl.active:

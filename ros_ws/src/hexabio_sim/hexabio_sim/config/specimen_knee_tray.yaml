@@ -3,9 +3,15 @@
 # component on a dished polyethylene insert, and the tray seated on cancellous bone, for the
 # primary-stability study (thesis 6.3.3, Fig 6.7). Choices and sources of the new parts:
 # - insert: both compartments dished (concave), sagittal radius 50 mm; femoral component
-#   radius 21 mm (CR designs' distal-posterior radii are ~20-25 mm); metal on UHMWPE:
-#   contact stiffness 2.5e8 N/m^1.5 (~0.3 mm at 1.3 kN: the insert's ~8 mm of polyethylene,
-#   E ~ 0.7 GPa), friction 0.05 (0.02-0.1 in simulator tests).
+#   radius 21 mm (CR designs' distal-posterior radii are ~20-25 mm). Contact stiffness 6e7
+#   N/m^1.5 (choice): ~0.8 mm of approach at 1.3 kN per compartment, the insert's
+#   polyethylene (E ~ 0.7 GPa, ~8 mm) together with the cut bone under the tray, which this
+#   model does not hold in series: the construct's axial stiffness is then ~5 MN/m at 2.6
+#   kN. With the insert alone (2.5e8, ~0.3 mm) the construct was 1.3e7 N/m and the rig's
+#   axial load loop rang at ~11 Hz under the gait profile (measured).
+#   Friction 0.02 (serum-lubricated CoCr on UHMWPE, 0.02-0.06 in pin-on-disc tests): with
+#   0.05 the regularised Coulomb friction chattered at ~20 Hz under the platform's um of
+#   servo jitter and dominated the AP force error (measured: 48 N RMS, 83 % above 15 Hz).
 # - tray: 48 x 74 mm footprint (a mid-size tray), insert surface 12 mm above the bone cut.
 #   The seat: 2e10 N/m^3 (choice: cancellous bone of the proximal tibia, E ~ 200-500 MPa,
 #   as a Winkler foundation of about the tray's own depth of influence, ~15 mm; 2.6 kN then
@@ -32,8 +38,8 @@ articulation:
     plateau_point: [-0.004, -0.022, 0.0]
     plateau_radius: 0.050
     shape: concave
-  contact_stiffness: 2.5e8
-  friction: 0.05
+  contact_stiffness: 6.0e7
+  friction: 0.02
 ligaments:
   aPCL: {femur: [0.006, 0.010, -0.004], tibia: [-0.022, 0.000, -0.008], stiffness: 9000.0, reference_strain: -0.10}
   pPCL: {femur: [0.000, 0.012, -0.010], tibia: [-0.024, 0.002, -0.012], stiffness: 9000.0, reference_strain: -0.08}
