@@ -387,11 +387,12 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
     return report
 
 
-def check_load_trial(rig, lp, params=None, sim_params=None, preload: str = 'active'):
+def check_load_trial(rig, lp, params=None, sim_params=None, preload: str = 'active',
+                     joint_frames=None):
     '''(interlock (6,) N and N*m, the trial's sim parameters) of a load trial running lp;
     raises ProtocolError before anything moves when the rig cannot run it: the targets
     against the legs, the load cell and the interlock, the POSITION DOFs against the
-    workspace (hexabio_bringup.feasibility).'''
+    workspace (hexabio_bringup.feasibility); a JCS protocol through its joint_frames.'''
     from hexabio_bringup.feasibility import check_trial
     from hexabio_control.joint_load import JointLoadParams
     from hexabio_control.servo import ServoParams
@@ -401,7 +402,7 @@ def check_load_trial(rig, lp, params=None, sim_params=None, preload: str = 'acti
     # the rig's interlock backs the controller's own load limit up, on the raw reading
     interlock = INTERLOCK_MARGIN * np.asarray(params.load_limit, dtype=float)
     trial_params = with_specimen_load_limits(sim_params or load_sim_params(), interlock)
-    check_trial(rig, lp, trial_params, ServoParams(), preload == 'active')
+    check_trial(rig, lp, trial_params, ServoParams(), preload == 'active', joint_frames)
     return interlock, trial_params
 
 

@@ -13,6 +13,9 @@ STUDIES = {
                    'Fig 6.4: stiffness of bone-graft constructs against intact specimens'),
     'disc-cycles': ('hexabio_bringup.disc_cycles:main',
                     'Figs 6.5, 6.6: creep of a lumbar disc under repetitive loading'),
+    'tibial-tray': ('hexabio_bringup.tibial_tray:main',
+                    'Fig 6.7: lift-off of a cementless tibial tray under the stance phase of '
+                    'gait, with iterative learning control'),
 }
 
 

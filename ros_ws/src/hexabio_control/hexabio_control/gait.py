@@ -128,7 +128,7 @@ def gait_protocol_dict(cycles: int = 10, name: str = 'knee_gait_stance',
 
     def table(values, offset=0.0):
         return {'waveform': 'table', 'dt': dt,
-                'values': [round(float(v) - offset, 9) for v in values]}
+                'values': [round(float(v) - float(offset), 9) for v in values]}
     return {
         'schema_version': 1, 'kind': 'joint_load', 'name': name,
         'description': f'stance phase of gait, {SOURCE}; {cycles} cycles of '
