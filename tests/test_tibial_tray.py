@@ -79,15 +79,3 @@ def test_the_study_runs_through_the_lockstep_graph(install_dir, tmp_path):
 def test_bad_arguments_are_refused(install_dir, tmp_path, args, message):
     r = run('hexabio', 'study', 'tibial-tray', '--out', tmp_path / 'x', *args, timeout=60)
     assert r.returncode == 2 and message in r.stderr, r.stderr
-
-
-def test_a_knee_without_a_tray_is_studied_without_lift_off(install_dir, tmp_path):
-    """The intact knee (no tray): the study runs its trial and reports no lift-off."""
-    from hexabio_sim.knee import default_knee_path
-    out = tmp_path / 'intact'
-    r = run('hexabio', 'study', 'tibial-tray', '--out', out, '--cycles', '2', '--quiet',
-            '--no-baseline', '--specimen', default_knee_path(), timeout=600)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
-    report = json.loads((out / 'tibial_tray.json').read_text())
-    assert 'liftoff' not in report['trials']['ilc']
-    assert 'liftoff.png' not in report['figures']

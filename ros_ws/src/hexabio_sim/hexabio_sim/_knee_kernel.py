@@ -217,7 +217,10 @@ def knee_linearize(Tn, T, V, T_nf, cond, lig, prm, c, K, D):
     knee_eval, h = 1e-7 m | rad and 1e-6 m/s | rad/s."""
     delta = np.empty(6)
     Rn = Tn[:3, :3]
-    R = Rn.T @ T[:3, :3]
+    R = np.empty((3, 3))  # Rn^T R_T, by hand (numba's @ wants contiguous operands)
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = Rn[0, i] * T[0, j] + Rn[1, i] * T[1, j] + Rn[2, i] * T[2, j]
     for i in range(3):
         delta[i] = Rn[0, i] * (T[0, 3] - Tn[0, 3]) + Rn[1, i] * (T[1, 3] - Tn[1, 3]) \
             + Rn[2, i] * (T[2, 3] - Tn[2, 3])

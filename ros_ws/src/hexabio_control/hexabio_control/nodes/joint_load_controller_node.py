@@ -83,8 +83,11 @@ class JointLoadControllerNode(Node):
                              'lockstep: simulation time of the trial start (protocol time 0), s',
                              bounds=(0.0, 1e6))
         self.rig = load_rig(rig_file) if rig_file else default_rig()
-        self.lp = load_load_protocol(protocol, follower if follower >= 0 else None)
         self.params = load_params(params_file, params_json)
+        # the targets checked against this controller's own limits, not the defaults
+        self.lp = load_load_protocol(protocol, follower if follower >= 0 else None,
+                                     load_limit=self.params.load_limit,
+                                     motion_limit=self.params.motion_limit)
         frames_file = declare(self, 'joint_frames_file', '',
                               'joint frames YAML (the knee\'s landmarks; a coordinates: jcs '
                               'protocol needs it); empty = none')
