@@ -22,12 +22,17 @@ true pose of the tibia through the specimen's seat model (``KneeSpecimen.tray_st
 LVDTs at the rim of a lab's tray). The ILC aim is a first-to-learned error ratio of 5 within
 10 cycles; the report says whether it was met.
 
+A baseline trial that its own control makes invalid (the loop alone trips leg_servo's
+oscillation hold, the controller aborts) is a result, marked in its ``invalid_reasons``, as
+in the load-trials table; the study fails on the ILC trial's reasons and on a baseline whose
+run failed (a node, the recording).
+
 DIR gets tibial_tray.json (the report), liftoff.png (Fig 6.7: lift-off over the stance,
 per cycle), kinematics.png (the JCS coordinates over the stance), loads.png (achieved vs
 demanded), ilc.png (the RMS error per cycle, ILC and baseline), protocol.yaml,
-joint_frames.yaml, specimen.yaml, ilc.yaml and a bag per trial. Exit status: 0 when every
-trial is valid, 1 when one is not (hexabio_bringup.validity; the reasons last), 2 for bad
-arguments or a DIR that already has results.
+joint_frames.yaml, specimen.yaml, ilc.yaml and a bag per trial. Exit status: 0 when the
+study is valid (above), 1 when it is not (hexabio_bringup.validity; the reasons last), 2 for
+bad arguments or a DIR that already has results.
 """
 from __future__ import annotations
 
@@ -343,7 +348,7 @@ def run_study(args) -> dict[str, Any]:
     ilc_path.write_text(yaml.safe_dump(ilc.model_dump(mode='json'), sort_keys=False))
     coords = coordinates_for(rig, lp, frames)
     labels = ([] if args.no_ilc else ['ilc']) + ([] if args.no_baseline else ['baseline'])
-    analyses, runs, invalid = {}, {}, {}
+    analyses, runs, invalid, failures = {}, {}, {}, {}
     for label in labels:
         progress = None if args.quiet else _progress(label)
         stats = run_trial(label, out, rig, lp, knee, out / 'specimen.yaml', frames,
@@ -356,6 +361,9 @@ def run_study(args) -> dict[str, Any]:
                   'peak_target_load': float(np.max(cycle['axial_force'])),
                   'peak_primary_load': a['peak_compression']}
         invalid[label] = validity.load_trial_validity(judged)
+        # the baseline's own control failing (a hold, an abort) is a result, as in the
+        # load-trials table; only a failure of its run (a node, the recording) fails the study
+        failures[label] = validity.load_table_failures(judged, baseline=label == 'baseline')
     report: dict[str, Any] = {
         'study': 'tibial-tray', 'specimen': knee.summary(), 'specimen_file': str(spec_path),
         'mode': args.mode, 'cycles': args.cycles, 'time_scale': args.time_scale,
@@ -369,7 +377,7 @@ def run_study(args) -> dict[str, Any]:
                          'flexion_range_deg': [float(np.degrees(cycle['flexion'].min())),
                                                float(np.degrees(cycle['flexion'].max()))]},
         'ilc_params': ilc.model_dump(mode='json'),
-        'trials': {}, 'invalid_reasons': [f'{k}: {r}' for k, v in invalid.items() for r in v],
+        'trials': {}, 'invalid_reasons': [f'{k}: {r}' for k, v in failures.items() for r in v],
     }
     for label, a in analyses.items():
         entry = {'cycles': a['cycles'], 'errors': ilc_figures(a['cycles']),
