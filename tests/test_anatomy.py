@@ -13,6 +13,8 @@ from scipy.spatial.transform import Rotation
 from hexabio_kinematics import anatomy
 from hexabio_kinematics.anatomy import AnatomyError
 
+from helpers.rotations import Rx, Ry, Rz
+
 DEG = math.pi / 180
 # Lab: x right (lateral for a right arm), y anterior, z up. A right arm hanging in the
 # anatomical position (palm anterior, thumb lateral), m; the elbow mid-point straight above
@@ -25,21 +27,6 @@ RIGHT_ARM = {
 }
 WRIST = np.array([0.030, 0.0, -0.020])  # the capitate head: the centre of the wrist's turns
 HAND = anatomy.HAND_LANDMARKS
-
-
-def Rx(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-
-def Ry(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-
-
-def Rz(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
 def rigid(R, p=np.zeros(3)):

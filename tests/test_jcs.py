@@ -14,6 +14,8 @@ from scipy.spatial.transform import Rotation
 from hexabio_kinematics import jcs
 from hexabio_kinematics.anatomy import AnatomyError, mirror
 
+from helpers.rotations import Rx, Ry, Rz
+
 DEG = math.pi / 180
 SIDES = ('right', 'left')
 # A right knee in its own femoral frame (x anterior, y left = medial, z proximal), m. The
@@ -27,21 +29,6 @@ TIBIA_LOCAL = {'TLC': [0.0, -0.037, 0.002], 'TMC': [0.0, 0.037, -0.002],
 ANKLE = np.array([0.0, 0.0, -0.38])       # tibial frame: the malleoli's midpoint
 TUBEROSITY = np.array([0.035, 0.0, -0.04])  # tibial frame: the tibial tuberosity
 REST = 0.02  # m: the tibial origin (plateau) below the femoral one (epicondyles)
-
-
-def Rx(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-
-def Ry(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-
-
-def Rz(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
 def rigid(R=np.eye(3), p=np.zeros(3)):

@@ -66,6 +66,7 @@ from scipy.optimize import least_squares
 from . import _knee_kernel as kern
 from .params import NonNegative, Positive, read_yaml, Vec3
 from .specimen import Specimen, SpecimenError, validate_spec
+from .tibia import lognormal_factor
 
 LIGAMENTS = ('aACL', 'pACL', 'aPCL', 'pPCL', 'aMCL', 'iMCL', 'pMCL', 'LCL',
              'capsule_medial', 'capsule_lateral')
@@ -439,13 +440,6 @@ def read_knee_dict(path: str | Path | None = None) -> dict:
     return read_yaml(path, SpecimenError, 'specimen file')
 
 
-def _lognormal(rng: np.random.Generator, cv: float) -> float:
-    if cv == 0:
-        return 1.0
-    s2 = math.log1p(cv * cv)
-    return float(math.exp(rng.normal(-0.5 * s2, math.sqrt(s2))))
-
-
 def random_knee_dict(rng: np.random.Generator, base: dict | None = None, name: str = '',
                      size_cv: float = 0.06, ligament_cv: float = 0.25,
                      laxity_sd: float = 0.015, contact_cv: float = 0.2) -> dict:
@@ -456,20 +450,20 @@ def random_knee_dict(rng: np.random.Generator, base: dict | None = None, name: s
     contact stiffness (CV contact_cv). The factors are recorded in ``description``."""
     spec = KneeSpecimenSpec.model_validate(read_knee_dict() if base is None else base)
     doc = spec.model_dump(mode='json')
-    size = _lognormal(rng, size_cv)
+    size = lognormal_factor(rng, size_cv)
     art = doc['articulation']
     for c in ('medial', 'lateral'):
         for k in ('condyle_centre', 'plateau_point'):
             art[c][k] = [size * v for v in art[c][k]]
         for k in ('condyle_radius', 'plateau_radius'):
             art[c][k] *= size
-    kc = _lognormal(rng, contact_cv)
+    kc = lognormal_factor(rng, contact_cv)
     art['contact_stiffness'] *= kc
     factors = {'size': round(size, 4), 'contact': round(kc, 4)}
     for lname, L in doc['ligaments'].items():
         L['femur'] = [size * v for v in L['femur']]
         L['tibia'] = [size * v for v in L['tibia']]
-        fk = _lognormal(rng, ligament_cv)
+        fk = lognormal_factor(rng, ligament_cv)
         L['stiffness'] *= fk
         L['reference_strain'] = float(np.clip(L['reference_strain']
                                               + rng.normal(0.0, laxity_sd), -0.45, 0.45))
