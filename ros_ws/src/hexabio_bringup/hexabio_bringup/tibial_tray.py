@@ -1,8 +1,8 @@
 """``hexabio study tibial-tray``: primary stability of a cementless tibial tray (6.3.3, Fig 6.7).
 
     hexabio study tibial-tray --out DIR [--cycles N] [--time-scale S] [--specimen FILE]
-        [--mode offline|processes|composed] [--no-baseline] [--no-ilc] [--seed N]
-        [--digitising-noise M] [--quiet]
+        [--mode offline|processes|composed] [--no-baseline] [--no-ilc] [--draw SEED]
+        [--seed N] [--digitising-noise M] [--quiet]
 
 The stance phase of gait (hexabio_control.gait: ISO 14243-1's curves, compression to 2.6 kN
 with its two peaks, flexion in position, the AP force and IE torque in load, varus and the
@@ -321,7 +321,7 @@ def run_study(args) -> dict[str, Any]:
         write_joint_frames
     from hexabio_control.joint_load import load_protocol_from_dict
     from hexabio_kinematics import default_rig, jcs
-    from hexabio_sim.knee import read_knee_dict, tray_knee_path
+    from hexabio_sim.knee import random_knee_dict, read_knee_dict, tray_knee_path
     from hexabio_sim.specimen import specimen_from_dict
 
     out = args.out
@@ -329,6 +329,9 @@ def run_study(args) -> dict[str, Any]:
     rig = default_rig()
     spec_path = Path(args.specimen) if args.specimen else tray_knee_path()
     doc = read_knee_dict(spec_path)
+    if args.draw is not None:  # a random knee of that base (one the tuning never saw)
+        doc = random_knee_dict(np.random.default_rng(args.draw), doc,
+                               name=f'{doc["name"]}-draw{args.draw}')
     knee = specimen_from_dict(rig, doc, str(spec_path))
     (out / 'specimen.yaml').write_text(yaml.safe_dump(doc, sort_keys=False))
     rng = np.random.default_rng(args.seed)
@@ -366,6 +369,7 @@ def run_study(args) -> dict[str, Any]:
         failures[label] = validity.load_table_failures(judged, baseline=label == 'baseline')
     report: dict[str, Any] = {
         'study': 'tibial-tray', 'specimen': knee.summary(), 'specimen_file': str(spec_path),
+        'draw': args.draw, 'specimen_description': doc.get('description', ''),
         'mode': args.mode, 'cycles': args.cycles, 'time_scale': args.time_scale,
         'jcs': {'conventions': jcs.__doc__.strip().split('\n\n')[0],
                 'coordinates': list(jcs.JCS_COORDINATES), 'loads': list(jcs.JCS_LOADS),
@@ -439,6 +443,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='offline (the graph\'s cores in one process) or the lockstep graph')
     p.add_argument('--no-baseline', action='store_true', help='skip the trial without ILC')
     p.add_argument('--no-ilc', action='store_true', help='skip the trial with ILC')
+    p.add_argument('--draw', type=int, metavar='SEED',
+                   help='test a random knee drawn from the specimen (hexabio_sim.knee.'
+                        'random_knee_dict with this seed) instead of the specimen itself')
     p.add_argument('--seed', type=int, default=0, help='digitising noise seed')
     p.add_argument('--digitising-noise', type=float, default=0.0005,
                    help='SD of each landmark coordinate, m (default 0.5 mm)')
