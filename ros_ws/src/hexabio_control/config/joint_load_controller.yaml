@@ -3,6 +3,8 @@
 /**/joint_load_controller:
   ros__parameters:
     follower_load: -1.0
+    ilc_params_file: ''
+    joint_frames_file: ''
     params_file: ''
     params_json: ''
     protocol: flexion_ry_7p5Nm
