@@ -35,7 +35,7 @@ def protocol(**over):
     doc = {'kind': 'joint_load', 'name': 'knee_flex_compress', 'coordinates': 'jcs',
            'primary': 'distraction',
            'modes': {'flexion': 'position', 'distraction': 'load', 'anterior_drawer': 'load',
-                     'internal': 'load'},
+                     'internal_rotation': 'load'},
            'start': {'flexion': FLEX_HOME}, 'move_time': 1.0,
            'phases': [{'name': 'load', 'pause_before': 0.5, 'pause_after': 0.5, 'cycles': 1,
                        'axes': {'distraction': {'waveform': 'haversine', 'amplitude': -500.0,
@@ -72,7 +72,7 @@ def test_a_jcs_protocol_names_its_dofs_as_the_jcs_does():
     assert lp.summary()['primary'] == 'distraction'
     for bad, field in ((dict(modes={'flexion': 'position', 'rz': 'load'}), 'modes'),
                        (dict(primary='ry'), 'primary'),
-                       (dict(start={'internal': 0.1}), 'start.rz')):
+                       (dict(start={'internal_rotation': 0.1}), 'start.rz')):
         with pytest.raises(ProtocolError, match=field):
             load_protocol_from_dict(protocol(**bad), 'p')
 

@@ -65,8 +65,8 @@ KNEE_PARAMS: dict[str, Any] = dict(
     compliance_max=[5e-4, 5e-4, 1e-5, 1.0, 0.05, 1.0],
     compliance_initial=[3e-5, 3e-5, 1e-7, 0.05, 0.005, 0.05],
     coupling_dofs=[], failure_min_load=[1000.0, 1000.0, 1000.0, 20.0, 20.0, 20.0])
-LOAD_DOFS = ('anterior_drawer', 'distraction', 'internal')  # the gait's LOAD DOFs
-LOAD_UNITS = {'anterior_drawer': 'N', 'distraction': 'N', 'internal': 'N*m'}
+LOAD_DOFS = ('anterior_drawer', 'distraction', 'internal_rotation')  # the gait's LOAD DOFs
+LOAD_UNITS = {'anterior_drawer': 'N', 'distraction': 'N', 'internal_rotation': 'N*m'}
 AIM = 5.0          # the ILC aim: first cycle's RMS error / a learned cycle's
 LIFTOFF_SEEN = 1e-6  # m: a lift-off the rim's LVDTs resolve (~1 um)
 

@@ -135,7 +135,7 @@ def gait_protocol_dict(cycles: int = 10, name: str = 'knee_gait_stance',
                        f'{c["t"][-1]:.2f} s',
         'coordinates': 'jcs', 'primary': 'distraction',
         'modes': {'flexion': 'position', 'distraction': 'load', 'anterior_drawer': 'load',
-                  'internal': 'load'},
+                  'internal_rotation': 'load'},
         'start': {'flexion': float(c['flexion'][0])},
         'follower_load': F0, 'move_time': move_time,
         'preconditioning_cycles': int(preconditioning_cycles),
@@ -145,7 +145,7 @@ def gait_protocol_dict(cycles: int = 10, name: str = 'knee_gait_stance',
                         # distraction load = -compression, from the follower's -F0
                         'distraction': table(-c['axial_force'], -F0),
                         'anterior_drawer': table(c['ap_force']),
-                        'internal': table(c['ie_torque'])}}],
+                        'internal_rotation': table(c['ie_torque'])}}],
     }
 
 

@@ -45,6 +45,8 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationError
 
+from hexabio_kinematics.jcs import JCS_COORDINATES
+
 from .joint_frames import coordinates_for, offset_from_cor_pose
 from .protocol import (_pydantic_fields, AXES, DEFAULT_LIMITS, Positive,
                        Protocol, SetpointStream,
@@ -210,8 +212,8 @@ class ModeSpec(_Strict):
         return np.array([MODES[getattr(self, a)] for a in AXES], dtype=int)
 
 
-# a JCS protocol's DOF names (hexabio_kinematics.jcs.JCS_COORDINATES) in the slots of AXES
-JCS_DOFS = ('medial_shift', 'anterior_drawer', 'distraction', 'flexion', 'varus', 'internal')
+# a JCS protocol's DOF names, in the slots of AXES
+JCS_DOFS = JCS_COORDINATES
 
 
 def _jcs_names_to_slots(data: Any) -> Any:
@@ -431,7 +433,8 @@ class JointLoadController:
         # per DOF, the bandwidth the adaptation may not rise above (it falls on an
         # oscillation and regains up to it): a learning layer on top (CycleLearning) sets it
         # to the loop's bandwidth when learning starts, so that the loop the correction is
-        # learned on does not speed up as its error shrinks (seen: it rang at ~11 Hz)
+        # learned on does not speed up as its error shrinks (ILC's premise: the same loop
+        # every cycle)
         self.bandwidth_ceiling = np.full(6, np.inf)
         self.bandwidth = np.full(6, self.p.initial_bandwidth)
         self._age = self.dt
