@@ -182,3 +182,19 @@ def test_a_knee_trial_holds_its_jcs_targets_offline(rig, knee, frames, tmp_path)
     moving = (t[::10] > 1.5) & (t[::10] < 3.5)
     assert np.abs(L[moving, 1]).max() < 40.0  # the AP force held at zero, N
     assert np.abs(L[moving, 5]).max() < 1.0   # the IE torque, N*m
+
+
+def test_load_trial_refuses_a_jcs_protocol_and_names_the_study(tmp_path, capsys):
+    """hexabio load-trial reports the spine's figures (ROM, NZ, the ideal response): a JCS
+    protocol is refused before anything runs, pointing to the study that reports it."""
+    import yaml
+
+    from hexabio_bringup.load_trials import main
+    path = tmp_path / 'jcs.yaml'
+    path.write_text(yaml.safe_dump(protocol()))
+    assert main(['--protocol', str(path), '--out', str(tmp_path / 'o'), '--offline',
+                 '--quiet']) == 2
+    err = capsys.readouterr().err
+    assert 'coordinates: jcs protocols are not reported here' in err
+    assert 'hexabio study tibial-tray' in err
+    assert not (tmp_path / 'o').exists()

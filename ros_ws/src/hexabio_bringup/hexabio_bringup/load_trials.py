@@ -490,6 +490,11 @@ def main(argv: list[str] | None = None) -> int:
     except (ProtocolError, SpecimenError) as err:
         print(f'hexabio load-trial: {err}', file=sys.stderr)
         return 2
+    if lp.coordinates != 'cor':  # its report is the spine's (ROM, NZ, the ideal response)
+        print(f'hexabio load-trial: {lp.source}: coordinates: {lp.coordinates} protocols are '
+              f'not reported here; a knee in its JCS: hexabio study tibial-tray',
+              file=sys.stderr)
+        return 2
     from hexabio_sim.spine import default_spine_path
     failures = {}
     for c in controllers:

@@ -212,7 +212,9 @@ def coordinates_for(rig, lp, frames: JointFrames | None):
     ProtocolError when a JCS protocol has no joint frames."""
     if getattr(lp, 'coordinates', 'cor') == 'jcs':
         if frames is None:
-            raise ProtocolError(lp.source, [('coordinates', 'jcs needs the joint frames (a '
-                                             'joint frames file: --joint-frames)')])
+            raise ProtocolError(lp.source, [('coordinates', (
+                'jcs needs the joint frames: a joint frames file of the digitised landmarks '
+                '(joint_load_controller\'s joint_frames_file; hexabio study tibial-tray '
+                'writes and uses one; hexabio load-trial reports COR protocols only)'))])
         return JcsCoordinates(rig, frames)
     return CorCoordinates(rig)
