@@ -100,7 +100,8 @@ def run_trial(label: str, out: Path, rig, lp, knee, spec_path: Path, frames, fra
     from hexabio_control.joint_frames import coordinates_for
     from hexabio_control.joint_load import check_jcs_targets
     interlock, trial_params = check_load_trial(rig, lp, params, None, 'active', frames)
-    check_jcs_targets(lp, coordinates_for(rig, lp, frames), params, rig)
+    # the workspace and the loads checked there; the controller's motion limits here
+    check_jcs_targets(lp, coordinates_for(rig, lp, frames), params)
     run_dir = out / label
     run_dir.mkdir(parents=True, exist_ok=True)
     bag = run_dir / 'bag'
@@ -153,7 +154,7 @@ def analyse(bag: Path, lp, coords, knee, cycle: dict, q_cutoff: float,
     meas = [coords.measure(wr['wrench'][i], T[k[i]]) for i in range(len(t_w))]
     load = np.array([m[0] for m in meas])
     q = np.array([coords.absolute(m[1]) for m in meas])
-    home, targets = position_targets(lp, coords)
+    _, targets = position_targets(lp, coords)
     demand = targets.sample(t_w).offset  # loads, and absolute JCS values on POSITION DOFs
     phase = max(lp.targets.phases, key=lambda p: p.cycles)
     first = phase.motion_start + phase.preconditioning_cycles * phase.period
@@ -202,22 +203,14 @@ def analyse(bag: Path, lp, coords, knee, cycle: dict, q_cutoff: float,
     ev = series.get(EVENTS)
     aborts = [] if ev is None else [str(msg) for e, msg in zip(ev['event'], ev['message'])
                                     if e == EVENT_ABORT]
-    last = first + (len(cycles) - 1) * P
-    m_last = (t_w >= last) & (t_w < last + P)
+    def series(start):  # one cycle's samples over its percent of the gait cycle
+        m = (t_w >= start) & (t_w < start + P)
+        return {'percent': percent_of_cycle(t_w[m] - start, cycle).tolist(),
+                'load': load[m].tolist(), 'demand': demand[m].tolist(), 'q': q[m].tolist()}
     return {'cycles': cycles, 'tray': tray, 'aborts': aborts,
             'complete': len(cycles) == phase.cycles and not aborts,
-            'series': {'percent': percent_of_cycle(t_w[m_last] - last, cycle).tolist(),
-                       'load': load[m_last].tolist(), 'demand': demand[m_last].tolist(),
-                       'q': q[m_last].tolist()},
-            'first_series': _cycle_series(t_w, first, P, cycle, load, demand),
+            'series': series(first + (len(cycles) - 1) * P), 'first_series': series(first),
             'peak_compression': float(-np.min(load[:, idx['distraction']]))}
-
-
-def _cycle_series(t, first, P, cycle, load, demand) -> dict:
-    from hexabio_control.gait import percent_of_cycle
-    m = (t >= first) & (t < first + P)
-    return {'percent': percent_of_cycle(t[m] - first, cycle).tolist(),
-            'load': load[m].tolist(), 'demand': demand[m].tolist()}
 
 
 def ilc_figures(rows: list[dict]) -> dict[str, Any]:

@@ -73,7 +73,7 @@ import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from scipy import signal
 
-from .protocol import AXES
+from .protocol import _pydantic_fields, AXES
 
 Gain = Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=1.0)]
 Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
@@ -493,6 +493,5 @@ def load_ilc_params(path: str | Path) -> ILCParams:
     except (OSError, yaml.YAMLError) as err:
         raise ValueError(f'cannot read ILC parameters {path}: {err}') from None
     except ValidationError as err:
-        fields = '; '.join(f'{".".join(str(x) for x in e["loc"])}: {e["msg"]}'
-                           for e in err.errors())
+        fields = '; '.join(f'{f}: {m}' for f, m in _pydantic_fields(err))
         raise ValueError(f'invalid ILC parameters {path}: {fields}') from None

@@ -212,16 +212,12 @@ class ModeSpec(_Strict):
         return np.array([MODES[getattr(self, a)] for a in AXES], dtype=int)
 
 
-# a JCS protocol's DOF names, in the slots of AXES
-JCS_DOFS = JCS_COORDINATES
-
-
 def _jcs_names_to_slots(data: Any) -> Any:
     """A ``coordinates: jcs`` document with its DOFs named as in the JCS (modes, primary,
     each phase's axes) rewritten onto the slots x..rz (the controller's six DOFs)."""
     if not (isinstance(data, dict) and data.get('coordinates') == 'jcs'):
         return data
-    slot = dict(zip(JCS_DOFS, AXES))
+    slot = dict(zip(JCS_COORDINATES, AXES))
     out = dict(data)
 
     def rename(d, where):
@@ -230,7 +226,7 @@ def _jcs_names_to_slots(data: Any) -> Any:
         bad = [k for k in d if k not in slot]
         if bad:
             raise ValueError(f'{where}: {bad[0]!r} is not a JCS DOF (one of '
-                             f'{", ".join(JCS_DOFS)})')
+                             f'{", ".join(JCS_COORDINATES)})')
         return {slot[k]: v for k, v in d.items()}
     for key in ('modes', 'start'):
         if key in out:
@@ -238,7 +234,7 @@ def _jcs_names_to_slots(data: Any) -> Any:
     if isinstance(out.get('primary'), str):
         if out['primary'] not in slot:
             raise ValueError(f'primary: {out["primary"]!r} is not a JCS DOF (one of '
-                             f'{", ".join(JCS_DOFS)})')
+                             f'{", ".join(JCS_COORDINATES)})')
         out['primary'] = slot[out['primary']]
     if isinstance(out.get('phases'), list):
         out['phases'] = [dict(ph, axes=rename(ph.get('axes'), f'phases.{k}.axes'))
@@ -253,7 +249,7 @@ class LoadProtocolSpec(_Strict):
     name: Annotated[str, Field(min_length=1)]
     description: str = ''
     # cor: the DOFs are the COR's (x, y, z, rx, ry, rz); jcs: a knee's joint coordinate
-    # system (JCS_DOFS, hexabio_control.joint_frames), named so in the document
+    # system (JCS_COORDINATES, hexabio_control.joint_frames), named so in the document
     coordinates: Literal['cor', 'jcs'] = 'cor'
     primary: Literal[AXES]                    # the axis reports analyse
     modes: ModeSpec
@@ -300,7 +296,7 @@ class LoadProtocol:
         self.targets = targets
         self.duration = targets.duration
         self.coordinates = spec.coordinates
-        self.dof_names = JCS_DOFS if spec.coordinates == 'jcs' else AXES
+        self.dof_names = JCS_COORDINATES if spec.coordinates == 'jcs' else AXES
 
     def summary(self) -> dict:
         return {**self.targets.summary(), 'kind': 'joint_load',

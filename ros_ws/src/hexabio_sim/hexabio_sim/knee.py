@@ -58,6 +58,7 @@ import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+from hexabio_kinematics.anatomy import invert
 import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -158,13 +159,6 @@ def _rz(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _inv(T: np.ndarray) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = T[:3, :3].T
-    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return out
-
-
 class KneeSpecimen(Specimen):
     """The knee of the module docstring. ``T_base_femur`` is the femur's fixed pose."""
 
@@ -237,7 +231,7 @@ class KneeSpecimen(Specimen):
 
     def femur_in_tibia(self, T_base_cor: npt.ArrayLike) -> np.ndarray:
         """The femur's pose (4, 4) in the tibia (COR) frame at COR pose T_base_cor."""
-        return _inv(np.asarray(T_base_cor, dtype=float)) @ self.T_base_femur
+        return invert(np.asarray(T_base_cor, dtype=float)) @ self.T_base_femur
 
     def _eval_rel(self, T_tf: np.ndarray, V: np.ndarray) -> tuple:
         out = np.empty(6)
@@ -260,7 +254,7 @@ class KneeSpecimen(Specimen):
         w_ext = np.array([0.0, 0.0, self.spec.home_compression, 0, 0, 0]) if load is None \
             else np.asarray(load, dtype=float)
         sol = self.equilibrium(flexion, w_ext, guess=np.r_[_ry(flexion) @ p_ft0, 0.0, 0.0])
-        return _inv(self._pose_in_femur(flexion, sol))
+        return invert(self._pose_in_femur(flexion, sol))
 
     def equilibrium(self, flexion: float, load: npt.ArrayLike,
                     guess: npt.ArrayLike | None = None) -> np.ndarray:
@@ -273,7 +267,7 @@ class KneeSpecimen(Specimen):
 
         def residual(x):
             T_ft = self._pose_in_femur(flexion, x)
-            w, _ = self._eval_rel(_inv(T_ft), np.zeros(6))
+            w, _ = self._eval_rel(invert(T_ft), np.zeros(6))
             w = w + load
             c = x[4]
             e2 = np.array([math.cos(c), -math.sin(c), 0.0])  # floating axis, tibia axes
