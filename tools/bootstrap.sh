@@ -2,7 +2,8 @@
 # Set up hexabio on Debian 12 with CPython 3.11: system packages (when root), .venv from
 # tools/requirements.lock, the ROS wheels' CMake fix, the ros_ws build and the numba warm-up.
 # Idempotent: each step is skipped while its stamp matches its inputs.
-#   HEXABIO_PYTHON=/path/to/python3.11 tools/bootstrap.sh
+#   HEXABIO_PYTHON=/path/to/python3.11 tools/bootstrap.sh [--browser]
+# --browser: also Debian's Chromium and ChromeDriver (the console's browser tests).
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -39,6 +40,10 @@ sys.exit(not os.path.isfile(os.path.join(sysconfig.get_paths()["include"], "Pyth
     for tool in cmake g++ make; do
         command -v "$tool" >/dev/null || missing+=("$tool")
     done
+    if ((BROWSER)); then
+        [[ -x /usr/bin/chromium ]] || missing+=(chromium)
+        [[ -x /usr/bin/chromedriver ]] || missing+=(chromium-driver)
+    fi
     ((${#missing[@]})) || return 0
     [[ $(id -u) == 0 ]] || die "missing Debian packages: ${missing[*]} (run as root to install)"
     say "apt-get install ${missing[*]}"
@@ -107,6 +112,13 @@ sys.exit(importlib.util.find_spec(sys.argv[1]) is None)' "$module"; then
 
 # One bootstrap at a time per checkout: two concurrent colcon builds (a test run started
 # while another builds) would overwrite each other's install space.
+BROWSER=0
+for arg in "$@"; do
+    case $arg in
+        --browser) BROWSER=1 ;;
+        *) die "unknown option $arg (usage: tools/bootstrap.sh [--browser])" ;;
+    esac
+done
 exec 9>"$WS/.bootstrap.lock"
 flock 9
 if [[ -x $VENV/bin/python ]]; then PYTHON=$VENV/bin/python; else PYTHON=$(pick_python); fi

@@ -113,6 +113,12 @@ class ServoStep:
         self.force = RedundantForceController(rig.redundant_leg) if active_preload else None
         self.preload_demand: float | None = None
         self._sp_stamp: float | None = None
+        self.aborted = ''  # why an operator aborted: every later cycle holds
+
+    def abort(self, reason: str) -> None:
+        """Hold the legs from the next cycle on, for the rest of this step's life (an
+        operator's ABORT: no setpoint or guard reset lifts it)."""
+        self.aborted = self.aborted or (reason or 'operator abort')
 
     def set_setpoint(self, stamp: float, T_base_platform, twist) -> str:
         """A setpoint made at ``stamp`` (s); '' or why it was refused."""
@@ -130,6 +136,8 @@ class ServoStep:
     def step(self, stamp: float, actuator_length, actuator_velocity, sensing_length,
              redundant_force: float, wrench_load_cell) -> StepResult:
         est = self.estimator.update(stamp, sensing_length, wrench_load_cell)
+        if self.aborted:
+            return self.hold(actuator_length, self.aborted, est)
         if self._sp_stamp is not None:  # the setpoint at this state's time, not at arrival
             lag = stamp - self._sp_stamp
             if 0.0 < lag <= self.hold_limit:

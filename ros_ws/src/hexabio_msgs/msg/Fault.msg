@@ -10,6 +10,7 @@ uint16 FAULT_INVALID_INPUT=4
 uint16 FAULT_NODE_LOST=5
 uint16 FAULT_SOLVER=6
 uint16 FAULT_SPECIMEN_FAILURE=7
+uint16 FAULT_OPERATOR_ABORT=8  # an operator's ABORT (the console): leg_servo holds, the trial ends
 
 std_msgs/Header header
 

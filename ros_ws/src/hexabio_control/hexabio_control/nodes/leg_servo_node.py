@@ -135,6 +135,8 @@ class LegServoNode(Node):
         self.qos_stream = stream_qos(self.lockstep)
         self.pub_cmd = self.create_publisher(LegCommands, NAMES['legs_command'], self.qos_stream)
         self.pub_fault = self.create_publisher(Fault, NAMES['faults'], QOS_EVENTS)
+        # an operator's ABORT (hexabio console): hold from the next state on
+        self.create_subscription(Fault, NAMES['faults'], self._on_fault, QOS_EVENTS)
         self.create_subscription(TwistStamped, NAMES['setpoint_twist'], self._on_sp_twist,
                                  qos, raw=True)
         self.create_subscription(PoseStamped, NAMES['setpoint_pose'], self._on_sp_pose,
@@ -185,6 +187,13 @@ class LegServoNode(Node):
             self._wrench_sub = self.create_subscription(
                 WrenchStamped, NAMES['load_cell_wrench'], self._on_wrench,
                 QOS_LOCKSTEP if self.lockstep else QOS_CONTROL, raw=True)
+
+    def _on_fault(self, msg: Fault) -> None:
+        if (msg.code != Fault.FAULT_OPERATOR_ABORT or msg.severity != Fault.SEVERITY_FAULT
+                or self.step.aborted):
+            return
+        self.step.abort(f'operator abort from {msg.source or "?"}: {msg.message}')
+        self.get_logger().error(f'{self.step.aborted}: holding the legs until restarted')
 
     # ---- inputs (raw CDR: see nodes/wire.py) -----------------------------------------
     def _refused(self, topic: str, err: Exception) -> None:
