@@ -57,3 +57,38 @@ def test_oscillation_guard_trips_on_a_growing_ring_before_the_hold_limit():
 def test_oscillation_guard_leaves_a_lagging_or_steady_loop_alone(error):
     t = np.arange(0.0, 3.0, 1e-3)
     assert _run(OscillationGuard(ServoParams()), error(t)) == ('', -1)
+
+
+def test_an_operator_abort_holds_every_later_cycle_whatever_the_setpoint():
+    """ServoStep.abort (leg_servo on a Fault FAULT_OPERATOR_ABORT): from the next cycle on the
+    legs hold at their measured lengths, and no new setpoint lifts it."""
+    from hexabio_control.servo import LegServo, MODE_HOLD
+    from hexabio_control.servo_step import ServoStep
+    from hexabio_kinematics.estimator import EstimatorParams, SensingFrameEstimator
+    from hexabio_kinematics.kinematics import inverse_kinematics
+
+    rig = hk.default_rig()
+    step = ServoStep(rig, LegServo(rig, ServoParams()),
+                     SensingFrameEstimator(rig, EstimatorParams()))
+    T_sp = rig.T_home.copy()
+    T_sp[2, 3] += 1e-3  # 1 mm up: the servo drives the legs toward it
+    L = inverse_kinematics(rig, rig.T_home)
+    S = inverse_kinematics(rig, rig.T_home, 'sensing')
+
+    def cycle(k):
+        return step.step(k * 1e-3, L, np.zeros(6), S, float('nan'), np.zeros(6))
+
+    assert step.set_setpoint(0.0, T_sp, np.zeros(6)) == ''
+    moving = [cycle(k) for k in range(3)]
+    assert moving[-1].command.mode != MODE_HOLD
+    assert np.abs(moving[-1].command.velocity).max() > 1e-3  # driving toward the setpoint
+    step.abort('operator abort from console: stop')
+    for k in range(3, 6):
+        step.set_setpoint(k * 1e-3, T_sp, np.zeros(6))
+        out = cycle(k)
+        assert out.command.mode == MODE_HOLD
+        assert out.redundant[0] == MODE_HOLD
+        np.testing.assert_array_equal(out.command.length, L)
+    assert step.aborted == 'operator abort from console: stop'
+    step.abort('a second reason')  # the first reason stays
+    assert step.aborted == 'operator abort from console: stop'
