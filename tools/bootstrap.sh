@@ -75,7 +75,9 @@ build_workspace() {
             | LC_ALL=C sort -z | xargs -0 -r sha256sum
         cat "$VENV_STAMP"
     } | digest)
-    [[ $(cat "$BUILD_STAMP" 2>/dev/null) == "$want" ]] && return
+    if [[ $(cat "$BUILD_STAMP" 2>/dev/null) == "$want" ]] && all_installed; then
+        return
+    fi
     say 'building ros_ws'
     log=$(mktemp)
     # Build against the venv's wheels alone, whatever overlay the calling shell has sourced.
@@ -92,6 +94,14 @@ build_workspace() {
     rm -f "$log"
     warm_up
     echo "$want" >"$BUILD_STAMP"
+}
+
+all_installed() {  # every package under ros_ws/src has its install directory
+    local xml pkg
+    for xml in "$WS"/src/*/package.xml; do
+        pkg=$(sed -n 's:.*<name>\(.*\)</name>.*:\1:p' "$xml" | head -n 1)
+        [[ -d $WS/install/$pkg ]] || return 1
+    done
 }
 
 warm_up() {  # pre-compiles the numba kernels into their cache: every hexabio_*.warmup module

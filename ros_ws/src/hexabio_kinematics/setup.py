@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'sensing_frame_estimator = hexabio_kinematics.nodes.sensing_frame_estimator_node:main',
+            'rig_view = hexabio_kinematics.nodes.rig_view_node:main',
             'stiffness_report = hexabio_kinematics.stiffness_report:main',
             'kinematics_bench = hexabio_kinematics.bench:main',
         ],

@@ -309,10 +309,12 @@ class Graph:
 def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: str = '',
                   controller: str = '', record_to: str | Path = '',
                   metadata: dict[str, Any] | None = None,
-                  active_preload: bool = False, clock: str = 'lockstep') -> list[NodeSpec]:
+                  active_preload: bool = False, clock: str = 'lockstep',
+                  view: bool = False) -> list[NodeSpec]:
     '''The rig graph: recorder (when ``record_to`` names a bag directory), sim_rig,
     sensing_frame_estimator, leg_servo, and with ``active_preload`` the preload_optimiser
-    (leg_servo then force-controls the redundant leg). Empty arguments leave the nodes'
+    (leg_servo then force-controls the redundant leg), with ``view`` rig_view (/tf and the
+    rig's markers, for RViz). Empty arguments leave the nodes'
     defaults. ``clock`` 'lockstep': sim_rig steps when the loop has answered and every node
     runs on simulation time (use_sim_time); 'realtime': the wall clock.'''
     if clock not in ('lockstep', 'realtime'):
@@ -338,6 +340,9 @@ def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: 
         specs.append(NodeSpec('hexabio_preload', 'preload_optimiser', rig,
                               'hexabio_preload.nodes.preload_optimiser_node:'
                               'PreloadOptimiserNode'))
+    if view:
+        specs.append(NodeSpec('hexabio_kinematics', 'rig_view', rig,
+                              'hexabio_kinematics.nodes.rig_view_node:RigViewNode'))
     if record_to:  # first, so that it is subscribed as early as possible
         specs.insert(0, NodeSpec('hexabio_bringup', 'recorder',
                                  {'output': str(record_to),

@@ -48,6 +48,7 @@ NAMES = {
     'faults': 'hexabio/faults',
     'sim_run_until': 'hexabio/sim/run_until',
     'recorder_progress': 'hexabio/recorder/progress',
+    'rig_markers': 'hexabio/rig/markers',
     'clock': 'clock',
 }
 # the names in the root namespace (a node started without a namespace; bags, reports)
