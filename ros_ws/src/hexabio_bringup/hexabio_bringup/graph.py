@@ -378,6 +378,9 @@ def graph_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--sim-params', default='', help='simulation parameters YAML file')
     parser.add_argument('--specimen', default='', help='specimen YAML file')
     parser.add_argument('--record', default='', metavar='DIR', help='record a bag to DIR')
+    parser.add_argument('--view', action='store_true',
+                        help='also rig_view: /tf, /tf_static and the rig as markers '
+                             '(hexabio/rig/markers) for RViz and Foxglove')
     parser.add_argument('--metadata', default='{}', help='JSON object -> bag custom_data')
     parser.add_argument('--namespace', default='',
                         help='run the rig in this ROS namespace (its topics under '
@@ -402,7 +405,7 @@ def graph_specs(args: argparse.Namespace) -> list[NodeSpec]:
                                      ('sim_params_file', args.sim_params),
                                      ('specimen_file', args.specimen)) if v}, **args.metadata}
     return default_specs(args.rig, args.sim_params, args.specimen, args.controller,
-                         args.record, metadata, clock=args.clock)
+                         args.record, metadata, clock=args.clock, view=args.view)
 
 
 def main(argv: list[str] | None = None) -> int:

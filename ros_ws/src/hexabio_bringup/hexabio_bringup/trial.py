@@ -75,6 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
                         'clock, as a hardware rig runs)')
     p.add_argument('--composed', action='store_true',
                    help='graph mode: all nodes in one process instead of one per node')
+    p.add_argument('--view', action='store_true',
+                   help='graph mode: also rig_view (/tf, /tf_static and the rig as markers '
+                        'on hexabio/rig/markers, for RViz and Foxglove)')
     p.add_argument('--external-load', type=float, nargs=6, metavar='W',
                    help='constant wrench on the specimen at the COR, N and N*m '
                         '(e.g. 0 0 -20000 0 0 0 for a 20 kN axial load)')

@@ -2,11 +2,12 @@
 
     ros2 launch hexabio_bringup rig.launch.py [namespace:=rig2] [clock:=lockstep]
         [controller:=siso] [rig:=FILE] [sim_params:=FILE] [specimen:=FILE] [record:=DIR]
+        [view:=true]
 
 The same nodes, parameters and namespace as ``hexabio graph`` with the same options (both
 take them from hexabio_bringup.graph.default_specs; tests/test_ros_conventions.py checks it):
 sim_rig, sensing_frame_estimator, leg_servo, and the recorder when ``record`` names a bag
-directory. Defaults as ``hexabio graph``'s: the root namespace and the wall clock.
+directory, rig_view (/tf and the rig's markers) with ``view:=true``. Defaults as ``hexabio graph``'s: the root namespace and the wall clock.
 
 ``rig_nodes`` is plain Python (no ``launch`` import: the PyPI wheels this project runs on
 have no ``launch`` package, so the test calls it and loads the file with a stub of the few
@@ -23,12 +24,13 @@ ARGUMENTS = {
     'sim_params': ('', 'simulation parameters YAML file'),
     'specimen': ('', 'specimen YAML file'),
     'record': ('', "record a bag to this directory ('' = no recorder)"),
+    'view': ('false', "'true': also rig_view (/tf, /tf_static, the rig's markers for RViz)"),
 }
 
 
 def rig_nodes(namespace: str = '', clock: str = 'realtime', controller: str = '',
               rig: str = '', sim_params: str = '', specimen: str = '',
-              record: str = '') -> list[dict]:
+              record: str = '', view: str = 'false') -> list[dict]:
     '''The graph's nodes as launch_ros ``Node`` keyword arguments: ``hexabio graph``'s
     (graph_arguments -> graph_specs) with the same options.'''
     from hexabio_bringup.graph import (full_namespace, graph_arguments, graph_specs,
@@ -36,7 +38,7 @@ def rig_nodes(namespace: str = '', clock: str = 'realtime', controller: str = ''
 
     argv = ['--namespace', namespace, '--clock', clock, '--controller', controller,
             '--rig', rig, '--sim-params', sim_params, '--specimen', specimen,
-            '--record', record]
+            '--record', record] + (['--view'] if view.lower() in ('true', '1') else [])
     ns = full_namespace(namespace)
     return [{'package': s.package, 'executable': s.executable, 'name': s.node_name,
              'namespace': ns, 'parameters': [dict(s.parameters)],
