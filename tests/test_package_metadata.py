@@ -31,12 +31,14 @@ APACHE_2_0_SHA256 = 'cfc7749b96f63bd31c3c42b5c471bf756814053e847c10f3eb003417bc5
 MODULE_KEYS = {
     'ezc3d': 'python3-ezc3d-pip',
     'filterpy': 'python3-filterpy-pip',
+    'foxglove': 'python3-foxglove-sdk-pip',
     'lz4': 'python3-lz4-pip',
     'matplotlib': 'python3-matplotlib',
     'mcap': 'python3-mcap-pip',
     'numba': 'python3-numba',
     'numpy': 'python3-numpy',
     'osqp': 'python3-osqp-pip',
+    'plotly': 'python3-plotly-pip',  # the console serves its plotly.min.js
     'pinocchio': 'pinocchio',  # the ROS package (its Python bindings); the `pin` wheel on PyPI
     'proxsuite': 'proxsuite',  # the ROS package, as pinocchio
     'pydantic': 'python3-pydantic',
@@ -51,7 +53,7 @@ MODULE_KEYS = {
 ROS_PACKAGES = {
     'ament_index_python', 'builtin_interfaces', 'diagnostic_msgs', 'geometry_msgs', 'launch',
     'launch_ros', 'rcl_interfaces', 'rclpy', 'rosgraph_msgs', 'sensor_msgs', 'std_msgs',
-    'std_srvs',
+    'std_srvs', 'visualization_msgs',
 }
 # rosdep keys checked to exist in ros/rosdistro at 8468e88 (2026-08-22): python.yaml keys, and
 # packages released in jazzy/distribution.yaml.
@@ -199,11 +201,16 @@ def setup_license(package):
     return ast.literal_eval(keyword.value)
 
 
+# Upstream packages built in the workspace keep upstream's license (tf2_msgs: ros2/geometry2's
+# interface files, not among the PyPI wheels)
+UPSTREAM_LICENSES = {'tf2_msgs': ['BSD']}
+
+
 @pytest.mark.parametrize('package', WORKSPACE)
 def test_license_is_apache_2_0_everywhere(package):
     m = manifest(package)
     m.validate()  # catkin_pkg's own checks of a format 3 manifest
-    assert [str(lic) for lic in m.licenses] == ['Apache-2.0']
+    assert [str(lic) for lic in m.licenses] == UPSTREAM_LICENSES.get(package, ['Apache-2.0'])
     if package in PYTHON_PACKAGES:
         assert setup_license(package) == 'Apache-2.0'
 

@@ -10,6 +10,13 @@ python3-ezc3d-pip:
   ubuntu:
     pip:
       packages: [ezc3d]
+python3-foxglove-sdk-pip:
+  debian:
+    pip:
+      packages: [foxglove-sdk]
+  ubuntu:
+    pip:
+      packages: [foxglove-sdk]
 python3-lz4-pip:
   debian:
     pip:
@@ -31,6 +38,13 @@ python3-osqp-pip:
   ubuntu:
     pip:
       packages: [osqp]
+python3-plotly-pip:
+  debian:
+    pip:
+      packages: [plotly]
+  ubuntu:
+    pip:
+      packages: [plotly]
 python3-zstandard-pip:
   debian:
     pip:

@@ -28,8 +28,10 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- pip keys: rosdep/python.yaml, or tools/rosdep.yaml where rosdistro has none -->
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <exec_depend>python3-lz4-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-plotly-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-zstandard-pip</exec_depend>
 

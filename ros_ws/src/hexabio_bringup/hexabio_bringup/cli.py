@@ -36,6 +36,8 @@ SUBCOMMANDS = {
                     'Table 5.2, Figs 5.5-5.10: in-vivo wrist motion replayed on cadavers'),
     'spec': ('hexabio_bringup.spec:main',
              "Tables 6.1, 6.2, Fig 6.2: a rig file's specification sheet"),
+    'console': ('hexabio_bringup.nodes.console_node:main',
+                "the operator's web console: run and watch trials in a browser"),
     'study': ('hexabio_bringup.study:main',
               "the thesis's applications (ch. 6.3): bone-graft, disc-cycles"),
 }

@@ -55,7 +55,8 @@ def static_dir() -> Path:
 
 def plotly_js() -> bytes:
     """plotly.min.js of the venv's plotly package."""
-    return (resources.files('plotly') / 'package_data' / 'plotly.min.js').read_bytes()
+    import plotly  # only for its data file (0.1 s)
+    return (resources.files(plotly) / 'package_data' / 'plotly.min.js').read_bytes()
 
 
 def needs_token(host: str) -> bool:
