@@ -8,7 +8,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={package_name: ['**/*.yaml']},  # rig, protocol and config files
+    package_data={package_name: ['**/*.yaml',  # rig, protocol and config files
+                                 'console/static/*']},  # the console's page
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -25,6 +26,8 @@ setup(
         'console_scripts': [
             'hexabio = hexabio_bringup.cli:main',
             'recorder = hexabio_bringup.nodes.recorder_node:main',
+            'console = hexabio_bringup.nodes.console_node:main',
+            'foxglove_bridge = hexabio_bringup.nodes.foxglove_bridge_node:main',
         ],
     },
 )

@@ -38,6 +38,8 @@ SUBCOMMANDS = {
              "Tables 6.1, 6.2, Fig 6.2: a rig file's specification sheet"),
     'console': ('hexabio_bringup.nodes.console_node:main',
                 "the operator's web console: run and watch trials in a browser"),
+    'foxglove': ('hexabio_bringup.nodes.foxglove_bridge_node:hexabio_main',
+                 'serve the rig\'s topics and /tf to the Foxglove app (ws://localhost:8765)'),
     'study': ('hexabio_bringup.study:main',
               "the thesis's applications (ch. 6.3): bone-graft, disc-cycles"),
 }

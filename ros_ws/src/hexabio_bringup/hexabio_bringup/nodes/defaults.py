@@ -17,11 +17,13 @@ import sys
 import rclpy
 import yaml
 
-# (package, node, module:Class, keyword arguments): the recorder only declares (no bag)
+# (package, node, module:Class, keyword arguments): the recorder only declares (no bag), the
+# Foxglove bridge too (no server)
 NODES = (
     ('hexabio_sim', 'sim_rig', 'hexabio_sim.nodes.sim_rig_node:SimRigNode', {}),
     ('hexabio_kinematics', 'sensing_frame_estimator',
      'hexabio_kinematics.nodes.sensing_frame_estimator_node:SensingFrameEstimatorNode', {}),
+    ('hexabio_kinematics', 'rig_view', 'hexabio_kinematics.nodes.rig_view_node:RigViewNode', {}),
     ('hexabio_control', 'leg_servo', 'hexabio_control.nodes.leg_servo_node:LegServoNode', {}),
     ('hexabio_control', 'joint_load_controller',
      'hexabio_control.nodes.joint_load_controller_node:JointLoadControllerNode', {}),
@@ -29,6 +31,8 @@ NODES = (
      'hexabio_preload.nodes.preload_optimiser_node:PreloadOptimiserNode', {}),
     ('hexabio_bringup', 'recorder', 'hexabio_bringup.nodes.recorder_node:RecorderNode',
      {'open_bag': False}),
+    ('hexabio_bringup', 'foxglove_bridge',
+     'hexabio_bringup.nodes.foxglove_bridge_node:FoxgloveBridgeNode', {'serve': False}),
 )
 # rclpy's own, and the recorder's regex, whose default follows the node's namespace
 NOT_IN_FILES = frozenset({'use_sim_time', 'start_type_description_service', 'topics_regex'})
