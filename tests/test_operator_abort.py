@@ -1,7 +1,7 @@
 """An operator's ABORT (what the console's button publishes: a Fault with code
 FAULT_OPERATOR_ABORT) during a graph trial: leg_servo holds from its next state, the trial
-runner ends the trial, the report says aborted and the command exits non-zero; the bag holds
-the abort and the hold."""
+runner ends the trial after holding for HOLD_AFTER_ABORT, the report says aborted and the
+command exits non-zero; the bag holds the abort and the hold."""
 import json
 import threading
 import time
@@ -63,5 +63,7 @@ def test_an_operator_abort_holds_the_legs_and_ends_the_trial_with_its_report(
     assert first_hold < len(modes), 'the legs never held'
     assert stamps[first_hold] < t_abort + 0.2  # the fault reached leg_servo at once
     assert stamps[-1] < 33.5  # the trial ended early (the demo is 33 s plus its settle)
+    # and ran its last HOLD_AFTER_ABORT (0.5 s) in the hold, recorded
+    assert stamps[-1] - stamps[first_hold] > 0.4, (stamps[first_hold], stamps[-1])
     lengths = np.array([m.length for m in commands[first_hold:]])
     assert np.ptp(lengths, axis=0).max() < 1e-7  # braked: the hold does not creep

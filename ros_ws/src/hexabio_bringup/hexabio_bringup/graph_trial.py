@@ -70,6 +70,7 @@ class TrialRunner(Node):
         self.legs_seen = self.pose_seen = 0
         self.faults: list[str] = []
         self.abort: str = ''
+        self.operator_abort: str = ''  # lockstep: the operator's ABORT, held out to its end
         self.streaming = False  # faults abort the trial only once the protocol runs
         self.diagnostics: dict[str, dict[str, str]] = {}  # node -> its last counters
         self.graph: Graph | None = None  # watched while the trial runs
@@ -164,7 +165,7 @@ class TrialRunner(Node):
         return {'clock': 'lockstep', 'steps': steps, 'steps_expected': self.n_steps,
                 'sim_time': steps * self.steps.dt, 'stream_wall_time': wall,
                 'realtime_factor': steps * self.steps.dt / wall if wall > 0 else None,
-                'aborted': self.abort, 'nodes_lost': self.nodes_lost,
+                'aborted': self.abort or self.operator_abort, 'nodes_lost': self.nodes_lost,
                 'recorder_short': self.recorder_short}
 
     def _wait_recorded(self) -> None:
@@ -213,7 +214,18 @@ class TrialRunner(Node):
         self.faults.append(text)
         if msg.severity != Fault.SEVERITY_FAULT or not self.streaming or self.abort:
             return
-        if (self.lockstep and msg.source == 'joint_load_controller'
+        if self.lockstep and msg.code == Fault.FAULT_OPERATOR_ABORT:
+            # the operator's ABORT: leg_servo holds from its next state; the rig runs the
+            # trial's last HOLD_AFTER_ABORT in that hold (recorded), from the step it came at
+            # (its stamp may be of any clock)
+            if not self.operator_abort:
+                self.operator_abort = text
+                t0 = StepClock.seconds(int(round(self.settle * 1e9)))
+                t_abort = self.steps.time(max(self.step_now, 0)) - t0
+                if self.load_abort is None:
+                    self.load_abort = (t_abort, msg.message)
+                self.last_step = min(self.last_step, abort_end_step(self.steps, t0, t_abort))
+        elif (self.lockstep and msg.source == 'joint_load_controller'
                 and self.load_abort is None):
             # the trial holds on for HOLD_AFTER_ABORT, as offline: its last step is known
             t0 = StepClock.seconds(int(round(self.settle * 1e9)))

@@ -27,14 +27,14 @@ import time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from hexabio_msgs.msg import (Fault, LegCommands, LegStates, LoadControlStatus, PreloadSolution,
                               TrialEvent)
-import rclpy
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
 from hexabio_bringup.console.live import CorOffsets, LiveData, progress, RateMeter
 from hexabio_bringup.console.server import ConsoleApp, ConsoleServer, new_token
 from hexabio_bringup.console.trials import TrialManager
-from hexabio_kinematics.nodes.common import declare, NAMES, QOS_CONTROL, QOS_EVENTS, run
+from hexabio_kinematics.nodes.common import (declare, io_node, NAMES, never_called, QOS_CONTROL,
+                                             QOS_EVENTS, run, take_raw)
 from hexabio_kinematics.nodes.wire import (codec, LegCommandsView, LegStatesView, read_pose,
                                            read_spatial, stamp_ns)
 
@@ -92,10 +92,9 @@ class ConsoleNode(Node):
         self._mode = None
         self._aborted = False
         # never spun: its readers keep the newest sample (depth 1) for _take
-        self._streams = rclpy.create_node('console_streams', namespace=self.get_namespace(),
-                                          context=self.context)
+        self._streams = io_node(self)
         self._readers = {key: self._streams.create_subscription(
-            _msg_class(key), NAMES[key], _never_called, QOS_CONTROL, raw=True)
+            _msg_class(key), NAMES[key], never_called, QOS_CONTROL, raw=True)
             for key in RAW_STREAMS}
         self.create_subscription(Fault, NAMES['faults'], self._on_fault, QOS_EVENTS)
         self.create_subscription(TrialEvent, NAMES['trial_events'], self._on_event,
@@ -117,10 +116,8 @@ class ConsoleNode(Node):
         the last take."""
         fresh = {}
         for key, sub in self._readers.items():
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, True)
-            if taken is not None:
-                fresh[key] = taken[0]
+            for data, _ in take_raw(sub, 1):
+                fresh[key] = data
         return fresh
 
     def _on_fault(self, msg: Fault) -> None:
@@ -239,10 +236,6 @@ class ConsoleNode(Node):
         self.server.stop()
         self.manager.shutdown()
         self._streams.destroy_node()
-
-
-def _never_called(_data: bytes) -> None:
-    """The stream readers' callback: their node is never spun (ConsoleNode._take)."""
 
 
 def _msg_class(key: str):

@@ -34,7 +34,6 @@ import tempfile
 import time
 
 import foxglove
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -44,9 +43,9 @@ from hexabio_bringup.foxglove_bridge import (ChannelSpec, ChannelTable, Demand, 
                                              EVENT_DEPTH, STREAM_DEPTH)
 from hexabio_bringup.introspection import message_class, publisher_qos
 from hexabio_kinematics.health import Rule
-from hexabio_kinematics.nodes.common import declare, publish_diagnostics, run, StartupError
+from hexabio_kinematics.nodes.common import (declare, io_node, never_called,
+                                             publish_diagnostics, run, StartupError, take_raw)
 
-TAKE_LIMIT = 1000  # messages per topic per take: a backlog cannot starve the timers
 QOS_STREAM_VIEW = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
                              reliability=ReliabilityPolicy.BEST_EFFORT,
                              durability=DurabilityPolicy.VOLATILE)
@@ -96,8 +95,7 @@ class FoxgloveBridgeNode(Node):
         self.server = None
         if not serve:
             return
-        self._io = rclpy.create_node(f'{self.get_name()}_io', context=self.context,
-                                     enable_rosout=False, start_parameter_services=False)
+        self._io = io_node(self)
         self._fox_context = foxglove.Context()  # this bridge's channels only
         # message_backlog_size: the per-client queue above (the SDK's default is 1024 too;
         # set here so that the drop policy is a parameter of ours, not a default of theirs)
@@ -173,7 +171,7 @@ class FoxgloveBridgeNode(Node):
             self.get_logger().error(f'cannot subscribe to {spec.topic}: {err}')
             return
         subscription = self._io.create_subscription(
-            cls, spec.topic, lambda *_: None, qos, raw=True,
+            cls, spec.topic, never_called, qos, raw=True,
             event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self._subscriptions[spec.topic] = (subscription, cls)
         self.get_logger().info(f'subscribed to {spec.topic} '
@@ -189,17 +187,11 @@ class FoxgloveBridgeNode(Node):
         """Send what has arrived to the subscribed clients; returns how many messages."""
         self._reconcile()
         sent = 0
-        for topic, (subscription, cls) in self._subscriptions.items():
+        for topic, (subscription, _cls) in self._subscriptions.items():
             log = self._channels[topic].log
-            handle = subscription.handle
-            with handle:
-                for _ in range(TAKE_LIMIT):
-                    got = handle.take_message(cls, True)
-                    if got is None:
-                        break
-                    data, info = got
-                    log(data, log_time=info.get('received_timestamp') or time.time_ns())
-                    sent += 1
+            for data, info in take_raw(subscription):
+                log(data, log_time=info.get('received_timestamp') or time.time_ns())
+                sent += 1
         self.forwarded += sent
         return sent
 

@@ -59,11 +59,11 @@ from hexabio_bringup.recording import (check_output, default_topics_regex, GRANT
                                        in_namespace, parse_metadata, PROGRESS_TOPIC,
                                        PROGRESS_TOPICS, RecorderConfigError, status_json,
                                        STATUS_TOPIC, topic_filter)
-from hexabio_kinematics.nodes.common import declare, make_executor, run
+from hexabio_kinematics.nodes.common import (declare, io_node, make_executor, never_called,
+                                             run, take_raw)
 from hexabio_kinematics.nodes.wire import stamp_ns
 
 STATUS_PERIOD = 1.0  # s
-TAKE_LIMIT = 1000  # messages per topic per take: a backlog cannot starve the timers
 QOS_STATUS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -107,8 +107,7 @@ class RecorderNode(Node):
         if not open_bag:
             return
         self._bag = BagWriter(check_output(output), meta, chunk_duration=chunk, fsync=fsync)
-        self._io = rclpy.create_node(f'{self.get_name()}_io', context=self.context,
-                                     enable_rosout=False, start_parameter_services=False)
+        self._io = io_node(self)
         self._status_pub = self.create_publisher(String, own[0], QOS_STATUS)
         self._last_ns: dict[str, int] = {}  # topic -> the newest stamp written (sim time)
         self._progress_pub = self.create_publisher(Int64, own[2], 10) \
@@ -152,7 +151,7 @@ class RecorderNode(Node):
         offered = [_bag_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
         self._bag.add_topic(topic, type_name, offered)
         subscription = self._io.create_subscription(
-            cls, topic, lambda *_: None, qos, raw=True,
+            cls, topic, never_called, qos, raw=True,
             event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self._recorded[topic] = (subscription, cls, _lost_counter(subscription),
                                  self._sim_time and _stamped(cls))
@@ -160,26 +159,20 @@ class RecorderNode(Node):
                                f'{qos.reliability.name.lower()})')
 
     def take(self) -> int:
-        '''Write what has arrived (at most TAKE_LIMIT per topic); returns how many.'''
+        '''Write what has arrived (at most common.TAKE_LIMIT per topic); returns how many.'''
         taken = 0
         write = self._bag.write_raw
-        for topic, (subscription, cls, _lost, stamped) in self._recorded.items():
-            handle = subscription.handle
-            with handle:
-                for _ in range(TAKE_LIMIT):
-                    got = handle.take_message(cls, True)
-                    if got is None:
-                        break
-                    data, info = got
-                    if stamped:
-                        t = stamp_ns(data)
-                        self._last_ns[topic] = t
-                    elif self._sim_time:
-                        t = self.get_clock().now().nanoseconds
-                    else:
-                        t = info.get('received_timestamp') or time.time_ns()
-                    write(topic, t, data)
-                    taken += 1
+        for topic, (subscription, _cls, _lost, stamped) in self._recorded.items():
+            for data, info in take_raw(subscription):
+                if stamped:
+                    t = stamp_ns(data)
+                    self._last_ns[topic] = t
+                elif self._sim_time:
+                    t = self.get_clock().now().nanoseconds
+                else:
+                    t = info.get('received_timestamp') or time.time_ns()
+                write(topic, t, data)
+                taken += 1
         if not taken:  # a lull: what was taken goes to the file now, not after chunk_duration
             self._bag.flush()
         if taken and self._progress_pub is not None:

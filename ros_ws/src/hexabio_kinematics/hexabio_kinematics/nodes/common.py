@@ -79,6 +79,38 @@ QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 QOS_STREAM_LOCKSTEP = QOS_LOCKSTEP
 
 
+TAKE_LIMIT = 1000  # messages per subscription per take: a backlog cannot starve the timers
+
+
+def io_node(node: Node) -> Node:
+    """A companion node (``<name>_io``, in ``node``'s namespace and context) that no executor
+    spins: its raw subscriptions are read by ``take_raw`` on the owner's timers, so no Python
+    runs per message (the recorder, the Foxglove bridge, the console and rig_view read the
+    1 kHz streams this way; measured on 2 cores, a callback per message for the console's
+    ~5000 msg/s cost ~11 % of a core, taking them on a 20 Hz timer ~6 %)."""
+    return rclpy.create_node(f'{node.get_name()}_io', namespace=node.get_namespace(),
+                             context=node.context, enable_rosout=False,
+                             start_parameter_services=False)
+
+
+def never_called(*_) -> None:
+    """The callback of an ``io_node`` subscription (the node is never spun)."""
+
+
+def take_raw(subscription, limit: int = TAKE_LIMIT) -> list[tuple[bytes, dict]]:
+    """What a raw subscription of an ``io_node`` holds, oldest first, at most ``limit``:
+    (CDR bytes, message info with ``received_timestamp`` ns) pairs."""
+    taken = []
+    handle = subscription.handle
+    with handle:
+        for _ in range(limit):
+            got = handle.take_message(subscription.msg_type, True)
+            if got is None:
+                break
+            taken.append(got)
+    return taken
+
+
 def stream_qos(lockstep: bool) -> QoSProfile:
     """What a node publishes its streams with: QOS_STREAM, or in lockstep the same kept
     for late-matching readers too."""

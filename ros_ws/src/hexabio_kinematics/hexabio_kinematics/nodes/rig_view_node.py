@@ -2,8 +2,9 @@
 
 Subscribes platform/pose (PoseStamped, base), legs/state (LegStates) and load_cell/wrench
 (WrenchStamped, load_cell), best effort, depth 1, in both clocks: a viewer never slows the
-lockstep rig (no reliable reader for sim_rig's writers to wait on) and keeps only the
-newest bytes of each, decoded on its timers. Publishes /tf (tf2_msgs/TFMessage: base ->
+lockstep rig (no reliable reader for sim_rig's writers to wait on); the readers belong to a
+companion node that is never spun (common.io_node), and each timer takes the newest sample
+of each (no Python per message). Publishes /tf (tf2_msgs/TFMessage: base ->
 platform, stamped with the pose's stamp) at tf_rate, /tf_static (transient local, once at
 start: platform -> load_cell, platform -> specimen_cor) and hexabio/rig/markers
 (visualization_msgs/MarkerArray, hexabio_kinematics.rig_view) at marker_rate. Frame names
@@ -25,8 +26,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.health import ALIVE, Rule
-from hexabio_kinematics.nodes.common import (BurstLog, declare, NAMES, publish_diagnostics,
-                                             QOS_CONTROL, run)
+from hexabio_kinematics.nodes.common import (BurstLog, declare, io_node, NAMES, never_called,
+                                             publish_diagnostics, QOS_CONTROL, run, take_raw)
 from hexabio_kinematics.nodes.wire import (LegStatesView, read_pose, read_spatial, stamp_ns,
                                            WireError)
 from hexabio_kinematics.rig_view import RigState, RigView, ViewParams
@@ -115,12 +116,13 @@ class RigViewNode(Node):
         self.pub_tf_static = self.create_publisher(TFMessage, TF_STATIC_TOPIC, QOS_TF_STATIC)
         self.pub_markers = self.create_publisher(MarkerArray, NAMES['rig_markers'],
                                                  QOS_MARKERS)
-        self.create_subscription(PoseStamped, NAMES['platform_pose'], self._on_pose,
-                                 QOS_CONTROL, raw=True)
-        self.create_subscription(LegStates, NAMES['legs_state'], self._on_legs, QOS_CONTROL,
-                                 raw=True)
-        self.create_subscription(WrenchStamped, NAMES['load_cell_wrench'], self._on_wrench,
-                                 QOS_CONTROL, raw=True)
+        # on a companion node that is never spun: each timer takes the newest sample
+        self._io = io_node(self)
+        self._readers = {attr: self._io.create_subscription(cls, NAMES[key], never_called,
+                                                            QOS_CONTROL, raw=True)
+                         for attr, cls, key in (('_pose', PoseStamped, 'platform_pose'),
+                                                ('_legs', LegStates, 'legs_state'),
+                                                ('_wrench', WrenchStamped, 'load_cell_wrench'))}
         now = self.get_clock().now().to_msg()
         self.pub_tf_static.publish(TFMessage(transforms=[
             _transform_msg(t, now) for t in self.core.static_transforms()]))
@@ -134,14 +136,15 @@ class RigViewNode(Node):
                             hardware_id=self.rig.name)
         self.get_logger().info(f'viewing rig {self.rig.name!r} (frames {self.core.frames})')
 
-    def _on_pose(self, data: bytes) -> None:
-        self._pose = data
+    def destroy_node(self) -> None:
+        self._io.destroy_node()
+        super().destroy_node()
 
-    def _on_legs(self, data: bytes) -> None:
-        self._legs = data
-
-    def _on_wrench(self, data: bytes) -> None:
-        self._wrench = data
+    def _take(self) -> None:
+        """The newest bytes of each stream that has a sample since the last take."""
+        for attr, subscription in self._readers.items():
+            for data, _ in take_raw(subscription, 1):
+                setattr(self, attr, data)
 
     def _read_pose(self):
         """(stamp message, T_base_platform) of the newest pose; ValueError when bad."""
@@ -150,6 +153,7 @@ class RigViewNode(Node):
         return Time(sec=sec, nanosec=nanosec), T
 
     def _publish_tf(self) -> None:
+        self._take()
         data = self._pose
         if data is None or data is self._tf_pose:
             return  # nothing new: tf2 listeners interpolate between stamps
@@ -165,6 +169,7 @@ class RigViewNode(Node):
         self.tf_published += 1
 
     def _publish_markers(self) -> None:
+        self._take()
         if self._pose is None or self._legs is None or self._wrench is None:
             return  # not every stream has arrived yet
         try:
