@@ -187,12 +187,14 @@ def test_the_launch_file_starts_what_hexabio_graph_starts(install_dir, tmp_path,
         assert all(r[1] == '/rig2' and r[2] == ['/clock:=/rig2/clock'] for r in ran.values())
 
 
-def test_the_launch_files_view_argument_adds_rig_view_as_hexabio_graph_view_does(tmp_path):
-    launched = {n['name']: _as_launched(n) for n in _load_launch_file()(view='true')}
-    graph = Graph(graph_specs(graph_arguments(['--view'])), tmp_path)
+@pytest.mark.parametrize('flag, node', [('view', 'rig_view'), ('foxglove', 'foxglove_bridge')])
+def test_the_launch_files_viewer_arguments_add_what_hexabio_graphs_flags_add(tmp_path, flag,
+                                                                             node):
+    launched = {n['name']: _as_launched(n) for n in _load_launch_file()(**{flag: 'true'})}
+    graph = Graph(graph_specs(graph_arguments([f'--{flag}'])), tmp_path)
     assert launched == {name: _as_run(c) for name, c in graph.commands().items()}
-    assert 'rig_view' in launched
-    assert 'rig_view' not in {n['name'] for n in _load_launch_file()(view='false')}
+    assert node in launched
+    assert node not in {n['name'] for n in _load_launch_file()(**{flag: 'false'})}
 
 
 # ---- two rigs, one domain -----------------------------------------------------------------

@@ -310,11 +310,12 @@ def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: 
                   controller: str = '', record_to: str | Path = '',
                   metadata: dict[str, Any] | None = None,
                   active_preload: bool = False, clock: str = 'lockstep',
-                  view: bool = False) -> list[NodeSpec]:
+                  view: bool = False, foxglove: bool = False) -> list[NodeSpec]:
     '''The rig graph: recorder (when ``record_to`` names a bag directory), sim_rig,
     sensing_frame_estimator, leg_servo, and with ``active_preload`` the preload_optimiser
     (leg_servo then force-controls the redundant leg), with ``view`` rig_view (/tf and the
-    rig's markers, for RViz). Empty arguments leave the nodes'
+    rig's markers, for RViz), with ``foxglove`` the Foxglove bridge on its default
+    ws://127.0.0.1:8765. Empty arguments leave the nodes'
     defaults. ``clock`` 'lockstep': sim_rig steps when the loop has answered and every node
     runs on simulation time (use_sim_time); 'realtime': the wall clock.'''
     if clock not in ('lockstep', 'realtime'):
@@ -343,6 +344,9 @@ def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: 
     if view:
         specs.append(NodeSpec('hexabio_kinematics', 'rig_view', rig,
                               'hexabio_kinematics.nodes.rig_view_node:RigViewNode'))
+    if foxglove:
+        specs.append(NodeSpec('hexabio_bringup', 'foxglove_bridge', {},
+                              'hexabio_bringup.nodes.foxglove_bridge_node:FoxgloveBridgeNode'))
     if record_to:  # first, so that it is subscribed as early as possible
         specs.insert(0, NodeSpec('hexabio_bringup', 'recorder',
                                  {'output': str(record_to),
@@ -381,6 +385,9 @@ def graph_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--view', action='store_true',
                         help='also rig_view: /tf, /tf_static and the rig as markers '
                              '(hexabio/rig/markers) for RViz and Foxglove')
+    parser.add_argument('--foxglove', action='store_true',
+                        help='also foxglove_bridge: the topics to the Foxglove app on '
+                             'ws://localhost:8765')
     parser.add_argument('--metadata', default='{}', help='JSON object -> bag custom_data')
     parser.add_argument('--namespace', default='',
                         help='run the rig in this ROS namespace (its topics under '
@@ -405,7 +412,8 @@ def graph_specs(args: argparse.Namespace) -> list[NodeSpec]:
                                      ('sim_params_file', args.sim_params),
                                      ('specimen_file', args.specimen)) if v}, **args.metadata}
     return default_specs(args.rig, args.sim_params, args.specimen, args.controller,
-                         args.record, metadata, clock=args.clock, view=args.view)
+                         args.record, metadata, clock=args.clock, view=args.view,
+                         foxglove=args.foxglove)
 
 
 def main(argv: list[str] | None = None) -> int:

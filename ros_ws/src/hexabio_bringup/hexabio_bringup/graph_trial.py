@@ -334,7 +334,8 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
                           specimen_file=args.specimen or '', controller=controller,
                           record_to=str(bag), metadata=metadata,
                           active_preload=args.preload_mode == 'active', clock=args.clock,
-                          view=getattr(args, 'view', False))
+                          view=getattr(args, 'view', False),
+                          foxglove=getattr(args, 'foxglove', False))
     rig_parameters = {'watchdog_timeout': loaded['sim_params'].limits.watchdog_timeout,
                       'specimen_load_limits': [float(v) for v in
                                                loaded['sim_params'].limits.specimen_load]}
@@ -407,14 +408,15 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
                          load_limits=None, preload: str = 'none',
                          joint_frames_file: str | None = None,
                          ilc_params_file: str | None = None,
-                         view: bool = False) -> dict[str, Any]:
+                         view: bool = False, foxglove: bool = False) -> dict[str, Any]:
     '''A joint load trial through the graph: the rig graph plus joint_load_controller, which
     streams the setpoints from the trial start on; the bag is the recorder's.
     watchdog: the rig's stale-command watchdog, s (None: the sim parameter file's);
     load_limits: its specimen-load interlock (6,), N and N*m (None: the file's);
     preload: 'active' runs the preload optimiser on the redundant leg, 'none' leaves it;
     joint_frames_file: the joint's landmarks (a coordinates: jcs protocol); ilc_params_file:
-    learn the repeated cycles (hexabio_control.ilc, lockstep); view: also rig_view.'''
+    learn the repeated cycles (hexabio_control.ilc, lockstep); view: also rig_view;
+    foxglove: also the Foxglove bridge.'''
     from hexabio_kinematics import default_rig
     rig_parameters = {'publish_wrench_truth': True}
     if load_limits is not None:  # the rig's interlock, N and N*m at the COR
@@ -424,7 +426,8 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
     servo_parameters = ({'setpoint_every': LOAD_SETPOINT.every,
                          'setpoint_delay': LOAD_SETPOINT.delay} if clock == 'lockstep' else {})
     specs = default_specs(specimen_file=specimen_file, record_to=str(bag), metadata=metadata,
-                          clock=clock, active_preload=preload == 'active', view=view)
+                          clock=clock, active_preload=preload == 'active', view=view,
+                          foxglove=foxglove)
     specs.append(NodeSpec('hexabio_control', 'joint_load_controller',
                           {'protocol': lp.source, 'follower_load': float(lp.follower_load),
                            'params_json': params.model_dump_json(), 'start_time': settle,

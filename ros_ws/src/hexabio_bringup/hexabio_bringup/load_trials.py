@@ -329,7 +329,8 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
                    params=None, metadata: dict | None = None, progress=None,
                    mode: str = 'offline', specimen_file=None,
                    watchdog: float | None = None, clock: str = 'lockstep',
-                   preload: str = 'active', view: bool = False) -> dict[str, Any]:
+                   preload: str = 'active', view: bool = False,
+                   foxglove: bool = False) -> dict[str, Any]:
     '''One trial, offline or through the graph (mode 'processes' or 'composed'; the
     sim_rig node reads specimen_file, the same specimen as ``specimen``, which serves the
     report's ground truth); writes out/{bag, report.json, *.png}; returns the report.
@@ -374,7 +375,7 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
         stats = run_graph_load_trial(run, str(specimen_file), params, bag, out, meta,
                                      mode=mode, progress=progress, watchdog=watchdog,
                                      clock=clock, load_limits=interlock, preload=preload,
-                                     view=view)
+                                     view=view, foxglove=foxglove)
     report = joint_load_report(bag, out, run, specimen, reference=lp,
                                filter_cutoff=params.filter_cutoff, rig=rig)
     stats.setdefault('clock', 'offline')  # the graph runner names its own
@@ -456,6 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--view', action='store_true',
                    help='graph mode: also rig_view (/tf, /tf_static and the rig as markers, '
                         'for RViz and Foxglove)')
+    p.add_argument('--foxglove', action='store_true',
+                   help='graph mode: also foxglove_bridge (the Foxglove app: '
+                        'ws://localhost:8765)')
     p.add_argument('--clock', choices=('lockstep', 'realtime'), default='lockstep',
                    help='graph mode: lockstep (default: simulation time, results as '
                         '--offline) or realtime (the wall clock)')
@@ -506,7 +510,8 @@ def main(argv: list[str] | None = None) -> int:
             report = run_load_trial(lp, specimen, c, args.out / c, rig=rig, mode=mode,
                                     specimen_file=args.specimen or default_spine_path(),
                                     watchdog=args.watchdog, clock=args.clock,
-                                    preload=args.preload, view=args.view)
+                                    preload=args.preload, view=args.view,
+                                    foxglove=args.foxglove)
         except ProtocolError as err:  # beyond the rig: refused before anything moved
             print(f'hexabio load-trial: {err}', file=sys.stderr)
             return 2

@@ -78,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--view', action='store_true',
                    help='graph mode: also rig_view (/tf, /tf_static and the rig as markers '
                         'on hexabio/rig/markers, for RViz and Foxglove)')
+    p.add_argument('--foxglove', action='store_true',
+                   help='graph mode: also foxglove_bridge (watch the trial live in the '
+                        'Foxglove app: ws://localhost:8765)')
     p.add_argument('--external-load', type=float, nargs=6, metavar='W',
                    help='constant wrench on the specimen at the COR, N and N*m '
                         '(e.g. 0 0 -20000 0 0 0 for a 20 kN axial load)')
