@@ -367,6 +367,17 @@ def _interrupt(*_) -> None:
     raise KeyboardInterrupt
 
 
+def add_viewer_options(parser: argparse.ArgumentParser, mode: str = '') -> None:
+    '''--view and --foxglove (default_specs' view and foxglove), for hexabio graph and for
+    the trial commands' graph mode (``mode`` 'graph mode: ' in their help).'''
+    parser.add_argument('--view', action='store_true',
+                        help=f'{mode}also rig_view: /tf, /tf_static and the rig as markers '
+                             '(hexabio/rig/markers) for RViz and Foxglove')
+    parser.add_argument('--foxglove', action='store_true',
+                        help=f'{mode}also foxglove_bridge: the topics to the Foxglove app on '
+                             'ws://localhost:8765')
+
+
 def graph_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     '''``hexabio graph``'s options (also what rig.launch.py's launch arguments become).'''
     parser = argparse.ArgumentParser(prog='hexabio graph', description='Run the rig graph '
@@ -382,12 +393,7 @@ def graph_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--sim-params', default='', help='simulation parameters YAML file')
     parser.add_argument('--specimen', default='', help='specimen YAML file')
     parser.add_argument('--record', default='', metavar='DIR', help='record a bag to DIR')
-    parser.add_argument('--view', action='store_true',
-                        help='also rig_view: /tf, /tf_static and the rig as markers '
-                             '(hexabio/rig/markers) for RViz and Foxglove')
-    parser.add_argument('--foxglove', action='store_true',
-                        help='also foxglove_bridge: the topics to the Foxglove app on '
-                             'ws://localhost:8765')
+    add_viewer_options(parser)
     parser.add_argument('--metadata', default='{}', help='JSON object -> bag custom_data')
     parser.add_argument('--namespace', default='',
                         help='run the rig in this ROS namespace (its topics under '

@@ -53,6 +53,7 @@ import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
 from hexabio_bringup import validity
+from hexabio_bringup.graph import add_viewer_options
 from hexabio_control.joint_load import available_load_protocols, load_load_protocol
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
@@ -454,12 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
                         'default: the ROS graph, one process per node)')
     p.add_argument('--composed', action='store_true',
                    help='graph mode: all nodes in one process')
-    p.add_argument('--view', action='store_true',
-                   help='graph mode: also rig_view (/tf, /tf_static and the rig as markers, '
-                        'for RViz and Foxglove)')
-    p.add_argument('--foxglove', action='store_true',
-                   help='graph mode: also foxglove_bridge (the Foxglove app: '
-                        'ws://localhost:8765)')
+    add_viewer_options(p, 'graph mode: ')
     p.add_argument('--clock', choices=('lockstep', 'realtime'), default='lockstep',
                    help='graph mode: lockstep (default: simulation time, results as '
                         '--offline) or realtime (the wall clock)')

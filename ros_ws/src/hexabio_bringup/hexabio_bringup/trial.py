@@ -26,6 +26,7 @@ import uuid
 import numpy as np
 
 from hexabio_bringup import validity
+from hexabio_bringup.graph import add_viewer_options
 from hexabio_control.protocol import load_protocol, protocol_path, ProtocolError
 from hexabio_control.servo import CONTROLLERS, ServoParams
 
@@ -75,12 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
                         'clock, as a hardware rig runs)')
     p.add_argument('--composed', action='store_true',
                    help='graph mode: all nodes in one process instead of one per node')
-    p.add_argument('--view', action='store_true',
-                   help='graph mode: also rig_view (/tf, /tf_static and the rig as markers '
-                        'on hexabio/rig/markers, for RViz and Foxglove)')
-    p.add_argument('--foxglove', action='store_true',
-                   help='graph mode: also foxglove_bridge (watch the trial live in the '
-                        'Foxglove app: ws://localhost:8765)')
+    add_viewer_options(p, 'graph mode: ')
     p.add_argument('--external-load', type=float, nargs=6, metavar='W',
                    help='constant wrench on the specimen at the COR, N and N*m '
                         '(e.g. 0 0 -20000 0 0 0 for a 20 kN axial load)')
