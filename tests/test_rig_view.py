@@ -237,9 +237,18 @@ def test_rig_view_node_publishes_the_frames_and_markers_of_the_running_rig(insta
         with Graph(specs, tmp_path / 'logs', 'processes') as graph:
             graph.wait_ready(timeout=GRAPH_TIMEOUT)
             deadline = time.monotonic() + GRAPH_TIMEOUT
+
+            def seen(messages, stamp_of) -> int:  # of these, how many point at a pose seen
+                return sum(stamp_key(stamp_of(m)) in poses for m in messages)
+
+            # until enough /tf and markers carry stamps of poses the test's own reader got
+            # (it loses some on a loaded host: then it takes longer, it does not fail)
             while time.monotonic() < deadline and not (
-                    len(tf) >= 20 and tf_static and len(markers) >= 5):
-                rclpy.spin_once(node, timeout_sec=0.05)
+                    len(tf) >= 20 and tf_static and len(markers) >= 5
+                    and seen(tf, lambda m: m.transforms[0].header.stamp) >= 5
+                    and seen(markers, lambda m: m.markers[0].header.stamp) >= 1):
+                for _ in range(20):
+                    rclpy.spin_once(node, timeout_sec=0.05)
             assert all(graph.alive().values())
             # the poses a late /tf or marker message points at are in by now
             end = time.monotonic() + 0.5
