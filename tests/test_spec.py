@@ -250,3 +250,15 @@ def test_the_accuracy_row_in_lockstep_equals_offline(tmp_path):
         for k in ('rms', 'peak'):
             assert figures['lockstep'][a][k] == pytest.approx(figures['offline'][a][k],
                                                               rel=1e-6), (a, k)
+
+
+def test_cor_offsets_invert_platform_poses():
+    """workspace.cor_offsets (the COR offsets rig_view and the console show) undoes
+    platform_poses, one pose or many."""
+    rig = default_rig()
+    q = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                  [1e-3, -2e-3, 3e-3, 0.02, -0.03, 0.05],
+                  [-5e-3, 4e-3, -1e-3, -0.1, 0.08, -0.2]])
+    np.testing.assert_allclose(ws.cor_offsets(rig, ws.platform_poses(rig, q)), q, atol=1e-12)
+    np.testing.assert_allclose(ws.cor_offsets(rig, ws.platform_poses(rig, q[1])[0]), q[1:2],
+                               atol=1e-12)

@@ -31,8 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .rig import Rig
-from .transforms import xyzrpy_from_poses
-from .workspace import limit_margins
+from .workspace import cor_offsets, limit_margins
 
 Mat4 = npt.NDArray[np.float64]
 Vec6 = npt.NDArray[np.float64]
@@ -190,7 +189,6 @@ class RigView:
         self.params = params or ViewParams()
         p = frame_prefix
         self.frames = {k: p + k for k in ('base', 'platform', 'load_cell', 'specimen_cor')}
-        self._inv_T_home_cor = np.linalg.inv(rig.T_home @ rig.T_platform_cor)
         self._plates = [self._plate('base_plate', self.frames['base'], rig.base_points),
                         self._plate('platform_plate', self.frames['platform'],
                                     rig.platform_points)]
@@ -233,8 +231,8 @@ class RigView:
         leg's stroke margin over stroke_warning and that joint's angle margin over
         joint_warning (workspace.limit_margins at this pose; < 0: violated)."""
         T = check_pose(T_base_platform)
-        offset = xyzrpy_from_poses((self._inv_T_home_cor @ T @ self.rig.T_platform_cor)[None])
-        m = {k: float(v[0]) for k, v in limit_margins(self.rig, offset).items()}
+        margins = limit_margins(self.rig, cor_offsets(self.rig, T))
+        m = {k: float(v[0]) for k, v in margins.items()}
         s, j = self.params.stroke_warning, self.params.joint_warning
         prefixes = {'actuator': [f'actuator leg {i} ' for i in range(6)],
                     'sensing': [f'sensing leg {i} ' for i in range(6)]}

@@ -22,7 +22,7 @@ import numpy.typing as npt
 
 from .kinematics import workspace_check_batch
 from .rig import Rig
-from .transforms import poses_from_xyzrpy
+from .transforms import poses_from_xyzrpy, xyzrpy_from_poses
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 LEG_SETS = ('actuator', 'sensing')
@@ -35,6 +35,14 @@ def platform_poses(rig: Rig, offsets: npt.ArrayLike) -> np.ndarray:
     q = np.asarray(offsets, dtype=float).reshape(-1, 6)
     T_home_cor = rig.T_home @ rig.T_platform_cor
     return T_home_cor @ poses_from_xyzrpy(q) @ np.linalg.inv(rig.T_platform_cor)
+
+
+def cor_offsets(rig: Rig, T_base_platform: npt.ArrayLike) -> np.ndarray:
+    """COR offsets (N, 6), m and rad, of platform poses (4, 4) or (N, 4, 4) in base: the
+    inverse of platform_poses."""
+    T = np.asarray(T_base_platform, dtype=float).reshape(-1, 4, 4)
+    T_home_cor_inv = np.linalg.inv(rig.T_home @ rig.T_platform_cor)
+    return xyzrpy_from_poses(T_home_cor_inv @ T @ rig.T_platform_cor)
 
 
 def limit_margins(rig: Rig, offsets: npt.ArrayLike) -> dict[str, np.ndarray]:

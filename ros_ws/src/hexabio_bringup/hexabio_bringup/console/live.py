@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 
-from hexabio_kinematics.transforms import xyzrpy_from_poses
 
 # series name -> labels of its columns (SI: m, rad, N, N*m)
 SERIES = {
@@ -54,19 +53,6 @@ class Ring:
         stride = -(-new // max(max_points, 1))  # ceil
         picks = np.arange(self.count - 1, first - 1, -stride)[::-1] % n
         return self.count, self.t[picks], self.v[picks]
-
-
-class CorOffsets:
-    """Platform poses in base -> the COR's protocol offsets from home (6,), m and rad, as
-    hexabio_bringup.report.cor_offsets computes them."""
-
-    def __init__(self, T_home: np.ndarray, T_platform_cor: np.ndarray):
-        self.T_platform_cor = np.asarray(T_platform_cor, dtype=float)
-        self.T_home_cor_inv = np.linalg.inv(np.asarray(T_home) @ self.T_platform_cor)
-
-    def of(self, T_base_platform: np.ndarray) -> np.ndarray:
-        T = self.T_home_cor_inv @ np.asarray(T_base_platform) @ self.T_platform_cor
-        return xyzrpy_from_poses(T[None])[0]
 
 
 class LiveData:

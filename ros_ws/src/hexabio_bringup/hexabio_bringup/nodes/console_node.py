@@ -30,13 +30,14 @@ from hexabio_msgs.msg import (Fault, LegCommands, LegStates, LoadControlStatus, 
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
-from hexabio_bringup.console.live import CorOffsets, LiveData, progress, RateMeter
+from hexabio_bringup.console.live import LiveData, progress, RateMeter
 from hexabio_bringup.console.server import ConsoleApp, ConsoleServer, new_token
 from hexabio_bringup.console.trials import TrialManager
 from hexabio_kinematics.nodes.common import (declare, io_node, NAMES, never_called, QOS_CONTROL,
                                              QOS_EVENTS, run, take_raw)
 from hexabio_kinematics.nodes.wire import (codec, LegCommandsView, LegStatesView, read_pose,
                                            read_spatial, stamp_ns)
+from hexabio_kinematics.workspace import cor_offsets
 
 DECODE_PERIOD = 0.05  # s: the newest sample of each stream, 20 times a second
 # the raw streams the page shows (key in NAMES): only the newest message of each is kept
@@ -85,7 +86,7 @@ class ConsoleNode(Node):
         self.rate = RateMeter()
         self.margin = backlash_margin()
         self._trial: dict | None = None
-        self._offsets = self._rig_offsets(None)
+        self._rig = self._load_rig(None)  # the running trial's: COR offsets of its poses
         self._origin: float | None = None
         self._stamp: float | None = None
         self._stamp_pair = (0, 0)
@@ -155,7 +156,7 @@ class ConsoleNode(Node):
             for key, series in (('setpoint_pose', 'command'), ('platform_pose', 'measured')):
                 if key in fresh:
                     t, T = read_pose(fresh[key])
-                    live.append(series, t, self._offsets.of(T))
+                    live.append(series, t, cor_offsets(self._rig, T)[0])
             if 'specimen_wrench' in fresh:
                 t, w = read_spatial(fresh['specimen_wrench'], WrenchStamped)
                 live.append('wrench', t, w)
@@ -189,14 +190,13 @@ class ConsoleNode(Node):
                             load_active=bool(v[-1]))
 
     # ---- trials ----------------------------------------------------------------------
-    def _rig_offsets(self, rig_file: str | None) -> CorOffsets:
+    def _load_rig(self, rig_file: str | None):
         import hexabio_kinematics as hk
-        rig = hk.load_rig(rig_file) if rig_file else hk.default_rig()
-        return CorOffsets(rig.T_home, rig.T_platform_cor)
+        return hk.load_rig(rig_file) if rig_file else hk.default_rig()
 
     def _on_trial_start(self, info: dict) -> None:
         """A trial process started (an HTTP thread): forget the last trial's live data."""
-        self._offsets = self._rig_offsets(info.get('rig_file'))
+        self._rig = self._load_rig(info.get('rig_file'))
         self._trial = info
         self._origin = self._stamp = None
         self._mode = None
