@@ -220,21 +220,23 @@ class TrialRunner(Node):
             # (its stamp may be of any clock)
             if not self.operator_abort:
                 self.operator_abort = text
-                t0 = StepClock.seconds(int(round(self.settle * 1e9)))
-                t_abort = self.steps.time(max(self.step_now, 0)) - t0
-                if self.load_abort is None:
-                    self.load_abort = (t_abort, msg.message)
-                self.last_step = min(self.last_step, abort_end_step(self.steps, t0, t_abort))
+                t_abort = self.steps.time(max(self.step_now, 0))
+                self._hold_out(t_abort, msg.message, keep=self.load_abort is not None)
         elif (self.lockstep and msg.source == 'joint_load_controller'
                 and self.load_abort is None):
             # the trial holds on for HOLD_AFTER_ABORT, as offline: its last step is known
-            t0 = StepClock.seconds(int(round(self.settle * 1e9)))
-            t_abort = StepClock.seconds(msg.header.stamp.sec * 1_000_000_000
-                                        + msg.header.stamp.nanosec) - t0
-            self.load_abort = (t_abort, msg.message)
-            self.last_step = min(self.last_step, abort_end_step(self.steps, t0, t_abort))
+            self._hold_out(StepClock.seconds(msg.header.stamp.sec * 1_000_000_000
+                                             + msg.header.stamp.nanosec), msg.message)
         else:
             self.abort = text
+
+    def _hold_out(self, t_abort: float, message: str, keep: bool = False) -> None:
+        '''Lockstep: end the trial HOLD_AFTER_ABORT after the abort at simulation time
+        t_abort (s); the events end with it (``keep``: an earlier abort's stay).'''
+        t0 = StepClock.seconds(int(round(self.settle * 1e9)))
+        if not keep:
+            self.load_abort = (t_abort - t0, message)
+        self.last_step = min(self.last_step, abort_end_step(self.steps, t0, t_abort - t0))
 
     def watch_graph(self) -> bool:
         '''False (and the trial aborted, with a FAULT_NODE_LOST) once a node of the graph has
