@@ -1,8 +1,8 @@
-'''Shared test set-up: an isolated, loopback-only ROS graph even when pytest runs on its own.
+"""Shared test set-up: an isolated, loopback-only ROS graph even when pytest runs on its own.
 
 tools/run-tests sets all of this already; the defaults below only keep a direct
 ``python -m pytest`` (after ``source tools/env.sh``) off the network and out of ~/.ros.
-'''
+"""
 
 import atexit
 import os
@@ -22,7 +22,7 @@ if 'ROS_LOG_DIR' not in os.environ:
 
 @pytest.fixture(scope='session')
 def install_dir():
-    '''ros_ws/install, the colcon install space the tests run against.'''
+    """ros_ws/install, the colcon install space the tests run against."""
     install = REPO / 'ros_ws' / 'install'
     if not (install / 'setup.bash').is_file():
         pytest.fail(f'{install} is not built: run tools/bootstrap.sh (or tools/run-tests)')
@@ -33,8 +33,8 @@ def install_dir():
 
 @pytest.fixture
 def spawn(tmp_path):
-    '''spawn(name, *command): a background process, stopped after the test; its output is
-    in the ``log`` attribute (a Path).'''
+    """spawn(name, *command): a background process, stopped after the test; its output is
+    in the ``log`` attribute (a Path)."""
     processes = []
 
     def spawn_(name, *command):

@@ -1,8 +1,8 @@
-'''Wrist anatomy (hexabio_kinematics.anatomy): the ISB frames and the signs of the wrist
+"""Wrist anatomy (hexabio_biomech.anatomy): the ISB frames and the signs of the wrist
 angles on a right arm built by hand in the anatomical position, the Z-X-Y angle sequence by
 explicit matrices, mirrored left arms, degenerate and missing landmarks, rigid cluster fits
 (gaps, noise, planar clusters, no reflections), finite helical axes, the pivot point and the
-fixed-centre residual.'''
+fixed-centre residual."""
 
 import math
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hexabio_kinematics import anatomy
-from hexabio_kinematics.anatomy import AnatomyError
+from hexabio_biomech import anatomy
+from hexabio_biomech.anatomy import AnatomyError
 
 from helpers.rotations import Rx, Ry, Rz
 
@@ -36,7 +36,7 @@ def rigid(R, p=np.zeros(3)):
 
 
 def about(centre, R):
-    '''Rotation R about the point centre, as a pose.'''
+    """Rotation R about the point centre, as a pose."""
     return rigid(R, centre - R @ centre)
 
 
@@ -45,13 +45,13 @@ def apply(T, p):
 
 
 def moved_hand(arm, T):
-    '''The arm with its hand landmarks moved by the lab pose T (the forearm stays).'''
+    """The arm with its hand landmarks moved by the lab pose T (the forearm stays)."""
     return {k: apply(T, v) if k in HAND else v for k, v in arm.items()}
 
 
 def hand_at(a, arm=RIGHT_ARM):
-    '''The arm with its hand turned about WRIST to wrist angles a: R_forearm_hand = R(a) is
-    R_F R(a) R_F^T in the lab.'''
+    """The arm with its hand turned about WRIST to wrist angles a: R_forearm_hand = R(a) is
+    R_F R(a) R_F^T in the lab."""
     R_F = anatomy.forearm_frame(arm)[:3, :3]
     return moved_hand(arm, about(WRIST, R_F @ anatomy.wrist_rotation(a) @ R_F.T))
 
@@ -315,7 +315,7 @@ AXIS_C = np.array([0.05, -0.02, 0.11])
 
 
 def screw(angle, pitch=0.0, n=AXIS_N, c=AXIS_C):
-    '''Rotation by angle about the axis (n through c) and pitch * angle along it.'''
+    """Rotation by angle about the axis (n through c) and pitch * angle along it."""
     T = about(c, Rotation.from_rotvec(angle * n).as_matrix())
     T[:3, 3] += pitch * angle * n
     return T

@@ -1,6 +1,6 @@
-'''Bags and trial reports: a synthetic trial written to a real MCAP bag reads back intact with
+"""Bags and trial reports: a synthetic trial written to a real MCAP bag reads back intact with
 rosbags and with mcap, its metadata round-trips, and the report finds the tracking errors and
-timing faults planted in it.'''
+timing faults planted in it."""
 
 import copy
 import json
@@ -14,11 +14,18 @@ from scipy.spatial.transform import Rotation
 
 from hexabio_bringup import bag as bagmod
 from hexabio_bringup.bag import (
-    BagClosedError, BagWriter, read_bag, read_metadata, read_series, typestore)
+    BagClosedError,
+    BagWriter,
+    read_bag,
+    read_metadata,
+    read_series,
+    typestore,
+)
 from hexabio_bringup.report import format_table, make_report, timing_stats
 from hexabio_control.protocol import protocol_from_dict
 from hexabio_kinematics.rig import default_rig
 from hexabio_kinematics.transforms import pose_from_xyzrpy, poses_from_xyzrpy
+
 from helpers.processes import REPO
 
 NS = '/hexabio'
@@ -46,12 +53,12 @@ PROTOCOL = {
 
 
 def planted_error(t):
-    '''(N, 6) m/rad error at trial times t (N,), s.'''
+    """(N, 6) m/rad error at trial times t (N,), s."""
     return ERROR_AMPLITUDE * np.sin(2 * np.pi * ERROR_FREQUENCY * t[:, None] + ERROR_PHASE)
 
 
 class Msgs:
-    '''rosbags message constructors.'''
+    """rosbags message constructors."""
 
     def __init__(self):
         self.t = typestore().types
@@ -108,8 +115,8 @@ def rig_under_test():
 
 
 def write_trial(path, protocol, rig, error_scale=1.0):
-    '''A 1 kHz synthetic trial: setpoints from the protocol, measurements = command + the
-    planted error, stamped 0.4 ms later. Returns {topic: messages written}.'''
+    """A 1 kHz synthetic trial: setpoints from the protocol, measurements = command + the
+    planted error, stamped 0.4 ms later. Returns {topic: messages written}."""
     m = Msgs()
     T_cor_home = np.asarray(rig.T_home) @ np.asarray(rig.T_platform_cor)
     T_pc_inv = np.linalg.inv(np.asarray(rig.T_platform_cor))

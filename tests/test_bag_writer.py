@@ -11,13 +11,25 @@ from mcap.records import Chunk, Message, MessageIndex
 from mcap.stream_reader import StreamReader
 import numpy as np
 import pytest
-from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
-                                QosReliability, QosTime)
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from ruamel.yaml import YAML
 
-from hexabio_bringup.bag import (BagClosedError, BagError, BagWriter, read_bag, read_metadata,
-                                 typestore)
+from hexabio_bringup.bag import (
+    BagClosedError,
+    BagError,
+    BagWriter,
+    read_bag,
+    read_metadata,
+    typestore,
+)
 from hexabio_bringup.cdr import FixedLayout
 
 TOPICS = {'/hexabio/a': 'geometry_msgs/msg/WrenchStamped',

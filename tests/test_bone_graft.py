@@ -10,11 +10,12 @@ import pytest
 from scipy import stats
 import yaml
 
-from helpers.processes import run
-from hexabio_bringup import bone_graft as bg
 from hexabio_kinematics import default_rig
-from hexabio_sim import tibia
-from hexabio_sim.specimen import SpecimenError, specimen_from_dict
+from hexabio_sim.specimens import specimen_from_dict, tibia
+from hexabio_sim.specimens.base import SpecimenError
+from hexabio_studies import bone_graft as bg
+
+from helpers.processes import run
 
 
 @pytest.fixture(scope='module')

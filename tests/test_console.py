@@ -241,7 +241,7 @@ def test_the_node_shows_the_graphs_streams_and_publishes_the_abort(console, ros)
     T = rig.T_home @ rig.T_platform_cor  # the COR 2 mm up from home, in base
     T[2, 3] += 0.002
     T = T @ np.linalg.inv(rig.T_platform_cor)
-    from hexabio_kinematics.transforms import pose_to_wire
+    from hexabio_core.arrays import pose_to_wire
     x, y, z, qx, qy, qz, qw = pose_to_wire(T)
     deadline = time.monotonic() + 30
     batch = {'series': {}}

@@ -12,9 +12,9 @@ import time
 
 import numpy as np
 import pytest
+from test_console import BAD_PROTOCOL, Console
 
 from helpers.processes import REPO
-from test_console import BAD_PROTOCOL, Console
 
 CHROMIUM = Path('/usr/bin/chromium')
 CHROMEDRIVER = Path('/usr/bin/chromedriver')

@@ -27,8 +27,7 @@ from rosbags.rosbag2.metadata import parse_qos
 from ruamel.yaml import YAML
 
 from hexabio_bringup import bag_tool, trial
-from hexabio_bringup.bag import (BagWriter, graph_offered_qos, read_metadata, ROS_DISTRO,
-                                 typestore)
+from hexabio_bringup.bag import BagWriter, graph_offered_qos, read_metadata, ROS_DISTRO, typestore
 from hexabio_bringup.bag_recovery import recover_bag, scan_bag
 from hexabio_bringup.validity import recovery_reason
 
@@ -153,7 +152,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from hexabio_msgs.msg import LegStates, TrialEvent
 from std_msgs.msg import String
-from hexabio_kinematics.nodes.common import QOS_EVENTS, stream_qos
+from hexabio_core.nodes.common import QOS_EVENTS, stream_qos
 
 n, mode = int(sys.argv[1]), sys.argv[2]
 rclpy.init()

@@ -1,8 +1,8 @@
-'''DDS stays on loopback: with the environment tools/env.sh gives, a running rig graph (every
+"""DDS stays on loopback: with the environment tools/env.sh gives, a running rig graph (every
 node in its own process, the recorder and a topic tool beside them) opens UDP sockets on
 127.0.0.1 only, none on 0.0.0.0 or the machine's address, and its nodes still discover each
 other and exchange data. Opting out (SUBNET, HEXABIO_DDS=network, a profile of one's own)
-leaves Fast DDS as rmw_fastrtps configures it, which binds 0.0.0.0.'''
+leaves Fast DDS as rmw_fastrtps configures it, which binds 0.0.0.0."""
 
 import ipaddress
 import os
@@ -25,8 +25,8 @@ DDS_VARIABLES = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS', 'HEXABIO_D
 
 
 def sourced(command, **variables):
-    '''argv running ``command`` (a shell string) after ``source tools/env.sh``, and the
-    environment to run it in: this one without the DDS variables, plus ``variables``.'''
+    """argv running ``command`` (a shell string) after ``source tools/env.sh``, and the
+    environment to run it in: this one without the DDS variables, plus ``variables``."""
     env = {k: v for k, v in os.environ.items() if k not in DDS_VARIABLES}
     env.update(variables)
     return ['bash', '-c', f'source tools/env.sh && {command}'], env
@@ -43,8 +43,8 @@ def _address(hex_address, ipv6):
 
 
 def inet_sockets(pid):
-    '''[(protocol, local address, port)] of the UDP and TCP sockets process ``pid`` holds: the
-    socket inodes of /proc/PID/fd looked up in its network namespace's tables.'''
+    """[(protocol, local address, port)] of the UDP and TCP sockets process ``pid`` holds: the
+    socket inodes of /proc/PID/fd looked up in its network namespace's tables."""
     inodes = set()
     for fd in os.listdir(f'/proc/{pid}/fd'):
         try:
@@ -65,7 +65,7 @@ def inet_sockets(pid):
 
 
 def descendants(pid):
-    '''pid and every process below it.'''
+    """pid and every process below it."""
     children = {}
     for entry in Path('/proc').iterdir():
         if entry.name.isdigit():
@@ -83,12 +83,12 @@ def descendants(pid):
 
 
 def not_loopback(sockets):
-    '''The sockets bound to anything but a loopback address (0.0.0.0 and :: included).'''
+    """The sockets bound to anything but a loopback address (0.0.0.0 and :: included)."""
     return [s for s in sockets if not s[1].is_loopback]
 
 
 def socket_table(pids):
-    '''{"pid command": sockets} of the processes that hold any.'''
+    """{"pid command": sockets} of the processes that hold any."""
     table = {}
     for pid in pids:
         try:
@@ -111,8 +111,8 @@ def print_table(title, table):
 
 
 def read_line_until(process, text, timeout):
-    '''The process's stdout lines up to the first containing ``text`` (GraphError-free way to
-    wait for `hexabio graph` to be ready); fails on exit or timeout.'''
+    """The process's stdout lines up to the first containing ``text`` (GraphError-free way to
+    wait for `hexabio graph` to be ready); fails on exit or timeout."""
     lines, deadline = [], time.monotonic() + timeout
     while time.monotonic() < deadline:
         ready, _, _ = select.select([process.stdout], [], [], 1.0)
@@ -160,8 +160,8 @@ def test_a_running_graph_binds_loopback_only_and_still_talks(install_dir, tmp_pa
 
 
 def rclpy_sockets(**variables):
-    '''The sockets of one rclpy node's process, in the environment env.sh gives with
-    ``variables`` set before it is sourced.'''
+    """The sockets of one rclpy node's process, in the environment env.sh gives with
+    ``variables`` set before it is sourced."""
     code = ('import rclpy, time, sys; rclpy.init(); n = rclpy.create_node("socket_probe"); '
             'print("up", flush=True); time.sleep(30)')
     argv, env = sourced(f"exec python -c '{code}'", **variables)
@@ -176,8 +176,8 @@ def rclpy_sockets(**variables):
 
 
 def test_opting_out_leaves_fast_dds_as_rmw_configures_it():
-    '''The same check on a node whose user opted out finds what LOCALHOST alone binds: the
-    "before" of this fix, and proof that the check above can fail.'''
+    """The same check on a node whose user opted out finds what LOCALHOST alone binds: the
+    "before" of this fix, and proof that the check above can fail."""
     default = rclpy_sockets()
     network = rclpy_sockets(HEXABIO_DDS='network')
     print_table('one node, default', {'socket_probe': default})
@@ -187,10 +187,11 @@ def test_opting_out_leaves_fast_dds_as_rmw_configures_it():
 
 
 def dds_environment(**variables):
-    '''(range, FASTRTPS_DEFAULT_PROFILES_FILE, FASTDDS_DEFAULT_PROFILES_FILE) after sourcing
-    env.sh twice with ``variables`` set before.'''
+    """(range, FASTRTPS_DEFAULT_PROFILES_FILE, FASTDDS_DEFAULT_PROFILES_FILE) after sourcing
+    env.sh twice with ``variables`` set before."""
     argv, env = sourced('source tools/env.sh && echo "$ROS_AUTOMATIC_DISCOVERY_RANGE '
-                        '${FASTRTPS_DEFAULT_PROFILES_FILE:--} ${FASTDDS_DEFAULT_PROFILES_FILE:--}"',
+                        '${FASTRTPS_DEFAULT_PROFILES_FILE:--} '
+                        '${FASTDDS_DEFAULT_PROFILES_FILE:--}"',
                         **variables)
     result = subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
@@ -212,7 +213,7 @@ def test_env_sh_selects_the_profile_unless_the_user_opts_out(install_dir, variab
 
 
 def test_the_test_environment_has_the_profile(install_dir):
-    '''tools/run-tests (and .ci/run) give every test the profile, whatever the caller set.'''
+    """tools/run-tests (and .ci/run) give every test the profile, whatever the caller set."""
     if os.environ.get('HEXABIO_DDS') != 'loopback':
         pytest.skip('not run by tools/run-tests')
     assert os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(PROFILE)

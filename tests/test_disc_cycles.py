@@ -12,17 +12,26 @@ import pytest
 from rosbags.highlevel import AnyReader
 import yaml
 
-from helpers.processes import run
-import hexabio_kinematics as hk
 from hexabio_bringup.bag import read_metadata, read_series
-from hexabio_bringup.disc_cycles import (CycleAnalysis, creep_figures, disc_protocol_dict,
-                                         recording_windows)
 from hexabio_bringup.offline import OfflineConfig, run_offline
 from hexabio_control.joint_load import JointLoadParams, load_protocol_from_dict
 from hexabio_control.protocol import trial_events
+import hexabio_kinematics as hk
 from hexabio_sim.params import load_sim_params
-from hexabio_sim.specimen import load_specimen, specimen_from_dict
-from hexabio_sim.spine import default_spine_path, disc_creep_spine_path, random_spine_dict
+from hexabio_sim.specimens import load_specimen, specimen_from_dict
+from hexabio_sim.specimens.spine import (
+    default_spine_path,
+    disc_creep_spine_path,
+    random_spine_dict,
+)
+from hexabio_studies.disc_cycles import (
+    creep_figures,
+    CycleAnalysis,
+    disc_protocol_dict,
+    recording_windows,
+)
+
+from helpers.processes import run
 
 Z = 2
 SETTLE = 0.5

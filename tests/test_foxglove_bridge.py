@@ -16,10 +16,20 @@ import numpy as np
 import pytest
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
+from hexabio_bringup.foxglove_bridge import (
+    ChannelTable,
+    DefinitionError,
+    Demand,
+    EVENT,
+    msg_dependencies,
+    offered,
+    qos_kind,
+    ros2msg_definition,
+    SEPARATOR,
+    STREAM,
+)
+
 from helpers.processes import REPO
-from hexabio_bringup.foxglove_bridge import (ChannelTable, DefinitionError, Demand, EVENT,
-                                             msg_dependencies, offered, qos_kind,
-                                             ros2msg_definition, SEPARATOR, STREAM)
 
 MSG_SRC = REPO / 'ros_ws' / 'src' / 'hexabio_msgs' / 'msg'
 SUBPROTOCOL = 'foxglove.sdk.v1'  # what the Foxglove SDK's server (and the app) speak

@@ -1,6 +1,6 @@
-'''The graph launcher (processes and composed) and the topic tool, on real nodes in real
+"""The graph launcher (processes and composed) and the topic tool, on real nodes in real
 processes: the graph comes up, ``hexabio topic`` in other processes lists, echoes and
-measures it, a killed node is reported, stop() ends everything.'''
+measures it, a killed node is reported, stop() ends everything."""
 
 import importlib
 import re
@@ -12,8 +12,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 import pytest
 
-from hexabio_bringup.graph import (default_specs, Graph, GraphError, NodeSpec, parameter_args,
-                                   ros_arg_value)
+from hexabio_bringup.graph import (
+    default_specs,
+    Graph,
+    GraphError,
+    NodeSpec,
+    parameter_args,
+    ros_arg_value,
+)
 from hexabio_bringup.topic_tool import message_lines, rate_stats
 
 RATE = 100.0  # Hz, of the test publisher
@@ -50,7 +56,7 @@ def _sim_rig_importable():
 
 
 def rig_specs():
-    '''The rig graph without the recorder; without sim_rig while it cannot be imported.'''
+    """The rig graph without the recorder; without sim_rig while it cannot be imported."""
     return [s for s in default_specs(controller='siso')
             if s.executable != 'sim_rig' or _sim_rig_importable()]
 

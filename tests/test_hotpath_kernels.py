@@ -3,9 +3,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hexabio_control.protocol import (
+    _platform_setpoint_pin,
+    _T_base_platform_setpoint_pin,
+    platform_setpoint,
+    T_base_platform_setpoint,
+)
 import hexabio_kinematics as hk
-from hexabio_control.protocol import (_platform_setpoint_pin, _T_base_platform_setpoint_pin,
-                                      platform_setpoint, T_base_platform_setpoint)
 from hexabio_kinematics import _kernels as K
 
 
@@ -154,7 +158,7 @@ def _compiled_callees(dispatcher):
 
 
 @pytest.mark.parametrize('module', ['hexabio_kinematics._kernels', 'hexabio_sim.physics',
-                                    'hexabio_sim.sensors', 'hexabio_sim.hardware'])
+                                    'hexabio_sim.sensors', 'hexabio_core.hardware'])
 def test_kernels_call_only_kernels_of_their_own_file(module):
     """numba's cache is keyed on the defining file only: a kernel inlining one from another
     file would keep a stale copy after that file changes. Kernels that call kernels stay in

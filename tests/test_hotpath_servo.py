@@ -4,9 +4,16 @@ import numpy.typing as npt
 import pinocchio as pin
 import pytest
 
+from hexabio_control.servo import (
+    _Counters,
+    CONTROLLERS,
+    LegServo,
+    pose_error,
+    ServoCommand,
+    ServoParams,
+)
+from hexabio_core.hardware import MODE_HOLD, MODE_VELOCITY
 import hexabio_kinematics as hk
-from hexabio_control.servo import (_Counters, CONTROLLERS, LegServo, MODE_HOLD,
-                                   MODE_VELOCITY, pose_error, ServoCommand, ServoParams)
 from hexabio_kinematics import inverse_kinematics, jacobian, Rig
 
 _I3 = np.eye(3)

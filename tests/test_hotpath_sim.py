@@ -6,15 +6,24 @@ import numpy as np
 import pytest
 import yaml
 
+from hexabio_core.hardware import (
+    HardwareState,
+    LegCommand,
+    MODE_FORCE,
+    MODE_HOLD,
+    MODE_POSITION,
+    MODE_VELOCITY,
+    STATUS_FAULT,
+    STATUS_HOLDING,
+    STATUS_OK,
+    validate_command,
+)
 import hexabio_kinematics as hk
 from hexabio_sim import physics as ph
-from hexabio_sim.hardware import (HardwareState, LegCommand, MODE_FORCE, MODE_HOLD,
-                                  MODE_POSITION, MODE_VELOCITY, STATUS_FAULT, STATUS_HOLDING,
-                                  STATUS_OK, validate_command)
 from hexabio_sim.params import default_sim_params_path, load_sim_params, sim_params_from_dict
 from hexabio_sim.sensors import drive_force_estimate, Encoders
 from hexabio_sim.sim_rig import _MAX_CATCH_UP_SAMPLES, _TIME_EPS, SimRig
-from hexabio_sim.specimen import load_specimen
+from hexabio_sim.specimens import load_specimen
 
 
 class ReferenceSimRig(SimRig):
@@ -191,7 +200,7 @@ def test_states_own_their_arrays(rig):
 def _command_arrays_reference(cmd):
     """validate_command's first checks as they were written before the one-expression fast
     path: stamp, mode, then each setpoint through _as_vector6."""
-    from hexabio_sim.hardware import _as_vector6, MODES
+    from hexabio_core.hardware import _as_vector6, MODES
 
     if not isinstance(cmd.stamp, (int, float)) or not math.isfinite(cmd.stamp):
         return f'stamp = {cmd.stamp!r} is not a finite number', None
@@ -208,7 +217,7 @@ def _command_arrays_reference(cmd):
 
 
 def test_command_checks_fast_path_is_the_general_one():
-    from hexabio_sim.hardware import command_arrays
+    from hexabio_core.hardware import command_arrays
 
     z = np.zeros(6)
     variants = [dict(), dict(stamp=np.float64(1.0)), dict(stamp=3), dict(stamp=math.nan),

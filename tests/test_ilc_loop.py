@@ -5,13 +5,13 @@ trial's load limit, and the protocol and parameter errors it refuses."""
 import numpy as np
 import pytest
 
-import hexabio_kinematics as hk
 from hexabio_bringup.load_trials import check_load_trial
 from hexabio_bringup.offline import OfflineConfig, run_offline
 from hexabio_control.ilc import ILCParams
-from hexabio_control.joint_load import JointLoadParams, LoadStep, load_protocol_from_dict
-from hexabio_kinematics.lockstep import StepClock
-from hexabio_sim.specimen import load_specimen
+from hexabio_control.joint_load import JointLoadParams, load_protocol_from_dict, LoadStep
+from hexabio_core.lockstep import StepClock
+import hexabio_kinematics as hk
+from hexabio_sim.specimens import load_specimen
 
 
 def protocol(cycles=6, amplitude=5.0):

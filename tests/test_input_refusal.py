@@ -1,8 +1,8 @@
-'''Inputs that mean something else are refused, not reinterpreted (issue #18): a setpoint in
+"""Inputs that mean something else are refused, not reinterpreted (issue #18): a setpoint in
 another frame than base, a twist or an acceleration beyond the legs' limits (leg_servo and
 its core: a Fault naming the field, the last valid setpoint kept), and a protocol beyond the
 rig (its workspace, leg velocity, load capacity) before anything moves, naming the phase,
-the time and the limit.'''
+the time and the limit."""
 import json
 import math
 import sys
@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 import yaml
 
-from helpers.processes import run
-import hexabio_kinematics as hk
 from hexabio_bringup import feasibility, validity
 from hexabio_control.protocol import platform_setpoint, protocol_from_dict, ProtocolError
 from hexabio_control.servo import LegServo, ServoParams, TWIST
+import hexabio_kinematics as hk
+
+from helpers.processes import run
 
 
 @pytest.fixture(scope='module')
@@ -179,13 +180,14 @@ def _state(rig, T, sequence):
 
 
 def test_leg_servo_refuses_setpoints_in_other_frames_and_too_fast_twists(rig, spawn):
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from hexabio_msgs.msg import Fault, LegCommands, LegStates
-    from hexabio_kinematics.nodes.common import QOS_EVENTS, QOS_STREAM, TOPICS
-    from hexabio_kinematics.nodes.wire import (legs_state_bytes, pose_bytes, stamp_pair,
-                                               twist_bytes)
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from hexabio_core.nodes.common import QOS_EVENTS, QOS_STREAM
+    from hexabio_core.nodes.wire import legs_state_bytes, pose_bytes, stamp_pair, twist_bytes
+    from hexabio_core.streams import TOPICS
 
     spawn('leg_servo', sys.executable, '-m', 'hexabio_control.nodes.leg_servo_node',
           '--ros-args', '-p', 'controller:=siso', '-p', 'max_state_age:=0.5')

@@ -1,4 +1,4 @@
-"""The knee's Grood & Suntay joint coordinate system (hexabio_kinematics.jcs): femoral and
+"""The knee's Grood & Suntay joint coordinate system (hexabio_biomech.jcs): femoral and
 tibial frames from landmarks of a right knee and of its mirror image (a left knee), missing
 and degenerate landmarks, coordinates of relative poses built independently (scipy's
 intrinsic Y-X-Z angles, translations in the JCS basis) and of hand-checked motions whose
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hexabio_kinematics import jcs
-from hexabio_kinematics.anatomy import AnatomyError, mirror
+from hexabio_biomech import jcs
+from hexabio_biomech.anatomy import AnatomyError, mirror
 
 from helpers.rotations import Rx, Ry, Rz
 

@@ -7,18 +7,29 @@ import copy
 import numpy as np
 import pytest
 
-import hexabio_kinematics as hk
 from hexabio_bringup.bag import read_series
-from hexabio_control.joint_frames import (CorCoordinates, JcsCoordinates,
-                                          joint_frames_from_dict, JointFramesError,
-                                          read_joint_frames, write_joint_frames)
-from hexabio_control.joint_load import (check_jcs_targets, JointLoadParams, LoadStep,
-                                        load_protocol_from_dict, MODE_LOAD, MODE_POSITION)
+from hexabio_control.joint_frames import (
+    CorCoordinates,
+    JcsCoordinates,
+    joint_frames_from_dict,
+    JointFramesError,
+    read_joint_frames,
+    write_joint_frames,
+)
+from hexabio_control.joint_load import (
+    check_jcs_targets,
+    DOF_LOAD,
+    DOF_POSITION,
+    JointLoadParams,
+    load_protocol_from_dict,
+    LoadStep,
+)
 from hexabio_control.protocol import ProtocolError
-from hexabio_kinematics.lockstep import StepClock
+from hexabio_core.lockstep import StepClock
+import hexabio_kinematics as hk
 from hexabio_kinematics.transforms import poses_from_xyzrpy
-from hexabio_sim.knee import default_knee_path
-from hexabio_sim.specimen import load_specimen
+from hexabio_sim.specimens import load_specimen
+from hexabio_sim.specimens.knee import default_knee_path
 
 # the knee's controller parameters (the study's): JCS slots [medial shift, AP, distraction,
 # flexion, varus, internal]
@@ -67,7 +78,7 @@ def frames(knee, tmp_path_factory):
 def test_a_jcs_protocol_names_its_dofs_as_the_jcs_does():
     lp = load_protocol_from_dict(protocol(), 'p')
     assert lp.coordinates == 'jcs' and lp.dof_names[3] == 'flexion'
-    assert list(lp.modes) == [2, MODE_LOAD, MODE_LOAD, MODE_POSITION, 2, MODE_LOAD]
+    assert list(lp.modes) == [2, DOF_LOAD, DOF_LOAD, DOF_POSITION, 2, DOF_LOAD]
     assert lp.summary()['modes']['varus'] == 'unconstrained'
     assert lp.summary()['primary'] == 'distraction'
     for bad, field in ((dict(modes={'flexion': 'position', 'rz': 'load'}), 'modes'),
@@ -111,7 +122,7 @@ def test_joint_frames_files_are_validated(knee, tmp_path):
 def test_the_conversions_are_each_other_s_inverse(rig, frames):
     """A pose made from JCS offsets measures as them; a setpoint's twist is its pose's rate;
     the JCS loads of a wrench made from JCS loads are those loads."""
-    from hexabio_kinematics import jcs
+    from hexabio_biomech import jcs
     C = JcsCoordinates(rig, frames)
     q = np.array([0.001, -0.002, 0.0005, 0.05, 0.01, -0.02])
     u = np.array([0.001, 0.002, -0.001, 0.1, 0.05, -0.2])

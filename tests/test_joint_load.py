@@ -1,7 +1,7 @@
-'''Joint load control (hexabio_control.joint_load): parameters, load protocols, the COR offset
+"""Joint load control (hexabio_control.joint_load): parameters, load protocols, the COR offset
 of a pose, and the velocity-based controller closed in-process around simulated plants
 (linear springs with a delay and load-cell noise, a bilinear NZ/EZ spring, a failing spring,
-the nonlinear spine specimen): tracking, adaptation, limits and failure aborts.'''
+the nonlinear spine specimen): tracking, adaptation, limits and failure aborts."""
 import collections
 import copy
 import math
@@ -14,12 +14,21 @@ import pytest
 import yaml
 
 import hexabio_control
-import hexabio_kinematics as hk
 from hexabio_control.joint_frames import offset_from_cor_pose
-from hexabio_control.joint_load import (AXES, JointLoadController, JointLoadParams,
-                                        load_load_protocol, load_protocol_from_dict,
-                                        MODE_LOAD, MODE_POSITION, MODE_UNCONSTRAINED, MODES)
+from hexabio_control.joint_load import (
+    AXES,
+    DOF_LOAD,
+    DOF_POSITION,
+    DOF_UNCONSTRAINED,
+    JointLoadController,
+    JointLoadParams,
+    load_load_protocol,
+    load_protocol_from_dict,
+    MODES,
+)
 from hexabio_control.protocol import protocol_path, ProtocolError, T_base_platform_setpoint
+import hexabio_kinematics as hk
+
 from helpers.processes import REPO
 
 X, Y, Z, RX, RY, RZ = range(6)
@@ -48,8 +57,8 @@ def coupled_stiffness(scale=1.0):
 # --- simulated plants --------------------------------------------------------------------
 
 class SpringPlant:
-    '''A linear spring L = K (q - q0) on the COR offset, its position loop a pure delay of
-    ``delay`` controller samples, Gaussian load-cell noise; the offset is measured exactly.'''
+    """A linear spring L = K (q - q0) on the COR offset, its position loop a pure delay of
+    ``delay`` controller samples, Gaussian load-cell noise; the offset is measured exactly."""
 
     def __init__(self, K, delay=DELAY, noise=NOISE, seed=0):
         self.K = np.array(K, dtype=float)
@@ -59,7 +68,7 @@ class SpringPlant:
         self._noise = np.asarray(noise, dtype=float)
 
     def load(self, q):
-        '''True load on the specimen (N, N*m) at offset q.'''
+        """True load on the specimen (N, N*m) at offset q."""
         return self.K @ q
 
     def measure(self):
@@ -71,8 +80,8 @@ class SpringPlant:
 
 
 class BilinearPlant(SpringPlant):
-    '''ry: neutral zone k_nz up to |L| = L_nz, then the elastic zone's k_ez (a 10x jump of
-    the tangent stiffness every half cycle); the other DOFs linear.'''
+    """ry: neutral zone k_nz up to |L| = L_nz, then the elastic zone's k_ez (a 10x jump of
+    the tangent stiffness every half cycle); the other DOFs linear."""
 
     def __init__(self, k_nz, k_ez, L_nz, **kw):
         super().__init__(np.diag(K_NOMINAL), **kw)
@@ -87,7 +96,7 @@ class BilinearPlant(SpringPlant):
 
 
 class FailingPlant(SpringPlant):
-    '''ry gives way once its load passes failure_load: its stiffness falls to residual x.'''
+    """ry gives way once its load passes failure_load: its stiffness falls to residual x."""
 
     def __init__(self, failure_load, residual=0.05, **kw):
         super().__init__(np.diag(K_NOMINAL), **kw)
@@ -103,7 +112,7 @@ class FailingPlant(SpringPlant):
 
 
 def sine_target(axis=RY, amplitude=AMPLITUDE, frequency=FREQUENCY, z_motion=0.0):
-    '''target(t) -> (target (6,), rate (6,)): a load sine on axis, and a z position sine.'''
+    """target(t) -> (target (6,), rate (6,)): a load sine on axis, and a z position sine."""
     w = 2 * math.pi * frequency
     wz = 2 * math.pi * 0.3
 
@@ -117,7 +126,7 @@ def sine_target(axis=RY, amplitude=AMPLITUDE, frequency=FREQUENCY, z_motion=0.0)
 
 
 def run(ctl, plant, target, duration, before_step=None):
-    '''Close the loop for duration s; arrays of the history (one row per controller step).'''
+    """Close the loop for duration s; arrays of the history (one row per controller step)."""
     _, q = plant.measure()
     ctl.start(q)
     rows = collections.defaultdict(list)
@@ -137,17 +146,17 @@ def run(ctl, plant, target, duration, before_step=None):
 
 
 def modes(**kw):
-    m = [MODE_UNCONSTRAINED] * 6
+    m = [DOF_UNCONSTRAINED] * 6
     for a, mode in kw.items():
         m[AXES.index(a)] = mode
     return m
 
 
-FLEXION = modes(ry=MODE_LOAD)
+FLEXION = modes(ry=DOF_LOAD)
 
 
 def rms_error(r, axis=RY, after=2.0, before=math.inf):
-    '''RMS of target - true load on axis over (after, before), relative to the amplitude.'''
+    """RMS of target - true load on axis over (after, before), relative to the amplitude."""
     m = (r['t'] > after) & (r['t'] < before)
     e = r['target'][m, axis] - r['true'][m, axis]
     return float(np.sqrt(np.mean(e ** 2)) / AMPLITUDE)
@@ -239,10 +248,10 @@ def test_example_protocol_loads_with_its_timing_and_modes(example_doc):
 @pytest.mark.parametrize('path', sorted(LOAD_PROTOCOL_DIR.glob('*.yaml')), ids=lambda p: p.stem)
 def test_every_shipped_load_protocol_loads(path):
     lp = load_load_protocol(path)
-    assert lp.modes[lp.primary] == MODE_LOAD  # the analysed DOF is load controlled
+    assert lp.modes[lp.primary] == DOF_LOAD  # the analysed DOF is load controlled
     moving = [i for ph in lp.targets.spec.phases for i, _, _ in ph.axes.items()]
     assert lp.primary in moving
-    assert all(lp.modes[i] != MODE_UNCONSTRAINED for i in moving)
+    assert all(lp.modes[i] != DOF_UNCONSTRAINED for i in moving)
 
 
 def test_modes_and_follower_load(example_doc):
@@ -250,9 +259,9 @@ def test_modes_and_follower_load(example_doc):
     doc['modes'] = {'ry': 'load', 'rx': 'position', 'rz': 'position'}
     doc['follower_load'] = 400.0
     lp = load_protocol_from_dict(doc)
-    np.testing.assert_array_equal(lp.modes, [MODE_UNCONSTRAINED, MODE_UNCONSTRAINED,
-                                             MODE_UNCONSTRAINED, MODE_POSITION, MODE_LOAD,
-                                             MODE_POSITION])
+    np.testing.assert_array_equal(lp.modes, [DOF_UNCONSTRAINED, DOF_UNCONSTRAINED,
+                                             DOF_UNCONSTRAINED, DOF_POSITION, DOF_LOAD,
+                                             DOF_POSITION])
     assert lp.follower_load == 400.0
     T = doc['move_time']
     q0, _ = lp.targets.setpoint(0.0)
@@ -315,7 +324,7 @@ def test_protocol_targets_are_checked_against_the_given_limits(example_doc):
     doc = dict(_phase_axes(example_doc, x={'waveform': 'sine', 'amplitude': 0.001,
                                            'frequency': 0.05}),
                modes={'ry': 'load', 'x': 'position'})
-    assert load_protocol_from_dict(doc).modes[X] == MODE_POSITION  # 1 mm within 5 mm
+    assert load_protocol_from_dict(doc).modes[X] == DOF_POSITION  # 1 mm within 5 mm
     with pytest.raises(ProtocolError, match='phases.0.axes.x.amplitude'):
         load_protocol_from_dict(doc, motion_limit=[5e-4, 5e-3, 5e-3, 0.35, 0.35, 0.35])
 
@@ -365,7 +374,7 @@ def test_offset_from_cor_pose_inverts_the_protocol_setpoint(offset):
 # --- the controller on simulated plants --------------------------------------------------
 
 def test_load_dof_tracks_unconstrained_hold_zero_and_position_follows():
-    ctl = JointLoadController(modes(ry=MODE_LOAD, z=MODE_POSITION))
+    ctl = JointLoadController(modes(ry=DOF_LOAD, z=DOF_POSITION))
     plant = SpringPlant(coupled_stiffness())
     r = run(ctl, plant, sine_target(z_motion=1e-4), 12.0)
     assert r['active'].all(), ctl.abort_reason
@@ -402,8 +411,8 @@ def test_adaptive_control_is_stable_across_specimen_stiffness(scale):
 
 @pytest.mark.parametrize('delay', [DELAY, DELAY + 1])
 def test_adaptive_control_recovers_from_a_tenfold_stiffness_jump(delay):
-    '''0.3x nominal, then 3x from t = 5 s (the sine's zero crossing, so the load does not
-    step): NZ to EZ.'''
+    """0.3x nominal, then 3x from t = 5 s (the sine's zero crossing, so the load does not
+    step): NZ to EZ."""
     ctl = JointLoadController(FLEXION)
     plant = SpringPlant(coupled_stiffness(0.3), delay=delay)
 
@@ -425,8 +434,8 @@ def test_adaptive_control_on_a_bilinear_neutral_and_elastic_zone_spring():
 
 
 def _oscillation(r, after=2.0):
-    '''Sign changes per second of the ry load error beyond 0.1 N*m (~10x the filtered
-    noise).'''
+    """Sign changes per second of the ry load error beyond 0.1 N*m (~10x the filtered
+    noise)."""
     m = r['t'] > after
     e = r['target'][m, RY] - r['true'][m, RY]
     s = np.sign(e[np.abs(e) > 0.1])
@@ -477,7 +486,7 @@ def test_a_fast_oscillation_lowers_the_adaptive_gain():
 # --- safety ------------------------------------------------------------------------------
 
 def _assert_frozen(ctl, r):
-    '''Once aborted the command holds: the same offset, zero rate, whatever comes in.'''
+    """Once aborted the command holds: the same offset, zero rate, whatever comes in."""
     k = int(np.argmin(r['active']))
     assert not r['active'][k:].any()
     held = r['q_cmd'][k]
@@ -503,7 +512,7 @@ def test_load_limit_aborts_and_freezes_the_command():
 
 
 def test_load_limit_applies_to_position_dofs_too():
-    ctl = JointLoadController(modes(ry=MODE_LOAD, z=MODE_POSITION))
+    ctl = JointLoadController(modes(ry=DOF_LOAD, z=DOF_POSITION))
     r = run(ctl, SpringPlant(coupled_stiffness()), sine_target(z_motion=3e-3), 3.0)
     assert not ctl.active and 'load limit on z' in ctl.abort_reason, ctl.abort_reason
     _assert_frozen(ctl, r)
@@ -555,7 +564,7 @@ def test_specimen_failure_aborts():
 
 @pytest.mark.parametrize('plant', ['linear', 'bilinear'])
 def test_normal_unloading_is_not_a_failure(plant):
-    '''Two full cycles: the load falls from each peak as the motion goes back.'''
+    """Two full cycles: the load falls from each peak as the motion goes back."""
     p = SpringPlant(coupled_stiffness()) if plant == 'linear' else \
         BilinearPlant(60.0, 600.0, 1.0)
     ctl = JointLoadController(FLEXION)
@@ -566,12 +575,13 @@ def test_normal_unloading_is_not_a_failure(plant):
 
 
 def test_controller_on_the_spine_specimen():
-    '''The controller on the nonlinear spine specimen (offset ~ deformation at these small
+    """The controller on the nonlinear spine specimen (offset ~ deformation at these small
     angles, the position loop a delay): it tracks, holds the coupled DOFs near zero load, and
     the hysteretic, viscoelastic unloading is no failure; the range of motion is the
-    specimen's under ideal load control.'''
-    from hexabio_sim.specimen import load_specimen, pose_from_displacement
-    from hexabio_sim.spine import default_spine_path
+    specimen's under ideal load control."""
+    from hexabio_sim.specimens import load_specimen
+    from hexabio_sim.specimens.base import pose_from_displacement
+    from hexabio_sim.specimens.spine import default_spine_path
 
     spec = load_specimen(hk.default_rig(), default_spine_path())
     ctl = JointLoadController(FLEXION)
@@ -615,9 +625,9 @@ def test_controller_on_the_spine_specimen():
 # --- issue #19: estimation at small loads, coupled feed-forward, divergence vs failure -----
 
 def test_a_small_moment_test_estimates_the_compliance_it_sees():
-    '''A 1.5 N*m sine on a soft unit (a cervical-like 10 N*m/rad): the compliance is observed
+    """A 1.5 N*m sine on a soft unit (a cervical-like 10 N*m/rad): the compliance is observed
     over spans of 3 noise bands of load, not fixed 40 ms windows (which saw 0.02 N*m of this
-    sine, inside the noise, and read the compliance 3-10x low); the primary tracks.'''
+    sine, inside the noise, and read the compliance 3-10x low); the primary tracks."""
     K = np.diag(K_NOMINAL)
     K[RY, RY] = 10.0
     ctl = JointLoadController(FLEXION)
@@ -628,8 +638,8 @@ def test_a_small_moment_test_estimates_the_compliance_it_sees():
 
 
 def test_the_coupled_motion_is_fed_forward():
-    '''Flexion drags the anterior shear (y_x = delta_x - 0.005 delta_ry): the learned ratio
-    approaches the coupling and the x error is lower than without the feed-forward.'''
+    """Flexion drags the anterior shear (y_x = delta_x - 0.005 delta_ry): the learned ratio
+    approaches the coupling and the x error is lower than without the feed-forward."""
     K = coupled_stiffness(0.3)  # a soft unit: the x loop lags on its initial compliance
     errs = {}
     for dofs in ([], ['x', 'y', 'rx', 'rz']):
@@ -644,8 +654,8 @@ def test_the_coupled_motion_is_fed_forward():
 
 
 def test_a_divergence_is_named_as_such_never_a_failure():
-    '''A fixed gain far beyond the delay's limit rings the loop up to its load limit: the
-    abort names a controller divergence, and the oscillation's drops are no failure.'''
+    """A fixed gain far beyond the delay's limit rings the loop up to its load limit: the
+    abort names a controller divergence, and the oscillation's drops are no failure."""
     high = list(JointLoadParams().fixed_gain)
     high[RY] = 0.5
     limit = list(JointLoadParams().load_limit)
@@ -670,14 +680,14 @@ def test_a_real_failure_is_detected_within_60_ms():
 
 
 def test_a_strong_two_way_coupling_is_identified_and_held():
-    '''Lateral bending on a unit whose LB and AR couple both ways with the same sign (the
+    """Lateral bending on a unit whose LB and AR couple both ways with the same sign (the
     coupled class's hardest draws): each free DOF's two local stiffnesses are identified by
     least squares, so the learned coupled motion approaches -K_zx / K_zz and rz's own
-    compliance 1 / K_zz; the rz load stays near zero, far nearer than without them.'''
+    compliance 1 / K_zz; the rz load stays near zero, far nearer than without them."""
     C = np.eye(6)
     C[RX, RZ], C[RZ, RX] = 0.45, 0.35
     K = C.T @ np.diag(K_NOMINAL * [1, 1, 1, 0.5, 1, 1]) @ C
-    lb = modes(rx=MODE_LOAD)
+    lb = modes(rx=DOF_LOAD)
     errs = {}
     for dofs in ([], ['x', 'y', 'rx', 'rz']):
         ctl = JointLoadController(lb, JointLoadParams(coupling_dofs=dofs))

@@ -1,19 +1,28 @@
-"""The knee specimen (hexabio_sim.knee): home equilibrium, its linear model against finite
-differences, laxities against the published cadaver ranges, screw-home, the mirrored left
-knee, the tray's lift-off against the rigid plate on a tensionless foundation, random knees,
-bad files, and the knee in the simulated rig."""
+"""The knee specimen (hexabio_sim.specimens.knee): home equilibrium, its linear model
+against finite differences, laxities against the published cadaver ranges, screw-home, the
+mirrored left knee, the tray's lift-off against the rigid plate on a tensionless
+foundation, random knees, bad files, and the knee in the simulated rig."""
 import copy
 import math
 
 import numpy as np
 import pytest
 
+from hexabio_core.hardware import LegCommand, MODE_POSITION, STATUS_OK
 import hexabio_kinematics as hk
-from hexabio_sim.hardware import LegCommand, MODE_POSITION, STATUS_OK
-from hexabio_sim.knee import (_ry, default_knee_path, KneeSpecimen, random_knee_dict,
-                              read_knee_dict, tray_knee_path, tray_seat, TraySpec)
 from hexabio_sim.sim_rig import SimRig
-from hexabio_sim.specimen import Specimen, SpecimenError, specimen_from_dict
+from hexabio_sim.specimens import specimen_from_dict
+from hexabio_sim.specimens.base import Specimen, SpecimenError
+from hexabio_sim.specimens.knee import (
+    _ry,
+    default_knee_path,
+    KneeSpecimen,
+    random_knee_dict,
+    read_knee_dict,
+    tray_knee_path,
+    tray_seat,
+    TraySpec,
+)
 
 
 @pytest.fixture(scope='module')
@@ -208,8 +217,8 @@ def test_the_knee_runs_in_the_simulated_rig(rig):
 @pytest.mark.parametrize('side', ['right', 'left'])
 def test_the_knee_s_angles_are_the_jcs_angles(rig, side):
     """The compiled model's flexion, varus and internal rotation (its passive terms) are
-    hexabio_kinematics.jcs's, for the tibia (COR frame) against the fixed femur."""
-    from hexabio_kinematics.jcs import jcs_coordinates
+    hexabio_biomech.jcs's, for the tibia (COR frame) against the fixed femur."""
+    from hexabio_biomech.jcs import jcs_coordinates
     doc = read_knee_dict()
     doc['side'] = side
     knee = specimen_from_dict(rig, doc, side)

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hexabio_bringup import load_robustness as lr
 from hexabio_bringup import load_trials as lt
-from hexabio_sim.spine_family import CLASSES
+from hexabio_sim.specimens.spine_family import CLASSES
+from hexabio_studies import load_robustness as lr
 
 AXES = lt.AXES
 
@@ -305,9 +305,9 @@ def _alive(pid: int) -> bool:
 
 
 def test_killing_the_command_ends_its_workers(tmp_path):
-    '''SIGKILL of the command (a CI timeout, a killed terminal) must not leave its worker
+    """SIGKILL of the command (a CI timeout, a killed terminal) must not leave its worker
     processes running their trials: they ended with it (PR_SET_PDEATHSIG), and so does the
-    pool's resource tracker.'''
+    pool's resource tracker."""
     import os
     import signal
     import subprocess
@@ -353,7 +353,7 @@ FIXED_SET_MEETS = 53
 
 def test_the_fixed_seed_set_over_the_six_table_4_1_tests(tmp_path):
     from hexabio_control.joint_load import available_load_protocols
-    from hexabio_sim.spine_family import TEST_SEED
+    from hexabio_sim.specimens.spine_family import TEST_SEED
     out = tmp_path / 'fixed'
     lr.robustness_main(['--out', str(out), '--n-per-class', '1', '--seed', str(TEST_SEED),
                         '--tests', ','.join(available_load_protocols()),

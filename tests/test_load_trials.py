@@ -1,5 +1,5 @@
-'''Joint load trials offline (issue #5): the real simulated rig, the spine specimen, the load
-controller, a real bag written and read back, the report.'''
+"""Joint load trials offline (issue #5): the real simulated rig, the spine specimen, the load
+controller, a real bag written and read back, the report."""
 from __future__ import annotations
 
 import copy
@@ -15,15 +15,15 @@ from hexabio_bringup.validity import INVALID_MARK
 from hexabio_control.joint_load import JointLoadParams, load_protocol_from_dict
 from hexabio_control.protocol import EVENT_ABORT
 from hexabio_kinematics import default_rig
-from hexabio_sim.specimen import specimen_from_dict
-from hexabio_sim.spine import default_spine_path
+from hexabio_sim.specimens import specimen_from_dict
+from hexabio_sim.specimens.spine import default_spine_path
 
 RIG = default_rig()
 BASE = yaml.safe_load(default_spine_path().read_text())
 
 
 def short_flexion(amplitude=5.0, follower=0.0, frequency=0.25):
-    '''One analysed cycle after one preconditioning cycle: 2 x 4 s.'''
+    """One analysed cycle after one preconditioning cycle: 2 x 4 s."""
     return load_protocol_from_dict({
         'kind': 'joint_load', 'name': 'flexion_short', 'primary': 'ry',
         'modes': {'ry': 'load'}, 'follower_load': follower, 'move_time': 0.5,
@@ -99,11 +99,11 @@ def test_specimen_failure_aborts_and_is_recorded(tmp_path):
 
 
 def test_a_stiffened_failure_is_caught_within_60_ms(tmp_path):
-    '''Under a 300 N follower load the flexion stiffens x1.81 (Gardner-Morse & Stokes): a
+    """Under a 300 N follower load the flexion stiffens x1.81 (Gardner-Morse & Stokes): a
     3.5 N*m failure load on the elastic element, compared with its stiffened load, is reached
     within the 5 N*m test (compared with the unstiffened one, as before issue #19, it would
     have needed ~6.3 N*m and never failed); the abort follows the model's failure within
-    60 ms (the drop's 50 ms and a controller cycle), and names it.'''
+    60 ms (the drop's 50 ms and a controller cycle), and names it."""
     doc = copy.deepcopy(BASE)
     doc['axes']['ry']['failure_load'] = 3.5  # N*m
     sp = spine(doc)
@@ -186,9 +186,9 @@ def test_the_table_command_writes_its_table(tmp_path, capsys):
 
 
 def test_an_abort_before_any_load_reports_no_percentage_of_it(tmp_path):
-    '''The controller aborts while the 300 N follower load ramps in (z's load limit set to
+    """The controller aborts while the 300 N follower load ramps in (z's load limit set to
     160 N), before the primary is loaded: the analysed window's peak target is 0, so there
-    is no percentage of it (this printed 6e13 %), and report.json has JSON booleans.'''
+    is no percentage of it (this printed 6e13 %), and report.json has JSON booleans."""
     limit = list(JointLoadParams().load_limit)
     limit[2] = 160.0  # N: the interlock (2x) still clears the follower load
     out = tmp_path / 'early'

@@ -1,6 +1,6 @@
-'''A joint load trial through the ROS graph (one process per node, the joint_load_controller
+"""A joint load trial through the ROS graph (one process per node, the joint_load_controller
 streaming the setpoints), against the same trial offline: the bag, the status topic, the
-report; in lockstep (the default) the graph's report is the offline one.'''
+report; in lockstep (the default) the graph's report is the offline one."""
 import json
 
 from hexabio_bringup import load_trials as lt
@@ -8,8 +8,8 @@ from hexabio_bringup.bag import read_series
 from hexabio_bringup.compare import report_differences
 from hexabio_control.joint_load import load_protocol_from_dict
 from hexabio_kinematics import default_rig
-from hexabio_sim.specimen import load_specimen
-from hexabio_sim.spine import default_spine_path
+from hexabio_sim.specimens import load_specimen
+from hexabio_sim.specimens.spine import default_spine_path
 
 DOC = {'kind': 'joint_load', 'name': 'flexion_graph', 'primary': 'ry', 'modes': {'ry': 'load'},
        'move_time': 0.5, 'preconditioning_cycles': 1,

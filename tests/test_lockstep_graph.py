@@ -9,8 +9,8 @@ nodes' pinocchio ones: a last-bit difference in the recorded poses).
 """
 import json
 import os
-import re
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -23,7 +23,7 @@ import pytest
 from hexabio_bringup import trial
 from hexabio_bringup.bag import read_bag, read_series
 from hexabio_bringup.compare import report_differences
-from hexabio_kinematics.nodes.common import TOPICS
+from hexabio_core.streams import TOPICS
 
 from helpers.processes import REPO
 
@@ -93,7 +93,8 @@ def test_active_and_dead_mass_preload_through_the_graph_equal_offline(tmp_path, 
         _same(offline[name], graph[name])
     s = read_series(tmp_path / 'graph' / 'decoupled-active' / 'bag',
                     [TOPICS['preload_solution']])
-    assert len(s[TOPICS['preload_solution']]['t']) == (graph[names[0]]['run']['steps'] - 1) // 4 + 1
+    steps = graph[names[0]]['run']['steps']
+    assert len(s[TOPICS['preload_solution']]['t']) == (steps - 1) // 4 + 1
 
 
 def _payloads(bag: Path) -> dict[str, list[bytes]]:

@@ -1,6 +1,6 @@
-'''Mocap I/O: C3D (ezc3d) and CSV marker tables round-trip in metres with gaps and events,
+"""Mocap I/O: C3D (ezc3d) and CSV marker tables round-trip in metres with gaps and events,
 mislabelled units and malformed files are refused naming the file, line, column or marker,
-and gap filling interpolates short interior gaps and refuses the others.'''
+and gap filling interpolates short interior gaps and refuses the others."""
 
 import re
 
@@ -8,16 +8,24 @@ import ezc3d
 import numpy as np
 import pytest
 
-from hexabio_kinematics.mocap import (fill_gaps, MarkerData, MocapError, read_c3d,
-                                      read_landmarks_csv, read_marker_csv, write_c3d,
-                                      write_landmarks_csv, write_marker_csv)
+from hexabio_biomech.mocap import (
+    fill_gaps,
+    MarkerData,
+    MocapError,
+    read_c3d,
+    read_landmarks_csv,
+    read_marker_csv,
+    write_c3d,
+    write_landmarks_csv,
+    write_marker_csv,
+)
 
 LABELS = ('RS', 'US', 'L4_sup', 'L5')
 EVENTS = (('cycle', 0.5), ('Foot Strike', 1.23), ('cycle', 1.5))
 
 
 def random_data(n_frames=200, rate=100.0, seed=0):
-    '''Random markers (m) within a lab volume, with gaps in three of them.'''
+    """Random markers (m) within a lab volume, with gaps in three of them."""
     rng = np.random.default_rng(seed)
     points = rng.uniform(-0.5, 0.5, (n_frames, len(LABELS), 3)) + [0.1, 0.2, 1.0]
     points[10:15, 1] = np.nan
@@ -27,7 +35,7 @@ def random_data(n_frames=200, rate=100.0, seed=0):
 
 
 def smooth_data(n_frames=300, rate=100.0):
-    '''Two markers on smooth 20 mm trajectories.'''
+    """Two markers on smooth 20 mm trajectories."""
     t = np.arange(n_frames) / rate
     a = np.stack([0.02 * np.sin(2 * np.pi * t), 0.02 * np.cos(3 * t), 0.5 + 0.01 * t], axis=1)
     return MarkerData(('A', 'B'), rate, np.stack([a, a + 0.1], axis=1))
@@ -51,7 +59,7 @@ def assert_same(got, want, tol):
 
 
 def raw_c3d(path, points, units, rate=100.0):
-    '''A C3D written with ezc3d directly: points (n_frames, n, 3) as stored; units None: none.'''
+    """A C3D written with ezc3d directly: points (n_frames, n, 3) as stored; units None: none."""
     c3d = ezc3d.c3d()
     c3d['parameters']['POINT']['RATE']['value'] = [rate]
     c3d['parameters']['POINT']['LABELS']['value'] = [f'M{j}' for j in range(points.shape[1])]
@@ -260,7 +268,7 @@ def test_marker_csv_units_checked(tmp_path):
 
 
 def _edit(lines, n, fn):
-    '''Apply fn to line n (1-based).'''
+    """Apply fn to line n (1-based)."""
     lines = list(lines)
     lines[n - 1] = fn(lines[n - 1])
     return lines

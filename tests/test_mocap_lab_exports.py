@@ -1,7 +1,7 @@
 """Motion capture as labs export it (issue #18, 7): subject-prefixed labels, gaps exported as
 (0, 0, 0), swapped and moved markers, a left arm, a unit slip by a power of ten, and gap
 filling that smooths noise instead of interpolating it. Each case is a lab-style file made
-from the synthetic wrist data (hexabio_sim.wrist_data) that the pipeline read wrongly and
+from the synthetic wrist data (hexabio_studies.wrist_data) that the pipeline read wrongly and
 silently before, and now reads right or refuses naming the file and markers."""
 from dataclasses import replace
 
@@ -9,12 +9,20 @@ import ezc3d
 import numpy as np
 import pytest
 
-from hexabio_bringup.wrist_trials import invivo_study, read_markers, study_main
-from hexabio_kinematics import anatomy
-from hexabio_kinematics.invivo import InVivoParams, trial_angles
-from hexabio_kinematics.mocap import fill_gaps, marker_noise, MarkerData, MocapError, \
-    read_c3d, read_marker_csv, write_c3d, write_marker_csv
-from hexabio_sim import wrist_data as wd
+from hexabio_biomech import anatomy
+from hexabio_biomech.invivo import InVivoParams, trial_angles
+from hexabio_biomech.mocap import (
+    fill_gaps,
+    marker_noise,
+    MarkerData,
+    MocapError,
+    read_c3d,
+    read_marker_csv,
+    write_c3d,
+    write_marker_csv,
+)
+from hexabio_studies import wrist_data as wd
+from hexabio_studies.wrist_trials import invivo_study, read_markers, study_main
 
 CLEAN = wd.SyntheticParams(sta=0.0, misplacement=0.0)  # noise 0.5 mm
 

@@ -1,5 +1,5 @@
-'''hexabio_msgs: every message crosses a real process boundary intact, its constants hold the
-documented values, and rosbags (which reads the recorded bags) hashes it as rclpy does.'''
+"""hexabio_msgs: every message crosses a real process boundary intact, its constants hold the
+documented values, and rosbags (which reads the recorded bags) hashes it as rclpy does."""
 
 import sys
 import time
@@ -7,7 +7,7 @@ import time
 import pytest
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosbags.typesys import get_typestore, get_types_from_msg, Stores
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
 from helpers.msg_samples import message_class, sample, to_plain
 from helpers.processes import HELPERS, REPO
@@ -53,7 +53,7 @@ def typestore(install_dir):
 
 
 def unchanged_fields(a, b, path=''):
-    '''Paths of the leaves where the plain messages a and b are equal.'''
+    """Paths of the leaves where the plain messages a and b are equal."""
     if isinstance(a, dict):
         return [p for key in a for p in unchanged_fields(a[key], b[key], f'{path}.{key}')]
     if isinstance(a, list):
@@ -111,16 +111,26 @@ def test_rosbags_type_hash_matches_rclpy(node, typestore, name):
 
 
 def test_the_cores_constants_are_the_messages():
-    """The mode and status codes the cores use (hexabio_control has no hexabio_sim
-    dependency, so each defines them) are the message constants."""
-    from hexabio_msgs.msg import LegCommands, LegStates, PreloadSolution
-    from hexabio_control import servo
+    """Each message constant the cores use has one mirror, named after its message
+    (hexabio_core.hardware for LegCommands, LegStates and Fault; joint_load's DOF_* for
+    LoadControlStatus; the optimiser's statuses for PreloadSolution), equal to it."""
+    from hexabio_msgs.msg import Fault, LegCommands, LegStates, LoadControlStatus, PreloadSolution
+
+    from hexabio_control import joint_load, servo
+    from hexabio_core import hardware
     from hexabio_preload import optimizer
-    from hexabio_sim import hardware
-    for name in ('MODE_HOLD', 'MODE_POSITION', 'MODE_VELOCITY', 'MODE_FORCE'):
-        assert getattr(servo, name) == getattr(hardware, name) == getattr(LegCommands, name)
-    for name in ('STATUS_OK', 'STATUS_HOLDING', 'STATUS_FAULT'):
-        assert getattr(hardware, name) == getattr(LegStates, name)
+
+    def constants(obj, prefix):
+        return {n: getattr(obj, n) for n in dir(obj) if n.startswith(prefix)}
+
+    assert constants(hardware, 'MODE_') == constants(LegCommands, 'MODE_')
+    assert constants(hardware, 'STATUS_') == constants(LegStates, 'STATUS_')
+    assert {**constants(Fault, 'FAULT_'), 'FAULT_NONE': 0} == constants(hardware, 'FAULT_')
+    assert {n[len('DOF_'):]: v for n, v in constants(joint_load, 'DOF_').items()} == {
+        n[len('MODE_'):]: v for n, v in constants(LoadControlStatus, 'MODE_').items()}
+    # servo uses the hardware's constants, not copies
+    assert all(getattr(servo, n) is getattr(hardware, n) for n in constants(hardware, 'MODE_')
+               if hasattr(servo, n))
     assert (optimizer.OK, optimizer.INFEASIBLE, optimizer.INVALID) == (
         PreloadSolution.STATUS_OK, PreloadSolution.STATUS_INFEASIBLE,
         PreloadSolution.STATUS_INVALID_INPUT)

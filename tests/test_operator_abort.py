@@ -13,7 +13,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 
 from hexabio_bringup.bag import read_bag
-from hexabio_kinematics.nodes.common import QOS_EVENTS, TOPICS
+from hexabio_core.nodes.common import QOS_EVENTS
+from hexabio_core.streams import TOPICS
 
 
 def test_an_operator_abort_holds_the_legs_and_ends_the_trial_with_its_report(

@@ -1,7 +1,7 @@
-'''Package metadata a lab's tools read: every import of a package's Python files is a declared
+"""Package metadata a lab's tools read: every import of a package's Python files is a declared
 dependency under the rosdep key rosdep resolves it by (and no declared one is unused), every key
 exists (rosdistro or tools/rosdep.yaml), the message package declares what its messages use,
-and the license is real and the same everywhere.'''
+and the license is real and the same everywhere."""
 
 import ast
 from collections import defaultdict
@@ -71,13 +71,13 @@ NOT_IMPORTED = {'python3-pytest'}  # the tests that need it live in tests/, not 
 
 
 def python_files(package):
-    '''The package's Python files (its modules, nodes, launch files), without setup.py.'''
+    """The package's Python files (its modules, nodes, launch files), without setup.py."""
     root = SRC / package
     return sorted(f for f in root.rglob('*.py') if f != root / 'setup.py')
 
 
 def imported_modules(path):
-    '''The top-level names of the absolute imports in one file.'''
+    """The top-level names of the absolute imports in one file."""
     tree = ast.parse(path.read_text(), str(path))
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -87,7 +87,7 @@ def imported_modules(path):
 
 
 def required_keys(package):
-    '''{rosdep key: files that import it} for one package; a module with no known key fails.'''
+    """{rosdep key: files that import it} for one package; a module with no known key fails."""
     keys = defaultdict(set)
     for path in python_files(package):
         for module in imported_modules(path):
@@ -110,7 +110,7 @@ def manifest(package):
 
 
 def run_keys(package):
-    '''The keys a package declares for run time (exec_depend and depend).'''
+    """The keys a package declares for run time (exec_depend and depend)."""
     return {d.name for d in manifest(package).exec_depends}
 
 
@@ -133,7 +133,7 @@ def test_no_declared_run_dependency_is_unused(package):
 
 
 def test_the_scan_sees_imports_inside_functions_and_submodules(tmp_path):
-    '''The parser behind the two tests above: lazy imports count, relative ones do not.'''
+    """The parser behind the two tests above: lazy imports count, relative ones do not."""
     path = tmp_path / 'x.py'
     path.write_text('import os.path\nfrom scipy.linalg import expm\nfrom . import sibling\n'
                     'def f():\n    import rosbags.highlevel\n    from osqp import OSQP\n')
@@ -155,8 +155,8 @@ def test_every_dependency_key_exists():
 
 
 def test_pip_keys_install_the_distributions_that_provide_the_modules():
-    '''Each -pip key installs the PyPI distribution the venv imports the module from, and that
-    distribution is one of tools/requirements.in's: a lab's rosdep installs what we test.'''
+    """Each -pip key installs the PyPI distribution the venv imports the module from, and that
+    distribution is one of tools/requirements.in's: a lab's rosdep installs what we test."""
     providers = importlib.metadata.packages_distributions()
     requirements = {re.split(r'[=<>~!\[ ]', line, maxsplit=1)[0].lower()
                     for line in (REPO / 'tools' / 'requirements.in').read_text().splitlines()
@@ -193,7 +193,7 @@ def test_message_package_declares_what_its_messages_use():
 
 
 def setup_license(package):
-    '''The license= keyword of the package's setup() call.'''
+    """The license= keyword of the package's setup() call."""
     tree = ast.parse((SRC / package / 'setup.py').read_text())
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
              and getattr(n.func, 'id', None) == 'setup']

@@ -8,8 +8,15 @@ import pytest
 
 import hexabio_kinematics as hk
 from hexabio_preload.dynamics import InverseDynamics, PayloadParams, PreloadModelError
-from hexabio_preload.optimizer import (INFEASIBLE, INVALID, OsqpPreload, PreloadOptimizer,
-                                       PreloadParams, PreloadProblem, solve_closed_form)
+from hexabio_preload.optimizer import (
+    INFEASIBLE,
+    INVALID,
+    OsqpPreload,
+    PreloadOptimizer,
+    PreloadParams,
+    PreloadProblem,
+    solve_closed_form,
+)
 
 # the thesis's load cases (ch. 3.5.2): 240 N x and y shear, 1500 N z, 60 N*m x and y
 # bending, 40 N*m z torsion, as wrenches of the specimen on the platform
@@ -69,10 +76,10 @@ def test_required_wrench_follows_newton_euler_in_motion(rig):
     accel = np.array([0.5, 0.1, -0.3, 2.0, 1.0, -1.5])
     w = model.required_wrench(T, twist, accel)
     # by hand at the COM: f = m a_c, tau_c = I_c alpha + w x I_c w
-    R, p = T[:3, :3], T[:3, 3]
+    R = T[:3, :3]
     I = model.inertia
     c = R @ I.lever
-    v, om, a, al = twist[:3], twist[3:], accel[:3], accel[3:]
+    om, a, al = twist[3:], accel[:3], accel[3:]
     a_c = a + np.cross(al, c) + np.cross(om, np.cross(om, c))
     Ic = R @ I.inertia @ R.T  # pinocchio keeps the rotational inertia at the COM
     f = I.mass * a_c
@@ -190,7 +197,7 @@ def test_the_compiled_step_matches_the_reference_model_and_solve(rig, model):
 
 
 def test_analysis_efficiency_and_load_cases(rig, model, tmp_path):
-    from hexabio_preload import analysis
+    from hexabio_studies import preload_analysis as analysis
     # the central redundant leg preloads the symmetric hexapod's legs equally at home
     assert analysis.efficiency(model, rig.T_home[None])[0] == pytest.approx(1.0)
     # the vectorised null vectors are the null space of each structure matrix

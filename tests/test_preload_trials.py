@@ -2,8 +2,8 @@
 import json
 import math
 
-from hexabio_bringup import preload_trials as pt
 from hexabio_bringup.report import AXES
+from hexabio_studies import preload_trials as pt
 
 
 def _report(errors, crossings, sim_time=10.0):

@@ -1,6 +1,6 @@
-'''Protocols: the shipped files load with the thesis's timings, waveforms and their rates are
+"""Protocols: the shipped files load with the thesis's timings, waveforms and their rates are
 right, the 1 kHz setpoint agrees with the batch sampler, analysed cycles are where the thesis
-analyses them, and malformed or unsafe files are refused naming the field.'''
+analyses them, and malformed or unsafe files are refused naming the field."""
 
 import copy
 import math
@@ -10,11 +10,22 @@ import numpy as np
 import pytest
 import yaml
 
-from hexabio_control.protocol import (
-    AXES, available_protocols, EVENT_CYCLE_START, EVENT_PHASE_END, EVENT_PHASE_START,
-    EVENT_TRIAL_END, EVENT_TRIAL_START, load_protocol, protocol_from_dict, protocol_path,
-    ProtocolError, ProtocolLimits)
 import hexabio_control.protocol as protocol_module
+from hexabio_control.protocol import (
+    available_protocols,
+    AXES,
+    EVENT_CYCLE_START,
+    EVENT_PHASE_END,
+    EVENT_PHASE_START,
+    EVENT_TRIAL_END,
+    EVENT_TRIAL_START,
+    load_protocol,
+    protocol_from_dict,
+    protocol_path,
+    ProtocolError,
+    ProtocolLimits,
+)
+
 from helpers.processes import REPO
 
 DEG = math.pi / 180

@@ -15,11 +15,11 @@ import warnings
 import numpy as np
 import pytest
 
-import hexabio_kinematics as hk
 from hexabio_bringup.bag import read_series
 from hexabio_bringup.report import cor_offsets, interpolate_command, wrap_angles
 from hexabio_control.servo import ServoParams
-from hexabio_kinematics.nodes.common import TOPICS
+from hexabio_core.streams import TOPICS
+import hexabio_kinematics as hk
 
 from helpers.processes import REPO, run
 

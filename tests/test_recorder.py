@@ -1,6 +1,6 @@
-'''The recorder node in a real process: every message of the recorded topics reaches the bag,
+"""The recorder node in a real process: every message of the recorded topics reaches the bag,
 in order, other topics stay out, the metadata lands in custom_data; bad parameters are
-refused by name.'''
+refused by name."""
 
 import json
 import signal
@@ -13,8 +13,14 @@ import numpy as np
 import pytest
 
 from hexabio_bringup.bag import read_bag, read_metadata
-from hexabio_bringup.recording import (check_output, DEFAULT_TOPICS_REGEX, parse_metadata,
-                                       RecorderConfigError, STATUS_TOPIC, topic_filter)
+from hexabio_bringup.recording import (
+    check_output,
+    DEFAULT_TOPICS_REGEX,
+    parse_metadata,
+    RecorderConfigError,
+    STATUS_TOPIC,
+    topic_filter,
+)
 
 N = 3000  # messages per topic, sent at ~1 kHz
 RECORDED = ['/hexabio/test/legs', '/hexabio/test/wrench']

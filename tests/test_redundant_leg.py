@@ -4,8 +4,8 @@ the shock absorber while the platform moves, without crossing the screw's backla
 import numpy as np
 import pytest
 
-import hexabio_kinematics as hk
 from hexabio_control.redundant_force import RedundantForceController, RedundantForceParams
+import hexabio_kinematics as hk
 from hexabio_sim.redundant_leg import RedundantLegModel
 
 
@@ -107,9 +107,9 @@ def test_the_simulated_rig_carries_the_redundant_leg(leg):
     """In SimRig: pulling the redundant leg in preloads the six legs (their forces rise by
     the null-space share), the 6-axis load cell does not see it, the leg's own load cell
     does, and a held rig holds it too."""
-    from hexabio_sim.hardware import LegCommand, MODE_POSITION
+    from hexabio_core.hardware import LegCommand, MODE_POSITION
     from hexabio_sim.sim_rig import SimRig
-    from hexabio_sim.specimen import load_specimen
+    from hexabio_sim.specimens import load_specimen
     rig = hk.default_rig()
     sim = SimRig(rig, specimen=load_specimen(rig))
     sim.configure()

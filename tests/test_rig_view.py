@@ -1,7 +1,7 @@
-'''The rig in 3-D (issue #15): rig_view's core draws the legs between the joints the rig's
+"""The rig in 3-D (issue #15): rig_view's core draws the legs between the joints the rig's
 inverse kinematics gives, colours them by force and by limit margin and refuses bad input by
 name; the rig_view node in a real graph puts base -> platform (the measured pose, its stamp)
-on /tf, the static frames on /tf_static and the rig's markers on hexabio/rig/markers.'''
+on /tf, the static frames on /tf_static and the rig's markers on hexabio/rig/markers."""
 
 import math
 import time
@@ -16,11 +16,20 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from hexabio_bringup.graph import default_specs, Graph
+from hexabio_core.streams import TOPICS
 from hexabio_kinematics import default_rig
 from hexabio_kinematics.kinematics import inverse_kinematics, workspace_check
-from hexabio_kinematics.nodes.common import TOPICS
-from hexabio_kinematics.rig_view import (ARROW, BACKLASH_RGBA, LIMIT_RGBA, LINE_STRIP,
-                                         RigState, RigView, SAFE_RGBA, ViewParams, ZERO_RGBA)
+from hexabio_kinematics.rig_view import (
+    ARROW,
+    BACKLASH_RGBA,
+    LIMIT_RGBA,
+    LINE_STRIP,
+    RigState,
+    RigView,
+    SAFE_RGBA,
+    ViewParams,
+    ZERO_RGBA,
+)
 from hexabio_kinematics.transforms import pose_from_xyzrpy
 
 GRAPH_TIMEOUT = 60.0  # s, discovery and the first messages on a loaded 2-core host
@@ -139,8 +148,8 @@ def test_leg_colour_follows_force_and_flags_the_backlash_band_and_the_limit(rig,
 
 
 def z_pose_with_stroke_margin(rig, margin):
-    '''The home pose lowered until the actuator legs are ``margin`` m above min stroke
-    (bisection on the inverse kinematics).'''
+    """The home pose lowered until the actuator legs are ``margin`` m above min stroke
+    (bisection on the inverse kinematics)."""
     lo, hi = 0.0, 0.2
     for _ in range(80):
         mid = 0.5 * (lo + hi)

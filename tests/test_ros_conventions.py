@@ -1,10 +1,10 @@
-'''ROS conventions a lab's own tools rely on (issue #18): /diagnostics with real levels and a
+"""ROS conventions a lab's own tools rely on (issue #18): /diagnostics with real levels and a
 hardware_id, read-only and ranged parameters over the parameter services, params files
 checked (unknown keys, wrong types: one line, non-zero exit), relative names (two rigs in
 two namespaces on one domain), the shipped config/ files and the launch description.
 
 The graph test runs real nodes in real processes; the rest needs no DDS or only a node's
-constructor.'''
+constructor."""
 
 import importlib.util
 import os
@@ -19,13 +19,19 @@ from geometry_msgs.msg import PoseStamped
 import pytest
 from rcl_interfaces.msg import ParameterType
 
+from hexabio_bringup.graph import (
+    executable_path,
+    Graph,
+    graph_arguments,
+    graph_specs,
+    NodeSpec,
+    ros_arg_value,
+)
+from hexabio_core.health import ALIVE, ERROR, Health, late_rule, OK, Rule, STALE, VALUE, WARN
+from hexabio_core.nodes.common import diagnostics_values, QOS_EVENTS, QOS_STREAM
+from hexabio_core.streams import NAMES, TOPICS
+
 from helpers.processes import REPO, run
-from hexabio_bringup.graph import (executable_path, Graph, graph_arguments, graph_specs,
-                                   NodeSpec, ros_arg_value)
-from hexabio_kinematics.health import (ALIVE, ERROR, Health, late_rule, OK, Rule, STALE,
-                                       VALUE, WARN)
-from hexabio_kinematics.nodes.common import (diagnostics_values, NAMES, QOS_EVENTS,
-                                             QOS_STREAM, TOPICS)
 
 EVERY_NODES = {'/rosout', '/parameter_events'}
 ABSOLUTE = {'/clock', '/diagnostics'}  # by ROS convention (rclpy's time source, diagnostics)
@@ -107,8 +113,8 @@ def test_each_node_ships_its_default_parameters_in_config(install_dir):
 
 # ---- the launch description --------------------------------------------------------------
 def _load_launch_file():
-    '''rig.launch.py with a stub of the launch API it uses (launch is not among the wheels):
-    the stub records what the file builds.'''
+    """rig.launch.py with a stub of the launch API it uses (launch is not among the wheels):
+    the stub records what the file builds."""
     stubs = {name: types.ModuleType(name) for name in (
         'launch', 'launch.actions', 'launch.substitutions', 'launch_ros', 'launch_ros.actions')}
 
@@ -152,7 +158,7 @@ def _load_launch_file():
 
 
 def _as_launched(node: dict) -> tuple:
-    '''What launch_ros runs for a Node: executable, namespace, remappings, parameters.'''
+    """What launch_ros runs for a Node: executable, namespace, remappings, parameters."""
     exe = executable_path(NodeSpec(node['package'], node['executable']))
     params = {k: ros_arg_value(v) for p in node['parameters'] for k, v in p.items()}
     ns = None if node['namespace'] == '/' else node['namespace']
@@ -160,7 +166,7 @@ def _as_launched(node: dict) -> tuple:
 
 
 def _as_run(command: list) -> tuple:
-    '''The same from a hexabio graph process's command line.'''
+    """The same from a hexabio graph process's command line."""
     ros = [str(c) for c in command[2:]]
     pairs = list(zip(ros[::2], ros[1::2]))
     ns = next((v.split(':=', 1)[1] for k, v in pairs if k == '-r' and v.startswith('__ns:=')),

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
+from hexabio_control.servo import CONTROLLERS, LegServo, pose_error, ServoParams
+from hexabio_core.hardware import MODE_FORCE, MODE_HOLD, MODE_VELOCITY
 import hexabio_kinematics as hk
-from hexabio_control.servo import (CONTROLLERS, LegServo, MODE_FORCE, MODE_HOLD,
-                                   MODE_VELOCITY, pose_error, ServoParams)
 
 
 @pytest.fixture(scope='module')

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-import hexabio_kinematics as hk
 from hexabio_control.servo import ServoParams
 from hexabio_control.servo_step import OscillationGuard, stale_state_limit
+import hexabio_kinematics as hk
 
 
 def test_stale_state_limit_is_half_the_delay_margin():
@@ -62,8 +62,9 @@ def test_oscillation_guard_leaves_a_lagging_or_steady_loop_alone(error):
 def test_an_operator_abort_holds_every_later_cycle_whatever_the_setpoint():
     """ServoStep.abort (leg_servo on a Fault FAULT_OPERATOR_ABORT): from the next cycle on the
     legs hold at their measured lengths, and no new setpoint lifts it."""
-    from hexabio_control.servo import LegServo, MODE_HOLD
+    from hexabio_control.servo import LegServo
     from hexabio_control.servo_step import ServoStep
+    from hexabio_core.hardware import MODE_HOLD
     from hexabio_kinematics.estimator import EstimatorParams, SensingFrameEstimator
     from hexabio_kinematics.kinematics import inverse_kinematics
 

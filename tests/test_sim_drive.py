@@ -3,12 +3,12 @@ import numpy as np
 import pytest
 import yaml
 
+from hexabio_core.hardware import LegCommand, MODE_FORCE, MODE_POSITION, MODE_VELOCITY, STATUS_OK
 import hexabio_kinematics as hk
-from hexabio_sim.hardware import (LegCommand, MODE_FORCE, MODE_POSITION, MODE_VELOCITY,
-                                  STATUS_OK)
 from hexabio_sim.params import default_sim_params_path, sim_params_from_dict
 from hexabio_sim.sim_rig import SimRig
-from hexabio_sim.specimen import load_specimen, no_specimen
+from hexabio_sim.specimens import load_specimen
+from hexabio_sim.specimens.base import no_specimen
 
 DT = 1e-3
 
@@ -124,8 +124,8 @@ def test_force_mode_with_stiction_stalls_within_the_coulomb_band(rig):
 def test_a_position_command_is_extrapolated_two_periods_at_most():
     """PVT: between commands the reference moves on at the commanded velocity, for
     PVT_HORIZON at most; a rig whose commands stop (or come late) does not run away."""
+    from hexabio_core.hardware import LegCommand, MODE_POSITION
     import hexabio_kinematics as hk
-    from hexabio_sim.hardware import LegCommand, MODE_POSITION
     from hexabio_sim.sim_rig import PVT_HORIZON, SimRig
     rig = hk.default_rig()
     sim = SimRig(rig)

@@ -8,10 +8,15 @@ import pytest
 import yaml
 
 import hexabio_kinematics as hk
-from hexabio_sim.params import (default_sim_params_path, load_sim_params, SimParamsError)
-from hexabio_sim.specimen import (default_specimen_path, displacement, LinearSpecimen,
-                                  load_specimen, pose_from_displacement, Specimen,
-                                  SpecimenError)
+from hexabio_sim.params import default_sim_params_path, load_sim_params, SimParamsError
+from hexabio_sim.specimens import default_specimen_path, load_specimen
+from hexabio_sim.specimens.base import (
+    displacement,
+    LinearSpecimen,
+    pose_from_displacement,
+    Specimen,
+    SpecimenError,
+)
 
 
 @pytest.fixture(scope='module')

@@ -6,15 +6,27 @@ import numpy as np
 import pytest
 import yaml
 
+from hexabio_core.hardware import (
+    LegCommand,
+    MODE_HOLD,
+    MODE_POSITION,
+    MODE_VELOCITY,
+    STATUS_FAULT,
+    STATUS_HOLDING,
+    STATUS_OK,
+)
 import hexabio_kinematics as hk
 from hexabio_kinematics.transforms import transform_wrench
-from hexabio_sim.hardware import (LegCommand, MODE_HOLD, MODE_POSITION, MODE_VELOCITY,
-                                  STATUS_FAULT, STATUS_HOLDING, STATUS_OK)
-from hexabio_sim.params import (default_sim_params_path, load_sim_params, sim_params_from_dict,
-                                SimParamsError, specimen_load_limits,
-                                with_specimen_load_limits)
+from hexabio_sim.params import (
+    default_sim_params_path,
+    load_sim_params,
+    sim_params_from_dict,
+    SimParamsError,
+    specimen_load_limits,
+    with_specimen_load_limits,
+)
 from hexabio_sim.sim_rig import SimRig, worst_load_axis
-from hexabio_sim.specimen import load_specimen
+from hexabio_sim.specimens import load_specimen
 
 DT = 1e-3
 LIMITS = [300.0, 300.0, 300.0, 20.0, 20.0, 20.0]  # N, N*m

@@ -9,7 +9,8 @@ import hexabio_kinematics as hk
 from hexabio_sim import physics as ph
 from hexabio_sim.params import default_sim_params_path, sim_params_from_dict
 from hexabio_sim.sim_rig import SimRig
-from hexabio_sim.specimen import load_specimen, no_specimen
+from hexabio_sim.specimens import load_specimen
+from hexabio_sim.specimens.base import no_specimen
 
 DT = 1e-3
 

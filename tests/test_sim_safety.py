@@ -5,13 +5,22 @@ import math
 import numpy as np
 import pytest
 
+from hexabio_core.hardware import (
+    LegCommand,
+    LegLimits,
+    MODE_FORCE,
+    MODE_HOLD,
+    MODE_POSITION,
+    MODE_VELOCITY,
+    STATUS_FAULT,
+    STATUS_HOLDING,
+    STATUS_OK,
+    validate_command,
+)
 import hexabio_kinematics as hk
-from hexabio_sim.hardware import (LegCommand, LegLimits, MODE_FORCE, MODE_HOLD, MODE_POSITION,
-                                  MODE_VELOCITY, STATUS_FAULT, STATUS_HOLDING, STATUS_OK,
-                                  validate_command)
 from hexabio_sim.params import load_sim_params, with_watchdog
 from hexabio_sim.sim_rig import PVT_HORIZON, SimRig
-from hexabio_sim.specimen import load_specimen
+from hexabio_sim.specimens import load_specimen
 
 DT = 1e-3
 LIMITS = LegLimits(max_velocity=0.2, max_force=9000.0)

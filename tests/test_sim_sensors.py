@@ -3,12 +3,12 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from hexabio_core.hardware import LegCommand, MODE_VELOCITY
 import hexabio_kinematics as hk
-from hexabio_sim.hardware import LegCommand, MODE_VELOCITY
 from hexabio_sim.params import load_sim_params
 from hexabio_sim.sensors import drive_force_estimate, LoadCell, quantise
 from hexabio_sim.sim_rig import SimRig
-from hexabio_sim.specimen import LinearSpecimen
+from hexabio_sim.specimens.base import LinearSpecimen
 
 DT = 1e-3
 

@@ -8,15 +8,16 @@ import numpy as np
 import pytest
 import yaml
 
-from helpers.processes import run
-from hexabio_bringup import spec
 from hexabio_kinematics import default_rig, default_rig_path, load_rig
 from hexabio_kinematics import workspace as ws
 from hexabio_kinematics.kinematics import leg_forces_from_wrench, workspace_check_batch
-from hexabio_kinematics.stiffness_report import compute
 from hexabio_kinematics.transforms import force_transform
 from hexabio_preload.capacity import LoadCapacity
 from hexabio_preload.dynamics import InverseDynamics, PayloadParams
+from hexabio_studies import spec
+from hexabio_studies.stiffness_report import compute
+
+from helpers.processes import run
 
 
 @pytest.fixture(scope='module')

@@ -1,4 +1,4 @@
-"""Random spinal units by class (hexabio_sim.spine_family, issue #19): each class's draws
+"""Random spinal units by class (hexabio_sim.specimens.spine_family, issue #19): each class's draws
 against the ranges its docstring states (ROM of the elastic element at the reference moment,
 neutral zones, the degenerated and stiff scalings, coupling, stiffening gain), reproducible
 per seed and per class, unknown classes refused, and a draw of each class under ideal load
@@ -11,10 +11,14 @@ import pytest
 import yaml
 
 import hexabio_kinematics as hk
-from hexabio_sim.specimen import specimen_from_dict
-from hexabio_sim.spine import AXES, default_spine_path, SpineSpecimen, SpineSpecimenSpec
-from hexabio_sim.spine_family import (CLASSES, class_specimens, random_class_spine,
-                                      TEST_SEED)
+from hexabio_sim.specimens import specimen_from_dict
+from hexabio_sim.specimens.spine import AXES, default_spine_path, SpineSpecimen, SpineSpecimenSpec
+from hexabio_sim.specimens.spine_family import (
+    class_specimens,
+    CLASSES,
+    random_class_spine,
+    TEST_SEED,
+)
 
 DEG = math.pi / 180
 RX, RY, RZ = 3, 4, 5

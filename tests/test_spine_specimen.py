@@ -1,4 +1,4 @@
-"""The nonlinear spinal-unit specimen (hexabio_sim.spine): its closed-form linearization
+"""The nonlinear spinal-unit specimen (hexabio_sim.specimens.spine): its closed-form linearization
 against central differences and against the module docstring's formulas, the elastic curve,
 ranges of motion under ideal load control against the literature values of the shipped
 file, coupling, hysteresis, rate dependence, compression stiffening, failure, reset, bad
@@ -10,15 +10,26 @@ import numpy as np
 import pytest
 import yaml
 
-import hexabio_kinematics as hk
 from hexabio_control.protocol import T_base_platform_setpoint
-from hexabio_sim.hardware import LegCommand, MODE_HOLD, MODE_POSITION, STATUS_HOLDING, STATUS_OK
+from hexabio_core.hardware import LegCommand, MODE_HOLD, MODE_POSITION, STATUS_HOLDING, STATUS_OK
+import hexabio_kinematics as hk
 from hexabio_sim.params import load_sim_params
 from hexabio_sim.sim_rig import SimRig
-from hexabio_sim.specimen import (displacement, load_specimen, pose_from_displacement,
-                                  Specimen, specimen_from_dict, SpecimenError)
-from hexabio_sim.spine import (AXES, coupling_matrix, default_spine_path, random_spine_dict,
-                               SpineSpecimen, SpineSpecimenSpec)
+from hexabio_sim.specimens import load_specimen, specimen_from_dict
+from hexabio_sim.specimens.base import (
+    displacement,
+    pose_from_displacement,
+    Specimen,
+    SpecimenError,
+)
+from hexabio_sim.specimens.spine import (
+    AXES,
+    coupling_matrix,
+    default_spine_path,
+    random_spine_dict,
+    SpineSpecimen,
+    SpineSpecimenSpec,
+)
 
 DEG = math.pi / 180
 RX, RY, RZ = 3, 4, 5

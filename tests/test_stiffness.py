@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import hexabio_kinematics as hk
-from hexabio_kinematics import stiffness_report
+from hexabio_studies import stiffness_report
 
 
 @pytest.fixture(scope='module')

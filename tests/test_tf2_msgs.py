@@ -1,6 +1,6 @@
-'''tf2_msgs, built in ros_ws from ros2/geometry2 jazzy's interface files: its type hashes are
+"""tf2_msgs, built in ros_ws from ros2/geometry2 jazzy's interface files: its type hashes are
 upstream Jazzy's (so a full ROS 2 Jazzy install on another machine reads our /tf), it is the
-only tf2_msgs on the path, and it imports.'''
+only tf2_msgs on the path, and it imports."""
 
 import json
 
@@ -29,7 +29,7 @@ UPSTREAM_JAZZY_HASHES = {
 
 
 def built_hash(interface):
-    '''The RIHS01 hash rosidl generated here for tf2_msgs/<interface>.'''
+    """The RIHS01 hash rosidl generated here for tf2_msgs/<interface>."""
     description = json.loads((SHARE / f'{interface}.json').read_text())
     hashes = {h['type_name']: h['hash_string'] for h in description['type_hashes']}
     return hashes[f'tf2_msgs/{interface}']

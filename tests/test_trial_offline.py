@@ -10,11 +10,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import hexabio_kinematics as hk
 from hexabio_bringup import trial
 from hexabio_bringup.bag import read_bag, read_metadata, typestore
 from hexabio_bringup.cdr import FixedLayout, LayoutError
 from hexabio_control.protocol import platform_setpoint, T_base_platform_setpoint
+import hexabio_kinematics as hk
 
 
 @pytest.fixture(scope='module')
@@ -141,7 +141,7 @@ def test_active_preload_keeps_the_ballscrews_off_their_backlash(tmp_path, rig):
     from hexabio_bringup.offline import OfflineConfig, run_offline
     from hexabio_control.protocol import protocol_from_dict
     from hexabio_sim.params import load_sim_params
-    from hexabio_sim.specimen import load_specimen
+    from hexabio_sim.specimens import load_specimen
     protocol = protocol_from_dict({
         'name': 'z_sine', 'start_pose': [0] * 6, 'move_time': 0.5,
         'preconditioning_cycles': 0,
@@ -166,12 +166,12 @@ def test_active_preload_lets_the_servo_run_at_a_higher_gain(tmp_path, rig):
     modes); with active preload no leg crosses its backlash and every axis tracks better
     than with the dead mass."""
     from hexabio_bringup.offline import OfflineConfig, run_offline
-    from hexabio_bringup.preload_trials import GAINS
     from hexabio_bringup.report import make_report
     from hexabio_control.protocol import protocol_from_dict
     from hexabio_control.servo import ServoParams
     from hexabio_sim.params import load_sim_params, with_dead_mass
-    from hexabio_sim.specimen import load_specimen
+    from hexabio_sim.specimens import load_specimen
+    from hexabio_studies.preload_trials import GAINS
     protocol = protocol_from_dict({
         'name': 'xz_sine', 'start_pose': [0] * 6, 'move_time': 0.5,
         'preconditioning_cycles': 1,

@@ -11,13 +11,20 @@ import json
 import pytest
 import yaml
 
-from helpers.processes import run
 from hexabio_bringup import load_trials as lt
-from hexabio_bringup import preload_trials as pt
 from hexabio_bringup.report import format_table
-from hexabio_bringup.validity import (exit_status, INVALID_MARK, LATE_FRACTION_LIMIT,
-                                      load_table_failures, load_trial_validity, mark,
-                                      trial_validity)
+from hexabio_bringup.validity import (
+    exit_status,
+    INVALID_MARK,
+    LATE_FRACTION_LIMIT,
+    load_table_failures,
+    load_trial_validity,
+    mark,
+    trial_validity,
+)
+from hexabio_studies import preload_trials as pt
+
+from helpers.processes import run
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 LEGS = '/hexabio/legs/state'

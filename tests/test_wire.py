@@ -1,4 +1,4 @@
-"""Raw CDR of the 1 kHz streams (hexabio_kinematics.nodes.wire) against rclpy's own
+"""Raw CDR of the 1 kHz streams (hexabio_core.nodes.wire) against rclpy's own
 serialization, both ways, for every stream type and frame_id lengths that exercise every
 alignment."""
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
+from hexabio_core.nodes import wire
 import hexabio_kinematics as hk
-from hexabio_kinematics.nodes import wire
 
 FRAMES = ['', 'b', 'ba', 'bas', 'base', 'load_cell', 'specimen_cor', 'abcdefgh']
 TYPES = [PoseStamped, TwistStamped, WrenchStamped, LegStates, LegCommands]

@@ -1,5 +1,5 @@
-'''The workspace: every package is built, every console script starts, and the pure cores
-import no rclpy.'''
+"""The workspace: every package is built, every console script starts, and the pure cores
+import no rclpy."""
 
 from concurrent.futures import ThreadPoolExecutor
 import importlib.metadata
@@ -20,7 +20,7 @@ CORE_PACKAGES = ['hexabio_control', 'hexabio_kinematics', 'hexabio_preload', 'he
 
 
 def console_scripts(package):
-    '''Names of the console scripts declared by the installed distribution of package.'''
+    """Names of the console scripts declared by the installed distribution of package."""
     site_packages = INSTALL / package / SITE_PACKAGES
     return sorted(entry_point.name
                   for dist in importlib.metadata.distributions(path=[str(site_packages)])
@@ -29,7 +29,7 @@ def console_scripts(package):
 
 
 def core_modules(package):
-    '''Dotted names of the package's modules, node files left out.'''
+    """Dotted names of the package's modules, node files left out."""
     for path in sorted((SRC / package / package).rglob('*.py')):
         parts = path.relative_to(SRC / package).with_suffix('').parts
         if path.name.endswith('_node.py') or 'nodes' in parts[1:-1] or parts[-1] == '__main__':

@@ -1,16 +1,24 @@
-'''In-vivo wrist pipeline: known angles -> synthetic markers -> C3D / CSV files -> pipeline ->
-angles (issue #6 sec. 5), cycles, the subject average and the helical-axis wander.'''
+"""In-vivo wrist pipeline: known angles -> synthetic markers -> C3D / CSV files -> pipeline ->
+angles (issue #6 sec. 5), cycles, the subject average and the helical-axis wander."""
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from hexabio_bringup.wrist_trials import helical_wander, invivo_study, read_markers
-from hexabio_kinematics import anatomy
-from hexabio_kinematics.invivo import average_subjects, cycle_starts, InVivoParams, \
-    marker_frames, normalise_cycles, prepare_markers, subject_cycles, trial_angles
-from hexabio_kinematics.mocap import MocapError, write_c3d, write_marker_csv
-from hexabio_sim import wrist_data as wd
+from hexabio_biomech import anatomy
+from hexabio_biomech.invivo import (
+    average_subjects,
+    cycle_starts,
+    InVivoParams,
+    marker_frames,
+    normalise_cycles,
+    prepare_markers,
+    subject_cycles,
+    trial_angles,
+)
+from hexabio_biomech.mocap import MocapError, write_c3d, write_marker_csv
+from hexabio_studies import wrist_data as wd
+from hexabio_studies.wrist_trials import helical_wander, invivo_study, read_markers
 
 # marker noise as the issue asks; placement error and skin artefact are not recoverable by
 # any pipeline (they change what the markers say the bones do), so they are off here
@@ -41,8 +49,8 @@ def test_angles_round_trip_through_files_within_half_a_degree(tmp_path, fmt):
 
 
 def test_marker_artefacts_are_what_limits_the_in_vivo_accuracy():
-    '''With placement error and skin artefact on (the generator's defaults) the same
-    pipeline is off by about a degree: measured here so the README figure stays true.'''
+    """With placement error and skin artefact on (the generator's defaults) the same
+    pipeline is off by about a degree: measured here so the README figure stays true."""
     _, clean = _subject(4)
     _, dirty = _subject(4, wd.SyntheticParams())
     e_clean = np.degrees(trial_angles(clean['trials'][0], clean['static']) - clean['angles'][0])
@@ -123,8 +131,8 @@ def test_left_arm_gives_the_right_arm_angles():
 
 
 def test_helical_axes_detect_a_wandering_centre():
-    '''The thesis assumed a fixed wrist COR. With the RUD axis offset from the FE axis the
-    finite helical axes of hammering wander; with intersecting axes they do not.'''
+    """The thesis assumed a fixed wrist COR. With the RUD axis offset from the FE axis the
+    finite helical axes of hammering wander; with intersecting axes they do not."""
     results = {}
     for offset in (0.0, 6e-3):
         p = replace(CLEAN, noise=0.0, rud_axis_offset=offset)

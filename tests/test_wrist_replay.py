@@ -1,7 +1,7 @@
-'''Wrist motion reproduction (hexabio_control.wrist_replay): registration of synthetic
-cadavers (hexabio_sim.wrist_data files) against the generator's truth and its refusals,
+"""Wrist motion reproduction (hexabio_control.wrist_replay): registration of synthetic
+cadavers (hexabio_studies.wrist_data files) against the generator's truth and its refusals,
 platform poses and protocol offsets of a registration, the assembled robot inputs (thesis
-Fig 5.2), and the 'table' waveform (hexabio_control.protocol.Table) that carries them.'''
+Fig 5.2), and the 'table' waveform (hexabio_control.protocol.Table) that carries them."""
 
 import copy
 from dataclasses import replace
@@ -13,21 +13,29 @@ import pytest
 from scipy.spatial.transform import Rotation
 import yaml
 
-from hexabio_control.protocol import ProtocolError, protocol_from_dict
-from hexabio_control.wrist_replay import (assemble, cluster_names, protocol_dict, pure_motion,
-                                          register, RegistrationError, WristCommand)
-from hexabio_kinematics import anatomy, default_rig, rig_from_dict
+from hexabio_biomech import anatomy
+from hexabio_biomech.mocap import MocapError, read_c3d, read_landmarks_csv
+from hexabio_control.protocol import protocol_from_dict, ProtocolError
+from hexabio_control.wrist_replay import (
+    assemble,
+    cluster_names,
+    protocol_dict,
+    pure_motion,
+    register,
+    RegistrationError,
+    WristCommand,
+)
+from hexabio_kinematics import default_rig, rig_from_dict
 from hexabio_kinematics.kinematics import workspace_check_batch
-from hexabio_kinematics.mocap import MocapError, read_c3d, read_landmarks_csv
 from hexabio_kinematics.transforms import pose_from_xyzrpy, xyzrpy_from_pose
-from hexabio_sim import wrist_data
+from hexabio_studies import wrist_data
 
 DEG = math.pi / 180
 SPECIMENS = ('specimen_01', 'specimen_02')
 
 
 def angle_between(A, B):
-    '''deg between the rotations of two poses (or rotation matrices).'''
+    """deg between the rotations of two poses (or rotation matrices)."""
     A, B = np.asarray(A)[..., :3, :3], np.asarray(B)[..., :3, :3]
     return np.degrees(np.linalg.norm(Rotation.from_matrix(
         np.swapaxes(A, -1, -2) @ B).as_rotvec(), axis=-1))
@@ -46,7 +54,7 @@ def rig():
 
 @pytest.fixture(scope='module')
 def lab(rig, tmp_path_factory):
-    '''Two cadavers written by wrist_data and read back as a lab reads them.'''
+    """Two cadavers written by wrist_data and read back as a lab reads them."""
     root = tmp_path_factory.mktemp('wrist')
     wrist_data.write_cadavers(root, rig, n_specimens=2, seed=7)
     base, frame_b = read_landmarks_csv(root / 'rig' / 'rig_markers_base.csv')
@@ -81,8 +89,8 @@ def reg(lab):
 
 @pytest.fixture(scope='module')
 def trial_rig(reg, rig):
-    '''The rig of a wrist trial: home at the static capture's platform pose, its COR at the
-    registered wrist centre.'''
+    """The rig of a wrist trial: home at the static capture's platform pose, its COR at the
+    registered wrist centre."""
     doc = yaml.safe_load(Path(rig.source).read_text())
     doc['home_pose'] = [float(v) for v in xyzrpy_from_pose(reg.T_base_platform_static)]
     return reg.rig(rig_from_dict(doc, 'trial rig'))

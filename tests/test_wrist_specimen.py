@@ -1,4 +1,4 @@
-"""The cadaver wrist specimen (hexabio_sim.wrist): its closed-form linearization against
+"""The cadaver wrist specimen (hexabio_sim.specimens.wrist): its closed-form linearization against
 central differences, the wrench against the module docstring's equations (built here with
 scipy), restoring moments, the fitted ranges of motion (per angle and as the equilibrium
 under a pure 2 N*m moment), the offset joint centre, carpal kinematics, bad files naming the
@@ -8,18 +8,30 @@ import math
 
 import numpy as np
 import pytest
-import yaml
 from scipy.spatial.transform import Rotation
+import yaml
 
-import hexabio_kinematics as hk
 from hexabio_control.protocol import T_base_platform_setpoint
-from hexabio_sim.hardware import LegCommand, MODE_HOLD, MODE_POSITION, STATUS_HOLDING, STATUS_OK
+from hexabio_core.hardware import LegCommand, MODE_HOLD, MODE_POSITION, STATUS_HOLDING, STATUS_OK
+import hexabio_kinematics as hk
 from hexabio_sim.params import load_sim_params
 from hexabio_sim.sim_rig import SimRig
-from hexabio_sim.specimen import (displacement, load_specimen, pose_from_displacement,
-                                  Specimen, specimen_from_dict, SpecimenError)
-from hexabio_sim.wrist import (ANGLES, BONES, carpal_angles, default_wrist_path,
-                               random_wrist_dict, WristSpecimen, WristSpecimenSpec)
+from hexabio_sim.specimens import load_specimen, specimen_from_dict
+from hexabio_sim.specimens.base import (
+    displacement,
+    pose_from_displacement,
+    Specimen,
+    SpecimenError,
+)
+from hexabio_sim.specimens.wrist import (
+    ANGLES,
+    BONES,
+    carpal_angles,
+    default_wrist_path,
+    random_wrist_dict,
+    WristSpecimen,
+    WristSpecimenSpec,
+)
 
 DEG = math.pi / 180
 # targets of the fit at +-2 N*m (the shipped file's comments: Crisco et al. 2011), deg,

@@ -1,18 +1,19 @@
-'''The wrist study end to end (issue #6): the synthetic data set written by
+"""The wrist study end to end (issue #6): the synthetic data set written by
 ``hexabio wrist-data``, ``hexabio wrist-study`` offline in its own process (registration,
 replay on the simulated rig, in-vitro capture as C3D, Table 5.2, loads, carpal ratios,
-figures), and one replay through the ROS graph.'''
+figures), and one replay through the ROS graph."""
 import json
 
 import numpy as np
 import pytest
 
-from helpers.processes import run
-from hexabio_bringup import wrist_trials as wt
+from hexabio_biomech.mocap import read_c3d
 from hexabio_bringup.compare import report_differences, RUN_KEYS
 from hexabio_kinematics import default_rig
-from hexabio_kinematics.mocap import read_c3d
-from hexabio_sim import wrist_data as wd
+from hexabio_studies import wrist_data as wd
+from hexabio_studies import wrist_trials as wt
+
+from helpers.processes import run
 
 
 @pytest.fixture(scope='module')
@@ -75,9 +76,9 @@ def test_study_refuses_bad_options(data_set, tmp_path):
 
 
 def test_graph_replay(install_dir, data_set, tmp_path):
-    '''One hammering repetition through the lockstep ROS graph (one process per node) and
+    """One hammering repetition through the lockstep ROS graph (one process per node) and
     offline: the same trial report and the same wrist results (the in-vitro capture is
-    seeded alike), and within the Table 5.2 target.'''
+    seeded alike), and within the Table 5.2 target."""
     rig = default_rig()
     cad = wt.load_cadaver(data_set, 'specimen_02', rig)
     avg = wt.invivo_study(data_set)['average']
@@ -129,11 +130,12 @@ def test_registration_locates_the_cadaver(data_set):
 
 
 def test_landmarks_digitised_in_the_lab_frame(data_set, tmp_path):
-    '''Landmarks taken with a pointer during the static capture (frame 'lab', no CT): the
-    static capture's markers are then the clusters' reference.'''
+    """Landmarks taken with a pointer during the static capture (frame 'lab', no CT): the
+    static capture's markers are then the clusters' reference."""
     import shutil
-    from hexabio_kinematics import anatomy
-    from hexabio_kinematics.mocap import write_landmarks_csv
+
+    from hexabio_biomech import anatomy
+    from hexabio_biomech.mocap import write_landmarks_csv
     root = tmp_path / 'data'
     shutil.copytree(data_set / 'rig', root / 'rig')
     shutil.copytree(data_set / 'cadaver' / 'specimen_01', root / 'cadaver' / 'specimen_01')

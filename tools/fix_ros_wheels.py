@@ -1,4 +1,4 @@
-'''Point the ROS wheels' exported CMake files at this interpreter's include directories.
+"""Point the ROS wheels' exported CMake files at this interpreter's include directories.
 
 The ros-* wheels are built in a manylinux container, and their exported CMake files
 (share/*/cmake/*__rosidl_generator_pyExport.cmake) keep that container's Python and numpy
@@ -6,7 +6,7 @@ include directories. CMake rejects an imported target whose include directory do
 so every message package build fails until they name this environment's own directories.
 
 Run it with the venv's python after every (re)install of the wheels. It is idempotent.
-'''
+"""
 
 import glob
 import os

@@ -1,4 +1,4 @@
-'''Print the lock file (pip freeze format) of the running venv.
+"""Print the lock file (pip freeze format) of the running venv.
 
 Regenerate the lock: fresh venv, pip install -r tools/requirements.in, then
 python tools/freeze_lock.py > tools/requirements.lock.
@@ -7,7 +7,7 @@ Plain ``pip freeze`` is not installable here: the ros-* wheels carry the .egg-in
 the packages they bundle (rclpy, std_msgs, rosidl_adapter, ...), pip freeze lists those as
 distributions, and PyPI has no distributions of those names. Only what an installer put in
 the venv (its metadata has an INSTALLER file) is kept.
-'''
+"""
 
 import importlib.metadata
 import re

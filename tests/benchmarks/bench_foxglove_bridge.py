@@ -158,7 +158,7 @@ def _diag(report: dict, node: str, key: str):
 
 
 def _late(report: dict):
-    '''The rig's sample periods over 1.5 x nominal, from the report's timing figures.'''
+    """The rig's sample periods over 1.5 x nominal, from the report's timing figures."""
     period = report.get('timing', {}).get('/hexabio/legs/state', {}).get('stamp_period', {})
     return period.get('late_count'), period.get('late_fraction')
 

@@ -32,8 +32,9 @@ def main() -> None:
     from hexabio_control.joint_load import JointLoadController, load_load_protocol
     from hexabio_control.protocol import platform_setpoint
     from hexabio_kinematics import default_rig
-    from hexabio_sim.specimen import load_specimen, pose_from_displacement
-    from hexabio_sim.spine import default_spine_path
+    from hexabio_sim.specimens import load_specimen
+    from hexabio_sim.specimens.base import pose_from_displacement
+    from hexabio_sim.specimens.spine import default_spine_path
 
     rig = default_rig()
     lp = load_load_protocol('flexion_ry_7p5Nm')

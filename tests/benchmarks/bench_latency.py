@@ -52,12 +52,17 @@ def floor(seconds: float) -> dict[str, float]:
 
 
 def graph(mode: str, seconds: float, controller: str) -> dict[str, float]:
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
 
     from hexabio_bringup.graph import default_specs, Graph
-    from hexabio_kinematics.nodes.common import (BackgroundSpin, diagnostics_values,
-                                                 make_executor, QOS_EVENTS, TOPICS)
+    from hexabio_core.nodes.common import (
+        BackgroundSpin,
+        diagnostics_values,
+        make_executor,
+        QOS_EVENTS,
+    )
+    from hexabio_core.streams import TOPICS
 
     specs = default_specs(controller=controller, clock='realtime')
     last: dict[str, dict[str, str]] = {}

@@ -27,14 +27,14 @@ COMPONENTS = ('read', 'estimator', 'protocol', 'set_setpoint', 'servo_update', '
 
 def run(cycles: int, t0: float, controller: str, protocol: str) -> dict[str, np.ndarray]:
     """Time `cycles` cycles from trial time t0, s; returns ns per cycle per component."""
-    import hexabio_kinematics as hk
     from hexabio_control.protocol import load_protocol, platform_setpoint, protocol_path
     from hexabio_control.servo import LegServo, ServoParams
+    from hexabio_core.hardware import LegCommand
+    import hexabio_kinematics as hk
     from hexabio_kinematics.estimator import SensingFrameEstimator
-    from hexabio_sim.hardware import LegCommand
     from hexabio_sim.params import load_sim_params
     from hexabio_sim.sim_rig import SimRig
-    from hexabio_sim.specimen import load_specimen
+    from hexabio_sim.specimens import load_specimen
 
     rig = hk.default_rig()
     sim = SimRig(rig, load_sim_params(), load_specimen(rig))

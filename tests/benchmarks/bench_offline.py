@@ -55,7 +55,8 @@ def _timed(owner, name: str, acc: dict[str, float], part: str, stack: list[str])
 
 
 def _instrument() -> dict[str, float]:
-    from hexabio_bringup import bag as bag_mod, cdr, offline
+    from hexabio_bringup import bag as bag_mod
+    from hexabio_bringup import cdr, offline
 
     acc = dict.fromkeys(PARTS, 0.0)
     stack: list[str] = []
@@ -80,12 +81,12 @@ def _message_count(bag: Path) -> int:
 
 def run(protocol_name: str, out: Path, controller: str = 'decoupled') -> dict[str, float]:
     """One offline trial into out/bag; returns its figures (s, counts)."""
-    import hexabio_kinematics as hk
     from hexabio_bringup.offline import OfflineConfig, run_offline
     from hexabio_control.protocol import load_protocol, protocol_path
     from hexabio_control.servo import ServoParams
+    import hexabio_kinematics as hk
     from hexabio_sim.params import load_sim_params
-    from hexabio_sim.specimen import load_specimen
+    from hexabio_sim.specimens import load_specimen
 
     rig = hk.default_rig()
     protocol = load_protocol(protocol_path(protocol_name))
@@ -109,7 +110,7 @@ def _warm_up() -> None:
     from hexabio_kinematics.estimator import SensingFrameEstimator
     from hexabio_sim.params import load_sim_params
     from hexabio_sim.sim_rig import SimRig
-    from hexabio_sim.specimen import load_specimen
+    from hexabio_sim.specimens import load_specimen
 
     rig = hk.default_rig()
     sim = SimRig(rig, load_sim_params(), load_specimen(rig))

@@ -33,12 +33,12 @@ def table35_stream(rig, seconds: float | None, seed: int = 1):
     """Per protocol: (poses (n, 4, 4), twists (n, 6), accels (n, 6), external wrenches
     (n, 6)) of the 250 Hz solves, the accelerations from every 1 kHz twist."""
     from hexabio_control.protocol import load_protocol, protocol_path, SetpointStream
-    from hexabio_kinematics.lockstep import PRELOAD_SOLUTION, StepClock
+    from hexabio_core.lockstep import PRELOAD_SOLUTION, StepClock
     from hexabio_preload.dynamics import platform_wrench_from_load_cell
     from hexabio_preload.optimizer import PreloadStep
     from hexabio_sim.params import load_sim_params
     from hexabio_sim.sensors import LoadCell
-    from hexabio_sim.specimen import load_specimen
+    from hexabio_sim.specimens import load_specimen
 
     clock = StepClock()
     specimen = load_specimen(rig)

@@ -23,12 +23,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--calls', type=int, default=20000)
     args = ap.parse_args()
+    from hexabio_core.hardware import LegCommand, MODE_POSITION
     import hexabio_kinematics as hk
-    from hexabio_sim.hardware import LegCommand, MODE_POSITION
     from hexabio_sim.params import load_sim_params
     from hexabio_sim.sim_rig import SimRig
-    from hexabio_sim.specimen import load_specimen, pose_from_displacement, Specimen
-    from hexabio_sim.wrist import default_wrist_path
+    from hexabio_sim.specimens import load_specimen
+    from hexabio_sim.specimens.base import pose_from_displacement, Specimen
+    from hexabio_sim.specimens.wrist import default_wrist_path
 
     rig = hk.default_rig()
     s = load_specimen(rig, default_wrist_path())

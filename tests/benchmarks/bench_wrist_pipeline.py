@@ -32,12 +32,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--repeat', type=int, default=20)
     args = ap.parse_args()
-    from hexabio_kinematics import anatomy
-    from hexabio_kinematics.invivo import cycle_starts, marker_frames, normalise_cycles, \
-        prepare_markers, trial_angles
-    from hexabio_kinematics.mocap import read_c3d, read_marker_csv, write_c3d, \
-        write_marker_csv
-    from hexabio_sim import wrist_data as wd
+    from hexabio_biomech import anatomy
+    from hexabio_biomech.invivo import (
+        cycle_starts,
+        marker_frames,
+        normalise_cycles,
+        prepare_markers,
+        trial_angles,
+    )
+    from hexabio_biomech.mocap import read_c3d, read_marker_csv, write_c3d, write_marker_csv
+    from hexabio_studies import wrist_data as wd
 
     rng = np.random.default_rng(1)
     subject = wd.random_subject(rng, 's')

@@ -1,1 +1,1 @@
-'''Code shared by the tests and the helper processes they start.'''
+"""Code shared by the tests and the helper processes they start."""

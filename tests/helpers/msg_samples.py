@@ -1,4 +1,4 @@
-'''Fully populated messages: a distinct, non-default value in every field, nested ones too.'''
+"""Fully populated messages: a distinct, non-default value in every field, nested ones too."""
 
 import array
 import importlib
@@ -8,13 +8,13 @@ from rosidl_parser import definition
 
 
 def message_class(type_name):
-    '''The generated class of a type name such as 'hexabio_msgs/msg/Fault'.'''
+    """The generated class of a type name such as 'hexabio_msgs/msg/Fault'."""
     package, interface, name = type_name.split('/')
     return getattr(importlib.import_module(f'{package}.{interface}'), name)
 
 
 def sample(cls, seed=1):
-    '''An instance of the message class cls with every field set to a non-default value.'''
+    """An instance of the message class cls with every field set to a non-default value."""
     message = cls()
     fields = zip(cls.get_fields_and_field_types(), cls.SLOT_TYPES)
     for index, (field, slot) in enumerate(fields):
@@ -51,7 +51,7 @@ def _basic_value(typename, seed):
 
 
 def to_plain(value):
-    '''A message as nested dicts and lists of Python scalars, for comparisons.'''
+    """A message as nested dicts and lists of Python scalars, for comparisons."""
     if hasattr(value, 'get_fields_and_field_types'):
         return {field: to_plain(getattr(value, field))
                 for field in value.get_fields_and_field_types()}

@@ -1,18 +1,17 @@
-'''Publish a fully populated message until stopped: publish_sample.py TYPE TOPIC.
+"""Publish a fully populated message until stopped: publish_sample.py TYPE TOPIC.
 
 TYPE is a type name such as hexabio_msgs/msg/Fault. The message (see msg_samples.sample) goes
 out with reliable QoS every 50 ms while a subscriber is matched; the process ends by itself
 after LIFETIME seconds so that a forgotten one does not linger.
-'''
+"""
 
 import sys
 import time
 
+from msg_samples import message_class, sample
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-
-from msg_samples import message_class, sample
 
 LIFETIME = 60.0  # s
 PERIOD = 0.05  # s

@@ -1,5 +1,5 @@
-'''Elementary rotations (3, 3) about x, y and z by a rad, built by hand: the independent
-references the anatomy and JCS tests build their poses with.'''
+"""Elementary rotations (3, 3) about x, y and z by a rad, built by hand: the independent
+references the anatomy and JCS tests build their poses with."""
 import math
 
 import numpy as np

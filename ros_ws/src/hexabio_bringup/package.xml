@@ -8,6 +8,7 @@
   <!-- Apache-2.0, as the ROS 2 core: permissive, with a patent grant (see LICENSE) -->
   <license>Apache-2.0</license>
 
+  <exec_depend>hexabio_core</exec_depend>
   <exec_depend>hexabio_control</exec_depend>
   <exec_depend>hexabio_kinematics</exec_depend>
   <exec_depend>hexabio_msgs</exec_depend>

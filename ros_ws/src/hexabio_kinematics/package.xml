@@ -8,25 +8,22 @@
   <!-- Apache-2.0, as the ROS 2 core: permissive, with a patent grant (see LICENSE) -->
   <license>Apache-2.0</license>
 
+  <exec_depend>hexabio_core</exec_depend>
   <exec_depend>hexabio_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
 
   <exec_depend>pinocchio</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend version_gte="2.0">python3-pydantic</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- pip keys: rosdep/python.yaml, or tools/rosdep.yaml where rosdistro has none -->
-  <exec_depend>python3-ezc3d-pip</exec_depend>
   <exec_depend>python3-filterpy-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

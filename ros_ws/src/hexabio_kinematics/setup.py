@@ -24,7 +24,6 @@ setup(
         'console_scripts': [
             'sensing_frame_estimator = hexabio_kinematics.nodes.sensing_frame_estimator_node:main',
             'rig_view = hexabio_kinematics.nodes.rig_view_node:main',
-            'stiffness_report = hexabio_kinematics.stiffness_report:main',
             'kinematics_bench = hexabio_kinematics.bench:main',
         ],
     },

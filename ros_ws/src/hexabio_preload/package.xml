@@ -8,6 +8,7 @@
   <!-- Apache-2.0, as the ROS 2 core: permissive, with a patent grant (see LICENSE) -->
   <license>Apache-2.0</license>
 
+  <exec_depend>hexabio_core</exec_depend>
   <exec_depend>hexabio_kinematics</exec_depend>
   <exec_depend>hexabio_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -15,7 +16,6 @@
 
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>proxsuite</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

@@ -8,6 +8,8 @@
   <!-- Apache-2.0, as the ROS 2 core: permissive, with a patent grant (see LICENSE) -->
   <license>Apache-2.0</license>
 
+  <exec_depend>hexabio_biomech</exec_depend>
+  <exec_depend>hexabio_core</exec_depend>
   <exec_depend>hexabio_kinematics</exec_depend>
   <exec_depend>hexabio_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -20,7 +22,6 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend version_gte="2.0">python3-pydantic</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

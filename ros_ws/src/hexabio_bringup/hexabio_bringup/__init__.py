@@ -1,1 +1,1 @@
-'''Command line, graph launcher and trial tools of the hexabio rig.'''
+"""Command line, graph launcher and trial tools of the hexabio rig."""

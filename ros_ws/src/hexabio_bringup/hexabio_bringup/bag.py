@@ -1,4 +1,4 @@
-'''Trial bags: rosbag2 (version 9, MCAP storage) written and read with rosbags, no rclpy.
+"""Trial bags: rosbag2 (version 9, MCAP storage) written and read with rosbags, no rclpy.
 
 A bag is a directory holding ``<name>.mcap`` and ``metadata.yaml``; rosbag2 (``ros2 bag``),
 the ``mcap`` package and rosbags all read it. A long recording may be split into files
@@ -11,7 +11,7 @@ A crash-safe bag (``BagWriter(chunk_duration=...)``, the recorder's) closes a ch
 ``chunk_duration`` s of log time and hands it to the OS at once, and writes its custom_data
 up front: a writer killed mid-recording leaves an MCAP without summary or metadata.yaml
 whose complete chunks ``bag_recovery.recover_bag`` (``hexabio bag recover``) makes a bag of.
-'''
+"""
 from __future__ import annotations
 
 from functools import lru_cache
@@ -25,31 +25,23 @@ from typing import Any, Iterable
 import zlib
 
 import numpy as np
-from rosbags.interfaces import (MessageDefinitionFormat, Qos, QosDurability, QosHistory,
-                                QosLiveliness, QosReliability, QosTime)
+from rosbags.interfaces import (
+    MessageDefinitionFormat,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import CompressionMode, Reader, StoragePlugin, Writer
-from rosbags.typesys import get_typestore, get_types_from_msg, Stores
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from ruamel.yaml import YAML
 from scipy.spatial.transform import Rotation
 
+from hexabio_core.streams import TOPICS
+
 MSG_PACKAGE = 'hexabio_msgs'
-NS = '/hexabio'
-# The graph's recorded streams (docs/architecture.md) and their types.
-TOPICS = {
-    f'{NS}/legs/state': 'hexabio_msgs/msg/LegStates',
-    f'{NS}/legs/command': 'hexabio_msgs/msg/LegCommands',
-    f'{NS}/load_cell/wrench': 'geometry_msgs/msg/WrenchStamped',
-    f'{NS}/platform/pose': 'geometry_msgs/msg/PoseStamped',
-    f'{NS}/platform/twist': 'geometry_msgs/msg/TwistStamped',
-    f'{NS}/specimen/pose': 'geometry_msgs/msg/PoseStamped',
-    f'{NS}/specimen/wrench': 'geometry_msgs/msg/WrenchStamped',
-    f'{NS}/setpoint/pose': 'geometry_msgs/msg/PoseStamped',
-    f'{NS}/sim/specimen_pose_true': 'geometry_msgs/msg/PoseStamped',
-    f'{NS}/sim/specimen_wrench_true': 'geometry_msgs/msg/WrenchStamped',
-    f'{NS}/load_control/status': 'hexabio_msgs/msg/LoadControlStatus',
-    f'{NS}/trial/events': 'hexabio_msgs/msg/TrialEvent',
-    f'{NS}/faults': 'hexabio_msgs/msg/Fault',
-}
 # The ROS distribution whose message definitions (typestore) the bags are written with: in
 # metadata.yaml's ros_distro, where rosbags' Writer puts 'rosbags'.
 ROS_DISTRO = 'jazzy'
@@ -66,35 +58,35 @@ def _discovered_qos(durability: QosDurability) -> Qos:
                QosLiveliness.AUTOMATIC, never, False)
 
 
-# the lockstep graph's publishers (hexabio_kinematics.nodes.common: QOS_STREAM_LOCKSTEP for
+# the lockstep graph's publishers (hexabio_core.nodes.common: QOS_STREAM_LOCKSTEP for
 # the streams, QOS_EVENTS for events and faults), as its recorder finds them
 _QOS_STREAM = _discovered_qos(QosDurability.TRANSIENT_LOCAL)
 _QOS_EVENTS = _discovered_qos(QosDurability.VOLATILE)
-_EVENT_TOPICS = frozenset({f'{NS}/trial/events', f'{NS}/faults'})
+_EVENT_TOPICS = frozenset({TOPICS['trial_events'], TOPICS['faults']})
 
 
 def graph_offered_qos(topic: str) -> list[Qos]:
-    '''The offered_qos_profiles the lockstep graph's recorder stores for ``topic`` (one
-    publisher), for bags written without a graph (the offline runner's).'''
+    """The offered_qos_profiles the lockstep graph's recorder stores for ``topic`` (one
+    publisher), for bags written without a graph (the offline runner's)."""
     return [_QOS_EVENTS if topic in _EVENT_TOPICS else _QOS_STREAM]
 
 
 class BagError(RuntimeError):
-    '''A bag cannot be written or read as asked.'''
+    """A bag cannot be written or read as asked."""
 
 
 class BagClosedError(BagError):
-    '''A write to a BagWriter after close().'''
+    """A write to a BagWriter after close()."""
 
 
 # -- types -----------------------------------------------------------------------------------
 def msg_dir() -> Path:
-    '''Directory of the hexabio_msgs .msg files.
+    """Directory of the hexabio_msgs .msg files.
 
     The installed package's share directory (ament index) when ament_index_python imports
     and AMENT_PREFIX_PATH is set; else the source tree ``ros_ws/src/hexabio_msgs/msg`` found
     from this file (in the source tree or in a colcon install space of the workspace).
-    '''
+    """
     if os.environ.get('AMENT_PREFIX_PATH'):
         try:
             from ament_index_python.packages import get_package_share_directory
@@ -123,7 +115,7 @@ def _typestore(directory: str):
 
 
 def typestore(directory: str | Path | None = None):
-    '''rosbags Jazzy typestore with every hexabio_msgs message registered (cached).'''
+    """rosbags Jazzy typestore with every hexabio_msgs message registered (cached)."""
     return _typestore(str(Path(directory) if directory else msg_dir()))
 
 
@@ -552,7 +544,7 @@ def _custom_value(value: Any) -> str:
 
 
 class BagWriter:
-    '''Write a rosbag2 v9 MCAP bag; ``metadata`` goes into custom_data.
+    """Write a rosbag2 v9 MCAP bag; ``metadata`` goes into custom_data.
 
     Values of ``metadata`` that are not str are JSON-encoded. ``write`` serializes a rosbags
     message object (CDR); ``write_raw`` takes CDR bytes, e.g. from rclpy's
@@ -570,7 +562,7 @@ class BagWriter:
     goes to the OS at once (``fsync``: to the disk too); the custom_data is written at open
     (and again by each set_metadata); ``flush()`` writes the open chunk out. A writer killed
     then loses at most the open chunk: ``hexabio bag recover`` makes a bag of the rest.
-    '''
+    """
 
     def __init__(self, path: str | Path, metadata: dict[str, Any] | None = None,
                  store=None, chunk_duration: float | None = None, fsync: bool = False):
@@ -600,43 +592,43 @@ class BagWriter:
 
     @property
     def counts(self) -> dict[str, int]:
-        '''Messages written per topic.'''
+        """Messages written per topic."""
         counts = self._storage.bag_counts()
         return {t: counts[c.id] for t, c in self._connections.items()}
 
     @property
     def file_size(self) -> int:
-        '''Bytes written to the current file of the bag so far.'''
+        """Bytes written to the current file of the bag so far."""
         return self._storage.size()
 
     @property
     def files(self) -> list[Path]:
-        '''The bag's MCAP files so far, in time order.'''
+        """The bag's MCAP files so far, in time order."""
         st = self._storage
         return [self.path / f['path'] for f in st.files] + [st.path]
 
     def split(self) -> None:
-        '''Finish the current file and write on into the next (a split bag: each file
+        """Finish the current file and write on into the next (a split bag: each file
         holds the messages written between two splits; split between messages of
-        increasing time for a bag read in time order). No-op while the file is empty.'''
+        increasing time for a bag read in time order). No-op while the file is empty."""
         with self._locked('split'):
             self._storage.split()
 
     def set_metadata(self, key: str, value: Any) -> None:
-        '''Add or replace a custom_data entry (written at close; a crash-safe bag's now).'''
+        """Add or replace a custom_data entry (written at close; a crash-safe bag's now)."""
         with self._locked('set_metadata'):
             self._writer.set_custom_data(str(key), _custom_value(value))
             if self._storage.chunk_span_ns != _NO_SPAN:
                 self._storage.write_custom_data(self._writer.custom_data)
 
     def flush(self) -> None:
-        '''Write the open chunk out and hand the file to the OS (os.fsync with ``fsync``):
-        what was written so far survives the writer being killed.'''
+        """Write the open chunk out and hand the file to the OS (os.fsync with ``fsync``):
+        what was written so far survives the writer being killed."""
         with self._locked('flush'):
             self._storage.flush()
 
     def add_topic(self, name: str, msgtype: str, offered_qos_profiles=()) -> None:
-        '''Declare a topic; again with the same type is a no-op, another type an error.'''
+        """Declare a topic; again with the same type is a no-op, another type an error."""
         with self._locked('add_topic'):
             self._add(name, msgtype, offered_qos_profiles)
 
@@ -654,13 +646,13 @@ class BagWriter:
         return conn
 
     def write(self, topic: str, t_ns: int, msg: Any) -> None:
-        '''Serialize and write a rosbags message; declares the topic on first use.'''
+        """Serialize and write a rosbags message; declares the topic on first use."""
         data = self._store.serialize_cdr(msg, msg.__msgtype__)
         with self._locked('write'):
             self._write(self._add(topic, msg.__msgtype__), t_ns, data)
 
     def write_raw(self, topic: str, t_ns: int, data: bytes | memoryview) -> None:
-        '''Write CDR bytes to a topic declared with add_topic.'''
+        """Write CDR bytes to a topic declared with add_topic."""
         with self._locked('write_raw'):
             conn = self._connections.get(topic)
             if conn is None:
@@ -675,8 +667,8 @@ class BagWriter:
                 from None
 
     def write_block(self, topic: str, t_ns: np.ndarray, payloads: np.ndarray) -> None:
-        '''Write n messages of a declared topic at once: t_ns (n,) int ns, payloads
-        (n, size) uint8 (CDR, encapsulation header included; fixed-size messages).'''
+        """Write n messages of a declared topic at once: t_ns (n,) int ns, payloads
+        (n, size) uint8 (CDR, encapsulation header included; fixed-size messages)."""
         with self._locked('write_block'):
             conn = self._connections.get(topic)
             if conn is None:
@@ -692,10 +684,10 @@ class BagWriter:
 
     def write_columns(self, topic: str, t_ns: np.ndarray, layout,
                       columns: dict[str, np.ndarray]) -> None:
-        '''Write n messages of a declared topic from columns: t_ns (n,) int ns, ``layout``
+        """Write n messages of a declared topic from columns: t_ns (n,) int ns, ``layout``
         the topic's cdr.FixedLayout, ``columns`` {field path: (n,) or (n, k) array} (see
         FixedLayout.encode_rows). The bytes of write_block(topic, t_ns,
-        layout.encode_rows(columns)), encoded straight into the file's records.'''
+        layout.encode_rows(columns)), encoded straight into the file's records."""
         with self._locked('write_columns'):
             conn = self._connections.get(topic)
             if conn is None:
@@ -708,7 +700,7 @@ class BagWriter:
             self._storage.write_records(conn, t_ns, records)
 
     def close(self) -> None:
-        '''Finish the file (index, summary, metadata.yaml). Idempotent; see the class doc.'''
+        """Finish the file (index, summary, metadata.yaml). Idempotent; see the class doc."""
         if self._closed:
             return
         if getattr(self._local, 'depth', 0):  # a signal handler interrupting our own write
@@ -737,8 +729,8 @@ class BagWriter:
 
 
 class _WriteGuard:
-    '''Serialises writes; marks this thread as writing so that a close() from a signal
-    handler on it is deferred to the end of the write instead of corrupting it.'''
+    """Serialises writes; marks this thread as writing so that a close() from a signal
+    handler on it is deferred to the end of the write instead of corrupting it."""
 
     def __init__(self, bag: BagWriter, what: str):
         self.bag, self.what = bag, what
@@ -764,11 +756,11 @@ class _WriteGuard:
 
 # -- reading ---------------------------------------------------------------------------------
 def read_metadata(path: str | Path) -> dict[str, str]:
-    '''The bag's custom_data as stored (str -> str; non-strings were JSON-encoded).
+    """The bag's custom_data as stored (str -> str; non-strings were JSON-encoded).
 
     ``path`` is a bag directory (its metadata.yaml) or a bare .mcap file (its ``rosbag2``
     metadata record, which rosbag2 and rosbags write at close).
-    '''
+    """
     path = Path(path)
     load = YAML(typ='safe').load  # YAML 1.2, as rosbags writes it ('yes' stays a string)
     if path.is_dir():
@@ -793,7 +785,7 @@ def _ensure_type(store, conn) -> bool:
 
 
 def iter_bag(path: str | Path, topics: Iterable[str] | None = None, store=None):
-    '''Yield (topic, t_ns, msg) in log-time order; t_ns is the receive (log) time.'''
+    """Yield (topic, t_ns, msg) in log-time order; t_ns is the receive (log) time."""
     store = store or typestore()
     with Reader(Path(path)) as reader:
         wanted = None if topics is None else set(topics)
@@ -807,7 +799,7 @@ def iter_bag(path: str | Path, topics: Iterable[str] | None = None, store=None):
 
 def read_bag(path: str | Path, topics: Iterable[str] | None = None,
              store=None) -> dict[str, list[tuple[int, Any]]]:
-    '''{topic: [(t_ns, msg), ...]} in log-time order; requested topics absent are [].'''
+    """{topic: [(t_ns, msg), ...]} in log-time order; requested topics absent are []."""
     out: dict[str, list] = {t: [] for t in topics} if topics is not None else {}
     for topic, t_ns, msg in iter_bag(path, topics, store):
         out.setdefault(topic, []).append((t_ns, msg))
@@ -815,7 +807,7 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None,
 
 
 def topic_types(path: str | Path) -> dict[str, str]:
-    '''{topic: msgtype} of a bag.'''
+    """{topic: msgtype} of a bag."""
     with Reader(Path(path)) as reader:
         return {c.topic: c.msgtype for c in reader.connections}
 
@@ -826,11 +818,11 @@ def _stamp_ns(msg) -> int:
 
 
 def xyzrpy_from_position_quaternion(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    '''(N, 3) positions and (N, 4) quaternions [x, y, z, w] -> (N, 6) [x, y, z, rx, ry, rz].
+    """(N, 3) positions and (N, 4) quaternions [x, y, z, w] -> (N, 6) [x, y, z, rx, ry, rz].
 
     X-Y-Z fixed angles (R = Rz Ry Rx), as hexabio_kinematics.transforms; a zero quaternion
     gives NaN angles.
-    '''
+    """
     angles = np.full((len(q), 3), np.nan)
     ok = np.linalg.norm(q, axis=1) > 0.0
     if ok.any():
@@ -864,7 +856,7 @@ def _twist_series(msgs):
 
 
 def _plain_series(msgs):
-    '''Every numeric, array and string field of a flat message (header left out).'''
+    """Every numeric, array and string field of a flat message (header left out)."""
     out = {}
     for name in type(msgs[0]).__dataclass_fields__:
         if name in ('header', '__msgtype__') or name.isupper():  # constants are not data
@@ -886,9 +878,9 @@ _SERIES = {
 
 
 def series_of(msgtype: str, items: list[tuple[int, Any]]) -> dict[str, np.ndarray]:
-    '''Columns of one topic's [(t_ns, msg)]: receive time 't' s and 't_ns', header stamp
+    """Columns of one topic's [(t_ns, msg)]: receive time 't' s and 't_ns', header stamp
     'stamp' s and 'stamp_ns', 'frame_id' (str, of the first message) and the fields (see
-    read_series).'''
+    read_series)."""
     msgs = [m for _, m in items]
     out = {'t_ns': np.array([t for t, _ in items], dtype=np.int64)}
     out['t'] = out['t_ns'] * 1e-9
@@ -903,7 +895,7 @@ def series_of(msgtype: str, items: list[tuple[int, Any]]) -> dict[str, np.ndarra
 
 def read_series(path: str | Path, topics: Iterable[str] | None = None,
                 store=None) -> dict[str, dict[str, np.ndarray]]:
-    '''Columnar arrays of a bag's topics: {topic: {column: array}}.
+    """Columnar arrays of a bag's topics: {topic: {column: array}}.
 
     Every topic has 't' (N,) receive time, s, and, for messages with a header, 'stamp' (N,)
     header stamp, s, and 'frame_id'; 't_ns' and 'stamp_ns' are the same times as int64 ns
@@ -913,7 +905,7 @@ def read_series(path: str | Path, topics: Iterable[str] | None = None,
     messages (LegStates, LegCommands, TrialEvent, Fault, ...) one column per field
     ((N,) scalars or strings, (N, k) arrays; a geometry_msgs/Wrench field as (N, 6)).
     Requested topics absent from the bag are left out.
-    '''
+    """
     types = topic_types(path)
     data = read_bag(path, topics, store)
     return {topic: series_of(types[topic], items) for topic, items in data.items()

@@ -1,4 +1,4 @@
-'''Recovery of an unfinished bag: the MCAP a killed writer left, without summary, footer or
+"""Recovery of an unfinished bag: the MCAP a killed writer left, without summary, footer or
 metadata.yaml, made a complete rosbag2 bag again. No rclpy.
 
 ``scan_mcap`` reads a file's records from its magic on and keeps every intact one: a chunk
@@ -11,7 +11,7 @@ file (a crash-safe bag writes it up front: bag.CUSTOM_DATA_RECORD), message coun
 duration in metadata.yaml; the unfinished files are kept beside it as ``<file>.orig``. It
 returns what was recovered and what was lost: the last recovered log time, the bytes
 after it and the log time span they or the caller's ``end_time_ns`` show were lost.
-'''
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -23,12 +23,22 @@ import struct
 import zlib
 
 from rosbags.rosbag2.metadata import parse_qos
-from rosbags.typesys import get_typestore, get_types_from_idl, get_types_from_msg, Stores
+from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 from ruamel.yaml import YAML
 
-from hexabio_bringup.bag import (BagError, BagWriter, CUSTOM_DATA_RECORD, MCAP_MAGIC,
-                                 OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER, OP_MESSAGE,
-                                 OP_METADATA, OP_SCHEMA)
+from hexabio_bringup.bag import (
+    BagError,
+    BagWriter,
+    CUSTOM_DATA_RECORD,
+    MCAP_MAGIC,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_MESSAGE,
+    OP_METADATA,
+    OP_SCHEMA,
+)
 
 _OPCODES = frozenset(range(1, 16))  # MCAP's records (0x01-0x0f); anything else: corrupt
 _RECORD = struct.Struct('<BQ')
@@ -38,7 +48,7 @@ ORIGINAL_SUFFIX = '.orig'
 
 
 class _Corrupt(ValueError):
-    '''A record that does not parse.'''
+    """A record that does not parse."""
 
 
 @dataclass
@@ -58,7 +68,7 @@ class Channel:
 
 @dataclass
 class FileScan:
-    '''What scan_mcap found in one MCAP file.'''
+    """What scan_mcap found in one MCAP file."""
 
     path: Path
     size: int = 0
@@ -136,7 +146,7 @@ def _decompress(compression: str, data, size: int) -> bytes:
 
 
 def _records(buf, at: int, end: int):
-    '''(opcode, body start, body end) of the records in buf[at:end]; _Corrupt on a cut.'''
+    """(opcode, body start, body end) of the records in buf[at:end]; _Corrupt on a cut."""
     while at < end:
         if at + 9 > end:
             raise _Corrupt('a record cut off in its opcode and length')
@@ -148,14 +158,14 @@ def _records(buf, at: int, end: int):
 
 
 class _Scanner:
-    '''The state of one file's scan: schemas and channels as they come.'''
+    """The state of one file's scan: schemas and channels as they come."""
 
     def __init__(self, scan: FileScan):
         self.scan = scan
 
     def inner(self, buf, op: int, a: int, b: int, lo: int = 0, hi: int = 2**64) -> None:
-        '''A schema, channel or message record (top level or in a chunk of log time
-        [lo, hi]).'''
+        """A schema, channel or message record (top level or in a chunk of log time
+        [lo, hi])."""
         scan = self.scan
         if op == OP_SCHEMA:
             sid, schema = _schema(buf, a, b)
@@ -180,8 +190,8 @@ class _Scanner:
             raise _Corrupt(f'unknown opcode 0x{op:02x}')
 
     def chunk(self, buf, a: int, b: int) -> bytes | None:
-        '''A whole chunk record's body: its records, checked; the decompressed records (None
-        when uncompressed: they are the file's bytes).'''
+        """A whole chunk record's body: its records, checked; the decompressed records (None
+        when uncompressed: they are the file's bytes)."""
         if b - a < _CHUNK_HEAD.size:
             raise _Corrupt('chunk record too short')
         lo, hi, size, crc = _CHUNK_HEAD.unpack_from(buf, a)
@@ -221,7 +231,7 @@ class _Scanner:
 
 
 def scan_mcap(path: str | Path) -> FileScan:
-    '''Every intact record of an MCAP file from its magic on (see the module doc).'''
+    """Every intact record of an MCAP file from its magic on (see the module doc)."""
     path = Path(path)
     scan = FileScan(path=path, size=path.stat().st_size)
     with path.open('rb') as f:
@@ -285,13 +295,13 @@ def _scan_records(buf, scan: FileScan) -> None:
 
 
 def _after_magic(buf, at: int, end: int) -> int:
-    '''The end of the file's closing magic when it follows the footer at ``at``.'''
+    """The end of the file's closing magic when it follows the footer at ``at``."""
     n = len(MCAP_MAGIC)
     return at + n if at + n <= end and buf[at:at + n] == MCAP_MAGIC else at
 
 
 def _scan_summary(buf, scan: FileScan, at: int) -> None:
-    '''After Data End: the summary and the footer (nothing there holds a message).'''
+    """After Data End: the summary and the footer (nothing there holds a message)."""
     try:
         for op, _, b in _records(buf, at, scan.size):
             scan.kept_bytes = b
@@ -304,7 +314,7 @@ def _scan_summary(buf, scan: FileScan, at: int) -> None:
 
 
 def iter_messages(scan: FileScan):
-    '''(channel id, log time ns, data bytes) of a scan's intact messages, in file order.'''
+    """(channel id, log time ns, data bytes) of a scan's intact messages, in file order."""
     if not scan.segments:
         return
     with scan.path.open('rb') as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
@@ -323,7 +333,7 @@ def iter_messages(scan: FileScan):
 
 
 def bag_files(directory: Path) -> list[Path]:
-    '''A bag directory's MCAP files in time order: ``<name>.mcap`` or ``<name>_<i>.mcap``.'''
+    """A bag directory's MCAP files in time order: ``<name>.mcap`` or ``<name>_<i>.mcap``."""
     files = sorted(directory.glob('*.mcap'))
     if not files:
         raise BagError(f'{directory}: no .mcap file to recover')
@@ -360,18 +370,18 @@ def _custom_data(scans: list[FileScan]) -> tuple[dict[str, str], str]:
 
 
 def scan_bag(directory: str | Path) -> list[FileScan]:
-    '''scan_mcap of every MCAP file of a bag directory, in time order.'''
+    """scan_mcap of every MCAP file of a bag directory, in time order."""
     return [scan_mcap(p) for p in bag_files(Path(directory))]
 
 
 def recover_bag(directory: str | Path, end_time_ns: int | None = None) -> dict:
-    '''Rebuild a complete bag (MCAP files and metadata.yaml) from the intact records of an
+    """Rebuild a complete bag (MCAP files and metadata.yaml) from the intact records of an
     unfinished one; returns what was recovered and lost (JSON-ready).
 
     ``end_time_ns``: the log time the recording should have reached (e.g. the trial's last
     step), which makes the lost span known when no cut-off chunk shows it. Raises BagError
     when the bag has its metadata.yaml already (it is complete) or holds no MCAP file.
-    '''
+    """
     directory = Path(directory)
     if (directory / 'metadata.yaml').exists():
         raise BagError(f'{directory} has its metadata.yaml: the bag is complete')

@@ -1,11 +1,11 @@
-'''hexabio bag: look into a bag directory and recover an unfinished one.
+"""hexabio bag: look into a bag directory and recover an unfinished one.
 
 ``hexabio bag info DIR``: each MCAP file's intact records (complete or where it stops),
 messages and log times. ``hexabio bag recover DIR``: a bag whose writer was killed (an MCAP
 without summary or metadata.yaml) made complete from its intact chunks
 (hexabio_bringup.bag_recovery); prints what was recovered and what was lost, ``--json``
 the whole account. Exit 0 on success, 1 when nothing could be done.
-'''
+"""
 from __future__ import annotations
 
 import argparse
@@ -35,7 +35,7 @@ def _seconds(ns: int | None) -> str:
 
 
 def recover_lines(report: dict) -> list[str]:
-    '''A recovery's account (bag_recovery.recover_bag) as lines for a person.'''
+    """A recovery's account (bag_recovery.recover_bag) as lines for a person."""
     out = [f'recovered {report["bag"]}: {report["messages"]} messages on '
            f'{len(report["topics"])} topics, log time {_seconds(report["first_log_time_ns"])}'
            f' to {_seconds(report["last_log_time_ns"])}; custom_data: '

@@ -1,4 +1,4 @@
-'''Vectorised CDR encoding of fixed-layout messages, for the offline runner's bags.
+"""Vectorised CDR encoding of fixed-layout messages, for the offline runner's bags.
 
 rosbags' ``serialize_cdr`` builds one message in ~20-30 us; the offline runner records
 about eight 1 kHz streams and must run far faster than real time. Messages whose only
@@ -8,7 +8,7 @@ not) have a constant byte layout, so a numpy structured dtype with explicit offs
 little-endian XCDR1, each primitive aligned to its size from the end of the 4-byte
 encapsulation header) encodes a whole column of messages at once. The bytes are identical
 to rosbags' (a test checks each recorded type).
-'''
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -23,17 +23,17 @@ _HEADER = b'\x00\x01\x00\x00'  # CDR little-endian encapsulation
 
 
 class LayoutError(ValueError):
-    '''The message type has a variable-length part other than a fixed string.'''
+    """The message type has a variable-length part other than a fixed string."""
 
 
 class FixedLayout:
-    '''Byte layout of one message type with given string values.
+    """Byte layout of one message type with given string values.
 
     ``strings`` maps dotted field paths (e.g. 'header.frame_id') to the value every message
     of the stream carries. ``fields`` lists the numeric leaf paths (arrays as one field of
     shape (n,)). ``encode(columns)`` takes {path: array (N,) or (N, n)} and returns N bytes
     objects.
-    '''
+    """
 
     def __init__(self, store, msgtype: str, strings: dict[str, str] | None = None):
         self.msgtype = msgtype
@@ -87,13 +87,13 @@ class FixedLayout:
 
     def encode_rows(self, columns: dict[str, np.ndarray],
                     out: np.ndarray | None = None) -> np.ndarray:
-        '''The CDR payloads (with the encapsulation header) of the rows of the columns, as
+        """The CDR payloads (with the encapsulation header) of the rows of the columns, as
         an (N, 4 + size) uint8 array.
 
         ``out``: an (N, 4 + size) uint8 array of zeros to encode into instead (its rows may
         be strided, e.g. the payload field of a block of bag records: the messages are then
         encoded where the file needs them, with no copy); it is returned.
-        '''
+        """
         missing = set(self._names) - set(columns)
         if missing:
             raise KeyError(f'{self.msgtype}: missing columns {sorted(missing)}')
@@ -112,5 +112,5 @@ class FixedLayout:
         return out
 
     def encode(self, columns: dict[str, np.ndarray]) -> list[bytes]:
-        '''One CDR payload (bytes, with the encapsulation header) per row of the columns.'''
+        """One CDR payload (bytes, with the encapsulation header) per row of the columns."""
         return [row.tobytes() for row in self.encode_rows(columns)]

@@ -1,47 +1,32 @@
-'''The ``hexabio`` command: one entry point to the rig's tools.
+"""The ``hexabio`` command: one entry point to the rig's tools.
 
 Every subcommand names a ``module:function`` that takes the remaining arguments (a list of
 str) and returns an exit code or None. The module is imported only when its subcommand runs,
 so ``hexabio --help`` stays fast and lists subcommands whose package is not there yet. To add
-a subcommand, add one line to SUBCOMMANDS.
-'''
+a subcommand, add one line to SUBCOMMANDS; a package above this one (hexabio_studies) adds
+its own table through the ``hexabio.commands`` entry point instead, so nothing here names it.
+"""
 
 import argparse
 import importlib
+from importlib.metadata import entry_points
 import sys
 
 SUBCOMMANDS = {
-    'stiffness': ('hexabio_kinematics.stiffness_report:main',
-                  'stiffness report of a rig over its workspace'),
     'bench': ('hexabio_kinematics.bench:main', 'benchmark the kinematics kernels'),
     'graph': ('hexabio_bringup.graph:main', 'run the rig graph (processes or composed)'),
     'topic': ('hexabio_bringup.topic_tool:main', 'list topics, echo one, measure its rate'),
     'bag': ('hexabio_bringup.bag_tool:main',
             'look into a bag; recover one whose recorder was killed'),
     'trial': ('hexabio_bringup.trial:main', 'run a protocol, record the bag, write the report'),
-    'preload': ('hexabio_preload.analysis:main',
-                'preload efficiency over the workspace and the thesis load cases'),
-    'preload-trials': ('hexabio_bringup.preload_trials:main',
-                       'Table 3.5: dead-mass against active preload on the six protocols'),
     'load-trial': ('hexabio_bringup.load_trials:main',
                    'a joint load test (unconstrained, load control) on a spine specimen'),
     'load-trials': ('hexabio_bringup.load_trials:table_main',
                     'Table 4.3: the six unconstrained tests, adaptive vs baselines'),
-    'load-robustness': ('hexabio_bringup.load_robustness:robustness_main',
-                        'the robustness benchmark: load tests on random specimens of each '
-                        'class, adaptive vs baselines'),
-    'wrist-data': ('hexabio_bringup.wrist_trials:data_main',
-                   'write the synthetic wrist data set: subjects hammering, cadavers'),
-    'wrist-study': ('hexabio_bringup.wrist_trials:study_main',
-                    'Table 5.2, Figs 5.5-5.10: in-vivo wrist motion replayed on cadavers'),
-    'spec': ('hexabio_bringup.spec:main',
-             "Tables 6.1, 6.2, Fig 6.2: a rig file's specification sheet"),
     'console': ('hexabio_bringup.nodes.console_node:main',
                 "the operator's web console: run and watch trials in a browser"),
     'foxglove': ('hexabio_bringup.nodes.foxglove_bridge_node:hexabio_main',
                  'serve the rig\'s topics and /tf to the Foxglove app (ws://localhost:8765)'),
-    'study': ('hexabio_bringup.study:main',
-              "the thesis's applications (ch. 6.3): bone-graft, disc-cycles"),
 }
 
 
@@ -66,8 +51,16 @@ def dispatch(parser, argv, prefix: str = '') -> int:
     return 0 if status is None else status
 
 
+def commands() -> dict:
+    """SUBCOMMANDS and every installed package's table of the ``hexabio.commands`` group."""
+    table = dict(SUBCOMMANDS)
+    for point in sorted(entry_points(group='hexabio.commands'), key=lambda p: p.name):
+        table.update(point.load())
+    return table
+
+
 def build_parser():
-    return dispatcher('hexabio', 'Tools of the hexabio Gough-Stewart test rig.', SUBCOMMANDS)
+    return dispatcher('hexabio', 'Tools of the hexabio Gough-Stewart test rig.', commands())
 
 
 def load(command, target):

@@ -1,5 +1,5 @@
-'''Compare two trial reports figure by figure: what the lockstep graph must reproduce of
-the offline runner (issue #13), and two runs of the same trial of each other.'''
+"""Compare two trial reports figure by figure: what the lockstep graph must reproduce of
+the offline runner (issue #13), and two runs of the same trial of each other."""
 from __future__ import annotations
 
 import math
@@ -17,9 +17,9 @@ RUN_KEYS = ('run', 'metadata', 'bag', 'plots', 'timing')
 def report_differences(a: Any, b: Any, rtol: float = 1e-9,
                        skip: tuple[str, ...] = RUN_KEYS, path: str = '',
                        atol: float = ATOL) -> list[str]:
-    '''Every place where report b differs from report a: a float by more than rtol relative
+    """Every place where report b differs from report a: a float by more than rtol relative
     (of the larger magnitude) and more than atol absolute, any other value, a key or a list
-    length; keys in ``skip`` are left out at every level. Empty: the reports agree.'''
+    length; keys in ``skip`` are left out at every level. Empty: the reports agree."""
     if isinstance(a, dict) and isinstance(b, dict):
         out = []
         for k in sorted(set(a) | set(b), key=str):
@@ -49,7 +49,7 @@ def report_differences(a: Any, b: Any, rtol: float = 1e-9,
 
 
 def largest_relative_difference(a: Any, b: Any, skip: tuple[str, ...] = RUN_KEYS) -> float:
-    '''The largest relative difference of any float the two reports share (0: equal).'''
+    """The largest relative difference of any float the two reports share (0: equal)."""
     if isinstance(a, dict) and isinstance(b, dict):
         return max([largest_relative_difference(a[k], b[k], skip) for k in a
                     if k in b and k not in skip] or [0.0])

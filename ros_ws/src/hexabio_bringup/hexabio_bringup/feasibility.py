@@ -1,4 +1,4 @@
-'''Before anything moves: can the rig run this protocol as written?
+"""Before anything moves: can the rig run this protocol as written?
 
 A protocol file is validated for its form (hexabio_control.protocol: fields, a generic
 +-50 mm / 30 deg box, steps); this module checks it against the rig it is about to run on,
@@ -32,7 +32,7 @@ see:
 
 A refusal is a ProtocolError, one entry per kind of limit, at its first violation, e.g.
 ``phases.0: phase bend_rx at t = 3.420 s: rx 25.0 deg: actuator leg 2 stroke exceeded``.
-'''
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -50,8 +50,8 @@ WORKSPACE_STRIDE = 10  # every 10 ms: see _first_unreachable
 
 @dataclass(frozen=True)
 class Envelope:
-    '''What a trial must stay within (SI). Build it from the trial's inputs with
-    ``envelope``; the defaults are the shipped sim_default.yaml's and ServoParams'.'''
+    """What a trial must stay within (SI). Build it from the trial's inputs with
+    ``envelope``; the defaults are the shipped sim_default.yaml's and ServoParams'."""
 
     max_leg_velocity: float = 0.2                      # m/s
     max_leg_acceleration: float = 9000.0 / 884.0       # m/s^2 (servo: over a window, below)
@@ -66,13 +66,13 @@ class Envelope:
 
     @property
     def acceleration_time(self) -> float:
-        '''s: the servo's window of the legs' acceleration (LegServo).'''
+        """s: the servo's window of the legs' acceleration (LegServo)."""
         return self.max_leg_velocity / self.max_leg_acceleration
 
 
 def envelope(sim_params: Any, servo: Any, redundant_leg: bool = True) -> Envelope:
-    '''The Envelope of a trial: its hexabio_sim SimParams (limits, load cell), its
-    hexabio_control ServoParams, whether it drives the redundant leg.'''
+    """The Envelope of a trial: its hexabio_sim SimParams (limits, load cell), its
+    hexabio_control ServoParams, whether it drives the redundant leg."""
     lim = sim_params.limits
     return Envelope(redundant_leg=redundant_leg,
                     max_leg_velocity=min(lim.max_leg_velocity, servo.max_velocity),
@@ -85,9 +85,9 @@ def envelope(sim_params: Any, servo: Any, redundant_leg: bool = True) -> Envelop
 
 def leg_velocities(rig: Any, offsets: np.ndarray, rates: np.ndarray,
                    T_base_platform: np.ndarray | None = None) -> np.ndarray:
-    '''Actuator leg velocities (N, 6), m/s, of COR offsets (N, 6) moving at their rates (N, 6)
+    """Actuator leg velocities (N, 6), m/s, of COR offsets (N, 6) moving at their rates (N, 6)
     (protocol coordinates: m/s and X-Y-Z fixed-angle rates, rad/s): u_i . v at each platform
-    joint, v the platform's velocity there.'''
+    joint, v the platform's velocity there."""
     q, dq = np.asarray(offsets, dtype=float), np.asarray(rates, dtype=float)
     T = platform_poses(rig, q) if T_base_platform is None else T_base_platform
     R_hc = (rig.T_home @ rig.T_platform_cor)[:3, :3]
@@ -107,13 +107,13 @@ def leg_velocities(rig: Any, offsets: np.ndarray, rates: np.ndarray,
 
 
 def _joints(rig: Any, T: np.ndarray) -> np.ndarray:
-    '''Platform joint centres (N, 6, 3) in base of poses T (N, 4, 4) (matmul: einsum's
-    generic loop is ~10x slower here).'''
+    """Platform joint centres (N, 6, 3) in base of poses T (N, 4, 4) (matmul: einsum's
+    generic loop is ~10x slower here)."""
     return np.swapaxes(T[:, :3, :3] @ rig.platform_points.T, 1, 2) + T[:, None, :3, 3]
 
 
 def _where(protocol: Any, k: int, t: float) -> tuple[str, str]:
-    '''(field path, "phase NAME at t = T s") of sample phase index k at protocol time t.'''
+    """(field path, "phase NAME at t = T s") of sample phase index k at protocol time t."""
     if k >= 0:
         return f'phases.{k}', f'phase {protocol.phases[k].name} at t = {t:.3f} s'
     if t <= protocol.move_time:
@@ -122,7 +122,7 @@ def _where(protocol: Any, k: int, t: float) -> tuple[str, str]:
 
 
 def _values(q: np.ndarray, units: tuple[str, ...] | None = None) -> str:
-    '''"rx 25.0 deg, z -0.30 mm" of the nonzero entries of an offset or rate (6,).'''
+    """"rx 25.0 deg, z -0.30 mm" of the nonzero entries of an offset or rate (6,)."""
     parts = []
     for i, a in enumerate(AXES):
         if abs(q[i]) > 1e-12:
@@ -142,8 +142,8 @@ def _rate_units(q: np.ndarray) -> str:
 
 
 def _stroke_ok(rig: Any, T: np.ndarray, margin: float) -> np.ndarray:
-    '''(N, 6) bool: each actuator leg of poses T (N, 4, 4) at least margin m inside its
-    stroke (the leg servo's own check of a setpoint).'''
+    """(N, 6) bool: each actuator leg of poses T (N, 4, 4) at least margin m inside its
+    stroke (the leg servo's own check of a setpoint)."""
     L = np.linalg.norm(_joints(rig, T) - rig.base_points, axis=2)
     lo, hi = rig.stroke('actuator')
     return (L >= lo + margin) & (L <= hi - margin)
@@ -151,12 +151,12 @@ def _stroke_ok(rig: Any, T: np.ndarray, margin: float) -> np.ndarray:
 
 def _first_unreachable(rig: Any, q: np.ndarray, T: np.ndarray, margin: float,
                        mine: Callable[[str], bool]) -> int | None:
-    '''Index of the first offset of q (N, 6) (poses T) beyond a limit of limit_margins whose
+    """Index of the first offset of q (N, 6) (poses T) beyond a limit of limit_margins whose
     name is mine(name), or None; the actuator strokes (what the servo checks) less margin m
     at every sample when they are mine. The other limits (joint angles and singularity vary
     smoothly and are never the servo's) at every WORKSPACE_STRIDE-th sample, the extremes
     of each DOF and the first stroke failure, then at every sample up to the first
-    failure.'''
+    failure."""
     def bad_of(idx: np.ndarray) -> np.ndarray:
         m = [v for k, v in limit_margins(rig, q[idx]).items() if mine(k)]
         return idx[~np.all(np.stack(m) >= 0.0, axis=0)] if m else idx[:0]
@@ -176,11 +176,11 @@ def _first_unreachable(rig: Any, q: np.ndarray, T: np.ndarray, margin: float,
 def motion_problems(rig: Any, protocol: Any, env: Envelope,
                     moving: np.ndarray | None = None,
                     notes: list[str] | None = None) -> list[tuple[str, str]]:
-    '''The (field, message) of the first sample beyond each kind of limit (workspace, leg
+    """The (field, message) of the first sample beyond each kind of limit (workspace, leg
     velocity, leg acceleration) of a protocol.Protocol on its setpoint grid; [] when it
     fits. moving (6,) bool: the DOFs whose offsets are motions (a load protocol's POSITION
     DOFs; default all). Without env.redundant_leg the redundant leg's first violation goes
-    to notes instead.'''
+    to notes instead."""
     mask = np.ones(6, dtype=bool) if moving is None else np.asarray(moving, dtype=bool)
     if not mask.any():
         return []
@@ -256,13 +256,13 @@ LOAD_UNITS = ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')
 
 def load_problems(rig: Any, load_protocol: Any, env: Envelope, capacity: Any,
                   load_map: np.ndarray | None = None) -> list[tuple[str, str]]:
-    '''The (field, message) of the first target load beyond each limit of a joint_load
+    """The (field, message) of the first target load beyond each limit of a joint_load
     LoadProtocol: the legs' force at home (capacity: a hexabio_preload LoadCapacity), the
     load cell's full scale, the specimen-load interlock; [] when it fits. load_map (6, 6):
-    the COR load of a JCS protocol's loads (joint_frames.JcsCoordinates.cor_load_map).'''
-    from hexabio_control.joint_load import MODE_POSITION
+    the COR load of a JCS protocol's loads (joint_frames.JcsCoordinates.cor_load_map)."""
+    from hexabio_control.joint_load import DOF_POSITION
     targets = load_protocol.targets
-    loading = load_protocol.modes != MODE_POSITION
+    loading = load_protocol.modes != DOF_POSITION
     n = int(math.floor(targets.duration / env.period + 1e-9)) + 1
     found: dict[str, tuple[str, str]] = {}
     # both are linear in the load at one pose: f = f0 + load @ F, reading = load @ C
@@ -308,12 +308,12 @@ _checked: dict[tuple, tuple] = {}  # (ids, envelope) -> (the objects, to keep th
 
 def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
           joint_frames: Any = None) -> list[str]:
-    '''Raise ProtocolError naming the phase, the time and the limit when the rig cannot run
+    """Raise ProtocolError naming the phase, the time and the limit when the rig cannot run
     the protocol (a protocol.Protocol, or a joint_load.LoadProtocol with capacity a
     LoadCapacity); else return the notes (the redundant leg's limits, passed in a trial that
     does not drive it). A protocol once passed on a rig with an envelope is not checked
     again. A ``coordinates: jcs`` load protocol needs joint_frames: its position targets are
-    checked through the joint's JCS (joint_load.check_jcs_targets), its loads at the COR.'''
+    checked through the joint's JCS (joint_load.check_jcs_targets), its loads at the COR."""
     key = (id(rig), id(protocol), env, id(joint_frames))
     if key in _checked:
         return list(_checked[key][2])
@@ -329,8 +329,8 @@ def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
         problems = ([] if capacity is None else
                     load_problems(rig, protocol, env, capacity, coords.cor_load_map()))
     else:
-        from hexabio_control.joint_load import MODE_POSITION
-        problems = motion_problems(rig, targets, env, protocol.modes == MODE_POSITION, notes)
+        from hexabio_control.joint_load import DOF_POSITION
+        problems = motion_problems(rig, targets, env, protocol.modes == DOF_POSITION, notes)
         if capacity is not None:
             problems += load_problems(rig, protocol, env, capacity)
     if problems:
@@ -342,8 +342,8 @@ def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
 
 
 def load_capacity(rig: Any, sim_params: Any) -> Any:
-    '''The LoadCapacity (hexabio_preload) of a rig with its sim parameters' leg force limit
-    and load cell; the preload margin plays no part in leg_forces.'''
+    """The LoadCapacity (hexabio_preload) of a rig with its sim parameters' leg force limit
+    and load cell; the preload margin plays no part in leg_forces."""
     from hexabio_preload.capacity import LoadCapacity
     return LoadCapacity(rig, sim_params.limits.max_leg_force, 0.0,
                         sim_params.load_cell.full_scale)
@@ -351,8 +351,8 @@ def load_capacity(rig: Any, sim_params: Any) -> Any:
 
 def check_trial(rig: Any, protocol: Any, sim_params: Any, servo: Any,
                 redundant_leg: bool = False, joint_frames: Any = None) -> list[str]:
-    '''check() with the envelope of a trial's sim parameters and servo parameters (and, for
+    """check() with the envelope of a trial's sim parameters and servo parameters (and, for
     a load protocol, the rig's load capacity); redundant_leg: the trial drives the
-    redundant leg (active preload), so its limits refuse too.'''
+    redundant leg (active preload), so its limits refuse too."""
     cap = load_capacity(rig, sim_params) if hasattr(protocol, 'targets') else None
     return check(rig, protocol, envelope(sim_params, servo, redundant_leg), cap, joint_frames)

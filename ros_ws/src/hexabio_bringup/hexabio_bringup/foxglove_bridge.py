@@ -27,8 +27,8 @@ import re
 import threading
 from typing import Iterable, Mapping, Sequence
 
-from hexabio_bringup.bag import NS
 from hexabio_bringup.recording import in_namespace, STATUS_TOPIC
+from hexabio_core.streams import NS, TOPICS
 
 SEPARATOR = '=' * 80
 # rosbag2's list, and wstring (rosbag2 would look for a message type 'wstring')
@@ -49,7 +49,7 @@ STANDARD_TOPICS = ('/tf', '/tf_static', '/diagnostics')
 # publisher is: latched data arrives, and a transient local subscription would not match a
 # volatile publisher): events, faults, the recorder's latched status, /tf_static, the 1 Hz
 # diagnostics. Every other one is a stream, subscribed best effort (Stream.qos).
-_EVENT_TOPICS = (f'{NS}/trial/events', f'{NS}/faults', STATUS_TOPIC)
+_EVENT_TOPICS = (TOPICS['trial_events'], TOPICS['faults'], STATUS_TOPIC)
 STREAM, EVENT = 'stream', 'event'
 # A stream's subscription: KEEP_LAST this many samples, taken every take_period (5 ms: 5
 # samples of a 1 kHz stream, so none is lost unless the bridge stalls for 10 ms)

@@ -1,4 +1,4 @@
-'''Graph launcher: start a set of nodes, wait until the ROS graph shows them, stop them.
+"""Graph launcher: start a set of nodes, wait until the ROS graph shows them, stop them.
 
 The PyPI wheels have no ros2 launch; this is the small part of it the rig needs. Two modes:
 
@@ -15,13 +15,13 @@ The PyPI wheels have no ros2 launch; this is the small part of it the rig needs.
   go through DDS (rclpy has no intra-process transport).
 
 ``namespace`` (``hexabio graph --namespace rig2``) starts every node in it: their topic names
-are relative (hexabio_kinematics.nodes.common.NAMES), so the rig's topics move to
+are relative (hexabio_core.streams.NAMES), so the rig's topics move to
 /rig2/hexabio/..., its clock to /rig2/clock, and a second rig runs beside the first.
 
 Children get their own session, so a terminal's Ctrl-C reaches only the launcher, which then
 stops them in order: SIGINT, then SIGTERM, then SIGKILL. A NodeSpec's ``name`` must be the
 name the node gives itself (by default the executable's name): readiness is checked by name.
-'''
+"""
 from __future__ import annotations
 
 import argparse
@@ -40,7 +40,7 @@ PROCESSES, COMPOSED = 'processes', 'composed'
 
 
 class GraphError(RuntimeError):
-    '''A graph cannot be started or did not come up.'''
+    """A graph cannot be started or did not come up."""
 
 
 _EVERY_NODES_TOPICS = ('/rosout', '/parameter_events')
@@ -48,8 +48,8 @@ _EVERY_NODES_TOPICS = ('/rosout', '/parameter_events')
 
 @dataclass(frozen=True)
 class NodeSpec:
-    '''One node: its package and executable, parameters and, for composition, the
-    ``module:Class`` of its Node (constructed with no arguments).'''
+    """One node: its package and executable, parameters and, for composition, the
+    ``module:Class`` of its Node (constructed with no arguments)."""
     package: str
     executable: str
     parameters: dict[str, Any] = field(default_factory=dict)
@@ -63,8 +63,8 @@ class NodeSpec:
 
 # ---- ROS arguments ----------------------------------------------------------------------
 def ros_arg_value(value: Any) -> str:
-    '''A parameter value as the YAML text of ``-p name:=VALUE`` (strings single-quoted, so
-    JSON or digits stay strings).'''
+    """A parameter value as the YAML text of ``-p name:=VALUE`` (strings single-quoted, so
+    JSON or digits stay strings)."""
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, (int, float)):
@@ -77,15 +77,15 @@ def ros_arg_value(value: Any) -> str:
 
 
 def parameter_args(spec: NodeSpec, node_prefix: bool = False) -> list[str]:
-    '''``-p name:=value`` for each parameter; ``node_prefix`` targets the node by name
-    (``-p node:name:=value``), as a process holding several nodes needs.'''
+    """``-p name:=value`` for each parameter; ``node_prefix`` targets the node by name
+    (``-p node:name:=value``), as a process holding several nodes needs."""
     prefix = f'{spec.node_name}:' if node_prefix else ''
     return [arg for k, v in spec.parameters.items()
             for arg in ('-p', f'{prefix}{k}:={ros_arg_value(v)}')]
 
 
 def executable_path(spec: NodeSpec) -> Path:
-    '''``<prefix>/lib/<package>/<executable>`` from the ament index (AMENT_PREFIX_PATH).'''
+    """``<prefix>/lib/<package>/<executable>`` from the ament index (AMENT_PREFIX_PATH)."""
     from ament_index_python.packages import get_package_prefix, PackageNotFoundError
     try:
         path = Path(get_package_prefix(spec.package)) / 'lib' / spec.package / spec.executable
@@ -98,7 +98,7 @@ def executable_path(spec: NodeSpec) -> Path:
 
 
 def full_namespace(namespace: str) -> str:
-    '''``rig2`` or ``/rig2`` -> ``/rig2``; '' -> ``/``. GraphError for a name ROS refuses.'''
+    """``rig2`` or ``/rig2`` -> ``/rig2``; '' -> ``/``. GraphError for a name ROS refuses."""
     parts = [p for p in namespace.strip().strip('/').split('/') if p] if namespace else []
     bad = [p for p in parts if not re.fullmatch(r'[A-Za-z_][A-Za-z0-9_]*', p)]
     if bad or '//' in namespace.strip().strip('/'):
@@ -108,14 +108,14 @@ def full_namespace(namespace: str) -> str:
 
 
 def namespace_remaps(namespace: str) -> list[tuple[str, str]]:
-    '''The remappings every node of a namespaced graph needs: rclpy's time source subscribes
-    the absolute /clock, which must be this rig's (sim_rig publishes its relative ``clock``).'''
+    """The remappings every node of a namespaced graph needs: rclpy's time source subscribes
+    the absolute /clock, which must be this rig's (sim_rig publishes its relative ``clock``)."""
     ns = full_namespace(namespace)
     return [] if ns == '/' else [('/clock', f'{ns}/clock')]
 
 
 def namespace_args(namespace: str) -> list[str]:
-    '''``-r __ns:=NS`` and namespace_remaps as ROS arguments ([] for the root).'''
+    """``-r __ns:=NS`` and namespace_remaps as ROS arguments ([] for the root)."""
     ns = full_namespace(namespace)
     if ns == '/':
         return []
@@ -125,11 +125,11 @@ def namespace_args(namespace: str) -> list[str]:
 
 # ---- the graph --------------------------------------------------------------------------
 class Graph:
-    '''Start ``specs`` in ``mode`` (``processes`` or ``composed``), logs in ``log_dir``,
+    """Start ``specs`` in ``mode`` (``processes`` or ``composed``), logs in ``log_dir``,
     every node in ``namespace`` (default the root).
 
     A context manager: entering starts the graph, leaving stops it.
-    '''
+    """
 
     def __init__(self, specs: list[NodeSpec], log_dir: str | Path, mode: str = PROCESSES,
                  namespace: str = ''):
@@ -150,8 +150,8 @@ class Graph:
         return [s.node_name for s in self.specs]
 
     def commands(self) -> dict[str, list]:
-        '''{log name: command line} of the processes start() runs (composed: writes the
-        container's graph.json into log_dir).'''
+        """{log name: command line} of the processes start() runs (composed: writes the
+        container's graph.json into log_dir)."""
         if self.mode == PROCESSES:
             return {s.node_name: [executable_path(s), '--ros-args',
                                   *namespace_args(self.namespace), *parameter_args(s)]
@@ -165,7 +165,7 @@ class Graph:
                               graph_file, *namespace_args(self.namespace)]}
 
     def start(self) -> None:
-        '''Start every node (does not wait for them: see wait_ready).'''
+        """Start every node (does not wait for them: see wait_ready)."""
         if self._procs:
             raise GraphError('graph already started')
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -180,18 +180,18 @@ class Graph:
         return self._procs.get('container' if self.mode == COMPOSED else name)
 
     def alive(self) -> dict[str, bool]:
-        '''{node name: running}; a node killed in a composed graph is not running.'''
+        """{node name: running}; a node killed in a composed graph is not running."""
         return {n: n not in self._killed and self._process(n) is not None
                 and self._process(n).poll() is None for n in self.names}
 
     def wait_ready(self, timeout: float = 30.0, settle: float = 0.5) -> None:
-        '''Return once every node is in the ROS graph (by name) with a topic of its own (a
+        """Return once every node is in the ROS graph (by name) with a topic of its own (a
         publisher or subscription besides the /rosout and /parameter_events every rclpy node
         gets at once: its constructor got that far) and every process has stayed alive
         ``settle`` s longer. A node that fails in its constructor is visible for a moment,
         and on a starved host its process can take longer than ``settle`` to exit (measured
         in CI). GraphError, with the log's tail, when a process ends first or after
-        ``timeout`` s.'''
+        ``timeout`` s."""
         deadline = time.monotonic() + timeout
         visible_since = None
         while True:
@@ -223,16 +223,16 @@ class Graph:
         return any(t not in _EVERY_NODES_TOPICS for t in topics)
 
     def visible_nodes(self) -> set[str]:
-        '''Names of the nodes (in the graph's namespace) the ROS graph shows now. A process
+        """Names of the nodes (in the graph's namespace) the ROS graph shows now. A process
         that died without cleaning up stays visible until its DDS lease expires (Fast DDS:
-        20 s).'''
+        20 s)."""
         probe = self._probe_node()
         return {name for name, ns in probe.get_node_names_and_namespaces()
                 if ns == self.namespace}
 
     def kill(self, name: str) -> None:
-        '''Fault injection: SIGKILL the node's process (no clean-up, as in a crash); in a
-        composed graph the container destroys that node instead.'''
+        """Fault injection: SIGKILL the node's process (no clean-up, as in a crash); in a
+        composed graph the container destroys that node instead."""
         if name not in self.names:
             raise GraphError(f'no node {name!r} in the graph: {self.names}')
         process = self._process(name)
@@ -245,9 +245,9 @@ class Graph:
         self._killed.add(name)
 
     def stop(self, timeout: float = 10.0) -> dict[str, int | None]:
-        '''SIGINT every process, wait up to ``timeout`` s, then SIGTERM and SIGKILL what is
+        """SIGINT every process, wait up to ``timeout`` s, then SIGTERM and SIGKILL what is
         left (2 s each). Returns {node name: exit code}; None for a node killed in a
-        composed graph (it had no process of its own).'''
+        composed graph (it had no process of its own)."""
         procs = list(self._procs.values())
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0),
                           (signal.SIGKILL, 2.0)):
@@ -277,7 +277,7 @@ class Graph:
         return '\n'.join(text[-lines:])
 
     def _probe_node(self):
-        '''A node of our own, in a context of its own, to read the ROS graph.'''
+        """A node of our own, in a context of its own, to read the ROS graph."""
         if self._probe is None:
             import rclpy
             from rclpy.context import Context
@@ -311,13 +311,13 @@ def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: 
                   metadata: dict[str, Any] | None = None,
                   active_preload: bool = False, clock: str = 'lockstep',
                   view: bool = False, foxglove: bool = False) -> list[NodeSpec]:
-    '''The rig graph: recorder (when ``record_to`` names a bag directory), sim_rig,
+    """The rig graph: recorder (when ``record_to`` names a bag directory), sim_rig,
     sensing_frame_estimator, leg_servo, and with ``active_preload`` the preload_optimiser
     (leg_servo then force-controls the redundant leg), with ``view`` rig_view (/tf and the
     rig's markers, for RViz), with ``foxglove`` the Foxglove bridge on its default
     ws://127.0.0.1:8765. Empty arguments leave the nodes'
     defaults. ``clock`` 'lockstep': sim_rig steps when the loop has answered and every node
-    runs on simulation time (use_sim_time); 'realtime': the wall clock.'''
+    runs on simulation time (use_sim_time); 'realtime': the wall clock."""
     if clock not in ('lockstep', 'realtime'):
         raise GraphError(f"clock must be 'lockstep' or 'realtime', not {clock!r}")
     def given(**values):
@@ -356,7 +356,7 @@ def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: 
 
 
 def with_clock(specs: list[NodeSpec], clock: str) -> list[NodeSpec]:
-    '''sim_rig's clock parameter, and use_sim_time on every node in lockstep.'''
+    """sim_rig's clock parameter, and use_sim_time on every node in lockstep."""
     sim_time = {'use_sim_time': True} if clock == 'lockstep' else {}
     return [replace(s, parameters={**s.parameters, **sim_time,
                                    **({'clock': clock} if s.executable == 'sim_rig' else {})})
@@ -368,8 +368,8 @@ def _interrupt(*_) -> None:
 
 
 def add_viewer_options(parser: argparse.ArgumentParser, mode: str = '') -> None:
-    '''--view and --foxglove (default_specs' view and foxglove), for hexabio graph and for
-    the trial commands' graph mode (``mode`` 'graph mode: ' in their help).'''
+    """--view and --foxglove (default_specs' view and foxglove), for hexabio graph and for
+    the trial commands' graph mode (``mode`` 'graph mode: ' in their help)."""
     parser.add_argument('--view', action='store_true',
                         help=f'{mode}also rig_view: /tf, /tf_static and the rig as markers '
                              '(hexabio/rig/markers) for RViz and Foxglove')
@@ -379,7 +379,7 @@ def add_viewer_options(parser: argparse.ArgumentParser, mode: str = '') -> None:
 
 
 def graph_arguments(argv: list[str] | None = None) -> argparse.Namespace:
-    '''``hexabio graph``'s options (also what rig.launch.py's launch arguments become).'''
+    """``hexabio graph``'s options (also what rig.launch.py's launch arguments become)."""
     parser = argparse.ArgumentParser(prog='hexabio graph', description='Run the rig graph '
                                      '(sim_rig, estimator, leg_servo, recorder) until Ctrl-C.')
     parser.add_argument('--composed', action='store_true',
@@ -412,8 +412,8 @@ def graph_arguments(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def graph_specs(args: argparse.Namespace) -> list[NodeSpec]:
-    '''The nodes ``hexabio graph`` runs with ``args`` (graph_arguments); rig.launch.py
-    launches the same.'''
+    """The nodes ``hexabio graph`` runs with ``args`` (graph_arguments); rig.launch.py
+    launches the same."""
     metadata = {**{k: v for k, v in (('rig_file', args.rig), ('controller', args.controller),
                                      ('sim_params_file', args.sim_params),
                                      ('specimen_file', args.specimen)) if v}, **args.metadata}
@@ -423,7 +423,7 @@ def graph_specs(args: argparse.Namespace) -> list[NodeSpec]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    '''``hexabio graph``: run the rig graph until Ctrl-C (or SIGTERM).'''
+    """``hexabio graph``: run the rig graph until Ctrl-C (or SIGTERM)."""
     args = graph_arguments(argv)
     specs = graph_specs(args)
     for sig in (signal.SIGINT, signal.SIGTERM):  # SIGINT too: a script's '&' ignores it

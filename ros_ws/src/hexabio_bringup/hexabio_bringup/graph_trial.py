@@ -1,4 +1,4 @@
-'''A trial through the ROS graph: start the nodes, wait until ready, stream the setpoints.
+"""A trial through the ROS graph: start the nodes, wait until ready, stream the setpoints.
 
 The trial process itself is a node (``trial_runner``): it publishes setpoint/twist and
 setpoint/pose and the trial events, watches faults (a FAULT aborts the trial) and collects
@@ -13,17 +13,16 @@ Two clocks (``hexabio trial --clock``):
   (protocol.trial_events) stamped in simulation time before the rig reaches it. The trial is
   exactly the offline runner's steps, and its report equals offline's.
 - ``realtime``: setpoints at 1 kHz on the wall clock, as a hardware rig runs.
-'''
+"""
 from __future__ import annotations
 
 from dataclasses import replace
+import json
 from pathlib import Path
 import time
 from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
-import json
-
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from hexabio_msgs.msg import Fault, LegStates, TrialEvent
 import numpy as np
@@ -36,13 +35,24 @@ from std_msgs.msg import Int64, String
 from hexabio_bringup.graph import default_specs, Graph, NodeSpec, with_clock
 from hexabio_bringup.recording import STATUS_TOPIC
 from hexabio_control.joint_load import abort_end_step
-from hexabio_control.protocol import (EVENT_TRIAL_END, EVENT_TRIAL_START, platform_setpoint,
-                                      SetpointStream, trial_events)
-from hexabio_kinematics.lockstep import LOAD_SETPOINT, StepClock
-from hexabio_kinematics.nodes.common import (BackgroundSpin, diagnostics_values, FRAMES,
-                                             make_executor, QOS_EVENTS, QOS_STREAM, stream_qos,
-                                             TOPICS)
-from hexabio_kinematics.nodes.wire import pose_bytes, stamp_pair, twist_bytes
+from hexabio_control.protocol import (
+    EVENT_TRIAL_END,
+    EVENT_TRIAL_START,
+    platform_setpoint,
+    SetpointStream,
+    trial_events,
+)
+from hexabio_core.lockstep import LOAD_SETPOINT, StepClock
+from hexabio_core.nodes.common import (
+    BackgroundSpin,
+    diagnostics_values,
+    make_executor,
+    QOS_EVENTS,
+    QOS_STREAM,
+    stream_qos,
+)
+from hexabio_core.nodes.wire import pose_bytes, stamp_pair, twist_bytes
+from hexabio_core.streams import FRAMES, TOPICS
 
 _READY_TIMEOUT = 60.0  # s: node start-up includes loading compiled kernels
 CLOCKS = ('lockstep', 'realtime')
@@ -53,12 +63,12 @@ _STALL_TIMEOUT = 30.0  # wall s without a step: the trial is aborted
 
 
 class TrialRunner(Node):
-    '''Setpoint streamer and observer of one trial.'''
+    """Setpoint streamer and observer of one trial."""
 
     def __init__(self, rig, protocol, trial_id: str, settle: float, setpoints: bool = True,
                  clock: str = 'lockstep'):
-        '''setpoints False: another node (joint_load_controller) streams the setpoints; the
-        runner keeps the schedule, publishes the events and watches the faults.'''
+        """setpoints False: another node (joint_load_controller) streams the setpoints; the
+        runner keeps the schedule, publishes the events and watches the faults."""
         super().__init__('trial_runner')
         self.rig, self.protocol, self.trial_id, self.settle = rig, protocol, trial_id, settle
         self.setpoints = setpoints
@@ -112,7 +122,7 @@ class TrialRunner(Node):
             self._feed(k)
 
     def _feed(self, k: int) -> None:
-        '''Setpoints and events up to LOCKSTEP_WINDOW steps ahead of step k, and the grant.'''
+        """Setpoints and events up to LOCKSTEP_WINDOW steps ahead of step k, and the grant."""
         last = min(k + LOCKSTEP_WINDOW, self.last_step)
         base = FRAMES['base']
         if self.setpoints:
@@ -129,8 +139,8 @@ class TrialRunner(Node):
 
     def stream_lockstep(self, progress: Callable[[float, float], None] | None
                         ) -> dict[str, Any]:
-        '''Run the trial's steps in lockstep; returns when the rig has run the last step (or
-        a fault aborted the trial) and the recorder has written it.'''
+        """Run the trial's steps in lockstep; returns when the rig has run the last step (or
+        a fault aborted the trial) and the recorder has written it."""
         for sub in self._start_watch:
             self.destroy_subscription(sub)
         self._start_watch = []
@@ -169,9 +179,9 @@ class TrialRunner(Node):
                 'recorder_short': self.recorder_short}
 
     def _wait_recorded(self) -> None:
-        '''Until the recorder has written every sample of the trial (its status): the rig's,
+        """Until the recorder has written every sample of the trial (its status): the rig's,
         the servo's and the runner's streams one per step, the estimator's one per estimate
-        (its diagnostics) once it has worked through the last state.'''
+        (its diagnostics) once it has worked through the last state."""
         n = self.step_now + 1
         per_step = ['legs_state', 'legs_command', 'load_cell_wrench', 'sim_specimen_pose_true']
         if self.setpoints:
@@ -231,16 +241,16 @@ class TrialRunner(Node):
             self.abort = text
 
     def _hold_out(self, t_abort: float, message: str, keep: bool = False) -> None:
-        '''Lockstep: end the trial HOLD_AFTER_ABORT after the abort at simulation time
-        t_abort (s); the events end with it (``keep``: an earlier abort's stay).'''
+        """Lockstep: end the trial HOLD_AFTER_ABORT after the abort at simulation time
+        t_abort (s); the events end with it (``keep``: an earlier abort's stay)."""
         t0 = StepClock.seconds(int(round(self.settle * 1e9)))
         if not keep:
             self.load_abort = (t_abort - t0, message)
         self.last_step = min(self.last_step, abort_end_step(self.steps, t0, t_abort - t0))
 
     def watch_graph(self) -> bool:
-        '''False (and the trial aborted, with a FAULT_NODE_LOST) once a node of the graph has
-        died: a trial without its rig, estimator, servo or recorder says so.'''
+        """False (and the trial aborted, with a FAULT_NODE_LOST) once a node of the graph has
+        died: a trial without its rig, estimator, servo or recorder says so."""
         if self.graph is None or self.abort:
             return not self.abort
         lost = [n for n, ok in self.graph.alive().items() if not ok]
@@ -264,7 +274,7 @@ class TrialRunner(Node):
 
     def event(self, event: int, phase: str = '', cycle: int = 0, message: str = '',
               stamp: float | None = None, stamp_ns: int | None = None) -> None:
-        '''Publish a TrialEvent stamped now, at ``stamp`` (wall time, s) or ``stamp_ns``.'''
+        """Publish a TrialEvent stamped now, at ``stamp`` (wall time, s) or ``stamp_ns``."""
         m = TrialEvent(event=event, trial_id=self.trial_id, phase=phase,
                        cycle=max(int(cycle), 0), message=message)
         if stamp_ns is not None:
@@ -276,7 +286,7 @@ class TrialRunner(Node):
         self.pub_event.publish(m)
 
     def stream(self, progress: Callable[[float, float], None] | None) -> dict[str, Any]:
-        '''Publish setpoints until the protocol ends (or a fault aborts); timing stats.'''
+        """Publish setpoints until the protocol ends (or a fault aborts); timing stats."""
         dt = 1e-3
         total = self.settle + self.protocol.duration
         events = sorted(self.protocol.events(), key=lambda ev: ev[0])
@@ -331,7 +341,7 @@ GRAPH_SERVO_PARAMS = ('kp', 'ki', 'kd', 'blend_frequency', 'pd_frequency', 'max_
 
 def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, metadata,
                     progress=None) -> dict[str, Any]:
-    '''Run one trial through the graph; the bag is written by the recorder node.'''
+    """Run one trial through the graph; the bag is written by the recorder node."""
     specs = default_specs(rig_file=args.rig or '', sim_params_file=args.sim_params or '',
                           specimen_file=args.specimen or '', controller=controller,
                           record_to=str(bag), metadata=metadata,
@@ -363,8 +373,8 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
 
 
 def _run(specs, make_runner, out, mode: str, progress, bag=None) -> dict[str, Any]:
-    '''Start the graph, wait until it streams, run the trial runner's schedule; stats
-    (with ``bag_recovery`` when the recorder left ``bag`` unfinished).'''
+    """Start the graph, wait until it streams, run the trial runner's schedule; stats
+    (with ``bag_recovery`` when the recorder left ``bag`` unfinished)."""
     rclpy.init()
     runner = make_runner()
     executor = make_executor()
@@ -411,14 +421,14 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
                          joint_frames_file: str | None = None,
                          ilc_params_file: str | None = None,
                          view: bool = False, foxglove: bool = False) -> dict[str, Any]:
-    '''A joint load trial through the graph: the rig graph plus joint_load_controller, which
+    """A joint load trial through the graph: the rig graph plus joint_load_controller, which
     streams the setpoints from the trial start on; the bag is the recorder's.
     watchdog: the rig's stale-command watchdog, s (None: the sim parameter file's);
     load_limits: its specimen-load interlock (6,), N and N*m (None: the file's);
     preload: 'active' runs the preload optimiser on the redundant leg, 'none' leaves it;
     joint_frames_file: the joint's landmarks (a coordinates: jcs protocol); ilc_params_file:
     learn the repeated cycles (hexabio_control.ilc, lockstep); view: also rig_view;
-    foxglove: also the Foxglove bridge.'''
+    foxglove: also the Foxglove bridge."""
     from hexabio_kinematics import default_rig
     rig_parameters = {'publish_wrench_truth': True}
     if load_limits is not None:  # the rig's interlock, N and N*m at the COR
@@ -446,8 +456,8 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
 
 
 def _recover(bag: Path, end_ns: int) -> dict[str, Any]:
-    '''The recorder did not finish the bag (it died): make it readable from its intact
-    chunks; what was recovered and lost up to ``end_ns`` (the trial's last log time).'''
+    """The recorder did not finish the bag (it died): make it readable from its intact
+    chunks; what was recovered and lost up to ``end_ns`` (the trial's last log time)."""
     from hexabio_bringup.bag import BagError
     from hexabio_bringup.bag_recovery import recover_bag
     try:
@@ -462,13 +472,13 @@ _RECORDED_BEFORE_START = ('legs/state', 'legs/command', 'load_cell/wrench', 'pla
 
 
 def _wait_lockstep_ready(runner: TrialRunner, graph: Graph, timeout: float = 30.0) -> None:
-    '''Until every subscription the first step needs has matched its publisher: the
+    """Until every subscription the first step needs has matched its publisher: the
     recorder's (from its status), leg_servo's and the recorder's setpoint subscriptions and
     sim_rig's grant subscription (from the runner's publishers). sim_rig itself waits for
-    its state's subscriptions before step 0.'''
+    its state's subscriptions before step 0."""
     needed = [f'/hexabio/{t}' for t in _RECORDED_BEFORE_START]
     if runner.setpoints:
-        needed += ['/hexabio/setpoint/pose', '/hexabio/setpoint/twist']
+        needed += [TOPICS['setpoint_pose'], TOPICS['setpoint_twist']]
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
         if not all(graph.alive().values()):
@@ -489,7 +499,7 @@ def _wait_lockstep_ready(runner: TrialRunner, graph: Graph, timeout: float = 30.
 
 
 def _wait_streams(runner: TrialRunner, graph: Graph, timeout: float = 30.0) -> None:
-    '''Until the rig streams, the estimator answers, and the servo and recorder listen.'''
+    """Until the rig streams, the estimator answers, and the servo and recorder listen."""
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
         if not all(graph.alive().values()):

@@ -1,6 +1,6 @@
-'''Looking at a running graph: message classes by type name and a subscription QoS that
+"""Looking at a running graph: message classes by type name and a subscription QoS that
 matches a topic's publishers. Shared by the recorder and the topic tool.
-'''
+"""
 from __future__ import annotations
 
 import importlib
@@ -10,7 +10,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 
 def message_class(type_name: str):
-    '''The generated class of a type name such as 'hexabio_msgs/msg/LegStates'.'''
+    """The generated class of a type name such as 'hexabio_msgs/msg/LegStates'."""
     try:
         package, interface, name = type_name.split('/')
         return getattr(importlib.import_module(f'{package}.{interface}'), name)
@@ -19,11 +19,11 @@ def message_class(type_name: str):
 
 
 def publisher_qos(node: Node, topic: str, depth: int | None) -> QoSProfile | None:
-    '''A subscription QoS that matches every publisher of ``topic``; None if it has none.
+    """A subscription QoS that matches every publisher of ``topic``; None if it has none.
 
     Reliable unless a publisher is best effort; transient_local when every publisher is (so
     latched data arrives), else volatile. KEEP_LAST ``depth``, or KEEP_ALL when None.
-    '''
+    """
     infos = node.get_publishers_info_by_topic(topic)
     if not infos:
         return None

@@ -1,4 +1,4 @@
-'''Joint load trials (issue #5, Ding 2013 ch. 4): ``hexabio load-trial`` and ``load-trials``.
+"""Joint load trials (issue #5, Ding 2013 ch. 4): ``hexabio load-trial`` and ``load-trials``.
 
 (``hexabio load-robustness``, the benchmark on specimen classes, is load_robustness.py.)
 
@@ -29,7 +29,7 @@ analysed window's peak target (None when that peak is 0: an abort before any loa
 that peak, a magnitude as peak_target_load (a 500 N compression reached: 500; validity: a
 trial that reaches less than 80 % of its peak target is invalid). The primary axis: range
 of motion, neutral zone and elastic-zone stiffness per direction, measured (sensing-frame
-pose, deformation coordinates of hexabio_sim.specimen) and true (the specimen model under
+pose, deformation coordinates of hexabio_sim.specimens.base) and true (the specimen model under
 ideal load control, same protocol). ``valid`` and ``invalid_reasons``:
 hexabio_bringup.validity.load_trial_validity.
 
@@ -38,7 +38,7 @@ invalid. ``load-trials`` and ``load-robustness`` compare the adaptive controller
 baselines: they mark every invalid row and exit 1 when a trial of the controller under test
 is invalid, when a trial could not run, or when a baseline's run itself failed; a
 baseline's own abort (the fixed gain on axial rotation under a follower load) is a result.
-'''
+"""
 from __future__ import annotations
 
 import argparse
@@ -55,6 +55,7 @@ from scipy.signal import butter, sosfiltfilt
 from hexabio_bringup import validity
 from hexabio_bringup.graph import add_viewer_options
 from hexabio_control.joint_load import available_load_protocols, load_load_protocol
+from hexabio_core.streams import TOPICS
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 CONTROLLERS = ('adaptive', 'fixed', 'position')
@@ -76,20 +77,20 @@ DISP_UNITS = ('m', 'm', 'm', 'rad', 'rad', 'rad')
 # --- ground truth: the specimen under ideal control ---------------------------------------
 
 def ideal_response(lp, specimen, dt: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
-    '''(t (N,) s from the trial start, delta (N, 6)) of the specimen model under ideal
+    """(t (N,) s from the trial start, delta (N, 6)) of the specimen model under ideal
     control of protocol lp: LOAD/UNCONSTRAINED DOFs at their target load exactly, POSITION
-    DOFs at their target motion (offset angles ~ deformation coordinates at these sizes).'''
-    from hexabio_control.joint_load import MODE_POSITION
+    DOFs at their target motion (offset angles ~ deformation coordinates at these sizes)."""
+    from hexabio_control.joint_load import DOF_POSITION
     t = np.arange(0.0, lp.duration, dt)
     s = lp.targets.sample(t)
-    fixed = lp.modes == MODE_POSITION
+    fixed = lp.modes == DOF_POSITION
     load = np.where(fixed, 0.0, s.offset)
     return t, specimen.ideal_response(load, dt, fixed, np.where(fixed, s.offset, 0.0))
 
 
 def curve_metrics(t: np.ndarray, load: np.ndarray, disp: np.ndarray, target: np.ndarray,
                   window: tuple[float, float]) -> dict[str, Any]:
-    '''Range of motion, neutral zone and elastic-zone stiffness of one axis in one cycle.
+    """Range of motion, neutral zone and elastic-zone stiffness of one axis in one cycle.
 
     t (N,) s; load (N,) on the specimen; disp (N,) deformation; target (N,) the load target;
     window [t0, t1). Per direction (``pos``: positive load): range of motion = the extreme
@@ -97,7 +98,7 @@ def curve_metrics(t: np.ndarray, load: np.ndarray, disp: np.ndarray, target: np.
     after that direction's peak (the laxity of the unloaded joint, Panjabi's NZ measured on
     the third cycle); elastic-zone stiffness = the slope of a line fitted to the loading
     part above half the peak load. ``rom`` is pos - neg; a one-directional test has None
-    for the other direction.'''
+    for the other direction."""
     m = (t >= window[0]) & (t < window[1])
     t, L, d, r = t[m], load[m], disp[m], target[m]
     out: dict[str, Any] = {}
@@ -133,28 +134,27 @@ def curve_metrics(t: np.ndarray, load: np.ndarray, disp: np.ndarray, target: np.
 
 def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
                       filter_cutoff: float = 40.0, rig=None) -> dict[str, Any]:
-    '''report.json content of a joint load trial (module docstring); writes the PNGs.
+    """report.json content of a joint load trial (module docstring); writes the PNGs.
 
     lp: the protocol run; reference: the load protocol the loads are judged against (the
     position baseline runs a motion protocol, judged against the load test it stands in
-    for; default lp).'''
+    for; default lp)."""
     from hexabio_bringup.bag import read_series
-    from hexabio_bringup.report import EVENTS, json_ready, SETPOINT, _trial_start
-    from hexabio_control.joint_load import MODE_POSITION
+    from hexabio_bringup.report import _trial_start, EVENTS, json_ready, SETPOINT
+    from hexabio_control.joint_load import DOF_POSITION
     from hexabio_control.protocol import EVENT_ABORT
     from hexabio_kinematics.transforms import poses_from_xyzrpy
-    from hexabio_sim.specimen import displacement
+    from hexabio_sim.specimens.base import displacement
 
     ref = reference or lp
-    ns = '/hexabio'
     # the topics it uses only (the bag's 1 kHz leg streams are most of its messages)
-    series = read_series(bag, [f'{ns}/specimen/wrench', f'{ns}/specimen/pose',
-                               f'{ns}/sim/specimen_wrench_true', EVENTS])
+    series = read_series(bag, [TOPICS['specimen_wrench'], TOPICS['specimen_pose'],
+                               TOPICS['sim_specimen_wrench_true'], EVENTS])
     if EVENTS not in series:  # no trial start event: the first setpoint starts it
         series.update(read_series(bag, [SETPOINT]))
     t0, _ = _trial_start(series)
-    wr = series[f'{ns}/specimen/wrench']
-    pose = series[f'{ns}/specimen/pose']
+    wr = series[TOPICS['specimen_wrench']]
+    pose = series[TOPICS['specimen_pose']]
     t = (wr['stamp_ns'] - t0) * 1e-9
     L_raw = -wr['wrench']
     fs = 1.0 / np.median(np.diff(t))
@@ -167,12 +167,12 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
         delta_hub = delta
         delta = delta + fixture_deflection(rig, -L_f)
     target = ref.targets.sample(t).offset
-    held = ref.modes == MODE_POSITION
+    held = ref.modes == DOF_POSITION
     target = np.where(held, 0.0, target)
-    true = series.get(f'{ns}/sim/specimen_wrench_true')
+    true = series.get(TOPICS['sim_specimen_wrench_true'])
     window = ref.targets.analysed_intervals()[0]
     m = (t >= window[0]) & (t < window[1])
-    ev = series.get(f'{ns}/trial/events')
+    ev = series.get(TOPICS['trial_events'])
     aborts = [] if ev is None else [str(msg) for e, msg in zip(ev['event'], ev['message'])
                                     if e == EVENT_ABORT]
     complete = bool(m.any()) and t[-1] >= window[1] - 0.01 and not aborts
@@ -230,25 +230,25 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
 
 
 def off_axis_max(rms_error: dict[str, float], off_axis: list[str]) -> dict[str, float]:
-    '''{'force': N, 'moment': N*m}: the largest RMS error over the off_axis DOFs of each
-    kind (0.0 when none of that kind is off-axis).'''
+    """{'force': N, 'moment': N*m}: the largest RMS error over the off_axis DOFs of each
+    kind (0.0 when none of that kind is off-axis)."""
     return {'force': max([rms_error[a] for a in off_axis if a in AXES[:3]], default=0.0),
             'moment': max([rms_error[a] for a in off_axis if a in AXES[3:]], default=0.0)}
 
 
 def percent(fraction: float | None, width: int = 0, unit: bool = False) -> str:
-    '''A fraction as a percentage with 2 decimals (and ' %' with unit), 'n/a' for None,
-    right-aligned in width.'''
+    """A fraction as a percentage with 2 decimals (and ' %' with unit), 'n/a' for None,
+    right-aligned in width."""
     text = 'n/a' if fraction is None else f'{100 * fraction:.2f}{" %" if unit else ""}'
     return f'{text:>{width}s}'
 
 
 def fixture_deflection(rig, wrench_cor: np.ndarray) -> np.ndarray:
-    '''Deflection (N, 6) of the specimen mount from the sensing hub under the specimen's
+    """Deflection (N, 6) of the specimen mount from the sensing hub under the specimen's
     wrench on the platform (N, 6) at the COR, COR axes: the platform assembly's sensing-path
     compliance of the rig file (Ad(T_pc^-1) C_ps w_p, first order). The sensing frame measures
     the hub, so a lab adds this to the measured COR motion (the rig's compliance correction);
-    the default rig's is ~0.01 um at 300 N axial, far below an ovine FSU's 0.4 mm.'''
+    the default rig's is ~0.01 um at 300 N axial, far below an ovine FSU's 0.4 mm."""
     from hexabio_kinematics.transforms import force_transform, motion_transform
     T_pc = np.asarray(rig.T_platform_cor)
     A = motion_transform(np.linalg.inv(T_pc)) @ np.asarray(rig.platform_compliance_sensing) \
@@ -292,9 +292,9 @@ def _plot(out_dir, t, L, target, delta, window, t_id, d_id, r_id, i, held, title
 # --- running trials ----------------------------------------------------------------------
 
 def position_baseline(lp, specimen):
-    '''The load test as pure position control of its primary axis: the same waveform type
+    """The load test as pure position control of its primary axis: the same waveform type
     with the specimen's ideal motion amplitude, the other DOFs held (z stays under the
-    follower load if there is one).'''
+    follower load if there is one)."""
     from hexabio_control.joint_load import load_protocol_from_dict
     spec = lp.spec
     i = lp.primary
@@ -332,14 +332,14 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
                    watchdog: float | None = None, clock: str = 'lockstep',
                    preload: str = 'active', view: bool = False,
                    foxglove: bool = False) -> dict[str, Any]:
-    '''One trial, offline or through the graph (mode 'processes' or 'composed'; the
+    """One trial, offline or through the graph (mode 'processes' or 'composed'; the
     sim_rig node reads specimen_file, the same specimen as ``specimen``, which serves the
     report's ground truth); writes out/{bag, report.json, *.png}; returns the report.
 
     preload: 'active' (the rig as designed: the redundant leg keeps every actuator leg's
     force one-signed, so the ballscrews' 20 um backlash never opens) or 'none'. Measured on
     a human cervical unit in flexion under 300 N: the true axial load error 3.29 N RMS
-    without the preload, 0.90 N with it (the stiff disc turns um of backlash into N).'''
+    without the preload, 0.90 N with it (the stiff disc turns um of backlash into N)."""
     from hexabio_bringup.offline import OfflineConfig, run_offline
     from hexabio_bringup.report import json_ready
     from hexabio_control.joint_load import JointLoadParams
@@ -392,10 +392,10 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
 
 def check_load_trial(rig, lp, params=None, sim_params=None, preload: str = 'active',
                      joint_frames=None):
-    '''(interlock (6,) N and N*m, the trial's sim parameters) of a load trial running lp;
+    """(interlock (6,) N and N*m, the trial's sim parameters) of a load trial running lp;
     raises ProtocolError before anything moves when the rig cannot run it: the targets
     against the legs, the load cell and the interlock, the POSITION DOFs against the
-    workspace (hexabio_bringup.feasibility); a JCS protocol through its joint_frames.'''
+    workspace (hexabio_bringup.feasibility); a JCS protocol through its joint_frames."""
     from hexabio_bringup.feasibility import check_trial
     from hexabio_control.joint_load import JointLoadParams
     from hexabio_control.servo import ServoParams
@@ -410,8 +410,8 @@ def check_load_trial(rig, lp, params=None, sim_params=None, preload: str = 'acti
 
 
 def _specimen(rig, path: str | None):
-    from hexabio_sim.specimen import load_specimen
-    from hexabio_sim.spine import default_spine_path
+    from hexabio_sim.specimens import load_specimen
+    from hexabio_sim.specimens.spine import default_spine_path
     return load_specimen(rig, path or default_spine_path())
 
 
@@ -473,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
     from hexabio_bringup.trial import comma_list
     from hexabio_control.protocol import ProtocolError
     from hexabio_kinematics import default_rig
-    from hexabio_sim.specimen import SpecimenError
+    from hexabio_sim.specimens.base import SpecimenError
 
     args = build_parser().parse_args(argv)
     controllers = comma_list(args.controller)
@@ -499,7 +499,7 @@ def main(argv: list[str] | None = None) -> int:
               f'not reported here; a knee in its JCS: hexabio study tibial-tray',
               file=sys.stderr)
         return 2
-    from hexabio_sim.spine import default_spine_path
+    from hexabio_sim.specimens.spine import default_spine_path
     failures = {}
     for c in controllers:
         try:
@@ -517,7 +517,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def format_table(rows: list[dict]) -> str:
-    '''Table 4.3: RMS load error on all six axes per test, one line per test and controller.'''
+    """Table 4.3: RMS load error on all six axes per test, one line per test and controller."""
     head = f'{"test":34s} {"follower":>8s} {"ctl":>8s} ' + ' '.join(
         f'{a + " (" + u + ")":>11s}' for a, u in zip(AXES, UNITS)) + \
         f' {"prim %":>7s} {"ROM err %":>9s}'

@@ -1,7 +1,7 @@
-'''Offline trial: the graph's core objects stepped in one process, no DDS.
+"""Offline trial: the graph's core objects stepped in one process, no DDS.
 
 Each 1 kHz step does what the lockstep graph's nodes do, with the graph's delays
-(hexabio_kinematics.lockstep, docs/architecture.md *Clocks*): the rig is read (sim_rig),
+(hexabio_core.lockstep, docs/architecture.md *Clocks*): the rig is read (sim_rig),
 the trial runner's setpoint for the step (SetpointStream) or the joint load controller's
 from an earlier due state (LoadStep) reaches the servo through the wire's pose conversion,
 leg_servo's cycle runs (ServoStep: estimator, servo, the redundant leg's force toward the
@@ -14,7 +14,7 @@ A long trial (thousands of cycles) is bounded in memory by OfflineConfig.flush_r
 recording goes to the bag as it runs, split into files past split_bytes) and may record
 every cycle only in chosen windows (record_windows, decimated between them); run_offline's
 ``observe`` sees every step, for analyses that must not depend on what was recorded.
-'''
+"""
 from __future__ import annotations
 
 from collections import deque
@@ -25,27 +25,26 @@ from typing import Any, Callable
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from hexabio_bringup.bag import BagWriter, graph_offered_qos, TOPICS, typestore
+from hexabio_bringup.bag import BagWriter, graph_offered_qos, typestore
 from hexabio_bringup.cdr import FixedLayout
-from hexabio_control.joint_load import (abort_end_step, JointLoadParams, LoadProtocol,
-                                        LoadStep)
+from hexabio_control.joint_load import abort_end_step, JointLoadParams, LoadProtocol, LoadStep
 from hexabio_control.protocol import SetpointStream, trial_events
 from hexabio_control.servo import LegServo, ServoParams
 from hexabio_control.servo_step import ServoStep
+from hexabio_core.hardware import LegCommand, MODE_HOLD
+from hexabio_core.lockstep import LOAD_SETPOINT, PRELOAD_SOLUTION, StepClock
+from hexabio_core.streams import NS, RECORDED, TOPICS
 from hexabio_kinematics.estimator import EstimatorParams, SensingFrameEstimator
-from hexabio_kinematics.lockstep import LOAD_SETPOINT, PRELOAD_SOLUTION, StepClock
 from hexabio_kinematics.transforms import through_wire
 from hexabio_preload.optimizer import PreloadParams, PreloadStep
-from hexabio_sim.hardware import LegCommand, MODE_HOLD
 from hexabio_sim.sim_rig import SimRig
 
-NS = '/hexabio'
 PRELOAD_MODES = ('none', 'active', 'dead_mass')  # OfflineConfig.preload, hexabio trial
 
 
 @dataclass
 class OfflineConfig:
-    '''Everything a trial needs besides the protocol (SI).'''
+    """Everything a trial needs besides the protocol (SI)."""
 
     rig: Any
     sim_params: Any
@@ -61,7 +60,7 @@ class OfflineConfig:
     preload: str = 'none'
     preload_params: Any = None        # hexabio_preload PreloadParams (default: its defaults)
     # joint load control (a LoadProtocol trial): the controller's parameters; it runs on
-    # the due steps of hexabio_kinematics.lockstep.LOAD_SETPOINT, as the node does
+    # the due steps of hexabio_core.lockstep.LOAD_SETPOINT, as the node does
     joint_load: Any = None            # hexabio_control.joint_load JointLoadParams
     joint_frames: Any = None          # hexabio_control.joint_frames.JointFrames (jcs)
     ilc: Any = None                   # hexabio_control.ilc.ILCParams: learn the cycles
@@ -148,7 +147,7 @@ class _Recording:
         r[c['force']] = out.force
 
     def add_load(self, w_true, target, ctl) -> None:
-        '''The joint load controller's state into the row add() just wrote.'''
+        """The joint load controller's state into the row add() just wrote."""
         r = self.rows[self.n - 1]
         c = _COL
         r[c['w_true']] = w_true
@@ -225,25 +224,25 @@ def _write_topic(bag: BagWriter, store, name: str, frame_id: str, t_stamp: np.nd
                  t_log: np.ndarray, columns: dict[str, np.ndarray]) -> None:
     """One topic's messages from columns (stamps and log times in s)."""
     topic = f'{NS}/{name}'
-    layout = FixedLayout(store, TOPICS[topic], {'header.frame_id': frame_id})
+    layout = FixedLayout(store, RECORDED[topic], {'header.frame_id': frame_id})
     ns = np.round(t_stamp * 1e9).astype(np.int64)
     columns = {'header.stamp.sec': ns // 1_000_000_000,
                'header.stamp.nanosec': ns % 1_000_000_000, **columns}
-    bag.add_topic(topic, TOPICS[topic], graph_offered_qos(topic))
+    bag.add_topic(topic, RECORDED[topic], graph_offered_qos(topic))
     bag.write_columns(topic, np.round(t_log * 1e9).astype(np.int64), layout, columns)
 
 
 def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any],
                 progress: Callable[[float, float], None] | None = None,
                 observe: Callable | None = None) -> dict[str, Any]:
-    '''Run the protocol on the simulated rig; write the bag; return run statistics.
+    """Run the protocol on the simulated rig; write the bag; return run statistics.
 
     protocol: a protocol.Protocol (position trial) or a joint_load.LoadProtocol (the joint
     load controller makes the setpoints from its targets; an abort ends the trial after a
     short hold). observe(k, t, estimate, sim, load_step) is called after every step (the
     SensingFrameEstimator's estimate of step k, the SimRig, the joint load trial's LoadStep
     or None). A protocol the rig cannot run raises ProtocolError before anything moves
-    (hexabio_bringup.feasibility).'''
+    (hexabio_bringup.feasibility)."""
     from hexabio_bringup.feasibility import check_trial
     check_trial(cfg.rig, protocol, cfg.sim_params, cfg.servo, cfg.preload == 'active',
                 cfg.joint_frames)
@@ -405,9 +404,9 @@ class _BagStream:
 
 
 class _LoadLoop:
-    '''The joint_load_controller node's cycle (hexabio_control.joint_load.LoadStep) with
+    """The joint_load_controller node's cycle (hexabio_control.joint_load.LoadStep) with
     the graph's delays: the setpoint made from due state j reaches the servo at step j + 1
-    (through the wire) and is moved on along its twist until the next one.'''
+    (through the wire) and is moved on along its twist until the next one."""
 
     def __init__(self, rig, cfg: OfflineConfig, protocol, clock):
         params = cfg.joint_load or JointLoadParams()
@@ -461,9 +460,9 @@ class _LoadLoop:
 
 
 class _ActivePreload:
-    '''The preload_optimiser node's cycle (hexabio_preload.optimizer.PreloadStep) with the
+    """The preload_optimiser node's cycle (hexabio_preload.optimizer.PreloadStep) with the
     graph's delays: the demand solved on due state j is used by the servo's force control
-    of the redundant leg from step j + 1 on.'''
+    of the redundant leg from step j + 1 on."""
 
     def __init__(self, rig, cfg: OfflineConfig, clock):
         self.rig, self.clock = rig, clock
@@ -499,8 +498,8 @@ def _write_events(bag: BagWriter, store, protocol, t0: float, metadata: dict,
 
 
 def _write_event_list(bag: BagWriter, store, metadata: dict, events: list) -> None:
-    topic = f'{NS}/trial/events'
-    msgtype = TOPICS[topic]
+    topic = TOPICS['trial_events']
+    msgtype = RECORDED[topic]
     bag.add_topic(topic, msgtype, graph_offered_qos(topic))
     Event = store.types[msgtype]
     Header = store.types['std_msgs/msg/Header']

@@ -1,5 +1,5 @@
-'''Trial report plots (PNG, matplotlib Agg; no pyplot state). Inputs are SI (m, rad);
-the plots show mm and deg.'''
+"""Trial report plots (PNG, matplotlib Agg; no pyplot state). Inputs are SI (m, rad);
+the plots show mm and deg."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -15,7 +15,7 @@ DISPLAY_SCALE = np.array([1e3, 1e3, 1e3] + [180.0 / np.pi] * 3)  # SI -> mm, deg
 
 
 def to_display(q: np.ndarray) -> np.ndarray:
-    '''(N, 6) m/rad -> mm/deg.'''
+    """(N, 6) m/rad -> mm/deg."""
     return np.asarray(q, dtype=float) * DISPLAY_SCALE
 
 
@@ -35,12 +35,12 @@ def _shade(ax, intervals: Sequence[tuple[float, float]]):
 def plot_tracking(path: str | Path, t: np.ndarray, command: np.ndarray, measured: np.ndarray,
                   true: tuple[np.ndarray, np.ndarray] | None = None,
                   analysed: Sequence[tuple[float, float]] = (), title: str = '') -> Path:
-    '''Command vs measured offset per axis.
+    """Command vs measured offset per axis.
 
     t (N,) s from the trial start; command, measured (N, 6) m/rad (command interpolated at
     the measurement stamps); true: optional (t_true (M,), pose (M, 6)) ground truth;
     analysed: [t0, t1) intervals to shade.
-    '''
+    """
     fig, axes = _figure(title or 'Tracking: command vs measured (specimen COR)')
     c, m = to_display(command), to_display(measured)
     g = (true[0], to_display(true[1])) if true is not None else None
@@ -60,8 +60,8 @@ def plot_tracking(path: str | Path, t: np.ndarray, command: np.ndarray, measured
 def plot_error(path: str | Path, t: np.ndarray, error: np.ndarray,
                true: tuple[np.ndarray, np.ndarray] | None = None,
                analysed: Sequence[tuple[float, float]] = (), title: str = '') -> Path:
-    '''Tracking error per axis: error (N, 6) m/rad at t (N,) s (measured - command); true:
-    optional (t_true, error_true) against the ground truth.'''
+    """Tracking error per axis: error (N, 6) m/rad at t (N,) s (measured - command); true:
+    optional (t_true, error_true) against the ground truth."""
     fig, axes = _figure(title or 'Tracking error (measured - command)')
     e = to_display(error)
     g = (true[0], to_display(true[1])) if true is not None else None

@@ -1,6 +1,6 @@
-'''Recorder core: which topics to record, trial metadata, the output path and the status
+"""Recorder core: which topics to record, trial metadata, the output path and the status
 report. No rclpy: the recorder node (nodes/recorder_node.py) is the subscription/IO glue.
-'''
+"""
 from __future__ import annotations
 
 import json
@@ -8,36 +8,38 @@ from pathlib import Path
 import re
 from typing import Any, Callable, Iterable
 
+from hexabio_core.streams import TOPICS
+
 
 def default_topics_regex(namespace: str = '/') -> str:
-    '''What the recorder records by default: its rig's topics (``<namespace>/hexabio/``, see
-    hexabio_kinematics.nodes.common.NAMES) and /diagnostics (every node's status).'''
+    """What the recorder records by default: its rig's topics (``<namespace>/hexabio/``, see
+    hexabio_core.streams.NAMES) and /diagnostics (every node's status)."""
     return f'^{re.escape(namespace.rstrip("/"))}/hexabio/|^/diagnostics$'
 
 
 DEFAULT_TOPICS_REGEX = default_topics_regex()  # in the root namespace
-STATUS_TOPIC = '/hexabio/recorder/status'
+STATUS_TOPIC = TOPICS['recorder_status']
 # lockstep's step grants: flow control of the runner's, as timing-dependent as diagnostics
 # are but with nothing to tell afterwards
-GRANT_TOPIC = '/hexabio/sim/run_until'
+GRANT_TOPIC = TOPICS['sim_run_until']
 # the recorder's own progress (std_msgs/Int64: the newest stamp, ns, it has written of every
 # stream in PROGRESS_TOPICS it records): in lockstep sim_rig waits for it
-PROGRESS_TOPIC = '/hexabio/recorder/progress'
-PROGRESS_TOPICS = ('/hexabio/legs/state', '/hexabio/platform/pose')
+PROGRESS_TOPIC = TOPICS['recorder_progress']
+PROGRESS_TOPICS = (TOPICS['legs_state'], TOPICS['platform_pose'])
 ROSOUT = '/rosout'
 
 
 def in_namespace(topic: str, namespace: str) -> str:
-    '''A root-namespace /hexabio name (above) as a node in ``namespace`` resolves it.'''
+    """A root-namespace /hexabio name (above) as a node in ``namespace`` resolves it."""
     return namespace.rstrip('/') + topic
 
 
 class RecorderConfigError(ValueError):
-    '''A recorder parameter is refused; the message names the parameter.'''
+    """A recorder parameter is refused; the message names the parameter."""
 
 
 def parse_metadata(text: str) -> dict[str, Any]:
-    '''The ``metadata`` parameter (a JSON object) -> bag custom_data entries.'''
+    """The ``metadata`` parameter (a JSON object) -> bag custom_data entries."""
     try:
         value = json.loads(text or '{}')
     except json.JSONDecodeError as err:
@@ -49,12 +51,12 @@ def parse_metadata(text: str) -> dict[str, Any]:
 
 
 def check_output(path: str) -> Path:
-    '''The ``output`` parameter -> the bag directory to create.
+    """The ``output`` parameter -> the bag directory to create.
 
     Required; an existing empty directory is accepted (and removed, as the bag writer creates
     the directory itself), anything else that exists is refused: a recording never
     overwrites or appends to one already made.
-    '''
+    """
     if not path:
         raise RecorderConfigError('parameter output (the bag directory) is required')
     out = Path(path)
@@ -69,9 +71,9 @@ def check_output(path: str) -> Path:
 def topic_filter(regex: str, record_rosout: bool = False,
                  exclude: Iterable[str] = (STATUS_TOPIC, GRANT_TOPIC, PROGRESS_TOPIC)
                  ) -> Callable[[str], bool]:
-    '''A predicate on topic names: matches ``regex`` (re.search), or is /rosout when
+    """A predicate on topic names: matches ``regex`` (re.search), or is /rosout when
     ``record_rosout``, and is not in ``exclude`` (by default the recorder's own status and
-    progress and lockstep's step grants).'''
+    progress and lockstep's step grants)."""
     try:
         pattern = re.compile(regex)
     except re.error as err:
@@ -89,10 +91,10 @@ def topic_filter(regex: str, record_rosout: bool = False,
 def status_json(bag: Path, counts: dict[str, int], publishers: dict[str, int], dropped: int,
                 skipped: dict[str, str], state: str = 'recording',
                 cpu_time: float | None = None) -> str:
-    '''The status report: bag path, topics (name -> messages written), their number, the
+    """The status report: bag path, topics (name -> messages written), their number, the
     publishers each subscription has matched (name -> count: wait for yours before
     publishing, or the first messages may arrive before the recorder knows the publisher),
-    the total written, messages the middleware reported lost, topics refused (name -> why).'''
+    the total written, messages the middleware reported lost, topics refused (name -> why)."""
     return json.dumps({
         'state': state, 'bag': str(bag), 'topic_count': len(counts),
         'messages': sum(counts.values()), 'dropped': dropped, 'topics': counts,

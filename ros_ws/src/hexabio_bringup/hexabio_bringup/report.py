@@ -1,4 +1,4 @@
-'''Trial report: tracking errors at the specimen COR, cycle timing, faults and events.
+"""Trial report: tracking errors at the specimen COR, cycle timing, faults and events.
 
 Coordinates. Poses are compared as protocol offsets (hexabio_control.protocol): the
 [x, y, z, rx, ry, rz] (m, rad) of the COR in its home frame, T_base_cor_home = T_home @
@@ -12,7 +12,7 @@ are left out. Statistics are over the protocol's analysed cycles, located from t
 start: the first EVENT_TRIAL_START on ``/hexabio/trial/events``, else the first setpoint.
 
 report.json is SI (m, rad, s); the plots show mm and deg.
-'''
+"""
 from __future__ import annotations
 
 import json
@@ -22,37 +22,42 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from hexabio_bringup import plots
+from hexabio_bringup.bag import read_metadata, read_series, typestore
 from hexabio_control.protocol import (
-    AXES, EVENT_TRIAL_START, load_protocol, Protocol, protocol_path)
+    AXES,
+    EVENT_TRIAL_START,
+    load_protocol,
+    Protocol,
+    protocol_path,
+)
+from hexabio_core.streams import TOPICS
 from hexabio_kinematics.rig import load_rig
 from hexabio_kinematics.transforms import poses_from_xyzrpy, xyzrpy_from_poses
 
-from . import plots
-from .bag import NS, read_metadata, read_series, typestore
-
-SETPOINT = f'{NS}/setpoint/pose'
-MEASURED = f'{NS}/specimen/pose'
-TRUE = f'{NS}/sim/specimen_pose_true'
-LEG_COMMAND = f'{NS}/legs/command'
-LEG_STATE = f'{NS}/legs/state'
-EVENTS = f'{NS}/trial/events'
-FAULTS = f'{NS}/faults'
+SETPOINT = TOPICS['setpoint_pose']
+MEASURED = TOPICS['specimen_pose']
+TRUE = TOPICS['sim_specimen_pose_true']
+LEG_COMMAND = TOPICS['legs_command']
+LEG_STATE = TOPICS['legs_state']
+EVENTS = TOPICS['trial_events']
+FAULTS = TOPICS['faults']
 DEFAULT_PERIOD = 1e-3  # s, the 1 kHz loop of docs/architecture.md
 LATE_FACTOR = 1.5  # a period longer than LATE_FACTOR x nominal is late
 ANGULAR = np.array([False] * 3 + [True] * 3)
 
 
 class ReportError(RuntimeError):
-    '''The bag lacks what a report needs.'''
+    """The bag lacks what a report needs."""
 
 
 # -- poses -----------------------------------------------------------------------------------
 def cor_offsets(rig: Any, xyzrpy_base: np.ndarray, frame: str = 'cor') -> np.ndarray:
-    '''Poses in base (N, 6) -> protocol offsets of the COR (N, 6), m/rad.
+    """Poses in base (N, 6) -> protocol offsets of the COR (N, 6), m/rad.
 
     frame 'cor': the poses are of the COR; 'platform': of the platform (moved to the COR
     with rig.T_platform_cor).
-    '''
+    """
     T = poses_from_xyzrpy(np.asarray(xyzrpy_base, dtype=float).reshape(-1, 6))
     if frame == 'platform':
         T = T @ np.asarray(rig.T_platform_cor)
@@ -63,7 +68,7 @@ def cor_offsets(rig: Any, xyzrpy_base: np.ndarray, frame: str = 'cor') -> np.nda
 
 
 def wrap_angles(e: np.ndarray) -> np.ndarray:
-    '''Wrap the angular columns (3..5) of (N, 6) differences to [-pi, pi).'''
+    """Wrap the angular columns (3..5) of (N, 6) differences to [-pi, pi)."""
     e = np.array(e, dtype=float)
     e[:, ANGULAR] = (e[:, ANGULAR] + np.pi) % (2 * np.pi) - np.pi
     return e
@@ -71,11 +76,11 @@ def wrap_angles(e: np.ndarray) -> np.ndarray:
 
 def interpolate_command(t_cmd: np.ndarray, q_cmd: np.ndarray,
                         t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    '''Command (N, 6) at stamps t (M,), s: linear between the bracketing commands.
+    """Command (N, 6) at stamps t (M,), s: linear between the bracketing commands.
 
     Returns (q (M, 6), inside (M,) bool); rows outside [t_cmd[0], t_cmd[-1]] are NaN.
     Stamps are sorted and duplicates keep the last command; angles are unwrapped first.
-    '''
+    """
     order = np.argsort(t_cmd, kind='stable')
     t_cmd, q_cmd = t_cmd[order], q_cmd[order]
     keep = np.append(np.diff(t_cmd) > 0, True)
@@ -112,13 +117,13 @@ def _period_stats(t: np.ndarray, nominal: float) -> dict:
 
 def timing_stats(stamp: np.ndarray, receive: np.ndarray, sequence: np.ndarray | None,
                  nominal_period: float) -> dict:
-    '''Cycle timing of one stream (N messages, in receive order).
+    """Cycle timing of one stream (N messages, in receive order).
 
     stamp, receive (N,) s: header stamps and bag receive times; sequence (N,) uint32 counter.
     Periods (s) from each clock, late = period > 1.5 x nominal_period; sequence: missing
     (numbers skipped, with uint32 wrap-around), gaps (places where some were skipped) and
     out_of_order (repeated or decreasing numbers); latency = receive - stamp, s.
-    '''
+    """
     out = {'messages': int(len(stamp)), 'nominal_period': nominal_period,
            'stamp_period': _period_stats(np.asarray(stamp), nominal_period),
            'receive_period': _period_stats(np.asarray(receive), nominal_period)}
@@ -205,13 +210,13 @@ def _positive(text: str | None, default: float) -> float:
 
 
 def _messages(series: dict, topic: str) -> dict | None:
-    '''The columns of a topic, None when it has no message.'''
+    """The columns of a topic, None when it has no message."""
     columns = series.get(topic)
     return columns if columns is not None and len(columns['t']) else None
 
 
 def _trial_start(series: dict) -> tuple[int, str]:
-    '''Trial start stamp, int ns, and where it came from.'''
+    """Trial start stamp, int ns, and where it came from."""
     ev = _messages(series, EVENTS)
     if ev is not None:
         starts = np.flatnonzero(ev['event'] == EVENT_TRIAL_START)
@@ -221,12 +226,12 @@ def _trial_start(series: dict) -> tuple[int, str]:
 
 
 def _since(t_ns: np.ndarray, t0_ns: int) -> np.ndarray:
-    '''int ns stamps -> s since t0_ns, exact to 1 ns (epoch floats resolve ~0.2 us).'''
+    """int ns stamps -> s since t0_ns, exact to 1 ns (epoch floats resolve ~0.2 us)."""
     return (np.asarray(t_ns, dtype=np.int64) - t0_ns) * 1e-9
 
 
 def _tracking(rig, protocol, t0_ns, t_cmd, q_cmd, pose: dict) -> dict:
-    '''Errors of one pose stream against the command; t_cmd s since t0_ns.'''
+    """Errors of one pose stream against the command; t_cmd s since t0_ns."""
     q = cor_offsets(rig, pose['xyzrpy'], 'cor')
     t_all = _since(pose['stamp_ns'], t0_ns)
     q_at, inside = interpolate_command(t_cmd, q_cmd, t_all)
@@ -249,13 +254,13 @@ def _tracking(rig, protocol, t0_ns, t_cmd, q_cmd, pose: dict) -> dict:
 
 def make_report(bag_path: str | Path, out_dir: str | Path, protocol: Protocol | str | Path,
                 rig: Any, nominal_period: float | None = None, plot: bool = True) -> dict:
-    '''Analyse a trial bag; writes out_dir/report.json (SI) and, with plot, tracking.png and
+    """Analyse a trial bag; writes out_dir/report.json (SI) and, with plot, tracking.png and
     error.png (mm, deg). Returns the report dict (as written to JSON, NaN as None).
 
     protocol: a Protocol, a protocol file or a shipped protocol name; rig: the
     hexabio_kinematics Rig of the trial (its T_home and T_platform_cor) or its rig file;
     nominal_period: s, default the metadata's 'control_period' or 1 ms.
-    '''
+    """
     bag_path, out_dir = Path(bag_path), Path(out_dir)
     protocol = _as_protocol(protocol)
     if isinstance(rig, (str, Path)):
@@ -333,14 +338,14 @@ def make_report(bag_path: str | Path, out_dir: str | Path, protocol: Protocol | 
 # -- comparison table ------------------------------------------------------------------------
 def format_table(reports: dict[str, dict], key: str = 'rms_tracking_error',
                  baseline: str | None = None) -> str:
-    '''Thesis Table 2.7-style comparison of RMS errors per axis between controllers.
+    """Thesis Table 2.7-style comparison of RMS errors per axis between controllers.
 
     reports: {label: report} (make_report's dict or a loaded report.json); x, y, z in um,
     rx, ry, rz in deg. Each report after the baseline (default: the first) gets a column of
     the percent reduction per axis, (baseline - it) / baseline x 100, and its mean over the
     axes in the last row. A trial that is not valid (its report's invalid_reasons,
     hexabio_bringup.validity) is marked *invalid* in the head, its reasons in a footnote.
-    '''
+    """
     from hexabio_bringup.validity import INVALID_MARK, reasons_of
     labels = list(reports)
     if not labels:
@@ -396,5 +401,5 @@ def _num(v: float) -> str:
 
 
 def load_reports(paths: Iterable[str | Path]) -> dict[str, dict]:
-    '''{parent directory name: report} of report.json files, for format_table.'''
+    """{parent directory name: report} of report.json files, for format_table."""
     return {Path(p).parent.name: json.loads(Path(p).read_text()) for p in paths}

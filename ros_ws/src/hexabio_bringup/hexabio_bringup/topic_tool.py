@@ -1,4 +1,4 @@
-'''``hexabio topic``: list the ROS graph's topics, print a topic's messages, measure its rate.
+"""``hexabio topic``: list the ROS graph's topics, print a topic's messages, measure its rate.
 
     hexabio topic list [-t]
     hexabio topic echo TOPIC [-n N | --once]
@@ -8,7 +8,7 @@ A stand-in for ``ros2 topic`` (not in the PyPI wheels). echo and hz wait for a p
 take the type the topic advertises, import its class ('pkg/msg/Type') and subscribe with a
 QoS that matches the publishers (reliable unless one is best effort, transient_local when
 all are, so latched data shows). Ctrl-C ends any of them cleanly (hz with its summary).
-'''
+"""
 from __future__ import annotations
 
 import argparse
@@ -31,7 +31,7 @@ def _is_message(value: Any) -> bool:
 
 
 def scalar_text(value: Any) -> str:
-    '''A field value that is not a message as YAML flow text; numpy arrays as lists.'''
+    """A field value that is not a message as YAML flow text; numpy arrays as lists."""
     if isinstance(value, (np.ndarray, array.array)):
         value = value.tolist()
     if isinstance(value, np.generic):
@@ -48,7 +48,7 @@ def scalar_text(value: Any) -> str:
 
 
 def message_lines(msg: Any, indent: int = 0) -> Iterator[str]:
-    '''A message as YAML-like lines, nested messages indented by two spaces.'''
+    """A message as YAML-like lines, nested messages indented by two spaces."""
     pad = ' ' * indent
     for name in msg.get_fields_and_field_types():
         value = getattr(msg, name)
@@ -66,7 +66,7 @@ def message_lines(msg: Any, indent: int = 0) -> Iterator[str]:
 
 
 def rate_stats(times: Sequence[float]) -> dict[str, float] | None:
-    '''Receive times (s) -> rate (Hz) and min, max, std of the period (s); None if < 2.'''
+    """Receive times (s) -> rate (Hz) and min, max, std of the period (s); None if < 2."""
     if len(times) < 2:
         return None
     periods = np.diff(np.asarray(times, dtype=float))
@@ -81,8 +81,8 @@ def stats_text(stats: dict[str, float]) -> str:
 
 
 class RateMeter:
-    '''Receive times of a stream (s): statistics over the last ``window`` periods and a
-    summary of all of it.'''
+    """Receive times of a stream (s): statistics over the last ``window`` periods and a
+    summary of all of it."""
 
     def __init__(self, window: int):
         self.times: deque = deque(maxlen=window + 1)
@@ -109,8 +109,8 @@ class RateMeter:
 
 # ---- ROS --------------------------------------------------------------------------------
 def _wait_for_publisher(node, executor, topic: str, timeout: float, depth: int):
-    '''(message class, QoS) once ``topic`` has a publisher; None after ``timeout`` s (0:
-    wait for ever).'''
+    """(message class, QoS) once ``topic`` has a publisher; None after ``timeout`` s (0:
+    wait for ever)."""
     start, warned = time.monotonic(), False
     while True:
         types = dict(node.get_topic_names_and_types()).get(topic)

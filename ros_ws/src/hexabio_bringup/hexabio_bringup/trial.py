@@ -1,4 +1,4 @@
-'''hexabio trial: run a protocol on the rig, record the bag, write the report.
+"""hexabio trial: run a protocol on the rig, record the bag, write the report.
 
     hexabio trial --protocol FILE|NAME [--rig FILE] [--specimen FILE] [--sim-params FILE]
                   [--controller NAME[,NAME...]] --out DIR [--offline] [--composed]
@@ -11,7 +11,7 @@ Every report.json says whether the trial is a valid measurement (``valid``,
 ``invalid_reasons``: hexabio_bringup.validity); the command exits 1 when any trial is not,
 its reasons on the last line of the output. A protocol the rig cannot run as written
 (hexabio_bringup.feasibility) exits 2 before anything moves, with no bag.
-'''
+"""
 from __future__ import annotations
 
 import argparse
@@ -32,7 +32,7 @@ from hexabio_control.servo import CONTROLLERS, ServoParams
 
 
 def project_revision() -> str:
-    '''git describe of the checkout this file lives in, or "unknown".'''
+    """git describe of the checkout this file lives in, or "unknown"."""
     for parent in Path(__file__).resolve().parents:
         if (parent / '.git').exists():
             try:
@@ -114,12 +114,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def comma_list(text: str) -> list[str]:
-    '''"a, b,,c" -> ['a', 'b', 'c'].'''
+    """"a, b,,c" -> ['a', 'b', 'c']."""
     return [x.strip() for x in text.split(',') if x.strip()]
 
 
 def servo_overrides(items: list[str]) -> dict[str, float]:
-    '''KEY=VALUE strings -> ServoParams fields (numbers); ValueError names a bad one.'''
+    """KEY=VALUE strings -> ServoParams fields (numbers); ValueError names a bad one."""
     import dataclasses
     numeric = {f.name for f in dataclasses.fields(ServoParams)
                if f.type in ('float', float)}
@@ -139,9 +139,8 @@ def servo_overrides(items: list[str]) -> dict[str, float]:
 
 def _load(args) -> dict[str, Any]:
     import hexabio_kinematics as hk
-    from hexabio_sim.params import (load_sim_params, with_specimen_load_limits,
-                                    with_watchdog)
-    from hexabio_sim.specimen import load_specimen
+    from hexabio_sim.params import load_sim_params, with_specimen_load_limits, with_watchdog
+    from hexabio_sim.specimens import load_specimen
 
     rig = hk.load_rig(args.rig) if args.rig else hk.default_rig()
     params = load_sim_params(args.sim_params)
@@ -161,10 +160,10 @@ def _load(args) -> dict[str, Any]:
 
 def check_feasible(rig, protocol, sim_params, servo: dict[str, float],
                    redundant_leg: bool) -> list[str]:
-    '''ProtocolError naming the phase, the time and the limit when the rig cannot run the
+    """ProtocolError naming the phase, the time and the limit when the rig cannot run the
     protocol as written (hexabio_bringup.feasibility: workspace, leg velocity and
     acceleration; the redundant leg's limits when the trial drives it), else the notes for
-    the report; once passed, not checked again.'''
+    the report; once passed, not checked again."""
     from hexabio_bringup.feasibility import check_trial
     return check_trial(rig, protocol, sim_params, ServoParams(**servo), redundant_leg)
 

@@ -44,12 +44,13 @@ import math
 import sys
 from typing import Any, Iterable
 
-from hexabio_kinematics.lockstep import StepClock
+from hexabio_core.lockstep import StepClock
+from hexabio_core.streams import TOPICS
 
 LATE_FRACTION_LIMIT = 0.05  # of the rig's cycles late, real-time clock
 NO_SETPOINT = 'no setpoint yet'  # hexabio_control.servo's hold before the first setpoint
 BASELINE_CONTROLLERS = ('fixed', 'position')  # hexabio_bringup.load_trials' baselines
-LEG_STATE = '/hexabio/legs/state'
+LEG_STATE = TOPICS['legs_state']
 NO_SAMPLE_WARNING = 'no measured sample falls in an analysed cycle'  # make_report's
 INVALID_MARK = '*invalid*'  # the tables' marker of a trial that is not valid
 REACHED_FRACTION = 0.8  # of a joint load trial's peak target its primary load must reach
@@ -340,7 +341,7 @@ def _lockstep_reasons(run: dict, report: dict, aborted: bool) -> list[tuple[str,
 
 
 def _protocol_steps(report: dict) -> int | None:
-    """Steps of settle + protocol (hexabio_kinematics.lockstep.StepClock.steps), when the
+    """Steps of settle + protocol (hexabio_core.lockstep.StepClock.steps), when the
     report has both."""
     meta = report.get('metadata') or {}
     duration = _number((report.get('protocol') or {}).get('duration'))

@@ -1,4 +1,4 @@
-'''The rig graph for ``ros2 launch hexabio_bringup rig.launch.py`` on a full ROS 2 install.
+"""The rig graph for ``ros2 launch hexabio_bringup rig.launch.py`` on a full ROS 2 install.
 
     ros2 launch hexabio_bringup rig.launch.py [namespace:=rig2] [clock:=lockstep]
         [controller:=siso] [rig:=FILE] [sim_params:=FILE] [specimen:=FILE] [record:=DIR]
@@ -13,7 +13,7 @@ with ``foxglove:=true``. Defaults as ``hexabio graph``'s: the root namespace and
 ``rig_nodes`` is plain Python (no ``launch`` import: the PyPI wheels this project runs on
 have no ``launch`` package, so the test calls it and loads the file with a stub of the few
 launch classes it uses).
-'''
+"""
 from __future__ import annotations
 
 # launch argument -> (default, description); as hexabio graph's options
@@ -34,10 +34,14 @@ def rig_nodes(namespace: str = '', clock: str = 'realtime', controller: str = ''
               rig: str = '', sim_params: str = '', specimen: str = '',
               record: str = '', view: str = 'false',
               foxglove: str = 'false') -> list[dict]:
-    '''The graph's nodes as launch_ros ``Node`` keyword arguments: ``hexabio graph``'s
-    (graph_arguments -> graph_specs) with the same options.'''
-    from hexabio_bringup.graph import (full_namespace, graph_arguments, graph_specs,
-                                       namespace_remaps)
+    """The graph's nodes as launch_ros ``Node`` keyword arguments: ``hexabio graph``'s
+    (graph_arguments -> graph_specs) with the same options."""
+    from hexabio_bringup.graph import (
+        full_namespace,
+        graph_arguments,
+        graph_specs,
+        namespace_remaps,
+    )
 
     argv = ['--namespace', namespace, '--clock', clock, '--controller', controller,
             '--rig', rig, '--sim-params', sim_params, '--specimen', specimen,
@@ -52,7 +56,7 @@ def rig_nodes(namespace: str = '', clock: str = 'realtime', controller: str = ''
 
 
 def _nodes(context):
-    '''OpaqueFunction: the launch arguments' values -> Node actions.'''
+    """OpaqueFunction: the launch arguments' values -> Node actions."""
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 

@@ -1,1 +1,1 @@
-'''Servo and joint load controllers of the hexabio rig.'''
+"""Servo and joint load controllers of the hexabio rig."""

@@ -9,7 +9,7 @@ points in between (``KEY_POINTS``, percent of the gait cycle) are our digitisati
 curves' shapes, accurate to a few percent of the cycle and of the peak; a lab that tests for
 conformity replaces them with the standard's table (``stance_cycle(key_points=...)``).
 
-Signs, as hexabio_kinematics.jcs: flexion +; the AP force is the anterior force on the tibia
+Signs, as hexabio_biomech.jcs: flexion +; the AP force is the anterior force on the tibia
 (+); the IE torque the internal-rotation moment on the tibia (+); the axial force is
 compressive, a negative distraction load.
 

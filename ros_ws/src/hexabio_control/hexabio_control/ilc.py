@@ -73,7 +73,7 @@ import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from scipy import signal
 
-from .protocol import _pydantic_fields, AXES
+from hexabio_control.protocol import _pydantic_fields, AXES
 
 Gain = Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=1.0)]
 Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]

@@ -8,7 +8,7 @@ coordinate systems give it those:
   offset from its home pose (position and X-Y-Z fixed angles, protocol.py), L the load
   applied to the specimen at the COR in COR axes.
 - ``JcsCoordinates`` (``coordinates: jcs``): q is the knee's Grood & Suntay joint coordinate
-  system (hexabio_kinematics.jcs: [medial shift, anterior drawer, distraction, flexion,
+  system (hexabio_biomech.jcs: [medial shift, anterior drawer, distraction, flexion,
   varus, internal rotation], m and rad, anatomical signs), less its value at the rig's home
   pose; L the JCS loads of the load applied to the tibia (the projections on the JCS axes,
   with the same signs: a positive load drives its coordinate positively). The femur is on
@@ -25,19 +25,17 @@ frame, the femur's in the base.
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
-
-import math
 
 import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from hexabio_kinematics import jcs
-from hexabio_kinematics.anatomy import AnatomyError
-
-from .protocol import _pydantic_fields, platform_setpoint, ProtocolError
+from hexabio_biomech import jcs
+from hexabio_biomech.anatomy import AnatomyError
+from hexabio_control.protocol import _pydantic_fields, platform_setpoint, ProtocolError
 
 Vec3 = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]],
                  Field(min_length=3, max_length=3)]

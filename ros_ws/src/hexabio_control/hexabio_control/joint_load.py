@@ -1,4 +1,4 @@
-'''Joint load control for unconstrained testing (Ding 2013 ch. 4): the pure core.
+"""Joint load control for unconstrained testing (Ding 2013 ch. 4): the pure core.
 
 Per degree of freedom [x, y, z, rx, ry, rz] at the specimen COR, a mode:
 
@@ -33,7 +33,7 @@ Safety: a DOF beyond its load limit or motion limit, or a specimen failure (the 
 LOAD DOF falls by ``failure_drop`` of its peak while the motion goes on in the loading
 direction), aborts: the command freezes where it is (a safe hold in position) and
 ``abort_reason`` names the DOF and the limit.
-'''
+"""
 from __future__ import annotations
 
 from importlib import resources
@@ -43,39 +43,44 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, model_validator, ValidationError
+from pydantic import Field, model_validator, ValidationError
 
-from hexabio_kinematics.jcs import JCS_COORDINATES
+from hexabio_biomech.jcs import JCS_COORDINATES
+from hexabio_control.joint_frames import coordinates_for, offset_from_cor_pose
+from hexabio_control.protocol import (
+    _pydantic_fields,
+    AXES,
+    DEFAULT_LIMITS,
+    Protocol,
+    protocol_from_dict,
+    ProtocolError,
+    ProtocolLimits,
+    read_protocol_file,
+    SetpointStream,
+    UNITS,
+)
+from hexabio_core.schema import Positive, StrictModel
 
-from .joint_frames import coordinates_for, offset_from_cor_pose
-from .protocol import (_pydantic_fields, AXES, DEFAULT_LIMITS, Positive,
-                       Protocol, SetpointStream,
-                       protocol_from_dict, ProtocolError, ProtocolLimits, read_protocol_file,
-                       UNITS)
-
-# hexabio_msgs/msg/LoadControlStatus constants (mirrored; tested)
-MODE_POSITION = 0
-MODE_LOAD = 1
-MODE_UNCONSTRAINED = 2
-MODES = {'position': MODE_POSITION, 'load': MODE_LOAD, 'unconstrained': MODE_UNCONSTRAINED}
+# a DOF's mode: hexabio_msgs/LoadControlStatus's MODE_*, named DOF_* here so that they are
+# not taken for the legs' MODE_* (LegCommands); tests/test_msgs.py ties them to the message
+DOF_POSITION = 0
+DOF_LOAD = 1
+DOF_UNCONSTRAINED = 2
+MODES = {'position': DOF_POSITION, 'load': DOF_LOAD, 'unconstrained': DOF_UNCONSTRAINED}
 LOAD_UNITS = ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')
 
 PosVec6 = Annotated[list[Positive], Field(min_length=6, max_length=6)]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra='forbid', frozen=True)
-
-
-class JointLoadParams(_Strict):
-    '''Controller parameters (SI; per-DOF lists in [x, y, z, rx, ry, rz] order).
+class JointLoadParams(StrictModel):
+    """Controller parameters (SI; per-DOF lists in [x, y, z, rx, ry, rz] order).
 
     Defaults (project choices, the thesis's Table 4.2 is not available): the rate is the
     issue's 250 Hz; the compliance bounds span the default ovine FSU's NZ and EZ at 0.3x-3x
     its stiffness; the initial compliance is about its EZ's (a safe start); the noise band
     is ~3 sigma of the filtered load-cell noise at the COR; fixed_gain (the baseline) puts the
     default FSU's elastic-zone loop near 10 1/s.
-    '''
+    """
 
     rate: Positive = 250.0                     # Hz
     # Hz, 2nd-order low-pass on the measured load. 15 Hz, not 40: the load-cell noise the
@@ -128,7 +133,7 @@ class JointLoadParams(_Strict):
     # (measured: 0.25 um of 30 Hz axial jitter, 1-3 N on a stiff disc under a follower
     # load); the offset integrates the whole rate
     rate_filter: Positive = 5.0                # Hz
-    # the compliance bounds span the specimen classes of hexabio_sim.spine_family (a lax
+    # the compliance bounds span the specimen classes of hexabio_sim.specimens.spine_family (a lax
     # cervical NZ ~0.5 rad/(N*m), shear ~3e-4 m/N; a stiff lumbar EZ under a follower load)
     compliance_min: PosVec6 = [2e-7, 2e-7, 2e-8, 5e-4, 5e-4, 2e-4]  # m/N, rad/(N*m)
     compliance_max: PosVec6 = [1e-3, 1e-3, 2e-5, 1.0, 1.0, 1.0]
@@ -200,7 +205,7 @@ class JointLoadParams(_Strict):
 
 # --- load protocols ----------------------------------------------------------------------
 
-class ModeSpec(_Strict):
+class ModeSpec(StrictModel):
     x: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
     y: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
     z: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
@@ -243,7 +248,7 @@ def _jcs_names_to_slots(data: Any) -> Any:
     return out
 
 
-class LoadProtocolSpec(_Strict):
+class LoadProtocolSpec(StrictModel):
     schema_version: Literal[1] = 1
     kind: Literal['joint_load']
     name: Annotated[str, Field(min_length=1)]
@@ -283,8 +288,8 @@ class LoadProtocolSpec(_Strict):
 
 
 class LoadProtocol:
-    '''A validated load protocol: per-DOF modes and one target Protocol whose "offset" is, per
-    DOF, a load (N, N*m) for LOAD/UNCONSTRAINED and a motion (m, rad) for POSITION.'''
+    """A validated load protocol: per-DOF modes and one target Protocol whose "offset" is, per
+    DOF, a load (N, N*m) for LOAD/UNCONSTRAINED and a motion (m, rad) for POSITION."""
 
     def __init__(self, spec: LoadProtocolSpec, targets: Protocol, source: str):
         self.spec = spec
@@ -308,8 +313,8 @@ class LoadProtocol:
 def load_protocol_from_dict(data: Any, source: str = '<dict>',
                             load_limit: npt.ArrayLike | None = None,
                             motion_limit: npt.ArrayLike | None = None) -> LoadProtocol:
-    '''Validate a load protocol document; ProtocolError names the field. Targets are checked
-    against load_limit (N, N*m; LOAD DOFs) and motion_limit (m, rad; POSITION DOFs).'''
+    """Validate a load protocol document; ProtocolError names the field. Targets are checked
+    against load_limit (N, N*m; LOAD DOFs) and motion_limit (m, rad; POSITION DOFs)."""
     if not isinstance(data, dict):
         raise ProtocolError(source, [('<top level>', 'must be a mapping')])
     try:
@@ -322,12 +327,12 @@ def load_protocol_from_dict(data: Any, source: str = '<dict>',
     modes = spec.modes.codes()
     if spec.coordinates == 'jcs':  # absolute JCS values: checked from home at the trial
         M = np.array([0.1, 0.1, 0.1, math.pi, math.pi / 2, math.pi])  # (check_jcs_targets)
-    limits = ProtocolLimits(tuple(np.where(modes == MODE_POSITION, M, L)),
+    limits = ProtocolLimits(tuple(np.where(modes == DOF_POSITION, M, L)),
                             DEFAULT_LIMITS.max_step)
     start = [spec.start.get(a, 0.0) for a in AXES]
-    if modes[2] != MODE_POSITION:
+    if modes[2] != DOF_POSITION:
         start[2] = -spec.follower_load
-    units = tuple(np.where(modes == MODE_POSITION, np.array(UNITS), np.array(LOAD_UNITS)))
+    units = tuple(np.where(modes == DOF_POSITION, np.array(UNITS), np.array(LOAD_UNITS)))
     try:
         targets = protocol_from_dict(
             {'schema_version': 1, 'name': spec.name, 'description': spec.description,
@@ -352,8 +357,8 @@ def available_load_protocols() -> list[str]:
 
 def load_load_protocol(arg: str | Path, follower_load: float | None = None,
                        **limits) -> LoadProtocol:
-    '''A LoadProtocol from a file path or a shipped name (load_protocols/NAME.yaml),
-    follower_load (N) overriding the file's; limits as load_protocol_from_dict.'''
+    """A LoadProtocol from a file path or a shipped name (load_protocols/NAME.yaml),
+    follower_load (N) overriding the file's; limits as load_protocol_from_dict."""
     path = Path(arg)
     if not (path.suffix in ('.yaml', '.yml') or path.exists()):
         path = load_protocol_dir() / f'{arg}.yaml'
@@ -372,14 +377,14 @@ _FIT_RIDGE = 1.0  # the stiffness estimates' ridge: one window's motion of one t
 
 
 class JointLoadController:
-    '''The velocity-based load controller of the module docstring, stepped at params.rate.
+    """The velocity-based load controller of the module docstring, stepped at params.rate.
 
     ``start(offset0)`` arms it at the measured offset; each ``update(target, target_rate,
     load, offset)`` takes the protocol's targets (6,) and their rates, the measured load on
     the specimen (6,) and the measured COR offset (6,), and returns the commanded offset
     and its rate (6,) for the position loop. After an abort the command holds and
     ``abort_reason`` says why.
-    '''
+    """
 
     def __init__(self, modes: npt.ArrayLike, params: JointLoadParams | None = None):
         self.p = params or JointLoadParams()
@@ -388,9 +393,9 @@ class JointLoadController:
         if self.modes.shape != (6,) or not np.isin(self.modes, list(MODES.values())).all():
             raise ValueError(f'modes must be 6 of {sorted(MODES.values())}, got {modes!r}')
         self.dt = 1.0 / p.rate
-        self._free = self.modes != MODE_POSITION
-        self._load_dof = self.modes == MODE_LOAD
-        self._uncon = self.modes == MODE_UNCONSTRAINED
+        self._free = self.modes != DOF_POSITION
+        self._load_dof = self.modes == DOF_LOAD
+        self._uncon = self.modes == DOF_UNCONSTRAINED
         self._rate_a = 1.0 - math.exp(-2.0 * math.pi * p.rate_filter * self.dt)
         self._est_dL = p.estimate_load_step * np.array(p.noise_band)
         self._n_est_max = max(1, int(round(p.estimate_max_time / p.adapt_window)))
@@ -501,8 +506,8 @@ class JointLoadController:
     def update(self, target: np.ndarray, target_rate: np.ndarray, load: np.ndarray,
                offset: np.ndarray, input_age: float | None = None
                ) -> tuple[np.ndarray, np.ndarray]:
-        '''input_age: how old the load and pose are, s (default one cycle); a growing age
-        lowers the bandwidth cap (see JointLoadParams.delay_margin).'''
+        """input_age: how old the load and pose are, s (default one cycle); a growing age
+        lowers the bandwidth cap (see JointLoadParams.delay_margin)."""
         age = self.dt if input_age is None else max(float(input_age), 0.0)
         self._age = max(age, self._age * self._age_decay)  # slow to forget a late sample
         self.bandwidth_cap = self._cap()
@@ -627,8 +632,8 @@ class JointLoadController:
         self._crossings[:] = 0
 
     def _estimate(self, Lf: np.ndarray, q: np.ndarray) -> None:
-        '''A LOAD DOF's compliance over the span its load changed by estimate_load_step
-        noise bands in (JointLoadParams), and the free DOFs' coupled-motion ratios over it.'''
+        """A LOAD DOF's compliance over the span its load changed by estimate_load_step
+        noise bands in (JointLoadParams), and the free DOFs' coupled-motion ratios over it."""
         self._anchor_age += 1
         d = np.arange(6)
         dL = Lf - self._anchor_L[d, d]
@@ -651,11 +656,11 @@ class JointLoadController:
             self._anchor_age[reset] = 0
 
     def _estimate_coupling(self, Lf: np.ndarray, q: np.ndarray) -> None:
-        '''The fed-forward free DOFs' local stiffnesses [K_ip, K_ii] to the one LOAD DOF p
+        """The fed-forward free DOFs' local stiffnesses [K_ip, K_ii] to the one LOAD DOF p
         and their own motion, by weighted least squares over this window's increments of
         the filtered motion and load; from them the coupled-motion ratios r = -K_ip / K_ii
         and the free DOFs' own compliances; r over motion spans where the fit does not
-        separate K_ip from K_ii (JointLoadParams.coupling_forgetting).'''
+        separate K_ip from K_ii (JointLoadParams.coupling_forgetting)."""
         j, qf = self._ff_j, self._q_filtered
         rows = self._ff_pairs[:, j]
         if self._fit_q is None:
@@ -724,11 +729,11 @@ class JointLoadController:
         return np.clip(bw * self.compliance, self._gmin, self._gmax)
 
     def _check_failure(self, Lf: np.ndarray, q: np.ndarray, target: np.ndarray) -> None:
-        '''A LOAD DOF whose load fell by failure_drop of its peak (same sign), and short of
+        """A LOAD DOF whose load fell by failure_drop of its peak (same sign), and short of
         its target by as much, while its motion went on past the motion at the peak: the
         specimen gave way (a load that falls with its target, as a gait profile's AP force
-        does while the joint's coupled motion goes on, is not a failure).'''
-        load_dof = self.modes == MODE_LOAD
+        does while the joint's coupled motion goes on, is not a failure)."""
+        load_dof = self.modes == DOF_LOAD
         sgn = np.sign(Lf)
         bigger = load_dof & (np.abs(Lf) > np.abs(self._peak))
         same = np.sign(self._peak) == sgn
@@ -756,27 +761,27 @@ class JointLoadController:
 
 
 class CycleLearning:
-    '''Iterative learning control (hexabio_control.ilc) of a load protocol's repeated
+    """Iterative learning control (hexabio_control.ilc) of a load protocol's repeated
     cycles, on top of the joint load controller: the protocol's phase with the most analysed
     cycles (two at least) is learned, cycle by cycle from its first analysed one (its
     preconditioning cycles settle the specimen and the loop first); during a cycle the LOAD DOFs'
     targets (and their rates) carry the correction learned from the cycles before, and at
     its end the cycle's error (the target without the correction against the measured load)
-    updates it. The correction is clipped to the controller's load limits.'''
+    updates it. The correction is clipped to the controller's load limits."""
 
     def __init__(self, lp: LoadProtocol, params: JointLoadParams, ilc_params):
-        from .ilc import IterativeLearning
+        from hexabio_control.ilc import IterativeLearning
         phase = max(lp.targets.phases, key=lambda p: p.cycles)
         if phase.cycles < 2:
             raise ValueError(f'ilc: the protocol {lp.name} repeats no analysed cycle (its '
                              f'phases have one each): nothing to learn')
         self.phase, self.n_cycles = phase, phase.cycles
         self._first = phase.motion_start + phase.preconditioning_cycles * phase.period
-        self.mask = lp.modes == MODE_LOAD
+        self.mask = lp.modes == DOF_LOAD
         if ilc_params.dofs is not None:
             names = list(lp.dof_names)
             bad = [d for d in ilc_params.dofs if d not in names
-                   or lp.modes[names.index(d)] != MODE_LOAD]
+                   or lp.modes[names.index(d)] != DOF_LOAD]
             if bad:
                 raise ValueError(f'ilc dofs: {bad[0]!r} is not a LOAD DOF of {lp.name} (its '
                                  f'LOAD DOFs: {[n for n, m in zip(names, self.mask) if m]})')
@@ -790,9 +795,9 @@ class CycleLearning:
     def update(self, tp: float, target: np.ndarray, rate: np.ndarray, load: np.ndarray,
                offset: np.ndarray, ctl: JointLoadController | None = None
                ) -> tuple[np.ndarray, np.ndarray]:
-        '''The learned target and rate at protocol time tp (s) given the protocol's. From
+        """The learned target and rate at protocol time tp (s) given the protocol's. From
         the first learned cycle on, ctl's learned DOFs do not raise their bandwidth above
-        what it was then: the loop the correction is learned on stays.'''
+        what it was then: the loop the correction is learned on stays."""
         ph = self.phase
         c = int(math.floor((tp - self._first) / ph.period)) if tp >= self._first else -1
         if c != self._cycle:
@@ -825,21 +830,21 @@ class CycleLearning:
 
 
 def position_targets(lp: LoadProtocol, coords) -> tuple[np.ndarray, Protocol]:
-    '''(home (6,), targets): a JCS protocol's POSITION targets are absolute JCS values, the
+    """(home (6,), targets): a JCS protocol's POSITION targets are absolute JCS values, the
     controller's offsets are from home: its targets less home on those DOFs (zeros for the
-    COR's coordinates), and the target protocol whose move starts at home.'''
-    home = np.where(lp.modes == MODE_POSITION, getattr(coords, 'q_home', np.zeros(6)), 0.0)
+    COR's coordinates), and the target protocol whose move starts at home."""
+    home = np.where(lp.modes == DOF_POSITION, getattr(coords, 'q_home', np.zeros(6)), 0.0)
     return home, (lp.targets.with_initial_offset(home) if home.any() else lp.targets)
 
 
 def check_jcs_targets(lp: LoadProtocol, coords, params: JointLoadParams | None, rig=None,
                       dt: float = 0.01) -> None:
-    '''Before a JCS trial moves: its POSITION targets from this joint's home within the
+    """Before a JCS trial moves: its POSITION targets from this joint's home within the
     controller's motion limits (params given), and (rig given) the COR poses they ask for
     (the free DOFs at home) inside the rig's workspace. ProtocolError names the DOF, the
-    time and the limit.'''
+    time and the limit."""
     home, targets = position_targets(lp, coords)
-    held = lp.modes == MODE_POSITION
+    held = lp.modes == DOF_POSITION
     t = np.arange(0.0, lp.duration + dt, dt)
     q = np.where(held, targets.sample(t).offset - home, 0.0)
     over = np.abs(q) > (np.inf if params is None else np.asarray(params.motion_limit))
@@ -866,8 +871,8 @@ HOLD_AFTER_ABORT = 0.5  # s a joint load trial goes on holding after an abort
 
 def abort_end_step(clock, t0: float, abort_time: float,
                    hold: float = HOLD_AFTER_ABORT) -> int:
-    '''The last step of a trial whose load control aborted at protocol time abort_time
-    (s; t0: the trial start, s of simulation time): the first step ``hold`` s later.'''
+    """The last step of a trial whose load control aborted at protocol time abort_time
+    (s; t0: the trial start, s of simulation time): the first step ``hold`` s later."""
     k = max(int((t0 + abort_time) / clock.dt) - 2, 0)
     while clock.time(k) - t0 < abort_time + hold:
         k += 1
@@ -875,8 +880,8 @@ def abort_end_step(clock, t0: float, abort_time: float,
 
 
 class LoadStep:
-    '''joint_load_controller's cycle, as the node (lockstep) and the offline runner run it:
-    on each due state (hexabio_kinematics.lockstep.LOAD_SETPOINT) the load on the specimen
+    """joint_load_controller's cycle, as the node (lockstep) and the offline runner run it:
+    on each due state (hexabio_core.lockstep.LOAD_SETPOINT) the load on the specimen
     and the COR pose of that state make a platform setpoint, stamped with the state's time
     and used by leg_servo from the next step on.
 
@@ -884,7 +889,7 @@ class LoadStep:
     protocol or an abort, the command holds where it is. frames: the joint's anatomical
     frames (joint_frames.JointFrames), which a ``coordinates: jcs`` protocol needs: its DOFs
     are then the JCS's (joint_frames.JcsCoordinates), its POSITION targets absolute JCS
-    values, reached from home in the protocol's move.'''
+    values, reached from home in the protocol's move."""
 
     def __init__(self, rig, lp: LoadProtocol, params: JointLoadParams, clock, t0: float,
                  frames=None, ilc=None):
@@ -898,8 +903,8 @@ class LoadStep:
         self.learning = None if ilc is None else CycleLearning(lp, params, ilc)
 
     def update(self, k: int, wrench_cor, T_base_cor) -> tuple[np.ndarray, np.ndarray]:
-        '''State k's wrench of the specimen on the platform (estimator, at the COR) and COR
-        pose -> platform setpoint pose and twist (base).'''
+        """State k's wrench of the specimen on the platform (estimator, at the COR) and COR
+        pose -> platform setpoint pose and twist (base)."""
         tp = self.clock.time(k) - self.t0
         ctl = self.ctl
         if 0.0 <= tp <= self.lp.duration and ctl.abort_reason == '':

@@ -1,4 +1,4 @@
-'''Test protocols: validated YAML descriptions of the motion of a trial at the specimen COR.
+"""Test protocols: validated YAML descriptions of the motion of a trial at the specimen COR.
 
 Offsets. A protocol commands ``offset`` q = [x, y, z, rx, ry, rz] (m, rad; X-Y-Z fixed angles
 as in hexabio_kinematics.transforms), the pose of the specimen centre of rotation (COR) in its
@@ -26,7 +26,7 @@ specimen and the rest are *analysed*.
 
 ``setpoint(t)`` is the 1 kHz path: tables are compiled at load and no pydantic object is
 touched when it runs.
-'''
+"""
 from __future__ import annotations
 
 from bisect import bisect_right
@@ -38,8 +38,10 @@ from typing import Annotated, Any, Literal, NamedTuple, Union
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, model_validator, ValidationError
 import yaml
+
+from hexabio_core.schema import field_path, Finite, NonNegative, Positive, StrictModel, Vec6
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 UNITS = ('m', 'm', 'm', 'rad', 'rad', 'rad')
@@ -53,19 +55,15 @@ EVENT_TRIAL_END = 4
 EVENT_ABORT = 5
 EVENT_INFO = 6
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(allow_inf_nan=False, ge=0.0)]
-Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
 Count = Annotated[int, Field(strict=True, ge=0)]
-Vec6 = Annotated[list[Finite], Field(min_length=6, max_length=6)]
 
 
 class ProtocolError(ValueError):
-    '''A protocol file is malformed or unsafe; the message names the field.
+    """A protocol file is malformed or unsafe; the message names the field.
 
     ``fields`` lists the (dotted field path, message) pairs, e.g.
     ``('phases.1.axes.rx.frequency', 'Input should be greater than 0')``.
-    '''
+    """
 
     def __init__(self, source: str, fields: list[tuple[str, str]]):
         self.source = source
@@ -76,13 +74,13 @@ class ProtocolError(ValueError):
 
 @dataclass(frozen=True)
 class ProtocolLimits:
-    '''Validation limits per axis [x, y, z, rx, ry, rz].
+    """Validation limits per axis [x, y, z, rx, ry, rz].
 
     max_offset: largest |start_pose + waveform| per axis, m and rad (default 50 mm, 30 deg;
     pass the rig's workspace when it is smaller or larger).
     max_step: largest jump allowed in the command at a segment boundary, m and rad (default:
     continuous; a nonzero ``hold`` or a sine with a phase needs it raised).
-    '''
+    """
 
     max_offset: tuple[float, ...] = (0.05, 0.05, 0.05) + (math.radians(30.0),) * 3
     max_step: tuple[float, ...] = (1e-9,) * 6
@@ -96,19 +94,15 @@ class ProtocolLimits:
 
     @classmethod
     def uniform(cls, translation: float, rotation: float, step: float = 1e-9):
-        '''Same offset limit on x, y, z (m) and on rx, ry, rz (rad).'''
+        """Same offset limit on x, y, z (m) and on rx, ry, rz (rad)."""
         return cls((translation,) * 3 + (rotation,) * 3, (step,) * 6)
 
 
 DEFAULT_LIMITS = ProtocolLimits()
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra='forbid', frozen=True)
-
-
-class Haversine(_Strict):
-    '''A (1 - cos 2 pi f t) / 2: from 0 up to A at half a period and back to 0.'''
+class Haversine(StrictModel):
+    """A (1 - cos 2 pi f t) / 2: from 0 up to A at half a period and back to 0."""
 
     waveform: Literal['haversine']
     amplitude: Finite  # m or rad
@@ -122,8 +116,8 @@ class Haversine(_Strict):
         return min(0.0, self.amplitude), max(0.0, self.amplitude)
 
 
-class Sine(_Strict):
-    '''A sin(2 pi f t + phase).'''
+class Sine(StrictModel):
+    """A sin(2 pi f t + phase)."""
 
     waveform: Literal['sine']
     amplitude: Finite  # m or rad
@@ -138,8 +132,8 @@ class Sine(_Strict):
         return -abs(self.amplitude), abs(self.amplitude)
 
 
-class Triangle(_Strict):
-    '''0 -> A -> 0 -> -A -> 0 per cycle, linear in between.'''
+class Triangle(StrictModel):
+    """0 -> A -> 0 -> -A -> 0 per cycle, linear in between."""
 
     waveform: Literal['triangle']
     amplitude: Finite  # m or rad
@@ -157,8 +151,8 @@ class Triangle(_Strict):
         return [0.0, P / 4, 3 * P / 4, P], [0.0, A, -A, 0.0]
 
 
-class RampHold(_Strict):
-    '''Per cycle: linear ramp to A in ramp_time, hold hold_time, ramp back, rest at 0.'''
+class RampHold(StrictModel):
+    """Per cycle: linear ramp to A in ramp_time, hold hold_time, ramp back, rest at 0."""
 
     waveform: Literal['ramp_hold']
     amplitude: Finite  # m or rad
@@ -178,8 +172,8 @@ class RampHold(_Strict):
         return [0.0, r, r + h, 2 * r + h, self.period], [0.0, A, A, 0.0, 0.0]
 
 
-class Hold(_Strict):
-    '''Constant A for ``duration`` s (one cycle). A nonzero A steps the axis: see max_step.'''
+class Hold(StrictModel):
+    """Constant A for ``duration`` s (one cycle). A nonzero A steps the axis: see max_step."""
 
     waveform: Literal['hold']
     amplitude: Finite = 0.0  # m or rad
@@ -196,9 +190,9 @@ class Hold(_Strict):
         return [0.0, self.duration], [self.amplitude, self.amplitude]
 
 
-class Table(_Strict):
-    '''A sampled trajectory (e.g. a recorded joint motion): values[k] at k * dt s of the
-    cycle, linear in between; one cycle lasts (len(values) - 1) * dt.'''
+class Table(StrictModel):
+    """A sampled trajectory (e.g. a recorded joint motion): values[k] at k * dt s of the
+    cycle, linear in between; one cycle lasts (len(values) - 1) * dt."""
 
     waveform: Literal['table']
     dt: Positive  # s between samples
@@ -220,8 +214,8 @@ Waveform = Annotated[Union[Haversine, Sine, Triangle, RampHold, Hold, Table],
                      Field(discriminator='waveform')]
 
 
-class Axes(_Strict):
-    '''Waveforms of the moving axes of a phase; an axis left out holds its start pose.'''
+class Axes(StrictModel):
+    """Waveforms of the moving axes of a phase; an axis left out holds its start pose."""
 
     x: Waveform | None = None
     y: Waveform | None = None
@@ -241,7 +235,7 @@ class Axes(_Strict):
                 if getattr(self, a) is not None]
 
 
-class PhaseSpec(_Strict):
+class PhaseSpec(StrictModel):
     name: Annotated[str, Field(min_length=1)]
     pause_before: NonNegative = 0.0  # s
     pause_after: NonNegative = 0.0  # s
@@ -250,7 +244,7 @@ class PhaseSpec(_Strict):
     axes: Axes
 
 
-class ProtocolSpec(_Strict):
+class ProtocolSpec(StrictModel):
     schema_version: Literal[1] = 1
     name: Annotated[str, Field(min_length=1)]
     description: str = ''
@@ -268,7 +262,7 @@ class ProtocolSpec(_Strict):
 
 
 class PhaseTiming(NamedTuple):
-    '''Times of a phase, s from the trial start; period is P of the module docstring.'''
+    """Times of a phase, s from the trial start; period is P of the module docstring."""
 
     name: str
     start: float
@@ -316,7 +310,7 @@ def _term(axis: int, wf: Any) -> tuple:
 
 
 def _term_scalar(term: tuple, tm: float) -> tuple[float, float]:
-    '''(value, rate) of a motion term at motion time tm, s.'''
+    """(value, rate) of a motion term at motion time tm, s."""
     if term[0] == _HARMONIC:
         _, _, c0, c1, w, ph = term
         a = w * tm + ph
@@ -340,16 +334,16 @@ def _term_vector(term: tuple, tm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _quintic(tau):
-    '''Smooth step s(tau) and ds/dtau, tau in [0, 1]: 10 tau^3 - 15 tau^4 + 6 tau^5.'''
+    """Smooth step s(tau) and ds/dtau, tau in [0, 1]: 10 tau^3 - 15 tau^4 + 6 tau^5."""
     return tau ** 3 * (10 + tau * (-15 + 6 * tau)), 30 * tau ** 2 * (1 + tau * (-2 + tau))
 
 
 class Protocol:
-    '''A loaded, validated protocol: timeline, setpoints and events (see the module docstring).
+    """A loaded, validated protocol: timeline, setpoints and events (see the module docstring).
 
     Attributes: name, description, spec (the validated ProtocolSpec), start_pose (6,) m/rad,
     initial_offset (6,) m/rad, move_time s, phases (tuple of PhaseTiming), duration s.
-    '''
+    """
 
     def __init__(self, spec: ProtocolSpec, initial_offset: npt.ArrayLike | None = None,
                  source: str = '<dict>'):
@@ -366,7 +360,7 @@ class Protocol:
         self._compile()
 
     def with_initial_offset(self, offset: npt.ArrayLike) -> 'Protocol':
-        '''A copy whose move starts at ``offset`` (6,) m/rad, e.g. the rig's current pose.'''
+        """A copy whose move starts at ``offset`` (6,) m/rad, e.g. the rig's current pose."""
         return Protocol(self.spec, offset, self.source)
 
     def _compile(self) -> None:
@@ -403,7 +397,7 @@ class Protocol:
 
     # -- the 1 kHz path ----------------------------------------------------------------------
     def setpoint(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        '''Offset (6,) m/rad and its rate (6,) m/s, rad/s at trial time t, s.'''
+        """Offset (6,) m/rad and its rate (6,) m/s, rad/s at trial time t, s."""
         if t != t:
             raise ValueError('setpoint time is NaN')
         k = bisect_right(self._starts, t) - 1
@@ -427,7 +421,7 @@ class Protocol:
 
     # -- batch evaluation --------------------------------------------------------------------
     def sample(self, t: npt.ArrayLike) -> Samples:
-        '''Evaluate the protocol at trial times t (N,), s; see Samples for the fields.'''
+        """Evaluate the protocol at trial times t (N,), s; see Samples for the fields."""
         t = np.asarray(t, dtype=float).reshape(-1)
         n = t.size
         q = np.broadcast_to(self.initial_offset, (n, 6)).copy()
@@ -465,12 +459,12 @@ class Protocol:
         return Samples(q, v, phase, cycle, analysed)
 
     def analysed_intervals(self) -> list[tuple[float, float]]:
-        '''[t0, t1) intervals of analysed cycles, s from the trial start, one per phase.'''
+        """[t0, t1) intervals of analysed cycles, s from the trial start, one per phase."""
         return [(p.motion_start + p.preconditioning_cycles * p.period, p.motion_end)
                 for p in self.phases]
 
     def events(self) -> list[Event]:
-        '''Trial, phase and cycle events in time order (ids of hexabio_msgs/TrialEvent).'''
+        """Trial, phase and cycle events in time order (ids of hexabio_msgs/TrialEvent)."""
         out = [Event(0.0, EVENT_TRIAL_START, '', 0, self.name)]
         for p in self.phases:
             out.append(Event(p.start, EVENT_PHASE_START, p.name, 0, ''))
@@ -483,7 +477,7 @@ class Protocol:
         return out
 
     def summary(self) -> dict:
-        '''JSON-ready description: name, duration, start pose and phase timings (SI).'''
+        """JSON-ready description: name, duration, start pose and phase timings (SI)."""
         return {'name': self.name, 'source': self.source, 'duration': self.duration,
                 'move_time': self.move_time, 'start_pose': self.start_pose.tolist(),
                 'phases': [p._asdict() for p in self.phases]}
@@ -501,13 +495,13 @@ def _readonly(a: npt.ArrayLike) -> np.ndarray:
 
 # -- validation ------------------------------------------------------------------------------
 def _field_path(loc: tuple) -> str:
-    '''Dotted path of a pydantic error location, without discriminator tags.'''
+    """Dotted path of a pydantic error location, without discriminator tags."""
     parts: list[str] = []
     for p in loc:
         if str(p) in WAVEFORMS and parts and parts[-1] in AXES:
             continue
         parts.append(str(p))
-    return '.'.join(parts)
+    return field_path(parts)
 
 
 def _pydantic_fields(err: ValidationError) -> list[tuple[str, str]]:
@@ -561,7 +555,7 @@ def _check_limits(spec: ProtocolSpec, limits: ProtocolLimits,
 
 
 def _end_value(term: tuple, wf: Any, motion: float) -> float:
-    '''Value of a term as the motion ends (the limit from the left at ``motion``, s).'''
+    """Value of a term as the motion ends (the limit from the left at ``motion``, s)."""
     if term[0] == _HARMONIC:
         return _term_scalar(term, motion)[0]
     # the last instant, inside (0, P] of the axis's own period
@@ -582,8 +576,8 @@ def _amplitude_field(wf: Any) -> str:
 def protocol_from_dict(data: Any, source: str = '<dict>',
                        limits: ProtocolLimits = DEFAULT_LIMITS,
                        units: tuple[str, ...] = UNITS) -> Protocol:
-    '''Validate a parsed protocol document; raises ProtocolError naming the field. units:
-    per axis, for the messages (a load protocol's targets are N and N*m).'''
+    """Validate a parsed protocol document; raises ProtocolError naming the field. units:
+    per axis, for the messages (a load protocol's targets are N and N*m)."""
     if not isinstance(data, dict):
         raise ProtocolError(source, [('<top level>', 'must be a mapping')])
     try:
@@ -597,8 +591,8 @@ def protocol_from_dict(data: Any, source: str = '<dict>',
 
 
 def read_protocol_file(path: str | Path) -> Any:
-    '''The parsed YAML of a protocol file; ProtocolError ('<file>') when it cannot be read
-    or parsed.'''
+    """The parsed YAML of a protocol file; ProtocolError ('<file>') when it cannot be read
+    or parsed."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -611,7 +605,7 @@ def read_protocol_file(path: str | Path) -> Any:
 
 
 def load_protocol(path: str | Path, limits: ProtocolLimits = DEFAULT_LIMITS) -> Protocol:
-    '''Load and validate a YAML protocol file; raises ProtocolError naming the field.'''
+    """Load and validate a YAML protocol file; raises ProtocolError naming the field."""
     return protocol_from_dict(read_protocol_file(path), str(path), limits)
 
 
@@ -620,12 +614,12 @@ def _protocol_dir() -> Path:
 
 
 def available_protocols() -> list[str]:
-    '''Names of the protocols shipped in hexabio_control/protocols.'''
+    """Names of the protocols shipped in hexabio_control/protocols."""
     return sorted(p.stem for p in _protocol_dir().glob('*.yaml'))
 
 
 def protocol_path(name: str) -> Path:
-    '''Path of a shipped protocol by name ('demo' or 'demo.yaml'); ProtocolError if none.'''
+    """Path of a shipped protocol by name ('demo' or 'demo.yaml'); ProtocolError if none."""
     stem = name[:-5] if name.endswith('.yaml') else name
     path = _protocol_dir() / f'{stem}.yaml'
     if '/' in stem or not path.is_file():
@@ -635,10 +629,10 @@ def protocol_path(name: str) -> Path:
 
 
 def T_base_platform_setpoint(rig: Any, offset: npt.ArrayLike) -> np.ndarray:
-    '''Platform pose (4, 4) in base that puts the COR at ``offset`` (6,) m/rad.
+    """Platform pose (4, 4) in base that puts the COR at ``offset`` (6,) m/rad.
 
     T_base_platform = T_home @ T_platform_cor @ pose_from_xyzrpy(offset) @ inv(T_platform_cor).
-    '''
+    """
     q = np.asarray(offset, dtype=float)
     ctx = _setpoint_context(rig) if q.shape == (6,) else None
     if ctx is None:
@@ -651,7 +645,7 @@ def T_base_platform_setpoint(rig: Any, offset: npt.ArrayLike) -> np.ndarray:
 
 def platform_setpoint(rig: Any, offset: npt.ArrayLike,
                       rate: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-    '''Platform pose (4, 4) and twist (6,) in base for a COR offset (6,) and its rate (6,).
+    """Platform pose (4, 4) and twist (6,) in base for a COR offset (6,) and its rate (6,).
 
     Same pose as T_base_platform_setpoint. The twist is [v; w]: v of the platform origin
     and w, both in base axes, as the leg servo takes it. With R(q) = Rz Ry Rx of the
@@ -660,7 +654,7 @@ def platform_setpoint(rig: Any, offset: npt.ArrayLike,
 
     The 1 kHz path: one compiled kernel (hexabio_kinematics._kernels.cor_setpoint) on the
     rig's frames; _platform_setpoint_pin is the pinocchio reference it is tested against.
-    '''
+    """
     q, dq = offset, rate  # np.asarray(..., dtype=float), skipped for float64 arrays
     if type(q) is not np.ndarray or q.dtype is not _FLOAT64:
         q = np.asarray(q, dtype=float)
@@ -681,9 +675,9 @@ _last_context: tuple = (None, None)  # (rig, its setpoint context): one rig per 
 
 
 def _setpoint_context(rig: Any) -> tuple | None:
-    '''(kernel, T_home @ T_platform_cor, T_platform_cor) of a rig, or None when its frames
+    """(kernel, T_home @ T_platform_cor, T_platform_cor) of a rig, or None when its frames
     are not (4, 4). Cached for the last hexabio_kinematics Rig (immutable); any other object
-    is read at every call.'''
+    is read at every call."""
     global _last_context
     last, ctx = _last_context
     if last is rig:
@@ -702,7 +696,7 @@ def _setpoint_context(rig: Any) -> tuple | None:
 
 
 def _T_base_platform_setpoint_pin(rig: Any, offset: npt.ArrayLike) -> np.ndarray:
-    '''T_base_platform_setpoint with pinocchio (the reference; also any odd-shaped input).'''
+    """T_base_platform_setpoint with pinocchio (the reference; also any odd-shaped input)."""
     from hexabio_kinematics.transforms import pose_from_xyzrpy  # pinocchio: import on use
 
     T_pc = np.asarray(rig.T_platform_cor)
@@ -711,7 +705,7 @@ def _T_base_platform_setpoint_pin(rig: Any, offset: npt.ArrayLike) -> np.ndarray
 
 def _platform_setpoint_pin(rig: Any, offset: npt.ArrayLike,
                            rate: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-    '''platform_setpoint with pinocchio (the reference; also any odd-shaped input).'''
+    """platform_setpoint with pinocchio (the reference; also any odd-shaped input)."""
     import pinocchio as pin  # heavy import, on use
 
     q = np.asarray(offset, dtype=float)
@@ -737,11 +731,11 @@ def _platform_setpoint_pin(rig: Any, offset: npt.ArrayLike,
 
 
 class SetpointStream:
-    '''The platform setpoint of each step of a trial: the protocol at step k's time less
+    """The platform setpoint of each step of a trial: the protocol at step k's time less
     ``settle`` (s of home hold first), evaluated in blocks of BLOCK steps aligned on
     multiples of BLOCK. The trial runner node and the offline runner both read it, so they
     compute each setpoint with the same arithmetic (a vectorised evaluation of a different
-    set of times may round differently in the last bit).'''
+    set of times may round differently in the last bit)."""
 
     BLOCK = 4096
 
@@ -751,7 +745,7 @@ class SetpointStream:
         self._samples = None
 
     def offset_and_rate(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        '''COR offset and its rate (6,) at step k.'''
+        """COR offset and its rate (6,) at step k."""
         b, j = divmod(k, self.BLOCK)
         if b != self._block:
             self._samples = self.protocol.sample(
@@ -760,16 +754,16 @@ class SetpointStream:
         return self._samples.offset[j], self._samples.velocity[j]
 
     def at(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        '''Platform pose (4, 4) and twist (6,) in base at step k.'''
+        """Platform pose (4, 4) and twist (6,) in base at step k."""
         return platform_setpoint(self.rig, *self.offset_and_rate(k))
 
 
 def trial_events(protocol: Protocol, settle: float,
                  abort: tuple[float, str] | None = None) -> list[tuple[int, int, str, int, str]]:
-    '''The trial's events as (stamp_ns, event, phase, cycle, message), stamps from the start
+    """The trial's events as (stamp_ns, event, phase, cycle, message), stamps from the start
     of the settling hold (protocol time 0 is ``settle`` s in); with an abort (protocol time,
     reason) the events after it are dropped and EVENT_ABORT ends the list. The trial runner
-    publishes these and the offline runner records them.'''
+    publishes these and the offline runner records them."""
     events = list(protocol.events())
     if not any(ev[1] == EVENT_TRIAL_START for ev in events):
         events.insert(0, (0.0, EVENT_TRIAL_START, '', 0, ''))

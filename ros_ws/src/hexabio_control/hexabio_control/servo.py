@@ -43,6 +43,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from hexabio_core.hardware import MODE_FORCE, MODE_HOLD, MODE_VELOCITY
 from hexabio_kinematics import _kernels as K
 from hexabio_kinematics import jacobian, Rig
 from hexabio_kinematics.transforms import cross, transform_wrench
@@ -50,7 +51,6 @@ from hexabio_kinematics.transforms import cross, transform_wrench
 Controller = Literal['siso', 'decoupled', 'dynamics_pd']
 CONTROLLERS: tuple[Controller, ...] = ('siso', 'decoupled', 'dynamics_pd')
 
-MODE_HOLD, MODE_POSITION, MODE_VELOCITY, MODE_FORCE = 0, 1, 2, 3
 NO_SETPOINT = 'no setpoint yet'  # the hold reason before the first setpoint
 
 

@@ -1,6 +1,6 @@
 """leg_servo's cycle: one leg state in, one leg command out. The leg_servo node and the
 offline runner both step this class, so the graph and ``--offline`` compute the same command
-from the same inputs (hexabio_kinematics.lockstep names which inputs those are).
+from the same inputs (hexabio_core.lockstep names which inputs those are).
 
 Each cycle: the sensing-frame estimator core runs on the state's sensing legs; the newest
 setpoint, stamped up to ``hold_limit`` before the state, is moved on along its twist to
@@ -21,8 +21,8 @@ import math
 import numpy as np
 
 from hexabio_control.redundant_force import leg_length_and_rate, RedundantForceController
-from hexabio_control.servo import (LegServo, MODE_HOLD, MODE_POSITION, pose_error,
-                                   ServoCommand, ServoParams)
+from hexabio_control.servo import LegServo, pose_error, ServoCommand, ServoParams
+from hexabio_core.hardware import MODE_HOLD, MODE_POSITION
 from hexabio_kinematics.estimator import Estimate, SensingFrameEstimator
 
 

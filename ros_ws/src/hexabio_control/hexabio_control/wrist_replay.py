@@ -1,4 +1,4 @@
-'''Wrist motion reproduction: from wrist angles to platform poses (thesis sec. 5.3.4).
+"""Wrist motion reproduction: from wrist angles to platform poses (thesis sec. 5.3.4).
 
 Mounting: the forearm is potted in the fixed reaction mount, the hand (metacarpals) in the
 platform's specimen mount, so the hand moves with the platform. The synthetic cadavers are
@@ -23,22 +23,22 @@ hand from its static posture theta0 about the fixed COR, R_forearm_hand = R(thet
 platform moves by the rotation R(theta) R(theta0)^T about the COR and does not translate.
 ``WristCommand`` is such a time history; ``protocol_dict`` turns it into a protocol file
 (the 'table' waveform) that the position loop of issue #3 runs in the graph and offline.
-'''
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
-from hexabio_kinematics import anatomy
-from hexabio_kinematics.kinematics import workspace_check, workspace_check_batch
-from hexabio_kinematics.mocap import MarkerData
-from hexabio_kinematics.transforms import xyzrpy_from_poses
 import numpy as np
 import numpy.typing as npt
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
-from .protocol import _quintic, AXES
+from hexabio_biomech import anatomy
+from hexabio_biomech.mocap import MarkerData
+from hexabio_control.protocol import _quintic, AXES
+from hexabio_kinematics.kinematics import workspace_check, workspace_check_batch
+from hexabio_kinematics.transforms import xyzrpy_from_poses
 
 RIG_MARKERS_BASE = ('BASE1', 'BASE2', 'BASE3', 'BASE4')
 RIG_MARKERS_PLATFORM = ('PLAT1', 'PLAT2', 'PLAT3', 'PLAT4')
@@ -46,7 +46,7 @@ CLUSTER_MARKERS = 4  # markers per bone-pin cluster: RAD1 .. RAD4
 
 
 class RegistrationError(ValueError):
-    '''The CT or the static capture cannot locate the specimen; the message says which.'''
+    """The CT or the static capture cannot locate the specimen; the message says which."""
 
 
 def cluster_names(cluster: str, n: int = CLUSTER_MARKERS) -> tuple[str, ...]:
@@ -61,9 +61,9 @@ def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 def _fit(reference: Mapping[str, np.ndarray], data: MarkerData, names: Sequence[str],
          what: str, max_residual: float) -> tuple[np.ndarray, float]:
-    '''Reference -> lab pose from the mean of a static capture, and its marker rms, m. A
+    """Reference -> lab pose from the mean of a static capture, and its marker rms, m. A
     marker whose own residual exceeds max_residual (m) is named: it moved on its pin, was
-    mislabelled, or the reference is wrong.'''
+    mislabelled, or the reference is wrong."""
     missing = [n for n in names if n not in reference]
     if missing:
         raise RegistrationError(f'{what}: markers {missing} are not in the reference file')
@@ -93,38 +93,38 @@ class WristRegistration:
 
     @property
     def mount_angles(self) -> np.ndarray:
-        '''[FE, RUD, PS], rad, of the wrist as mounted (the static capture).'''
+        """[FE, RUD, PS], rad, of the wrist as mounted (the static capture)."""
         return anatomy.wrist_angles(self.T_base_forearm,
                                     self.T_base_platform_static @ self.T_platform_hand)
 
     @property
     def T_platform_cor(self) -> np.ndarray:
-        '''The wrist COR frame (forearm axes at the COR) in the platform frame.'''
+        """The wrist COR frame (forearm axes at the COR) in the platform frame."""
         return anatomy.invert(self.T_base_platform_static) @ _pose(
             self.T_base_forearm[:3, :3], self.cor_base)
 
     def rig(self, rig):
-        '''The rig with its specimen COR at the wrist COR (forearm axes).'''
+        """The rig with its specimen COR at the wrist COR (forearm axes)."""
         return rig.with_cor(self.T_platform_cor)
 
     def platform_poses(self, angles: npt.ArrayLike) -> np.ndarray:
-        '''T_base_platform (N, 4, 4) that puts the hand at wrist angles (N, 3), rad, by a
-        rotation about the fixed COR from the static posture.'''
+        """T_base_platform (N, 4, 4) that puts the hand at wrist angles (N, 3), rad, by a
+        rotation about the fixed COR from the static posture."""
         R_bf = self.T_base_forearm[:3, :3]
         dR = R_bf @ anatomy.wrist_rotation(angles) @ anatomy.wrist_rotation(
             self.mount_angles).T @ R_bf.T
         return anatomy.rotation_about(self.cor_base, dR) @ self.T_base_platform_static
 
     def offsets(self, rig, angles: npt.ArrayLike) -> np.ndarray:
-        '''Protocol offsets (N, 6), m and rad, of the registered rig (``self.rig``) for
-        wrist angles (N, 3).'''
+        """Protocol offsets (N, 6), m and rad, of the registered rig (``self.rig``) for
+        wrist angles (N, 3)."""
         T_cor = self.platform_poses(angles) @ self.T_platform_cor
         T_home_cor = rig.T_home @ self.T_platform_cor
         return xyzrpy_from_poses(anatomy.invert(T_home_cor) @ T_cor)
 
     def check_workspace(self, rig, command: 'WristCommand') -> None:
-        '''Raise ValueError at the first sample of command the rig cannot reach (stroke,
-        joint angles, singularity), before anything is sent to a leg.'''
+        """Raise ValueError at the first sample of command the rig cannot reach (stroke,
+        joint angles, singularity), before anything is sent to a leg."""
         T = self.platform_poses(command.angles)
         legs = ('actuator', 'sensing')
         ok = np.array([workspace_check_batch(rig, T, s)['ok'] for s in legs])
@@ -138,7 +138,7 @@ class WristRegistration:
                              f'PS {a[2]:.1f} deg): {why}')
 
     def angles_from_platform(self, T_base_platform: npt.ArrayLike) -> np.ndarray:
-        '''Wrist angles (N, 3), rad, of platform poses (the hand rigid with the platform).'''
+        """Wrist angles (N, 3), rad, of platform poses (the hand rigid with the platform)."""
         return anatomy.wrist_angles(self.T_base_forearm,
                                     np.asarray(T_base_platform) @ self.T_platform_hand)
 
@@ -155,10 +155,10 @@ LAB_FRAMES = ('lab', 'mocap')  # landmark files digitised in the capture's frame
 
 def reference_landmarks(landmarks: Mapping[str, np.ndarray], frame: str,
                         static: MarkerData) -> dict[str, np.ndarray]:
-    '''The reference set ``register`` takes. Landmarks from a CT (frame 'ct') carry the
+    """The reference set ``register`` takes. Landmarks from a CT (frame 'ct') carry the
     cluster markers as the CT saw them. Landmarks digitised with a pointer during the static
     capture (frame 'lab' or 'mocap') have no markers: the capture's mean marker positions
-    then serve as the reference, so the clusters' fits are the identity at the capture.'''
+    then serve as the reference, so the clusters' fits are the identity at the capture."""
     ref = {k: np.asarray(v, dtype=float) for k, v in landmarks.items()}
     if frame in LAB_FRAMES:
         for name in static.labels:
@@ -174,13 +174,13 @@ def register(ct: Mapping[str, np.ndarray], static: MarkerData,
              rig_markers_platform: Mapping[str, np.ndarray], T_base_platform: np.ndarray,
              max_residual: float = 1.0e-3, max_platform_error: tuple[float, float] = (
                  1.0e-3, np.radians(0.5))) -> WristRegistration:
-    '''Locate a cadaver wrist in the rig (module docstring). ct: landmarks and cluster
+    """Locate a cadaver wrist in the rig (module docstring). ct: landmarks and cluster
     markers in the CT frame, m; static: the static capture in the rig; rig_markers_*: the
     fixture markers in the base and platform frames, m; T_base_platform: the platform pose
     the rig held during the capture (its own measurement; the platform markers check it).
     max_residual: largest marker residual of a cluster fit, m (the capture's noise is
     ~0.15 mm); max_platform_error: (m, rad) the platform markers may disagree with
-    T_base_platform before the registration is refused.'''
+    T_base_platform before the registration is refused."""
     for name in anatomy.FOREARM_LANDMARKS_CUT + anatomy.HAND_LANDMARKS + ('COR',):
         if name not in ct:
             raise RegistrationError(f'CT landmark {name!r} missing (have: '
@@ -222,8 +222,8 @@ def register(ct: Mapping[str, np.ndarray], static: MarkerData,
 
 @dataclass(frozen=True)
 class WristCommand:
-    '''A wrist-angle trajectory: t (N,) s from the trial start, angles (N, 3) [FE, RUD, PS]
-    rad; ``phases`` (name, start, end) s; the motion is held before t[0] and after t[-1].'''
+    """A wrist-angle trajectory: t (N,) s from the trial start, angles (N, 3) [FE, RUD, PS]
+    rad; ``phases`` (name, start, end) s; the motion is held before t[0] and after t[-1]."""
 
     name: str
     t: np.ndarray
@@ -235,11 +235,11 @@ class WristCommand:
         return np.stack([np.interp(t, self.t, self.angles[:, i]) for i in range(3)], axis=-1)
 
     def motion_mask(self, t: npt.ArrayLike) -> np.ndarray:
-        '''True inside the repetitions (not during positioning or pauses).'''
+        """True inside the repetitions (not during positioning or pauses)."""
         return self.repetition(t) >= 0
 
     def repetition(self, t: npt.ArrayLike) -> np.ndarray:
-        '''Index of the repetition at t (-1 outside one).'''
+        """Index of the repetition at t (-1 outside one)."""
         t = np.asarray(t, dtype=float)
         k = np.full(t.shape, -1)
         for i, (_, a, b) in enumerate(self.phases):
@@ -251,12 +251,12 @@ def assemble(name: str, cycle: np.ndarray, cycle_time: float, repetitions: int =
              pause: float = 2.0, positioning_time: float = 2.0, dt: float = 0.01,
              hold_ps: float | None = 0.0, start: npt.ArrayLike = (0.0, 0.0, 0.0)
              ) -> WristCommand:
-    '''The robot input of thesis Fig 5.2: from ``start`` (rad: the mounted posture) a
+    """The robot input of thesis Fig 5.2: from ``start`` (rad: the mounted posture) a
     smooth positioning move to the cycle's first sample, then ``repetitions`` cycles of
     ``cycle_time`` s each followed by a ``pause`` s hold, and a move back to ``start``.
     cycle (n, 3) rad over normalised time 0-1 (its drift end-to-start is removed linearly so
     that each repetition ends where it began); hold_ps: PS held at this value, rad (None: PS
-    follows the cycle).'''
+    follows the cycle)."""
     cycle = np.array(cycle, dtype=float)
     if cycle.ndim != 2 or cycle.shape[1] != 3 or len(cycle) < 4:
         raise ValueError(f'cycle must be (n >= 4, 3), got {cycle.shape}')
@@ -291,8 +291,8 @@ def assemble(name: str, cycle: np.ndarray, cycle_time: float, repetitions: int =
 
 def pure_motion(axis: str, amplitude: tuple[float, float], cycle_time: float = 6.0,
                 n: int = 201, **kw) -> WristCommand:
-    '''FE or RUD alone: one cycle 0 -> +amplitude[1] -> -amplitude[0] -> 0 (rad), a sine per
-    half; the other angles 0. kw: as assemble.'''
+    """FE or RUD alone: one cycle 0 -> +amplitude[1] -> -amplitude[0] -> 0 (rad), a sine per
+    half; the other angles 0. kw: as assemble."""
     i = {'FE': 0, 'RUD': 1}[axis]
     u = np.linspace(0.0, 1.0, n)
     s = np.sin(2 * np.pi * u)
@@ -303,9 +303,9 @@ def pure_motion(axis: str, amplitude: tuple[float, float], cycle_time: float = 6
 
 def protocol_dict(command: WristCommand, offsets: np.ndarray, move_time: float = 0.0
                   ) -> dict:
-    '''A protocol document for offsets (N, 6) sampled at command.t (uniform): start_pose
+    """A protocol document for offsets (N, 6) sampled at command.t (uniform): start_pose
     the first offset, one phase whose 'table' axes carry the rest (hexabio_control.protocol).
-    Axes that do not move are left out.'''
+    Axes that do not move are left out."""
     dt = float(command.t[1] - command.t[0])
     if not np.allclose(np.diff(command.t), dt, rtol=1e-9, atol=1e-12):
         raise ValueError('protocol_dict: the command must be sampled uniformly')

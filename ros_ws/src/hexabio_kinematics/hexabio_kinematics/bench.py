@@ -14,10 +14,15 @@ import time
 import numba
 import numpy as np
 
-from .kinematics import (forward_kinematics, forward_kinematics_batch, inverse_kinematics,
-                         inverse_kinematics_batch, jacobian)
-from .rig import default_rig
-from .transforms import pose_from_xyzrpy, poses_from_xyzrpy
+from hexabio_kinematics.kinematics import (
+    forward_kinematics,
+    forward_kinematics_batch,
+    inverse_kinematics,
+    inverse_kinematics_batch,
+    jacobian,
+)
+from hexabio_kinematics.rig import default_rig
+from hexabio_kinematics.transforms import pose_from_xyzrpy, poses_from_xyzrpy
 
 
 def _time_calls(fn, args_list) -> np.ndarray:

@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from . import _kernels as K
-from .kinematics import FK_MAX_ITER, FK_TOL, fk_error, leg_lengths
-from .rig import Rig
-from .transforms import force_transform
+from hexabio_kinematics import _kernels as K
+from hexabio_kinematics.kinematics import fk_error, FK_MAX_ITER, FK_TOL, leg_lengths
+from hexabio_kinematics.rig import Rig
+from hexabio_kinematics.transforms import force_transform
 
 
 @dataclass(frozen=True)

@@ -8,12 +8,15 @@ both in {O}; wrenches [f; m] act on the platform at its origin, in {O} axes. Leg
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
-from . import _kernels as K
-from .rig import LegSet, Rig
+from hexabio_kinematics import _kernels as K
+
+if TYPE_CHECKING:  # annotations only: rig.py calls workspace_check to refuse a bad home pose
+    from hexabio_kinematics.rig import LegSet, Rig
 
 FK_TOL = 1e-11  # m, length residual at convergence: far below any encoder resolution
 FK_MAX_ITER = 25

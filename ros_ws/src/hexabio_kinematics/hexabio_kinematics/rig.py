@@ -12,19 +12,17 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, model_validator, ValidationError
 import yaml
 
-from . import _kernels as K
-from .transforms import cross, pose_from_xyzrpy
+from hexabio_core.schema import Finite, format_validation, Positive, StrictModel, Vec3, Vec6
+from hexabio_kinematics import _kernels as K
+from hexabio_kinematics.kinematics import workspace_check
+from hexabio_kinematics.transforms import cross, pose_from_xyzrpy
 
 LegSet = Literal['actuator', 'sensing']
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
 Angle = Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=np.pi / 2)]
-Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
-Vec6 = Annotated[list[Finite], Field(min_length=6, max_length=6)]
 Points6 = Annotated[list[Vec3], Field(min_length=6, max_length=6)]
 
 
@@ -32,11 +30,7 @@ class RigError(ValueError):
     """A rig file is malformed or describes an unusable rig; the message names the field."""
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra='forbid', frozen=True)
-
-
-class LegSetSpec(_Strict):
+class LegSetSpec(StrictModel):
     base_points: Points6
     platform_points: Points6
     min_length: Positive
@@ -53,7 +47,7 @@ class LegSetSpec(_Strict):
         return self
 
 
-class Matrix6(_Strict):
+class Matrix6(StrictModel):
     """A 6x6 matrix in a file: its diagonal or all 36 entries (rows), exactly one of them."""
 
     diagonal: Vec6 | None = None
@@ -69,22 +63,22 @@ class Matrix6(_Strict):
         return np.diag(self.diagonal) if self.diagonal is not None else np.array(self.matrix)
 
 
-class PathCompliance(_Strict):
+class PathCompliance(StrictModel):
     actuator_path: Matrix6
     sensing_path: Matrix6
 
 
-class StructureSpec(_Strict):
+class StructureSpec(StrictModel):
     platform_assembly: PathCompliance
     supporting_frame: PathCompliance
 
 
-class FramesSpec(_Strict):
+class FramesSpec(StrictModel):
     T_platform_load_cell: Vec6
     T_platform_cor: Vec6
 
 
-class ShockAbsorberSpec(_Strict):
+class ShockAbsorberSpec(StrictModel):
     """Spring, viscous damper and a hysteresis band (seal and bushing friction) in series
     with the redundant ballscrew (thesis Fig 3.6)."""
 
@@ -95,12 +89,12 @@ class ShockAbsorberSpec(_Strict):
     max_deflection: Positive       # m, from the spring's free length either way
 
 
-class LoadCellSpec(_Strict):
+class LoadCellSpec(StrictModel):
     full_scale: Positive           # N
     noise_std: Annotated[float, Field(allow_inf_nan=False, ge=0.0)]  # N
 
 
-class TwoMassSpec(_Strict):
+class TwoMassSpec(StrictModel):
     """The redundant leg's mass-spring-damper model: the ballscrew nut and piston side
     (driven by the screw) and the shock body and load-cell side (on the platform)."""
 
@@ -108,7 +102,7 @@ class TwoMassSpec(_Strict):
     platform_side: Positive        # kg
 
 
-class RedundantLegSpec(_Strict):
+class RedundantLegSpec(StrictModel):
     base_point: Vec3               # m, in {O}
     platform_point: Vec3           # m, in {Op}
     min_length: Positive
@@ -180,7 +174,7 @@ def _redundant_leg(spec: RedundantLegSpec | None) -> RedundantLeg | None:
         drive_side_mass=m.drive_side, platform_side_mass=m.platform_side)
 
 
-class RigSpec(_Strict):
+class RigSpec(StrictModel):
     name: str
     schema_version: Literal[1]
     actuator_legs: LegSetSpec
@@ -279,18 +273,6 @@ class Rig:
         return replace(self, T_platform_cor=_frozen(T_platform_cor))
 
 
-def _field_path(loc: tuple) -> str:
-    return '.'.join(str(p) for p in loc if not str(p).startswith(('function-', 'union[')))
-
-
-def _format_validation(err: ValidationError, source: str) -> str:
-    lines = [f'invalid rig file {source}:']
-    for e in err.errors():
-        path = _field_path(e['loc']) or '<top level>'
-        lines.append(f'  {path}: {e["msg"]}')
-    return '\n'.join(lines)
-
-
 def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
     """Validate a parsed rig document and build the Rig; raises RigError naming the field."""
     if not isinstance(data, dict):
@@ -298,7 +280,7 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
     try:
         spec = RigSpec.model_validate(data)
     except ValidationError as err:
-        raise RigError(_format_validation(err, source)) from None
+        raise RigError(format_validation(err, f'rig file {source}')) from None
     a, s = spec.actuator_legs, spec.sensing_legs
     k = np.broadcast_to(np.asarray(a.axial_stiffness, dtype=float), (6,))
     compliances = {}
@@ -366,8 +348,6 @@ def _det_sign(T_home: np.ndarray, base: Any, plat: Any) -> float:
 
 def _check_home(rig: Rig, source: str) -> None:
     """Refuse a rig whose home pose is unreachable or (near) singular for either leg set."""
-    from .kinematics import workspace_check  # circular: kinematics needs Rig
-
     for legs in ('actuator', 'sensing'):
         report = workspace_check(rig, rig.T_home, legs=legs)
         if not report.ok:

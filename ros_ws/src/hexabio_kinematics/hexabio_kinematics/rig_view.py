@@ -30,11 +30,10 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from .rig import Rig
-from .workspace import cor_offsets, limit_margins
+from hexabio_core.arrays import Mat4, Vec6
+from hexabio_kinematics.rig import Rig
+from hexabio_kinematics.workspace import cor_offsets, limit_margins
 
-Mat4 = npt.NDArray[np.float64]
-Vec6 = npt.NDArray[np.float64]
 Points = npt.NDArray[np.float64]  # (N, 3)
 Colors = npt.NDArray[np.float64]  # (N, 4), rgba 0-1
 
@@ -118,7 +117,7 @@ class Primitive:
 
 @dataclass(frozen=True)
 class RigState:
-    """The measured state drawn: as hexabio_sim.hardware.HardwareState and platform/pose.
+    """The measured state drawn: as hexabio_core.hardware.HardwareState and platform/pose.
 
     T_base_platform (4, 4); actuator_length, actuator_force, sensing_length (6,), m and N
     (+ = push); redundant_length m, redundant_force N (NaN on a rig without the leg);

@@ -23,9 +23,9 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from .kinematics import jacobian
-from .rig import Rig
-from .transforms import motion_transform
+from hexabio_kinematics.kinematics import jacobian
+from hexabio_kinematics.rig import Rig
+from hexabio_kinematics.transforms import motion_transform
 
 Design = Literal['collocated', 'non_collocated']
 DESIGNS: tuple[Design, ...] = ('collocated', 'non_collocated')

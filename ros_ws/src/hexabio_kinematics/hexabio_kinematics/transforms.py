@@ -9,16 +9,12 @@ about fixed z: R = Rz(rz) @ Ry(ry) @ Rx(rx)), the thesis's convention and pinocc
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
-Vec6 = npt.NDArray[np.float64]  # shape (6,)
-Mat4 = npt.NDArray[np.float64]  # shape (4, 4)
-Mat6 = npt.NDArray[np.float64]  # shape (6, 6)
+from hexabio_core.arrays import Mat4, Mat6, pose_from_wire, pose_to_wire, Vec6
 
 
 def pose_from_xyzrpy(x: npt.ArrayLike) -> Mat4:
@@ -100,28 +96,6 @@ def motion_transform(T_a_b: npt.ArrayLike) -> Mat6:
 def force_transform(T_a_b: npt.ArrayLike) -> Mat6:
     """6x6 matrix X* with wrench_a = X* @ wrench_b; X* = inv(X).T (power is preserved)."""
     return se3(T_a_b).dualAction
-
-
-def pose_to_wire(T: npt.ArrayLike) -> tuple[float, ...]:
-    """4x4 -> (x, y, z, qx, qy, qz, qw): the numbers a geometry_msgs/Pose carries."""
-    q = pin.Quaternion(T[:3, :3])
-    return (float(T[0, 3]), float(T[1, 3]), float(T[2, 3]), q.x, q.y, q.z, q.w)
-
-
-def pose_from_wire(v) -> Mat4:
-    """(x, y, z, qx, qy, qz, qw) -> 4x4; the quaternion is normalised, a zero or non-finite
-    one gives a NaN rotation (the caller refuses it). pose_from_wire(pose_to_wire(T)) is what
-    a node receives for T: the offline runner passes poses through it where the graph sends
-    them between nodes."""
-    T = np.eye(4)
-    qx, qy, qz, qw = v[3], v[4], v[5], v[6]
-    n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-    if not (n > 0.0 and math.isfinite(n)):
-        T[:3, :3] = np.nan
-    else:
-        T[:3, :3] = pin.Quaternion(qw / n, qx / n, qy / n, qz / n).matrix()
-    T[:3, 3] = v[0:3]
-    return T
 
 
 def through_wire(T: npt.ArrayLike) -> Mat4:

@@ -9,9 +9,14 @@ import time
 
 import numpy as np
 
-from .estimator import SensingFrameEstimator
-from .kinematics import forward_kinematics, forward_kinematics_batch, inverse_kinematics, jacobian
-from .rig import default_rig
+from hexabio_kinematics.estimator import SensingFrameEstimator
+from hexabio_kinematics.kinematics import (
+    forward_kinematics,
+    forward_kinematics_batch,
+    inverse_kinematics,
+    jacobian,
+)
+from hexabio_kinematics.rig import default_rig
 
 
 def prime_estimator(rig, params=None) -> None:

@@ -20,9 +20,9 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from .kinematics import workspace_check_batch
-from .rig import Rig
-from .transforms import poses_from_xyzrpy, xyzrpy_from_poses
+from hexabio_kinematics.kinematics import workspace_check_batch
+from hexabio_kinematics.rig import Rig
+from hexabio_kinematics.transforms import poses_from_xyzrpy, xyzrpy_from_poses
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 LEG_SETS = ('actuator', 'sensing')

@@ -1,1 +1,1 @@
-'''Preload optimiser and inverse dynamics for the redundant leg of the hexabio rig.'''
+"""Preload optimiser and inverse dynamics for the redundant leg of the hexabio rig."""

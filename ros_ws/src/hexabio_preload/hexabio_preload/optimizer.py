@@ -43,8 +43,12 @@ import numpy.typing as npt
 from scipy import sparse
 
 from hexabio_preload import _kernels as K
-from hexabio_preload.dynamics import (InverseDynamics, PayloadParams,
-                                      platform_wrench_from_load_cell, PreloadModelError)
+from hexabio_preload.dynamics import (
+    InverseDynamics,
+    PayloadParams,
+    platform_wrench_from_load_cell,
+    PreloadModelError,
+)
 
 OK, INFEASIBLE, INVALID = 0, 1, 2
 STATUS_NAMES = {OK: 'ok', INFEASIBLE: 'infeasible', INVALID: 'invalid input'}

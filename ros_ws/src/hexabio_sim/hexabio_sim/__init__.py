@@ -1,1 +1,1 @@
-'''Simulated hexabio rig: legs, specimen and load cell behind the hardware interface.'''
+"""Simulated hexabio rig: legs, specimen and load cell behind the hardware interface."""

@@ -12,17 +12,19 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
-import yaml
+from pydantic import Field, model_validator, ValidationError
 
-from .hardware import LegLimits
-
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
-NonNegative = Annotated[float, Field(allow_inf_nan=False, ge=0.0)]
-Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
-PositiveVec3 = Annotated[list[Positive], Field(min_length=3, max_length=3)]
-PositiveVec6 = Annotated[list[Positive], Field(min_length=6, max_length=6)]
+from hexabio_core.hardware import LegLimits
+from hexabio_core.schema import (
+    format_validation,
+    NonNegative,
+    Positive,
+    PositiveVec3,
+    PositiveVec6,
+    read_yaml,
+    StrictModel,
+    Vec3,
+)
 
 MIN_PHYSICS_RATE = 5000.0  # Hz: the drive loops and the ~400 Hz leg modes need >= 5 kHz
 
@@ -31,16 +33,12 @@ class SimParamsError(ValueError):
     """A simulation parameter file is malformed; the message names the field."""
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra='forbid', frozen=True)
-
-
-class PhysicsParams(_Strict):
+class PhysicsParams(StrictModel):
     rate: Annotated[float, Field(allow_inf_nan=False, ge=MIN_PHYSICS_RATE)]  # Hz
     gravity: Vec3  # m/s^2 in {O}
 
 
-class PlatformParams(_Strict):
+class PlatformParams(StrictModel):
     mass: Positive                 # kg: platform, load cell and fixture
     com: Vec3                      # m, centre of mass in {Op}
     inertia_diagonal: PositiveVec3  # kg m^2 about the COM, {Op} axes
@@ -53,7 +51,7 @@ class PlatformParams(_Strict):
         return self
 
 
-class DriveParams(_Strict):
+class DriveParams(StrictModel):
     ballscrew_lead: Positive           # m/rev
     ballscrew_efficiency: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=1.0)]
     motor_inertia: Positive            # kg m^2
@@ -90,7 +88,7 @@ class DriveParams(_Strict):
         return self.ballscrew_lead / self.encoder_counts_per_rev
 
 
-class LimitParams(_Strict):
+class LimitParams(StrictModel):
     max_leg_velocity: Positive  # m/s
     max_leg_force: Positive     # N
     watchdog_timeout: Positive  # s
@@ -99,11 +97,11 @@ class LimitParams(_Strict):
     specimen_load: PositiveVec6
 
 
-class SensingEncoderParams(_Strict):
+class SensingEncoderParams(StrictModel):
     resolution: NonNegative  # m per count; 0 = ideal (unquantised), for tests
 
 
-class LoadCellParams(_Strict):
+class LoadCellParams(StrictModel):
     sample_rate: Positive                      # Hz
     bandwidth: Positive                        # Hz, -3 dB of the Butterworth low-pass
     filter_order: Annotated[int, Field(ge=1, le=8)]
@@ -118,7 +116,7 @@ class LoadCellParams(_Strict):
         return self
 
 
-class SimParams(_Strict):
+class SimParams(StrictModel):
     schema_version: Literal[1]
     physics: PhysicsParams
     platform: PlatformParams
@@ -145,31 +143,6 @@ class SimParams(_Strict):
     def leg_limits(self) -> LegLimits:
         return LegLimits(max_velocity=self.limits.max_leg_velocity,
                          max_force=self.limits.max_leg_force)
-
-
-def _field_path(loc: tuple) -> str:
-    return '.'.join(str(p) for p in loc if not str(p).startswith(('function-', 'union[')))
-
-
-def format_validation(err: ValidationError, what: str) -> str:
-    """One line per error, each starting with the dotted field path."""
-    lines = [f'invalid {what}:']
-    for e in err.errors():
-        lines.append(f'  {_field_path(e["loc"]) or "<top level>"}: {e["msg"]}')
-    return '\n'.join(lines)
-
-
-def read_yaml(path: str | Path, error: type[ValueError], what: str) -> Any:
-    """Parsed YAML of path; OSError and YAML errors become `error` naming the file."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise error(f'cannot read {what} {path}: {err.strerror}') from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise error(f'invalid {what} {path}: not valid YAML: {err}') from None
 
 
 def sim_params_from_dict(data: Any, source: str = '<dict>') -> SimParams:

@@ -36,9 +36,8 @@ import numba as nb
 import numpy as np
 import pinocchio as pin
 
+from hexabio_core.hardware import MODE_FORCE, MODE_HOLD, MODE_POSITION
 from hexabio_kinematics.transforms import force_transform
-
-from .hardware import MODE_FORCE, MODE_HOLD, MODE_POSITION
 
 _JIT = dict(cache=True, nogil=True, error_model='numpy',
             fastmath={'contract', 'arcp', 'nsz', 'reassoc'})

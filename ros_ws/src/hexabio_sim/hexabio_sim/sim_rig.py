@@ -44,21 +44,46 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from hexabio_core.hardware import (
+    accept_command_into,
+    command_arrays,
+    FAULT_INVALID_INPUT,
+    FAULT_LIMIT,
+    FAULT_NONE,
+    FAULT_STALE_COMMAND,
+    HardwareInterface,
+    HardwareState,
+    LegCommand,
+    MODE_FORCE,
+    MODE_HOLD,
+    MODE_POSITION,
+    MODE_VELOCITY,
+    redundant_error,
+    STATUS_FAULT,
+    STATUS_HOLDING,
+    STATUS_OK,
+    violation_message,
+)
 from hexabio_kinematics.kinematics import inverse_kinematics
 from hexabio_kinematics.rig import Rig
 from hexabio_kinematics.transforms import cross, force_transform
-
-from . import physics as ph
-from . import redundant_leg as RL
-from .redundant_leg import RedundantLegModel
-from .hardware import (accept_command_into, command_arrays, HardwareInterface, HardwareState,
-                       LegCommand, MODE_FORCE, MODE_HOLD, MODE_POSITION, MODE_VELOCITY,
-                       redundant_error, STATUS_FAULT, STATUS_HOLDING, STATUS_OK,
-                       violation_message)
-from .params import load_sim_params, SimParams, specimen_load_limits
-from .sensors import (Encoders, LoadCell, read_sensors, read_sensors_consts, RS_FACT, RS_LACT,
-                      RS_LSEN, RS_VACT, RS_VSEN, RS_WLC)
-from .specimen import LinearSpecimen, no_specimen, Specimen
+from hexabio_sim import physics as ph
+from hexabio_sim import redundant_leg as RL
+from hexabio_sim.params import load_sim_params, SimParams, specimen_load_limits
+from hexabio_sim.redundant_leg import RedundantLegModel
+from hexabio_sim.sensors import (
+    Encoders,
+    LoadCell,
+    read_sensors,
+    read_sensors_consts,
+    RS_FACT,
+    RS_LACT,
+    RS_LSEN,
+    RS_VACT,
+    RS_VSEN,
+    RS_WLC,
+)
+from hexabio_sim.specimens.base import LinearSpecimen, no_specimen, Specimen
 
 _TIME_EPS = 1e-9  # s, tolerance of clock comparisons (the clock is a float sum of dt)
 _MAX_CATCH_UP_SAMPLES = 64  # load-cell samples computed at most per read
@@ -182,6 +207,7 @@ class SimRig(HardwareInterface):
         self._time = 0.0
         self._status = STATUS_HOLDING
         self._fault = ''
+        self._fault_code = FAULT_NONE
         self._idle: float | None = None  # s without a command, in counted cycles
         self._since_command = 0.0  # s of simulated time since the last accepted command
         self._cycle = math.inf  # the shortest write() dt so far: one cycle
@@ -241,7 +267,8 @@ class SimRig(HardwareInterface):
         # positional: HardwareState's field order (the keyword call costs 1 us more)
         r7 = (_NAN, _NAN, _NAN) if self._leg7 is None else self._redundant_sensors()
         return HardwareState(now, out[RS_LACT], out[RS_VACT], out[RS_FACT], out[RS_LSEN],
-                             out[RS_VSEN], *r7, out[RS_WLC], self._status, self._fault)
+                             out[RS_VSEN], *r7, out[RS_WLC], self._status, self._fault,
+                             self._fault_code)
 
     def write(self, t: float, dt: float, command: LegCommand | None) -> None:
         """Apply command (None: keep the last one, watchdog permitting) and advance dt, s."""
@@ -257,7 +284,8 @@ class SimRig(HardwareInterface):
         elif self._idle is not None and self._fault == '':
             if self._idle > self._limits_timeout() + _TIME_EPS:
                 self._hold(STATUS_HOLDING,
-                           f'stale command: no leg command for {self._idle * 1e3:.0f} ms')
+                           f'stale command: no leg command for {self._idle * 1e3:.0f} ms',
+                           FAULT_STALE_COMMAND)
         if self._idle is not None:
             self._idle += self._cycle
         if not self._constant_specimen:
@@ -286,13 +314,13 @@ class SimRig(HardwareInterface):
         self._since_command += dt
         self._time += dt
         if code == ph.STEP_NOT_FINITE:
-            self._hold(STATUS_FAULT, 'simulation: non-finite physics state')
+            self._hold(STATUS_FAULT, 'simulation: non-finite physics state', FAULT_INVALID_INPUT)
             raise SimulationError(f'non-finite physics state at t = {self._time:.6f} s')
         if code >= 0:
             lo, hi = self.rig.actuator_stroke
             L = self._x[ph.X_LNUT + code]
             self._hold(STATUS_FAULT, f'limit: actuator leg {code} length {L:.6f} m left the '
-                                     f'stroke [{lo}, {hi}] m')
+                                     f'stroke [{lo}, {hi}] m', FAULT_LIMIT)
 
     def _step(self, n: int, h: float, t_start: float) -> int:
         """ph.step n substeps of h s from simulated time t_start. Across a late cycle (one
@@ -402,12 +430,13 @@ class SimRig(HardwareInterface):
                                         self._command_limits, self._inp, True)
         if err:
             self.invalid_command_count += 1
-            self._hold(STATUS_FAULT, f'invalid command: {err}')
+            self._hold(STATUS_FAULT, f'invalid command: {err}', FAULT_INVALID_INPUT)
             return
         self._idle = 0.0
         self._since_command = 0.0
         self._status = STATUS_HOLDING if cmd.mode == MODE_HOLD else STATUS_OK
         self._fault = ''
+        self._fault_code = FAULT_NONE
 
     def _check_interlock(self) -> None:
         """Trip the interlock (brake, STATUS_FAULT, latched) when the newest load-cell
@@ -421,7 +450,7 @@ class SimRig(HardwareInterface):
             self._interlock = (f'limit: specimen load {axis} {wrench_cor[i]:.1f} {unit} beyond '
                                f'+-{self._load_limits[i]:g} {unit} (interlock)')
             self.interlock_trips += 1
-            self._hold(STATUS_FAULT, self._interlock)
+            self._hold(STATUS_FAULT, self._interlock, FAULT_LIMIT)
 
     def _keep_interlock(self, cmd: LegCommand) -> None:
         """While the interlock is latched: a valid MODE_HOLD command with the newest reading
@@ -435,13 +464,15 @@ class SimRig(HardwareInterface):
         self._inp[ph.I_MODE] = MODE_HOLD
         self._status = STATUS_FAULT
         self._fault = self._interlock
+        self._fault_code = FAULT_LIMIT
 
-    def _hold(self, status: int, fault: str) -> None:
+    def _hold(self, status: int, fault: str, code: int) -> None:
         self._inp[ph.I_MODE] = MODE_HOLD
         if fault and fault != self._fault:
             self.fault_count += 1
         self._status = status
         self._fault = fault
+        self._fault_code = code
 
     def _refresh_specimen(self, T_cor: np.ndarray | None = None) -> None:
         """The specimen's local linear model at the current state (T_cor: its COR pose, when
@@ -535,8 +566,7 @@ def bench(n: int = 20000, seed: int = 0) -> dict:
     """
     from hexabio_kinematics.rig import default_rig
     from hexabio_kinematics.transforms import pose_from_xyzrpy
-
-    from .specimen import load_specimen
+    from hexabio_sim.specimens import load_specimen
 
     rig = default_rig()
     sim = SimRig(rig, load_sim_params(), load_specimen(rig))

@@ -5,10 +5,10 @@ import time
 
 import numpy as np
 
+from hexabio_core.hardware import LegCommand, MODE_HOLD, MODE_POSITION
 from hexabio_kinematics import default_rig, inverse_kinematics
-from hexabio_sim.hardware import LegCommand, MODE_HOLD, MODE_POSITION
 from hexabio_sim.sim_rig import SimRig
-from hexabio_sim.specimen import load_specimen
+from hexabio_sim.specimens import load_specimen
 
 
 def prime(rig, params=None, specimen=None) -> None:
@@ -32,7 +32,7 @@ def main() -> None:
     t0 = time.perf_counter()
     rig = default_rig()
     prime(rig)
-    from hexabio_sim.knee import default_knee_path  # the knee's kernels (_knee_kernel)
+    from hexabio_sim.specimens.knee import default_knee_path  # the knee's kernels (_knee_kernel)
     knee = load_specimen(rig, default_knee_path())
     knee.linearization(knee.T_base_neutral, np.zeros(6))
     knee.contacts(knee.T_base_neutral)

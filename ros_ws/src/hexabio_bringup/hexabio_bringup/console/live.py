@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 
-
 # series name -> labels of its columns (SI: m, rad, N, N*m)
 SERIES = {
     'command': ('x', 'y', 'z', 'rx', 'ry', 'rz'),    # setpoint/pose, COR offset from home

@@ -95,7 +95,8 @@ def validate_file(kind: str, path: Path, name: str) -> dict[str, Any]:
     {'ok': False, 'error': the CLI's message, 'fields': [[field, message], ...]}."""
     from hexabio_control.protocol import ProtocolError, read_protocol_file
     from hexabio_kinematics.rig import default_rig, load_rig, RigError
-    from hexabio_sim.specimen import load_specimen, SpecimenError
+    from hexabio_sim.specimens import load_specimen
+    from hexabio_sim.specimens.base import SpecimenError
 
     try:
         if kind == 'protocol':

@@ -1,1 +1,1 @@
-'''ROS 2 nodes of hexabio_bringup: the recorder and the composed-graph container.'''
+"""ROS 2 nodes of hexabio_bringup: the recorder and the composed-graph container."""

@@ -25,18 +25,38 @@ import sys
 import time
 
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from hexabio_msgs.msg import (Fault, LegCommands, LegStates, LoadControlStatus, PreloadSolution,
-                              TrialEvent)
+from hexabio_msgs.msg import (
+    Fault,
+    LegCommands,
+    LegStates,
+    LoadControlStatus,
+    PreloadSolution,
+    TrialEvent,
+)
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
 from hexabio_bringup.console.live import LiveData, progress, RateMeter
 from hexabio_bringup.console.server import ConsoleApp, ConsoleServer, new_token
 from hexabio_bringup.console.trials import TrialManager
-from hexabio_kinematics.nodes.common import (declare, io_node, NAMES, never_called, QOS_CONTROL,
-                                             QOS_EVENTS, run, take_raw)
-from hexabio_kinematics.nodes.wire import (codec, LegCommandsView, LegStatesView, read_pose,
-                                           read_spatial, stamp_ns)
+from hexabio_core.nodes.common import (
+    declare,
+    io_node,
+    never_called,
+    QOS_CONTROL,
+    QOS_EVENTS,
+    run,
+    take_raw,
+)
+from hexabio_core.nodes.wire import (
+    codec,
+    LegCommandsView,
+    LegStatesView,
+    read_pose,
+    read_spatial,
+    stamp_ns,
+)
+from hexabio_core.streams import NAMES
 from hexabio_kinematics.workspace import cor_offsets
 
 DECODE_PERIOD = 0.05  # s: the newest sample of each stream, 20 times a second

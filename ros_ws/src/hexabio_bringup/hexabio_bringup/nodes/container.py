@@ -1,4 +1,4 @@
-'''A composed graph: every node in one process, spun by one MultiThreadedExecutor.
+"""A composed graph: every node in one process, spun by one MultiThreadedExecutor.
 
     python -m hexabio_bringup.nodes.container GRAPH_JSON [ROS ARGUMENTS ...]
 
@@ -14,7 +14,7 @@ concurrently, different nodes' do (under one GIL; see graph.py for the trade-off
 Commands on stdin, one a line: ``kill NAME`` destroys that node (fault injection). SIGINT,
 SIGTERM or the end of stdin (the launcher is gone) stop the graph: nodes that drain (the
 recorder) go last, after taking what has arrived; ``close()`` runs on every node that has it.
-'''
+"""
 from __future__ import annotations
 
 import importlib
@@ -32,7 +32,7 @@ from rclpy.signals import SignalHandlerOptions
 import yaml
 
 from hexabio_bringup.graph import NodeSpec
-from hexabio_kinematics.nodes.common import check_parameter_overrides, GIL_SWITCH_INTERVAL
+from hexabio_core.nodes.common import check_parameter_overrides, GIL_SWITCH_INTERVAL
 
 
 def _node_class(plugin: str):
@@ -41,8 +41,8 @@ def _node_class(plugin: str):
 
 
 def _parameters_file(specs: list[NodeSpec], path: Path, ros_args: list[str]) -> Path:
-    '''Write every node's parameters as a params file, sections named by the nodes' fully
-    qualified names in the namespace of ``ros_args`` (``__ns:=``); returns its path.'''
+    """Write every node's parameters as a params file, sections named by the nodes' fully
+    qualified names in the namespace of ``ros_args`` (``__ns:=``); returns its path."""
     ns = next((a.split(':=', 1)[1] for a in ros_args if a.startswith('__ns:=')), '/')
     sections = {f'{ns.rstrip("/")}/{s.node_name}': {'ros__parameters': {
         k: str(v) if isinstance(v, Path) else v for k, v in s.parameters.items()}}

@@ -39,12 +39,25 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from hexabio_bringup.foxglove_bridge import (ChannelSpec, ChannelTable, Demand, EVENT,
-                                             EVENT_DEPTH, STREAM_DEPTH)
+from hexabio_bringup.foxglove_bridge import (
+    ChannelSpec,
+    ChannelTable,
+    Demand,
+    EVENT,
+    EVENT_DEPTH,
+    STREAM_DEPTH,
+)
 from hexabio_bringup.introspection import message_class, publisher_qos
-from hexabio_kinematics.health import Rule
-from hexabio_kinematics.nodes.common import (declare, io_node, never_called,
-                                             publish_diagnostics, run, StartupError, take_raw)
+from hexabio_core.health import Rule
+from hexabio_core.nodes.common import (
+    declare,
+    io_node,
+    never_called,
+    publish_diagnostics,
+    run,
+    StartupError,
+    take_raw,
+)
 
 QOS_STREAM_VIEW = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
                              reliability=ReliabilityPolicy.BEST_EFFORT,

@@ -1,4 +1,4 @@
-'''recorder: every /hexabio topic (and /rosout when asked) to a rosbag2 MCAP bag.
+"""recorder: every /hexabio topic (and /rosout when asked) to a rosbag2 MCAP bag.
 
 Every discovery_period s it polls the ROS graph and subscribes to each new matching topic
 that has a publisher, with the type that topic advertises and raw CDR (no deserializing):
@@ -36,7 +36,7 @@ backlog may be queued), then closes the bag; the bag is complete once the proces
 Killed (SIGKILL, a crash), it leaves an unfinished bag that lacks at most its open chunk
 (chunk_duration of log time, or what was taken since the last lull): ``hexabio bag recover``
 completes it.
-'''
+"""
 from __future__ import annotations
 
 import signal
@@ -49,19 +49,33 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
-                                QosReliability, QosTime)
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from std_msgs.msg import Int64, String
 
 from hexabio_bringup.bag import BagError, BagWriter
 from hexabio_bringup.introspection import message_class, publisher_qos
-from hexabio_bringup.recording import (check_output, default_topics_regex, GRANT_TOPIC,
-                                       in_namespace, parse_metadata, PROGRESS_TOPIC,
-                                       PROGRESS_TOPICS, RecorderConfigError, status_json,
-                                       STATUS_TOPIC, topic_filter)
-from hexabio_kinematics.nodes.common import (declare, io_node, make_executor, never_called,
-                                             run, take_raw)
-from hexabio_kinematics.nodes.wire import stamp_ns
+from hexabio_bringup.recording import (
+    check_output,
+    default_topics_regex,
+    GRANT_TOPIC,
+    in_namespace,
+    parse_metadata,
+    PROGRESS_TOPIC,
+    PROGRESS_TOPICS,
+    RecorderConfigError,
+    status_json,
+    STATUS_TOPIC,
+    topic_filter,
+)
+from hexabio_core.nodes.common import declare, io_node, make_executor, never_called, run, take_raw
+from hexabio_core.nodes.wire import stamp_ns
 
 STATUS_PERIOD = 1.0  # s
 QOS_STATUS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -69,7 +83,7 @@ QOS_STATUS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 
 
 class RecorderNode(Node):
-    '''The recorder; ``open_bag=False`` only declares the parameters (for --help).'''
+    """The recorder; ``open_bag=False`` only declares the parameters (for --help)."""
 
     def __init__(self, open_bag: bool = True, **node_kwargs):
         super().__init__('recorder', **node_kwargs)
@@ -122,7 +136,7 @@ class RecorderNode(Node):
 
     @property
     def messages(self) -> int:
-        '''Messages written so far.'''
+        """Messages written so far."""
         return sum(self._bag.counts.values()) if self._bag else 0
 
     def _discover(self) -> None:
@@ -159,7 +173,7 @@ class RecorderNode(Node):
                                f'{qos.reliability.name.lower()})')
 
     def take(self) -> int:
-        '''Write what has arrived (at most common.TAKE_LIMIT per topic); returns how many.'''
+        """Write what has arrived (at most common.TAKE_LIMIT per topic); returns how many."""
         taken = 0
         write = self._bag.write_raw
         for topic, (subscription, _cls, _lost, stamped) in self._recorded.items():
@@ -193,7 +207,7 @@ class RecorderNode(Node):
         self._dropped = lost
 
     def _matched(self) -> dict[str, int]:
-        '''{topic: publishers its subscription has matched}.'''
+        """{topic: publishers its subscription has matched}."""
         return {t: r[0].get_publisher_count() for t, r in self._recorded.items()}
 
     def _publish_status(self, state: str = 'recording') -> None:
@@ -205,7 +219,7 @@ class RecorderNode(Node):
             time.process_time())))
 
     def drain(self, quiet: float = 0.2, limit: float = 5.0) -> None:
-        '''Take until nothing arrived for ``quiet`` s (at most ``limit`` s).'''
+        """Take until nothing arrived for ``quiet`` s (at most ``limit`` s)."""
         start = last_taken = time.monotonic()
         while time.monotonic() - last_taken < quiet and time.monotonic() - start < limit:
             if self.take():
@@ -214,7 +228,7 @@ class RecorderNode(Node):
                 time.sleep(0.01)
 
     def close(self) -> None:
-        '''Stop taking messages and finish the bag (idempotent).'''
+        """Stop taking messages and finish the bag (idempotent)."""
         if self._bag is None or self._bag.closed:
             return
         self._count_lost()
@@ -235,12 +249,12 @@ def _stamped(cls) -> bool:
 
 
 def _lost_counter(subscription):
-    '''An rcl event on the subscription's message_lost status, to poll (total_count).
+    """An rcl event on the subscription's message_lost status, to poll (total_count).
 
     Not a QoS event callback: an event in a wait set makes rmw_fastrtps wake that wait set
     on every message of the topic (measured: +80 us of CPU per message). rclpy has no public
     way to poll an event; None (losses not counted) where its internal one is missing.
-    '''
+    """
     try:
         from rclpy.event_handler import QoSSubscriptionEventType
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -252,7 +266,7 @@ def _lost_counter(subscription):
 
 
 def _bag_qos(q) -> Qos:
-    '''An rclpy QoSProfile (a publisher's, as discovered) -> rosbags' Qos for the metadata.'''
+    """An rclpy QoSProfile (a publisher's, as discovered) -> rosbags' Qos for the metadata."""
     def t(d) -> QosTime:
         return QosTime(*divmod(d.nanoseconds, 1_000_000_000))
 
@@ -263,7 +277,7 @@ def _bag_qos(q) -> Qos:
 
 
 def main(args=None) -> int:
-    '''Record until SIGINT/SIGTERM; 2 when a parameter is refused.'''
+    """Record until SIGINT/SIGTERM; 2 when a parameter is refused."""
     argv = sys.argv if args is None else args
     user_args = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
     if any(a in ('-h', '--help') for a in user_args[1:]):

@@ -11,7 +11,7 @@ non-finite input) holds the command where it is and publishes a FAULT and a Tria
 ABORT naming the reason; after the protocol's end the command holds.
 
 In lockstep (use_sim_time) it runs hexabio_control.joint_load.LoadStep on the states of its
-due steps (hexabio_kinematics.lockstep.LOAD_SETPOINT: specimen/wrench and specimen/pose of
+due steps (hexabio_core.lockstep.LOAD_SETPOINT: specimen/wrench and specimen/pose of
 the same stamp) instead of a timer, from the simulation time ``start_time`` on; each
 setpoint is stamped with its state's time, and leg_servo waits for it. An abort there is a
 FAULT (stamped with the state) that the trial runner turns into the ABORT event.
@@ -30,19 +30,40 @@ import yaml
 
 from hexabio_control.ilc import load_ilc_params
 from hexabio_control.joint_frames import coordinates_for, read_joint_frames
-from hexabio_control.joint_load import (JointLoadController, JointLoadParams, LoadStep,
-                                        load_load_protocol, position_targets)
+from hexabio_control.joint_load import (
+    JointLoadController,
+    JointLoadParams,
+    load_load_protocol,
+    LoadStep,
+    position_targets,
+)
 from hexabio_control.protocol import EVENT_ABORT, EVENT_TRIAL_START
+from hexabio_core.health import ALIVE, ERROR, late_rule, Rule, VALUE
+from hexabio_core.lockstep import LOAD_SETPOINT, StepClock
+from hexabio_core.nodes.common import (
+    declare,
+    drop_through,
+    lockstep_enabled,
+    publish_diagnostics,
+    QOS_CONTROL,
+    QOS_EVENTS,
+    QOS_LOCKSTEP,
+    run,
+    stream_qos,
+)
+from hexabio_core.nodes.wire import (
+    pose_bytes,
+    read_pose,
+    read_spatial,
+    stamp_ns,
+    stamp_pair,
+    twist_bytes,
+    WireError,
+)
+from hexabio_core.streams import FRAMES, NAMES
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.health import ALIVE, ERROR, late_rule, Rule, VALUE
-from hexabio_kinematics.lockstep import LOAD_SETPOINT, StepClock
-from hexabio_kinematics.nodes.common import (declare, drop_through, FRAMES, lockstep_enabled,
-                                             NAMES, publish_diagnostics, QOS_CONTROL,
-                                             QOS_EVENTS, QOS_LOCKSTEP, run, stream_qos)
-from hexabio_kinematics.nodes.wire import (pose_bytes, read_pose, read_spatial, stamp_ns,
-                                           stamp_pair, twist_bytes, WireError)
 
-# the level of its /diagnostics status (hexabio_kinematics.health)
+# the level of its /diagnostics status (hexabio_core.health)
 JOINT_LOAD_HEALTH = (
     Rule('cycles', 'control cycle', ALIVE),
     Rule('aborted', 'aborted', VALUE, ERROR),
@@ -52,7 +73,7 @@ JOINT_LOAD_HEALTH = (
 
 
 def load_params(params_file: str, params_json: str) -> JointLoadParams:
-    '''JointLoadParams from a YAML file of its fields and/or a JSON object (which wins).'''
+    """JointLoadParams from a YAML file of its fields and/or a JSON object (which wins)."""
     data: dict = {}
     if params_file:
         with open(params_file) as f:

@@ -30,27 +30,43 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from hexabio_control.servo import (CONTROLLERS, LegServo, MODE_HOLD, NO_SETPOINT, ServoParams,
-                                   TWIST)
+from hexabio_control.servo import CONTROLLERS, LegServo, NO_SETPOINT, ServoParams, TWIST
 from hexabio_control.servo_step import OscillationGuard, ServoStep, stale_state_limit
 from hexabio_control.warmup import prime
+from hexabio_core.hardware import MODE_HOLD
+from hexabio_core.health import ALIVE, ERROR, Rule
+from hexabio_core.lockstep import PRELOAD_SOLUTION, SETPOINT_EVERY_STEP, StepClock
+from hexabio_core.nodes.common import (
+    BurstLog,
+    declare,
+    drop_through,
+    lockstep_enabled,
+    publish_diagnostics,
+    QOS_CONTROL,
+    QOS_EVENTS,
+    QOS_LOCKSTEP,
+    run,
+    step_rate,
+    stream_qos,
+)
+from hexabio_core.nodes.wire import (
+    codec,
+    leg_commands_bytes,
+    LegStatesView,
+    read_pose,
+    read_spatial,
+    stamp_ns,
+    WireError,
+)
+from hexabio_core.streams import FRAMES, NAMES
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.estimator import SensingFrameEstimator
-from hexabio_kinematics.health import ALIVE, ERROR, Rule
-from hexabio_kinematics.lockstep import PRELOAD_SOLUTION, SETPOINT_EVERY_STEP, StepClock
+from hexabio_kinematics.nodes.estimator_params import estimator_parameters
 from hexabio_kinematics.warmup import prime_estimator
-from hexabio_kinematics.nodes.common import (BurstLog, declare, drop_through,
-                                             estimator_parameters,
-                                             lockstep_enabled, NAMES, publish_diagnostics,
-                                             QOS_CONTROL, QOS_EVENTS, QOS_LOCKSTEP,
-                                             run, stream_qos, step_rate)
-from hexabio_kinematics.nodes.common import FRAMES
-from hexabio_kinematics.nodes.wire import (codec, leg_commands_bytes, LegStatesView, read_pose,
-                                           read_spatial, stamp_ns, WireError)
 
 _TUNABLE = ('kp', 'ki', 'kd', 'blend_frequency', 'max_velocity', 'max_force',
             'oscillation_growth')
-# the level of its /diagnostics status (hexabio_kinematics.health): a hold other than
+# the level of its /diagnostics status (hexabio_core.health): a hold other than
 # waiting for the first setpoint makes a trial invalid
 LEG_SERVO_HEALTH = (
     Rule('commands_sent', 'leg state answered', ALIVE),

@@ -24,14 +24,22 @@ from std_msgs.msg import ColorRGBA
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
+from hexabio_core.arrays import pose_to_wire
+from hexabio_core.health import ALIVE, Rule
+from hexabio_core.nodes.common import (
+    BurstLog,
+    declare,
+    io_node,
+    never_called,
+    publish_diagnostics,
+    QOS_CONTROL,
+    run,
+    take_raw,
+)
+from hexabio_core.nodes.wire import LegStatesView, read_pose, read_spatial, stamp_ns, WireError
+from hexabio_core.streams import NAMES
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.health import ALIVE, Rule
-from hexabio_kinematics.nodes.common import (BurstLog, declare, io_node, NAMES, never_called,
-                                             publish_diagnostics, QOS_CONTROL, run, take_raw)
-from hexabio_kinematics.nodes.wire import (LegStatesView, read_pose, read_spatial, stamp_ns,
-                                           WireError)
 from hexabio_kinematics.rig_view import RigState, RigView, ViewParams
-from hexabio_kinematics.transforms import pose_to_wire
 
 # tf2_ros's own: /tf reliable, depth 100; /tf_static reliable, transient local, depth 1
 QOS_TF = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,

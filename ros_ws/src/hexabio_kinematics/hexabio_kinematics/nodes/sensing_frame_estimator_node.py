@@ -16,16 +16,32 @@ from hexabio_msgs.msg import Fault, LegStates
 import numpy as np
 from rclpy.node import Node
 
+from hexabio_core.health import ALIVE, Rule
+from hexabio_core.nodes.common import (
+    BurstLog,
+    declare,
+    lockstep_enabled,
+    publish_diagnostics,
+    QOS_CONTROL,
+    QOS_EVENTS,
+    QOS_LOCKSTEP,
+    run,
+    stream_qos,
+)
+from hexabio_core.nodes.wire import (
+    LegStatesView,
+    pose_bytes,
+    read_spatial,
+    stamp_ns,
+    twist_bytes,
+    WireError,
+    wrench_bytes,
+)
+from hexabio_core.streams import FRAMES, NAMES
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.estimator import SensingFrameEstimator
-from hexabio_kinematics.health import ALIVE, Rule
+from hexabio_kinematics.nodes.estimator_params import estimator_parameters
 from hexabio_kinematics.warmup import prime_estimator
-from hexabio_kinematics.nodes.common import (BurstLog, declare, estimator_parameters, FRAMES,
-                                             lockstep_enabled, NAMES, publish_diagnostics,
-                                             QOS_CONTROL, QOS_EVENTS, QOS_LOCKSTEP,
-                                             run, stream_qos)
-from hexabio_kinematics.nodes.wire import (LegStatesView, pose_bytes, read_spatial,
-                                           stamp_ns, twist_bytes, WireError, wrench_bytes)
 
 
 class SensingFrameEstimatorNode(Node):

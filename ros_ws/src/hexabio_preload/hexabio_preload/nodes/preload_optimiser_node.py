@@ -12,7 +12,7 @@ than stale_timeout or non-finite are refused: either way the last feasible prelo
 published again (never NaN).
 
 In lockstep (use_sim_time) it runs on the states of its due steps instead of a timer
-(hexabio_kinematics.lockstep.PRELOAD_SOLUTION): every twist in order feeds the
+(hexabio_core.lockstep.PRELOAD_SOLUTION): every twist in order feeds the
 acceleration filter, and a due step's pose, twist and load-cell wrench make the solution,
 stamped with that state's time (leg_servo waits for it).
 """
@@ -27,18 +27,26 @@ from hexabio_msgs.msg import PreloadSolution as PreloadSolutionMsg
 import numpy as np
 from rclpy.node import Node
 
+from hexabio_core.health import ALIVE, ERROR, late_rule, Rule
+from hexabio_core.lockstep import PRELOAD_SOLUTION, StepClock
+from hexabio_core.nodes.common import (
+    BurstLog,
+    declare,
+    drop_through,
+    lockstep_enabled,
+    publish_diagnostics,
+    QOS_CONTROL,
+    QOS_LOCKSTEP,
+    run,
+    stream_qos,
+)
+from hexabio_core.nodes.wire import read_pose, read_spatial, stamp_ns, stamp_pair, WireError
+from hexabio_core.streams import NAMES
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.health import ALIVE, ERROR, late_rule, Rule
-from hexabio_kinematics.lockstep import PRELOAD_SOLUTION, StepClock
-from hexabio_kinematics.nodes.common import (BurstLog, declare, drop_through, lockstep_enabled,
-                                             NAMES, publish_diagnostics, QOS_CONTROL,
-                                             QOS_LOCKSTEP, run, stream_qos)
-from hexabio_kinematics.nodes.wire import (read_pose, read_spatial, stamp_ns, stamp_pair,
-                                           WireError)
 from hexabio_preload.optimizer import PreloadParams, PreloadStep, SOLVERS
 from hexabio_preload.warmup import prime
 
-# the level of its /diagnostics status (hexabio_kinematics.health): a solver failure leaves
+# the level of its /diagnostics status (hexabio_core.health): a solver failure leaves
 # the redundant leg on the last solution; an infeasible demand holds the last feasible one
 PRELOAD_HEALTH = (
     Rule('solves', 'solution published', ALIVE),

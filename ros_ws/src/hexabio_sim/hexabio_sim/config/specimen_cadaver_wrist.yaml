@@ -1,5 +1,5 @@
 # Default cadaver wrist specimen (human, right arm): forearm potted on the fixed reaction
-# mount, hand (MC3) on the moving mount. The model is documented in hexabio_sim/wrist.py.
+# mount, hand (MC3) on the moving mount. The model is documented in hexabio_sim/specimens/wrist.py.
 # SI units: m, rad, N, N*m, s. Rig COR axes = ISB forearm frame at the wrist centre: X volar,
 # Y proximal, Z radial. JCS angles [FE, RUD, PS] (ISB, Wu et al. 2005): flexion +, ulnar
 # deviation +, + about the hand's long axis (pronation). Pairs are [negative, positive]:

@@ -1,5 +1,5 @@
 # Default cadaver knee (human, right): femur potted on the fixed reaction mount, tibia on the
-# moving mount. The model is documented in hexabio_sim/knee.py. SI units: m, rad, N, N*m, s.
+# moving mount. The model is documented in hexabio_sim/specimens/knee.py. SI units: m, rad, N, N*m, s.
 # Rig COR axes = the knee's tibial frame: x anterior, y left (medial), z proximal; origin at
 # the centre of the plateau at the articular surface. Femoral insertions are given in the
 # femoral frame (origin on the flexion axis, the same axes at full extension).

@@ -1,6 +1,6 @@
 # Default nonlinear specimen: an ovine lumbar functional spinal unit (FSU) for joint load
 # control (issue #5; Ding 2013 ch. 4 tested sheep FSUs). The model is documented in
-# hexabio_sim/spine.py. SI units: m, rad, N, N*m, s. Axes at the specimen COR, REP 103 on
+# hexabio_sim/specimens/spine.py. SI units: m, rad, N, N*m, s. Axes at the specimen COR, REP 103 on
 # the specimen: x anterior, y left, z cranial; rx lateral bending, ry flexion (+) /
 # extension (-), rz axial rotation. Pairs are [negative direction, positive direction].
 # Sources: /work/shared/reference/physical-parameters.md section 1.

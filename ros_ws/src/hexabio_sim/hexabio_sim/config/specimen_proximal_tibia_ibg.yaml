@@ -1,7 +1,7 @@
 # Proximal tibia with an impaction-bone-grafted medial defect (thesis 6.3.1, Fig 6.4), the
 # base document of `hexabio study bone-graft`: the treated construct as written, the intact
-# group the same bone without its `graft` (hexabio_sim.tibia.intact_dict). The 6x6 stiffness
-# at the COR is derived from beam theory (hexabio_sim/tibia.py); the thesis's own specimen
+# group the same bone without its `graft` (hexabio_sim.specimens.tibia.intact_dict). The 6x6 stiffness
+# at the COR is derived from beam theory (hexabio_sim/specimens/tibia.py); the thesis's own specimen
 # figures are NF. SI units: m, Pa, s; sector angles in degrees.
 #
 # Mounting: the tibial tray fixture at the plateau on the specimen mount, the distal

@@ -1,5 +1,5 @@
 # The default ovine lumbar FSU (specimen_ovine_lumbar_fsu.yaml, every other number and its
-# sources unchanged) with the optional axial poro-viscoelastic branch of hexabio_sim/spine.py:
+# sources unchanged) with the optional axial poro-viscoelastic branch of hexabio_sim/specimens/spine.py:
 # the creep and incomplete recovery of a disc under long repetitive loading (thesis 6.3.2,
 # Figs 6.5, 6.6; hexabio study disc-cycles). SI units: m, N, s.
 #
@@ -23,7 +23,7 @@
 # The default file's comments:
 # Default nonlinear specimen: an ovine lumbar functional spinal unit (FSU) for joint load
 # control (issue #5; Ding 2013 ch. 4 tested sheep FSUs). The model is documented in
-# hexabio_sim/spine.py. SI units: m, rad, N, N*m, s. Axes at the specimen COR, REP 103 on
+# hexabio_sim/specimens/spine.py. SI units: m, rad, N, N*m, s. Axes at the specimen COR, REP 103 on
 # the specimen: x anterior, y left, z cranial; rx lateral bending, ry flexion (+) /
 # extension (-), rz axial rotation. Pairs are [negative direction, positive direction].
 # Sources: /work/shared/reference/physical-parameters.md section 1.

@@ -6,7 +6,7 @@ stamped k periods from 0, then waits for leg_servo's command for that state (the
 answer: leg_servo itself waits for every input its step needs) before it advances the
 physics one period (and while the estimator or the recorder lag it by more than
 lockstep_window or recorder_window steps: nothing of the trial is lost), with the command
-``command_latency`` steps old (hexabio_kinematics.lockstep). It steps only up to the last
+``command_latency`` steps old (hexabio_core.lockstep). It steps only up to the last
 step granted on sim/run_until (std_msgs/Int64; parameter ``run_until`` grants steps from the
 start, e.g. for a standalone rig). A host that is slow or preempted changes how long a run
 takes, never its result. No command for ``lockstep_timeout`` wall seconds is a FAULT naming
@@ -27,11 +27,10 @@ published -> its command received).
 """
 from __future__ import annotations
 
+from collections import deque
 import sys
 import threading
 import time
-
-from collections import deque
 
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from hexabio_msgs.msg import Fault, LegCommands, LegStates
@@ -42,25 +41,43 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Int64
 
+from hexabio_core.hardware import LegCommand, STATUS_FAULT
+from hexabio_core.health import ALIVE, ERROR, late_rule, Rule, VALUE
+from hexabio_core.lockstep import StepClock
+from hexabio_core.nodes.common import (
+    declare,
+    publish_diagnostics,
+    QOS_CONTROL,
+    QOS_EVENTS,
+    QOS_LOCKSTEP,
+    run,
+    stream_qos,
+)
+from hexabio_core.nodes.wire import (
+    LegCommandsView,
+    legs_state_bytes,
+    pose_bytes,
+    stamp_ns,
+    stamp_pair,
+    WireError,
+    wrench_bytes,
+)
+from hexabio_core.streams import FRAMES, NAMES
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.health import ALIVE, ERROR, late_rule, Rule, VALUE
-from hexabio_kinematics.lockstep import StepClock
-from hexabio_kinematics.nodes.common import (declare, FRAMES, NAMES, publish_diagnostics,
-                                             QOS_CONTROL, QOS_EVENTS, QOS_LOCKSTEP,
-                                             run, stream_qos)
-from hexabio_kinematics.nodes.wire import (LegCommandsView, legs_state_bytes, pose_bytes,
-                                           stamp_ns, stamp_pair, WireError, wrench_bytes)
 from hexabio_sim.faults import FaultInjection
-from hexabio_sim.hardware import LegCommand, STATUS_FAULT
-from hexabio_sim.params import (load_sim_params, with_dead_mass, with_specimen_load_limits,
-                                with_watchdog)
+from hexabio_sim.params import (
+    load_sim_params,
+    with_dead_mass,
+    with_specimen_load_limits,
+    with_watchdog,
+)
 from hexabio_sim.sim_rig import SimRig
-from hexabio_sim.specimen import load_specimen
+from hexabio_sim.specimens import load_specimen
 from hexabio_sim.warmup import prime
 
 _RING = 4096  # publish times kept for latency matching, cycles
 MATCH_SETTLE = 0.5  # s every subscription has been matched before lockstep's step 0
-# the level of its /diagnostics status (hexabio_kinematics.health)
+# the level of its /diagnostics status (hexabio_core.health)
 SIM_RIG_HEALTH = (
     Rule('cycles', 'cycle run', ALIVE),
     Rule('status', 'rig status (1 holding, 2 fault)', VALUE, above=0.5, error_above=1.5),
@@ -345,7 +362,7 @@ class SimRigNode(Node):
         if (s.status, s.fault) != self._last_status:
             self._last_status = (s.status, s.fault)
             if s.fault:
-                self._fault(s.fault, s.status, stamp)
+                self._fault(s, stamp)
         return s
 
     # ---- real time ---------------------------------------------------------------------
@@ -404,11 +421,11 @@ class SimRigNode(Node):
             k_prev = k
             seq += 1
 
-    def _fault(self, text: str, status: int, stamp: tuple[int, int]) -> None:
-        code = (Fault.FAULT_STALE_COMMAND if text.startswith('stale') else
-                Fault.FAULT_LIMIT if text.startswith('limit') else Fault.FAULT_INVALID_INPUT)
-        self._publish_fault(text, code, Fault.SEVERITY_FAULT if status == STATUS_FAULT or
-                            code == Fault.FAULT_STALE_COMMAND else Fault.SEVERITY_WARN, stamp)
+    def _fault(self, state, stamp: tuple[int, int]) -> None:
+        code = state.fault_code
+        self._publish_fault(state.fault, code, Fault.SEVERITY_FAULT
+                            if state.status == STATUS_FAULT or code == Fault.FAULT_STALE_COMMAND
+                            else Fault.SEVERITY_WARN, stamp)
 
     def _publish_fault(self, text: str, code: int, severity: int,
                        stamp: tuple[int, int]) -> None:

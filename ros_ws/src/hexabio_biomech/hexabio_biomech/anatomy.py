@@ -1,0 +1,305 @@
+"""Anatomical frames of the wrist (ISB, Wu et al. 2005), joint angles, rigid cluster fits and
+helical axes. Pure numpy/scipy; every function takes one sample (3,) or a stack (N, 3).
+
+Landmarks (names as in the marker and CT files; thesis Table 5.1, Wu et al. 2005 sec. 3.3):
+
+- RS, US: the most distal points of the radial and ulnar styloids;
+- EL, EM: the lateral and medial humeral epicondyles (in vivo), or FA_PROX: the centre of the
+  forearm's proximal section (a cadaver forearm cut mid-shaft has no elbow; its long axis
+  then runs from FA_PROX to US as the ISB axis runs from the elbow to US);
+- MC3H, MC3B: head and base of the 3rd metacarpal; MC2H, MC5H: heads of the 2nd and 5th.
+
+Frames of a right arm in the anatomical position (a left arm is mirrored first, as ISB
+recommends, so that the angles keep their signs):
+
+- forearm: origin US; Y from US towards the elbow (mid EL-EM, or FA_PROX); Z perpendicular
+  to Y in the plane of US, RS and the elbow, towards RS (radial, to the right); X = Y x Z
+  (volar, anterior);
+- hand (3rd metacarpal): origin MC3B; Y from MC3H to MC3B (proximal); Z perpendicular to Y
+  in the plane of Y and MC5H -> MC2H (radial); X = Y x Z (palmar).
+
+Side: the epicondyles are on the humerus, the styloids on the forearm. In any posture but
+full supination the forearm is pronated from the humerus, which puts the lateral
+epicondyle EL dorsal (-X) of the forearm frame of a right arm, by the sine of the
+pronation; in a mirror image (a left arm read as a right one) it comes out volar (+X).
+``arm_side`` reads the side so; near full supination (the anatomical position) it cannot.
+
+Wrist angles (Grood & Suntay joint coordinate system in the ISB order, sec. 4.4.1): e1 the
+forearm's Z (flexion +), e3 the hand's Y (pronation-supination), e2 = e3 x e1 floating
+(ulnar deviation +). The hand's orientation in the forearm is then
+R = Rz(FE) Rx(RUD) Ry(PS), the intrinsic Z-X'-Y'' sequence, so [FE, RUD, PS] =
+Rotation.from_matrix(R).as_euler('ZXY'). At 0 deg the MC3 axis is parallel to the forearm's.
+"""
+from __future__ import annotations
+
+from typing import Mapping, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial.transform import Rotation
+
+FOREARM_LANDMARKS = ('RS', 'US', 'EL', 'EM')
+FOREARM_LANDMARKS_CUT = ('RS', 'US', 'FA_PROX')
+HAND_LANDMARKS = ('MC3H', 'MC3B', 'MC2H', 'MC5H')
+WRIST_ANGLES = ('FE', 'RUD', 'PS')
+SEQUENCE = 'ZXY'  # intrinsic: e1 = Z (forearm), e2 floating, e3 = Y (hand)
+SIDE_MIN_PRONATION = np.radians(20.0)  # rad: closer to full supination the side is not read
+# Segment lengths of adult arms, m (nominal, plausible range): what tells a unit slip of
+# a power of ten. Forearm US to mid-epicondyles ~0.25 m; radial to ulnar styloid ~0.055 m;
+# 3rd metacarpal ~0.065 m; 2nd to 5th metacarpal head ~0.05 m; the ranges are wide (a
+# child's arm to a large adult's) and still a factor 10 apart from their neighbours.
+SEGMENT_LENGTHS = {'forearm (US to elbow)': (('US', 'elbow'), 0.25, (0.12, 0.45)),
+                   'styloids (RS to US)': (('RS', 'US'), 0.055, (0.025, 0.10)),
+                   '3rd metacarpal (MC3B to MC3H)': (('MC3B', 'MC3H'), 0.065, (0.035, 0.11)),
+                   'metacarpal heads (MC2H to MC5H)': (('MC2H', 'MC5H'), 0.05, (0.02, 0.10))}
+
+
+class AnatomyError(ValueError):
+    """Landmarks missing or degenerate; the message names them."""
+
+
+def _get(lm: Mapping[str, npt.ArrayLike], name: str) -> np.ndarray:
+    if name not in lm:
+        raise AnatomyError(f'landmark {name!r} missing (have: {", ".join(sorted(lm))})')
+    p = np.asarray(lm[name], dtype=float)
+    if p.shape[-1] != 3:
+        raise AnatomyError(f'landmark {name!r} must have 3 coordinates, got shape {p.shape}')
+    return p
+
+
+def _unit(v: np.ndarray, what: str) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    if not np.all(n > 1e-6):  # 1 um: coincident landmarks
+        raise AnatomyError(f'{what} is degenerate (landmarks coincide or are collinear)')
+    return v / n
+
+
+def frame_from_axes(origin: np.ndarray, y: np.ndarray, towards_z: np.ndarray,
+                    what: str) -> np.ndarray:
+    """Pose(s) (..., 4, 4): Y along y, Z the part of towards_z perpendicular to Y, X = Y x Z."""
+    Y = _unit(y, f'{what} Y axis')
+    Z = _unit(towards_z - np.sum(towards_z * Y, axis=-1, keepdims=True) * Y, f'{what} Z axis')
+    X = np.cross(Y, Z)
+    T = np.zeros(origin.shape[:-1] + (4, 4))
+    T[..., :3, 0], T[..., :3, 1], T[..., :3, 2], T[..., :3, 3] = X, Y, Z, origin
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def mirror(lm: Mapping[str, npt.ArrayLike]) -> dict[str, np.ndarray]:
+    """Landmarks reflected through the lab's y-z plane: a left arm becomes a right one."""
+    s = np.array([-1.0, 1.0, 1.0])
+    return {k: np.asarray(v, dtype=float) * s for k, v in lm.items()}
+
+
+def forearm_frame(lm: Mapping[str, npt.ArrayLike]) -> np.ndarray:
+    """ISB forearm frame(s) (..., 4, 4) in the landmarks' frame (module docstring)."""
+    us, rs = _get(lm, 'US'), _get(lm, 'RS')
+    if 'EL' in lm or 'EM' in lm:
+        elbow = 0.5 * (_get(lm, 'EL') + _get(lm, 'EM'))
+    elif 'FA_PROX' in lm:
+        elbow = _get(lm, 'FA_PROX')
+    else:
+        raise AnatomyError('forearm frame needs EL and EM, or FA_PROX (have: '
+                           f'{", ".join(sorted(lm))})')
+    return frame_from_axes(us, elbow - us, rs - us, 'forearm')
+
+
+def hand_frame(lm: Mapping[str, npt.ArrayLike]) -> np.ndarray:
+    """ISB 3rd-metacarpal frame(s) (..., 4, 4) in the landmarks' frame."""
+    head, base = _get(lm, 'MC3H'), _get(lm, 'MC3B')
+    return frame_from_axes(base, base - head, _get(lm, 'MC2H') - _get(lm, 'MC5H'), 'hand')
+
+
+def arm_side(lm: Mapping[str, npt.ArrayLike]) -> tuple[str | None, float]:
+    """('right' | 'left' | None, s): an arm's side from its RS, US, EL, EM (module docstring).
+
+    s (-1 .. 1) is the median over samples of the unit EL - EM vector along the X axis of
+    the forearm frame built as for a right arm: -sin(pronation) for a right arm, +sin for a
+    left one. None when |s| < sin(SIDE_MIN_PRONATION): the forearm is near full supination.
+    """
+    X = forearm_frame(lm)[..., :3, 0]
+    epicondyles = _unit(_get(lm, 'EL') - _get(lm, 'EM'), 'epicondyle axis EL-EM')
+    s = float(np.nanmedian(np.sum(epicondyles * X, axis=-1)))
+    if abs(s) < np.sin(SIDE_MIN_PRONATION):
+        return None, s
+    return ('right' if s < 0 else 'left'), s
+
+
+def segment_lengths(lm: Mapping[str, npt.ArrayLike]) -> dict[str, float]:
+    """{segment: median length, m} of the SEGMENT_LENGTHS whose landmarks are in lm."""
+    points = dict(lm)
+    if 'EL' in lm and 'EM' in lm:
+        points['elbow'] = 0.5 * (_get(lm, 'EL') + _get(lm, 'EM'))
+    out = {}
+    for name, ((a, b), _, _) in SEGMENT_LENGTHS.items():
+        if a in points and b in points:
+            d = np.linalg.norm(np.asarray(points[a], float) - np.asarray(points[b], float),
+                               axis=-1)
+            out[name] = float(np.nanmedian(d))
+    return out
+
+
+def wrist_rotation(angles: npt.ArrayLike) -> np.ndarray:
+    """Hand orientation(s) in the forearm (..., 3, 3) at [FE, RUD, PS] (..., 3), rad."""
+    return Rotation.from_euler(SEQUENCE, np.asarray(angles, dtype=float)).as_matrix()
+
+
+def joint_angles(R_forearm_hand: npt.ArrayLike) -> np.ndarray:
+    """[FE, RUD, PS] (..., 3), rad, of hand orientation(s) in the forearm (..., 3, 3)."""
+    return Rotation.from_matrix(np.asarray(R_forearm_hand, dtype=float)).as_euler(SEQUENCE)
+
+
+def wrist_angles(T_forearm: npt.ArrayLike, T_hand: npt.ArrayLike) -> np.ndarray:
+    """[FE, RUD, PS] (..., 3), rad, from forearm and hand poses in one frame."""
+    Rf = np.asarray(T_forearm, dtype=float)[..., :3, :3]
+    Rh = np.asarray(T_hand, dtype=float)[..., :3, :3]
+    return joint_angles(np.swapaxes(Rf, -1, -2) @ Rh)
+
+
+def invert(T: npt.ArrayLike) -> np.ndarray:
+    """Inverse of rigid pose(s) (..., 4, 4)."""
+    T = np.asarray(T, dtype=float)
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -(Rt @ T[..., :3, 3, None])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def rotation_about(centre: npt.ArrayLike, R: npt.ArrayLike) -> np.ndarray:
+    """Rigid motion(s) (..., 4, 4) turning by R (..., 3, 3) about the point centre (3,):
+    x -> centre + R (x - centre)."""
+    R = np.asarray(R, dtype=float)
+    c = np.asarray(centre, dtype=float)
+    T = np.zeros(R.shape[:-2] + (4, 4))
+    T[..., :3, :3] = R
+    T[..., :3, 3] = c - R @ c
+    T[..., 3, 3] = 1.0
+    return T
+
+
+class ClusterFit(NamedTuple):
+    T: np.ndarray         # (N, 4, 4): reference frame -> measurement frame, per sample
+    rms: np.ndarray       # (N,) m, marker residual; NaN where fewer than 3 markers were seen
+    n_markers: np.ndarray  # (N,) markers used
+
+
+def fit_cluster(reference: npt.ArrayLike, measured: npt.ArrayLike) -> ClusterFit:
+    """Rigid fits (Kabsch/SVD least squares) of a marker cluster, one per sample.
+
+    reference (M, 3): the markers in the reference frame (e.g. CT); measured (N, M, 3) in
+    the lab, NaN where a marker is not seen. T maps reference to lab coordinates: a point
+    p_ref is at T[:3, :3] @ p_ref + T[:3, 3]. Samples with fewer than 3 markers get NaN."""
+    ref = np.asarray(reference, dtype=float)
+    meas = np.asarray(measured, dtype=float)
+    if meas.ndim == 2:
+        meas = meas[None]
+    if ref.ndim != 2 or ref.shape[1] != 3 or meas.shape[1:] != ref.shape:
+        raise AnatomyError(f'cluster shapes differ: reference {ref.shape}, measured '
+                           f'{meas.shape[1:]}')
+    seen = np.all(np.isfinite(meas), axis=-1)  # (N, M)
+    w = seen.astype(float)
+    n = w.sum(axis=1)
+    wn = w / np.maximum(n, 1.0)[:, None]
+    m = np.where(seen[..., None], meas, 0.0)
+    c_ref = wn @ ref  # (N, 3)
+    c_meas = np.einsum('nm,nmk->nk', wn, m)
+    A = (ref[None] - c_ref[:, None]) * w[..., None]
+    B = m - c_meas[:, None]
+    H = np.einsum('nmi,nmj->nij', A, B)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.swapaxes(Vt, 1, 2) @ np.swapaxes(U, 1, 2)))
+    D = np.zeros_like(H)
+    D[:, 0, 0] = D[:, 1, 1] = 1.0
+    D[:, 2, 2] = d
+    R = np.swapaxes(Vt, 1, 2) @ D @ np.swapaxes(U, 1, 2)
+    t = c_meas - np.einsum('nij,nj->ni', R, c_ref)
+    T = np.zeros((len(meas), 4, 4))
+    T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, t, 1.0
+    res = np.einsum('nij,mj->nmi', R, ref) + t[:, None] - m
+    rms = np.sqrt(np.sum(np.sum(res ** 2, axis=-1) * w, axis=1) / np.maximum(n, 1.0))
+    bad = n < 3
+    T[bad], rms[bad] = np.nan, np.nan
+    return ClusterFit(T, rms, n.astype(int))
+
+
+class HelicalAxes(NamedTuple):
+    direction: np.ndarray    # (K, 3) unit axis
+    point: np.ndarray        # (K, 3) m, the axis point nearest the origin
+    angle: np.ndarray        # (K,) rad, rotation about the axis (>= min_angle)
+    translation: np.ndarray  # (K,) m, along the axis
+    index: np.ndarray        # (K, 2) the sample pair of each axis
+
+
+def helical_axes(T: npt.ArrayLike, min_angle: float = np.radians(5.0)) -> HelicalAxes:
+    """Finite helical axes of a motion T (N, 4, 4) (e.g. the hand in the forearm frame),
+    between samples that are at least min_angle apart in rotation (smaller steps amplify
+    marker noise: Woltring et al. 1985). Axes are in the frame T is expressed in."""
+    T = np.asarray(T, dtype=float)
+    valid = np.nonzero(np.isfinite(T).all(axis=(1, 2)))[0]
+    R = T[valid, :3, :3]
+    pairs, i, chunk = [], 0, 64
+    cos_min = np.cos(min_angle)
+    while i < len(valid) - 1:
+        for j0 in range(i + 1, len(valid), chunk):
+            # cos of the angle between R_i and R_j: (trace(R_i^T R_j) - 1) / 2
+            cos = 0.5 * (np.einsum('ij,nij->n', R[i], R[j0:j0 + chunk]) - 1.0)
+            hit = np.nonzero(cos <= cos_min)[0]
+            if hit.size:
+                j = j0 + hit[0]
+                pairs.append((valid[i], valid[j]))
+                i = j
+                break
+        else:
+            break
+    if not pairs:
+        z = np.zeros((0, 3))
+        return HelicalAxes(z, z, np.zeros(0), np.zeros(0), np.zeros((0, 2), int))
+    idx = np.array(pairs)
+    dT = T[idx[:, 1]] @ invert(T[idx[:, 0]])
+    rv = Rotation.from_matrix(dT[:, :3, :3]).as_rotvec()
+    phi = np.linalg.norm(rv, axis=1)
+    n = rv / phi[:, None]
+    t = dT[:, :3, 3]
+    along = np.sum(n * t, axis=1)
+    t_perp = t - along[:, None] * n
+    p = 0.5 * (t_perp + np.cross(n, t_perp) / np.tan(phi / 2)[:, None])
+    return HelicalAxes(n, p, phi, along, idx)
+
+
+def distance_to_axes(point: npt.ArrayLike, axes: HelicalAxes) -> np.ndarray:
+    """(K,) m: distance from point (3,) to each helical axis."""
+    d = np.asarray(point, dtype=float) - axes.point
+    return np.linalg.norm(d - np.sum(d * axes.direction, axis=1)[:, None] * axes.direction,
+                          axis=1)
+
+
+def pivot_point(axes: HelicalAxes, prior: npt.ArrayLike | None = None,
+                rcond: float = 0.02) -> np.ndarray:
+    """(3,) m: the point nearest all axes in the least-squares sense, weighted by each
+    axis's rotation angle (the optimal fixed centre of rotation of the motion). Along a
+    direction that the axes hardly constrain (a nearly planar motion: nearly parallel
+    axes; its weight below ``rcond`` of the strongest) the point stays at ``prior``
+    (default: the mean of the axis points): a truncated pseudo-inverse about the prior."""
+    if len(axes.angle) < 2:
+        raise AnatomyError('a pivot point needs at least two helical axes')
+    P = np.eye(3)[None] - axes.direction[:, :, None] * axes.direction[:, None, :]
+    w = axes.angle[:, None, None]
+    A = np.sum(w * P, axis=0)
+    b = np.sum(w * P @ axes.point[:, :, None], axis=0)[:, 0]
+    c0 = axes.point.mean(axis=0) if prior is None else np.asarray(prior, dtype=float)
+    return c0 + np.linalg.pinv(A, rcond=rcond, hermitian=True) @ (b - A @ c0)
+
+
+def fixed_centre_residual(T: npt.ArrayLike, centre: npt.ArrayLike,
+                          T0: npt.ArrayLike | None = None) -> np.ndarray:
+    """(N,) m: how far the motion T (N, 4, 4) departs from a rotation about a fixed centre
+    (3,): the displacement of the centre under T relative to T0 (default T[0]). Zero for a
+    pure rotation about centre; the translation a fixed-COR replay leaves out."""
+    T = np.asarray(T, dtype=float)
+    T0 = T[0] if T0 is None else np.asarray(T0, dtype=float)
+    c = np.append(np.asarray(centre, dtype=float), 1.0)
+    moved = (T @ invert(T0) @ c)[:, :3]
+    return np.linalg.norm(moved - c[:3], axis=1)

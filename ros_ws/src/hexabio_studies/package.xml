@@ -1,0 +1,28 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>hexabio_studies</name>
+  <version>0.1.0</version>
+  <description>The thesis's tables and figures on the simulated rig: preload, joint load, wrist study and data, specification sheet, stiffness report, ch. 6.3 applications.</description>
+  <maintainer email="maintainers@users.noreply.hexabio.example">hexabio maintainers</maintainer>
+  <!-- Apache-2.0, as the ROS 2 core: permissive, with a patent grant (see LICENSE) -->
+  <license>Apache-2.0</license>
+
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>hexabio_core</exec_depend>
+  <exec_depend>hexabio_kinematics</exec_depend>
+  <exec_depend>hexabio_biomech</exec_depend>
+  <exec_depend>hexabio_control</exec_depend>
+  <exec_depend>hexabio_preload</exec_depend>
+  <exec_depend>hexabio_sim</exec_depend>
+  <exec_depend>hexabio_bringup</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
