@@ -7,6 +7,8 @@ import pytest
 import yaml
 
 from hexabio_core.hardware import (
+    FAULT_INVALID_INPUT,
+    FAULT_NONE,
     HardwareState,
     LegCommand,
     MODE_FORCE,
@@ -60,13 +62,14 @@ class ReferenceSimRig(SimRig):
             redundant_force=r7[2], actuator_length=L_act, actuator_velocity=v_act,
             actuator_force=drive_force_estimate(x[ph.X_TORQUE:ph.X_TORQUE + 6], self._gamma),
             sensing_length=L_sen, sensing_velocity=v_sen,
-            wrench_load_cell=self._w_lc.copy(), status=self._status, fault=self._fault)
+            wrench_load_cell=self._w_lc.copy(), status=self._status, fault=self._fault,
+            fault_code=self._fault_code)
 
     def _accept(self, cmd):
         err = validate_command(cmd, self.rig, self._limits)
         if err:
             self.invalid_command_count += 1
-            self._hold(STATUS_FAULT, f'invalid command: {err}')
+            self._hold(STATUS_FAULT, f'invalid command: {err}', FAULT_INVALID_INPUT)
             return
         self._idle = 0.0
         self._since_command = 0.0
@@ -77,6 +80,7 @@ class ReferenceSimRig(SimRig):
         inp[ph.I_FORCE:ph.I_FORCE + 6] = cmd.force
         self._status = STATUS_HOLDING if cmd.mode == MODE_HOLD else STATUS_OK
         self._fault = ''
+        self._fault_code = FAULT_NONE
 
 
 @pytest.fixture(scope='module')

@@ -41,6 +41,7 @@ import numpy.typing as npt
 from pydantic import Field, model_validator, ValidationError
 import yaml
 
+from hexabio_core.arrays import as_f64
 from hexabio_core.schema import field_path, Finite, NonNegative, Positive, StrictModel, Vec6
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
@@ -655,11 +656,7 @@ def platform_setpoint(rig: Any, offset: npt.ArrayLike,
     The 1 kHz path: one compiled kernel (hexabio_kinematics._kernels.cor_setpoint) on the
     rig's frames; _platform_setpoint_pin is the pinocchio reference it is tested against.
     """
-    q, dq = offset, rate  # np.asarray(..., dtype=float), skipped for float64 arrays
-    if type(q) is not np.ndarray or q.dtype is not _FLOAT64:
-        q = np.asarray(q, dtype=float)
-    if type(dq) is not np.ndarray or dq.dtype is not _FLOAT64:
-        dq = np.asarray(dq, dtype=float)
+    q, dq = as_f64(offset), as_f64(rate)
     ctx = _setpoint_context(rig) if q.shape == dq.shape == (6,) else None
     if ctx is None:
         return _platform_setpoint_pin(rig, offset, rate)
@@ -670,7 +667,6 @@ def platform_setpoint(rig: Any, offset: npt.ArrayLike,
     return T, twist
 
 
-_FLOAT64 = np.dtype(np.float64)
 _last_context: tuple = (None, None)  # (rig, its setpoint context): one rig per process
 
 

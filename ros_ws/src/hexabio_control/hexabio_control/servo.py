@@ -43,6 +43,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from hexabio_core.arrays import as_f64
 from hexabio_core.hardware import MODE_FORCE, MODE_HOLD, MODE_VELOCITY
 from hexabio_kinematics import _kernels as K
 from hexabio_kinematics import jacobian, Rig
@@ -139,7 +140,7 @@ POSE, TWIST = 'pose', 'twist'
 _SP_FIELD = {K.SP_BAD_TWIST: TWIST}
 
 
-_NDARRAY, _FLOAT64, _SHAPE6, _SHAPE44 = np.ndarray, np.dtype(np.float64), (6,), (4, 4)
+_SHAPE6, _SHAPE44 = (6,), (4, 4)
 
 
 @dataclass
@@ -208,13 +209,8 @@ class LegServo:
         was refused (then the previous setpoint stays active; ``refused_field`` says whether
         the pose or the twist). interval: s since the previous setpoint was made (None: one
         period), for the acceleration check."""
-        T, tw = T_base_platform, twist
-        if type(T) is not _NDARRAY or T.dtype is not _FLOAT64:
-            T = np.asarray(T, dtype=float)
-        if tw is None:
-            tw = np.zeros(6)
-        elif type(tw) is not _NDARRAY or tw.dtype is not _FLOAT64:
-            tw = np.asarray(tw, dtype=float)
+        T = as_f64(T_base_platform)
+        tw = np.zeros(6) if twist is None else as_f64(twist)
         T_sp = np.empty((4, 4))
         sp = np.empty((4, 6))
         if T.shape == _SHAPE44 and tw.shape == _SHAPE6:
@@ -350,12 +346,7 @@ class LegServo:
         the COR, specimen_cor axes, as the estimator gives it (dynamics_pd feed-forward;
         zero if None).
         """
-        # np.asarray(x, dtype=float), skipped for float64 arrays (it costs ~0.2 us each)
-        L, Ld = actuator_length, actuator_velocity
-        if type(L) is not _NDARRAY or L.dtype is not _FLOAT64:
-            L = np.asarray(L, dtype=float)
-        if type(Ld) is not _NDARRAY or Ld.dtype is not _FLOAT64:
-            Ld = np.asarray(Ld, dtype=float)
+        L, Ld = as_f64(actuator_length), as_f64(actuator_velocity)
         T, tw = T_measured, twist_measured
         if self._siso:
             T = tw = None
@@ -363,11 +354,7 @@ class LegServo:
         elif T is None or tw is None:
             T_k = tw_k = None
         else:
-            if type(T) is not _NDARRAY or T.dtype is not _FLOAT64:
-                T = np.asarray(T, dtype=float)
-            if type(tw) is not _NDARRAY or tw.dtype is not _FLOAT64:
-                tw = np.asarray(tw, dtype=float)
-            T_k, tw_k = T, tw
+            T_k, tw_k = as_f64(T), as_f64(tw)
         if (T_k is None or self._T_sp is None or L.shape != _SHAPE6 or Ld.shape != _SHAPE6
                 or T_k.shape != _SHAPE44 or tw_k.shape != _SHAPE6):
             return self._update_numpy(L, Ld, T_measured, twist_measured, wrench_cor)

@@ -14,7 +14,7 @@ import math
 import numba as nb
 import numpy as np
 
-from hexabio_core.arrays import Vec6
+from hexabio_core.arrays import F64, is_f64, Vec6
 
 MODE_HOLD = 0      # brake and hold the current length; setpoints ignored
 MODE_POSITION = 1  # length (moving on at the velocity until the next command), force ff
@@ -108,7 +108,7 @@ class LegLimits:
 
 def _as_vector6(name: str, value) -> tuple[str, np.ndarray | None]:
     """('' and a float (6,) array) or (an error naming the field, None)."""
-    if isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (6,):
+    if is_f64(value, _SHAPE6):
         return '', value
     try:
         a = np.asarray(value, dtype=float)
@@ -120,7 +120,7 @@ def _as_vector6(name: str, value) -> tuple[str, np.ndarray | None]:
 
 
 _FIELDS = ('length', 'velocity', 'force')
-_NDARRAY, _FLOAT64, _SHAPE6 = np.ndarray, np.dtype(np.float64), (6,)
+_NDARRAY, _SHAPE6 = np.ndarray, (6,)
 _NOT_FINITE, _STROKE, _LIMIT = 1, 4, 5  # violation kinds of _first_violation (kind + field)
 
 
@@ -208,8 +208,8 @@ def command_arrays(cmd: LegCommand) -> tuple[str, tuple[np.ndarray, ...] | None]
     # the usual command, checked in one expression (1 kHz path); anything else below
     if (type(stamp) is float and stamp - stamp == 0.0 and type(mode) is int
             and 0 <= mode <= 3 and type(length) is _NDARRAY and type(velocity) is _NDARRAY
-            and type(force) is _NDARRAY and length.dtype is _FLOAT64
-            and velocity.dtype is _FLOAT64 and force.dtype is _FLOAT64
+            and type(force) is _NDARRAY and length.dtype is F64
+            and velocity.dtype is F64 and force.dtype is F64
             and length.shape == velocity.shape == force.shape == _SHAPE6):
         return '', (length, velocity, force)
     if not isinstance(cmd.stamp, (int, float)) or not math.isfinite(cmd.stamp):

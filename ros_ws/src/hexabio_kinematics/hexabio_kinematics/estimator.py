@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from hexabio_core.arrays import is_f64
 from hexabio_kinematics import _kernels as K
 from hexabio_kinematics.kinematics import fk_error, FK_MAX_ITER, FK_TOL, leg_lengths
 from hexabio_kinematics.rig import Rig
@@ -102,7 +103,7 @@ def _new_estimate(stamp, ok, error, T_base_platform, T_base_cor, twist_platform,
 # signature (a read-only array would compile another, ~10 s at the first bad sample)
 _NAN6 = np.full(6, np.nan)
 _ZERO6 = np.zeros(6)
-_NDARRAY, _FLOAT64, _SHAPE6 = np.ndarray, np.dtype(np.float64), (6,)
+_SHAPE6 = (6,)
 _NAN = float('nan')
 
 
@@ -151,13 +152,13 @@ class SensingFrameEstimator:
         """
         error = ''
         L = sensing_length
-        if type(L) is not _NDARRAY or L.dtype != _FLOAT64 or L.shape != _SHAPE6:
+        if not is_f64(L, _SHAPE6):
             try:
                 L = leg_lengths(L)
             except ValueError as err:
                 L, error = _NAN6, str(err)
         w = wrench_load_cell
-        w_fast = type(w) is _NDARRAY and w.dtype == _FLOAT64 and w.shape == _SHAPE6
+        w_fast = is_f64(w, _SHAPE6)
         dt = _NAN if self._stamp is None else float(stamp - self._stamp)
         self._stamp = stamp
         out_T = np.empty((2, 4, 4))

@@ -42,6 +42,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import sparse
 
+from hexabio_core.arrays import as_f64
 from hexabio_preload import _kernels as K
 from hexabio_preload.dynamics import (
     InverseDynamics,
@@ -352,8 +353,7 @@ class PreloadOptimizer:
         for name, a, shape in (('pose', T_base_platform, (4, 4)), ('twist', twist, (6,)),
                                ('accel', accel, (6,)), ('wrench_external', wrench_external,
                                                         (6,))):
-            if type(a) is not np.ndarray or a.dtype != np.float64:
-                a = np.asarray(a, dtype=float)
+            a = as_f64(a)
             if a.shape != shape:
                 self.invalid_count += 1
                 return self._held(INVALID, f'{name} must have shape {shape}')
