@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hexabio_bringup import bag as bagmod
-from hexabio_bringup.bag import (
+from hexabio_bringup.record import bag as bagmod
+from hexabio_bringup.record.bag import (
     BagClosedError,
     BagWriter,
     read_bag,
@@ -21,7 +21,7 @@ from hexabio_bringup.bag import (
     read_series,
     typestore,
 )
-from hexabio_bringup.report import format_table, make_report, timing_stats
+from hexabio_bringup.report.trial_report import format_table, make_report, timing_stats
 from hexabio_control.protocol import protocol_from_dict
 from hexabio_kinematics.rig import default_rig
 from hexabio_kinematics.transforms import pose_from_xyzrpy, poses_from_xyzrpy

@@ -22,7 +22,7 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from ruamel.yaml import YAML
 
-from hexabio_bringup.bag import (
+from hexabio_bringup.record.bag import (
     BagClosedError,
     BagError,
     BagWriter,
@@ -30,7 +30,7 @@ from hexabio_bringup.bag import (
     read_metadata,
     typestore,
 )
-from hexabio_bringup.cdr import FixedLayout
+from hexabio_bringup.record.cdr import FixedLayout
 
 TOPICS = {'/hexabio/a': 'geometry_msgs/msg/WrenchStamped',
           '/hexabio/b': 'geometry_msgs/msg/PoseStamped'}

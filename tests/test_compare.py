@@ -1,6 +1,6 @@
-"""hexabio_bringup.compare: what counts as the same figure in two reports."""
+"""hexabio_bringup.report.compare: what counts as the same figure in two reports."""
 
-from hexabio_bringup.compare import report_differences
+from hexabio_bringup.report.compare import report_differences
 
 
 def test_rounding_of_a_zero_figure_is_not_a_difference():

@@ -26,10 +26,17 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2.metadata import parse_qos
 from ruamel.yaml import YAML
 
-from hexabio_bringup import bag_tool, trial
-from hexabio_bringup.bag import BagWriter, graph_offered_qos, read_metadata, ROS_DISTRO, typestore
-from hexabio_bringup.bag_recovery import recover_bag, scan_bag
-from hexabio_bringup.validity import recovery_reason
+from hexabio_bringup import trial
+from hexabio_bringup.record import bag_tool
+from hexabio_bringup.record.bag import (
+    BagWriter,
+    graph_offered_qos,
+    read_metadata,
+    ROS_DISTRO,
+    typestore,
+)
+from hexabio_bringup.record.bag_recovery import recover_bag, scan_bag
+from hexabio_bringup.report.validity import recovery_reason
 
 METADATA = {'trial_id': 'crash1', 'protocol': 'demo', 'cycles': 3}
 CHUNK = 0.1  # s: the recorder's chunk_duration
@@ -83,7 +90,7 @@ def _recover_cli(bag, *args) -> dict:
 # ---- a writer killed at a known message -----------------------------------------------------
 KILLED_WRITER = r'''
 import os, signal, sys
-from hexabio_bringup.bag import BagWriter, typestore
+from hexabio_bringup.record.bag import BagWriter, typestore
 store = typestore()
 String = store.types['std_msgs/msg/String']
 sizes = [int(s) for s in sys.argv[4].split(',')]

@@ -12,8 +12,8 @@ import pytest
 from rosbags.highlevel import AnyReader
 import yaml
 
-from hexabio_bringup.bag import read_metadata, read_series
 from hexabio_bringup.offline import OfflineConfig, run_offline
+from hexabio_bringup.record.bag import read_metadata, read_series
 from hexabio_control.joint_load import JointLoadParams, load_protocol_from_dict
 from hexabio_control.protocol import trial_events
 import hexabio_kinematics as hk

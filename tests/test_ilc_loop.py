@@ -64,7 +64,7 @@ def test_learning_keeps_the_loop_within_the_load_limit(rig, tmp_path):
                                                                   15.0, 5.15, 15.0]})
     out = _run(rig, lp, ILCParams(gain=1.0, lead=0.02, q_cutoff=3.0), tmp_path, params)
     assert out['rms']['ry'][-1] < out['rms']['ry'][0], out
-    from hexabio_bringup.bag import read_series
+    from hexabio_bringup.record.bag import read_series
     w = read_series(tmp_path / 'bag', ['/hexabio/specimen/wrench'])['/hexabio/specimen/wrench']
     assert np.abs(w['wrench'][:, 4]).max() < 5.15 * 1.02  # raw: the cell's noise on top
 

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 import yaml
 
-from hexabio_bringup import feasibility, validity
+from hexabio_bringup import feasibility
+from hexabio_bringup.report import validity
 from hexabio_control.protocol import platform_setpoint, protocol_from_dict, ProtocolError
 from hexabio_control.servo import LegServo, ServoParams, TWIST
 import hexabio_kinematics as hk
@@ -138,14 +139,14 @@ def _compression(newtons: float) -> dict:
 
 
 def test_a_load_protocol_beyond_the_capacity_is_refused_before_anything_moves(rig, tmp_path):
-    from hexabio_bringup.load_trials import _specimen, run_load_trial
+    from hexabio_bringup.load_trials import load_trial_specimen, run_load_trial
     from hexabio_control.joint_load import JointLoadParams, load_protocol_from_dict
     limits = [400.0, 400.0, 20000.0, 15.0, 15.0, 15.0]  # the controller's own limit raised
     lp = load_protocol_from_dict(_compression(7000.0), 'compression_7kN', load_limit=limits)
     params = JointLoadParams(load_limit=limits)
     out = tmp_path / 'load'
     with pytest.raises(ProtocolError) as err:
-        run_load_trial(lp, _specimen(rig, None), 'adaptive', out, rig=rig, params=params)
+        run_load_trial(lp, load_trial_specimen(rig, None), 'adaptive', out, rig=rig, params=params)
     text = str(err.value)
     assert 'phase compress at t = ' in text and 'load z -' in text, text
     assert 'load cell Fz reads' in text and 'full scale 6250' in text, text

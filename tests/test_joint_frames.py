@@ -7,7 +7,7 @@ import copy
 import numpy as np
 import pytest
 
-from hexabio_bringup.bag import read_series
+from hexabio_bringup.record.bag import read_series
 from hexabio_control.joint_frames import (
     CorCoordinates,
     JcsCoordinates,

@@ -10,13 +10,14 @@ import pytest
 import yaml
 
 from hexabio_bringup import load_trials as lt
-from hexabio_bringup.bag import read_series
-from hexabio_bringup.validity import INVALID_MARK
+from hexabio_bringup.record.bag import read_series
+from hexabio_bringup.report.validity import INVALID_MARK
 from hexabio_control.joint_load import JointLoadParams, load_protocol_from_dict
 from hexabio_control.protocol import EVENT_ABORT
 from hexabio_kinematics import default_rig
 from hexabio_sim.specimens import specimen_from_dict
 from hexabio_sim.specimens.spine import default_spine_path
+from hexabio_studies import load_table
 
 RIG = default_rig()
 BASE = yaml.safe_load(default_spine_path().read_text())
@@ -176,7 +177,7 @@ SHORT_DOC = {'kind': 'joint_load', 'name': 'flexion_short', 'primary': 'ry',
 def test_the_table_command_writes_its_table(tmp_path, capsys):
     proto = tmp_path / 'short.yaml'
     proto.write_text(yaml.safe_dump(SHORT_DOC))
-    assert lt.table_main(['--out', str(tmp_path / 't'), '--tests', str(proto),
+    assert load_table.main(['--out', str(tmp_path / 't'), '--tests', str(proto),
                           '--controller', 'adaptive', '--follower-load', '0']) == 0
     table = (tmp_path / 't' / 'table43.txt').read_text().splitlines()
     assert table[0].split()[:3] == ['test', 'follower', 'ctl'] and len(table) == 4
@@ -198,7 +199,7 @@ def test_an_abort_before_any_load_reports_no_percentage_of_it(tmp_path):
     assert r['peak_target_load'] == 0.0 and r['primary_rms_error_fraction'] is None
     assert 'primary n/a of peak' in lt.summary_line(r)
     row = dict(r, test='flexion_short', follower_load=300.0)
-    assert lt.format_table([row]).splitlines()[2].split()[-2:] == ['n/a', INVALID_MARK]
+    assert load_table.format_table([row]).splitlines()[2].split()[-2:] == ['n/a', INVALID_MARK]
     # the off-axis pairs: every DOF but the primary (ry), force and moment apart
     e = r['rms_load_error_true']
     assert r['off_axis_rms_true'] == {'force': max(e['x'], e['y'], e['z']),

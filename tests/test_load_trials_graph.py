@@ -4,8 +4,8 @@ report; in lockstep (the default) the graph's report is the offline one."""
 import json
 
 from hexabio_bringup import load_trials as lt
-from hexabio_bringup.bag import read_series
-from hexabio_bringup.compare import report_differences
+from hexabio_bringup.record.bag import read_series
+from hexabio_bringup.report.compare import report_differences
 from hexabio_control.joint_load import load_protocol_from_dict
 from hexabio_kinematics import default_rig
 from hexabio_sim.specimens import load_specimen

@@ -3,7 +3,7 @@ node, gives the offline runner's report, figure for figure, on any host; two gra
 the same messages; a node that dies mid-trial is reported and the command fails.
 
 The protocol is short (4.4 s with the settling hold) so that each graph trial takes ~15 s
-here; the figures are compared with hexabio_bringup.compare.report_differences at 1e-9
+here; the figures are compared with hexabio_bringup.report.compare.report_differences at 1e-9
 relative (what differs is the offline bag's quaternions, computed by scipy, against the
 nodes' pinocchio ones: a last-bit difference in the recorded poses).
 """
@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 from hexabio_bringup import trial
-from hexabio_bringup.bag import read_bag, read_series
-from hexabio_bringup.compare import report_differences
+from hexabio_bringup.record.bag import read_bag, read_series
+from hexabio_bringup.report.compare import report_differences
 from hexabio_core.streams import TOPICS
 
 from helpers.processes import REPO

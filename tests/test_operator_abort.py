@@ -12,7 +12,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 
-from hexabio_bringup.bag import read_bag
+from hexabio_bringup.record.bag import read_bag
 from hexabio_core.nodes.common import QOS_EVENTS
 from hexabio_core.streams import TOPICS
 

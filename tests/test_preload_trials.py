@@ -2,7 +2,7 @@
 import json
 import math
 
-from hexabio_bringup.report import AXES
+from hexabio_bringup.report.trial_report import AXES
 from hexabio_studies import preload_trials as pt
 
 

@@ -15,8 +15,8 @@ import warnings
 import numpy as np
 import pytest
 
-from hexabio_bringup.bag import read_series
-from hexabio_bringup.report import cor_offsets, interpolate_command, wrap_angles
+from hexabio_bringup.record.bag import read_series
+from hexabio_bringup.report.trial_report import cor_offsets, interpolate_command, wrap_angles
 from hexabio_control.servo import ServoParams
 from hexabio_core.streams import TOPICS
 import hexabio_kinematics as hk

@@ -12,8 +12,8 @@ from mcap.reader import make_reader
 import numpy as np
 import pytest
 
-from hexabio_bringup.bag import read_bag, read_metadata
-from hexabio_bringup.recording import (
+from hexabio_bringup.record.bag import read_bag, read_metadata
+from hexabio_bringup.record.recording import (
     check_output,
     DEFAULT_TOPICS_REGEX,
     parse_metadata,
@@ -171,7 +171,7 @@ def test_an_existing_output_is_refused(install_dir, tmp_path):
     assert (existing / 'old_bag.mcap').read_bytes() == b'a previous trial'
 
 
-# ---- the pure core (hexabio_bringup.recording) ---------------------------------------------
+# ---- the pure core (hexabio_bringup.record.recording) -------------------------------------------
 def test_topic_filter_records_the_regex_and_optionally_rosout():
     wanted = topic_filter(DEFAULT_TOPICS_REGEX)
     assert wanted('/hexabio/legs/state') and not wanted('/other/chatter')

@@ -11,8 +11,8 @@ import pinocchio as pin
 import pytest
 
 from hexabio_bringup import trial
-from hexabio_bringup.bag import read_bag, read_metadata, typestore
-from hexabio_bringup.cdr import FixedLayout, LayoutError
+from hexabio_bringup.record.bag import read_bag, read_metadata, typestore
+from hexabio_bringup.record.cdr import FixedLayout, LayoutError
 from hexabio_control.protocol import platform_setpoint, T_base_platform_setpoint
 import hexabio_kinematics as hk
 
@@ -166,7 +166,7 @@ def test_active_preload_lets_the_servo_run_at_a_higher_gain(tmp_path, rig):
     modes); with active preload no leg crosses its backlash and every axis tracks better
     than with the dead mass."""
     from hexabio_bringup.offline import OfflineConfig, run_offline
-    from hexabio_bringup.report import make_report
+    from hexabio_bringup.report.trial_report import make_report
     from hexabio_control.protocol import protocol_from_dict
     from hexabio_control.servo import ServoParams
     from hexabio_sim.params import load_sim_params, with_dead_mass

@@ -11,9 +11,8 @@ import json
 import pytest
 import yaml
 
-from hexabio_bringup import load_trials as lt
-from hexabio_bringup.report import format_table
-from hexabio_bringup.validity import (
+from hexabio_bringup.report.trial_report import format_table
+from hexabio_bringup.report.validity import (
     exit_status,
     INVALID_MARK,
     LATE_FRACTION_LIMIT,
@@ -22,6 +21,7 @@ from hexabio_bringup.validity import (
     mark,
     trial_validity,
 )
+from hexabio_studies import load_table
 from hexabio_studies import preload_trials as pt
 
 from helpers.processes import run
@@ -260,7 +260,7 @@ def test_tables_mark_invalid_trials():
     row = {'test': 'axial_rotation_rz_7p5Nm', 'follower_load': 300.0, 'controller': 'fixed',
            'error': 'aborted: load limit on rz'}
     mark(row, ['the load controller aborted: load limit on rz'])
-    text = lt.format_table([row])
+    text = load_table.format_table([row])
     assert text.splitlines()[2].endswith(INVALID_MARK)
     assert 'a baseline\'s (fixed, position) own abort is a reported result' in text
     modes = {m: _preload_report(m) for m in ('dead_mass', 'active')}

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hexabio_biomech.mocap import read_c3d
-from hexabio_bringup.compare import report_differences, RUN_KEYS
+from hexabio_bringup.report.compare import report_differences, RUN_KEYS
 from hexabio_kinematics import default_rig
 from hexabio_studies import wrist_data as wd
 from hexabio_studies import wrist_trials as wt

@@ -25,8 +25,8 @@ SIZES = [312, 272, 80, 72, 72, 72, 72, 72, 72, 72, 80, 184, 160, 120]  # bytes o
 
 
 def run(directory: Path, seconds: float, chunk_duration, fsync: bool) -> dict:
-    from hexabio_bringup import bag as bagmod
-    from hexabio_bringup.bag import BagWriter
+    from hexabio_bringup.record import bag as bagmod
+    from hexabio_bringup.record.bag import BagWriter
 
     closes: list[float] = []
     inner = bagmod._McapStorage._close_chunk

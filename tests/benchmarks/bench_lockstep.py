@@ -39,7 +39,7 @@ def main() -> None:
     p.add_argument('--controller', default='decoupled')
     p.add_argument('--runs', type=int, default=1, help='lockstep graph runs')
     args = p.parse_args()
-    from hexabio_bringup.compare import largest_relative_difference
+    from hexabio_bringup.report.compare import largest_relative_difference
 
     with tempfile.TemporaryDirectory() as tmp:
         offline = trial(args.protocol, args.controller, Path(tmp) / 'offline', True)

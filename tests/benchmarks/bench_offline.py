@@ -55,8 +55,9 @@ def _timed(owner, name: str, acc: dict[str, float], part: str, stack: list[str])
 
 
 def _instrument() -> dict[str, float]:
-    from hexabio_bringup import bag as bag_mod
-    from hexabio_bringup import cdr, offline
+    from hexabio_bringup import offline
+    from hexabio_bringup.record import bag as bag_mod
+    from hexabio_bringup.record import cdr
 
     acc = dict.fromkeys(PARTS, 0.0)
     stack: list[str] = []

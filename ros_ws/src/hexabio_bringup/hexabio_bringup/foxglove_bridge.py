@@ -27,7 +27,7 @@ import re
 import threading
 from typing import Iterable, Mapping, Sequence
 
-from hexabio_bringup.recording import in_namespace, STATUS_TOPIC
+from hexabio_bringup.record.recording import in_namespace, STATUS_TOPIC
 from hexabio_core.streams import NS, TOPICS
 
 SEPARATOR = '=' * 80

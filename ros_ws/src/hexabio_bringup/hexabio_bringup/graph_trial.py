@@ -33,7 +33,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Int64, String
 
 from hexabio_bringup.graph import default_specs, Graph, NodeSpec, with_clock
-from hexabio_bringup.recording import STATUS_TOPIC
+from hexabio_bringup.record.recording import STATUS_TOPIC
 from hexabio_control.joint_load import abort_end_step
 from hexabio_control.protocol import (
     EVENT_TRIAL_END,
@@ -458,8 +458,8 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
 def _recover(bag: Path, end_ns: int) -> dict[str, Any]:
     """The recorder did not finish the bag (it died): make it readable from its intact
     chunks; what was recovered and lost up to ``end_ns`` (the trial's last log time)."""
-    from hexabio_bringup.bag import BagError
-    from hexabio_bringup.bag_recovery import recover_bag
+    from hexabio_bringup.record.bag import BagError
+    from hexabio_bringup.record.bag_recovery import recover_bag
     try:
         return recover_bag(bag, end_ns)
     except (BagError, OSError) as err:

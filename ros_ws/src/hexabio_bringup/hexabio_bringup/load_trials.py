@@ -1,6 +1,7 @@
 """Joint load trials (issue #5, Ding 2013 ch. 4): ``hexabio load-trial`` and ``load-trials``.
 
-(``hexabio load-robustness``, the benchmark on specimen classes, is load_robustness.py.)
+(``hexabio load-robustness``, the benchmark on specimen classes, is
+hexabio_studies.load_robustness.)
 
 ``hexabio load-trial --protocol flexion_ry_7p5Nm --out DIR`` runs one unconstrained test of
 hexabio_control/load_protocols on the simulated rig with a spine specimen (default: the
@@ -12,9 +13,8 @@ load_displacement.png, load_error.png}. Controllers:
 - ``position``: pure position control of the primary axis (the other DOFs held, z under
   the follower load if any), its motion the specimen's ideal response to the load.
 
-``hexabio load-trials --out DIR`` runs the six tests with and without a follower load for
-the chosen controllers and writes table43.txt / table43.json (the thesis's Table 4.3: RMS
-load error on all six axes per test).
+``hexabio load-trials`` (the thesis's Table 4.3 from these trials) is
+hexabio_studies.load_table.
 
 Reports (report.json): ``rms_load_error`` per axis (N, N*m) of the analysed (third) cycle,
 computed on the measured specimen/wrench low-passed as the controller sees it
@@ -31,9 +31,9 @@ trial that reaches less than 80 % of its peak target is invalid). The primary ax
 of motion, neutral zone and elastic-zone stiffness per direction, measured (sensing-frame
 pose, deformation coordinates of hexabio_sim.specimens.base) and true (the specimen model under
 ideal load control, same protocol). ``valid`` and ``invalid_reasons``:
-hexabio_bringup.validity.load_trial_validity.
+hexabio_bringup.report.validity.load_trial_validity.
 
-Exit status (hexabio_bringup.validity): ``load-trial`` exits 1 when any trial it ran is
+Exit status (hexabio_bringup.report.validity): ``load-trial`` exits 1 when any trial it ran is
 invalid. ``load-trials`` and ``load-robustness`` compare the adaptive controller with the
 baselines: they mark every invalid row and exit 1 when a trial of the controller under test
 is invalid, when a trial could not run, or when a baseline's run itself failed; a
@@ -52,24 +52,14 @@ import uuid
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
-from hexabio_bringup import validity
 from hexabio_bringup.graph import add_viewer_options
+from hexabio_bringup.report import validity
 from hexabio_control.joint_load import available_load_protocols, load_load_protocol
 from hexabio_core.streams import TOPICS
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 CONTROLLERS = ('adaptive', 'fixed', 'position')
 BASELINES = validity.BASELINE_CONTROLLERS  # expected to miss the targets, or to abort
-# the exit rule of the table commands (hexabio_bringup.validity), their --help epilog
-TABLE_EXIT_RULE = (
-    'Every invalid trial is marked *invalid* (its reasons in a footnote and in its '
-    'report.json). Exit status 1 when a trial of the controller under test (adaptive) is '
-    f"invalid, when a trial could not run, or when a baseline's ({', '.join(BASELINES)}) "
-    'run itself failed (a node, the timing, the recording); a baseline that its own control '
-    'made invalid (it aborted on a limit, leg_servo held, the rig faulted) is a result, as '
-    "the fixed gain's abort of axial rotation under a follower load is: the row is marked "
-    'and the exit status stays 0. The reasons of a failure are on the last line of the '
-    'output.')
 UNITS = ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')
 DISP_UNITS = ('m', 'm', 'm', 'rad', 'rad', 'rad')
 
@@ -139,8 +129,8 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
     lp: the protocol run; reference: the load protocol the loads are judged against (the
     position baseline runs a motion protocol, judged against the load test it stands in
     for; default lp)."""
-    from hexabio_bringup.bag import read_series
-    from hexabio_bringup.report import _trial_start, EVENTS, json_ready, SETPOINT
+    from hexabio_bringup.record.bag import read_series
+    from hexabio_bringup.report.trial_report import _trial_start, EVENTS, json_ready, SETPOINT
     from hexabio_control.joint_load import DOF_POSITION
     from hexabio_control.protocol import EVENT_ABORT
     from hexabio_kinematics.transforms import poses_from_xyzrpy
@@ -341,7 +331,7 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
     a human cervical unit in flexion under 300 N: the true axial load error 3.29 N RMS
     without the preload, 0.90 N with it (the stiff disc turns um of backlash into N)."""
     from hexabio_bringup.offline import OfflineConfig, run_offline
-    from hexabio_bringup.report import json_ready
+    from hexabio_bringup.report.trial_report import json_ready
     from hexabio_control.joint_load import JointLoadParams
     from hexabio_kinematics import default_rig
 
@@ -409,7 +399,7 @@ def check_load_trial(rig, lp, params=None, sim_params=None, preload: str = 'acti
     return interlock, trial_params
 
 
-def _specimen(rig, path: str | None):
+def load_trial_specimen(rig, path: str | None):
     from hexabio_sim.specimens import load_specimen
     from hexabio_sim.specimens.spine import default_spine_path
     return load_specimen(rig, path or default_spine_path())
@@ -437,7 +427,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 epilog='Exit status: 1 when any trial it ran is invalid (its '
                                        'controller aborted or did not complete the analysed '
                                        'cycle, leg_servo held, the rig faulted, a node failed, '
-                                       'the timing failed: hexabio_bringup.validity), baselines '
+                                       'the timing failed: '
+                                       'hexabio_bringup.report.validity), baselines '
                                        'included: each is a trial asked for; the reasons are '
                                        'in report.json and on the last line. 2 for bad '
                                        'arguments.')
@@ -490,7 +481,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         lp = load_load_protocol(args.protocol, args.follower_load)
-        specimen = _specimen(rig, args.specimen)
+        specimen = load_trial_specimen(rig, args.specimen)
     except (ProtocolError, SpecimenError) as err:
         print(f'hexabio load-trial: {err}', file=sys.stderr)
         return 2
@@ -514,98 +505,3 @@ def main(argv: list[str] | None = None) -> int:
         print(summary_line(report), flush=True)
         failures[f'{lp.name} {c}'] = report['invalid_reasons']
     return validity.exit_status('hexabio load-trial', failures)
-
-
-def format_table(rows: list[dict]) -> str:
-    """Table 4.3: RMS load error on all six axes per test, one line per test and controller."""
-    head = f'{"test":34s} {"follower":>8s} {"ctl":>8s} ' + ' '.join(
-        f'{a + " (" + u + ")":>11s}' for a, u in zip(AXES, UNITS)) + \
-        f' {"prim %":>7s} {"ROM err %":>9s}'
-    lines = [head, '-' * len(head)]
-    for r in rows:
-        mark = f'  {validity.INVALID_MARK}' if r.get('invalid_reasons') else ''
-        if 'error' in r:
-            lines.append(f'{r["test"]:34s} {r["follower_load"]:8.0f} {r["controller"]:>8s} '
-                         f'FAILED: {r["error"]}{mark}')
-            continue
-        e = r['rms_load_error']
-        cells = ' '.join(f'{e[a]:11.4f}' + ('*' if r['modes'][a] == 'held' else ' ')
-                         for a in AXES)
-        rom = r['rom_error_fraction']
-        lines.append(f'{r["test"]:34s} {r["follower_load"]:8.0f} {r["controller"]:>8s} '
-                     f'{cells}{percent(r["primary_rms_error_fraction"], 7)} '
-                     f'{"" if rom is None else percent(rom, 9)}{mark}')
-    lines.append('* held DOF (partially unconstrained): its load, not an error')
-    lines += _invalid_notes(rows, lambda r: f'{r["test"]} F{r["follower_load"]:.0f} '
-                                            f'{r["controller"]}')
-    return '\n'.join(lines)
-
-
-def _invalid_notes(rows: list[dict], label) -> list[str]:
-    """Footnotes of a table's invalid rows: each row's reasons, then the rule."""
-    notes = [f'{validity.INVALID_MARK} {label(r)}: {"; ".join(r["invalid_reasons"])}'
-             for r in rows if r.get('invalid_reasons')]
-    if notes:
-        notes.append(f'{validity.INVALID_MARK}: not a valid trial (its figures are not a '
-                     f'result); a baseline\'s ({", ".join(BASELINES)}) own abort is a '
-                     'reported result')
-    return notes
-
-
-def _table_row_verdict(r: dict, report: dict | None) -> list[str]:
-    """Set a table row's valid / invalid_reasons (from its report, or its error when it
-    could not run); returns the reasons it fails its table command for."""
-    if report is None:
-        validity.mark(r, [r['error']])
-        return [r['error']]
-    validity.mark(r, report['invalid_reasons'])
-    return validity.load_table_failures(report, r['controller'] in BASELINES)
-
-
-def table_main(argv: list[str] | None = None) -> int:
-    from hexabio_bringup.trial import comma_list
-    from hexabio_kinematics import default_rig
-
-    p = argparse.ArgumentParser(prog='hexabio load-trials',
-                                description='Table 4.3: the six unconstrained tests, with '
-                                            'and without a follower load (offline).',
-                                epilog=TABLE_EXIT_RULE)
-    p.add_argument('--out', required=True, type=Path)
-    p.add_argument('--specimen')
-    p.add_argument('--controller', default='adaptive,fixed,position')
-    p.add_argument('--follower-load', default='0,300', help='N, comma-separated')
-    p.add_argument('--tests', default=','.join(available_load_protocols()))
-    args = p.parse_args(argv)
-    rig = default_rig()
-    specimen = _specimen(rig, args.specimen)
-    rows, failures = [], {}
-    for name in comma_list(args.tests):
-        for F in (float(v) for v in comma_list(args.follower_load)):
-            lp = load_load_protocol(name, F)
-            if F > 0 and lp.primary == 2:  # a follower load on the compression test is
-                continue                   # more of the same axial load: skipped
-            for c in comma_list(args.controller):
-                out = args.out / f'{lp.name}_F{F:.0f}' / c
-                report = None
-                try:  # one trial that cannot run must not cost the table
-                    r = report = run_load_trial(lp, specimen, c, out, rig=rig)
-                except (ValueError, RuntimeError) as err:
-                    r = {'error': f'{type(err).__name__}: {err}'}
-                else:
-                    if not r['complete']:
-                        r = {'error': 'aborted: ' + '; '.join(r['aborts'])}
-                r.update(test=lp.name, follower_load=F, controller=c)
-                failures[f'{lp.name} F{F:.0f} {c}'] = _table_row_verdict(r, report)
-                rows.append(r)
-                print(format_table([r]).splitlines()[2], flush=True)
-    text = format_table(rows)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / 'table43.txt').write_text(text + '\n')
-    (args.out / 'table43.json').write_text(json.dumps(
-        [{k: r.get(k) for k in ('test', 'follower_load', 'controller', 'rms_load_error',
-                                'rms_load_error_raw', 'rms_load_error_true',
-                                'primary_rms_error_fraction', 'rom_error_fraction',
-                                'primary_axis', 'modes', 'error', 'valid',
-                                'invalid_reasons')} for r in rows], indent=2))
-    print(text)
-    return validity.exit_status('hexabio load-trials', failures)

@@ -25,8 +25,8 @@ from typing import Any, Callable
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from hexabio_bringup.bag import BagWriter, graph_offered_qos, typestore
-from hexabio_bringup.cdr import FixedLayout
+from hexabio_bringup.record.bag import BagWriter, graph_offered_qos, typestore
+from hexabio_bringup.record.cdr import FixedLayout
 from hexabio_control.joint_load import abort_end_step, JointLoadParams, LoadProtocol, LoadStep
 from hexabio_control.protocol import SetpointStream, trial_events
 from hexabio_control.servo import LegServo, ServoParams

@@ -8,7 +8,7 @@ With several controllers the protocol runs once per controller (DIR/<controller>
 DIR/comparison.txt holds the thesis Table 2.7-style comparison of their RMS errors.
 
 Every report.json says whether the trial is a valid measurement (``valid``,
-``invalid_reasons``: hexabio_bringup.validity); the command exits 1 when any trial is not,
+``invalid_reasons``: hexabio_bringup.report.validity); the command exits 1 when any trial is not,
 its reasons on the last line of the output. A protocol the rig cannot run as written
 (hexabio_bringup.feasibility) exits 2 before anything moves, with no bag.
 """
@@ -25,8 +25,8 @@ import uuid
 
 import numpy as np
 
-from hexabio_bringup import validity
 from hexabio_bringup.graph import add_viewer_options
+from hexabio_bringup.report import validity
 from hexabio_control.protocol import load_protocol, protocol_path, ProtocolError
 from hexabio_control.servo import CONTROLLERS, ServoParams
 
@@ -180,7 +180,7 @@ def _progress(quiet: bool):
 
 
 def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[str, Any]:
-    from hexabio_bringup.report import make_report
+    from hexabio_bringup.report.trial_report import make_report
 
     rig, protocol = loaded['rig'], loaded['protocol']
     notes = check_feasible(rig, protocol, loaded['sim_params'], loaded['servo'],
@@ -341,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
             for reason in reports[name]['invalid_reasons']:
                 print(f'  invalid: {reason}', flush=True)
     if len(reports) > 1:
-        from hexabio_bringup.report import format_table
+        from hexabio_bringup.report.trial_report import format_table
         table = format_table(reports)
         (args.out / 'comparison.txt').write_text(table + '\n')
         print(table)

@@ -3,7 +3,7 @@
 No rclpy: nodes/common.publish_diagnostics asks a ``Health`` once a diagnostics period, and
 the rules are tested without DDS. The levels are DiagnosticStatus's. A rule judges what
 happened since the previous period, so a node recovers to OK once a problem has passed:
-- ERROR: what makes a trial invalid (``hexabio_bringup.validity``): a rig fault, the legs
+- ERROR: what makes a trial invalid (``hexabio_bringup.report.validity``): a rig fault, the legs
   held for a reason other than waiting for the first setpoint, a solver failure, an abort,
   more than LATE_ERROR of the cycles late.
 - WARN: refused or degraded, the measurement still valid: refused inputs, infeasible

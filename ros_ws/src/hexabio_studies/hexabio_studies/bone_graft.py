@@ -49,7 +49,7 @@ Outputs in --out: ``bone_graft.json``, ``bone_graft.txt`` (also printed) and
 ``fig6_4.png``. Each trial's bag, report.json and plots go under
 ``specimens/<name>/<direction>/``, with the specimen's document in
 ``specimens/<name>/specimen.yaml``. Exit status: 0; 1 when a trial is invalid
-(hexabio_bringup.validity, or its analysed cycle's load fell short of TARGET_REACH of the
+(hexabio_bringup.report.validity, or its analysed cycle's load fell short of TARGET_REACH of the
 target; it is excluded from the statistics and marked, and the reasons are on the last
 lines) or could not run; 2 for bad arguments, a bad specimen file, or an
 --out that already holds results.
@@ -138,9 +138,9 @@ def stiffness_from_bag(bag: Path, lp, T_base_neutral: np.ndarray, rig) -> dict[s
 
     Returns ``stiffness`` (N/m or N*m/rad), ``r_squared``, ``samples`` and the analysed
     cycle's load and displacement ranges (``load_range``, ``displacement_range``)."""
-    from hexabio_bringup.bag import read_series
     from hexabio_bringup.load_trials import fixture_deflection
-    from hexabio_bringup.report import _trial_start
+    from hexabio_bringup.record.bag import read_series
+    from hexabio_bringup.report.trial_report import _trial_start
     from hexabio_kinematics.transforms import poses_from_xyzrpy
     from hexabio_sim.specimens.base import displacement
 
@@ -523,8 +523,8 @@ def _result(base, axes, amp, args, rig, specimens) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hexabio_bringup import validity
-    from hexabio_bringup.report import json_ready
+    from hexabio_bringup.report import validity
+    from hexabio_bringup.report.trial_report import json_ready
     from hexabio_core.schema import read_yaml
     from hexabio_kinematics import default_rig
     from hexabio_sim.specimens.base import SpecimenError, validate_spec

@@ -12,6 +12,8 @@ COMMANDS = {
                 'preload efficiency over the workspace and the thesis load cases'),
     'preload-trials': ('hexabio_studies.preload_trials:main',
                        'Table 3.5: dead-mass against active preload on the six protocols'),
+    'load-trials': ('hexabio_studies.load_table:main',
+                    'Table 4.3: the six unconstrained tests, adaptive vs baselines'),
     'load-robustness': ('hexabio_studies.load_robustness:robustness_main',
                         'the robustness benchmark: load tests on random specimens of each '
                         'class, adaptive vs baselines'),

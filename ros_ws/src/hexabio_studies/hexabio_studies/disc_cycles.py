@@ -41,7 +41,7 @@ of the --analysed-cycles list, the last loading cycle, the rest's ends and the r
 
 DIR gets disc_cycles.json, disc_cycles.csv (one row per cycle), creep.png, displacement.png,
 protocol.yaml and specimen.yaml (what ran) and the bag. Exit status: 0 for a valid trial, 1
-when it is not (hexabio_bringup.validity: the controller aborted, leg_servo held, the rig
+when it is not (hexabio_bringup.report.validity: the controller aborted, leg_servo held, the rig
 faulted, a cycle measured nothing; the reasons last), 2 for bad arguments or a DIR that
 already has results.
 """
@@ -407,7 +407,7 @@ def run_study(args) -> tuple[dict, list[dict], Any]:
                          if stats.get('load_control_aborted') else []),
               'complete': complete, 'analysed_window': [0.0, settle + lp.duration],
               'run': {**stats, 'clock': 'offline'}}
-    from hexabio_bringup import validity
+    from hexabio_bringup.report import validity
     reasons = validity.load_trial_validity(report)
     if empty:
         reasons.append(f'nothing measured at the peak or trough of {len(empty)} cycles '
@@ -553,7 +553,7 @@ def main(argv: list[str] | None = None) -> int:
     write_outputs(args.out, summary, rows, analysis)
     print('\n'.join(summary_lines(summary)))
     print(f'wrote {args.out}/disc_cycles.json, disc_cycles.csv, creep.png, displacement.png')
-    from hexabio_bringup import validity
+    from hexabio_bringup.report import validity
     return validity.exit_status(prog, {'disc-cycles': summary['invalid_reasons']})
 
 

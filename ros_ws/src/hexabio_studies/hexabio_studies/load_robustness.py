@@ -43,7 +43,8 @@ from typing import Any
 import numpy as np
 
 from hexabio_bringup import load_trials as lt
-from hexabio_bringup import validity
+from hexabio_bringup.report import validity
+from hexabio_studies import load_table
 
 MOMENT_TESTS = ('lateral_bending_rx_7p5Nm', 'flexion_ry_7p5Nm', 'axial_rotation_rz_7p5Nm')
 # the issue's off-axis targets, N and N*m: a run's off-axis score is the larger of its worst
@@ -245,7 +246,7 @@ def format_report(rows: list[dict]) -> str:
     if alarms:
         lines += ['', 'false specimen-failure alarms (no class specimen has a failure load):']
         lines += [f'  {_label(r)}: {"; ".join(r["aborts"])}' for r in alarms]
-    notes = lt._invalid_notes(rows, _label)
+    notes = load_table.invalid_notes(rows, _label)
     return '\n'.join(lines + ([''] + notes if notes else []))
 
 
@@ -360,7 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
                     'spinal units of each class, the moment tests at the class test moment, '
                     'with and without a follower load, adaptive against the fixed-gain and '
                     'position baselines, no retuning; a table, a JSON and a plot.',
-        epilog=lt.TABLE_EXIT_RULE + ' With --require SHARE, exit status 1 also when the '
+        epilog=load_table.TABLE_EXIT_RULE + ' With --require SHARE, exit status 1 also when the '
                "adaptive controller's share of runs meeting every target is below SHARE "
                '(said on the last line).')
     p.add_argument('--out', required=True, type=Path, help='a new or empty directory')
@@ -476,7 +477,7 @@ def robustness_main(argv: list[str] | None = None) -> int:
     """hexabio load-robustness (module docstring)."""
     import yaml
 
-    from hexabio_bringup.report import json_ready
+    from hexabio_bringup.report.trial_report import json_ready
     prog = 'hexabio load-robustness'
     args = build_parser().parse_args(argv)
     plan = _plan(args)

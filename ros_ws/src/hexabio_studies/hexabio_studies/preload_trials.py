@@ -13,7 +13,7 @@ The default gain sets: the shipped servo (decoupled, 25 Hz crossover) and the sa
 50 Hz (kp and ki scaled, the integral corner kept at 3 Hz), the gain the thesis says active
 preload permits. Every number in the output is computed from the trials' bags.
 
-Both modes are under test, so every trial must be valid (hexabio_bringup.validity): an
+Both modes are under test, so every trial must be valid (hexabio_bringup.report.validity): an
 invalid one is marked in the table and the command exits 1, its reasons on the last line.
 A limit cycle is a result, not a reason.
 """
@@ -25,8 +25,8 @@ import math
 from pathlib import Path
 import sys
 
-from hexabio_bringup import validity
-from hexabio_bringup.report import AXES
+from hexabio_bringup.report import validity
+from hexabio_bringup.report.trial_report import AXES
 
 PROTOCOLS = ('shear_x_1mm', 'shear_y_1mm', 'compression_z_0p4mm', 'bending_x_6deg',
              'bending_y_6deg', 'twist_z_6deg')

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
-from hexabio_bringup import validity
+from hexabio_bringup.report import validity
 from hexabio_core.streams import TOPICS
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
@@ -309,8 +309,8 @@ class Sheet:
         return out
 
     def verification(self) -> dict[str, Any]:
-        from hexabio_bringup.bag import read_series
-        from hexabio_bringup.report import cor_offsets
+        from hexabio_bringup.record.bag import read_series
+        from hexabio_bringup.report.trial_report import cor_offsets
         from hexabio_control.protocol import protocol_from_dict
         from hexabio_core.streams import NS
         from hexabio_kinematics import workspace as ws
@@ -400,7 +400,7 @@ class Sheet:
         return w[int(round(self.args.settle * rate)):], rate
 
     def _holding_wrench(self, name: str, preload: str) -> tuple[np.ndarray, float, dict]:
-        from hexabio_bringup.bag import read_series
+        from hexabio_bringup.record.bag import read_series
         extra = ['--preload', preload, '--settle', str(self.args.settle)]
         if self.specimen_file:
             extra += ['--specimen', str(self.specimen_file)]
@@ -716,7 +716,7 @@ def _check(args) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hexabio_bringup.report import json_ready
+    from hexabio_bringup.report.trial_report import json_ready
     from hexabio_bringup.trial import project_revision
     from hexabio_control.protocol import ProtocolError
     from hexabio_kinematics.rig import RigError

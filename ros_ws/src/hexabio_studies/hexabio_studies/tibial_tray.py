@@ -31,7 +31,7 @@ DIR gets tibial_tray.json (the report), liftoff.png (Fig 6.7: lift-off over the 
 per cycle), kinematics.png (the JCS coordinates over the stance), loads.png (achieved vs
 demanded), ilc.png (the RMS error per cycle, ILC and baseline), protocol.yaml,
 joint_frames.yaml, specimen.yaml, ilc.yaml and a bag per trial. Exit status: 0 when the
-study is valid (above), 1 when it is not (hexabio_bringup.validity; the reasons last), 2 for
+study is valid (above), 1 when it is not (hexabio_bringup.report.validity; the reasons last), 2 for
 bad arguments or a DIR that already has results.
 """
 from __future__ import annotations
@@ -137,8 +137,8 @@ def analyse(bag: Path, lp, coords, knee, cycle: dict, q_cutoff: float,
     (RMS errors, whole band and below q_cutoff), and the tray's lift-off over the stance."""
     from scipy.signal import butter, sosfiltfilt
 
-    from hexabio_bringup.bag import read_series
-    from hexabio_bringup.report import _trial_start, EVENTS
+    from hexabio_bringup.record.bag import read_series
+    from hexabio_bringup.report.trial_report import _trial_start, EVENTS
     from hexabio_control.gait import percent_of_cycle
     from hexabio_control.joint_load import position_targets
     from hexabio_control.protocol import EVENT_ABORT
@@ -310,7 +310,7 @@ def run_study(args) -> dict[str, Any]:
     import yaml
 
     from hexabio_biomech import jcs
-    from hexabio_bringup import validity
+    from hexabio_bringup.report import validity
     from hexabio_control.gait import gait_protocol_dict, KEY_POINTS, SOURCE, stance_cycle
     from hexabio_control.joint_frames import coordinates_for, read_joint_frames, write_joint_frames
     from hexabio_control.joint_load import load_protocol_from_dict
@@ -394,7 +394,7 @@ def run_study(args) -> dict[str, Any]:
                              for n in ('distraction',)}
     report['figures'] = plot(out, analyses, lp)
     report['valid'] = not report['invalid_reasons']
-    from hexabio_bringup.report import json_ready
+    from hexabio_bringup.report.trial_report import json_ready
     report = json_ready(report)
     (out / 'tibial_tray.json').write_text(json.dumps(report, indent=2, default=str))
     return report
@@ -475,7 +475,7 @@ def main(argv: list[str] | None = None) -> int:
         print(file=sys.stderr)
     print('\n'.join(summary_lines(report)))
     print(f'wrote {args.out}/tibial_tray.json, ' + ', '.join(report['figures']))
-    from hexabio_bringup import validity
+    from hexabio_bringup.report import validity
     return validity.exit_status(prog, {'tibial-tray': report['invalid_reasons']})
 
 

@@ -18,7 +18,7 @@ subjects hammering (C3D and CSV), 8 cadavers (CT landmarks, static capture in th
    load response at the wrist COR (Fig 5.8), carpal-to-wrist rotation ratios with R^2
    (Figs 5.9, 5.10) and the figures, in OUT/report.json, OUT/table52.txt and PNGs.
 
-Every replay is a trial of the study, so every one must be valid (hexabio_bringup.validity,
+Every replay is a trial of the study, so every one must be valid (hexabio_bringup.report.validity,
 the rule of ``hexabio trial``): an invalid one is marked in Table 5.2, listed in
 report.json's ``invalid_trials``, leaves the target unmet, and the command exits 1 with its
 reasons on the last line.
@@ -56,9 +56,9 @@ from hexabio_biomech.mocap import (
     read_marker_csv,
     write_c3d,
 )
-from hexabio_bringup import validity
-from hexabio_bringup.bag import read_series
-from hexabio_bringup.report import (
+from hexabio_bringup.record.bag import read_series
+from hexabio_bringup.report import validity
+from hexabio_bringup.report.trial_report import (
     _since,
     _trial_start,
     EVENTS,

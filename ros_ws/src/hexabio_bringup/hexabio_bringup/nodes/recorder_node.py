@@ -59,9 +59,9 @@ from rosbags.interfaces import (
 )
 from std_msgs.msg import Int64, String
 
-from hexabio_bringup.bag import BagError, BagWriter
 from hexabio_bringup.introspection import message_class, publisher_qos
-from hexabio_bringup.recording import (
+from hexabio_bringup.record.bag import BagError, BagWriter
+from hexabio_bringup.record.recording import (
     check_output,
     default_topics_regex,
     GRANT_TOPIC,

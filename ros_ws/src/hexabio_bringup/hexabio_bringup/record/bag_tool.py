@@ -3,7 +3,7 @@
 ``hexabio bag info DIR``: each MCAP file's intact records (complete or where it stops),
 messages and log times. ``hexabio bag recover DIR``: a bag whose writer was killed (an MCAP
 without summary or metadata.yaml) made complete from its intact chunks
-(hexabio_bringup.bag_recovery); prints what was recovered and what was lost, ``--json``
+(hexabio_bringup.record.bag_recovery); prints what was recovered and what was lost, ``--json``
 the whole account. Exit 0 on success, 1 when nothing could be done.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 import sys
 
-from hexabio_bringup.bag import BagError
+from hexabio_bringup.record.bag import BagError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,7 +55,7 @@ def recover_lines(report: dict) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from hexabio_bringup import bag_recovery
+    from hexabio_bringup.record import bag_recovery
 
     try:
         if args.action == 'info':

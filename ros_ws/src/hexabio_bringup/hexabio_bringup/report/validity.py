@@ -65,7 +65,7 @@ def trial_validity(report: dict[str, Any]) -> list[str]:
     Parameters
     ----------
     report : dict
-        A ``hexabio trial`` report (hexabio_bringup.report.make_report's dict with the
+        A ``hexabio trial`` report (hexabio_bringup.report.trial_report.make_report's dict with the
         runner's statistics under 'run').
 
     Returns

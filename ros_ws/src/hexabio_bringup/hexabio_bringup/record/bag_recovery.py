@@ -26,7 +26,7 @@ from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 from ruamel.yaml import YAML
 
-from hexabio_bringup.bag import (
+from hexabio_bringup.record.bag import (
     BagError,
     BagWriter,
     CUSTOM_DATA_RECORD,

@@ -22,8 +22,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from hexabio_bringup import plots
-from hexabio_bringup.bag import read_metadata, read_series, typestore
+from hexabio_bringup.record.bag import read_metadata, read_series, typestore
+from hexabio_bringup.report import plots
 from hexabio_control.protocol import (
     AXES,
     EVENT_TRIAL_START,
@@ -344,9 +344,9 @@ def format_table(reports: dict[str, dict], key: str = 'rms_tracking_error',
     rx, ry, rz in deg. Each report after the baseline (default: the first) gets a column of
     the percent reduction per axis, (baseline - it) / baseline x 100, and its mean over the
     axes in the last row. A trial that is not valid (its report's invalid_reasons,
-    hexabio_bringup.validity) is marked *invalid* in the head, its reasons in a footnote.
+    hexabio_bringup.report.validity) is marked *invalid* in the head, its reasons in a footnote.
     """
-    from hexabio_bringup.validity import INVALID_MARK, reasons_of
+    from hexabio_bringup.report.validity import INVALID_MARK, reasons_of
     labels = list(reports)
     if not labels:
         return ''
