@@ -5,7 +5,7 @@
   see leg compression, structural compliance or backlash, which all sit between the
   encoder and the specimen.
 - ``decoupled``: decoupled SISO. The pose error measured by the sensing frame (twist-like
-  e = [t_d - t; log3(R_d R^T)] in {O}) is mapped into leg space with the Jacobian,
+  e = [t_d - t; log3(R_d R^T)] in base) is mapped into leg space with the Jacobian,
   e_L = J(T) e (Jacobian-based decoupling), and the same per-leg PID acts on it. Closing a
   25 Hz loop through the backlash, the stick-slip friction and the platform's modes on the
   far side of the legs limit-cycles (~70 Hz in the simulated rig), so the error fed to the
@@ -72,7 +72,7 @@ class ServoParams:
     pd_frequency: float = 10.0           # Hz (25 Hz limit-cycles in the simulated rig)
     pd_damping: float = 0.9
     model_mass: float = 50.0             # kg, platform + load cell + fixture
-    model_com: tuple[float, float, float] = (0.0, 0.0, 0.03)  # m, in {Op}
+    model_com: tuple[float, float, float] = (0.0, 0.0, 0.03)  # m, in platform
     model_inertia: tuple[float, float, float] = (1.2, 1.2, 2.2)  # kg m^2 about the COM
     model_leg_inertia: float = 884.0     # kg, drive inertia reflected to one leg
     model_leg_viscous: float = 2000.0    # N s/m
@@ -127,7 +127,7 @@ class ServoCommand:
 
 
 def pose_error(T_desired: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """Twist-like pose error [t_d - t; log3(R_d R^T)] in {O} at the platform origin."""
+    """Twist-like pose error [t_d - t; log3(R_d R^T)] in base at the platform origin."""
     return np.concatenate((T_desired[:3, 3] - T[:3, 3], pin.log3(T_desired[:3, :3] @ T[:3, :3].T)))
 
 
@@ -341,7 +341,7 @@ class LegServo:
         """One control cycle.
 
         actuator_length/velocity (6,): actuator encoders, m and m/s. T_measured (4x4) and
-        twist_measured (6,): sensing-frame pose and twist of the platform in {O} (needed by
+        twist_measured (6,): sensing-frame pose and twist of the platform in base (needed by
         decoupled and dynamics_pd). wrench_cor (6,): the specimen's wrench on the platform at
         the COR, specimen_cor axes, as the estimator gives it (dynamics_pd feed-forward;
         zero if None).
@@ -415,9 +415,9 @@ class LegServo:
 
     def _dynamics_pd(self, L, T, tw, e, wrench_cor) -> ServoCommand:
         p = self.params
-        a = self._accel_sp + self._pd_kp * e + self._pd_kd * (self._twist_sp - tw)  # {O}
+        a = self._accel_sp + self._pd_kp * e + self._pd_kd * (self._twist_sp - tw)  # base
         R = T[:3, :3]
-        # spatial inertia about the platform origin: body matrix rotated into {O} axes
+        # spatial inertia about the platform origin: body matrix rotated into base axes
         Ad = np.zeros((6, 6))
         Ad[:3, :3] = Ad[3:, 3:] = R
         M = Ad @ self._M_body @ Ad.T
@@ -430,7 +430,7 @@ class LegServo:
                             cross(w, M[3:, 3:] @ w)))
         w_ext = np.zeros(6)
         if wrench_cor is not None:
-            # COR frame seen from an {O}-aligned frame at the platform origin
+            # COR frame seen from an base-aligned frame at the platform origin
             T_origin_cor = self.rig.T_platform_cor.copy()
             T_origin_cor[:3, :] = R @ T_origin_cor[:3, :]
             w_ext = transform_wrench(T_origin_cor, wrench_cor)

@@ -10,9 +10,9 @@ Kernels that call other kernels live in this one file, the estimator's and the l
 in another module that inlined these would keep running a stale copy after an edit here.
 Their layouts are passed as data (packed ``ctx`` arrays), not imported from other modules.
 
-Shapes: base (6, 3) joint centres in {O}; plat (6, 3) joint centres in {Op}; T (4, 4).
+Shapes: base (6, 3) joint centres in base; plat (6, 3) joint centres in platform; T (4, 4).
 Jacobian rows: dL_i/dt = u_i . v + ((R p_i) x u_i) . w, twist [v; w] of the platform origin
-in {O}.
+in base.
 """
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ _JIT = dict(cache=True, nogil=True, error_model='numpy')
 
 @nb.njit(**_JIT)
 def legs(T, base, plat, vec, length):
-    """Leg vectors (6, 3) base->platform joint in {O} into vec, lengths (6,) into length."""
+    """Leg vectors (6, 3) base->platform joint in base into vec, lengths (6,) into length."""
     for i in range(6):
         for k in range(3):
             vec[i, k] = (T[k, 0] * plat[i, 0] + T[k, 1] * plat[i, 1] + T[k, 2] * plat[i, 2]
@@ -54,7 +54,7 @@ def _jacobian_from_legs(T, plat, vec, length, J):
         ux = vec[i, 0] / length[i]
         uy = vec[i, 1] / length[i]
         uz = vec[i, 2] / length[i]
-        # r = R p_i, the joint position relative to the platform origin, in {O}
+        # r = R p_i, the joint position relative to the platform origin, in base
         rx = T[0, 0] * plat[i, 0] + T[0, 1] * plat[i, 1] + T[0, 2] * plat[i, 2]
         ry = T[1, 0] * plat[i, 0] + T[1, 1] * plat[i, 1] + T[1, 2] * plat[i, 2]
         rz = T[2, 0] * plat[i, 0] + T[2, 1] * plat[i, 1] + T[2, 2] * plat[i, 2]
@@ -115,7 +115,7 @@ def solve6(A, b, x):
 
 @nb.njit(**_JIT)
 def _apply_step(T, dx):
-    """T <- (exp(dw) R, t + dv): Newton step on SE(3) in {O}, Rodrigues' formula."""
+    """T <- (exp(dw) R, t + dv): Newton step on SE(3) in base, Rodrigues' formula."""
     for k in range(3):
         T[k, 3] += dx[k]
     wx, wy, wz = dx[3], dx[4], dx[5]
@@ -401,8 +401,8 @@ def cor_setpoint(q, dq, T_home_cor, T_platform_cor, T, twist):
 # --- sensing-frame estimator (hexabio_kinematics.estimator) ---------------------------------
 # ctx: the estimator's constants, packed (float64, flat; few arguments keep numba's per-call
 # dispatch short)
-EC_BASE = 0      # (18) sensing base joints B_i in {O}, row per leg
-EC_PLAT = 18     # (18) sensing platform joints E_i in {Op}
+EC_BASE = 0      # (18) sensing base joints B_i in base, row per leg
+EC_PLAT = 18     # (18) sensing platform joints E_i in platform
 EC_RHT = 36      # (9) R_home^T, row-major
 EC_KPOS = 45     # (6) steady-state gains on the position [t; phi]
 EC_KVEL = 51     # (6) ... and on the rate

@@ -2,7 +2,7 @@
 
 The unloaded sensing legs give the platform pose by forward kinematics (warm-started from
 the previous sample). The twist comes from a constant-velocity Kalman filter per DOF on
-[x, y, z, phi] where phi = log3(R R_home^T) is the rotation vector from home in {O}; the
+[x, y, z, phi] where phi = log3(R R_home^T) is the rotation vector from home in base; the
 angular velocity is w = J_l(phi) dphi/dt (J_l, the left Jacobian of SO(3)). The model is
 time-invariant, so its Kalman gain converges; filterpy runs the covariance recursion once at
 construction and the 1 kHz update applies the converged (steady-state) gain, which costs
@@ -47,7 +47,7 @@ class EstimatorParams:
 
 @dataclass(frozen=True)
 class Estimate:
-    """One estimate. Poses 4x4; twists [v; w] in {O} (v of the named point); wrench at the
+    """One estimate. Poses 4x4; twists [v; w] in base (v of the named point); wrench at the
     COR in specimen_cor axes (N, N*m), the wrench the specimen applies to the platform."""
 
     stamp: float

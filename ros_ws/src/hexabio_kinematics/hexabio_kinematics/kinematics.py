@@ -1,8 +1,8 @@
 """Inverse/forward kinematics, Jacobian, statics and workspace checks of a Gough-Stewart rig.
 
-Poses are T_base_platform, the 4x4 pose of {Op} in {O}. Leg lengths are joint-centre
+Poses are T_base_platform, the 4x4 pose of platform in base. Leg lengths are joint-centre
 distances, m. Twists [v; w] are the velocity of the platform origin and the angular velocity,
-both in {O}; wrenches [f; m] act on the platform at its origin, in {O} axes. Leg force f_i
+both in base; wrenches [f; m] act on the platform at its origin, in base axes. Leg force f_i
 (N) is positive when leg i pushes the platform away from its base joint.
 """
 from __future__ import annotations
@@ -126,13 +126,13 @@ def forward_kinematics_batch(rig: Rig, lengths: npt.ArrayLike,
 
 def wrench_from_leg_forces(rig: Rig, T_base_platform: npt.ArrayLike, f: npt.ArrayLike,
                            legs: LegSet = 'actuator') -> np.ndarray:
-    """Wrench [f; m] (6,) the legs' axial forces f (6,), N, apply at the platform origin, {O}."""
+    """Wrench [f; m] (6,) the legs' axial forces f (6,), N, apply at the platform origin, base."""
     return jacobian(rig, T_base_platform, legs).T @ np.asarray(f, dtype=float)
 
 
 def leg_forces_from_wrench(rig: Rig, T_base_platform: npt.ArrayLike, w: npt.ArrayLike,
                            legs: LegSet = 'actuator') -> np.ndarray:
-    """Leg forces (6,), N, that apply the wrench w (6,) at the platform origin, {O}: J^T f = w.
+    """Leg forces (6,), N, that apply the wrench w (6,) at the platform origin, base: J^T f = w.
 
     To carry an external load w_ext the legs must apply -w_ext.
     """
@@ -177,7 +177,7 @@ def workspace_check_batch(rig: Rig, T_base_platform: npt.ArrayLike,
     margin = np.minimum(L - lo, hi - L)
     n_base, n_plat = rig.neutral_axes(legs)
     base_angle = np.arccos(np.clip(np.einsum('nki,ki->nk', u, n_base), -1.0, 1.0))
-    u_plat = np.einsum('nji,nkj->nki', R, u)  # R^T u, leg direction in {Op}
+    u_plat = np.einsum('nji,nkj->nki', R, u)  # R^T u, leg direction in platform
     plat_angle = np.arccos(np.clip(np.einsum('nki,ki->nk', u_plat, n_plat), -1.0, 1.0))
     J = np.concatenate([u, np.cross(Rp, u) / rig.characteristic_length], axis=2)
     s = np.linalg.svd(J, compute_uv=False)

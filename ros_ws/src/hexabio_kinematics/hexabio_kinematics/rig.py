@@ -103,8 +103,8 @@ class TwoMassSpec(StrictModel):
 
 
 class RedundantLegSpec(StrictModel):
-    base_point: Vec3               # m, in {O}
-    platform_point: Vec3           # m, in {Op}
+    base_point: Vec3               # m, in base
+    platform_point: Vec3           # m, in platform
     min_length: Positive
     max_length: Positive
     max_base_joint_angle: Angle
@@ -128,7 +128,7 @@ class RedundantLegSpec(StrictModel):
 
 @dataclass(frozen=True, eq=False)
 class RedundantLeg:
-    """The 7th leg (SI): A7 in {O}, P7 in {Op}; stroke; force limits (+ pushes the platform
+    """The 7th leg (SI): A7 in base, P7 in platform; stroke; force limits (+ pushes the platform
     away from the base, as the other legs); its shock absorber, load cell and two masses."""
 
     base_point: np.ndarray
@@ -149,8 +149,8 @@ class RedundantLeg:
     def joint_geometry(self, R: np.ndarray, p: np.ndarray, v: np.ndarray,
                        w: np.ndarray) -> tuple[float, float, np.ndarray]:
         """(L m, dL/dt m/s, u (3,)): the joint-to-joint length, its rate and the unit
-        direction from A7 to P7 in {O}, for the platform at rotation R and origin p
-        ({O}) moving at v (its origin's velocity) and w, both in {O} axes."""
+        direction from A7 to P7 in base, for the platform at rotation R and origin p
+        (base) moving at v (its origin's velocity) and w, both in base axes."""
         r = R @ self.platform_point
         d = p + r - self.base_point
         L = float(np.sqrt(d @ d))
@@ -202,12 +202,12 @@ def _frozen(a: npt.ArrayLike) -> np.ndarray:
 class Rig:
     """Immutable rig description. Arrays are read-only.
 
-    Attributes (SI): base_points / platform_points (6, 3) actuator joint centres A_i in {O}
-    and P_i in {Op}; sensing_base_points / sensing_platform_points (6, 3) B_i in {O}, E_i in
-    {Op}; *_stroke (min, max) leg lengths, m; *_max_joint_angle (base, platform), rad;
+    Attributes (SI): base_points / platform_points (6, 3) actuator joint centres A_i in base
+    and P_i in platform; sensing_base_points / sensing_platform_points (6, 3) B_i in base, E_i in
+    platform; *_stroke (min, max) leg lengths, m; *_max_joint_angle (base, platform), rad;
     leg_axial_stiffness (6,), N/m; T_home, T_platform_load_cell, T_platform_cor (4, 4);
     compliances (6, 6) in m/N and rad/(N*m) (see default_rig.yaml for their reference
-    points); *_neutral_axes: unit leg directions at home (base in {O}, platform in {Op}),
+    points); *_neutral_axes: unit leg directions at home (base in base, platform in platform),
     for joint angles; *_det_sign: sign of det(J) at home (the assembly mode).
     """
 
@@ -237,7 +237,7 @@ class Rig:
     source: str
 
     def leg_points(self, legs: LegSet = 'actuator') -> tuple[np.ndarray, np.ndarray]:
-        """(base points in {O}, platform points in {Op}) of a leg set, each (6, 3)."""
+        """(base points in base, platform points in platform) of a leg set, each (6, 3)."""
         if legs == 'actuator':
             return self.base_points, self.platform_points
         if legs == 'sensing':
@@ -259,7 +259,7 @@ class Rig:
         return float(np.mean(np.linalg.norm(self.platform_points[:, :2], axis=1)))
 
     def neutral_axes(self, legs: LegSet = 'actuator') -> tuple[np.ndarray, np.ndarray]:
-        """Joint neutral axes (unit leg directions at home): base in {O}, platform in {Op}."""
+        """Joint neutral axes (unit leg directions at home): base in base, platform in platform."""
         self.leg_points(legs)
         return self.actuator_neutral_axes if legs == 'actuator' else self.sensing_neutral_axes
 
@@ -269,7 +269,7 @@ class Rig:
         return self.actuator_det_sign if legs == 'actuator' else self.sensing_det_sign
 
     def with_cor(self, T_platform_cor: npt.ArrayLike) -> 'Rig':
-        """A copy with another specimen centre of rotation (4x4 pose in {Op})."""
+        """A copy with another specimen centre of rotation (4x4 pose in platform)."""
         return replace(self, T_platform_cor=_frozen(T_platform_cor))
 
 
@@ -334,7 +334,7 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
 
 
 def _neutral_axes(T_home: np.ndarray, base: Any, plat: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Unit leg directions at home: in {O} (base joints) and in {Op} (platform joints)."""
+    """Unit leg directions at home: in base (base joints) and in platform (platform joints)."""
     R = T_home[:3, :3]
     vec = (R @ np.asarray(plat).T).T + T_home[:3, 3] - np.asarray(base)
     u = vec / np.linalg.norm(vec, axis=1)[:, None]

@@ -44,7 +44,7 @@ def compliance_breakdown(rig: Rig, T_base_platform: npt.ArrayLike) -> dict[str, 
     """
     T = np.asarray(T_base_platform, dtype=float)
     T_base_cor = T @ rig.T_platform_cor
-    # {O}-aligned frame at the platform origin: the Jacobian's twist reference
+    # base-aligned frame at the platform origin: the Jacobian's twist reference
     T_origin = np.eye(4)
     T_origin[:3, 3] = T[:3, 3]
     T_home_origin = np.eye(4)

@@ -3,7 +3,7 @@ closed-form solve in one call (the numpy/pinocchio formulation in dynamics.py an
 optimizer.py is the reference the tests check this against).
 
 ctx (float64 array, built by PreloadOptimizer): the leg joints, the lumped rigid body
-(mass, COM in {Op}, rotational inertia at the COM in {Op}), gravity, the constraint
+(mass, COM in platform, rotational inertia at the COM in platform), gravity, the constraint
 parameters and the cost weight; see the C_* offsets.
 """
 from __future__ import annotations
@@ -15,12 +15,12 @@ import numpy as np
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model='numpy')
 
-C_BASE = 0        # (7, 3) base joints in {O}
-C_PLAT = 21       # (7, 3) platform joints in {Op}
+C_BASE = 0        # (7, 3) base joints in base
+C_PLAT = 21       # (7, 3) platform joints in platform
 C_MASS = 42
-C_COM = 43        # (3,) in {Op}
-C_IC = 46         # (3, 3) at the COM, {Op} axes
-C_G = 55          # (3,) gravity in {O}
+C_COM = 43        # (3,) in platform
+C_IC = 46         # (3, 3) at the COM, platform axes
+C_G = 55          # (3,) gravity in base
 C_MARGIN = 58
 C_SIGN = 59
 C_FMAX = 60

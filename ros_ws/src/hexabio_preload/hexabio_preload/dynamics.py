@@ -11,7 +11,7 @@ platform; the base-side parts (motor, screw, cylinder) only pivot about their ba
 and load the base, not the platform. Their small rotational inertia is neglected (with
 ~1 kg at 0.4 m and the slow test motions, < 0.1 N at the joints).
 
-Conventions (SI, as elsewhere): twists [v; w] with v of the platform origin {Op} and w,
+Conventions (SI, as elsewhere): twists [v; w] with v of the platform origin platform and w,
 both in base axes; accelerations likewise (the classical acceleration of the origin);
 wrenches [f; m] in base axes with moments about the platform origin; a leg force is + when
 the leg pushes the platform away from the base.
@@ -43,10 +43,10 @@ class PayloadParams:
     """
 
     mass: float = 50.0                                        # kg
-    com: tuple[float, float, float] = (0.0, 0.0, 0.02)        # m, in {Op}
+    com: tuple[float, float, float] = (0.0, 0.0, 0.02)        # m, in platform
     inertia_diagonal: tuple[float, float, float] = (1.14, 1.14, 2.25)  # kg m^2 at the COM
     actuator_leg_moving_mass: float = 1.2                     # kg
-    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)   # m/s^2, in {O}
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)   # m/s^2, in base
 
     def __post_init__(self):
         for name in ('mass', 'actuator_leg_moving_mass'):
@@ -69,8 +69,8 @@ class InverseDynamics:
             raise PreloadModelError(f'rig {rig.name!r} has no redundant_leg')
         self.rig, self.payload = rig, payload
         r = rig.redundant_leg
-        self.base_points = np.vstack([rig.base_points, r.base_point])        # (7, 3) {O}
-        self.platform_points = np.vstack([rig.platform_points, r.platform_point])  # {Op}
+        self.base_points = np.vstack([rig.base_points, r.base_point])        # (7, 3) base
+        self.platform_points = np.vstack([rig.platform_points, r.platform_point])  # platform
         # the body: platform + payload + the legs' moving parts at their joints
         inertia = pin.Inertia(payload.mass, np.array(payload.com),
                               np.diag(payload.inertia_diagonal))

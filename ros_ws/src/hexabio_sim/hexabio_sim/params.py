@@ -35,13 +35,13 @@ class SimParamsError(ValueError):
 
 class PhysicsParams(StrictModel):
     rate: Annotated[float, Field(allow_inf_nan=False, ge=MIN_PHYSICS_RATE)]  # Hz
-    gravity: Vec3  # m/s^2 in {O}
+    gravity: Vec3  # m/s^2 in base
 
 
 class PlatformParams(StrictModel):
     mass: Positive                 # kg: platform, load cell and fixture
-    com: Vec3                      # m, centre of mass in {Op}
-    inertia_diagonal: PositiveVec3  # kg m^2 about the COM, {Op} axes
+    com: Vec3                      # m, centre of mass in platform
+    inertia_diagonal: PositiveVec3  # kg m^2 about the COM, platform axes
 
     @model_validator(mode='after')
     def _triangle(self):
@@ -157,7 +157,7 @@ def sim_params_from_dict(data: Any, source: str = '<dict>') -> SimParams:
 
 def with_dead_mass(params: SimParams, mass: float,
                    at: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SimParams:
-    """A copy with a dead mass (kg, a point at ``at`` in {Op}) added to the platform: the
+    """A copy with a dead mass (kg, a point at ``at`` in platform) added to the platform: the
     passive preload the thesis compared active preload against."""
     import pinocchio as pin
 

@@ -16,14 +16,14 @@ Model (SI; spatial vectors [linear; angular]):
   first-order current loop. HOLD = the brake locks the nut; the drive keeps its torque on the
   load behind the brake, so releasing is bumpless. Friction on the nut: exact implicit
   stick-slip Coulomb + viscous.
-- Platform: the rigid body of the actuator joints P_i (the "platform" frame {Op}), body
+- Platform: the rigid body of the actuator joints P_i (the "platform" frame platform), body
   twist V at its origin, Newton-Euler with its spatial inertia (built with pinocchio),
   loaded by the legs, gravity and the specimen wrench; semi-implicit Euler.
 - Structure (massless, quasi-static, from the last specimen wrench w): the specimen mount
   is T_platform Exp(C_pa w_p); the sensing hub (joints E_i) is the mount Exp(-C_ps w_p); the
   actuator and sensing base joints A_i, B_i move rigidly by C_fa w_h, C_fs w_h about the
-  home platform origin (w_p: w at the platform origin in {Op} axes; w_h: at the home
-  platform origin in {O} axes). The reaction mount is fixed: it is the specimen's ground.
+  home platform origin (w_p: w at the platform origin in platform axes; w_h: at the home
+  platform origin in base axes). The reaction mount is fixed: it is the specimen's ground.
 - Specimen: the local linear model c - K delta - D V_cor of specimen.Specimen (delta: COR
   displacement from neutral, see specimen.py), refreshed once per cycle by the caller.
 """
@@ -48,18 +48,18 @@ X_LNUT = 0     # (6) leg length set by the nut (motor encoder length), m
 X_VNUT = 6     # (6) nut velocity, m/s
 X_TORQUE = 12  # (6) motor torque (current-loop output), N m
 X_INTEG = 18   # (6) velocity-loop integrator, N m
-X_POS = 24     # (3) platform origin in {O}, m
+X_POS = 24     # (3) platform origin in base, m
 X_ROT = 27     # (9) R_base_platform, row-major
-X_TWIST = 36   # (6) platform body twist at its origin, {Op} axes, m/s and rad/s
+X_TWIST = 36   # (6) platform body twist at its origin, platform axes, m/s and rad/s
 X_WCOR = 42    # (6) specimen wrench on the platform at the COR, COR axes, N and N m
 X_FLEG = 48    # (6) leg axial force, N (+ = push)
 X_LGEO = 54    # (6) actuator leg joint-centre distance |P_i - A_i|, m
 X_LSEN = 60    # (6) sensing leg length |E_i - B_i|, m
 X_RCOR = 66    # (9) R_base_cor of the specimen mount, row-major
-X_PCOR = 75    # (3) COR of the specimen mount in {O}, m
+X_PCOR = 75    # (3) COR of the specimen mount in base, m
 X_VCOR = 78    # (6) COR body twist, COR axes
-X_UB = 84      # (18) actuator leg unit vectors in {Op} axes, row per leg
-X_WNET = 102   # (6) net wrench on the platform at its origin, {Op} axes
+X_UB = 84      # (18) actuator leg unit vectors in platform axes, row per leg
+X_WNET = 102   # (6) net wrench on the platform at its origin, platform axes
 X_BRAKED = 108  # 1.0 while the nuts are locked
 X_SIZE = 109
 
@@ -79,10 +79,10 @@ P_VMAX = 11    # drive speed limit of the position loop, m/s
 P_RES = 12     # motor encoder resolution at the nut, m (0: ideal)
 P_LO = 13      # actuator stroke, m
 P_HI = 14
-P_G = 15       # (3) gravity in {O}, m/s^2
+P_G = 15       # (3) gravity in base, m/s^2
 P_KLEG = 18    # (6) leg axial stiffness, N/m
 P_MASS = 24    # platform mass, kg
-P_COM = 25     # (3) platform COM in {Op}, m
+P_COM = 25     # (3) platform COM in platform, m
 P_SIZE = 28
 
 # geo (4, 6, 3): joint centres
@@ -97,7 +97,7 @@ I_LEN = 1      # (6) m
 I_VEL = 7      # (6) m/s
 I_FORCE = 13   # (6) N
 I_WSPEC = 19   # (6) constant term c of the specimen's linear model (plus external wrench)
-I_WPLAT = 25   # (6) wrench on the platform body at its origin, {Op} axes, that bypasses the
+I_WPLAT = 25   # (6) wrench on the platform body at its origin, platform axes, that bypasses the
 #                load cell (the redundant leg's), held over a step
 I_SIZE = 31
 
@@ -127,7 +127,7 @@ class PhysicsModel:
 
 
 def platform_inertia(params) -> pin.Inertia:
-    """Spatial inertia of the platform at its origin ({Op}) from params.platform."""
+    """Spatial inertia of the platform at its origin (platform) from params.platform."""
     p = params.platform
     return pin.Inertia(p.mass, np.array(p.com, dtype=float), np.diag(p.inertia_diagonal))
 

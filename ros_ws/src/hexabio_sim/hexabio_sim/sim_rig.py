@@ -369,10 +369,10 @@ class SimRig(HardwareInterface):
     # --- the redundant leg ------------------------------------------------------------------
 
     def _redundant_geometry(self):
-        """(L7 m, dL7/dt m/s, u (3,) unit leg direction in {O}) from the platform's state."""
+        """(L7 m, dL7/dt m/s, u (3,) unit leg direction in base) from the platform's state."""
         x = self._x
         R = x[ph.X_ROT:ph.X_ROT + 9].reshape(3, 3)
-        V = x[ph.X_TWIST:ph.X_TWIST + 6]  # body twist at the origin, {Op} axes
+        V = x[ph.X_TWIST:ph.X_TWIST + 6]  # body twist at the origin, platform axes
         return self.rig.redundant_leg.joint_geometry(R, x[ph.X_POS:ph.X_POS + 3],
                                                      R @ V[:3], R @ V[3:])
 
@@ -530,7 +530,7 @@ class SimRig(HardwareInterface):
         return _pose(self._x[ph.X_ROT:ph.X_ROT + 9], self._x[ph.X_POS:ph.X_POS + 3])
 
     def true_platform_twist(self) -> np.ndarray:
-        """Body twist (6,) of the platform at its origin, {Op} axes, m/s and rad/s."""
+        """Body twist (6,) of the platform at its origin, platform axes, m/s and rad/s."""
         return self._x[ph.X_TWIST:ph.X_TWIST + 6].copy()
 
     def true_specimen_pose(self) -> np.ndarray:
