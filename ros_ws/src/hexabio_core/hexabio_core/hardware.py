@@ -52,14 +52,29 @@ def _zeros6() -> np.ndarray:
 
 @dataclass
 class HardwareState:
-    """What ``read()`` returns. Leg order is the rig file's (0..5).
+    """What ``read()`` returns: one sample of every sensor. Leg order is the rig file's.
 
-    stamp, s; actuator_length (6,) m, actuator_velocity (6,) m/s, actuator_force (6,) N
-    (axial, + = the leg pushes the platform away from its base joint); sensing_length (6,)
-    m, sensing_velocity (6,) m/s; redundant_* (m, m/s, N), NaN without the leg;
-    wrench_load_cell (6,) N and N*m at the load-cell origin in load-cell axes: the wrench the
-    specimen applies to the platform; status one of STATUS_*; fault '' when none, and
-    fault_code its FAULT_* code (FAULT_NONE when none).
+    Attributes
+    ----------
+    stamp : float
+        Sample time, s.
+    actuator_length, actuator_velocity : (6,) ndarray
+        Actuator leg lengths (m) and their rates (m/s), from the ballscrew encoders.
+    actuator_force : (6,) ndarray
+        Axial leg forces, N; + = the leg pushes the platform away from its base joint.
+    sensing_length, sensing_velocity : (6,) ndarray
+        The sensing frame's leg lengths (m) and rates (m/s).
+    redundant_length, redundant_velocity, redundant_force : float
+        The redundant leg's length (m), rate (m/s) and load-cell force (N); NaN without it.
+    wrench_load_cell : (6,) ndarray
+        [force N; moment N*m] at the load-cell origin, load-cell axes: the wrench the
+        specimen applies to the platform.
+    status : int
+        One of STATUS_*.
+    fault : str
+        What went wrong, '' when nothing did.
+    fault_code : int
+        The fault as data: one of FAULT_* (FAULT_NONE when none).
     """
 
     stamp: float
@@ -81,10 +96,22 @@ class HardwareState:
 class LegCommand:
     """Setpoints of the six actuator legs and the redundant leg, SI.
 
-    stamp, s; mode one of MODE_*; length (6,) m (POSITION), velocity (6,) m/s (VELOCITY, and
-    feed-forward in POSITION), force (6,) N (FORCE, and feed-forward in POSITION and
-    VELOCITY); redundant_mode one of MODE_*, redundant_length m, redundant_velocity m/s,
-    redundant_force N.
+    Attributes
+    ----------
+    stamp : float
+        Command time, s.
+    mode : int
+        One of MODE_*, for the six actuator legs.
+    length : (6,) ndarray
+        Leg lengths, m (POSITION).
+    velocity : (6,) ndarray
+        Leg rates, m/s (VELOCITY; feed-forward in POSITION).
+    force : (6,) ndarray
+        Axial forces, N (FORCE; feed-forward in POSITION and VELOCITY).
+    redundant_mode : int
+        One of MODE_*, for the redundant leg.
+    redundant_length, redundant_velocity, redundant_force : float
+        The redundant leg's setpoints: m, m/s, N.
     """
 
     stamp: float
@@ -134,9 +161,11 @@ def _first_nonfinite(a):
 
 @nb.njit(cache=True, nogil=True)
 def _first_violation(mode, length, velocity, force, lo, hi, max_velocity, max_force):
-    """0 when the setpoints are safe, else 8 * code + leg index, code 1-3 non-finite length,
-    velocity, force; 4 length outside [lo, hi] (POSITION); 5-6 |velocity|, |force| above
-    the limit (all modes but HOLD)."""
+    """Return 0 when the setpoints are safe, else 8 * code + leg index.
+
+    Codes: 1-3 non-finite length, velocity, force; 4 length outside [lo, hi] (POSITION);
+    5-6 |velocity|, |force| above the limit (all modes but HOLD).
+    """
     i = _first_nonfinite(length)
     if i >= 0:
         return 8 * _NOT_FINITE + i
@@ -162,10 +191,27 @@ def _first_violation(mode, length, velocity, force, lo, hi, max_velocity, max_fo
 
 @nb.njit(cache=True, nogil=True)
 def accept_command_into(mode, length, velocity, force, limits, out, write):
-    """validate_command's compiled checks (_first_violation) and, when they pass and write
-    is True, the command into a driver's input vector out. limits: stroke lo, hi, max
-    velocity, max force, then the offsets in out of the mode and of the length, velocity
-    and force setpoints. Returns the _first_violation code, 0 when none."""
+    """Check a command as validate_command does and write it into a driver's input vector.
+
+    Parameters
+    ----------
+    mode : int
+        One of MODE_*.
+    length, velocity, force : (6,) ndarray
+        Setpoints, m, m/s, N.
+    limits : (8,) ndarray
+        Stroke lo, hi (m), max velocity (m/s), max force (N), then the offsets in ``out``
+        of the mode and of the length, velocity and force setpoints.
+    out : ndarray
+        The driver's input vector, written when the checks pass and ``write`` is True.
+    write : bool
+        Whether to write an accepted command.
+
+    Returns
+    -------
+    int
+        The ``_first_violation`` code, 0 when none.
+    """
     code = _first_violation(mode, length, velocity, force, limits[0], limits[1], limits[2],
                             limits[3])
     if code == 0 and write:
@@ -180,8 +226,25 @@ def accept_command_into(mode, length, velocity, force, limits, out, write):
 
 
 def validate_command(cmd: LegCommand, rig, limits: LegLimits) -> str:
-    """'' when cmd is safe to apply to the legs of rig, else an error naming the field.
+    """Return '' when a command is safe to apply to the legs of a rig, else why not.
 
+    Parameters
+    ----------
+    cmd : LegCommand
+        The command.
+    rig : hexabio_kinematics.rig.Rig
+        Its stroke and redundant leg (any object with ``actuator_stroke`` and
+        ``redundant_leg``).
+    limits : LegLimits
+        The legs' velocity (m/s) and force (N) limits.
+
+    Returns
+    -------
+    str
+        '' or the error, naming the field.
+
+    Notes
+    -----
     Checks: stamp and every setpoint finite (NaN/Inf refused even where the mode ignores the
     field), mode known, in POSITION the lengths within the actuator stroke, outside HOLD
     |velocity| <= limits.max_velocity and |force| <= limits.max_force. The redundant fields
@@ -200,9 +263,12 @@ def validate_command(cmd: LegCommand, rig, limits: LegLimits) -> str:
 
 
 def command_arrays(cmd: LegCommand) -> tuple[str, tuple[np.ndarray, ...] | None]:
-    """validate_command's first checks: ('', (length, velocity, force) as float (6,)
-    arrays) when the stamp is a finite number, the mode known and the setpoints six numbers,
-    else (an error naming the field, None). The compiled checks (_first_violation) follow."""
+    """Return a command's setpoints as float (6,) arrays, or the error naming its field.
+
+    validate_command's first checks: ('', (length, velocity, force)) when the stamp is a
+    finite number, the mode known and the setpoints six numbers, else (the error, None).
+    The compiled checks (``_first_violation``) follow.
+    """
     stamp, mode, length, velocity, force = (cmd.stamp, cmd.mode, cmd.length, cmd.velocity,
                                             cmd.force)
     # the usual command, checked in one expression (1 kHz path); anything else below

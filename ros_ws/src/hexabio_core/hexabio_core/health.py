@@ -35,6 +35,7 @@ class Rule:
     such as sim_rig's status) or ALIVE (STALE when the counter did not increase). The level
     is ``level`` when the figure exceeds ``above``, ERROR when it exceeds ``error_above``.
     """
+
     key: str
     what: str
     kind: str = INCREASE
@@ -45,8 +46,10 @@ class Rule:
 
 
 def late_rule(key: str, per: str, what: str = 'late cycles') -> Rule:
-    """Late cycles as a fraction of the period's cycles: WARN above LATE_WARN, ERROR above
-    LATE_ERROR."""
+    """Return the rule for late cycles as a fraction of the period's cycles.
+
+    WARN above LATE_WARN, ERROR above LATE_ERROR.
+    """
     return Rule(key, what, FRACTION, WARN, LATE_WARN, LATE_ERROR, per)
 
 

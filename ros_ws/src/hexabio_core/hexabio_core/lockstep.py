@@ -1,5 +1,4 @@
-"""Simulation steps and who sees which sample: the one definition the lockstep graph and the
-offline runner share.
+"""Simulation steps and who sees which sample, as the lockstep graph and offline runner share.
 
 A trial is a sequence of steps k = 0, 1, ... of one control period. Step k's sample is
 stamped ``stamp_ns(k) = k * period_ns`` (simulation time from 0, integer ns, as a
@@ -55,6 +54,7 @@ class StepClock:
         return self.period_ns / NS_PER_S
 
     def stamp_ns(self, k: int) -> int:
+        """Step k's stamp, int ns of simulation time from 0."""
         return int(k) * self.period_ns
 
     def stamp_pair(self, k: int) -> tuple[int, int]:
@@ -93,8 +93,11 @@ class StepClock:
 
 @dataclass(frozen=True)
 class Rate:
-    """A lower-rate input: made on the states of due steps (k % every == 0), used from
-    ``delay`` steps later until the next one is."""
+    """A lower-rate input of a loop.
+
+    It is made on the states of due steps (k % every == 0) and used from ``delay`` steps
+    later until the next one is.
+    """
 
     every: int = 1
     delay: int = 0
@@ -106,7 +109,7 @@ class Rate:
             raise ValueError(f'delay must be an integer >= 0, got {self.delay!r}')
 
     def due(self, k: int) -> bool:
-        """Is state k one this input is made from?"""
+        """Whether state k is one this input is made from."""
         return k % self.every == 0
 
     def source(self, k: int) -> int:
