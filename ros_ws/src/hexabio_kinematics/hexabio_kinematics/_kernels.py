@@ -303,7 +303,9 @@ def log3(R, out):
 
 @nb.njit(**_JIT)
 def jexp3_times(r, v, out):
-    """out = Jexp3(r) @ v: pinocchio's right Jacobian of exp on SO(3) at r (3,) times v (3,).
+    """Write Jexp3(r) @ v into out: pinocchio's right Jacobian of exp on SO(3) at r times v.
+
+    r, v, out are (3,).
 
     Jexp3(-phi) is the left Jacobian J_l(phi): w = J_l(phi) dphi/dt is the angular velocity
     in the fixed frame of R = exp3(phi).
@@ -417,11 +419,32 @@ ES_T, ES_X, ES_XD, ES_SIZE = 0, 16, 22, 28
 
 @nb.njit(**_JIT)
 def estimator_step(L, w_lc, state, ctx, out_T, out_v, dt):
-    """One estimator cycle: L (6,) sensing lengths (NaN: unusable), w_lc (6,) load-cell
-    wrench, state (ES_SIZE,) updated (the pose only on an FK success), dt the time since
-    the previous sample, s (NaN for none; the filter restarts unless 0 < dt <= max_gap).
-    out_T (2, 4, 4) <- T_base_platform, T_base_cor; out_v (3, 6) <- twist_platform,
-    twist_cor, wrench_cor. Returns fk_solve's code * 1000 + iterations."""
+    """One estimator cycle: FK of the sensing legs, the filter, the COR twist and wrench.
+
+    Parameters
+    ----------
+    L : (6,) ndarray
+        Sensing leg lengths, m (NaN: unusable).
+    w_lc : (6,) ndarray
+        Load-cell wrench [f; m], N and N*m, load_cell axes.
+    state : (ES_SIZE,) ndarray
+        ES_* layout, updated (the pose only on an FK success).
+    ctx : (EC_SIZE,) ndarray
+        EC_* layout.
+    out_T : (2, 4, 4) ndarray
+        <- T_base_platform, T_base_cor.
+    out_v : (3, 6) ndarray
+        <- twist_platform, twist_cor ([v; w] in base, v of the named point), wrench_cor
+        (N and N*m at the COR, specimen_cor axes).
+    dt : float
+        The time since the previous sample, s (NaN for none; the filter restarts unless
+        0 < dt <= max_gap).
+
+    Returns
+    -------
+    int
+        fk_solve's code * 1000 + iterations.
+    """
     T = state[ES_T:ES_T + 16].reshape((4, 4))
     T_new = T.copy()
     code, iters = fk_solve(L, T_new, ctx[EC_BASE:EC_BASE + 18].reshape((6, 3)),
@@ -499,8 +522,10 @@ def _clip(v, lo, hi):
 
 @nb.njit(**_JIT)
 def servo_setpoint(T, tw, tw_prev, ctx, T_out, sp):
-    """Check a setpoint pose T (4, 4) and twist tw (6,); 0 when valid, else SP_*. Writes T
-    into T_out and the rows of sp (4, 6) (the leg lengths already for SP_STROKE)."""
+    """Check a setpoint pose T (4, 4) and twist tw (6,); 0 when valid, else SP_*.
+
+    Writes T into T_out and the rows of sp (4, 6) (the leg lengths already for SP_STROKE).
+    """
     for i in range(4):
         for j in range(4):
             if not np.isfinite(T[i, j]):
@@ -540,13 +565,15 @@ SM_VELOCITY, SM_ACCELERATION = 1, 2  # setpoint_motion verdicts
 
 @nb.njit(**_JIT)
 def setpoint_motion(Ld, t, window, vmax, ring_t, ring_Ld, out):
-    """Check a setpoint's leg velocities Ld (6,) (J @ twist, m/s, made at t s) against the
-    legs' limit vmax and against the accepted ones of the last ``window`` s (ring_t (n,),
-    ring_Ld (n, 6); -inf: empty): 0, SM_VELOCITY (the fastest |Ld_i| > vmax) or
-    SM_ACCELERATION (a leg's velocity changed by more than vmax within window; the largest
-    change); out (3,) <- the leg, the value (m/s) and, for SM_ACCELERATION, the time since
-    that setpoint (s). LegServo._motion_why
-    is its formulation in numpy."""
+    """Check a setpoint's leg velocities against the legs' limit and the recent setpoints.
+
+    Ld (6,) (J @ twist, m/s, made at t s) is checked against the legs' limit vmax and
+    against the accepted ones of the last ``window`` s (ring_t (n,), ring_Ld (n, 6); -inf:
+    empty). Returns 0, SM_VELOCITY (the fastest |Ld_i| > vmax) or SM_ACCELERATION (a leg's
+    velocity changed by more than vmax within window; the largest change); out (3,) <- the
+    leg, the value (m/s) and, for SM_ACCELERATION, the time since that setpoint (s).
+    LegServo._motion_why is its formulation in numpy.
+    """
     fastest = 0
     for i in range(1, 6):
         if abs(Ld[i]) > abs(Ld[fastest]):
@@ -570,7 +597,7 @@ def setpoint_motion(Ld, t, window, vmax, ring_t, ring_Ld, out):
 
 @nb.njit(**_JIT)
 def pose_error_into(T_d, T, e):
-    """e (6,) <- [t_d - t; log3(R_d R^T)] (pose_error, compiled)."""
+    """Write [t_d - t; log3(R_d R^T)] into e (6,) (pose_error, compiled)."""
     M = np.empty((3, 3))
     for i in range(3):
         e[i] = T_d[i, 3] - T[i, 3]

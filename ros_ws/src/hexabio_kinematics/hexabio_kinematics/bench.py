@@ -37,7 +37,24 @@ def _time_calls(fn, args_list) -> np.ndarray:
 
 
 def sinusoid_poses(rig, n: int, rate: float = 1000.0, freq: float = 1.0) -> np.ndarray:
-    """(n, 4, 4) poses: home + 1 mm / 1 deg sinusoid on every axis, sampled at `rate` Hz."""
+    """(n, 4, 4) poses: home + 1 mm / 1 deg sinusoid on every axis, sampled at `rate` Hz.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    n : int
+        Samples.
+    rate : float
+        Sample rate, Hz.
+    freq : float
+        Sinusoid frequency, Hz; the axes are pi/3 apart in phase.
+
+    Returns
+    -------
+    (n, 4, 4) ndarray
+        Poses of platform in base, T_home @ pose_from_xyzrpy(offset).
+    """
     t = np.arange(n) / rate
     amp = np.array([1e-3] * 3 + [np.radians(1.0)] * 3)
     phase = np.arange(6) * np.pi / 3
@@ -46,6 +63,23 @@ def sinusoid_poses(rig, n: int, rate: float = 1000.0, freq: float = 1.0) -> np.n
 
 
 def run(n: int = 20000, batch: int = 1_000_000, seed: int = 0) -> dict:
+    """Time the hot-path calls on the default rig (see the module docstring).
+
+    Parameters
+    ----------
+    n : int
+        Samples per single-call benchmark (FK cold uses n // 4).
+    batch : int
+        Poses in the batch FK run.
+    seed : int
+        Seed of the batch FK's random poses.
+
+    Returns
+    -------
+    dict
+        Per call ('ik', 'jacobian', 'fk_warm', 'fk_cold'): {'median_us', 'p99_us'};
+        'fk_batch': {'poses_per_s', 'poses', 'solved_fraction', 'max_error_m', 'threads'}.
+    """
     rig = default_rig()
     poses = sinusoid_poses(rig, n)
     lengths = [inverse_kinematics(rig, T) for T in poses]
@@ -81,6 +115,18 @@ TARGETS = {'ik': 10.0, 'fk_warm': 25.0}  # us, issue #2; batch FK >= 200,000 pos
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark (kinematics_bench) and print the figures against TARGETS.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments: -n, --batch, --json FILE; default sys.argv[1:].
+
+    Returns
+    -------
+    int
+        Exit status 0.
+    """
     p = argparse.ArgumentParser(prog='kinematics_bench', description=__doc__.split('\n')[0])
     p.add_argument('-n', type=int, default=20000, help='samples per single-call benchmark')
     p.add_argument('--batch', type=int, default=1_000_000, help='poses in the batch FK run')

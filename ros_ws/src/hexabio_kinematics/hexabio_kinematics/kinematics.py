@@ -35,13 +35,57 @@ def _pose(T: npt.ArrayLike) -> np.ndarray:
 
 def inverse_kinematics(rig: Rig, T_base_platform: npt.ArrayLike,
                        legs: LegSet = 'actuator') -> np.ndarray:
-    """Leg lengths (6,), m, of a leg set at a platform pose."""
+    """Leg lengths (6,), m, of a leg set at a platform pose.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    T_base_platform : (4, 4) array_like
+        Pose of platform in base.
+    legs : {'actuator', 'sensing'}
+        The leg set.
+
+    Returns
+    -------
+    (6,) ndarray
+        Joint-centre distances, m.
+
+    Raises
+    ------
+    ValueError
+        When the pose is not (4, 4) or ``legs`` names no leg set.
+    """
     base, plat = rig.leg_points(legs)
     return K.ik(_pose(T_base_platform), base, plat)
 
 
 def jacobian(rig: Rig, T_base_platform: npt.ArrayLike, legs: LegSet = 'actuator') -> np.ndarray:
-    """Jacobian (6, 6) with dL/dt = J @ [v; w] (row i: [u_i, (R p_i) x u_i])."""
+    """Jacobian (6, 6) with dL/dt = J @ [v; w] (row i: [u_i, (R p_i) x u_i]).
+
+    u_i is leg i's unit direction (base joint to platform joint) and R p_i its platform
+    joint relative to the platform origin, both in base.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    T_base_platform : (4, 4) array_like
+        Pose of platform in base.
+    legs : {'actuator', 'sensing'}
+        The leg set.
+
+    Returns
+    -------
+    (6, 6) ndarray
+        J, mapping the platform twist [v; w] (its origin's velocity, m/s, and its angular
+        velocity, rad/s, in base) to the leg rates, m/s.
+
+    Raises
+    ------
+    ValueError
+        When the pose is not (4, 4) or ``legs`` names no leg set.
+    """
     base, plat = rig.leg_points(legs)
     return K.jacobian(_pose(T_base_platform), base, plat)
 
@@ -57,10 +101,35 @@ def forward_kinematics(rig: Rig, lengths: npt.ArrayLike, T_guess: npt.ArrayLike 
                        legs: LegSet = 'actuator', tol: float = FK_TOL) -> np.ndarray:
     """Platform pose (4, 4) from leg lengths (6,) by Newton-Raphson on SE(3).
 
-    Warm-started from T_guess (the previous pose in a control loop), else from home. Raises
-    KinematicsError when the lengths are out of stroke or non-finite, when Newton does not
-    converge, or when it lands in another assembly mode than the rig's (det J changes sign):
-    it never returns a wrong pose.
+    It never returns a wrong pose: see Raises.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    lengths : (6,) array_like
+        Leg lengths (joint-centre distances), m.
+    T_guess : (4, 4) array_like, optional
+        Warm start: a pose of platform in base (the previous pose in a control loop);
+        default the rig's home.
+    legs : {'actuator', 'sensing'}
+        The leg set.
+    tol : float
+        Convergence: every length residual below it, m.
+
+    Returns
+    -------
+    (4, 4) ndarray
+        T_base_platform, the pose of platform in base.
+
+    Raises
+    ------
+    KinematicsError
+        When the lengths are out of stroke or non-finite, when Newton does not converge
+        (FK_MAX_ITER iterations), when the Jacobian is singular, or when it lands in
+        another assembly mode than the rig's (det J changes sign).
+    ValueError
+        When ``lengths`` is not (6,), ``T_guess`` not (4, 4) or ``legs`` names no leg set.
     """
     L = leg_lengths(lengths)
     T = np.array(rig.T_home if T_guess is None else _pose(T_guess), dtype=float)
@@ -73,7 +142,23 @@ def forward_kinematics(rig: Rig, lengths: npt.ArrayLike, T_guess: npt.ArrayLike 
 
 
 def leg_lengths(lengths: npt.ArrayLike) -> np.ndarray:
-    """lengths as a float array (6,); ValueError naming the shape otherwise."""
+    """Return leg lengths as a float array (6,).
+
+    Parameters
+    ----------
+    lengths : (6,) array_like
+        Leg lengths, m.
+
+    Returns
+    -------
+    (6,) ndarray
+        The lengths, float.
+
+    Raises
+    ------
+    ValueError
+        Naming the shape, when it is not (6,).
+    """
     L = np.asarray(lengths, dtype=float)
     if L.shape != (6,):
         raise ValueError(f'lengths must have shape (6,), got {L.shape}')
@@ -81,7 +166,27 @@ def leg_lengths(lengths: npt.ArrayLike) -> np.ndarray:
 
 
 def fk_error(rig: Rig, L: np.ndarray, legs: LegSet, code: int, iters: int) -> KinematicsError:
-    """The KinematicsError of a failed _kernels.fk_solve (code != FK_OK) on lengths L (6,)."""
+    """The KinematicsError of a failed _kernels.fk_solve (code != FK_OK) on lengths L (6,).
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    L : (6,) ndarray
+        The leg lengths solved for, m.
+    legs : {'actuator', 'sensing'}
+        The leg set.
+    code : int
+        fk_solve's code, one of FK_OUT_OF_STROKE, FK_NOT_CONVERGED, FK_SINGULAR,
+        FK_OTHER_ASSEMBLY_MODE.
+    iters : int
+        Its iterations.
+
+    Returns
+    -------
+    KinematicsError
+        Naming the legs out of stroke and their lengths, or why Newton failed.
+    """
     if code == K.FK_OUT_OF_STROKE:
         lo, hi = rig.stroke(legs)
         bad = [i for i in range(6) if not lo <= L[i] <= hi]
@@ -93,7 +198,22 @@ def fk_error(rig: Rig, L: np.ndarray, legs: LegSet, code: int, iters: int) -> Ki
 
 def inverse_kinematics_batch(rig: Rig, T_base_platform: npt.ArrayLike,
                              legs: LegSet = 'actuator') -> np.ndarray:
-    """Vectorised IK: poses (N, 4, 4) -> lengths (N, 6)."""
+    """Vectorised IK: poses (N, 4, 4) -> lengths (N, 6).
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    T_base_platform : (N, 4, 4) array_like
+        Poses of platform in base.
+    legs : {'actuator', 'sensing'}
+        The leg set.
+
+    Returns
+    -------
+    (N, 6) ndarray
+        Leg lengths, m.
+    """
     T = np.asarray(T_base_platform, dtype=float)
     base, plat = rig.leg_points(legs)
     vec = np.einsum('nij,kj->nki', T[:, :3, :3], plat) + T[:, None, :3, 3] - base
@@ -105,8 +225,30 @@ def forward_kinematics_batch(rig: Rig, lengths: npt.ArrayLike,
                              tol: float = FK_TOL) -> tuple[np.ndarray, np.ndarray]:
     """Vectorised FK (compiled, multi-threaded): lengths (N, 6) -> (poses (N, 4, 4), ok (N,)).
 
-    T_guess is one pose (4, 4) for all, or one per row (N, 4, 4); default home. ok[n] is
-    False where forward_kinematics would raise (its pose row is then NaN).
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    lengths : (N, 6) array_like
+        Leg lengths, m.
+    T_guess : (4, 4) or (N, 4, 4) array_like, optional
+        One warm-start pose of platform in base for all, or one per row; default home.
+    legs : {'actuator', 'sensing'}
+        The leg set.
+    tol : float
+        Convergence: every length residual below it, m.
+
+    Returns
+    -------
+    T_base_platform : (N, 4, 4) ndarray
+        Poses of platform in base; a row is NaN where ``ok`` is False.
+    ok : (N,) ndarray of bool
+        False where forward_kinematics would raise.
+
+    Raises
+    ------
+    ValueError
+        When ``lengths`` is not (N, 6).
     """
     L = np.ascontiguousarray(lengths, dtype=float)
     if L.ndim != 2 or L.shape[1] != 6:
@@ -126,7 +268,24 @@ def forward_kinematics_batch(rig: Rig, lengths: npt.ArrayLike,
 
 def wrench_from_leg_forces(rig: Rig, T_base_platform: npt.ArrayLike, f: npt.ArrayLike,
                            legs: LegSet = 'actuator') -> np.ndarray:
-    """Wrench [f; m] (6,) the legs' axial forces f (6,), N, apply at the platform origin, base."""
+    """Wrench [f; m] (6,) the legs' axial forces f (6,), N, apply at the platform origin, base.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    T_base_platform : (4, 4) array_like
+        Pose of platform in base.
+    f : (6,) array_like
+        Axial leg forces, N; + pushes the platform away from the leg's base joint.
+    legs : {'actuator', 'sensing'}
+        The leg set.
+
+    Returns
+    -------
+    (6,) ndarray
+        J^T f: [force N; moment N*m] on the platform at its origin, base axes.
+    """
     return jacobian(rig, T_base_platform, legs).T @ np.asarray(f, dtype=float)
 
 
@@ -135,6 +294,27 @@ def leg_forces_from_wrench(rig: Rig, T_base_platform: npt.ArrayLike, w: npt.Arra
     """Leg forces (6,), N, that apply the wrench w (6,) at the platform origin, base: J^T f = w.
 
     To carry an external load w_ext the legs must apply -w_ext.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    T_base_platform : (4, 4) array_like
+        Pose of platform in base.
+    w : (6,) array_like
+        [force N; moment N*m] on the platform at its origin, base axes.
+    legs : {'actuator', 'sensing'}
+        The leg set.
+
+    Returns
+    -------
+    (6,) ndarray
+        Axial leg forces, N; + pushes the platform away from the leg's base joint.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When the Jacobian is singular.
     """
     return np.linalg.solve(jacobian(rig, T_base_platform, legs).T, np.asarray(w, dtype=float))
 
@@ -143,9 +323,20 @@ def leg_forces_from_wrench(rig: Rig, T_base_platform: npt.ArrayLike, w: npt.Arra
 class WorkspaceReport:
     """Workspace status of one pose for one leg set.
 
-    lengths (6,) m; stroke_margin (6,) m (distance to the nearer stroke end, < 0 outside);
-    base_joint_angle, platform_joint_angle (6,) rad from the joints' neutral axes;
-    condition_number of the scaled Jacobian; violations: human-readable, empty when ok.
+    Attributes
+    ----------
+    ok : bool
+        Every limit holds (see workspace_check_batch).
+    lengths : (6,) ndarray
+        Leg lengths, m.
+    stroke_margin : (6,) ndarray
+        Distance to the nearer stroke end, m; < 0 outside the stroke.
+    base_joint_angle, platform_joint_angle : (6,) ndarray
+        Joint angles from the joints' neutral axes, rad.
+    condition_number : float
+        Condition number of the scaled Jacobian.
+    violations : tuple of str
+        What is violated, human-readable; empty when ok.
     """
 
     ok: bool
@@ -161,10 +352,27 @@ def workspace_check_batch(rig: Rig, T_base_platform: npt.ArrayLike,
                           legs: LegSet = 'actuator') -> dict[str, np.ndarray]:
     """Vectorised workspace check of poses (N, 4, 4) for one leg set.
 
-    Returns arrays: ok (N,), lengths, stroke_margin, base_joint_angle, platform_joint_angle
-    (N, 6) and condition_number (N,). A pose is ok when all lengths are within stroke, all
-    joint angles within their limits and the scaled Jacobian's condition number is below
-    the rig's max_condition_number (distance to singularity).
+    A pose is ok when all lengths are within stroke, all joint angles within their limits
+    and the scaled Jacobian's condition number is below the rig's max_condition_number
+    (distance to singularity). The scaled Jacobian has its angular columns divided by
+    ``rig.characteristic_length``.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    T_base_platform : (N, 4, 4) array_like
+        Poses of platform in base.
+    legs : {'actuator', 'sensing'}
+        The leg set.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``ok`` (N,) bool; ``lengths`` (N, 6), m; ``stroke_margin`` (N, 6), m, distance to
+        the nearer stroke end (< 0 outside); ``base_joint_angle``, ``platform_joint_angle``
+        (N, 6), rad from the joints' neutral axes; ``condition_number`` (N,) (inf where
+        the Jacobian is singular).
     """
     T = np.asarray(T_base_platform, dtype=float)
     base, plat = rig.leg_points(legs)
@@ -192,7 +400,27 @@ def workspace_check_batch(rig: Rig, T_base_platform: npt.ArrayLike,
 
 def workspace_check(rig: Rig, T_base_platform: npt.ArrayLike,
                     legs: LegSet = 'actuator') -> WorkspaceReport:
-    """Workspace check of one pose, with a readable list of what is violated."""
+    """Workspace check of one pose, with a readable list of what is violated.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    T_base_platform : (4, 4) array_like
+        Pose of platform in base.
+    legs : {'actuator', 'sensing'}
+        The leg set.
+
+    Returns
+    -------
+    WorkspaceReport
+        The limits of workspace_check_batch at this pose, and ``violations``.
+
+    Raises
+    ------
+    ValueError
+        When the pose is not (4, 4) or ``legs`` names no leg set.
+    """
     r = {k: v[0] for k, v in workspace_check_batch(rig, _pose(T_base_platform)[None],
                                                    legs).items()}
     lo, hi = rig.stroke(legs)

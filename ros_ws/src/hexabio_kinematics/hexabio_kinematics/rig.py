@@ -31,6 +31,22 @@ class RigError(ValueError):
 
 
 class LegSetSpec(StrictModel):
+    """A leg set in a rig file: ``actuator_legs`` or ``sensing_legs``.
+
+    Attributes
+    ----------
+    base_points : list of 6 [x, y, z]
+        Base joint centres, m, in base.
+    platform_points : list of 6 [x, y, z]
+        Platform joint centres, m, in platform.
+    min_length, max_length : float
+        Stroke (joint-centre distance), m; max_length must exceed min_length.
+    max_base_joint_angle, max_platform_joint_angle : float
+        Joint angle limits from the joints' neutral axes, rad, in (0, pi/2].
+    axial_stiffness : float or list of 6 float, optional
+        Axial stiffness of every leg or of each, N/m (required for the actuator legs).
+    """
+
     base_points: Points6
     platform_points: Points6
     min_length: Positive
@@ -60,27 +76,73 @@ class Matrix6(StrictModel):
         return self
 
     def array(self) -> np.ndarray:
+        """The matrix, (6, 6) ndarray."""
         return np.diag(self.diagonal) if self.diagonal is not None else np.array(self.matrix)
 
 
 class PathCompliance(StrictModel):
+    """A structural part's compliance on the actuator and on the sensing load path.
+
+    Attributes
+    ----------
+    actuator_path, sensing_path : Matrix6
+        Compliances, m/N and rad/(N*m), order [x, y, z, rx, ry, rz].
+    """
+
     actuator_path: Matrix6
     sensing_path: Matrix6
 
 
 class StructureSpec(StrictModel):
+    """The structural compliances of a rig file (see default_rig.yaml for their sources).
+
+    Attributes
+    ----------
+    platform_assembly : PathCompliance
+        Between the platform's leg joints and the specimen mount, referred to the platform
+        origin, platform axes.
+    supporting_frame : PathCompliance
+        Between the specimen reaction mount and the base joints, referred to the home
+        platform origin, base axes.
+    """
+
     platform_assembly: PathCompliance
     supporting_frame: PathCompliance
 
 
 class FramesSpec(StrictModel):
+    """The static frames on the platform, each [x, y, z, rx, ry, rz] (m, rad) in platform.
+
+    Attributes
+    ----------
+    T_platform_load_cell : Vec6
+        Pose of load_cell (the load cell's measuring frame) in platform.
+    T_platform_cor : Vec6
+        Pose of specimen_cor (the specimen centre of rotation) in platform.
+    """
+
     T_platform_load_cell: Vec6
     T_platform_cor: Vec6
 
 
 class ShockAbsorberSpec(StrictModel):
-    """Spring, viscous damper and a hysteresis band (seal and bushing friction) in series
-    with the redundant ballscrew (thesis Fig 3.6)."""
+    """The redundant leg's shock absorber, in series with its ballscrew (thesis Fig 3.6).
+
+    A spring, a viscous damper and a hysteresis band (seal and bushing friction).
+
+    Attributes
+    ----------
+    stiffness : float
+        Spring stiffness, N/m.
+    free_length : float
+        Eye to eye with the spring unloaded, m.
+    damping : float
+        Viscous damping, N*s/m (>= 0).
+    hysteresis_force : float
+        Half the hysteresis band, N (>= 0).
+    max_deflection : float
+        Deflection from the spring's free length either way, m.
+    """
 
     stiffness: Positive            # N/m
     free_length: Positive          # m, eye to eye with the spring unloaded
@@ -90,19 +152,55 @@ class ShockAbsorberSpec(StrictModel):
 
 
 class LoadCellSpec(StrictModel):
+    """The redundant leg's load cell.
+
+    Attributes
+    ----------
+    full_scale : float
+        Full-scale force, N.
+    noise_std : float
+        Standard deviation of its noise, N (>= 0).
+    """
+
     full_scale: Positive           # N
     noise_std: Annotated[float, Field(allow_inf_nan=False, ge=0.0)]  # N
 
 
 class TwoMassSpec(StrictModel):
-    """The redundant leg's mass-spring-damper model: the ballscrew nut and piston side
-    (driven by the screw) and the shock body and load-cell side (on the platform)."""
+    """The two masses of the redundant leg's mass-spring-damper model.
+
+    Attributes
+    ----------
+    drive_side : float
+        The ballscrew nut and piston side (driven by the screw), kg.
+    platform_side : float
+        The shock body and load-cell side (on the platform), kg.
+    """
 
     drive_side: Positive           # kg
     platform_side: Positive        # kg
 
 
 class RedundantLegSpec(StrictModel):
+    """The redundant (7th) leg in a rig file.
+
+    Attributes
+    ----------
+    base_point : [x, y, z]
+        Base joint centre A7, m, in base.
+    platform_point : [x, y, z]
+        Platform joint centre P7, m, in platform.
+    min_length, max_length : float
+        Stroke (joint-centre distance), m; max_length must exceed min_length.
+    max_base_joint_angle, max_platform_joint_angle : float
+        Joint angle limits, rad, in (0, pi/2].
+    force_limits : [min, max]
+        Leg force limits, N, min < max, both within ``load_cell.full_scale``.
+    shock_absorber : ShockAbsorberSpec
+    load_cell : LoadCellSpec
+    masses : TwoMassSpec
+    """
+
     base_point: Vec3               # m, in base
     platform_point: Vec3           # m, in platform
     min_length: Positive
@@ -128,8 +226,37 @@ class RedundantLegSpec(StrictModel):
 
 @dataclass(frozen=True, eq=False)
 class RedundantLeg:
-    """The 7th leg (SI): A7 in base, P7 in platform; stroke; force limits (+ pushes the platform
-    away from the base, as the other legs); its shock absorber, load cell and two masses."""
+    """The 7th leg, SI: its joints, stroke, force limits, shock absorber, load cell and masses.
+
+    Attributes
+    ----------
+    base_point : (3,) ndarray
+        Base joint centre A7, m, in base.
+    platform_point : (3,) ndarray
+        Platform joint centre P7, m, in platform.
+    stroke : (float, float)
+        (min, max) joint-to-joint length, m.
+    max_joint_angle : (float, float)
+        (base, platform) joint angle limits, rad.
+    force_limits : (float, float)
+        (min, max) leg force, N; + pushes the platform away from the base, as the other legs.
+    spring_stiffness : float
+        Shock-absorber spring stiffness, N/m.
+    shock_free_length : float
+        Shock absorber eye to eye with the spring unloaded, m.
+    damping : float
+        Shock-absorber viscous damping, N*s/m.
+    hysteresis_force : float
+        Half the shock absorber's hysteresis band, N.
+    max_deflection : float
+        Spring deflection from its free length either way, m.
+    load_cell_full_scale, load_cell_noise_std : float
+        The load cell's full scale and noise standard deviation, N.
+    drive_side_mass : float
+        Ballscrew nut and piston side (driven by the screw), kg.
+    platform_side_mass : float
+        Shock body and load-cell side (on the platform), kg.
+    """
 
     base_point: np.ndarray
     platform_point: np.ndarray
@@ -148,9 +275,28 @@ class RedundantLeg:
 
     def joint_geometry(self, R: np.ndarray, p: np.ndarray, v: np.ndarray,
                        w: np.ndarray) -> tuple[float, float, np.ndarray]:
-        """(L m, dL/dt m/s, u (3,)): the joint-to-joint length, its rate and the unit
-        direction from A7 to P7 in base, for the platform at rotation R and origin p
-        (base) moving at v (its origin's velocity) and w, both in base axes."""
+        """The leg's joint-to-joint length, its rate and its direction at a platform state.
+
+        Parameters
+        ----------
+        R : (3, 3) ndarray
+            Platform rotation in base.
+        p : (3,) ndarray
+            Platform origin in base, m.
+        v : (3,) ndarray
+            Velocity of the platform origin, m/s, base axes.
+        w : (3,) ndarray
+            Platform angular velocity, rad/s, base axes.
+
+        Returns
+        -------
+        L : float
+            Length from A7 to P7, m.
+        L_dot : float
+            dL/dt, m/s.
+        u : (3,) ndarray
+            Unit direction from A7 to P7, in base.
+        """
         r = R @ self.platform_point
         d = p + r - self.base_point
         L = float(np.sqrt(d @ d))
@@ -175,6 +321,28 @@ def _redundant_leg(spec: RedundantLegSpec | None) -> RedundantLeg | None:
 
 
 class RigSpec(StrictModel):
+    """A rig file (schema_version 1) as validated; rig_from_dict builds the Rig from it.
+
+    Attributes
+    ----------
+    name : str
+        The rig's name.
+    schema_version : 1
+        The file format's version.
+    actuator_legs, sensing_legs : LegSetSpec
+        The two leg sets; the actuator legs' axial_stiffness is required.
+    home_pose : Vec6
+        Home pose of platform in base, [x, y, z, rx, ry, rz], m and rad (X-Y-Z fixed angles).
+    max_condition_number : float
+        Limit (> 1) on the scaled Jacobian's condition number (distance to singularity).
+    frames : FramesSpec
+        load_cell and specimen_cor in platform.
+    structure : StructureSpec
+        Structural compliances.
+    redundant_leg : RedundantLegSpec, optional
+        The 7th leg, on a rig with one.
+    """
+
     name: str
     schema_version: Literal[1]
     actuator_legs: LegSetSpec
@@ -200,15 +368,43 @@ def _frozen(a: npt.ArrayLike) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Rig:
-    """Immutable rig description. Arrays are read-only.
+    """Immutable rig description, SI. Arrays are read-only.
 
-    Attributes (SI): base_points / platform_points (6, 3) actuator joint centres A_i in base
-    and P_i in platform; sensing_base_points / sensing_platform_points (6, 3) B_i in base, E_i in
-    platform; *_stroke (min, max) leg lengths, m; *_max_joint_angle (base, platform), rad;
-    leg_axial_stiffness (6,), N/m; T_home, T_platform_load_cell, T_platform_cor (4, 4);
-    compliances (6, 6) in m/N and rad/(N*m) (see default_rig.yaml for their reference
-    points); *_neutral_axes: unit leg directions at home (base in base, platform in platform),
-    for joint angles; *_det_sign: sign of det(J) at home (the assembly mode).
+    Attributes
+    ----------
+    name : str
+        The rig's name.
+    base_points, platform_points : (6, 3) ndarray
+        Actuator joint centres, m: A_i in base and P_i in platform.
+    sensing_base_points, sensing_platform_points : (6, 3) ndarray
+        Sensing joint centres, m: B_i in base and E_i in platform.
+    actuator_stroke, sensing_stroke : (float, float)
+        (min, max) leg lengths, m.
+    actuator_max_joint_angle, sensing_max_joint_angle : (float, float)
+        (base, platform) joint angle limits, rad.
+    leg_axial_stiffness : (6,) ndarray
+        Axial stiffness of each actuator leg, N/m.
+    T_home : (4, 4) ndarray
+        Home pose of platform in base.
+    T_platform_load_cell : (4, 4) ndarray
+        Pose of load_cell in platform.
+    T_platform_cor : (4, 4) ndarray
+        Pose of specimen_cor in platform.
+    platform_compliance_actuator, platform_compliance_sensing : (6, 6) ndarray
+        The platform assembly's compliance on the actuator and sensing paths, m/N and
+        rad/(N*m) (see default_rig.yaml for their reference points).
+    frame_compliance_actuator, frame_compliance_sensing : (6, 6) ndarray
+        The supporting frame's, likewise.
+    max_condition_number : float
+        Limit on the scaled Jacobian's condition number (distance to singularity).
+    redundant_leg : RedundantLeg or None
+        The 7th leg, None on a rig without one.
+    actuator_neutral_axes, sensing_neutral_axes : ((6, 3) ndarray, (6, 3) ndarray)
+        Unit leg directions at home (base in base, platform in platform), for joint angles.
+    actuator_det_sign, sensing_det_sign : float
+        Sign of det(J) at home (the assembly mode).
+    source : str
+        Where the rig came from: its file, or ``rig_from_dict``'s source.
     """
 
     name: str
@@ -237,7 +433,23 @@ class Rig:
     source: str
 
     def leg_points(self, legs: LegSet = 'actuator') -> tuple[np.ndarray, np.ndarray]:
-        """(base points in base, platform points in platform) of a leg set, each (6, 3)."""
+        """Joint centres of a leg set: base points in base, platform points in platform.
+
+        Parameters
+        ----------
+        legs : {'actuator', 'sensing'}
+            The leg set.
+
+        Returns
+        -------
+        base_points, platform_points : (6, 3) ndarray
+            Joint centres, m.
+
+        Raises
+        ------
+        ValueError
+            When ``legs`` names no leg set.
+        """
         if legs == 'actuator':
             return self.base_points, self.platform_points
         if legs == 'sensing':
@@ -245,10 +457,24 @@ class Rig:
         raise ValueError(f"legs must be 'actuator' or 'sensing', got {legs!r}")
 
     def stroke(self, legs: LegSet = 'actuator') -> tuple[float, float]:
+        """(min, max) leg length of a leg set ('actuator' or 'sensing'), m.
+
+        Raises
+        ------
+        ValueError
+            When ``legs`` names no leg set.
+        """
         self.leg_points(legs)
         return self.actuator_stroke if legs == 'actuator' else self.sensing_stroke
 
     def max_joint_angle(self, legs: LegSet = 'actuator') -> tuple[float, float]:
+        """(base, platform) joint angle limits of a leg set ('actuator' or 'sensing'), rad.
+
+        Raises
+        ------
+        ValueError
+            When ``legs`` names no leg set.
+        """
         self.leg_points(legs)
         return (self.actuator_max_joint_angle if legs == 'actuator'
                 else self.sensing_max_joint_angle)
@@ -259,22 +485,85 @@ class Rig:
         return float(np.mean(np.linalg.norm(self.platform_points[:, :2], axis=1)))
 
     def neutral_axes(self, legs: LegSet = 'actuator') -> tuple[np.ndarray, np.ndarray]:
-        """Joint neutral axes (unit leg directions at home): base in base, platform in platform."""
+        """Joint neutral axes (unit leg directions at home): base in base, platform in platform.
+
+        Parameters
+        ----------
+        legs : {'actuator', 'sensing'}
+            The leg set.
+
+        Returns
+        -------
+        base_axes, platform_axes : (6, 3) ndarray
+            The base joints' axes in base and the platform joints' in platform.
+
+        Raises
+        ------
+        ValueError
+            When ``legs`` names no leg set.
+        """
         self.leg_points(legs)
         return self.actuator_neutral_axes if legs == 'actuator' else self.sensing_neutral_axes
 
     def det_sign(self, legs: LegSet = 'actuator') -> float:
-        """Sign of det(J) at home: identifies the rig's assembly mode for FK."""
+        """Sign of det(J) at home: identifies the rig's assembly mode for FK.
+
+        Parameters
+        ----------
+        legs : {'actuator', 'sensing'}
+            The leg set.
+
+        Returns
+        -------
+        float
+            +1.0 or -1.0.
+
+        Raises
+        ------
+        ValueError
+            When ``legs`` names no leg set.
+        """
         self.leg_points(legs)
         return self.actuator_det_sign if legs == 'actuator' else self.sensing_det_sign
 
     def with_cor(self, T_platform_cor: npt.ArrayLike) -> 'Rig':
-        """A copy with another specimen centre of rotation (4x4 pose in platform)."""
+        """A copy with another specimen centre of rotation.
+
+        Parameters
+        ----------
+        T_platform_cor : (4, 4) array_like
+            Pose of specimen_cor in platform.
+
+        Returns
+        -------
+        Rig
+            This rig with ``T_platform_cor`` replaced.
+        """
         return replace(self, T_platform_cor=_frozen(T_platform_cor))
 
 
 def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
-    """Validate a parsed rig document and build the Rig; raises RigError naming the field."""
+    """Validate a parsed rig document and build the Rig.
+
+    Parameters
+    ----------
+    data : Any
+        The parsed document (a mapping, as yaml.safe_load returns).
+    source : str
+        Where it came from, for the error messages and ``Rig.source``.
+
+    Returns
+    -------
+    Rig
+        The validated rig.
+
+    Raises
+    ------
+    RigError
+        Naming the field: not a mapping, a schema error, a compliance that is not
+        symmetric positive definite, a home pose unreachable or (near) singular for either
+        leg set, or the redundant leg's home length outside its stroke.
+    """
     if not isinstance(data, dict):
         raise RigError(f'invalid rig file {source}: top level must be a mapping')
     try:
@@ -356,7 +645,24 @@ def _check_home(rig: Rig, source: str) -> None:
 
 
 def load_rig(path: str | Path) -> Rig:
-    """Load and validate a YAML rig file; raises RigError naming the offending field."""
+    """Load and validate a YAML rig file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The rig file.
+
+    Returns
+    -------
+    Rig
+        The validated rig.
+
+    Raises
+    ------
+    RigError
+        When the file cannot be read or is not YAML, or naming the offending field (as
+        rig_from_dict).
+    """
     path = Path(path)
     try:
         text = path.read_text()
@@ -370,6 +676,7 @@ def load_rig(path: str | Path) -> Rig:
 
 
 def default_rig_path() -> Path:
+    """Path of the default rig file shipped with the package (rigs/default_rig.yaml)."""
     return Path(str(resources.files('hexabio_kinematics') / 'rigs' / 'default_rig.yaml'))
 
 

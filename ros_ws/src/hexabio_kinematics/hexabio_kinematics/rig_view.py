@@ -61,7 +61,38 @@ ORTHONORMAL_TOL = 1e-6  # |R^T R - I| of a pose's rotation; the wire's quaternio
 
 @dataclass(frozen=True)
 class ViewParams:
-    """How the rig is drawn (SI)."""
+    """How the rig is drawn (SI).
+
+    Attributes
+    ----------
+    max_leg_force : float
+        Actuator legs are coloured by force over +-max_leg_force, N: the ballscrew legs'
+        limit (servo max_force).
+    backlash_force : float
+        |f| below it is flagged (the preload margin), N; 0: none. Below max_leg_force.
+    stroke_warning : float
+        A stroke margin below it turns a joint red, m.
+    joint_warning : float
+        The same for a joint angle, rad.
+    force_scale : float
+        Load-cell force arrow length, m/N: 1 kN is a 50 mm arrow.
+    moment_scale : float
+        Load-cell moment arrow length, m/(N*m): 100 N*m is a 50 mm arrow.
+    leg_width : float
+        Actuator and redundant legs' width, m.
+    sensing_leg_width : float
+        Sensing legs' width, m.
+    joint_size : float
+        Joint sphere diameter, m.
+    specimen_size : float
+        Specimen sphere diameter, m.
+
+    Raises
+    ------
+    ValueError
+        When a value is not a positive finite number (backlash_force may be 0), or
+        backlash_force is not below max_leg_force.
+    """
 
     max_leg_force: float = 9000.0       # N: the ballscrew legs' limit (servo max_force)
     backlash_force: float = 600.0       # N: |f| below it flagged (the preload margin; 0: none)
@@ -87,7 +118,15 @@ class ViewParams:
 
 @dataclass(frozen=True)
 class Transform:
-    """The pose ``T`` (4, 4) of frame ``child`` in frame ``parent``."""
+    """The pose ``T`` (4, 4) of frame ``child`` in frame ``parent``.
+
+    Attributes
+    ----------
+    parent, child : str
+        Frame names (with the view's frame_prefix).
+    T : Mat4
+        T_parent_child.
+    """
 
     parent: str
     child: str
@@ -98,9 +137,30 @@ class Transform:
 class Primitive:
     """One marker: what visualization_msgs/Marker carries, in SI.
 
-    pose (4, 4) in ``frame``; scale (3,) m (a line's width is scale[0]; an arrow with
-    points: shaft diameter, head diameter, head length); rgba (4,) 0-1; points (N, 3) m in
-    ``frame``; colors (N, 4) per point or None; text for TEXT_VIEW_FACING.
+    Attributes
+    ----------
+    ns : str
+        Namespace (what is drawn, see the module docstring).
+    id : int
+        Marker id within ``ns``.
+    type : int
+        Marker type: ARROW, CUBE, SPHERE, CYLINDER, LINE_STRIP, LINE_LIST, SPHERE_LIST or
+        TEXT_VIEW_FACING.
+    frame : str
+        Frame name.
+    pose : Mat4
+        Pose in ``frame``.
+    scale : (3,) ndarray
+        m; a line's width is scale[0]; an arrow with points: shaft diameter, head
+        diameter, head length.
+    rgba : (4,) ndarray
+        Colour, 0-1.
+    points : (N, 3) ndarray
+        Points, m, in ``frame``.
+    colors : (N, 4) ndarray or None
+        Per-point colours, 0-1.
+    text : str
+        Text for TEXT_VIEW_FACING.
     """
 
     ns: str
@@ -119,9 +179,20 @@ class Primitive:
 class RigState:
     """The measured state drawn: as hexabio_core.hardware.HardwareState and platform/pose.
 
-    T_base_platform (4, 4); actuator_length, actuator_force, sensing_length (6,), m and N
-    (+ = push); redundant_length m, redundant_force N (NaN on a rig without the leg);
-    wrench_load_cell (6,) [f; m], N and N*m at the load cell's origin, load_cell axes.
+    Attributes
+    ----------
+    T_base_platform : Mat4
+        Pose of platform in base.
+    actuator_length : Vec6
+        Actuator leg lengths, m.
+    actuator_force : Vec6
+        Actuator leg forces, N (+ = push).
+    sensing_length : Vec6
+        Sensing leg lengths, m.
+    redundant_length, redundant_force : float
+        The redundant leg's length, m, and force, N (NaN on a rig without the leg).
+    wrench_load_cell : Vec6
+        [f; m], N and N*m at the load cell's origin, load_cell axes.
     """
 
     T_base_platform: Mat4
@@ -134,7 +205,26 @@ class RigState:
 
 
 def check_pose(T_base_platform: npt.ArrayLike, name: str = 'T_base_platform') -> Mat4:
-    """T as a float (4, 4) rigid transform; ValueError naming ``name`` otherwise."""
+    """Return T as a float (4, 4) rigid transform.
+
+    Parameters
+    ----------
+    T_base_platform : (4, 4) array_like
+        The pose.
+    name : str
+        Its name in the error.
+
+    Returns
+    -------
+    Mat4
+        The pose, float.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``, when it is not (4, 4), not finite, or not a rigid transform
+        (|R^T R - I| above ORTHONORMAL_TOL, det R < 0 or a last row other than 0, 0, 0, 1).
+    """
     T = np.asarray(T_base_platform, dtype=float)
     if T.shape != (4, 4):
         raise ValueError(f'{name} must have shape (4, 4), got {T.shape}')
@@ -158,9 +248,25 @@ def _vector(value: npt.ArrayLike, name: str, n: int) -> np.ndarray:
 
 
 def force_colors(force: np.ndarray, limits: tuple[float, float], backlash: float) -> Colors:
-    """rgba (N, 4) of leg forces (N,), N: from ZERO_RGBA towards PUSH_RGBA (f > 0) or
-    PULL_RGBA (f < 0), full at the larger |limit|; BACKLASH_RGBA where |f| < backlash;
-    LIMIT_RGBA at or outside limits (lo, hi)."""
+    """Colours (rgba, N x 4) of leg forces (N,), N.
+
+    From ZERO_RGBA towards PUSH_RGBA (f > 0) or PULL_RGBA (f < 0), full at the larger
+    |limit|; BACKLASH_RGBA where |f| < backlash; LIMIT_RGBA at or outside limits (lo, hi).
+
+    Parameters
+    ----------
+    force : (N,) ndarray
+        Leg forces, N (+ = push).
+    limits : (float, float)
+        (lo, hi), N.
+    backlash : float
+        N; 0: no backlash band.
+
+    Returns
+    -------
+    Colors
+        (N, 4) rgba, 0-1.
+    """
     f = np.asarray(force, dtype=float)
     lo, hi = limits
     x = np.clip(np.abs(f) / max(abs(lo), abs(hi)), 0.0, 1.0)
@@ -172,8 +278,20 @@ def force_colors(force: np.ndarray, limits: tuple[float, float], backlash: float
 
 
 def margin_colors(relative: np.ndarray) -> Colors:
-    """rgba (N, 4) of relative margins (N,) (margin / its warning margin): SAFE_RGBA at 1
-    and beyond, NEAR_RGBA at 0, LIMIT_RGBA below 0 (the limit is violated)."""
+    """Colours (rgba, N x 4) of relative margins (N,) (margin / its warning margin).
+
+    SAFE_RGBA at 1 and beyond, NEAR_RGBA at 0, LIMIT_RGBA below 0 (the limit is violated).
+
+    Parameters
+    ----------
+    relative : (N,) ndarray
+        Relative margins.
+
+    Returns
+    -------
+    Colors
+        (N, 4) rgba, 0-1.
+    """
     r = np.asarray(relative, dtype=float)
     rgba = SAFE_RGBA + (1.0 - np.clip(r, 0.0, 1.0))[:, None] * (NEAR_RGBA - SAFE_RGBA)
     rgba[r < 0.0] = LIMIT_RGBA
@@ -181,7 +299,26 @@ def margin_colors(relative: np.ndarray) -> Colors:
 
 
 class RigView:
-    """Frames and markers of one rig; made once per rig, then called at the view's rates."""
+    """Frames and markers of one rig; made once per rig, then called at the view's rates.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig drawn.
+    params : ViewParams, optional
+        How; default ViewParams().
+    frame_prefix : str
+        Prefix of every frame name (a rig in a namespace).
+
+    Attributes
+    ----------
+    rig : Rig
+        The rig drawn.
+    params : ViewParams
+        How it is drawn.
+    frames : dict of str to str
+        The frame names, prefixed, of 'base', 'platform', 'load_cell' and 'specimen_cor'.
+    """
 
     def __init__(self, rig: Rig, params: ViewParams | None = None, frame_prefix: str = ''):
         self.rig = rig
@@ -196,18 +333,51 @@ class RigView:
                                    np.array(SPECIMEN_RGBA), np.zeros((0, 3)))
 
     def static_transforms(self) -> list[Transform]:
-        """platform -> load_cell and platform -> specimen_cor (/tf_static)."""
+        """The static frames: platform -> load_cell and platform -> specimen_cor (/tf_static)."""
         f = self.frames
         return [Transform(f['platform'], f['load_cell'], np.array(self.rig.T_platform_load_cell)),
                 Transform(f['platform'], f['specimen_cor'], np.array(self.rig.T_platform_cor))]
 
     def dynamic_transforms(self, T_base_platform: npt.ArrayLike) -> list[Transform]:
-        """base -> platform at the measured pose (/tf); ValueError naming a bad pose."""
+        """The dynamic frame: base -> platform at the measured pose (/tf).
+
+        Parameters
+        ----------
+        T_base_platform : (4, 4) array_like
+            Pose of platform in base.
+
+        Returns
+        -------
+        list of Transform
+            The one transform.
+
+        Raises
+        ------
+        ValueError
+            Naming a bad pose (as check_pose).
+        """
         T = check_pose(T_base_platform)
         return [Transform(self.frames['base'], self.frames['platform'], T.copy())]
 
     def check_state(self, state: RigState) -> RigState:
-        """The state with float arrays; ValueError naming the first bad field."""
+        """The state with float arrays.
+
+        Parameters
+        ----------
+        state : RigState
+            The measured state.
+
+        Returns
+        -------
+        RigState
+            The same values, arrays as float.
+
+        Raises
+        ------
+        ValueError
+            Naming the first bad field: a bad pose (as check_pose), an array not (6,) or
+            not finite, or a non-finite redundant value on a rig with a redundant leg.
+        """
         has_redundant = self.rig.redundant_leg is not None
         redundant = {}
         for name in ('redundant_length', 'redundant_force'):
@@ -225,10 +395,28 @@ class RigView:
             **redundant)
 
     def relative_margins(self, T_base_platform: npt.ArrayLike) -> dict[str, np.ndarray]:
-        """Per leg set ('actuator', 'sensing', and 'redundant' on a rig with one) the
-        relative margins (joints, 2) of its base and platform joints: the nearer of the
-        leg's stroke margin over stroke_warning and that joint's angle margin over
-        joint_warning (workspace.limit_margins at this pose; < 0: violated)."""
+        """Per leg set the relative margins of its base and platform joints at a pose.
+
+        A joint's relative margin is the nearer of the leg's stroke margin over
+        stroke_warning and that joint's angle margin over joint_warning
+        (workspace.limit_margins at this pose; < 0: violated).
+
+        Parameters
+        ----------
+        T_base_platform : (4, 4) array_like
+            Pose of platform in base.
+
+        Returns
+        -------
+        dict of str to (legs, 2) ndarray
+            Per leg set ('actuator', 'sensing', and 'redundant' on a rig with one), rows
+            per leg, columns base and platform joint.
+
+        Raises
+        ------
+        ValueError
+            Naming a bad pose (as check_pose).
+        """
         T = check_pose(T_base_platform)
         margins = limit_margins(self.rig, cor_offsets(self.rig, T))
         m = {k: float(v[0]) for k, v in margins.items()}
@@ -246,7 +434,23 @@ class RigView:
         return out
 
     def markers(self, state: RigState) -> list[Primitive]:
-        """Every marker of the rig at the measured state; ValueError naming a bad field."""
+        """Every marker of the rig at the measured state.
+
+        Parameters
+        ----------
+        state : RigState
+            The measured state.
+
+        Returns
+        -------
+        list of Primitive
+            The markers (see the module docstring).
+
+        Raises
+        ------
+        ValueError
+            Naming a bad field (as check_state).
+        """
         state = self.check_state(state)
         rig, prm, base = self.rig, self.params, self.frames['base']
         T = state.T_base_platform

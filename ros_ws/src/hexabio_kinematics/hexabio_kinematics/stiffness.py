@@ -39,8 +39,19 @@ def _to_cor(C: np.ndarray, T_base_ref: np.ndarray, T_base_cor: np.ndarray) -> np
 def compliance_breakdown(rig: Rig, T_base_platform: npt.ArrayLike) -> dict[str, np.ndarray]:
     """Each part's 6x6 compliance at the specimen COR (specimen_cor axes) at a pose.
 
-    Keys: actuator_legs, platform_actuator_path, frame_actuator_path,
-    platform_sensing_path, frame_sensing_path.
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    T_base_platform : (4, 4) array_like
+        Pose of platform in base.
+
+    Returns
+    -------
+    dict of str to (6, 6) ndarray
+        Compliances in specimen_cor, m/N and rad/(N*m), keyed actuator_legs,
+        platform_actuator_path, frame_actuator_path, platform_sensing_path,
+        frame_sensing_path.
     """
     T = np.asarray(T_base_platform, dtype=float)
     T_base_cor = T @ rig.T_platform_cor
@@ -70,7 +81,28 @@ _PARTS = {
 
 def system_compliance(rig: Rig, T_base_platform: npt.ArrayLike,
                       design: Design = 'non_collocated') -> np.ndarray:
-    """6x6 compliance at the specimen COR: pose error twist = C @ wrench (COR frame)."""
+    """6x6 compliance at the specimen COR: pose error twist = C @ wrench (COR frame).
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    T_base_platform : (4, 4) array_like
+        Pose of platform in base.
+    design : {'collocated', 'non_collocated'}
+        Which parts the position loop does not see (see the module docstring).
+
+    Returns
+    -------
+    (6, 6) ndarray
+        C in specimen_cor, m/N and rad/(N*m): the sum of the design's parts of
+        compliance_breakdown.
+
+    Raises
+    ------
+    ValueError
+        When ``design`` is not one of DESIGNS.
+    """
     if design not in _PARTS:
         raise ValueError(f"design must be one of {DESIGNS}, got {design!r}")
     parts = compliance_breakdown(rig, T_base_platform)
@@ -79,10 +111,41 @@ def system_compliance(rig: Rig, T_base_platform: npt.ArrayLike,
 
 def system_stiffness(rig: Rig, T_base_platform: npt.ArrayLike,
                      design: Design = 'non_collocated') -> np.ndarray:
-    """6x6 stiffness at the specimen COR (N/m, N*m/rad), specimen_cor axes."""
+    """6x6 stiffness at the specimen COR (N/m, N*m/rad), specimen_cor axes.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    T_base_platform : (4, 4) array_like
+        Pose of platform in base.
+    design : {'collocated', 'non_collocated'}
+        As system_compliance.
+
+    Returns
+    -------
+    (6, 6) ndarray
+        The inverse of system_compliance.
+
+    Raises
+    ------
+    ValueError
+        When ``design`` is not one of DESIGNS.
+    """
     return np.linalg.inv(system_compliance(rig, T_base_platform, design))
 
 
 def axis_stiffness(C: np.ndarray) -> np.ndarray:
-    """Directional stiffness per axis, 1 / C_ii: load along one axis, the other five free."""
+    """Directional stiffness per axis, 1 / C_ii: load along one axis, the other five free.
+
+    Parameters
+    ----------
+    C : (6, 6) ndarray
+        A compliance, m/N and rad/(N*m).
+
+    Returns
+    -------
+    (6,) ndarray
+        Stiffness along [x, y, z] (N/m) and about [rx, ry, rz] (N*m/rad).
+    """
     return 1.0 / np.diag(C)

@@ -20,9 +20,18 @@ from hexabio_kinematics.rig import default_rig
 
 
 def prime_estimator(rig, params=None) -> None:
-    """Run a throwaway estimator through a few samples: a node calls this at start-up, so
-    that loading its kernels from the cache (~20 ms at the first update) does not stall
-    its first 1 kHz callbacks."""
+    """Run a throwaway estimator through a few samples, to load its kernels at start-up.
+
+    A node calls this at start-up, so that loading its kernels from the cache (~20 ms at
+    the first update) does not stall its first 1 kHz callbacks.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig the node estimates.
+    params : optional
+        The estimator's parameters; default its own.
+    """
     est = SensingFrameEstimator(rig) if params is None else SensingFrameEstimator(rig, params)
     L = inverse_kinematics(rig, rig.T_home, 'sensing')
     for k in range(3):
@@ -30,6 +39,7 @@ def prime_estimator(rig, params=None) -> None:
 
 
 def main() -> None:
+    """Compile every kernel into the on-disk cache and print how long it took."""
     t0 = time.perf_counter()
     rig = default_rig()  # compiles ik, jacobian, det6 while validating the home pose
     forward_kinematics(rig, [0.5] * 6)

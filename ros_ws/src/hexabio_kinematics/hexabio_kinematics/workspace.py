@@ -31,15 +31,40 @@ DEFAULT_MAX_TRAVEL = (0.25, 0.25, 0.25) + (math.radians(60.0),) * 3
 
 
 def platform_poses(rig: Rig, offsets: npt.ArrayLike) -> np.ndarray:
-    """Platform poses (N, 4, 4) in base that put the COR at offsets (N, 6), m and rad."""
+    """Platform poses (N, 4, 4) in base that put the COR at offsets (N, 6), m and rad.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    offsets : (N, 6) or (6,) array_like
+        COR offsets from home [x, y, z, rx, ry, rz], m and rad, in the home COR frame.
+
+    Returns
+    -------
+    (N, 4, 4) ndarray
+        T_base_platform = T_home @ T_platform_cor @ pose(offset) @ inv(T_platform_cor).
+    """
     q = np.asarray(offsets, dtype=float).reshape(-1, 6)
     T_home_cor = rig.T_home @ rig.T_platform_cor
     return T_home_cor @ poses_from_xyzrpy(q) @ np.linalg.inv(rig.T_platform_cor)
 
 
 def cor_offsets(rig: Rig, T_base_platform: npt.ArrayLike) -> np.ndarray:
-    """COR offsets (N, 6), m and rad, of platform poses (4, 4) or (N, 4, 4) in base: the
-    inverse of platform_poses."""
+    """COR offsets (N, 6), m and rad, of platform poses in base: the inverse of platform_poses.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    T_base_platform : (4, 4) or (N, 4, 4) array_like
+        Poses of platform in base.
+
+    Returns
+    -------
+    (N, 6) ndarray
+        COR offsets from home [x, y, z, rx, ry, rz], m and rad, in the home COR frame.
+    """
     T = np.asarray(T_base_platform, dtype=float).reshape(-1, 4, 4)
     T_home_cor_inv = np.linalg.inv(rig.T_home @ rig.T_platform_cor)
     return xyzrpy_from_poses(T_home_cor_inv @ T @ rig.T_platform_cor)
@@ -48,10 +73,20 @@ def cor_offsets(rig: Rig, T_base_platform: npt.ArrayLike) -> np.ndarray:
 def limit_margins(rig: Rig, offsets: npt.ArrayLike) -> dict[str, np.ndarray]:
     """Every limit of the rig with its margin (N,) at COR offsets (N, 6): >= 0 holds.
 
-    Names: '<set> leg <i> stroke' (m), '<set> leg <i> base joint' / 'platform joint' (rad
-    below the limit), '<set> singularity' (max condition number less the condition number)
-    for set actuator and sensing; 'redundant leg stroke' / 'base joint' / 'platform joint'
-    on a rig with a redundant leg.
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    offsets : (N, 6) or (6,) array_like
+        COR offsets from home, m and rad (as platform_poses).
+
+    Returns
+    -------
+    dict of str to (N,) ndarray
+        Margins by name: '<set> leg <i> stroke' (m), '<set> leg <i> base joint' /
+        'platform joint' (rad below the limit), '<set> singularity' (max condition number
+        less the condition number) for set actuator and sensing; 'redundant leg stroke' /
+        'base joint' / 'platform joint' on a rig with a redundant leg.
     """
     T = platform_poses(rig, offsets)
     out: dict[str, np.ndarray] = {}
@@ -83,8 +118,10 @@ def limit_margins(rig: Rig, offsets: npt.ArrayLike) -> dict[str, np.ndarray]:
 
 
 def _scale(rig: Rig, name: str) -> float:
-    """A limit's natural size, to rank violations of mixed units: the stroke's length, the
-    joint's limit angle, the condition number limit."""
+    """A limit's natural size, to rank violations of mixed units.
+
+    The stroke's length, the joint's limit angle, the condition number limit.
+    """
     if name.endswith('singularity'):
         return rig.max_condition_number
     if name.startswith('redundant'):
@@ -101,13 +138,39 @@ def _scale(rig: Rig, name: str) -> float:
 
 
 def reachable(rig: Rig, offsets: npt.ArrayLike) -> np.ndarray:
-    """(N,) bool: every limit of limit_margins holds at the COR offsets (N, 6)."""
+    """(N,) bool: every limit of limit_margins holds at the COR offsets (N, 6).
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    offsets : (N, 6) or (6,) array_like
+        COR offsets from home, m and rad (as platform_poses).
+
+    Returns
+    -------
+    (N,) ndarray of bool
+        True where every margin is >= 0.
+    """
     return np.all(np.stack(list(limit_margins(rig, offsets).values())) >= 0.0, axis=0)
 
 
 def violated(rig: Rig, offset: npt.ArrayLike) -> list[str]:
-    """Names of the limits that fail at one COR offset (6,), most violated first (relative
-    to each limit's size)."""
+    """Names of the limits that fail at one COR offset (6,), most violated first.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    offset : (6,) array_like
+        COR offset from home, m and rad (as platform_poses).
+
+    Returns
+    -------
+    list of str
+        limit_margins' names with a margin < 0, ordered by margin relative to each limit's
+        size (its stroke length, limit angle or condition number limit).
+    """
     m = {k: float(v[0]) / _scale(rig, k)
          for k, v in limit_margins(rig, np.reshape(offset, (1, 6))).items()}
     return sorted((k for k, v in m.items() if v < 0.0), key=lambda k: m[k])
@@ -117,9 +180,16 @@ def violated(rig: Rig, offset: npt.ArrayLike) -> list[str]:
 class Extent:
     """How far one DOF reaches in one direction from a base offset.
 
-    travel: m or rad (>= 0) to the boundary; binding: the limits that fail just beyond it
-    (empty when the search reached max_travel without a limit, or when the base offset
-    itself is out of reach: then travel is 0 and ``base_reachable`` is False).
+    Attributes
+    ----------
+    travel : float
+        Distance to the boundary, m or rad (>= 0).
+    binding : tuple of str
+        The limits that fail just beyond it (limit_margins' names, most violated first);
+        empty when the search reached max_travel without a limit. When the base offset
+        itself is out of reach, the limits that fail there.
+    base_reachable : bool
+        False when the base offset itself is out of reach: then travel is 0.
     """
 
     travel: float
@@ -133,6 +203,33 @@ def extent(rig: Rig, axis: int, sign: int, base: npt.ArrayLike | None = None,
 
     The scan samples ``scan`` steps out to max_travel (default DEFAULT_MAX_TRAVEL), then
     bisects between the last reachable and the first unreachable sample to tol (m | rad).
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    axis : int
+        The DOF, 0-5 for x, y, z, rx, ry, rz.
+    sign : {1, -1}
+        The direction.
+    base : (6,) array_like, optional
+        The base COR offset, m and rad; default home (zeros).
+    max_travel : float, optional
+        How far to search, m or rad; default DEFAULT_MAX_TRAVEL[axis].
+    scan : int
+        Scan steps.
+    tol : float
+        Bisection tolerance, m or rad.
+
+    Returns
+    -------
+    Extent
+        The travel (the last reachable value) and the limits that fail just beyond it.
+
+    Raises
+    ------
+    ValueError
+        When the base offset is not 6 finite values, ``axis`` not 0-5 or ``sign`` not +-1.
     """
     q0 = np.zeros(6) if base is None else np.asarray(base, dtype=float)
     if q0.shape != (6,) or not np.isfinite(q0).all():
@@ -165,8 +262,22 @@ def extent(rig: Rig, axis: int, sign: int, base: npt.ArrayLike | None = None,
 
 def dof_ranges(rig: Rig, base: npt.ArrayLike | None = None,
                max_travel: npt.ArrayLike | None = None) -> dict[str, dict]:
-    """Per DOF from the base offset (default home): {'negative': Extent, 'positive':
-    Extent}, the other five DOFs held at the base offset."""
+    """Reach of every DOF in both directions from a base offset, the other five held there.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    base : (6,) array_like, optional
+        The base COR offset, m and rad; default home.
+    max_travel : (6,) array_like, optional
+        How far to search per DOF, m and rad; default DEFAULT_MAX_TRAVEL.
+
+    Returns
+    -------
+    dict of str to dict
+        Per DOF name in AXES: {'negative': Extent, 'positive': Extent}.
+    """
     top = DEFAULT_MAX_TRAVEL if max_travel is None else tuple(max_travel)
     return {a: {'negative': extent(rig, i, -1, base, top[i]),
                 'positive': extent(rig, i, 1, base, top[i])} for i, a in enumerate(AXES)}
@@ -175,10 +286,31 @@ def dof_ranges(rig: Rig, base: npt.ArrayLike | None = None,
 def combined_ranges(rig: Rig, moved: tuple[int, ...], held: tuple[int, ...],
                     hold_value: float, max_travel: npt.ArrayLike | None = None
                     ) -> dict[str, dict]:
-    """Range of each DOF in ``moved`` while each DOF in ``held`` sits at +-hold_value in
-    turn (m | rad): per moved DOF and direction the smallest extent over those base
-    offsets, with the base offset where it occurs. E.g. the translation range at +-5 deg
-    tilt: moved (0, 1, 2), held (3, 4), hold_value radians(5)."""
+    """Range of each DOF in ``moved`` while each DOF in ``held`` sits at +-hold_value in turn.
+
+    Per moved DOF and direction, the smallest extent over those base offsets, with the base
+    offset where it occurs. E.g. the translation range at +-5 deg tilt: moved (0, 1, 2),
+    held (3, 4), hold_value radians(5).
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    moved : tuple of int
+        The DOFs whose range is searched, 0-5.
+    held : tuple of int
+        The DOFs held off home, one at a time, at -hold_value and +hold_value.
+    hold_value : float
+        m or rad.
+    max_travel : (6,) array_like, optional
+        How far to search per DOF, m and rad; default DEFAULT_MAX_TRAVEL.
+
+    Returns
+    -------
+    dict of str to dict
+        Per moved DOF name in AXES: 'negative' and 'positive' (the smallest Extent) and
+        'negative_at' and 'positive_at' (the base offset where it occurs, list of 6 float).
+    """
     top = DEFAULT_MAX_TRAVEL if max_travel is None else tuple(max_travel)
     bases = []
     for j in held:
@@ -205,9 +337,27 @@ def slice_grid(rig: Rig, axes: tuple[int, int], extent_: tuple[float, float],
                n: int = 121) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
     """A 2-D slice through home: DOFs axes[0], axes[1] over +-extent_ (m | rad), n x n.
 
-    Returns (u (n,), v (n,), code (n, n) int: -1 reachable, else the index of the most
-    violated limit family in the returned names (actuator legs, sensing legs, redundant
-    leg, singularity), names)."""
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+    axes : (int, int)
+        The two DOFs, 0-5.
+    extent_ : (float, float)
+        Half-widths of the slice along them, m or rad.
+    n : int
+        Samples along each.
+
+    Returns
+    -------
+    u, v : (n,) ndarray
+        The offsets along axes[0] and axes[1].
+    code : (n, n) ndarray of int
+        -1 where reachable, else the index in ``names`` of the most violated limit family
+        (relative to each limit's size); row j is v[j], column i is u[i].
+    names : list of str
+        The limit families: actuator legs, sensing legs, redundant leg, singularity.
+    """
     u = np.linspace(-extent_[0], extent_[0], n)
     v = np.linspace(-extent_[1], extent_[1], n)
     U, V = np.meshgrid(u, v)
