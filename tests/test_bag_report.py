@@ -22,7 +22,7 @@ from hexabio_bringup.record.bag import (
     typestore,
 )
 from hexabio_bringup.report.trial_report import format_table, make_report, timing_stats
-from hexabio_control.protocol import protocol_from_dict
+from hexabio_control.protocol.files import protocol_from_dict
 from hexabio_kinematics.rig import default_rig
 from hexabio_kinematics.transforms import pose_from_xyzrpy, poses_from_xyzrpy
 

@@ -112,7 +112,7 @@ def console(install_dir, tmp_path):
 
 def test_the_shipped_lists_are_what_the_cli_runs(console):
     from hexabio_control.joint_load import available_load_protocols
-    from hexabio_control.protocol import available_protocols
+    from hexabio_control.protocol.files import available_protocols
 
     shipped = console.json('/api/shipped')
     assert shipped['protocols']['position'] == available_protocols()

@@ -15,7 +15,7 @@ import yaml
 from hexabio_bringup.offline import OfflineConfig, run_offline
 from hexabio_bringup.record.bag import read_metadata, read_series
 from hexabio_control.joint_load import JointLoadParams, load_protocol_from_dict
-from hexabio_control.protocol import trial_events
+from hexabio_control.protocol.timeline import trial_events
 import hexabio_kinematics as hk
 from hexabio_sim.params import load_sim_params
 from hexabio_sim.specimens import load_specimen, specimen_from_dict

@@ -3,11 +3,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hexabio_control.protocol import (
+from hexabio_control.protocol.cor import (
     _platform_setpoint_pin,
     _T_base_platform_setpoint_pin,
-    platform_setpoint,
-    T_base_platform_setpoint,
+    CorSetpoint,
 )
 import hexabio_kinematics as hk
 from hexabio_kinematics import _kernels as K
@@ -89,51 +88,53 @@ def _offsets():
                                             rng.uniform(-1, 1, 6) * scale) for _ in range(200)]
 
 
-def test_platform_setpoint_kernel_is_the_pinocchio_reference(rig):
+def test_cor_setpoint_kernel_is_the_pinocchio_reference(rig):
+    cor_setpoint = CorSetpoint(rig)
     for q, dq in _offsets():
-        T, twist = platform_setpoint(rig, q, dq)
+        T, twist = cor_setpoint(q, dq)
         T_ref, twist_ref = _platform_setpoint_pin(rig, q, dq)
         np.testing.assert_allclose(T, T_ref, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(twist, twist_ref, rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(T_base_platform_setpoint(rig, q),
-                                   _T_base_platform_setpoint_pin(rig, q), rtol=1e-12,
-                                   atol=1e-15)
-        np.testing.assert_array_equal(T_base_platform_setpoint(rig, q), T)
+        np.testing.assert_allclose(cor_setpoint.pose(q), _T_base_platform_setpoint_pin(rig, q),
+                                   rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(cor_setpoint.pose(q), T)
 
 
-def test_platform_setpoint_follows_the_rig_and_returns_new_arrays(rig):
-    """The per-rig cache must not leak one rig's frames into another's setpoints."""
+def test_cor_setpoints_of_two_rigs_keep_their_frames_and_return_new_arrays(rig):
+    """One CorSetpoint per rig: neither leaks its frames into the other's setpoints."""
     other = rig.with_cor(hk.pose_from_xyzrpy([0.01, 0.0, 0.12, 0.0, 0.1, 0.0]))
+    setpoints = {id(r): CorSetpoint(r) for r in (rig, other)}
     q, dq = _offsets()[5]
     for r in (rig, other, rig, other):
-        T, twist = platform_setpoint(r, q, dq)
+        T, twist = setpoints[id(r)](q, dq)
         T_ref, twist_ref = _platform_setpoint_pin(r, q, dq)
         np.testing.assert_allclose(T, T_ref, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(twist, twist_ref, rtol=1e-12, atol=1e-15)
-    T2, twist2 = platform_setpoint(rig, q, dq)
+    T2, twist2 = setpoints[id(rig)](q, dq)
     assert T2 is not T and twist2 is not twist
 
 
-def test_platform_setpoint_takes_any_rig_like_object_and_sequence(rig):
-    class Mock:  # mutable: must be read at every call, never cached
+def test_cor_setpoint_takes_any_rig_like_object_and_sequence(rig):
+    class Mock:  # not a Rig: its frames are read when the CorSetpoint is built
         T_home = rig.T_home.copy()
         T_platform_cor = rig.T_platform_cor.copy()
 
     m = Mock()
     q, dq = _offsets()[7]
-    np.testing.assert_allclose(platform_setpoint(m, list(q), tuple(dq))[0],
+    np.testing.assert_allclose(CorSetpoint(m)(list(q), tuple(dq))[0],
                                _platform_setpoint_pin(rig, q, dq)[0], rtol=1e-12, atol=1e-15)
     m.T_platform_cor = hk.pose_from_xyzrpy([0, 0, 0.2, 0, 0, 0])
-    np.testing.assert_allclose(platform_setpoint(m, q, dq)[1],
+    np.testing.assert_allclose(CorSetpoint(m)(q, dq)[1],
                                _platform_setpoint_pin(m, q, dq)[1], rtol=1e-12, atol=1e-15)
 
 
-def test_platform_setpoint_refuses_what_the_reference_refuses(rig):
+def test_cor_setpoint_refuses_what_the_reference_refuses(rig):
+    cor_setpoint = CorSetpoint(rig)
     for bad in (np.zeros(5), np.zeros((6, 1)), 'abcdef'):
         with pytest.raises(Exception) as ref:
             _platform_setpoint_pin(rig, bad, np.zeros(6))
         with pytest.raises(type(ref.value), match=None) as got:
-            platform_setpoint(rig, bad, np.zeros(6))
+            cor_setpoint(bad, np.zeros(6))
         assert str(got.value) == str(ref.value)
 
 

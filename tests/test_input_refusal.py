@@ -15,7 +15,9 @@ import yaml
 
 from hexabio_bringup import feasibility
 from hexabio_bringup.report import validity
-from hexabio_control.protocol import platform_setpoint, protocol_from_dict, ProtocolError
+from hexabio_control.protocol.cor import CorSetpoint
+from hexabio_control.protocol.files import protocol_from_dict
+from hexabio_control.protocol.spec import ProtocolError
 from hexabio_control.servo import LegServo, ServoParams, TWIST
 import hexabio_kinematics as hk
 
@@ -89,8 +91,8 @@ def test_leg_velocities_of_offset_rates_match_the_jacobian(rig):
     q = rng.normal(scale=[0.01] * 3 + [0.1] * 3, size=(40, 6))
     dq = rng.normal(scale=[0.01] * 3 + [0.1] * 3, size=(40, 6))
     Ld = feasibility.leg_velocities(rig, q, dq)
-    ref = [hk.jacobian(rig, T) @ tw for T, tw in (platform_setpoint(rig, a, b)
-                                                   for a, b in zip(q, dq))]
+    cor_setpoint = CorSetpoint(rig)
+    ref = [hk.jacobian(rig, T) @ tw for T, tw in (cor_setpoint(a, b) for a, b in zip(q, dq))]
     np.testing.assert_allclose(Ld, ref, rtol=1e-10, atol=1e-14)
 
 

@@ -24,7 +24,7 @@ from hexabio_control.joint_load import (
     load_protocol_from_dict,
     LoadStep,
 )
-from hexabio_control.protocol import ProtocolError
+from hexabio_control.protocol.spec import ProtocolError
 from hexabio_core.lockstep import StepClock
 import hexabio_kinematics as hk
 from hexabio_kinematics.transforms import poses_from_xyzrpy

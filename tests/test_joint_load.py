@@ -26,7 +26,10 @@ from hexabio_control.joint_load import (
     load_protocol_from_dict,
     MODES,
 )
-from hexabio_control.protocol import protocol_path, ProtocolError, T_base_platform_setpoint
+from hexabio_control.protocol.cor import CorSetpoint
+from hexabio_control.protocol.files import protocol_path
+from hexabio_control.protocol.spec import ProtocolError
+from hexabio_core.hardware import FAULT_INVALID_INPUT, FAULT_LIMIT, FAULT_SPECIMEN_FAILURE
 import hexabio_kinematics as hk
 
 from helpers.processes import REPO
@@ -363,7 +366,7 @@ def test_unreadable_load_protocol_files(tmp_path):
 def test_offset_from_cor_pose_inverts_the_protocol_setpoint(offset):
     rig = hk.default_rig()
     T_home_cor = rig.T_home @ rig.T_platform_cor
-    T_base_cor = T_base_platform_setpoint(rig, offset) @ rig.T_platform_cor
+    T_base_cor = CorSetpoint(rig).pose(offset) @ rig.T_platform_cor
     # the protocol's convention: T_base_cor = T_home_cor @ pose_from_xyzrpy(offset)
     np.testing.assert_allclose(T_base_cor, T_home_cor @ hk.pose_from_xyzrpy(offset),
                                atol=1e-12)
@@ -507,6 +510,7 @@ def test_load_limit_aborts_and_freezes_the_command():
     r = run(ctl, SpringPlant(coupled_stiffness()), sine_target(), 6.0)
     assert not ctl.active
     assert 'load limit' in ctl.abort_reason and 'ry' in ctl.abort_reason, ctl.abort_reason
+    assert ctl.abort_code == FAULT_LIMIT
     k = _assert_frozen(ctl, r)
     assert 5.5 < r['target'][k, RY] < 7.0  # while the target passed the limit
 
@@ -543,6 +547,7 @@ def test_non_finite_load_aborts_naming_the_axis():
             lambda t, p: setattr(p, 't', t))
     assert not ctl.active
     assert 'non-finite' in ctl.abort_reason and 'rz' in ctl.abort_reason, ctl.abort_reason
+    assert ctl.abort_code == FAULT_INVALID_INPUT
     k = _assert_frozen(ctl, r)
     assert r['t'][k] == pytest.approx(2.0)
 
@@ -554,6 +559,7 @@ def test_specimen_failure_aborts():
     assert plant.failed
     assert not ctl.active
     assert 'failure' in ctl.abort_reason and 'ry' in ctl.abort_reason, ctl.abort_reason
+    assert ctl.abort_code == FAULT_SPECIMEN_FAILURE
     k = _assert_frozen(ctl, r)
     # within a few tenths of a second of the failure, before the motion limit
     i_fail = int(np.argmax(np.abs(r['q'][:, RY]) * K_NOMINAL[RY] > 5.0))

@@ -16,7 +16,8 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from hexabio_msgs.msg import Fault, LoadControlStatus, TrialEvent
 import hexabio_kinematics as hk
 from hexabio_control.joint_frames import offset_from_cor_pose
-from hexabio_core.nodes.common import QOS_EVENTS, QOS_STREAM, TOPICS
+from hexabio_core.nodes.common import QOS_EVENTS, QOS_STREAM
+from hexabio_core.streams import TOPICS
 from hexabio_core.nodes.wire import pose_bytes, read_pose, stamp_pair, wrench_bytes
 
 K = 100.0  # N*m/rad about ry; the other DOFs stiff and centred

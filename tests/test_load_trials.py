@@ -13,7 +13,7 @@ from hexabio_bringup import load_trials as lt
 from hexabio_bringup.record.bag import read_series
 from hexabio_bringup.report.validity import INVALID_MARK
 from hexabio_control.joint_load import JointLoadParams, load_protocol_from_dict
-from hexabio_control.protocol import EVENT_ABORT
+from hexabio_control.protocol.timeline import EVENT_ABORT
 from hexabio_kinematics import default_rig
 from hexabio_sim.specimens import specimen_from_dict
 from hexabio_sim.specimens.spine import default_spine_path

@@ -16,7 +16,8 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from hexabio_msgs.msg import PreloadSolution
 import hexabio_kinematics as hk
-from hexabio_core.nodes.common import QOS_STREAM, TOPICS
+from hexabio_core.nodes.common import QOS_STREAM
+from hexabio_core.streams import TOPICS
 from hexabio_core.nodes.wire import pose_bytes, stamp_pair, twist_bytes, wrench_bytes
 
 rclpy.init()

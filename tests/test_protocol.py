@@ -10,20 +10,20 @@ import numpy as np
 import pytest
 import yaml
 
-import hexabio_control.protocol as protocol_module
-from hexabio_control.protocol import (
+from hexabio_control.protocol import timeline
+from hexabio_control.protocol.files import (
     available_protocols,
-    AXES,
+    load_protocol,
+    protocol_from_dict,
+    protocol_path,
+)
+from hexabio_control.protocol.spec import AXES, ProtocolError, ProtocolLimits
+from hexabio_control.protocol.timeline import (
     EVENT_CYCLE_START,
     EVENT_PHASE_END,
     EVENT_PHASE_START,
     EVENT_TRIAL_END,
     EVENT_TRIAL_START,
-    load_protocol,
-    protocol_from_dict,
-    protocol_path,
-    ProtocolError,
-    ProtocolLimits,
 )
 
 from helpers.processes import REPO
@@ -178,7 +178,7 @@ def test_phase_duration_follows_the_slowest_axis():
 def test_events_follow_the_timeline_and_use_trial_event_ids():
     msg = (REPO / 'ros_ws/src/hexabio_msgs/msg/TrialEvent.msg').read_text()
     ids = {n: int(v) for n, v in re.findall(r'^uint8 (EVENT_\w+)=(\d+)', msg, re.M)}
-    assert ids == {n: getattr(protocol_module, n) for n in ids}
+    assert ids == {n: getattr(timeline, n) for n in ids}
     w = every_waveform()
     events = w.events()
     assert events[0][:2] == (0.0, EVENT_TRIAL_START)

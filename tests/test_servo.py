@@ -137,12 +137,13 @@ def test_invalid_params_are_refused():
 
 
 def test_advance_setpoint_moves_the_setpoint_on_along_its_twist(rig):
-    from hexabio_control.protocol import platform_setpoint
+    from hexabio_control.protocol.cor import CorSetpoint
     servo = _servo(rig, 'decoupled')
     assert not servo.advance_setpoint(1e-3)  # no setpoint yet
     rate = np.array([2e-3, -1e-3, 5e-4, 0.02, -0.01, 0.03])  # m/s, rad/s
-    T0, tw = platform_setpoint(rig, np.zeros(6), rate)
-    T1, _ = platform_setpoint(rig, rate * 5e-3, rate)
+    cor_setpoint = CorSetpoint(rig)
+    T0, tw = cor_setpoint(np.zeros(6), rate)
+    T1, _ = cor_setpoint(rate * 5e-3, rate)
     assert servo.set_setpoint(T0, tw) == ''
     accel = servo._accel_sp.copy()
     for lag in (2e-3, 5e-3):  # from the given pose each time: no accumulation

@@ -6,6 +6,9 @@ import numpy as np
 import pytest
 
 from hexabio_core.hardware import (
+    FAULT_INVALID_INPUT,
+    FAULT_NONE,
+    FAULT_STALE_COMMAND,
     LegCommand,
     LegLimits,
     MODE_FORCE,
@@ -119,9 +122,10 @@ def test_invalid_command_holds_the_legs_and_raises_a_fault(rig, sim, case):
     np.testing.assert_allclose(sim.true_platform_pose(), T, atol=1e-8)
     np.testing.assert_array_equal(state.actuator_velocity, 0.0)
     assert state.fault.startswith('invalid command')  # not overwritten by the watchdog
+    assert state.fault_code == FAULT_INVALID_INPUT  # the fault as data
     # a valid command releases the hold
     state = cycle(sim, velocity_command())
-    assert (state.status, state.fault) == (STATUS_OK, '')
+    assert (state.status, state.fault, state.fault_code) == (STATUS_OK, '', FAULT_NONE)
 
 
 def test_invalid_command_from_rest_moves_nothing(rig, sim):
@@ -145,6 +149,7 @@ def test_watchdog_holds_after_the_timeout_and_a_valid_command_releases(sim):
     assert 20 <= tripped <= 21
     assert states[tripped].fault.startswith('stale command: no leg command for 2')
     assert states[tripped].fault.endswith(' ms')
+    assert states[tripped].fault_code == FAULT_STALE_COMMAND
     L = sim.true_nut_lengths()
     np.testing.assert_array_equal(states[-1].actuator_velocity, 0.0)  # legs stopped
     for _ in range(5):

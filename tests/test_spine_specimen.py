@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from hexabio_control.protocol import T_base_platform_setpoint
+from hexabio_control.protocol.cor import CorSetpoint
 from hexabio_core.hardware import LegCommand, MODE_HOLD, MODE_POSITION, STATUS_HOLDING, STATUS_OK
 import hexabio_kinematics as hk
 from hexabio_sim.params import load_sim_params
@@ -708,8 +708,8 @@ def test_sim_rig_runs_the_spine_specimen(rig, spec):
     np.testing.assert_allclose(w, 0.0, atol=1e-6)
     # into flexion, lateral bending and some compression, then hold there
     L0 = state.actuator_length.copy()
-    L1 = hk.inverse_kinematics(rig, T_base_platform_setpoint(
-        rig, [1e-4, 0.0, -1e-4, 1 * DEG, 2 * DEG, 0.5 * DEG]))
+    L1 = hk.inverse_kinematics(rig, CorSetpoint(rig).pose(
+        [1e-4, 0.0, -1e-4, 1 * DEG, 2 * DEG, 0.5 * DEG]))
     for k in range(300):
         s = min(1.0, (k + 1) / 250)
         state = cycle(LegCommand(sim.sim_time, MODE_POSITION, length=L0 + s * (L1 - L0)))

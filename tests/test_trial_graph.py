@@ -16,7 +16,7 @@ from hexabio_bringup.graph import default_specs, Graph
 from hexabio_bringup.graph_trial import TrialRunner
 from hexabio_bringup.record.bag import read_bag, read_metadata
 from hexabio_bringup.report.compare import report_differences
-from hexabio_control.protocol import load_protocol, protocol_path
+from hexabio_control.protocol.files import load_protocol, protocol_path
 from hexabio_core.nodes.common import BackgroundSpin, make_executor, QOS_EVENTS, QOS_STREAM
 from hexabio_core.streams import TOPICS
 import hexabio_kinematics as hk

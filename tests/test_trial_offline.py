@@ -13,7 +13,7 @@ import pytest
 from hexabio_bringup import trial
 from hexabio_bringup.record.bag import read_bag, read_metadata, typestore
 from hexabio_bringup.record.cdr import FixedLayout, LayoutError
-from hexabio_control.protocol import platform_setpoint, T_base_platform_setpoint
+from hexabio_control.protocol.cor import CorSetpoint
 import hexabio_kinematics as hk
 
 
@@ -47,15 +47,16 @@ def test_fixed_layout_cdr_is_byte_identical_to_rosbags(msgtype, frame):
 
 def test_platform_setpoint_twist_is_the_pose_derivative():
     rig = hk.default_rig().with_cor(hk.pose_from_xyzrpy([0.01, -0.02, 0.15, 0.1, 0.2, 0.3]))
+    cor_setpoint = CorSetpoint(rig)
     rng = np.random.default_rng(1)
     h = 1e-6
     for _ in range(20):
         q = rng.uniform(-1, 1, 6) * [2e-3, 2e-3, 2e-3, 0.2, 0.2, 0.2]
         dq = rng.normal(size=6) * [0.01, 0.01, 0.01, 0.3, 0.3, 0.3]
-        T, twist = platform_setpoint(rig, q, dq)
-        np.testing.assert_allclose(T, T_base_platform_setpoint(rig, q), atol=1e-15)
-        Tp, _ = platform_setpoint(rig, q + h * dq, dq)
-        Tm, _ = platform_setpoint(rig, q - h * dq, dq)
+        T, twist = cor_setpoint(q, dq)
+        np.testing.assert_allclose(T, cor_setpoint.pose(q), atol=1e-15)
+        Tp, _ = cor_setpoint(q + h * dq, dq)
+        Tm, _ = cor_setpoint(q - h * dq, dq)
         fd = np.r_[(Tp[:3, 3] - Tm[:3, 3]) / (2 * h),
                    pin.log3(Tp[:3, :3] @ Tm[:3, :3].T) / (2 * h)]
         np.testing.assert_allclose(twist, fd, atol=1e-9)
@@ -139,7 +140,7 @@ def test_active_preload_keeps_the_ballscrews_off_their_backlash(tmp_path, rig):
     legs cross their backlash; with the redundant leg's active preload (optimiser at
     250 Hz, force control through the shock absorber) none does."""
     from hexabio_bringup.offline import OfflineConfig, run_offline
-    from hexabio_control.protocol import protocol_from_dict
+    from hexabio_control.protocol.files import protocol_from_dict
     from hexabio_sim.params import load_sim_params
     from hexabio_sim.specimens import load_specimen
     protocol = protocol_from_dict({
@@ -167,7 +168,7 @@ def test_active_preload_lets_the_servo_run_at_a_higher_gain(tmp_path, rig):
     than with the dead mass."""
     from hexabio_bringup.offline import OfflineConfig, run_offline
     from hexabio_bringup.report.trial_report import make_report
-    from hexabio_control.protocol import protocol_from_dict
+    from hexabio_control.protocol.files import protocol_from_dict
     from hexabio_control.servo import ServoParams
     from hexabio_sim.params import load_sim_params, with_dead_mass
     from hexabio_sim.specimens import load_specimen

@@ -15,7 +15,8 @@ import yaml
 
 from hexabio_biomech import anatomy
 from hexabio_biomech.mocap import MocapError, read_c3d, read_landmarks_csv
-from hexabio_control.protocol import protocol_from_dict, ProtocolError
+from hexabio_control.protocol.files import protocol_from_dict
+from hexabio_control.protocol.spec import ProtocolError
 from hexabio_control.wrist_replay import (
     assemble,
     cluster_names,

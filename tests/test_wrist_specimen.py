@@ -11,7 +11,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 import yaml
 
-from hexabio_control.protocol import T_base_platform_setpoint
+from hexabio_control.protocol.cor import CorSetpoint
 from hexabio_core.hardware import LegCommand, MODE_HOLD, MODE_POSITION, STATUS_HOLDING, STATUS_OK
 import hexabio_kinematics as hk
 from hexabio_sim.params import load_sim_params
@@ -481,7 +481,7 @@ def test_sim_rig_runs_the_wrist_specimen(rig, valid_doc):
     wrenches = []
     for k in range(300):
         sc = 0.5 - 0.5 * math.cos(math.pi * min(1.0, (k + 1) / 150))
-        L = hk.inverse_kinematics(rig, T_base_platform_setpoint(rig, sc * target))
+        L = hk.inverse_kinematics(rig, CorSetpoint(rig).pose(sc * target))
         state = cycle(LegCommand(sim.sim_time, MODE_POSITION, length=L))
         assert state.status == STATUS_OK and state.fault == '', state.fault
         wrenches.append(sim.true_specimen_wrench())

@@ -30,7 +30,7 @@ def main() -> None:
     args = ap.parse_args()
     from hexabio_control.joint_frames import offset_from_cor_pose
     from hexabio_control.joint_load import JointLoadController, load_load_protocol
-    from hexabio_control.protocol import platform_setpoint
+    from hexabio_control.protocol.cor import CorSetpoint
     from hexabio_kinematics import default_rig
     from hexabio_sim.specimens import load_specimen
     from hexabio_sim.specimens.base import pose_from_displacement
@@ -43,6 +43,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     k = np.array([1e5, 1e5, 1e6, 100.0, 100.0, 200.0])
     T_home_cor = rig.T_home @ rig.T_platform_cor
+    cor_setpoint = CorSetpoint(rig)
     q = np.zeros(6)
     t_update, t_setpoint, t_offset = [], [], []
     for i in range(args.cycles):
@@ -52,7 +53,7 @@ def main() -> None:
         t0 = time.perf_counter()
         q_cmd, u = ctl.update(target, rate, load, q)
         t1 = time.perf_counter()
-        T_sp, tw = platform_setpoint(rig, q_cmd, u)
+        T_sp, tw = cor_setpoint(q_cmd, u)
         t2 = time.perf_counter()
         offset_from_cor_pose(T_home_cor, T_sp @ rig.T_platform_cor)
         t3 = time.perf_counter()
@@ -61,7 +62,7 @@ def main() -> None:
         t_offset.append(t3 - t2)
         q = q_cmd.copy()
     _stats('JointLoadController.update (250 Hz)', t_update)
-    _stats('platform_setpoint of its command', t_setpoint)
+    _stats('CorSetpoint of its command', t_setpoint)
     _stats('offset_from_cor_pose (measured COR)', t_offset)
     spec = load_specimen(rig, default_spine_path())
     V = np.zeros(6)

@@ -5,7 +5,7 @@
     python tests/benchmarks/bench_loop.py [--cycles 3000] [--repeats 5] [--t0 0]
 
 Each cycle does what the offline runner does, in its order: SimRig.read, the sensing-frame
-estimator, Protocol.setpoint + platform_setpoint, LegServo.set_setpoint, LegServo.update,
+estimator, Protocol.setpoint + CorSetpoint, LegServo.set_setpoint, LegServo.update,
 the LegCommand and SimRig.write. Every component is timed on its own with perf_counter_ns;
 the figures are medians per cycle (the machine is shared: repeat and compare medians, not
 means). The implied real-time factor is 1 ms over the summed medians (the recorder's cost
@@ -27,7 +27,8 @@ COMPONENTS = ('read', 'estimator', 'protocol', 'set_setpoint', 'servo_update', '
 
 def run(cycles: int, t0: float, controller: str, protocol: str) -> dict[str, np.ndarray]:
     """Time `cycles` cycles from trial time t0, s; returns ns per cycle per component."""
-    from hexabio_control.protocol import load_protocol, platform_setpoint, protocol_path
+    from hexabio_control.protocol.cor import CorSetpoint
+    from hexabio_control.protocol.files import load_protocol, protocol_path
     from hexabio_control.servo import LegServo, ServoParams
     from hexabio_core.hardware import LegCommand
     import hexabio_kinematics as hk
@@ -42,6 +43,7 @@ def run(cycles: int, t0: float, controller: str, protocol: str) -> dict[str, np.
     est = SensingFrameEstimator(rig)
     servo = LegServo(rig, ServoParams(controller=controller))
     proto = load_protocol(protocol_path(protocol))
+    cor_setpoint = CorSetpoint(rig)
     dt = 1e-3
     ns = {name: np.empty(cycles, dtype=np.int64) for name in COMPONENTS}
     c = time.perf_counter_ns
@@ -55,7 +57,7 @@ def run(cycles: int, t0: float, controller: str, protocol: str) -> dict[str, np.
         a = c()
         ns['estimator'][k] = a - b
         q, r = proto.setpoint(t)
-        T_sp, twist_sp = platform_setpoint(rig, q, r)
+        T_sp, twist_sp = cor_setpoint(q, r)
         b = c()
         ns['protocol'][k] = b - a
         servo.set_setpoint(T_sp, twist_sp)

@@ -83,7 +83,7 @@ def _message_count(bag: Path) -> int:
 def run(protocol_name: str, out: Path, controller: str = 'decoupled') -> dict[str, float]:
     """One offline trial into out/bag; returns its figures (s, counts)."""
     from hexabio_bringup.offline import OfflineConfig, run_offline
-    from hexabio_control.protocol import load_protocol, protocol_path
+    from hexabio_control.protocol.files import load_protocol, protocol_path
     from hexabio_control.servo import ServoParams
     import hexabio_kinematics as hk
     from hexabio_sim.params import load_sim_params

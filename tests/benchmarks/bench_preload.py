@@ -32,7 +32,8 @@ PROTOCOLS = ('shear_x_1mm', 'shear_y_1mm', 'compression_z_0p4mm', 'bending_x_6de
 def table35_stream(rig, seconds: float | None, seed: int = 1):
     """Per protocol: (poses (n, 4, 4), twists (n, 6), accels (n, 6), external wrenches
     (n, 6)) of the 250 Hz solves, the accelerations from every 1 kHz twist."""
-    from hexabio_control.protocol import load_protocol, protocol_path, SetpointStream
+    from hexabio_control.protocol.files import load_protocol, protocol_path
+    from hexabio_control.protocol.timeline import SetpointStream
     from hexabio_core.lockstep import PRELOAD_SOLUTION, StepClock
     from hexabio_preload.dynamics import platform_wrench_from_load_cell
     from hexabio_preload.optimizer import PreloadStep

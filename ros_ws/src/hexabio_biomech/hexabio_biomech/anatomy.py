@@ -58,7 +58,26 @@ class AnatomyError(ValueError):
     """Landmarks missing or degenerate; the message names them."""
 
 
-def _get(lm: Mapping[str, npt.ArrayLike], name: str) -> np.ndarray:
+def landmark(lm: Mapping[str, npt.ArrayLike], name: str) -> np.ndarray:
+    """Return one landmark of a set, checked.
+
+    Parameters
+    ----------
+    lm : mapping of str to array_like
+        Landmarks by name, each (3,) or a stack (N, 3), m, in one frame.
+    name : str
+        The landmark wanted ('US', 'FHC', ...).
+
+    Returns
+    -------
+    (3,) or (N, 3) ndarray
+        Its position(s), float, in the landmarks' frame.
+
+    Raises
+    ------
+    AnatomyError
+        The landmark is missing (the message lists those present) or is not 3-D.
+    """
     if name not in lm:
         raise AnatomyError(f'landmark {name!r} missing (have: {", ".join(sorted(lm))})')
     p = np.asarray(lm[name], dtype=float)
@@ -67,7 +86,26 @@ def _get(lm: Mapping[str, npt.ArrayLike], name: str) -> np.ndarray:
     return p
 
 
-def _unit(v: np.ndarray, what: str) -> np.ndarray:
+def unit_vector(v: np.ndarray, what: str) -> np.ndarray:
+    """Return a direction from landmarks normalised, refusing a degenerate one.
+
+    Parameters
+    ----------
+    v : (..., 3) ndarray
+        Vector(s) between landmarks, m.
+    what : str
+        What the direction is, for the message ('forearm Y axis').
+
+    Returns
+    -------
+    (..., 3) ndarray
+        ``v`` over its norm, in the same frame.
+
+    Raises
+    ------
+    AnatomyError
+        A norm is below 1 um: the landmarks coincide or are collinear.
+    """
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     if not np.all(n > 1e-6):  # 1 um: coincident landmarks
         raise AnatomyError(f'{what} is degenerate (landmarks coincide or are collinear)')
@@ -77,8 +115,9 @@ def _unit(v: np.ndarray, what: str) -> np.ndarray:
 def frame_from_axes(origin: np.ndarray, y: np.ndarray, towards_z: np.ndarray,
                     what: str) -> np.ndarray:
     """Pose(s) (..., 4, 4): Y along y, Z the part of towards_z perpendicular to Y, X = Y x Z."""
-    Y = _unit(y, f'{what} Y axis')
-    Z = _unit(towards_z - np.sum(towards_z * Y, axis=-1, keepdims=True) * Y, f'{what} Z axis')
+    Y = unit_vector(y, f'{what} Y axis')
+    Z = unit_vector(towards_z - np.sum(towards_z * Y, axis=-1, keepdims=True) * Y,
+                    f'{what} Z axis')
     X = np.cross(Y, Z)
     T = np.zeros(origin.shape[:-1] + (4, 4))
     T[..., :3, 0], T[..., :3, 1], T[..., :3, 2], T[..., :3, 3] = X, Y, Z, origin
@@ -94,11 +133,11 @@ def mirror(lm: Mapping[str, npt.ArrayLike]) -> dict[str, np.ndarray]:
 
 def forearm_frame(lm: Mapping[str, npt.ArrayLike]) -> np.ndarray:
     """ISB forearm frame(s) (..., 4, 4) in the landmarks' frame (module docstring)."""
-    us, rs = _get(lm, 'US'), _get(lm, 'RS')
+    us, rs = landmark(lm, 'US'), landmark(lm, 'RS')
     if 'EL' in lm or 'EM' in lm:
-        elbow = 0.5 * (_get(lm, 'EL') + _get(lm, 'EM'))
+        elbow = 0.5 * (landmark(lm, 'EL') + landmark(lm, 'EM'))
     elif 'FA_PROX' in lm:
-        elbow = _get(lm, 'FA_PROX')
+        elbow = landmark(lm, 'FA_PROX')
     else:
         raise AnatomyError('forearm frame needs EL and EM, or FA_PROX (have: '
                            f'{", ".join(sorted(lm))})')
@@ -107,8 +146,8 @@ def forearm_frame(lm: Mapping[str, npt.ArrayLike]) -> np.ndarray:
 
 def hand_frame(lm: Mapping[str, npt.ArrayLike]) -> np.ndarray:
     """ISB 3rd-metacarpal frame(s) (..., 4, 4) in the landmarks' frame."""
-    head, base = _get(lm, 'MC3H'), _get(lm, 'MC3B')
-    return frame_from_axes(base, base - head, _get(lm, 'MC2H') - _get(lm, 'MC5H'), 'hand')
+    head, base = landmark(lm, 'MC3H'), landmark(lm, 'MC3B')
+    return frame_from_axes(base, base - head, landmark(lm, 'MC2H') - landmark(lm, 'MC5H'), 'hand')
 
 
 def arm_side(lm: Mapping[str, npt.ArrayLike]) -> tuple[str | None, float]:
@@ -119,7 +158,7 @@ def arm_side(lm: Mapping[str, npt.ArrayLike]) -> tuple[str | None, float]:
     left one. None when |s| < sin(SIDE_MIN_PRONATION): the forearm is near full supination.
     """
     X = forearm_frame(lm)[..., :3, 0]
-    epicondyles = _unit(_get(lm, 'EL') - _get(lm, 'EM'), 'epicondyle axis EL-EM')
+    epicondyles = unit_vector(landmark(lm, 'EL') - landmark(lm, 'EM'), 'epicondyle axis EL-EM')
     s = float(np.nanmedian(np.sum(epicondyles * X, axis=-1)))
     if abs(s) < np.sin(SIDE_MIN_PRONATION):
         return None, s
@@ -130,7 +169,7 @@ def segment_lengths(lm: Mapping[str, npt.ArrayLike]) -> dict[str, float]:
     """{segment: median length, m} of the SEGMENT_LENGTHS whose landmarks are in lm."""
     points = dict(lm)
     if 'EL' in lm and 'EM' in lm:
-        points['elbow'] = 0.5 * (_get(lm, 'EL') + _get(lm, 'EM'))
+        points['elbow'] = 0.5 * (landmark(lm, 'EL') + landmark(lm, 'EM'))
     out = {}
     for name, ((a, b), _, _) in SEGMENT_LENGTHS.items():
         if a in points and b in points:

@@ -79,7 +79,7 @@ from typing import Mapping
 import numpy as np
 import numpy.typing as npt
 
-from hexabio_biomech.anatomy import _get, _unit, AnatomyError, frame_from_axes
+from hexabio_biomech.anatomy import AnatomyError, frame_from_axes, landmark, unit_vector
 
 SIDES = ('right', 'left')
 FEMUR_LANDMARKS = ('FHC', 'FLE', 'FME')
@@ -112,10 +112,10 @@ def _perpendicular(v: np.ndarray, unit: np.ndarray) -> np.ndarray:
 def _frame(origin: np.ndarray, z: np.ndarray, to_left: np.ndarray, what: str,
            z_names: str, line_names: str) -> np.ndarray:
     """Pose(s) (..., 4, 4): z primary, y the part of to_left perpendicular to z, x = y x z."""
-    z = _unit(z, f'{what} z axis ({z_names})')
-    line = _unit(to_left, f'{what} {line_names} line')
-    y = _unit(_perpendicular(line, z),
-              f'{what} y axis (the {line_names} line is parallel to the z axis, {z_names})')
+    z = unit_vector(z, f'{what} z axis ({z_names})')
+    line = unit_vector(to_left, f'{what} {line_names} line')
+    y = unit_vector(_perpendicular(line, z),
+                    f'{what} y axis (the {line_names} line is parallel to the z axis, {z_names})')
     return frame_from_axes(origin, y, z, what)  # Y = y, Z = z already perpendicular
 
 
@@ -123,7 +123,7 @@ def femur_frame(landmarks: Mapping[str, npt.ArrayLike], side: str) -> np.ndarray
     """Femoral frame(s) (..., 4, 4) in the landmarks' frame, from FHC, FLE, FME (module
     docstring); side 'right' or 'left'. AnatomyError names a missing or degenerate one."""
     s = _signs(side)[0]
-    fhc, fle, fme = (_get(landmarks, name) for name in FEMUR_LANDMARKS)
+    fhc, fle, fme = (landmark(landmarks, name) for name in FEMUR_LANDMARKS)
     origin = 0.5 * (fle + fme)
     return _frame(origin, fhc - origin, s * (fme - fle), 'femur', 'FHC - mid FLE-FME',
                   'epicondylar FLE-FME')
@@ -133,7 +133,7 @@ def tibia_frame(landmarks: Mapping[str, npt.ArrayLike], side: str) -> np.ndarray
     """Tibial frame(s) (..., 4, 4) in the landmarks' frame, from TLC, TMC, LM, MM (module
     docstring); side 'right' or 'left'. AnatomyError names a missing or degenerate one."""
     s = _signs(side)[0]
-    tlc, tmc, lm, mm = (_get(landmarks, name) for name in TIBIA_LANDMARKS)
+    tlc, tmc, lm, mm = (landmark(landmarks, name) for name in TIBIA_LANDMARKS)
     origin = 0.5 * (tlc + tmc)
     return _frame(origin, origin - 0.5 * (lm + mm), s * (tmc - tlc), 'tibia',
                   'mid TLC-TMC - mid LM-MM', 'condylar TLC-TMC')

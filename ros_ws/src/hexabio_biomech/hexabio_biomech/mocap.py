@@ -483,7 +483,7 @@ def read_c3d(path: str | os.PathLike, units: str | None = None,
     EVENT:LABELS and EVENT:TIMES ((minutes, seconds) since the start of the capture, i.e. C3D
     frame 1) as (label, 60 min + s - first_frame / rate); EVENT:CONTEXTS is not kept.
     """
-    import ezc3d
+    import ezc3d  # ~0.2 s, on use: only C3D files need it (CSV and landmark files do not)
 
     src = str(path)
     if units is not None:
@@ -552,7 +552,7 @@ def write_c3d(path: str | os.PathLike, data: MarkerData, units: str = 'mm') -> N
     group (USED, LABELS, TIMES, CONTEXTS 'General', ...) as in ``read_c3d``. The file is
     written to a temporary name beside ``path`` and renamed (ezc3d appends '.c3d' otherwise).
     """
-    import ezc3d
+    import ezc3d  # ~0.2 s, on use: only C3D files need it (CSV and landmark files do not)
 
     path = Path(path)
     scale = _scale(units, str(path))

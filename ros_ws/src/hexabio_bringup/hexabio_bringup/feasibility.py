@@ -41,7 +41,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hexabio_control.protocol import AXES, ProtocolError
+from hexabio_control.joint_frames import coordinates_for
+from hexabio_control.joint_load import check_jcs_targets, DOF_POSITION
+from hexabio_control.protocol.spec import AXES, ProtocolError
 from hexabio_kinematics.workspace import limit_margins, platform_poses, violated
 
 CHUNK = 20000  # samples evaluated at once (memory: ~20 MB of poses and margins)
@@ -260,7 +262,6 @@ def load_problems(rig: Any, load_protocol: Any, env: Envelope, capacity: Any,
     LoadProtocol: the legs' force at home (capacity: a hexabio_preload LoadCapacity), the
     load cell's full scale, the specimen-load interlock; [] when it fits. load_map (6, 6):
     the COR load of a JCS protocol's loads (joint_frames.JcsCoordinates.cor_load_map)."""
-    from hexabio_control.joint_load import DOF_POSITION
     targets = load_protocol.targets
     loading = load_protocol.modes != DOF_POSITION
     n = int(math.floor(targets.duration / env.period + 1e-9)) + 1
@@ -322,14 +323,11 @@ def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
     if targets is None:
         problems = motion_problems(rig, protocol, env, notes=notes)
     elif getattr(protocol, 'coordinates', 'cor') == 'jcs':
-        from hexabio_control.joint_frames import coordinates_for
-        from hexabio_control.joint_load import check_jcs_targets
         coords = coordinates_for(rig, protocol, joint_frames)
         check_jcs_targets(protocol, coords, None, rig)
         problems = ([] if capacity is None else
                     load_problems(rig, protocol, env, capacity, coords.cor_load_map()))
     else:
-        from hexabio_control.joint_load import DOF_POSITION
         problems = motion_problems(rig, targets, env, protocol.modes == DOF_POSITION, notes)
         if capacity is not None:
             problems += load_problems(rig, protocol, env, capacity)
@@ -344,6 +342,7 @@ def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
 def load_capacity(rig: Any, sim_params: Any) -> Any:
     """The LoadCapacity (hexabio_preload) of a rig with its sim parameters' leg force limit
     and load cell; the preload margin plays no part in leg_forces."""
+    # scipy.optimize and the preload model (~0.1 s): on use, only load protocols need them
     from hexabio_preload.capacity import LoadCapacity
     return LoadCapacity(rig, sim_params.limits.max_leg_force, 0.0,
                         sim_params.load_cell.full_scale)

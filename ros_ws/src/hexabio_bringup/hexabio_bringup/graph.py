@@ -36,6 +36,8 @@ import sys
 import time
 from typing import Any
 
+from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+
 PROCESSES, COMPOSED = 'processes', 'composed'
 
 
@@ -86,7 +88,6 @@ def parameter_args(spec: NodeSpec, node_prefix: bool = False) -> list[str]:
 
 def executable_path(spec: NodeSpec) -> Path:
     """``<prefix>/lib/<package>/<executable>`` from the ament index (AMENT_PREFIX_PATH)."""
-    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
     try:
         path = Path(get_package_prefix(spec.package)) / 'lib' / spec.package / spec.executable
     except (PackageNotFoundError, ValueError) as err:
@@ -279,6 +280,7 @@ class Graph:
     def _probe_node(self):
         """A node of our own, in a context of its own, to read the ROS graph."""
         if self._probe is None:
+            # rclpy (~0.1 s): on use, the trial CLI imports this module without a ROS graph
             import rclpy
             from rclpy.context import Context
             from rclpy.signals import SignalHandlerOptions

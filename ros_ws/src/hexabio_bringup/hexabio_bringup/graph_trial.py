@@ -9,9 +9,9 @@ run's ``bag_recovery`` says what was lost, up to the trial's last step.
 Two clocks (``hexabio trial --clock``):
 - ``lockstep`` (default): every node on simulation time. The runner grants sim_rig its
   steps on sim/run_until, at most LOCKSTEP_WINDOW ahead of /clock, and publishes each
-  step's setpoint (hexabio_control.protocol.SetpointStream, as offline) and event
-  (protocol.trial_events) stamped in simulation time before the rig reaches it. The trial is
-  exactly the offline runner's steps, and its report equals offline's.
+  step's setpoint (hexabio_control.protocol.timeline.SetpointStream, as offline) and event
+  (timeline.trial_events) stamped in simulation time before the rig reaches it. The trial
+  is exactly the offline runner's steps, and its report equals offline's.
 - ``realtime``: setpoints at 1 kHz on the wall clock, as a hardware rig runs.
 """
 from __future__ import annotations
@@ -33,12 +33,14 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Int64, String
 
 from hexabio_bringup.graph import default_specs, Graph, NodeSpec, with_clock
+from hexabio_bringup.record.bag import BagError
+from hexabio_bringup.record.bag_recovery import recover_bag
 from hexabio_bringup.record.recording import STATUS_TOPIC
-from hexabio_control.joint_load import abort_end_step
-from hexabio_control.protocol import (
+from hexabio_control.joint_load import abort_end_step, JOINT_LOAD_PARAMS
+from hexabio_control.protocol.cor import CorSetpoint
+from hexabio_control.protocol.timeline import (
     EVENT_TRIAL_END,
     EVENT_TRIAL_START,
-    platform_setpoint,
     SetpointStream,
     trial_events,
 )
@@ -51,8 +53,11 @@ from hexabio_core.nodes.common import (
     QOS_STREAM,
     stream_qos,
 )
+from hexabio_core.nodes.faults import FaultPublisher
 from hexabio_core.nodes.wire import pose_bytes, stamp_pair, twist_bytes
+from hexabio_core.params import values_of
 from hexabio_core.streams import FRAMES, TOPICS
+from hexabio_kinematics import default_rig
 
 _READY_TIMEOUT = 60.0  # s: node start-up includes loading compiled kernels
 CLOCKS = ('lockstep', 'realtime')
@@ -72,6 +77,7 @@ class TrialRunner(Node):
         super().__init__('trial_runner')
         self.rig, self.protocol, self.trial_id, self.settle = rig, protocol, trial_id, settle
         self.setpoints = setpoints
+        self.cor_setpoint = CorSetpoint(rig)  # the real-time loop's; lockstep: the stream's
         self.lockstep = clock == 'lockstep'
         qos = stream_qos(clock == 'lockstep')
         self.pub_pose = self.create_publisher(PoseStamped, TOPICS['setpoint_pose'], qos)
@@ -85,7 +91,7 @@ class TrialRunner(Node):
         self.diagnostics: dict[str, dict[str, str]] = {}  # node -> its last counters
         self.graph: Graph | None = None  # watched while the trial runs
         self.nodes_lost: list[str] = []
-        self.pub_fault = self.create_publisher(Fault, TOPICS['faults'], QOS_EVENTS)
+        self.fault_publisher = FaultPublisher(self, topic=TOPICS['faults'])
         # 1 kHz streams, watched only until the trial starts (each callback costs CPU the
         # rig's loop needs on a 2-core machine)
         self._start_watch = [
@@ -258,14 +264,10 @@ class TrialRunner(Node):
             return True
         self.nodes_lost = lost
         self.abort = f'node lost: {", ".join(lost)}'
-        f = Fault(severity=Fault.SEVERITY_FAULT, code=Fault.FAULT_NODE_LOST,
-                  source=self.get_name(), field=','.join(lost), message=self.abort)
-        if self.lockstep:
-            f.header.stamp.sec, f.header.stamp.nanosec = self.steps.stamp_pair(
-                max(self.step_now, 0))
-        else:
-            f.header.stamp = self.get_clock().now().to_msg()
-        self.pub_fault.publish(f)
+        self.fault_publisher.publish(
+            Fault.FAULT_NODE_LOST, self.abort, field=','.join(lost),
+            severity=Fault.SEVERITY_FAULT,
+            stamp=self.steps.stamp_pair(max(self.step_now, 0)) if self.lockstep else None)
         self.faults.append(f'{self.get_name()}: {self.abort}')
         return False
 
@@ -312,7 +314,7 @@ class TrialRunner(Node):
                 break
             if self.setpoints:
                 offset, rate = self.protocol.setpoint(t - self.settle)
-                T_sp, twist = platform_setpoint(self.rig, offset, rate)
+                T_sp, twist = self.cor_setpoint(offset, rate)
                 stamp = stamp_pair(t0_wall + t)
                 self.pub_twist.publish(twist_bytes(twist, stamp, FRAMES['base']))
                 self.pub_pose.publish(pose_bytes(T_sp, stamp, FRAMES['base']))
@@ -332,11 +334,6 @@ class TrialRunner(Node):
                 'setpoint_period_max_s': float(p.max()) if p.size else None,
                 'setpoint_late_fraction': float((p > 1.5 * dt).mean()) if p.size else None,
                 'aborted': self.abort, 'nodes_lost': self.nodes_lost}
-
-
-# ServoParams fields leg_servo declares as ROS parameters (hexabio trial --servo-param)
-GRAPH_SERVO_PARAMS = ('kp', 'ki', 'kd', 'blend_frequency', 'pd_frequency', 'max_velocity',
-                      'max_force', 'oscillation_growth')
 
 
 def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, metadata,
@@ -429,7 +426,6 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
     joint_frames_file: the joint's landmarks (a coordinates: jcs protocol); ilc_params_file:
     learn the repeated cycles (hexabio_control.ilc, lockstep); view: also rig_view;
     foxglove: also the Foxglove bridge."""
-    from hexabio_kinematics import default_rig
     rig_parameters = {'publish_wrench_truth': True}
     if load_limits is not None:  # the rig's interlock, N and N*m at the COR
         rig_parameters['specimen_load_limits'] = [float(v) for v in load_limits]
@@ -442,9 +438,10 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
                           foxglove=foxglove)
     specs.append(NodeSpec('hexabio_control', 'joint_load_controller',
                           {'protocol': lp.source, 'follower_load': float(lp.follower_load),
-                           'params_json': params.model_dump_json(), 'start_time': settle,
-                           'joint_frames_file': joint_frames_file or '',
-                           'ilc_params_file': ilc_params_file or ''},
+                           'start_time': settle, 'joint_frames_file': joint_frames_file or '',
+                           'ilc_params_file': ilc_params_file or '',
+                           # its JointLoadParams as typed parameters, those not the default
+                           **values_of(params, JOINT_LOAD_PARAMS, changed_only=True)},
                           'hexabio_control.nodes.joint_load_controller_node:'
                           'JointLoadControllerNode'))
     specs = with_clock([replace(s, parameters={
@@ -458,8 +455,6 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
 def _recover(bag: Path, end_ns: int) -> dict[str, Any]:
     """The recorder did not finish the bag (it died): make it readable from its intact
     chunks; what was recovered and lost up to ``end_ns`` (the trial's last log time)."""
-    from hexabio_bringup.record.bag import BagError
-    from hexabio_bringup.record.bag_recovery import recover_bag
     try:
         return recover_bag(bag, end_ns)
     except (BagError, OSError) as err:

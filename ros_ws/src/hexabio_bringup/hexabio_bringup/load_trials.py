@@ -53,8 +53,17 @@ import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
 from hexabio_bringup.graph import add_viewer_options
+from hexabio_bringup.record.bag import read_series
 from hexabio_bringup.report import validity
-from hexabio_control.joint_load import available_load_protocols, load_load_protocol
+from hexabio_control.joint_load import (
+    available_load_protocols,
+    DOF_POSITION,
+    JointLoadParams,
+    load_load_protocol,
+    load_protocol_from_dict,
+)
+from hexabio_control.protocol.spec import ProtocolError
+from hexabio_control.protocol.timeline import EVENT_ABORT
 from hexabio_core.streams import TOPICS
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
@@ -70,7 +79,6 @@ def ideal_response(lp, specimen, dt: float = 0.004) -> tuple[np.ndarray, np.ndar
     """(t (N,) s from the trial start, delta (N, 6)) of the specimen model under ideal
     control of protocol lp: LOAD/UNCONSTRAINED DOFs at their target load exactly, POSITION
     DOFs at their target motion (offset angles ~ deformation coordinates at these sizes)."""
-    from hexabio_control.joint_load import DOF_POSITION
     t = np.arange(0.0, lp.duration, dt)
     s = lp.targets.sample(t)
     fixed = lp.modes == DOF_POSITION
@@ -129,10 +137,8 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
     lp: the protocol run; reference: the load protocol the loads are judged against (the
     position baseline runs a motion protocol, judged against the load test it stands in
     for; default lp)."""
-    from hexabio_bringup.record.bag import read_series
-    from hexabio_bringup.report.trial_report import _trial_start, EVENTS, json_ready, SETPOINT
-    from hexabio_control.joint_load import DOF_POSITION
-    from hexabio_control.protocol import EVENT_ABORT
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
+    from hexabio_bringup.report.trial_report import EVENTS, json_ready, SETPOINT, trial_start
     from hexabio_kinematics.transforms import poses_from_xyzrpy
     from hexabio_sim.specimens.base import displacement
 
@@ -142,7 +148,7 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
                                TOPICS['sim_specimen_wrench_true'], EVENTS])
     if EVENTS not in series:  # no trial start event: the first setpoint starts it
         series.update(read_series(bag, [SETPOINT]))
-    t0, _ = _trial_start(series)
+    t0, _ = trial_start(series)
     wr = series[TOPICS['specimen_wrench']]
     pose = series[TOPICS['specimen_pose']]
     t = (wr['stamp_ns'] - t0) * 1e-9
@@ -239,6 +245,7 @@ def fixture_deflection(rig, wrench_cor: np.ndarray) -> np.ndarray:
     compliance of the rig file (Ad(T_pc^-1) C_ps w_p, first order). The sensing frame measures
     the hub, so a lab adds this to the measured COR motion (the rig's compliance correction);
     the default rig's is ~0.01 um at 300 N axial, far below an ovine FSU's 0.4 mm."""
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_kinematics.transforms import force_transform, motion_transform
     T_pc = np.asarray(rig.T_platform_cor)
     A = motion_transform(np.linalg.inv(T_pc)) @ np.asarray(rig.platform_compliance_sensing) \
@@ -247,6 +254,7 @@ def fixture_deflection(rig, wrench_cor: np.ndarray) -> np.ndarray:
 
 
 def _plot(out_dir, t, L, target, delta, window, t_id, d_id, r_id, i, held, title) -> None:
+    # matplotlib (~0.5 s): on use, only the figures need it
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -285,7 +293,6 @@ def position_baseline(lp, specimen):
     """The load test as pure position control of its primary axis: the same waveform type
     with the specimen's ideal motion amplitude, the other DOFs held (z stays under the
     follower load if there is one)."""
-    from hexabio_control.joint_load import load_protocol_from_dict
     spec = lp.spec
     i = lp.primary
     _, d = ideal_response(lp, specimen)
@@ -330,9 +337,9 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
     force one-signed, so the ballscrews' 20 um backlash never opens) or 'none'. Measured on
     a human cervical unit in flexion under 300 N: the true axial load error 3.29 N RMS
     without the preload, 0.90 N with it (the stiff disc turns um of backlash into N)."""
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.offline import OfflineConfig, run_offline
     from hexabio_bringup.report.trial_report import json_ready
-    from hexabio_control.joint_load import JointLoadParams
     from hexabio_kinematics import default_rig
 
     if controller not in CONTROLLERS:
@@ -358,6 +365,7 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
                             joint_load=params, preload=preload)
         stats = run_offline(cfg, run, bag, meta, progress)
     else:  # the graph: the sim_rig node loads the specimen from its file
+        # the ROS graph (rclpy, messages): on use, an offline trial needs none of it
         from hexabio_bringup.graph_trial import run_graph_load_trial
         if specimen_file is None:
             raise ValueError('a graph trial needs specimen_file (the sim_rig node reads it)')
@@ -386,8 +394,8 @@ def check_load_trial(rig, lp, params=None, sim_params=None, preload: str = 'acti
     raises ProtocolError before anything moves when the rig cannot run it: the targets
     against the legs, the load cell and the interlock, the POSITION DOFs against the
     workspace (hexabio_bringup.feasibility); a JCS protocol through its joint_frames."""
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.feasibility import check_trial
-    from hexabio_control.joint_load import JointLoadParams
     from hexabio_control.servo import ServoParams
     from hexabio_sim.params import load_sim_params, with_specimen_load_limits
 
@@ -400,6 +408,7 @@ def check_load_trial(rig, lp, params=None, sim_params=None, preload: str = 'acti
 
 
 def load_trial_specimen(rig, path: str | None):
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_sim.specimens import load_specimen
     from hexabio_sim.specimens.spine import default_spine_path
     return load_specimen(rig, path or default_spine_path())
@@ -461,8 +470,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.trial import comma_list
-    from hexabio_control.protocol import ProtocolError
     from hexabio_kinematics import default_rig
     from hexabio_sim.specimens.base import SpecimenError
 
@@ -490,6 +499,7 @@ def main(argv: list[str] | None = None) -> int:
               f'not reported here; a knee in its JCS: hexabio study tibial-tray',
               file=sys.stderr)
         return 2
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_sim.specimens.spine import default_spine_path
     failures = {}
     for c in controllers:

@@ -25,13 +25,14 @@ from typing import Any, Callable
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from hexabio_bringup.feasibility import check_trial
 from hexabio_bringup.record.bag import BagWriter, graph_offered_qos, typestore
 from hexabio_bringup.record.cdr import FixedLayout
 from hexabio_control.joint_load import abort_end_step, JointLoadParams, LoadProtocol, LoadStep
-from hexabio_control.protocol import SetpointStream, trial_events
+from hexabio_control.protocol.timeline import SetpointStream, trial_events
 from hexabio_control.servo import LegServo, ServoParams
 from hexabio_control.servo_step import ServoStep
-from hexabio_core.hardware import LegCommand, MODE_HOLD
+from hexabio_core.hardware import FAULT_STALE_SENSOR, LegCommand, MODE_HOLD
 from hexabio_core.lockstep import LOAD_SETPOINT, PRELOAD_SOLUTION, StepClock
 from hexabio_core.streams import NS, RECORDED, TOPICS
 from hexabio_kinematics.estimator import EstimatorParams, SensingFrameEstimator
@@ -243,7 +244,6 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
     SensingFrameEstimator's estimate of step k, the SimRig, the joint load trial's LoadStep
     or None). A protocol the rig cannot run raises ProtocolError before anything moves
     (hexabio_bringup.feasibility)."""
-    from hexabio_bringup.feasibility import check_trial
     check_trial(cfg.rig, protocol, cfg.sim_params, cfg.servo, cfg.preload == 'active',
                 cfg.joint_frames)
     rig = cfg.rig
@@ -437,7 +437,7 @@ class _LoadLoop:
         if e.ok:
             self._made[k] = self.core.update(k, e.wrench_cor, through_wire(e.T_base_cor))
         else:
-            self.core.abort(k, 'sensing-frame estimate lost')
+            self.core.abort(k, 'sensing-frame estimate lost', FAULT_STALE_SENSOR)
             self._made[k] = self.core.hold_setpoint()
 
     def done(self, k: int) -> bool:

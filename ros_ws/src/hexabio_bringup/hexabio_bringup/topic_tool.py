@@ -21,6 +21,9 @@ import time
 from typing import Any, Iterator, Sequence
 
 import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 
 from hexabio_bringup.introspection import message_class, publisher_qos
 
@@ -208,9 +211,6 @@ def _interrupt(*_) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
     # KeyboardInterrupt between spins for SIGINT and SIGTERM (set even where SIGINT came
     # ignored, as in a background job of a script), not rclpy's context shutdown.
     rclpy.init(args=['hexabio-topic'], signal_handler_options=SignalHandlerOptions.NO)

@@ -15,6 +15,7 @@ its reasons on the last line of the output. A protocol the rig cannot run as wri
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 import subprocess
@@ -25,10 +26,20 @@ import uuid
 
 import numpy as np
 
+from hexabio_bringup.feasibility import check_trial
 from hexabio_bringup.graph import add_viewer_options
 from hexabio_bringup.report import validity
-from hexabio_control.protocol import load_protocol, protocol_path, ProtocolError
-from hexabio_control.servo import CONTROLLERS, ServoParams
+from hexabio_control.protocol.files import load_protocol, protocol_file
+from hexabio_control.protocol.spec import ProtocolError
+from hexabio_control.servo import CONTROLLERS, SERVO_PARAMS, ServoParams
+import hexabio_kinematics as hk
+from hexabio_preload.optimizer import PreloadParams
+from hexabio_sim.params import (
+    load_sim_params,
+    with_dead_mass,
+    with_specimen_load_limits,
+    with_watchdog,
+)
 
 
 def project_revision() -> str:
@@ -42,12 +53,6 @@ def project_revision() -> str:
             except (OSError, subprocess.SubprocessError):
                 break
     return 'unknown'
-
-
-def _protocol(arg: str):
-    path = Path(arg)
-    return load_protocol(path if path.suffix in ('.yaml', '.yml') or path.exists()
-                         else protocol_path(arg))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -120,7 +125,6 @@ def comma_list(text: str) -> list[str]:
 
 def servo_overrides(items: list[str]) -> dict[str, float]:
     """KEY=VALUE strings -> ServoParams fields (numbers); ValueError names a bad one."""
-    import dataclasses
     numeric = {f.name for f in dataclasses.fields(ServoParams)
                if f.type in ('float', float)}
     out = {}
@@ -137,9 +141,29 @@ def servo_overrides(items: list[str]) -> dict[str, float]:
     return out
 
 
-def _load(args) -> dict[str, Any]:
-    import hexabio_kinematics as hk
-    from hexabio_sim.params import load_sim_params, with_specimen_load_limits, with_watchdog
+def load_inputs(args: argparse.Namespace) -> dict[str, Any]:
+    """Return what a trial runs on, loaded and checked from the command's arguments.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``build_parser()``'s arguments (rig, sim_params, watchdog, load_limits,
+        servo_param, protocol, preload, specimen).
+
+    Returns
+    -------
+    dict
+        'rig' (hexabio_kinematics.Rig), 'protocol' (Protocol), 'sim_params', 'specimen'
+        and 'servo' (the servo parameter overrides, SI).
+
+    Raises
+    ------
+    ProtocolError
+        The protocol is malformed or the rig cannot run it (checked before anything moves).
+    ValueError, OSError
+        Another input is invalid or cannot be read.
+    """
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_sim.specimens import load_specimen
 
     rig = hk.load_rig(args.rig) if args.rig else hk.default_rig()
@@ -151,7 +175,7 @@ def _load(args) -> dict[str, Any]:
     servo = servo_overrides(args.servo_param)
     for c in CONTROLLERS:  # the overrides must make valid parameters
         ServoParams(controller=c, **servo)
-    protocol = _protocol(args.protocol)
+    protocol = load_protocol(protocol_file(args.protocol))
     # before anything moves: ProtocolError (the redundant leg's limits if a trial drives it)
     check_feasible(rig, protocol, params, servo, 'active' in comma_list(args.preload))
     return {'rig': rig, 'protocol': protocol, 'sim_params': params,
@@ -164,7 +188,6 @@ def check_feasible(rig, protocol, sim_params, servo: dict[str, float],
     protocol as written (hexabio_bringup.feasibility: workspace, leg velocity and
     acceleration; the redundant leg's limits when the trial drives it), else the notes for
     the report; once passed, not checked again."""
-    from hexabio_bringup.feasibility import check_trial
     return check_trial(rig, protocol, sim_params, ServoParams(**servo), redundant_leg)
 
 
@@ -180,6 +203,7 @@ def _progress(quiet: bool):
 
 
 def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[str, Any]:
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.report.trial_report import make_report
 
     rig, protocol = loaded['rig'], loaded['protocol']
@@ -208,14 +232,13 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
           file=sys.stderr)
     external = None if args.external_load is None else np.array(args.external_load)
     if args.offline:
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_bringup.offline import OfflineConfig, run_offline
         params = loaded['sim_params']
         if args.preload_mode == 'dead_mass':
-            from hexabio_sim.params import with_dead_mass
             params = with_dead_mass(params, args.dead_mass)
         preload_params = None
         if args.preload_smoothing is not None:
-            from hexabio_preload.optimizer import PreloadParams
             preload_params = PreloadParams(smoothing=args.preload_smoothing)
         cfg = OfflineConfig(rig=rig, sim_params=params, specimen=loaded['specimen'],
                             preload=args.preload_mode, preload_params=preload_params,
@@ -224,6 +247,7 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
                             record_every=args.record_every)
         stats = run_offline(cfg, protocol, bag, metadata, _progress(args.quiet))
     else:
+        # the ROS graph (rclpy, messages): on use, an offline trial needs none of it
         from hexabio_bringup.graph_trial import run_graph_trial
         stats = run_graph_trial(args, loaded, controller, bag, out, metadata,
                                 _progress(args.quiet))
@@ -260,7 +284,7 @@ def run_trial(argv: list[str]) -> dict[str, Any]:
         raise ValueError(f'run_trial runs one trial: --controller {args.controller!r}, '
                          f'--preload {args.preload!r}')
     args.preload_mode = args.preload.replace('-', '_')
-    return run_one(args, _load(args), args.controller, args.out)
+    return run_one(args, load_inputs(args), args.controller, args.out)
 
 
 def summary(report: dict[str, Any]) -> str:
@@ -289,11 +313,12 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     try:
-        loaded = _load(args)
+        loaded = load_inputs(args)
     except (ProtocolError, ValueError, OSError) as err:
         print(f'hexabio trial: {err}', file=sys.stderr)
         return 2
     preloads = [m.replace('-', '_') for m in comma_list(args.preload)]
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.offline import PRELOAD_MODES
     bad = [m for m in preloads if m not in PRELOAD_MODES]
     if bad or not preloads:
@@ -315,11 +340,11 @@ def main(argv: list[str] | None = None) -> int:
               'process: on a 2-core machine watch the report\'s late cycles',
               file=sys.stderr)
     if not args.offline:
-        from hexabio_bringup.graph_trial import GRAPH_SERVO_PARAMS
-        bad = sorted(set(loaded['servo']) - set(GRAPH_SERVO_PARAMS))
+        graph = [p.name for p in SERVO_PARAMS if p.kind == 'float']  # leg_servo declares them
+        bad = sorted(set(loaded['servo']) - set(graph))
         if bad:
             print(f'hexabio trial: --servo-param {", ".join(bad)}: offline only (leg_servo '
-                  f'takes {", ".join(GRAPH_SERVO_PARAMS)})', file=sys.stderr)
+                  f'takes {", ".join(graph)})', file=sys.stderr)
             return 2
     reports = {}
     for c in controllers:
@@ -341,6 +366,7 @@ def main(argv: list[str] | None = None) -> int:
             for reason in reports[name]['invalid_reasons']:
                 print(f'  invalid: {reason}', flush=True)
     if len(reports) > 1:
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_bringup.report.trial_report import format_table
         table = format_table(reports)
         (args.out / 'comparison.txt').write_text(table + '\n')

@@ -16,6 +16,8 @@ launch classes it uses).
 """
 from __future__ import annotations
 
+from hexabio_bringup.graph import full_namespace, graph_arguments, graph_specs, namespace_remaps
+
 # launch argument -> (default, description); as hexabio graph's options
 ARGUMENTS = {
     'namespace': ('', "ROS namespace of the rig's nodes and topics ('' = the root)"),
@@ -36,13 +38,6 @@ def rig_nodes(namespace: str = '', clock: str = 'realtime', controller: str = ''
               foxglove: str = 'false') -> list[dict]:
     """The graph's nodes as launch_ros ``Node`` keyword arguments: ``hexabio graph``'s
     (graph_arguments -> graph_specs) with the same options."""
-    from hexabio_bringup.graph import (
-        full_namespace,
-        graph_arguments,
-        graph_specs,
-        namespace_remaps,
-    )
-
     argv = ['--namespace', namespace, '--clock', clock, '--controller', controller,
             '--rig', rig, '--sim-params', sim_params, '--specimen', specimen,
             '--record', record] + [f'--{flag}' for flag, value in (('view', view),
@@ -57,6 +52,7 @@ def rig_nodes(namespace: str = '', clock: str = 'realtime', controller: str = ''
 
 def _nodes(context):
     """OpaqueFunction: the launch arguments' values -> Node actions."""
+    # launch and launch_ros: on use, only ros2 launch has them (see the module docstring)
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
@@ -65,6 +61,7 @@ def _nodes(context):
 
 
 def generate_launch_description():
+    # launch: on use, only ros2 launch has it (see the module docstring)
     from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument, OpaqueFunction
 

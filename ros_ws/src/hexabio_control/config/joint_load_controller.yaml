@@ -2,12 +2,51 @@
 # tests check it against the node). Units and ranges: joint_load_controller --help, or ros2 param describe.
 /**/joint_load_controller:
   ros__parameters:
+    adapt_down: 0.6
+    adapt_up: 1.1
+    adapt_window: 0.04
+    adaptive: true
+    bandwidth_max: 25.0
+    bandwidth_min: 2.0
+    boost_margin: 0.8
+    compliance_initial: [2.0e-05, 2.0e-05, 1.0e-06, 0.01, 0.005, 0.003]
+    compliance_max: [0.001, 0.001, 2.0e-05, 1.0, 1.0, 1.0]
+    compliance_min: [2.0e-07, 2.0e-07, 2.0e-08, 0.0005, 0.0005, 0.0002]
+    coupling_confidence: 0.3
+    coupling_dofs: [x, 'y', rx, rz]
+    coupling_forgetting: 0.95
+    coupling_max: [3.0, 0.05]
+    coupling_smoothing: 0.5
+    coupling_span: 30.0
+    coupling_step: 0.1
+    delay_margin: 0.4
+    estimate_load_step: 3.0
+    estimate_max_time: 1.0
+    failure_drop: 0.3
+    failure_min_load: [20.0, 20.0, 50.0, 1.0, 1.0, 1.0]
+    failure_time: 0.05
+    feedforward: 1.0
+    filter_cutoff: 15.0
+    fixed_gain: [0.0002, 0.0002, 3.0e-05, 0.1, 0.05, 0.05]
     follower_load: -1.0
+    gain_max: [0.02, 0.02, 0.002, 20.0, 20.0, 20.0]
+    gain_min: [1.0e-07, 1.0e-07, 1.0e-08, 0.0001, 0.0001, 0.0001]
     ilc_params_file: ''
+    initial_bandwidth: 10.0
     joint_frames_file: ''
-    params_file: ''
-    params_json: ''
+    load_limit: [400.0, 400.0, 2000.0, 15.0, 15.0, 15.0]
+    loop_delay: 0.0234
+    max_velocity: [0.005, 0.005, 0.002, 0.35, 0.35, 0.35]
+    motion_limit: [0.005, 0.005, 0.005, 0.35, 0.35, 0.35]
+    motion_threshold: [1.0e-06, 1.0e-06, 1.0e-06, 0.0001, 0.0001, 0.0001]
+    noise_band: [0.6, 0.6, 0.6, 0.03, 0.03, 0.03]
+    oscillation_crossings: 3
+    oscillation_window: 0.25
     protocol: flexion_ry_7p5Nm
+    rate: 250.0
+    rate_filter: 5.0
     rig_file: ''
+    sinh_scale: [5.0, 5.0, 20.0, 0.3, 0.3, 0.3]
     stale_timeout: 0.25
     start_time: 0.5
+    tolerance: [0.1, 0.1, 0.3, 0.005, 0.005, 0.005]

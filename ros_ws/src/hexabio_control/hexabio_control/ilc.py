@@ -72,8 +72,9 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from scipy import signal
+import yaml
 
-from hexabio_control.protocol import _pydantic_fields, AXES
+from hexabio_control.protocol.spec import AXES, validation_fields
 
 Gain = Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=1.0)]
 Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
@@ -485,7 +486,6 @@ class IterativeLearning:
 
 def load_ilc_params(path: str | Path) -> ILCParams:
     """ILCParams from a YAML file of its fields; ValueError naming the file and the field."""
-    import yaml
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text()) or {}
@@ -493,5 +493,5 @@ def load_ilc_params(path: str | Path) -> ILCParams:
     except (OSError, yaml.YAMLError) as err:
         raise ValueError(f'cannot read ILC parameters {path}: {err}') from None
     except ValidationError as err:
-        fields = '; '.join(f'{f}: {m}' for f, m in _pydantic_fields(err))
+        fields = '; '.join(f'{f}: {m}' for f, m in validation_fields(err))
         raise ValueError(f'invalid ILC parameters {path}: {fields}') from None

@@ -5,8 +5,8 @@ coordinates q and the six loads L dual to them, with dL/dq the specimen's stiffn
 coordinate systems give it those:
 
 - ``CorCoordinates`` (protocols with ``coordinates: cor``, the default): q is the COR's
-  offset from its home pose (position and X-Y-Z fixed angles, protocol.py), L the load
-  applied to the specimen at the COR in COR axes.
+  offset from its home pose (position and X-Y-Z fixed angles, hexabio_control.protocol), L
+  the load applied to the specimen at the COR in COR axes.
 - ``JcsCoordinates`` (``coordinates: jcs``): q is the knee's Grood & Suntay joint coordinate
   system (hexabio_biomech.jcs: [medial shift, anterior drawer, distraction, flexion,
   varus, internal rotation], m and rad, anatomical signs), less its value at the rig's home
@@ -32,10 +32,12 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+import yaml
 
 from hexabio_biomech import jcs
 from hexabio_biomech.anatomy import AnatomyError
-from hexabio_control.protocol import _pydantic_fields, platform_setpoint, ProtocolError
+from hexabio_control.protocol.cor import CorSetpoint
+from hexabio_control.protocol.spec import ProtocolError, validation_fields
 
 Vec3 = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]],
                  Field(min_length=3, max_length=3)]
@@ -74,12 +76,11 @@ def joint_frames_from_dict(data: Any, source: str = '<dict>') -> JointFrames:
     try:
         return JointFrames(JointFramesSpec.model_validate(data), source)
     except ValidationError as err:
-        fields = '; '.join(f'{f}: {m}' for f, m in _pydantic_fields(err))
+        fields = '; '.join(f'{f}: {m}' for f, m in validation_fields(err))
         raise JointFramesError(f'invalid joint frames {source}: {fields}') from None
 
 
 def read_joint_frames(path: str | Path) -> JointFrames:
-    import yaml
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
@@ -90,7 +91,6 @@ def read_joint_frames(path: str | Path) -> JointFrames:
 
 def write_joint_frames(path: str | Path, side: str, femur: dict, tibia: dict) -> Path:
     """A joint frames file of landmarks (name -> (3,) m, home COR frame)."""
-    import yaml
     doc = {'schema_version': 1, 'joint': 'knee', 'side': side, 'frame': 'cor_home',
            'femur': {k: [float(x) for x in v] for k, v in femur.items()},
            'tibia': {k: [float(x) for x in v] for k, v in tibia.items()}}
@@ -102,7 +102,7 @@ def write_joint_frames(path: str | Path, side: str, femur: dict, tibia: dict) ->
 
 def offset_from_cor_pose(T_home_cor: np.ndarray, T_base_cor: np.ndarray) -> np.ndarray:
     """Protocol offset (6,) of a COR pose: position in home COR axes and X-Y-Z fixed angles
-    (R = Rz Ry Rx) of T_home_cor^-1 T_base_cor; the inverse of protocol.T_base_platform_setpoint
+    (R = Rz Ry Rx) of T_home_cor^-1 T_base_cor; the inverse of protocol.cor.CorSetpoint.pose
     up to the platform frame."""
     Rh = T_home_cor[:3, :3]
     R = Rh.T @ T_base_cor[:3, :3]
@@ -119,6 +119,7 @@ class CorCoordinates:
     def __init__(self, rig):
         self.rig = rig
         self.T_home_cor = rig.T_home @ rig.T_platform_cor
+        self.cor_setpoint = CorSetpoint(rig)
 
     def measure(self, wrench_cor: npt.ArrayLike,
                 T_base_cor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -128,8 +129,8 @@ class CorCoordinates:
                                                                           T_base_cor)
 
     def setpoint(self, q: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Platform pose (4, 4) and twist (6,) (protocol.platform_setpoint's) for q, dq/dt."""
-        return platform_setpoint(self.rig, q, u)
+        """Platform pose (4, 4) and twist (6,) (protocol.cor.CorSetpoint's) for q, dq/dt."""
+        return self.cor_setpoint(q, u)
 
 
 class JcsCoordinates:
@@ -190,7 +191,7 @@ class JcsCoordinates:
 
     def setpoint(self, q: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Platform pose (4, 4) and twist (6,) in base ([v of the platform origin; w], base
-        axes, as protocol.platform_setpoint gives them) for JCS offsets q and rates u."""
+        axes, as protocol.cor.CorSetpoint gives them) for JCS offsets q and rates u."""
         T_t = jcs.tibia_pose_from_jcs(self.T_base_femur, self.absolute(q), self.side)
         V_t = jcs.twist_from_jcs_rates(self.T_base_femur, T_t, u, self.side)  # tibia body
         T_p = T_t @ self.T_tibia_cor @ self.T_cor_platform

@@ -47,18 +47,23 @@ from pydantic import Field, model_validator, ValidationError
 
 from hexabio_biomech.jcs import JCS_COORDINATES
 from hexabio_control.joint_frames import coordinates_for, offset_from_cor_pose
-from hexabio_control.protocol import (
-    _pydantic_fields,
+from hexabio_control.protocol.files import protocol_from_dict, read_protocol_file
+from hexabio_control.protocol.spec import (
     AXES,
     DEFAULT_LIMITS,
-    Protocol,
-    protocol_from_dict,
     ProtocolError,
     ProtocolLimits,
-    read_protocol_file,
-    SetpointStream,
     UNITS,
+    validation_fields,
 )
+from hexabio_control.protocol.timeline import Protocol, SetpointStream
+from hexabio_core.hardware import (
+    FAULT_INVALID_INPUT,
+    FAULT_LIMIT,
+    FAULT_NONE,
+    FAULT_SPECIMEN_FAILURE,
+)
+from hexabio_core.params import Param, Table
 from hexabio_core.schema import Positive, StrictModel
 
 # a DOF's mode: hexabio_msgs/LoadControlStatus's MODE_*, named DOF_* here so that they are
@@ -203,6 +208,91 @@ class JointLoadParams(StrictModel):
         return self
 
 
+# joint_load_controller's parameters: every JointLoadParams field, read at start-up (a
+# per-DOF list is a double array of 6, in [x, y, z, rx, ry, rz] order); JointLoadParams
+# checks the rest (positive values, one field against another)
+_D = JointLoadParams()
+_GAIN = '(m/s)/N, (rad/s)/(N*m)'
+_LOAD = 'N, N*m'
+_COMPLIANCE = 'm/N, rad/(N*m)'
+_ANY = (0.0, math.inf)
+
+
+def _dofs(name: str, description: str, unit: str) -> Param:
+    return Param(name, getattr(_D, name), f'{description} per DOF', unit, _ANY, length=6)
+
+
+JOINT_LOAD_PARAMS: Table = (
+    Param('rate', _D.rate, 'control rate (in lockstep: 250)', 'Hz', (1.0, 10000.0)),
+    Param('filter_cutoff', _D.filter_cutoff, '2nd-order low-pass of the measured load, below '
+          'half the rate', 'Hz', (0.0, 5000.0)),
+    Param('adaptive', _D.adaptive, 'adapt the gain to the tracking (false: fixed_gain)'),
+    Param('initial_bandwidth', _D.initial_bandwidth, 'adaptive: the starting bandwidth, in '
+          '[bandwidth_min, bandwidth_max]', '1/s', (0.0, 1e4)),
+    Param('bandwidth_min', _D.bandwidth_min, 'adaptive: the least bandwidth', '1/s',
+          (0.0, 1e4)),
+    Param('bandwidth_max', _D.bandwidth_max, 'adaptive: the greatest bandwidth', '1/s',
+          (0.0, 1e4)),
+    Param('delay_margin', _D.delay_margin, 'the bandwidth stays below this over the loop '
+          "delay and the input's age", 'rad', (0.0, 10.0)),
+    Param('loop_delay', _D.loop_delay, "the position loop's and the load filter's lag",
+          's', (0.0, 10.0)),
+    _dofs('fixed_gain', 'the gain when not adaptive', _GAIN),
+    _dofs('gain_min', 'the least gain', _GAIN),
+    _dofs('gain_max', 'the greatest gain', _GAIN),
+    _dofs('sinh_scale', 'the load error where the rate law leaves its linear part', _LOAD),
+    Param('boost_margin', _D.boost_margin, "the sinh's boost keeps the effective bandwidth "
+          "below this over the loop delay and the input's age", 'rad', (0.0, 10.0)),
+    _dofs('max_velocity', 'the commanded rate limit', 'm/s, rad/s'),
+    Param('adapt_window', _D.adapt_window, 'period of the gain adaptation', 's',
+          (0.0, 100.0)),
+    Param('oscillation_window', _D.oscillation_window, 'the noise-band crossings of the '
+          'error are counted over this', 's', (0.0, 100.0)),
+    Param('adapt_up', _D.adapt_up, 'bandwidth factor of a lagging DOF, > 1', '',
+          (1.0, 100.0)),
+    Param('adapt_down', _D.adapt_down, 'bandwidth factor of an oscillating DOF, in (0, 1)',
+          '', (0.0, 1.0)),
+    Param('oscillation_crossings', _D.oscillation_crossings, 'crossings in '
+          'oscillation_window that make a DOF oscillating', '', (1, 100000)),
+    _dofs('noise_band', 'the band of the filtered load-cell noise', _LOAD),
+    _dofs('tolerance', 'a |mean error| above it (no crossing) is a lag', _LOAD),
+    Param('feedforward', _D.feedforward, 'weight of the feed-forward c_hat dL/dt', '',
+          (0.0, 2.0)),
+    Param('rate_filter', _D.rate_filter, "1st-order low-pass of the feedback part of the "
+          "rate handed to the position loop", 'Hz', (0.0, 1e4)),
+    _dofs('compliance_min', 'the least compliance estimate', _COMPLIANCE),
+    _dofs('compliance_max', 'the greatest compliance estimate', _COMPLIANCE),
+    _dofs('compliance_initial', 'the starting compliance estimate, in [compliance_min, '
+          'compliance_max]', _COMPLIANCE),
+    _dofs('motion_threshold', 'the least motion in a window that is motion', 'm, rad'),
+    Param('estimate_load_step', _D.estimate_load_step, 'a compliance is observed over a load '
+          'change of this many noise bands', '', (1.0, 1e6)),
+    Param('estimate_max_time', _D.estimate_max_time, 'the longest span a compliance is '
+          'observed over', 's', (0.0, 1e3)),
+    Param('coupling_dofs', _D.coupling_dofs, 'the free DOFs whose coupling to the LOAD DOF '
+          'is fitted', choices=AXES),
+    Param('coupling_forgetting', _D.coupling_forgetting, "the coupling fit's forgetting per "
+          'adapt window, in (0.5, 1)', '', (0.5, 1.0)),
+    Param('coupling_confidence', _D.coupling_confidence, 'a stiffness whose standard error '
+          'is below this fraction of it is used', '', (0.0, 1.0)),
+    Param('coupling_step', _D.coupling_step, "a coupled motion's ratio moves at most this "
+          'fraction of its bound a window', '', (0.0, 1.0)),
+    Param('coupling_span', _D.coupling_span, 'the ratio is also taken over spans of this '
+          'many motion thresholds of the LOAD DOF', '', (1.0, 1e9)),
+    Param('coupling_smoothing', _D.coupling_smoothing, 'smoothing of the ratio over the '
+          'spans', '', (0.0, 1.0)),
+    Param('coupling_max', _D.coupling_max, "the ratio's bounds: same kind (m/m, rad/rad), "
+          'translation per rotation', 'm/rad', _ANY, length=2),
+    _dofs('load_limit', 'abort beyond this filtered load', _LOAD),
+    _dofs('motion_limit', 'abort beyond this offset', 'm, rad'),
+    Param('failure_drop', _D.failure_drop, "a LOAD DOF's fall from its peak that is a "
+          'specimen failure, in (0, 1)', '', (0.0, 1.0)),
+    _dofs('failure_min_load', 'peaks below this are not judged', _LOAD),
+    Param('failure_time', _D.failure_time, 'the drop must last this long, the motion going '
+          'on', 's', (0.0, 100.0)),
+)
+
+
 # --- load protocols ----------------------------------------------------------------------
 
 class ModeSpec(StrictModel):
@@ -320,7 +410,7 @@ def load_protocol_from_dict(data: Any, source: str = '<dict>',
     try:
         spec = LoadProtocolSpec.model_validate(data)
     except ValidationError as err:
-        raise ProtocolError(source, _pydantic_fields(err)) from None
+        raise ProtocolError(source, validation_fields(err)) from None
     p = JointLoadParams()
     L = np.asarray(p.load_limit if load_limit is None else load_limit, dtype=float)
     M = np.asarray(p.motion_limit if motion_limit is None else motion_limit, dtype=float)
@@ -425,6 +515,7 @@ class JointLoadController:
         self._detrend = A @ np.linalg.pinv(A)
         self._age_decay = math.exp(-self.dt / 2.0)  # the measured input age forgets in ~2 s
         # 2nd-order Butterworth low-pass (bilinear, prewarped), direct form II transposed
+        # scipy.signal (~0.5 s): on use, the load protocols' readers need none of it
         from scipy.signal import butter
         b, a = butter(2, p.filter_cutoff, fs=p.rate)
         self._b, self._a = b, a
@@ -478,6 +569,7 @@ class JointLoadController:
         self._drop_q = np.zeros(6)  # the furthest motion (loading sense) during a drop
         self.active = False
         self.abort_reason = ''
+        self.abort_code = FAULT_NONE  # the abort as data: a hexabio_core.hardware FAULT_*
         self.gain_changes = 0
 
     def start(self, offset0: npt.ArrayLike) -> None:
@@ -485,10 +577,15 @@ class JointLoadController:
         self.q_cmd = np.array(offset0, dtype=float)
         self.active = True
 
-    def abort(self, reason: str) -> None:
+    def abort(self, reason: str, code: int = FAULT_LIMIT) -> None:
+        """Stop where the command is (a safe hold); ``reason`` and ``code`` (FAULT_*) say why.
+
+        Only the first abort of a run is kept.
+        """
         if self.active:
             self.active = False
             self.abort_reason = reason
+            self.abort_code = code
             self.u[:] = 0.0
             self.rate_out[:] = 0.0
 
@@ -516,7 +613,8 @@ class JointLoadController:
         if not (np.isfinite(load).all() and np.isfinite(offset).all()):
             self.abort('non-finite load or pose: ' + ', '.join(
                 f'{a}' for i, a in enumerate(AXES)
-                if not (math.isfinite(load[i]) and math.isfinite(offset[i]))))
+                if not (math.isfinite(load[i]) and math.isfinite(offset[i]))),
+                FAULT_INVALID_INPUT)
             return self.q_cmd, np.zeros(6)
         Lf = self._filter(load)
         self.load_filtered = Lf
@@ -757,7 +855,8 @@ class JointLoadController:
         if failed.any():
             i = int(np.argmax(failed))
             self.abort(f'specimen failure on {AXES[i]}: load fell from {self._peak[i]:.4g} to '
-                       f'{Lf[i]:.4g} {LOAD_UNITS[i]} while the motion went on')
+                       f'{Lf[i]:.4g} {LOAD_UNITS[i]} while the motion went on',
+                       FAULT_SPECIMEN_FAILURE)
 
 
 class CycleLearning:
@@ -770,7 +869,7 @@ class CycleLearning:
     updates it. The correction is clipped to the controller's load limits."""
 
     def __init__(self, lp: LoadProtocol, params: JointLoadParams, ilc_params):
-        from hexabio_control.ilc import IterativeLearning
+        from hexabio_control.ilc import IterativeLearning  # scipy.signal (~0.5 s): on use
         phase = max(lp.targets.phases, key=lambda p: p.cycles)
         if phase.cycles < 2:
             raise ValueError(f'ilc: the protocol {lp.name} repeats no analysed cycle (its '
@@ -855,6 +954,7 @@ def check_jcs_targets(lp: LoadProtocol, coords, params: JointLoadParams | None, 
             f'the motion limit +-{params.motion_limit[i]:g} {UNITS[i]}'))])
     if rig is None:
         return
+    # hexabio_kinematics (numba kernels, ~0.5 s): on use, the protocols' readers need none
     from hexabio_kinematics.workspace import violated
     T_home_cor = rig.T_home @ rig.T_platform_cor
     for k in range(0, len(t), max(1, int(round(0.1 / dt)))):
@@ -929,8 +1029,9 @@ class LoadStep:
         """The platform setpoint that holds the last command (no rate)."""
         return self.coords.setpoint(self.q, np.zeros(6))
 
-    def abort(self, k: int, reason: str) -> None:
+    def abort(self, k: int, reason: str, code: int = FAULT_LIMIT) -> None:
+        """Abort at step k (see JointLoadController.abort)."""
         if self.ctl.active:
-            self.ctl.abort(reason)
+            self.ctl.abort(reason, code)
             self.abort_time = self.clock.time(k) - self.t0
             self.u = np.zeros(6)

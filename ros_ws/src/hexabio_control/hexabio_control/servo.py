@@ -45,6 +45,14 @@ import pinocchio as pin
 
 from hexabio_core.arrays import as_f64
 from hexabio_core.hardware import MODE_FORCE, MODE_HOLD, MODE_VELOCITY
+from hexabio_core.params import (
+    check_fields,
+    check_non_negative,
+    check_positive,
+    check_vector,
+    Param,
+    Table,
+)
 from hexabio_kinematics import _kernels as K
 from hexabio_kinematics import jacobian, Rig
 from hexabio_kinematics.transforms import cross, transform_wrench
@@ -100,19 +108,46 @@ class ServoParams:
     def __post_init__(self):
         if self.controller not in CONTROLLERS:
             raise ValueError(f'controller must be one of {CONTROLLERS}, got {self.controller!r}')
-        for name in ('rate', 'kp', 'max_velocity', 'max_force', 'pd_frequency', 'model_mass',
-                     'blend_frequency', 'max_setpoint_acceleration'):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f'{name} must be a positive finite number, got {v!r}')
+        check_positive(self, 'rate', 'kp', 'max_velocity', 'max_force', 'pd_frequency',
+                       'pd_damping', 'model_mass', 'blend_frequency',
+                       'max_setpoint_acceleration')
         if not (np.isfinite(self.oscillation_growth) and (self.oscillation_growth == 0
                                                           or self.oscillation_growth > 1)):
             raise ValueError(f'oscillation_growth must be 0 (off) or > 1, got '
                              f'{self.oscillation_growth!r}')
-        for name in ('ki', 'kd', 'integral_limit', 'stroke_margin'):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f'{name} must be a non-negative finite number, got {v!r}')
+        check_non_negative(self, 'ki', 'kd', 'integral_limit', 'stroke_margin',
+                           'model_leg_inertia', 'model_leg_viscous', 'model_leg_coulomb')
+        check_vector(self, 'model_com', 3)
+        check_vector(self, 'model_inertia', 3, positive=True)
+        check_vector(self, 'gravity', 3)
+        check_vector(self, 'max_pose_error', 2, positive=True)
+        check_fields(self, SERVO_PARAMS)  # the ranges leg_servo declares
+
+
+# leg_servo's ServoParams parameters, settable at run time (a change starts the new law
+# from a clean state); the other fields keep their defaults in the graph (offline:
+# hexabio trial --servo-param)
+SERVO_PARAMS: Table = (
+    Param('controller', ServoParams.controller, 'the control law', choices=CONTROLLERS,
+          read_only=False),
+    Param('kp', ServoParams.kp, 'proportional gain (velocity demand per length error)',
+          '1/s', (0.0, 1e4), read_only=False),
+    Param('ki', ServoParams.ki, 'integral gain', '1/s^2', (0.0, 1e6), read_only=False),
+    Param('kd', ServoParams.kd, 'derivative gain on the velocity error', '', (0.0, 100.0),
+          read_only=False),
+    Param('blend_frequency', ServoParams.blend_frequency,
+          'decoupled: sensing error below, encoders above', 'Hz', (0.0, 500.0),
+          read_only=False),
+    Param('pd_frequency', ServoParams.pd_frequency,
+          'dynamics_pd task-space natural frequency', 'Hz', (0.0, 500.0), read_only=False),
+    Param('max_velocity', ServoParams.max_velocity, 'leg velocity limit', 'm/s', (0.0, 10.0),
+          read_only=False),
+    Param('max_force', ServoParams.max_force, 'leg force limit', 'N', (0.0, 1e6),
+          read_only=False),
+    Param('oscillation_growth', ServoParams.oscillation_growth,
+          'hold when the ringing pose error grows by this factor in three 20 ms windows '
+          'running (0: no oscillation guard)', '', (0.0, 100.0), read_only=False),
+)
 
 
 @dataclass

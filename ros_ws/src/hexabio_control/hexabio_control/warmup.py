@@ -5,7 +5,8 @@ import time
 
 import numpy as np
 
-from hexabio_control.protocol import load_protocol, platform_setpoint, protocol_path
+from hexabio_control.protocol.cor import CorSetpoint
+from hexabio_control.protocol.files import load_protocol, protocol_path
 from hexabio_control.servo import CONTROLLERS, LegServo, ServoParams
 from hexabio_kinematics import default_rig, inverse_kinematics
 
@@ -17,12 +18,13 @@ def prime(rig, controllers=CONTROLLERS) -> None:
     protocol = load_protocol(protocol_path('demo'))
     L = inverse_kinematics(rig, rig.T_home)
     T = np.array(rig.T_home)  # writable, as a node's poses are: numba compiles per layout
+    cor_setpoint = CorSetpoint(rig)
     for controller in controllers:
         servo = LegServo(rig, ServoParams(controller=controller))
         servo.update(L, np.zeros(6), T, np.zeros(6), np.zeros(6))
         for k in range(3):
             offset, rate = protocol.setpoint(k * 1e-3)
-            servo.set_setpoint(*platform_setpoint(rig, offset, rate))
+            servo.set_setpoint(*cor_setpoint(offset, rate))
             servo.update(L, np.zeros(6), T, np.zeros(6), np.zeros(6))
 
 

@@ -36,7 +36,8 @@ from scipy.spatial.transform import Rotation
 
 from hexabio_biomech import anatomy
 from hexabio_biomech.mocap import MarkerData
-from hexabio_control.protocol import _quintic, AXES
+from hexabio_control.protocol.spec import AXES
+from hexabio_control.protocol.waveforms import quintic
 from hexabio_kinematics.kinematics import workspace_check, workspace_check_batch
 from hexabio_kinematics.transforms import xyzrpy_from_poses
 
@@ -275,7 +276,7 @@ def assemble(name: str, cycle: np.ndarray, cycle_time: float, repetitions: int =
     one = spline(np.linspace(0.0, 1.0, n_c + 1))
     q0 = np.array(start, dtype=float)
     n_p = int(round(positioning_time / dt))
-    s, _ = _quintic(np.linspace(0.0, 1.0, n_p + 1))  # zero rate at both ends
+    s, _ = quintic(np.linspace(0.0, 1.0, n_p + 1))  # zero rate at both ends
     parts = [q0 + np.outer(s, one[0] - q0)]
     phases, i = [], n_p  # sample counts: the phase bounds are on the time grid
     hold = np.repeat(one[-1:], int(round(pause / dt)), axis=0)

@@ -361,7 +361,7 @@ def cor_setpoint(q, dq, T_home_cor, T_platform_cor, T, twist):
 
     T = T_home_cor pose_from_xyzrpy(q) inv(T_platform_cor); twist [v; w] of the platform
     origin, base axes, with w = R_hc (drx Rz Ry e_x + dry Rz e_y + drz e_z) (see
-    hexabio_control.protocol.platform_setpoint).
+    hexabio_control.protocol.cor.CorSetpoint).
     """
     cy, sy = np.cos(q[4]), np.sin(q[4])
     cz, sz = np.cos(q[5]), np.sin(q[5])

@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hexabio_core.arrays import is_f64
+from hexabio_core.params import check_fields, check_positive, check_vector, Param, Table
 from hexabio_kinematics import _kernels as K
 from hexabio_kinematics.kinematics import fk_error, FK_MAX_ITER, FK_TOL, leg_lengths
 from hexabio_kinematics.rig import Rig
@@ -39,10 +40,33 @@ class EstimatorParams:
     0.63 / 0.30; 2 m/s^2 amplifies noise 7x, 0.02 m/s^2 lags); rotations scaled alike.
     """
 
-    rate: float = 1000.0
+    rate: float = 1000.0  # Hz
     measurement_std: tuple[float, float] = (1e-7, 1e-6)
     accel_std: tuple[float, float] = (0.05, 0.5)
     max_gap: float = 0.05  # s: a longer gap between samples restarts the filter
+
+    def __post_init__(self):
+        check_positive(self, 'rate', 'max_gap')
+        check_vector(self, 'measurement_std', 2, positive=True)  # the filter divides by them
+        check_vector(self, 'accel_std', 2, positive=True)
+        check_fields(self, ESTIMATOR_PARAMS)
+
+
+# the parameters of every node that runs the estimator core (sensing_frame_estimator,
+# leg_servo): a standard deviation is positive (the filter divides by it)
+_STD = (1e-12, 1e3)
+ESTIMATOR_PARAMS: Table = (
+    Param('accel_std_translation', EstimatorParams.accel_std[0],
+          'Kalman filter white-noise acceleration', 'm/s^2', _STD,
+          field='accel_std', index=0),
+    Param('accel_std_rotation', EstimatorParams.accel_std[1],
+          'Kalman filter white-noise angular acceleration', 'rad/s^2', _STD,
+          field='accel_std', index=1),
+    Param('measurement_std_translation', EstimatorParams.measurement_std[0],
+          'sensing-frame position noise', 'm', _STD, field='measurement_std', index=0),
+    Param('measurement_std_rotation', EstimatorParams.measurement_std[1],
+          'sensing-frame orientation noise', 'rad', _STD, field='measurement_std', index=1),
+)
 
 
 @dataclass(frozen=True)

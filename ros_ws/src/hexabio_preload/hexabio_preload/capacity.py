@@ -25,6 +25,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import linprog
 
+from hexabio_kinematics.kinematics import jacobian
 from hexabio_kinematics.transforms import force_transform
 from hexabio_preload.dynamics import InverseDynamics, PayloadParams
 
@@ -81,7 +82,6 @@ class LoadCapacity:
         """(6, 6 or 7): leg forces -> wrench on the platform, base axes, platform origin."""
         if self.model is not None:
             return self.model.structure_matrix(T)
-        from hexabio_kinematics.kinematics import jacobian
         return jacobian(self.rig, T, 'actuator').T
 
     def _weight(self, T: np.ndarray) -> np.ndarray:

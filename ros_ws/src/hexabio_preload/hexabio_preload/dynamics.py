@@ -25,6 +25,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from hexabio_kinematics.rig import Rig
+from hexabio_kinematics.transforms import transform_wrench
 
 
 class PreloadModelError(ValueError):
@@ -130,8 +131,6 @@ def platform_wrench_from_load_cell(rig: Rig, T_base_platform: npt.ArrayLike,
                                    wrench_load_cell: npt.ArrayLike) -> np.ndarray:
     """The specimen's wrench on the platform, measured by the load cell (its frame), in base
     axes about the platform origin: the external wrench of required_wrench."""
-    from hexabio_kinematics.transforms import transform_wrench
-
     T = np.asarray(T_base_platform, dtype=float)
     T_a_lc = T @ np.asarray(rig.T_platform_load_cell)
     T_a_lc[:3, 3] -= T[:3, 3]

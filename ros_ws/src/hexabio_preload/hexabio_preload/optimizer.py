@@ -40,9 +40,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+import osqp
+import proxsuite
 from scipy import sparse
 
 from hexabio_core.arrays import as_f64
+from hexabio_core.params import check_fields, Param, Table
 from hexabio_preload import _kernels as K
 from hexabio_preload.dynamics import (
     InverseDynamics,
@@ -80,6 +83,21 @@ class PreloadParams:
             raise ValueError(f'smoothing must be >= 0, got {self.smoothing!r}')
         if self.solver not in SOLVERS:
             raise ValueError(f'solver must be one of {SOLVERS}, got {self.solver!r}')
+        check_fields(self, PRELOAD_PARAMS)  # the ranges preload_optimiser declares
+
+
+# preload_optimiser's parameters (read at start-up)
+PRELOAD_PARAMS: Table = (
+    Param('margin', PreloadParams.margin, 'least force a ballscrew leg keeps (backlash-free)',
+          'N', (0.0, 1e5)),
+    Param('sign', PreloadParams.sign, '+1: the six legs push, -1: they pull', '', (-1, 1)),
+    Param('max_leg_force', PreloadParams.max_leg_force, 'ballscrew leg force limit', 'N',
+          (0.0, 1e6)),
+    Param('smoothing', PreloadParams.smoothing,
+          'weight of the redundant force change against effort', '', (0.0, 1e12)),
+    Param('solver', PreloadParams.solver, 'the solver (the QP path: proxsuite)',
+          choices=SOLVERS),
+)
 
 
 @dataclass(frozen=True)
@@ -245,8 +263,6 @@ class ProxsuitePreload(_QpPreload):
     NAME = 'proxsuite'
 
     def __init__(self, problem: PreloadProblem, eps: float = 1e-6, max_iter: int = 1000):
-        import proxsuite
-
         super().__init__(problem)
         self._qp = proxsuite.proxqp.dense.QP(7, 6, 0, True)  # 6 equalities, box on f
         st = self._qp.settings
@@ -284,8 +300,6 @@ class OsqpPreload(_QpPreload):
     NAME = 'OSQP'
 
     def __init__(self, problem: PreloadProblem, eps: float = 1e-6, max_iter: int = 4000):
-        import osqp
-
         super().__init__(problem)
         # A = [S; I7]: S dense (column-major in CSC: 6 values then the identity's 1 per
         # column), kept as one pattern whose data is S's columns interleaved with ones

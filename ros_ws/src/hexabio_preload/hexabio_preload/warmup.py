@@ -8,14 +8,13 @@ import time
 import numpy as np
 
 from hexabio_kinematics import default_rig
+from hexabio_preload.dynamics import InverseDynamics
+from hexabio_preload.optimizer import PreloadOptimizer, PreloadParams, SOLVERS
 
 
 def prime(rig, params=None) -> None:
     """A throwaway optimiser through a feasible and a non-finite cycle: the closed form and
     params' solver (default: every solver, to fill the cache after a build)."""
-    from hexabio_preload.dynamics import InverseDynamics
-    from hexabio_preload.optimizer import PreloadOptimizer, PreloadParams, SOLVERS
-
     model = InverseDynamics(rig)
     for solver in SOLVERS if params is None else dict.fromkeys(('closed_form', params.solver)):
         opt = PreloadOptimizer(model, replace(params or PreloadParams(), solver=solver))

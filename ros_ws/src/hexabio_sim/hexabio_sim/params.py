@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
+import pinocchio as pin
 from pydantic import Field, model_validator, ValidationError
 
 from hexabio_core.hardware import LegLimits
@@ -159,8 +160,6 @@ def with_dead_mass(params: SimParams, mass: float,
                    at: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SimParams:
     """A copy with a dead mass (kg, a point at ``at`` in platform) added to the platform: the
     passive preload the thesis compared active preload against."""
-    import pinocchio as pin
-
     if not (math.isfinite(mass) and mass >= 0.0):
         raise SimParamsError(f'dead mass must be >= 0 kg, got {mass!r}')
     p = params.platform

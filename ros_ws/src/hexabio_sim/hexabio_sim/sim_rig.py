@@ -65,8 +65,8 @@ from hexabio_core.hardware import (
     violation_message,
 )
 from hexabio_kinematics.kinematics import inverse_kinematics
-from hexabio_kinematics.rig import Rig
-from hexabio_kinematics.transforms import cross, force_transform
+from hexabio_kinematics.rig import default_rig, Rig
+from hexabio_kinematics.transforms import cross, force_transform, pose_from_xyzrpy
 from hexabio_sim import physics as ph
 from hexabio_sim import redundant_leg as RL
 from hexabio_sim.params import load_sim_params, SimParams, specimen_load_limits
@@ -83,6 +83,7 @@ from hexabio_sim.sensors import (
     RS_VSEN,
     RS_WLC,
 )
+from hexabio_sim.specimens import load_specimen
 from hexabio_sim.specimens.base import LinearSpecimen, no_specimen, Specimen
 
 _TIME_EPS = 1e-9  # s, tolerance of clock comparisons (the clock is a float sum of dt)
@@ -564,10 +565,6 @@ def bench(n: int = 20000, seed: int = 0) -> dict:
     Default rig, parameters and specimen; POSITION commands tracking a 1 mm / 1 deg
     sinusoid on all six axes at 1 Hz, prepared before the timed loop.
     """
-    from hexabio_kinematics.rig import default_rig
-    from hexabio_kinematics.transforms import pose_from_xyzrpy
-    from hexabio_sim.specimens import load_specimen
-
     rig = default_rig()
     sim = SimRig(rig, load_sim_params(), load_specimen(rig))
     sim.configure()

@@ -7,8 +7,10 @@ import numpy as np
 
 from hexabio_core.hardware import LegCommand, MODE_HOLD, MODE_POSITION
 from hexabio_kinematics import default_rig, inverse_kinematics
+from hexabio_sim.redundant_leg import RedundantLegModel
 from hexabio_sim.sim_rig import SimRig
 from hexabio_sim.specimens import load_specimen
+from hexabio_sim.specimens.knee import default_knee_path
 
 
 def prime(rig, params=None, specimen=None) -> None:
@@ -22,7 +24,6 @@ def prime(rig, params=None, specimen=None) -> None:
         sim.write(k * 1e-3, 1e-3, LegCommand(stamp=k * 1e-3, mode=mode, length=L.copy(),
                                              velocity=np.zeros(6), force=np.zeros(6)))
     if rig.redundant_leg is not None:
-        from hexabio_sim.redundant_leg import RedundantLegModel
         leg = RedundantLegModel(rig.redundant_leg)
         leg.configure(0.43, -500.0)
         leg.step(1e-3, 0.43, 0.0, leg.drive_position, 0.0)
@@ -32,8 +33,7 @@ def main() -> None:
     t0 = time.perf_counter()
     rig = default_rig()
     prime(rig)
-    from hexabio_sim.specimens.knee import default_knee_path  # the knee's kernels (_knee_kernel)
-    knee = load_specimen(rig, default_knee_path())
+    knee = load_specimen(rig, default_knee_path())  # the knee's kernels (_knee_kernel)
     knee.linearization(knee.T_base_neutral, np.zeros(6))
     knee.contacts(knee.T_base_neutral)
     print(f'hexabio_sim: kernels ready in {time.perf_counter() - t0:.1f} s')

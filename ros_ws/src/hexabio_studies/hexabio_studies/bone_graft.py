@@ -65,7 +65,9 @@ import time
 from typing import Any
 
 import numpy as np
+import yaml
 
+from hexabio_bringup.report import validity
 from hexabio_core.streams import TOPICS
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
@@ -99,6 +101,7 @@ def bone_load_params():
     torsion ~2e3 N*m/rad). The start is the stiff end (a safe start: a low gain). The
     motion thresholds of the compliance estimate are near the sensing legs' resolution
     (0.1 um; ~1 urad over the 0.12 m hub), since a 40 ms window moves bone by microns only."""
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_control.joint_load import JointLoadParams
     return JointLoadParams(
         compliance_min=[5e-8, 5e-8, 2.5e-9, 5e-6, 5e-6, 5e-5],
@@ -112,6 +115,7 @@ def load_protocol(axis: str, amplitude: float, frequency: float = FREQUENCY):
     """The small-amplitude load test of one direction: the DOF loaded (DIRECTIONS' waveform,
     amplitude in N or N*m), the other five held at neutral; one preconditioning cycle, one
     analysed; LoadProtocol (hexabio_control.joint_load)."""
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_control.joint_load import load_protocol_from_dict
     label, waveform, _ = DIRECTIONS[axis]
     doc = {'kind': 'joint_load', 'name': f'bone_graft_{axis}',
@@ -138,15 +142,16 @@ def stiffness_from_bag(bag: Path, lp, T_base_neutral: np.ndarray, rig) -> dict[s
 
     Returns ``stiffness`` (N/m or N*m/rad), ``r_squared``, ``samples`` and the analysed
     cycle's load and displacement ranges (``load_range``, ``displacement_range``)."""
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.load_trials import fixture_deflection
     from hexabio_bringup.record.bag import read_series
-    from hexabio_bringup.report.trial_report import _trial_start
+    from hexabio_bringup.report.trial_report import trial_start
     from hexabio_kinematics.transforms import poses_from_xyzrpy
     from hexabio_sim.specimens.base import displacement
 
     series = read_series(bag, [TOPICS['specimen_wrench'], TOPICS['specimen_pose'],
                                TOPICS['trial_events'], TOPICS['setpoint_pose']])
-    t0, _ = _trial_start(series)
+    t0, _ = trial_start(series)
     wrench, pose = series[TOPICS['specimen_wrench']], series[TOPICS['specimen_pose']]
     t = (wrench['stamp_ns'] - t0) * 1e-9
     load = -np.asarray(wrench['wrench'])  # on the specimen, at the COR
@@ -194,6 +199,7 @@ def fieller_ratio_ci(treated: np.ndarray, intact: np.ndarray,
                      alpha: float) -> tuple[float, float] | None:
     """1 - alpha CI of mean(treated) / mean(intact), independent samples (Fieller, Welch-
     Satterthwaite degrees of freedom at the estimate); None when unbounded."""
+    # scipy.stats (~1 s): on use, so that --help stays fast
     from scipy.stats import t as student_t
     a_, b_ = np.asarray(treated, dtype=float), np.asarray(intact, dtype=float)
     mT, mI = a_.mean(), b_.mean()
@@ -215,6 +221,7 @@ def fieller_ratio_ci(treated: np.ndarray, intact: np.ndarray,
 def direction_summary(intact: np.ndarray, treated: np.ndarray, alpha: float) -> dict[str, Any]:
     """Normalised means, CIs and Welch's test of one direction (module docstring); the
     stiffnesses in any one unit. Needs two specimens or more per group."""
+    # scipy.stats (~1 s): on use, so that --help stays fast
     from scipy.stats import t as student_t
     from scipy.stats import ttest_ind
     kI, kT = np.asarray(intact, dtype=float), np.asarray(treated, dtype=float)
@@ -284,6 +291,7 @@ def format_table(result: dict[str, Any]) -> str:
 def plot_fig6_4(result: dict[str, Any], path: Path) -> None:
     """Bars of the normalised means with CI whiskers, the specimens as dots, * where
     significant (thesis Fig 6.4)."""
+    # matplotlib (~0.5 s): on use, only the figures need it
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -328,6 +336,7 @@ def plot_fig6_4(result: dict[str, Any], path: Path) -> None:
 def draw_specimens(base: dict, n_intact: int, n_treated: int, seed: int, bone_cv: float,
                    graft_cv: float) -> list[tuple[str, dict]]:
     """(group, document) of every specimen: the intact ones first, then the treated."""
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_sim.specimens.tibia import random_tibia_dict
     rng = np.random.default_rng(seed)
     out = []
@@ -394,6 +403,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _check_args(args, p) -> tuple[list[str], dict[str, float]]:
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.trial import comma_list
     if args.n_intact < 2 or args.n_treated < 2:
         p.error(f'--n-intact and --n-treated must be at least 2 (a group needs a spread), '
@@ -423,8 +433,7 @@ def run_study(base: dict, protocols: dict[str, Any], amp: dict[str, float], args
               out: Path) -> tuple[dict[str, Any], dict[str, list[str]]]:
     """Every trial (protocols: direction -> LoadProtocol, in AXES order), then the
     statistics; (result, the failures per trial label)."""
-    import yaml
-
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.load_trials import run_load_trial
     from hexabio_sim.specimens import specimen_from_dict
 
@@ -473,6 +482,7 @@ def run_study(base: dict, protocols: dict[str, Any], amp: dict[str, float], args
 
 
 def _result(base, axes, amp, args, rig, specimens) -> dict[str, Any]:
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_kinematics.stiffness import system_stiffness
     from hexabio_sim.specimens.tibia import construct_stiffness, intact_dict, TibiaConstructSpec
 
@@ -523,7 +533,7 @@ def _result(base, axes, amp, args, rig, specimens) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hexabio_bringup.report import validity
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.report.trial_report import json_ready
     from hexabio_core.schema import read_yaml
     from hexabio_kinematics import default_rig

@@ -60,6 +60,10 @@ from typing import Any
 import uuid
 
 import numpy as np
+import yaml
+
+from hexabio_bringup.report import validity
+from hexabio_core.lockstep import StepClock
 
 WINDOW = 0.02                 # of a period either side of a target extreme
 FLUSH_ROWS = 10_000           # recorded cycles held before they go to the bag (~14 MB)
@@ -135,6 +139,7 @@ class CycleAnalysis:
     """
 
     def __init__(self, lp, settle: float, rig, snapshot_cycles=(), snapshot_every: int = 10):
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_control.joint_frames import offset_from_cor_pose
         self._offset = offset_from_cor_pose
         self.T_home_cor = rig.T_home @ rig.T_platform_cor
@@ -330,6 +335,7 @@ def progress_bar(quiet: bool):
 
 def run_study(args) -> tuple[dict, list[dict], Any]:
     """Run the trial of the parsed arguments; returns (summary dict, cycle rows, analysis)."""
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.load_trials import INTERLOCK_MARGIN
     from hexabio_bringup.offline import OfflineConfig, run_offline
     from hexabio_control.joint_load import JointLoadParams, load_protocol_from_dict
@@ -346,7 +352,6 @@ def run_study(args) -> tuple[dict, list[dict], Any]:
     specimen = load_specimen(rig, spec_path)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    import yaml
     (out / 'protocol.yaml').write_text(yaml.safe_dump(doc, sort_keys=False))
     shutil.copyfile(spec_path, out / 'specimen.yaml')
     params = JointLoadParams()
@@ -393,7 +398,6 @@ def run_study(args) -> tuple[dict, list[dict], Any]:
         'loads_held': analysis.loads_held(),
         'rest': analysis.rest_lengthening(),
     }
-    from hexabio_core.lockstep import StepClock
     complete = stats['cycles'] >= StepClock.from_rate(offline_cfg.servo.rate).steps(
         settle + lp.duration)
     empty = [f'{r["phase"]} {r["cycle"]}' for r in rows
@@ -407,7 +411,6 @@ def run_study(args) -> tuple[dict, list[dict], Any]:
                          if stats.get('load_control_aborted') else []),
               'complete': complete, 'analysed_window': [0.0, settle + lp.duration],
               'run': {**stats, 'clock': 'offline'}}
-    from hexabio_bringup.report import validity
     reasons = validity.load_trial_validity(report)
     if empty:
         reasons.append(f'nothing measured at the peak or trough of {len(empty)} cycles '
@@ -418,6 +421,7 @@ def run_study(args) -> tuple[dict, list[dict], Any]:
 
 
 def write_outputs(out: Path, summary: dict, rows: list[dict], analysis) -> None:
+    # the figures' module loads matplotlib (~0.5 s): on use
     from hexabio_studies.disc_plots import plot_creep, plot_displacement
     (out / 'disc_cycles.json').write_text(json.dumps(
         {**summary, 'cycles': rows}, indent=2, default=_json_default))
@@ -543,7 +547,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.out.exists() and any(args.out.iterdir()):
         print(f'{prog}: {args.out} already has results: choose another --out', file=sys.stderr)
         return 2
-    from hexabio_control.protocol import ProtocolError
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
+    from hexabio_control.protocol.spec import ProtocolError
     from hexabio_sim.specimens.base import SpecimenError
     try:
         summary, rows, analysis = run_study(args)
@@ -553,7 +558,6 @@ def main(argv: list[str] | None = None) -> int:
     write_outputs(args.out, summary, rows, analysis)
     print('\n'.join(summary_lines(summary)))
     print(f'wrote {args.out}/disc_cycles.json, disc_cycles.csv, creep.png, displacement.png')
-    from hexabio_bringup.report import validity
     return validity.exit_status(prog, {'disc-cycles': summary['invalid_reasons']})
 
 

@@ -31,19 +31,30 @@ from __future__ import annotations
 import argparse
 from concurrent.futures import as_completed, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+import ctypes
 import json
 import multiprocessing
+import os
 from pathlib import Path
 import re
 import shutil
+import signal
 import sys
 import time
 from typing import Any
 
 import numpy as np
+import yaml
 
 from hexabio_bringup import load_trials as lt
 from hexabio_bringup.report import validity
+from hexabio_bringup.trial import comma_list
+from hexabio_control.joint_load import load_load_protocol, load_protocol_from_dict
+from hexabio_control.protocol.files import read_protocol_file
+from hexabio_control.protocol.spec import ProtocolError
+from hexabio_kinematics import default_rig
+from hexabio_sim.specimens.spine import default_spine_path
+from hexabio_sim.specimens.spine_family import class_specimens, CLASSES, TEST_SEED
 from hexabio_studies import load_table
 
 MOMENT_TESTS = ('lateral_bending_rx_7p5Nm', 'flexion_ry_7p5Nm', 'axial_rotation_rz_7p5Nm')
@@ -70,9 +81,6 @@ def class_protocol(test: str, test_moment: float, follower_load: float | None = 
     amplitude and its name's number replaced (flexion_ry_7p5Nm -> flexion_ry_1p5Nm); a force
     test (shear, compression) as the file has it. follower_load (N) overrides the file's.
     ProtocolError names the file and the field."""
-    from hexabio_control.joint_load import load_load_protocol, load_protocol_from_dict
-    from hexabio_control.protocol import ProtocolError, read_protocol_file
-
     lp = load_load_protocol(test, follower_load)  # resolves the name, validates the file
     if lp.primary < 3:
         return lp
@@ -253,6 +261,7 @@ def format_report(rows: list[dict]) -> str:
 def plot_robustness(rows: list[dict], path: Path) -> None:
     """robustness.png: the share meeting every target per class (a bar per controller), and
     each run's true off-axis score per class on a log scale with the target at 1."""
+    # matplotlib (~0.5 s): on use, only the figures need it
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -312,7 +321,7 @@ def plot_robustness(rows: list[dict], path: Path) -> None:
 def run_job(job: dict[str, Any]) -> tuple[dict[str, Any] | None, str | None, float]:
     """One run in a worker: (report, None, wall s), or (None, the error, wall s) when it could
     not run; every argument is in job (picklable), so a worker process can run it."""
-    from hexabio_kinematics import default_rig
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_sim.specimens import specimen_from_dict
 
     t = time.perf_counter()
@@ -354,7 +363,6 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from hexabio_sim.specimens.spine_family import CLASSES, TEST_SEED
     p = argparse.ArgumentParser(
         prog='hexabio load-robustness',
         description='The robustness benchmark of joint load control (issue #19): random '
@@ -395,13 +403,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _plan(args) -> tuple[list[dict], dict[str, dict]] | str:
     """(jobs in table order, {specimen: document}) or the message of a bad argument."""
-    import yaml
-
-    from hexabio_bringup.trial import comma_list
-    from hexabio_control.protocol import ProtocolError
-    from hexabio_kinematics import default_rig
-    from hexabio_sim.specimens.spine import default_spine_path
-    from hexabio_sim.specimens.spine_family import class_specimens, CLASSES
 
     classes = comma_list(args.classes)
     bad = [k for k in classes if k not in CLASSES]
@@ -462,9 +463,6 @@ def _plan(args) -> tuple[list[dict], dict[str, dict]] | str:
 def _die_with_parent() -> None:
     """A worker ends when the command does, however it ends (a SIGTERM or SIGKILL of the
     command left its workers running their trials): Linux's PR_SET_PDEATHSIG."""
-    import ctypes
-    import os
-    import signal
     try:
         ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):  # not Linux: the pool's own shutdown only
@@ -475,8 +473,7 @@ def _die_with_parent() -> None:
 
 def robustness_main(argv: list[str] | None = None) -> int:
     """hexabio load-robustness (module docstring)."""
-    import yaml
-
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.report.trial_report import json_ready
     prog = 'hexabio load-robustness'
     args = build_parser().parse_args(argv)

@@ -152,6 +152,7 @@ def run(rig, params: PreloadParams, dead_mass: float, out_dir: Path,
 
 
 def _plots(curves, series, out_dir: Path) -> list[str]:
+    # matplotlib (~0.5 s): on use, only the figures need it
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt

@@ -25,8 +25,10 @@ import math
 from pathlib import Path
 import sys
 
+from hexabio_bringup import trial
 from hexabio_bringup.report import validity
-from hexabio_bringup.report.trial_report import AXES
+from hexabio_control.protocol.files import load_protocol, protocol_file
+from hexabio_control.protocol.spec import AXES, ProtocolError
 
 PROTOCOLS = ('shear_x_1mm', 'shear_y_1mm', 'compression_z_0p4mm', 'bending_x_6deg',
              'bending_y_6deg', 'twist_z_6deg')
@@ -142,9 +144,6 @@ def format_summary(table: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hexabio_bringup import trial
-    from hexabio_control.protocol import ProtocolError
-
     args = build_parser().parse_args(argv)
     gains = trial.comma_list(args.gains)
     bad = [g for g in gains if g not in GAINS]
@@ -168,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
                                      .read_text()) for m in modes} if len(modes) > 1 else \
                 {modes[0]: json.loads((out / 'report.json').read_text())}
             try:
-                analysed = _analysed_axes(trial._protocol(p))
+                analysed = _analysed_axes(load_protocol(protocol_file(p)))
             except (ProtocolError, OSError) as err:
                 print(f'hexabio preload-trials: {err}', file=sys.stderr)
                 return 2

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import base64
+from fractions import Fraction
 import html
 import json
 import math
@@ -46,9 +47,11 @@ from typing import Any
 
 import numpy as np
 from scipy import signal
+import yaml
 
+from hexabio_bringup.record.bag import read_series
 from hexabio_bringup.report import validity
-from hexabio_core.streams import TOPICS
+from hexabio_core.streams import NS, TOPICS
 
 AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 CHANNELS = ('Fx', 'Fy', 'Fz', 'Tx', 'Ty', 'Tz')
@@ -73,7 +76,6 @@ def resample(x: np.ndarray, fs_in: float, fs_out: float) -> np.ndarray:
     filter (scipy.signal.resample_poly); the ratio must be rational to 1e-9."""
     if fs_out == fs_in:
         return np.asarray(x, dtype=float)
-    from fractions import Fraction
     r = Fraction(fs_out / fs_in).limit_denominator(10000)
     if abs(float(r) - fs_out / fs_in) > 1e-9 * fs_out / fs_in:
         raise SpecError(f'cannot resample {fs_in:g} Hz to {fs_out:g} Hz (not a simple ratio)')
@@ -166,6 +168,7 @@ class Sheet:
     """Computes the sheet's sections for one rig; trials go to out/trials."""
 
     def __init__(self, args):
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         import hexabio_kinematics as hk
         from hexabio_sim.params import load_sim_params
         from hexabio_sim.specimens import load_specimen
@@ -180,6 +183,7 @@ class Sheet:
 
     # workspace --------------------------------------------------------------------------------
     def workspace(self) -> dict[str, Any]:
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_kinematics import workspace as ws
         rig, a = self.rig, self.args
         ranges = ws.dof_ranges(rig)
@@ -211,6 +215,7 @@ class Sheet:
 
     # load capacity ----------------------------------------------------------------------------
     def capacity(self, ranges: dict) -> dict[str, Any]:
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_kinematics import workspace as ws
         from hexabio_preload.capacity import KINDS, LoadCapacity
         from hexabio_preload.dynamics import PayloadParams
@@ -263,14 +268,14 @@ class Sheet:
 
     # stiffness --------------------------------------------------------------------------------
     def stiffness(self) -> dict[str, Any]:
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_kinematics.stiffness import axis_stiffness, DESIGNS, system_compliance
         return {d: dict(zip(AXES, axis_stiffness(system_compliance(
             self.rig, self.rig.T_home, d)).tolist())) for d in DESIGNS}
 
     # trials -----------------------------------------------------------------------------------
     def _trial(self, name: str, protocol: dict, extra: list[str] = ()) -> dict:
-        import yaml
-
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_bringup.trial import run_trial
         out = self.out / 'trials' / name
         out.mkdir(parents=True, exist_ok=True)
@@ -309,10 +314,9 @@ class Sheet:
         return out
 
     def verification(self) -> dict[str, Any]:
-        from hexabio_bringup.record.bag import read_series
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_bringup.report.trial_report import cor_offsets
-        from hexabio_control.protocol import protocol_from_dict
-        from hexabio_core.streams import NS
+        from hexabio_control.protocol.files import protocol_from_dict
         from hexabio_kinematics import workspace as ws
         from hexabio_kinematics.transforms import poses_from_xyzrpy
         a = self.args
@@ -381,6 +385,7 @@ class Sheet:
     def _braked_wrench(self, duration: float) -> tuple[np.ndarray, float]:
         """The load cell (N, 6) at rest with the legs braked: the simulated rig alone, every
         cycle a MODE_HOLD command (no loop runs). Returns (samples, rate Hz)."""
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_core.hardware import LegCommand, MODE_HOLD
         from hexabio_sim.sim_rig import SimRig
         sim = SimRig(self.rig, self.sim_params, self.specimen)
@@ -400,7 +405,6 @@ class Sheet:
         return w[int(round(self.args.settle * rate)):], rate
 
     def _holding_wrench(self, name: str, preload: str) -> tuple[np.ndarray, float, dict]:
-        from hexabio_bringup.record.bag import read_series
         extra = ['--preload', preload, '--settle', str(self.args.settle)]
         if self.specimen_file:
             extra += ['--specimen', str(self.specimen_file)]
@@ -413,6 +417,7 @@ class Sheet:
         return d['wrench'][keep], 1.0 / period, r
 
     def noise(self) -> dict[str, Any]:
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_control.joint_load import JointLoadParams
         a = self.args
         raw: dict[str, tuple[np.ndarray, float]] = {}
@@ -550,6 +555,7 @@ def format_sheet(sheet: dict) -> str:
 
 
 def _plots(sheet_obj: Sheet, out: Path, sheet: dict) -> list[str]:
+    # matplotlib (~0.5 s): on use, only the figures need it
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import ListedColormap
     from matplotlib.figure import Figure
@@ -676,6 +682,7 @@ SECTIONS = ('workspace', 'capacity', 'stiffness', 'accuracy', 'verification', 'n
 
 
 def _check(args) -> None:
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_control.servo import CONTROLLERS
     args.sections = [s.strip() for s in args.sections.split(',') if s.strip()]
     bad = [s for s in args.sections if s not in SECTIONS]
@@ -688,6 +695,7 @@ def _check(args) -> None:
                         f'{", ".join(NOISE_CONDITIONS)}')
     if args.preload == 'active' and ('accuracy' in args.sections
                                      or 'verification' in args.sections):
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         import hexabio_kinematics as hk
         rig = hk.load_rig(args.rig) if args.rig else hk.default_rig()
         if rig.redundant_leg is None:
@@ -716,9 +724,10 @@ def _check(args) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.report.trial_report import json_ready
     from hexabio_bringup.trial import project_revision
-    from hexabio_control.protocol import ProtocolError
+    from hexabio_control.protocol.spec import ProtocolError
     from hexabio_kinematics.rig import RigError
     args = build_parser().parse_args(argv)
     t_start = time.monotonic()

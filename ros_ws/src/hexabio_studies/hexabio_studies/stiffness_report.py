@@ -86,6 +86,7 @@ def format_table(r: dict) -> str:
 
 
 def plot(r: dict, path: Path) -> None:
+    # matplotlib (~0.5 s): on use, only the figures need it
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt

@@ -46,7 +46,9 @@ from typing import Any
 import uuid
 
 import numpy as np
+import yaml
 
+from hexabio_bringup.report import validity
 from hexabio_core.streams import TOPICS
 
 # the knee's joint load controller (JointLoadParams fields; the slots are the JCS's
@@ -82,12 +84,14 @@ def ilc_params(time_scale: float):
     time; gain 0.6 at 1.5 Hz rang the servo as well); lead 0.05 s (the load loop's lag);
     the divergence guard at 2x the best cycle's error (the inner loop's own cycle-to-cycle
     scatter is +-30 %, measured without ILC) and three cycles of patience."""
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_control.ilc import ILCParams
     return ILCParams(gain=0.4, lead=0.05 * time_scale / 10.0, q_cutoff=10.0 / time_scale,
                      divergence_factor=2.0, patience=3, dofs=['distraction'])
 
 
 def knee_params():
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_control.joint_load import JointLoadParams
     return JointLoadParams(**KNEE_PARAMS)
 
@@ -98,6 +102,7 @@ def run_trial(label: str, out: Path, rig, lp, knee, spec_path: Path, frames, fra
               params, ilc, ilc_path, mode: str, progress=None) -> dict[str, Any]:
     """One trial (offline, or through the graph in lockstep) into out/label/bag; the runner's
     statistics."""
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.load_trials import check_load_trial
     from hexabio_control.joint_frames import coordinates_for
     from hexabio_control.joint_load import check_jcs_targets
@@ -114,12 +119,14 @@ def run_trial(label: str, out: Path, rig, lp, knee, spec_path: Path, frames, fra
             'started': time.strftime('%Y-%m-%dT%H:%M:%S%z')}
     knee.reset()
     if mode == 'offline':
+        # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_bringup.offline import OfflineConfig, run_offline
         cfg = OfflineConfig(rig=rig, sim_params=trial_params, specimen=knee, joint_load=params,
                             joint_frames=frames, ilc=ilc, preload='active')
         stats = run_offline(cfg, lp, bag, meta, progress)
         stats.setdefault('clock', 'offline')
     else:
+        # the ROS graph (rclpy, messages): on use, an offline trial needs none of it
         from hexabio_bringup.graph_trial import run_graph_load_trial
         stats = run_graph_load_trial(lp, str(spec_path), params, bag, run_dir, meta,
                                      mode=mode, progress=progress, clock='lockstep',
@@ -135,18 +142,19 @@ def analyse(bag: Path, lp, coords, knee, cycle: dict, q_cutoff: float,
             liftoff_every: int = 5) -> dict[str, Any]:
     """The JCS loads and kinematics of a trial against the demanded, per analysed cycle
     (RMS errors, whole band and below q_cutoff), and the tray's lift-off over the stance."""
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from scipy.signal import butter, sosfiltfilt
 
     from hexabio_bringup.record.bag import read_series
-    from hexabio_bringup.report.trial_report import _trial_start, EVENTS
+    from hexabio_bringup.report.trial_report import EVENTS, trial_start
     from hexabio_control.gait import percent_of_cycle
     from hexabio_control.joint_load import position_targets
-    from hexabio_control.protocol import EVENT_ABORT
+    from hexabio_control.protocol.timeline import EVENT_ABORT
     from hexabio_kinematics.transforms import poses_from_xyzrpy
 
     series = read_series(bag, [TOPICS['specimen_wrench'], TOPICS['specimen_pose'],
                                TOPICS['sim_specimen_pose_true'], EVENTS, TOPICS['setpoint_pose']])
-    t0, _ = _trial_start(series)
+    t0, _ = trial_start(series)
     wr, po = series[TOPICS['specimen_wrench']], series[TOPICS['specimen_pose']]
     t_w = (wr['stamp_ns'] - t0) * 1e-9
     t_p = (po['stamp_ns'] - t0) * 1e-9
@@ -235,6 +243,7 @@ def ilc_figures(rows: list[dict]) -> dict[str, Any]:
 # --- figures --------------------------------------------------------------------------------
 
 def plot(out: Path, analyses: dict[str, dict], lp) -> list[str]:
+    # matplotlib (~0.5 s): on use, only the figures need it
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -297,6 +306,7 @@ def plot(out: Path, analyses: dict[str, dict], lp) -> list[str]:
 
 
 def _save(fig, path: Path) -> str:
+    # matplotlib (~0.5 s): on use, only the figures need it
     import matplotlib.pyplot as plt
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -307,10 +317,8 @@ def _save(fig, path: Path) -> str:
 # --- the study ------------------------------------------------------------------------------
 
 def run_study(args) -> dict[str, Any]:
-    import yaml
-
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_biomech import jcs
-    from hexabio_bringup.report import validity
     from hexabio_control.gait import gait_protocol_dict, KEY_POINTS, SOURCE, stance_cycle
     from hexabio_control.joint_frames import coordinates_for, read_joint_frames, write_joint_frames
     from hexabio_control.joint_load import load_protocol_from_dict
@@ -394,6 +402,7 @@ def run_study(args) -> dict[str, Any]:
                              for n in ('distraction',)}
     report['figures'] = plot(out, analyses, lp)
     report['valid'] = not report['invalid_reasons']
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.report.trial_report import json_ready
     report = json_ready(report)
     (out / 'tibial_tray.json').write_text(json.dumps(report, indent=2, default=str))
@@ -463,8 +472,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.out.exists() and any(args.out.iterdir()):
         print(f'{prog}: {args.out} already has results: choose another --out', file=sys.stderr)
         return 2
+    # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_control.joint_frames import JointFramesError
-    from hexabio_control.protocol import ProtocolError
+    from hexabio_control.protocol.spec import ProtocolError
     from hexabio_sim.specimens.base import SpecimenError
     try:
         report = run_study(args)
@@ -475,7 +485,6 @@ def main(argv: list[str] | None = None) -> int:
         print(file=sys.stderr)
     print('\n'.join(summary_lines(report)))
     print(f'wrote {args.out}/tibial_tray.json, ' + ', '.join(report['figures']))
-    from hexabio_bringup.report import validity
     return validity.exit_status(prog, {'tibial-tray': report['invalid_reasons']})
 
 

@@ -34,6 +34,7 @@ import yaml
 from hexabio_biomech import anatomy
 from hexabio_biomech.mocap import MarkerData, write_c3d, write_landmarks_csv, write_marker_csv
 from hexabio_kinematics.transforms import xyzrpy_from_pose
+from hexabio_sim.specimens.wrist import random_wrist_dict, wrist_from_spec_dict
 
 D = np.radians
 CARPAL_BONES = ('SCA', 'LUN', 'TRI', 'CAP', 'MET')
@@ -412,7 +413,6 @@ def write_cadavers(root: Path, rig, n_specimens: int = 8, seed: int = 7,
                    p: SyntheticParams = SyntheticParams()) -> list[Cadaver]:
     """Write cadaver/specimen_XX/{ct_landmarks.csv, static_rig.c3d, specimen.yaml,
     truth.yaml} and rig/ under root."""
-    from hexabio_sim.specimens.wrist import random_wrist_dict, wrist_from_spec_dict
     rng = np.random.default_rng(seed)
     write_rig_markers(root)
     (root / 'rig' / 'static_pose.yaml').write_text(yaml.safe_dump({

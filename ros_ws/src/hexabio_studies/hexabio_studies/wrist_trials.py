@@ -56,21 +56,40 @@ from hexabio_biomech.mocap import (
     read_marker_csv,
     write_c3d,
 )
+from hexabio_bringup import trial as trial_cli
 from hexabio_bringup.record.bag import read_series
 from hexabio_bringup.report import validity
 from hexabio_bringup.report.trial_report import (
-    _since,
-    _trial_start,
     EVENTS,
     json_ready,
     MEASURED,
+    seconds_since,
     SETPOINT,
+    trial_start,
     TRUE,
 )
-from hexabio_control.wrist_replay import cluster_names
+from hexabio_control.wrist_replay import (
+    assemble,
+    cluster_names,
+    protocol_dict,
+    pure_motion,
+    reference_landmarks,
+    register,
+)
 from hexabio_core.schema import read_yaml
 from hexabio_core.streams import TOPICS
-from hexabio_kinematics.transforms import poses_from_xyzrpy
+import hexabio_kinematics as hk
+from hexabio_kinematics import rig_from_dict
+from hexabio_kinematics.transforms import pose_from_xyzrpy, poses_from_xyzrpy, xyzrpy_from_pose
+from hexabio_sim.specimens.wrist import wrist_from_spec_dict
+from hexabio_studies import wrist_plots
+from hexabio_studies.wrist_data import (
+    cadaver_from_truth,
+    invitro_capture,
+    SyntheticParams,
+    write_cadavers,
+    write_invivo,
+)
 
 MOTIONS = ('fe', 'rud', 'hammering')
 CARPAL = ('SCA', 'LUN', 'TRI', 'CAP')  # the carpal bones with pins (MET: the hand)
@@ -199,7 +218,6 @@ def invivo_study(root: Path, params: InVivoParams = InVivoParams(),
 
 def commands(average_cycle: np.ndarray, start: np.ndarray, s: StudyParams) -> dict:
     """The three robot inputs, starting from the mounted posture ``start`` (rad)."""
-    from hexabio_control.wrist_replay import assemble, pure_motion
     kw = dict(repetitions=s.repetitions, pause=s.pause, positioning_time=s.positioning_time,
               dt=s.dt, hold_ps=s.hold_ps, start=start)
     return {'hammering': assemble('hammering', s.scale * average_cycle,
@@ -230,10 +248,6 @@ def load_cadaver(root: Path, name: str, rig, subject: str | None = None) -> Cada
     the static capture's platform pose (rig/static_pose.yaml) and its COR at the wrist.
     Landmarks: ct_landmarks.csv (CT frame, with the pin markers) or landmarks.csv (digitised
     in the capture's frame, 'lab'). ``subject``: as read_markers."""
-    from hexabio_control.wrist_replay import reference_landmarks, register
-    from hexabio_kinematics import rig_from_dict
-    from hexabio_kinematics.transforms import pose_from_xyzrpy, xyzrpy_from_pose
-    from hexabio_studies.wrist_data import cadaver_from_truth
     d = root / 'cadaver' / name
     static = read_c3d(d / 'static_rig.c3d', subject=subject)
     lm_file = next((d / n for n in ('ct_landmarks.csv', 'landmarks.csv') if (d / n).exists()),
@@ -268,7 +282,6 @@ def simulated_specimen(cad: Cadaver, spec: dict) -> dict:
 
 def write_trial_files(cad: Cadaver, command, out: Path) -> dict[str, Path]:
     """rig.yaml (COR at the wrist centre), specimen.yaml and protocol.yaml for a trial."""
-    from hexabio_control.wrist_replay import protocol_dict
     out.mkdir(parents=True, exist_ok=True)
     files = {'rig': out / 'rig.yaml', 'specimen': out / 'specimen.yaml',
              'protocol': out / 'protocol.yaml'}
@@ -290,7 +303,6 @@ def run_trial(cad: Cadaver, motion: str, command, out: Path, offline: bool = Tru
               extra_args: list[str] | None = None) -> dict[str, Any]:
     """Replay one command on one cadaver (``hexabio trial``), capture the bone pins and
     analyse the trial; returns its results (also out/wrist.json)."""
-    from hexabio_bringup import trial as trial_cli
     if cad.truth is None:
         raise ValueError(f'{cad.dir}: no truth.yaml: a simulated trial needs the synthetic '
                          f'specimen and its truth (hexabio wrist-data)')
@@ -302,13 +314,13 @@ def run_trial(cad: Cadaver, motion: str, command, out: Path, offline: bool = Tru
         (['--quiet'] if quiet else []) + (extra_args or [])
     args = trial_cli.build_parser().parse_args(argv)
     args.preload_mode = 'none'
-    loaded = trial_cli._load(args)
+    loaded = trial_cli.load_inputs(args)
     report = trial_cli.run_one(args, loaded, args.controller, out / 'trial')
     bag = out / 'trial' / 'bag'
     series = read_series(bag, [TRUE, MEASURED, WRENCH, EVENTS, SETPOINT])
-    t0, _ = _trial_start(series)
+    t0, _ = trial_start(series)
     true = series[TRUE]
-    t_true = _since(true['stamp_ns'], t0)
+    t_true = seconds_since(true['stamp_ns'], t0)
     t_cap = np.arange(0.0, command.t[-1], 1.0 / study.capture_rate)
     T_cor = _resample_poses(t_true, poses_from_xyzrpy(true['xyzrpy']), t_cap)
     T_plat = T_cor @ anatomy.invert(cad.registration.T_platform_cor)
@@ -328,8 +340,6 @@ def run_trial(cad: Cadaver, motion: str, command, out: Path, offline: bool = Tru
 def capture_invitro(cad: Cadaver, T_base_platform: np.ndarray, path: Path, seed: int,
                     study: StudyParams) -> tuple[Path, np.ndarray]:
     """The simulated motion capture of the bone pins during a trial, written as C3D."""
-    from hexabio_sim.specimens.wrist import wrist_from_spec_dict
-    from hexabio_studies.wrist_data import invitro_capture, SyntheticParams
     specimen = wrist_from_spec_dict(cad.rig, cad.specimen_doc, cad.name)
     p = SyntheticParams(rate=study.capture_rate)
     data, angles = invitro_capture(cad.truth, specimen, cad.T_lab_base,
@@ -423,13 +433,13 @@ def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap
     rms_rep = [np.sqrt(np.mean(err[rep == k] ** 2, axis=0)) for k in range(len(command.phases))]
     # the rig's own view: its estimated COR pose
     est = series[MEASURED]
-    t_est = _since(est['stamp_ns'], t0)
+    t_est = seconds_since(est['stamp_ns'], t0)
     T_plat = poses_from_xyzrpy(est['xyzrpy']) @ anatomy.invert(cad.registration.T_platform_cor)
     rig_angles = cad.registration.angles_from_platform(T_plat)
     m_est = command.motion_mask(t_est)
     rig_err = rig_angles[m_est] - command.at(t_est[m_est])
     w = series[WRENCH]
-    t_w = _since(w['stamp_ns'], t0)
+    t_w = seconds_since(w['stamp_ns'], t0)
     loads = _per_repetition(t_w, command, w['wrench'], s.n_points)
     bones = {b: anatomy.wrist_angles(frames['forearm'], frames[b]) for b in CARPAL}
     bones['MET'] = measured
@@ -529,8 +539,6 @@ def run_study(root: Path, out: Path, specimens: list[str] | None = None,
               motions: tuple[str, ...] = MOTIONS, offline: bool = True,
               study: StudyParams = StudyParams(), quiet: bool = True,
               extra_args: list[str] | None = None, subject: str | None = None) -> dict:
-    import hexabio_kinematics as hk
-    from hexabio_studies import wrist_plots
     out.mkdir(parents=True, exist_ok=True)
     wall0 = time.monotonic()
     vivo = invivo_study(root, study=study, subject=subject)
@@ -588,8 +596,6 @@ def data_main(argv: list[str] | None = None) -> int:
     p.add_argument('--specimens', type=int, default=8)
     p.add_argument('--seed', type=int, default=6)
     args = p.parse_args(argv)
-    import hexabio_kinematics as hk
-    from hexabio_studies.wrist_data import write_cadavers, write_invivo
     write_invivo(args.out, args.subjects, args.seed)
     write_cadavers(args.out, hk.default_rig(), args.specimens, args.seed + 1)
     print(f'wrist data: {args.subjects} subjects, {args.specimens} cadavers in {args.out}')

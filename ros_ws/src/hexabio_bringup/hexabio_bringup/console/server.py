@@ -36,7 +36,7 @@ from typing import Any, Callable
 from urllib.parse import parse_qs, urlparse
 
 from hexabio_bringup.console.live import LiveData
-from hexabio_bringup.console.trials import ChoiceError, rms_table, TrialManager
+from hexabio_bringup.console.trials import ChoiceError, rms_table, shipped, TrialManager
 
 TRUSTED_HOSTS = ('127.0.0.1', '::1', 'localhost')
 TOKEN_HEADER = 'X-Hexabio-Token'
@@ -154,7 +154,6 @@ class Handler(BaseHTTPRequestHandler):
                 return self._send(200, self.app.plotly(), 'text/javascript; charset=utf-8',
                                   {'Cache-Control': 'max-age=3600'})
             if route == '/api/shipped':
-                from hexabio_bringup.console.trials import shipped
                 return self._json(shipped())
             if route == '/api/status':
                 return self._json({**self.app.manager.status(), 'live': self.app.progress()})

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 from importlib import resources
 import json
+import math
 import os
 from pathlib import Path
 import re
@@ -20,6 +21,16 @@ import threading
 import time
 from typing import Any
 import uuid
+
+from hexabio_control.protocol.files import (
+    available_protocols,
+    load_protocol,
+    protocol_from_dict,
+    protocol_path,
+    read_protocol_file,
+)
+from hexabio_control.protocol.spec import ProtocolError
+from hexabio_kinematics.rig import default_rig, load_rig, RigError
 
 POSITION, LOAD = 'position', 'load'
 KINDS = (POSITION, LOAD)
@@ -46,6 +57,7 @@ def _package_files(package: str, folder: str, pattern: str = '*.yaml') -> list[P
 
 
 def controllers() -> dict[str, tuple[str, ...]]:
+    # on use, not when the console starts: the trial stack (numba kernels, ~1 s)
     from hexabio_bringup.load_trials import CONTROLLERS as LOAD_CONTROLLERS
     from hexabio_control.servo import CONTROLLERS as SERVO_CONTROLLERS
     return {POSITION: tuple(SERVO_CONTROLLERS),
@@ -64,8 +76,8 @@ def shipped_files() -> dict[str, dict[str, Path]]:
 def shipped() -> dict[str, Any]:
     """Everything the page offers: protocols of both kinds, rigs, specimens, controllers,
     preload modes and clocks (the CLI's defaults first)."""
+    # on use, not when the console starts: the trial stack (numba kernels, ~1 s)
     from hexabio_control.joint_load import available_load_protocols
-    from hexabio_control.protocol import available_protocols
 
     files = shipped_files()
     ctl = controllers()
@@ -82,9 +94,9 @@ def shipped() -> dict[str, Any]:
 def _duration(kind: str, ref: str) -> float:
     """The protocol's duration, s (move and phases; the settling hold not included)."""
     if kind == LOAD:
+        # on use, not when the console starts: the trial stack (numba kernels, ~1 s)
         from hexabio_control.joint_load import load_load_protocol
         return float(load_load_protocol(ref).duration)
-    from hexabio_control.protocol import load_protocol, protocol_path
     path = Path(ref)
     return float(load_protocol(path if path.suffix in ('.yaml', '.yml')
                                else protocol_path(ref)).duration)
@@ -93,20 +105,20 @@ def _duration(kind: str, ref: str) -> float:
 def validate_file(kind: str, path: Path, name: str) -> dict[str, Any]:
     """Check a file with the loader the CLI uses; {'ok': True, 'name', ...} or
     {'ok': False, 'error': the CLI's message, 'fields': [[field, message], ...]}."""
-    from hexabio_control.protocol import ProtocolError, read_protocol_file
-    from hexabio_kinematics.rig import default_rig, load_rig, RigError
+    # on use, not when the console starts: the trial stack (numba kernels, ~1 s)
     from hexabio_sim.specimens import load_specimen
     from hexabio_sim.specimens.base import SpecimenError
 
     try:
         if kind == 'protocol':
+            # on use, not when the console starts: the trial stack (numba kernels, ~1 s)
             from hexabio_bringup.trial import check_feasible
-            from hexabio_control.protocol import protocol_from_dict
             from hexabio_sim.params import load_sim_params
             protocol = protocol_from_dict(read_protocol_file(path), name)
             check_feasible(default_rig(), protocol, load_sim_params(None), {}, False)
             return {'ok': True, 'name': protocol.name, 'duration': protocol.duration}
         if kind == 'load_protocol':
+            # on use, not when the console starts: the trial stack (numba kernels, ~1 s)
             from hexabio_control.joint_load import load_protocol_from_dict
             lp = load_protocol_from_dict(read_protocol_file(path), name)
             if lp.coordinates != 'cor':  # as hexabio load-trial refuses it
@@ -353,7 +365,6 @@ def _aborted(report: dict[str, Any]) -> bool:
 def rms_table(report: dict[str, Any]) -> dict[str, Any]:
     """The report's RMS table in display units: {'title', 'unit' per axis, 'rows':
     [[label, {axis: value}], ...]} (tracking errors in um and deg, load errors in N, N*m)."""
-    import math
     axes = ('x', 'y', 'z', 'rx', 'ry', 'rz')
     if 'rms_load_error' in report:
         units = dict(zip(axes, ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')))

@@ -48,6 +48,7 @@ from hexabio_core.nodes.common import (
     run,
     take_raw,
 )
+from hexabio_core.nodes.faults import FaultPublisher
 from hexabio_core.nodes.wire import (
     codec,
     LegCommandsView,
@@ -120,7 +121,7 @@ class ConsoleNode(Node):
         self.create_subscription(Fault, NAMES['faults'], self._on_fault, QOS_EVENTS)
         self.create_subscription(TrialEvent, NAMES['trial_events'], self._on_event,
                                  QOS_EVENTS)
-        self.pub_fault = self.create_publisher(Fault, NAMES['faults'], QOS_EVENTS)
+        self.faults = FaultPublisher(self, source='console')
         self.create_timer(DECODE_PERIOD, self._decode)
         self.manager = TrialManager(Path(out_dir), on_start=self._on_trial_start)
         app = ConsoleApp(self.manager, self.live, self.abort, self.progress, new_token(host))
@@ -238,10 +239,8 @@ class ConsoleNode(Node):
         """ABORT: a FAULT_OPERATOR_ABORT on faults (leg_servo holds, the runner ends the
         trial with its report), stamped with the newest state's stamp (simulation time in
         lockstep). A trial whose graph has not streamed yet is interrupted instead."""
-        f = Fault(severity=Fault.SEVERITY_FAULT, code=Fault.FAULT_OPERATOR_ABORT,
-                  source='console', field='', message='operator pressed ABORT')
-        f.header.stamp.sec, f.header.stamp.nanosec = self._stamp_pair
-        self.pub_fault.publish(f)
+        self.faults.publish(Fault.FAULT_OPERATOR_ABORT, 'operator pressed ABORT',
+                            severity=Fault.SEVERITY_FAULT, stamp=self._stamp_pair)
         self._aborted = True
         self.manager.mark_aborted()
         interrupted = self._stamp is None and self.manager.interrupt()

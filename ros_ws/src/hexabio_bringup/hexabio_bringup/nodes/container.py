@@ -32,6 +32,7 @@ from rclpy.signals import SignalHandlerOptions
 import yaml
 
 from hexabio_bringup.graph import NodeSpec
+from hexabio_bringup.nodes.defaults import ParamsDumper
 from hexabio_core.nodes.common import check_parameter_overrides, GIL_SWITCH_INTERVAL
 
 
@@ -47,7 +48,7 @@ def _parameters_file(specs: list[NodeSpec], path: Path, ros_args: list[str]) -> 
     sections = {f'{ns.rstrip("/")}/{s.node_name}': {'ros__parameters': {
         k: str(v) if isinstance(v, Path) else v for k, v in s.parameters.items()}}
         for s in specs if s.parameters}
-    path.write_text(yaml.safe_dump(sections or {'/**': {'ros__parameters': {}}}))
+    path.write_text(yaml.dump(sections or {'/**': {'ros__parameters': {}}}, Dumper=ParamsDumper))
     return path
 
 

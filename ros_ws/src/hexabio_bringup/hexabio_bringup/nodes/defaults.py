@@ -65,17 +65,22 @@ def declared(plugin: str, kwargs: dict) -> dict:
         node.destroy_node()
 
 
-class _Dumper(yaml.SafeDumper):
-    """Block mappings, flow lists (``[0.0, 0.0, ...]``), as ROS params files are written."""
+class ParamsDumper(yaml.SafeDumper):
+    """YAML as rcl reads a params file: block mappings, flow lists (``[0.0, 0.0, ...]``),
+    as ROS params files are written, and quoted the strings rcl would read as booleans
+    (``y``, ``n``: YAML 1.1's, which PyYAML leaves bare; ``coupling_dofs: ['x', 'y']``)."""
 
 
-_Dumper.add_representer(list, lambda d, v: d.represent_sequence(
+_RCL_BOOLS = frozenset({'y', 'Y', 'n', 'N'})  # beyond PyYAML's own (yes, on, true, ...)
+ParamsDumper.add_representer(list, lambda d, v: d.represent_sequence(
     'tag:yaml.org,2002:seq', v, flow_style=True))
+ParamsDumper.add_representer(str, lambda d, v: d.represent_scalar(
+    'tag:yaml.org,2002:str', v, style="'" if v in _RCL_BOOLS else None))
 
 
 def file_text(node: str, exe: str, parameters: dict) -> str:
     """The params file of one node."""
-    body = yaml.dump({f'/**/{node}': {'ros__parameters': parameters}}, Dumper=_Dumper,
+    body = yaml.dump({f'/**/{node}': {'ros__parameters': parameters}}, Dumper=ParamsDumper,
                      sort_keys=False, default_flow_style=False, width=99)
     return HEADER.format(node=node, exe=exe) + body
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from importlib.metadata import version
+from io import StringIO
 import json
 import os
 from pathlib import Path
@@ -24,6 +25,7 @@ import threading
 from typing import Any, Iterable
 import zlib
 
+from mcap.reader import make_reader
 import numpy as np
 from rosbags.interfaces import (
     MessageDefinitionFormat,
@@ -88,7 +90,7 @@ def msg_dir() -> Path:
     from this file (in the source tree or in a colcon install space of the workspace).
     """
     if os.environ.get('AMENT_PREFIX_PATH'):
-        try:
+        try:  # on use: without the ament index the source tree's msg directory serves
             from ament_index_python.packages import get_package_share_directory
             share = Path(get_package_share_directory(MSG_PACKAGE)) / 'msg'
             if any(share.glob('*.msg')):
@@ -531,7 +533,6 @@ def _safe_yaml() -> YAML:
 
 def _yaml_text(doc: dict) -> str:
     """YAML as rosbags' Writer dumps metadata (safe, block style)."""
-    from io import StringIO
     yaml = YAML(typ='safe')
     yaml.default_flow_style = False
     out = StringIO()
@@ -766,8 +767,6 @@ def read_metadata(path: str | Path) -> dict[str, str]:
     if path.is_dir():
         serialized = load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     else:
-        from mcap.reader import make_reader
-
         with path.open('rb') as stream:
             records = {m.name: m.metadata for m in make_reader(stream).iter_metadata()}
         serialized = load(records.get('rosbag2', {}).get('serialized_metadata', '{}'))

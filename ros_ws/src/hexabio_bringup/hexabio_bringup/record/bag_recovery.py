@@ -22,9 +22,11 @@ import shutil
 import struct
 import zlib
 
+import lz4.frame
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 from ruamel.yaml import YAML
+import zstandard
 
 from hexabio_bringup.record.bag import (
     BagError,
@@ -137,10 +139,8 @@ def _channel(buf, at: int, end: int) -> tuple[int, Channel]:
 
 def _decompress(compression: str, data, size: int) -> bytes:
     if compression == 'lz4':
-        import lz4.frame
         return lz4.frame.decompress(bytes(data))
     if compression == 'zstd':
-        import zstandard
         return zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
     raise _Corrupt(f'unknown chunk compression {compression!r}')
 

@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 import sys
 
+from hexabio_bringup.record import bag_recovery
 from hexabio_bringup.record.bag import BagError
 
 
@@ -55,7 +56,6 @@ def recover_lines(report: dict) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from hexabio_bringup.record import bag_recovery
 
     try:
         if args.action == 'info':

@@ -21,16 +21,14 @@ from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
+import numpy.typing as npt
 
 from hexabio_bringup.record.bag import read_metadata, read_series, typestore
 from hexabio_bringup.report import plots
-from hexabio_control.protocol import (
-    AXES,
-    EVENT_TRIAL_START,
-    load_protocol,
-    Protocol,
-    protocol_path,
-)
+from hexabio_bringup.report.validity import INVALID_MARK, reasons_of
+from hexabio_control.protocol.files import load_protocol, protocol_file
+from hexabio_control.protocol.spec import AXES
+from hexabio_control.protocol.timeline import EVENT_TRIAL_START, Protocol
 from hexabio_core.streams import TOPICS
 from hexabio_kinematics.rig import load_rig
 from hexabio_kinematics.transforms import poses_from_xyzrpy, xyzrpy_from_poses
@@ -152,7 +150,7 @@ def _events(series: dict | None, t0: int) -> dict:
         return {'count': 0, 'by_event': {}, 'list': []}
     names = _constant_names('hexabio_msgs/msg/TrialEvent', 'EVENT_')
     ev = [names.get(int(e), str(int(e))) for e in series['event']]
-    rows = zip(_since(series['stamp_ns'], t0), ev, series['phase'], series['cycle'],
+    rows = zip(seconds_since(series['stamp_ns'], t0), ev, series['phase'], series['cycle'],
                series['message'])
     return {'count': len(ev), 'by_event': {n: ev.count(n) for n in sorted(set(ev))},
             'list': [{'t': float(s), 'event': n, 'phase': str(p), 'cycle': int(c),
@@ -166,7 +164,7 @@ def _faults(series: dict | None, t0: int, keep: int = 100) -> dict:
     code = _constant_names('hexabio_msgs/msg/Fault', 'FAULT_')
     s = [sev.get(int(v), str(int(v))) for v in series['severity']]
     c = [code.get(int(v), str(int(v))) for v in series['code']]
-    rows = zip(_since(series['stamp_ns'], t0), s, c, series['source'], series['field'],
+    rows = zip(seconds_since(series['stamp_ns'], t0), s, c, series['source'], series['field'],
                series['message'])
     return {'count': len(s), 'by_severity': {n: s.count(n) for n in sorted(set(s))},
             'by_code': {n: c.count(n) for n in sorted(set(c))},
@@ -196,9 +194,7 @@ def json_ready(x: Any) -> Any:
 def _as_protocol(protocol: Protocol | str | Path) -> Protocol:
     if isinstance(protocol, Protocol):
         return protocol
-    path = Path(protocol)
-    return load_protocol(path if path.suffix == '.yaml' or path.exists()
-                         else protocol_path(str(protocol)))
+    return load_protocol(protocol_file(protocol))
 
 
 def _positive(text: str | None, default: float) -> float:
@@ -215,8 +211,22 @@ def _messages(series: dict, topic: str) -> dict | None:
     return columns if columns is not None and len(columns['t']) else None
 
 
-def _trial_start(series: dict) -> tuple[int, str]:
-    """Trial start stamp, int ns, and where it came from."""
+def trial_start(series: dict) -> tuple[int, str]:
+    """Return a recorded trial's start stamp and where it came from.
+
+    Parameters
+    ----------
+    series : dict
+        A bag's columns by topic (record.bag.read_series).
+
+    Returns
+    -------
+    stamp_ns : int
+        The start, ns of the recording's clock: the first EVENT_TRIAL_START's stamp, or the
+        first setpoint's when the bag has no such event.
+    source : str
+        'EVENT_TRIAL_START' or 'first setpoint'.
+    """
     ev = _messages(series, EVENTS)
     if ev is not None:
         starts = np.flatnonzero(ev['event'] == EVENT_TRIAL_START)
@@ -225,15 +235,28 @@ def _trial_start(series: dict) -> tuple[int, str]:
     return int(series[SETPOINT]['stamp_ns'][0]), 'first setpoint'
 
 
-def _since(t_ns: np.ndarray, t0_ns: int) -> np.ndarray:
-    """int ns stamps -> s since t0_ns, exact to 1 ns (epoch floats resolve ~0.2 us)."""
+def seconds_since(t_ns: npt.ArrayLike, t0_ns: int) -> np.ndarray:
+    """Return int ns stamps as s since a start, exact to 1 ns (epoch floats resolve ~0.2 us).
+
+    Parameters
+    ----------
+    t_ns : (N,) array_like of int
+        Stamps, ns.
+    t0_ns : int
+        The start (trial_start's), ns of the same clock.
+
+    Returns
+    -------
+    (N,) ndarray of float
+        s since ``t0_ns``.
+    """
     return (np.asarray(t_ns, dtype=np.int64) - t0_ns) * 1e-9
 
 
 def _tracking(rig, protocol, t0_ns, t_cmd, q_cmd, pose: dict) -> dict:
     """Errors of one pose stream against the command; t_cmd s since t0_ns."""
     q = cor_offsets(rig, pose['xyzrpy'], 'cor')
-    t_all = _since(pose['stamp_ns'], t0_ns)
+    t_all = seconds_since(pose['stamp_ns'], t0_ns)
     q_at, inside = interpolate_command(t_cmd, q_cmd, t_all)
     t = t_all[inside]
     err = wrap_angles(q[inside] - q_at[inside])
@@ -273,9 +296,9 @@ def make_report(bag_path: str | Path, out_dir: str | Path, protocol: Protocol | 
             raise ReportError(f'{bag_path}: no messages on {topic}')
     if nominal_period is None:
         nominal_period = _positive(metadata.get('control_period'), DEFAULT_PERIOD)
-    t0, t0_source = _trial_start(series)
+    t0, t0_source = trial_start(series)
     sp = series[SETPOINT]
-    t_cmd = _since(sp['stamp_ns'], t0)
+    t_cmd = seconds_since(sp['stamp_ns'], t0)
     q_cmd = cor_offsets(rig, sp['xyzrpy'], 'platform')
     meas = _tracking(rig, protocol, t0, t_cmd, q_cmd, series[MEASURED])
     true = (_tracking(rig, protocol, t0, t_cmd, q_cmd, series[TRUE])
@@ -317,8 +340,8 @@ def make_report(bag_path: str | Path, out_dir: str | Path, protocol: Protocol | 
         legs = _messages(series, topic)
         if legs is not None:
             report['timing'][topic] = timing_stats(
-                _since(legs['stamp_ns'], t0), _since(legs['t_ns'], t0), legs.get('sequence'),
-                nominal_period)
+                seconds_since(legs['stamp_ns'], t0), seconds_since(legs['t_ns'], t0),
+                legs.get('sequence'), nominal_period)
     out_dir.mkdir(parents=True, exist_ok=True)
     if plot:
         analysed = [(a, b) for a, b in protocol.analysed_intervals()]
@@ -346,7 +369,6 @@ def format_table(reports: dict[str, dict], key: str = 'rms_tracking_error',
     axes in the last row. A trial that is not valid (its report's invalid_reasons,
     hexabio_bringup.report.validity) is marked *invalid* in the head, its reasons in a footnote.
     """
-    from hexabio_bringup.report.validity import INVALID_MARK, reasons_of
     labels = list(reports)
     if not labels:
         return ''

@@ -18,7 +18,6 @@ FAULT (stamped with the state) that the trial runner turns into the ABORT event.
 """
 from __future__ import annotations
 
-import json
 import sys
 import time
 
@@ -26,22 +25,21 @@ from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from hexabio_msgs.msg import Fault, LoadControlStatus, TrialEvent
 import numpy as np
 from rclpy.node import Node
-import yaml
 
 from hexabio_control.ilc import load_ilc_params
 from hexabio_control.joint_frames import coordinates_for, read_joint_frames
 from hexabio_control.joint_load import (
+    JOINT_LOAD_PARAMS,
     JointLoadController,
     JointLoadParams,
     load_load_protocol,
     LoadStep,
     position_targets,
 )
-from hexabio_control.protocol import EVENT_ABORT, EVENT_TRIAL_START
+from hexabio_control.protocol.timeline import EVENT_ABORT, EVENT_TRIAL_START
 from hexabio_core.health import ALIVE, ERROR, late_rule, Rule, VALUE
 from hexabio_core.lockstep import LOAD_SETPOINT, StepClock
 from hexabio_core.nodes.common import (
-    declare,
     drop_through,
     lockstep_enabled,
     publish_diagnostics,
@@ -51,6 +49,8 @@ from hexabio_core.nodes.common import (
     run,
     stream_qos,
 )
+from hexabio_core.nodes.faults import FaultPublisher
+from hexabio_core.nodes.parameters import declare_table
 from hexabio_core.nodes.wire import (
     pose_bytes,
     read_pose,
@@ -60,6 +60,7 @@ from hexabio_core.nodes.wire import (
     twist_bytes,
     WireError,
 )
+from hexabio_core.params import Param, RIG_FILE, Table
 from hexabio_core.streams import FRAMES, NAMES
 from hexabio_kinematics import default_rig, load_rig
 
@@ -72,60 +73,48 @@ JOINT_LOAD_HEALTH = (
 )
 
 
-def load_params(params_file: str, params_json: str) -> JointLoadParams:
-    """JointLoadParams from a YAML file of its fields and/or a JSON object (which wins)."""
-    data: dict = {}
-    if params_file:
-        with open(params_file) as f:
-            data.update(yaml.safe_load(f) or {})
-    if params_json:
-        data.update(json.loads(params_json))
-    return JointLoadParams(**data)
+# the node's own parameters (JointLoadParams': JOINT_LOAD_PARAMS)
+JOINT_LOAD_NODE_PARAMS: Table = (
+    RIG_FILE,
+    Param('protocol', 'flexion_ry_7p5Nm', 'load protocol YAML file or shipped name'),
+    Param('follower_load', -1.0, "compressive follower load; negative: the protocol's", 'N',
+          (-1.0, 1e5)),
+    Param('stale_timeout', 0.25, 'without a specimen/wrench or pose this long: abort '
+          '(shorter gaps hold the command)', 's', (1e-3, 10.0)),
+    Param('start_time', 0.5, 'lockstep: simulation time of the trial start (protocol time 0)',
+          's', (0.0, 1e6)),
+    Param('joint_frames_file', '', "joint frames YAML (the knee's landmarks; a coordinates: "
+          'jcs protocol needs it); empty = none'),
+    Param('ilc_params_file', '', 'YAML file of ILCParams fields: learn the repeated cycles '
+          '(lockstep); empty = no learning'),
+)
 
 
 class JointLoadControllerNode(Node):
 
     def __init__(self):
         super().__init__('joint_load_controller')
-        rig_file = declare(self, 'rig_file', '', 'rig YAML file; empty = the default rig')
-        protocol = declare(self, 'protocol', 'flexion_ry_7p5Nm',
-                           'load protocol YAML file or shipped name')
-        follower = declare(self, 'follower_load', -1.0,
-                           'compressive follower load, N; negative: the protocol\'s',
-                           bounds=(-1.0, 1e5))
-        params_file = declare(self, 'params_file', '',
-                              'YAML file of JointLoadParams fields; empty = defaults')
-        params_json = declare(self, 'params_json', '',
-                              'JSON object of JointLoadParams fields (over params_file)')
-        self.stale_timeout = declare(self, 'stale_timeout', 0.25,
-                                     's without a specimen/wrench or pose: abort (shorter '
-                                     'gaps hold the command)', bounds=(1e-3, 10.0))
-        start_time = declare(self, 'start_time', 0.5,
-                             'lockstep: simulation time of the trial start (protocol time 0), s',
-                             bounds=(0.0, 1e6))
+        node = declare_table(self, JOINT_LOAD_NODE_PARAMS)
+        self.params = declare_table(self, JOINT_LOAD_PARAMS, JointLoadParams)
+        self.stale_timeout = node['stale_timeout']
+        rig_file, follower = node['rig_file'], node['follower_load']
         self.rig = load_rig(rig_file) if rig_file else default_rig()
-        self.params = load_params(params_file, params_json)
         # the targets checked against this controller's own limits, not the defaults
-        self.lp = load_load_protocol(protocol, follower if follower >= 0 else None,
+        self.lp = load_load_protocol(node['protocol'], follower if follower >= 0 else None,
                                      load_limit=self.params.load_limit,
                                      motion_limit=self.params.motion_limit)
-        frames_file = declare(self, 'joint_frames_file', '',
-                              'joint frames YAML (the knee\'s landmarks; a coordinates: jcs '
-                              'protocol needs it); empty = none')
+        frames_file, ilc_file = node['joint_frames_file'], node['ilc_params_file']
         frames = read_joint_frames(frames_file) if frames_file else None
-        ilc_file = declare(self, 'ilc_params_file', '',
-                           'YAML file of ILCParams fields: learn the repeated cycles '
-                           '(lockstep); empty = no learning')
         ilc = load_ilc_params(ilc_file) if ilc_file else None
         self.lockstep = lockstep_enabled(self)
         self.clock = StepClock()
         if self.lockstep:
             if abs(self.params.rate * LOAD_SETPOINT.every - 1.0 / self.clock.dt) > 1e-6:
-                raise ValueError(f'params_json: rate must be {1.0 / self.clock.dt / 4:g} Hz '
+                raise ValueError(f'rate: must be {1.0 / self.clock.dt / 4:g} Hz '
                                  'in lockstep (the due steps of LOAD_SETPOINT)')
             self.load_step = LoadStep(self.rig, self.lp, self.params, self.clock,
-                                      StepClock.seconds(int(round(start_time * 1e9))), frames,
-                                      ilc)
+                                      StepClock.seconds(int(round(node['start_time'] * 1e9))),
+                                      frames, ilc)
             self.ctl = self.load_step.ctl
             self.coords = self.load_step.coords
             self._next_due = 0
@@ -153,7 +142,7 @@ class JointLoadControllerNode(Node):
         self.pub_status = self.create_publisher(LoadControlStatus,
                                                 NAMES['load_control_status'], self.qos_stream)
         self.pub_event = self.create_publisher(TrialEvent, NAMES['trial_events'], QOS_EVENTS)
-        self.pub_fault = self.create_publisher(Fault, NAMES['faults'], QOS_EVENTS)
+        self.faults = FaultPublisher(self)
         qos = QOS_LOCKSTEP if self.lockstep else QOS_CONTROL
         self.create_subscription(WrenchStamped, NAMES['specimen_wrench'], self._on_wrench,
                                  qos, raw=True)
@@ -242,7 +231,8 @@ class JointLoadControllerNode(Node):
                 self.ctl.start(self.q)
             stale = max(now_m - self._t_wrench, now_m - self._t_pose)
             if stale > self.stale_timeout:
-                self._abort(f'stale input: no specimen/wrench or pose for {stale * 1e3:.0f} ms')
+                self._abort(f'stale input: no specimen/wrench or pose for {stale * 1e3:.0f} ms',
+                            Fault.FAULT_STALE_SENSOR)
             elif stale > 2.0 / self.params.rate:  # nothing new: hold, do not extrapolate
                 self.u = np.zeros(6)
                 self.held += 1
@@ -255,7 +245,7 @@ class JointLoadControllerNode(Node):
                     target, rate, load, offset,
                     input_age=now - self._stamp_wrench + 1.0 / self.params.rate)
                 if not self.ctl.active:
-                    self._abort(self.ctl.abort_reason)
+                    self._abort(self.ctl.abort_reason, self.ctl.abort_code)
         elif self.ctl.active and tp is not None and tp > self.lp.duration:
             self.ctl.active = False  # the protocol is over: hold
             self.u = np.zeros(6)
@@ -286,8 +276,8 @@ class JointLoadControllerNode(Node):
         m.active = bool(c.active)
         self.pub_status.publish(m)
 
-    def _abort(self, reason: str) -> None:
-        self.ctl.abort(reason)
+    def _abort(self, reason: str, code: int = Fault.FAULT_LIMIT) -> None:
+        self.ctl.abort(reason, code)
         self.u = np.zeros(6)
         ev = TrialEvent(event=EVENT_ABORT, message=reason)
         ev.header.stamp = self.get_clock().now().to_msg()
@@ -296,12 +286,8 @@ class JointLoadControllerNode(Node):
 
     def _fault_abort(self, reason: str, stamp: tuple[int, int]) -> None:
         self.get_logger().error(f'load control aborted: {reason}')
-        code = Fault.FAULT_SPECIMEN_FAILURE if 'failure' in reason else (
-            Fault.FAULT_STALE_SENSOR if reason.startswith('stale') else Fault.FAULT_LIMIT)
-        f = Fault(severity=Fault.SEVERITY_FAULT, code=code, source=self.get_name(),
-                  field='load_control', message=reason)
-        f.header.stamp.sec, f.header.stamp.nanosec = stamp
-        self.pub_fault.publish(f)
+        self.faults.publish(self.ctl.abort_code, reason, field='load_control',
+                            severity=Fault.SEVERITY_FAULT, stamp=stamp)
 
 
 def main(args=None) -> int:

@@ -27,10 +27,9 @@ import time
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from hexabio_msgs.msg import Fault, LegCommands, LegStates, PreloadSolution
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from hexabio_control.servo import CONTROLLERS, LegServo, NO_SETPOINT, ServoParams, TWIST
+from hexabio_control.servo import LegServo, NO_SETPOINT, SERVO_PARAMS, ServoParams, TWIST
 from hexabio_control.servo_step import OscillationGuard, ServoStep, stale_state_limit
 from hexabio_control.warmup import prime
 from hexabio_core.hardware import MODE_HOLD
@@ -38,7 +37,6 @@ from hexabio_core.health import ALIVE, ERROR, Rule
 from hexabio_core.lockstep import PRELOAD_SOLUTION, SETPOINT_EVERY_STEP, StepClock
 from hexabio_core.nodes.common import (
     BurstLog,
-    declare,
     drop_through,
     lockstep_enabled,
     publish_diagnostics,
@@ -49,6 +47,8 @@ from hexabio_core.nodes.common import (
     step_rate,
     stream_qos,
 )
+from hexabio_core.nodes.faults import FaultPublisher
+from hexabio_core.nodes.parameters import declare_table
 from hexabio_core.nodes.wire import (
     codec,
     leg_commands_bytes,
@@ -58,14 +58,25 @@ from hexabio_core.nodes.wire import (
     stamp_ns,
     WireError,
 )
+from hexabio_core.params import Param, RIG_FILE, Table
 from hexabio_core.streams import FRAMES, NAMES
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.estimator import SensingFrameEstimator
-from hexabio_kinematics.nodes.estimator_params import estimator_parameters
+from hexabio_kinematics.estimator import ESTIMATOR_PARAMS, EstimatorParams, SensingFrameEstimator
 from hexabio_kinematics.warmup import prime_estimator
 
-_TUNABLE = ('kp', 'ki', 'kd', 'blend_frequency', 'max_velocity', 'max_force',
-            'oscillation_growth')
+# the node's own parameters (ServoParams': SERVO_PARAMS; the estimator's: ESTIMATOR_PARAMS)
+LEG_SERVO_PARAMS: Table = (
+    RIG_FILE,
+    Param('active_preload', False, "command the redundant leg's force from preload/solution"),
+    Param('setpoint_hold_limit', 0.02,
+          "a setpoint stamped up to this long before the leg state being answered is moved "
+          "on along its twist to the state's stamp; older ones are used as they are", 's',
+          (0.0, 1.0)),
+    Param('max_state_age', 0.0,
+          'real time: a leg state older than this (wall clock against its stamp) is not '
+          "acted on: the legs hold; 0 = from the loop's delay margin "
+          '(servo_step.stale_state_limit)', 's', (0.0, 1.0)),
+)
 # the level of its /diagnostics status (hexabio_core.health): a hold other than
 # waiting for the first setpoint makes a trial invalid
 LEG_SERVO_HEALTH = (
@@ -80,59 +91,21 @@ class LegServoNode(Node):
 
     def __init__(self):
         super().__init__('leg_servo')
-        d = ServoParams()
-        rig_file = declare(self, 'rig_file', '', 'rig YAML file; empty = the default rig')
-        values = {
-            'controller': declare(self, 'controller', d.controller,
-                                  f'one of {", ".join(CONTROLLERS)}', settable=True),
-            'kp': declare(self, 'kp', d.kp, 'proportional gain, 1/s (velocity per length)',
-                          settable=True, bounds=(0.0, 1e4)),
-            'ki': declare(self, 'ki', d.ki, 'integral gain, 1/s^2', settable=True,
-                          bounds=(0.0, 1e6)),
-            'kd': declare(self, 'kd', d.kd, 'derivative gain on the velocity error, -',
-                          settable=True, bounds=(0.0, 100.0)),
-            'blend_frequency': declare(self, 'blend_frequency', d.blend_frequency,
-                                       'decoupled: sensing error below, encoders above, Hz',
-                                       settable=True, bounds=(0.0, 500.0)),
-            'pd_frequency': declare(self, 'pd_frequency', d.pd_frequency,
-                                    'dynamics_pd task-space natural frequency, Hz',
-                                    settable=True, bounds=(0.0, 500.0)),
-            'max_velocity': declare(self, 'max_velocity', d.max_velocity,
-                                    'leg velocity limit, m/s', settable=True,
-                                    bounds=(0.0, 10.0)),
-            'max_force': declare(self, 'max_force', d.max_force, 'leg force limit, N',
-                                 settable=True, bounds=(0.0, 1e6)),
-            'oscillation_growth': declare(
-                self, 'oscillation_growth', d.oscillation_growth,
-                'hold when the ringing pose error grows by this factor in three 20 ms '
-                'windows running (0: no oscillation guard)', settable=True,
-                bounds=(0.0, 100.0)),
-        }
-        self.preload = declare(self, 'active_preload', False,
-                               "command the redundant leg's force from preload/solution")
-        self.hold_limit = declare(
-            self, 'setpoint_hold_limit', 0.02,
-            'a setpoint stamped up to this long (s) before the leg state being answered is '
-            'moved on along its twist to the state\'s stamp; older ones are used as they are',
-            bounds=(0.0, 1.0))
-        max_age = declare(self, 'max_state_age', 0.0,
-                          'real time: a leg state older than this (s, wall clock against its '
-                          'stamp) is not acted on: the legs hold; 0 = from the loop\'s delay '
-                          'margin (servo_step.stale_state_limit)', bounds=(0.0, 1.0))
-        estimator = estimator_parameters(self)
+        node = declare_table(self, LEG_SERVO_PARAMS)
+        self.preload, self.hold_limit = node['active_preload'], node['setpoint_hold_limit']
+        params = declare_table(self, SERVO_PARAMS, ServoParams, apply=self._new_params)
+        estimator = declare_table(self, ESTIMATOR_PARAMS, EstimatorParams)
         self.setpoint_rate = step_rate(self, 'setpoint', SETPOINT_EVERY_STEP,
                                        'the setpoint (trial runner: every state, at once)')
         self.preload_rate = step_rate(self, 'preload', PRELOAD_SOLUTION,
                                       'the preload solution')
         self.lockstep = lockstep_enabled(self)
-        self.rig = load_rig(rig_file) if rig_file else default_rig()
-        self.clock = StepClock.from_rate(ServoParams().rate)
-        core = LegServo(self.rig, ServoParams(**values))  # raises naming a bad value
+        self.rig = load_rig(node['rig_file']) if node['rig_file'] else default_rig()
+        self.clock = StepClock.from_rate(params.rate)
+        core = LegServo(self.rig, params)
         self.step = ServoStep(self.rig, core, SensingFrameEstimator(self.rig, estimator),
                               self.preload, self.hold_limit)
-        if not (max_age >= 0 and np.isfinite(max_age)):
-            raise ValueError(f'max_state_age: must be >= 0 s, not {max_age}')
-        self.max_state_age = max_age or stale_state_limit(core.params)
+        self.max_state_age = node['max_state_age'] or stale_state_limit(core.params)
         self.stale_states = 0
         prime(self.rig, (core.params.controller,))  # kernels loaded before the loop
         prime_estimator(self.rig, estimator)
@@ -150,7 +123,7 @@ class LegServoNode(Node):
         qos = QOS_LOCKSTEP if self.lockstep else QOS_CONTROL
         self.qos_stream = stream_qos(self.lockstep)
         self.pub_cmd = self.create_publisher(LegCommands, NAMES['legs_command'], self.qos_stream)
-        self.pub_fault = self.create_publisher(Fault, NAMES['faults'], QOS_EVENTS)
+        self.faults = FaultPublisher(self)
         # an operator's ABORT (hexabio console): hold from the next state on
         self.create_subscription(Fault, NAMES['faults'], self._on_fault, QOS_EVENTS)
         self.create_subscription(TwistStamped, NAMES['setpoint_twist'], self._on_sp_twist,
@@ -164,7 +137,6 @@ class LegServoNode(Node):
         if self.preload:
             self.create_subscription(PreloadSolution, NAMES['preload_solution'],
                                      self._on_preload, qos)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.commands_sent = 0
         publish_diagnostics(self, self._counts, lambda: self.core.counters.last_reason or 'ok',
                             rules=LEG_SERVO_HEALTH, hardware_id=self.rig.name)
@@ -175,26 +147,14 @@ class LegServoNode(Node):
     def core(self) -> LegServo:
         return self.step.servo
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        changes = {}
-        for p in params:
-            if p.name in ('controller', 'pd_frequency') or p.name in _TUNABLE:
-                changes[p.name] = p.value
-        if not changes:
-            return SetParametersResult(successful=True)
-        current = {k: getattr(self.core.params, k) for k in ('controller', 'pd_frequency',
-                                                             *_TUNABLE)}
-        try:
-            new = ServoParams(**{**current, **changes})
-        except (TypeError, ValueError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
+    def _new_params(self, new: ServoParams) -> None:
+        """A change of SERVO_PARAMS, validated (declare_table): the new law starts from a
+        clean state."""
         prime(self.rig, (new.controller,))
-        # a new controller starts from a clean state
         self.step.servo = LegServo(self.rig, new)
         self.step.guard = OscillationGuard(new)
         self.step.estimator.reset()
         self._watch_wrench()
-        return SetParametersResult(successful=True)
 
     def _watch_wrench(self) -> None:
         """Subscribe to the load-cell wrench only for dynamics_pd, the one law that uses it
@@ -375,10 +335,7 @@ class LegServoNode(Node):
 
     def _fault(self, code: int, field: str, message: str,
                severity: int = Fault.SEVERITY_WARN) -> None:
-        f = Fault(severity=severity, code=code, source=self.get_name(), field=field,
-                  message=message)
-        f.header.stamp = self.get_clock().now().to_msg()
-        self.pub_fault.publish(f)
+        self.faults.publish(code, message, field=field, severity=severity)
 
     def _counts(self) -> dict:
         c = self.core.counters

@@ -90,9 +90,10 @@ def declare(node: Node, name: str, default: Any, description: str, *, settable: 
             bounds: tuple[float, float] | None = None, **constraints) -> Any:
     """Declare a parameter with a descriptor (units in the description) and return it.
 
-    Read-only unless ``settable``: only a parameter whose node applies a change (in its
-    on-set callback) may be set at run time; every other one is read once at start-up, and
-    a set would be accepted and do nothing (rclpy refuses a read-only one with a reason).
+    Read-only unless ``settable``: only a parameter whose node applies a change (a table's
+    settable parameters: hexabio_core.nodes.parameters.declare_table) may be set at run
+    time; every other one is read once at start-up, and a set would be accepted and do
+    nothing (rclpy refuses a read-only one with a reason).
     ``bounds`` (lo, hi) becomes the descriptor's FloatingPointRange (IntegerRange for an
     int default): rclpy refuses a value outside it, from the command line or a set.
     """
@@ -231,9 +232,12 @@ def _print_help(node: Node, doc: str) -> None:
     for name in sorted(node._parameters):
         if name in ('use_sim_time', 'start_type_description_service'):
             continue
-        p = node.get_parameter(name)
-        desc = node.describe_parameters([name])[0].description
-        print(f'  {name} (default {p.value!r}): {desc}')
+        value = node.get_parameter(name).value
+        value = list(value) if hasattr(value, 'typecode') else value  # an array.array
+        d = node.describe_parameters([name])[0]
+        more = f' ({d.additional_constraints})' if d.additional_constraints else ''
+        settable = '' if d.read_only else '; settable at run time'
+        print(f'  {name} (default {value!r}): {d.description}{more}{settable}')
 
 
 # A thread that wants the GIL waits for the holder to release it, at most this long: the

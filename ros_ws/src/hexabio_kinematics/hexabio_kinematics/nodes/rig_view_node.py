@@ -28,7 +28,6 @@ from hexabio_core.arrays import pose_to_wire
 from hexabio_core.health import ALIVE, Rule
 from hexabio_core.nodes.common import (
     BurstLog,
-    declare,
     io_node,
     never_called,
     publish_diagnostics,
@@ -36,7 +35,9 @@ from hexabio_core.nodes.common import (
     run,
     take_raw,
 )
+from hexabio_core.nodes.parameters import declare_table
 from hexabio_core.nodes.wire import LegStatesView, read_pose, read_spatial, stamp_ns, WireError
+from hexabio_core.params import Param, RIG_FILE, Table
 from hexabio_core.streams import NAMES
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.rig_view import RigState, RigView, ViewParams
@@ -51,17 +52,28 @@ QOS_MARKERS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE)
 TF_TOPIC, TF_STATIC_TOPIC = '/tf', '/tf_static'  # absolute, by ROS convention
 
-_PARAMETERS = (  # ViewParams field, description, bounds
-    ('max_leg_force', 'actuator leg force at the end of the colour map (the limit), N',
-     (1.0, 1e6)),
-    ('backlash_force', 'leg forces within +- this are flagged (backlash band), N',
-     (0.0, 1e6)),
-    ('stroke_warning', 'stroke margin below which a joint turns towards red, m',
-     (1e-6, 1.0)),
-    ('joint_warning', 'joint-angle margin below which a joint turns towards red, rad',
-     (1e-6, math.pi)),
-    ('force_scale', 'load-cell force arrow length per newton, m/N', (1e-9, 1.0)),
-    ('moment_scale', 'load-cell moment arrow length per N*m, m/(N*m)', (1e-9, 10.0)),
+# the node's own parameters, and the ViewParams fields it declares (the rest keep their
+# defaults)
+RIG_VIEW_PARAMS: Table = (
+    RIG_FILE,
+    Param('tf_rate', 50.0, '/tf publish rate', 'Hz', (0.1, 1000.0)),
+    Param('marker_rate', 20.0, 'marker publish rate', 'Hz', (0.1, 100.0)),
+    Param('frame_prefix', '', 'prefix of every frame name (a rig in a namespace), as '
+          "robot_state_publisher's"),
+)
+VIEW_PARAMS: Table = (
+    Param('max_leg_force', ViewParams.max_leg_force,
+          'actuator leg force at the end of the colour map (the limit)', 'N', (1.0, 1e6)),
+    Param('backlash_force', ViewParams.backlash_force,
+          'leg forces within +- this are flagged (backlash band)', 'N', (0.0, 1e6)),
+    Param('stroke_warning', ViewParams.stroke_warning,
+          'stroke margin below which a joint turns towards red', 'm', (1e-6, 1.0)),
+    Param('joint_warning', ViewParams.joint_warning,
+          'joint-angle margin below which a joint turns towards red', 'rad', (1e-6, math.pi)),
+    Param('force_scale', ViewParams.force_scale, 'load-cell force arrow length per newton',
+          'm/N', (1e-9, 1.0)),
+    Param('moment_scale', ViewParams.moment_scale, 'load-cell moment arrow length per N*m',
+          'm/(N*m)', (1e-9, 10.0)),
 )
 
 
@@ -102,19 +114,11 @@ class RigViewNode(Node):
 
     def __init__(self):
         super().__init__('rig_view')
-        rig_file = declare(self, 'rig_file', '', 'rig YAML file; empty = the default rig')
-        tf_rate = declare(self, 'tf_rate', 50.0, '/tf publish rate, Hz', bounds=(0.1, 1000.0))
-        marker_rate = declare(self, 'marker_rate', 20.0, 'marker publish rate, Hz',
-                              bounds=(0.1, 100.0))
-        prefix = declare(self, 'frame_prefix', '',
-                         'prefix of every frame name (a rig in a namespace), as '
-                         "robot_state_publisher's")
-        d = ViewParams()
-        params = ViewParams(**{name: declare(self, name, getattr(d, name), text,
-                                             bounds=bounds)
-                               for name, text, bounds in _PARAMETERS})
-        self.rig = load_rig(rig_file) if rig_file else default_rig()
-        self.core = RigView(self.rig, params, prefix)
+        node = declare_table(self, RIG_VIEW_PARAMS)
+        params = declare_table(self, VIEW_PARAMS, ViewParams)
+        tf_rate, marker_rate = node['tf_rate'], node['marker_rate']
+        self.rig = load_rig(node['rig_file']) if node['rig_file'] else default_rig()
+        self.core = RigView(self.rig, params, node['frame_prefix'])
         self._pose = self._legs = self._wrench = None  # the newest bytes of each stream
         self._tf_pose = None  # the pose bytes last sent on /tf
         self._burst = BurstLog(self.get_logger())

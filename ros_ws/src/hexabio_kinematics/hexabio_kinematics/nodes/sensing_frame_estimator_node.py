@@ -19,15 +19,15 @@ from rclpy.node import Node
 from hexabio_core.health import ALIVE, Rule
 from hexabio_core.nodes.common import (
     BurstLog,
-    declare,
     lockstep_enabled,
     publish_diagnostics,
     QOS_CONTROL,
-    QOS_EVENTS,
     QOS_LOCKSTEP,
     run,
     stream_qos,
 )
+from hexabio_core.nodes.faults import FaultPublisher
+from hexabio_core.nodes.parameters import declare_table
 from hexabio_core.nodes.wire import (
     LegStatesView,
     pose_bytes,
@@ -37,10 +37,10 @@ from hexabio_core.nodes.wire import (
     WireError,
     wrench_bytes,
 )
+from hexabio_core.params import RIG_FILE
 from hexabio_core.streams import FRAMES, NAMES
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.estimator import SensingFrameEstimator
-from hexabio_kinematics.nodes.estimator_params import estimator_parameters
+from hexabio_kinematics.estimator import ESTIMATOR_PARAMS, EstimatorParams, SensingFrameEstimator
 from hexabio_kinematics.warmup import prime_estimator
 
 
@@ -48,8 +48,8 @@ class SensingFrameEstimatorNode(Node):
 
     def __init__(self):
         super().__init__('sensing_frame_estimator')
-        rig_file = declare(self, 'rig_file', '', 'rig YAML file; empty = the default rig')
-        params = estimator_parameters(self)
+        rig_file = declare_table(self, (RIG_FILE,))['rig_file']
+        params = declare_table(self, ESTIMATOR_PARAMS, EstimatorParams)
         self.rig = load_rig(rig_file) if rig_file else default_rig()
         self.core = SensingFrameEstimator(self.rig, params)
         prime_estimator(self.rig, params)  # kernels loaded before the first sample
@@ -68,7 +68,7 @@ class SensingFrameEstimatorNode(Node):
                                                        self.qos_stream)
         self.pub_specimen_wrench = self.create_publisher(
             WrenchStamped, NAMES['specimen_wrench'], self.qos_stream)
-        self.pub_fault = self.create_publisher(Fault, NAMES['faults'], QOS_EVENTS)
+        self.faults = FaultPublisher(self)
         self.create_subscription(WrenchStamped, NAMES['load_cell_wrench'], self._on_wrench,
                                  qos, raw=True)
         self.create_subscription(LegStates, NAMES['legs_state'], self._on_legs, qos,
@@ -142,10 +142,7 @@ class SensingFrameEstimatorNode(Node):
 
     def _fault(self, code: int, field: str, message: str,
                severity: int = Fault.SEVERITY_WARN) -> None:
-        f = Fault(severity=severity, code=code, source=self.get_name(),
-                  field=field, message=message)
-        f.header.stamp = self.get_clock().now().to_msg()
-        self.pub_fault.publish(f)
+        self.faults.publish(code, message, field=field, severity=severity)
 
 
 def main(args=None) -> int:

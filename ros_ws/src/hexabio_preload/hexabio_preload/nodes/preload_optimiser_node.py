@@ -31,7 +31,6 @@ from hexabio_core.health import ALIVE, ERROR, late_rule, Rule
 from hexabio_core.lockstep import PRELOAD_SOLUTION, StepClock
 from hexabio_core.nodes.common import (
     BurstLog,
-    declare,
     drop_through,
     lockstep_enabled,
     publish_diagnostics,
@@ -40,10 +39,12 @@ from hexabio_core.nodes.common import (
     run,
     stream_qos,
 )
+from hexabio_core.nodes.parameters import declare_table
 from hexabio_core.nodes.wire import read_pose, read_spatial, stamp_ns, stamp_pair, WireError
+from hexabio_core.params import Param, RIG_FILE, Table
 from hexabio_core.streams import NAMES
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_preload.optimizer import PreloadParams, PreloadStep, SOLVERS
+from hexabio_preload.optimizer import PRELOAD_PARAMS, PreloadParams, PreloadStep
 from hexabio_preload.warmup import prime
 
 # the level of its /diagnostics status (hexabio_core.health): a solver failure leaves
@@ -56,36 +57,25 @@ PRELOAD_HEALTH = (
     late_rule('late_cycles', 'cycles'),
 )
 
+# the node's own parameters (PreloadParams': PRELOAD_PARAMS)
+PRELOAD_NODE_PARAMS: Table = (
+    RIG_FILE,
+    Param('rate', 250.0, 'solve rate', 'Hz', (1.0, 1000.0)),
+    Param('stale_timeout', 0.05, 'inputs older than this are refused', 's', (1e-3, 10.0)),
+    Param('accel_filter_frequency', 20.0, 'low-pass of the twist derivative (acceleration)',
+          'Hz', (1e-3, 500.0)),
+)
 
 
 class PreloadOptimiserNode(Node):
 
     def __init__(self):
         super().__init__('preload_optimiser')
-        d = PreloadParams()
-        rig_file = declare(self, 'rig_file', '', 'rig YAML file; empty = the default rig')
-        rate = declare(self, 'rate', 250.0, 'solve rate, Hz', bounds=(1.0, 1000.0))
-        params = PreloadParams(
-            margin=declare(self, 'margin', d.margin,
-                           'least force a ballscrew leg keeps (backlash-free), N',
-                           bounds=(0.0, 1e5)),
-            sign=declare(self, 'sign', d.sign, '+1: the six legs push, -1: they pull'),
-            max_leg_force=declare(self, 'max_leg_force', d.max_leg_force,
-                                  'ballscrew leg force limit, N', bounds=(0.0, 1e6)),
-            smoothing=declare(self, 'smoothing', d.smoothing,
-                              'weight of the redundant force change against effort, -',
-                              bounds=(0.0, 1e12)),
-            solver=declare(self, 'solver', d.solver,
-                           f'one of {", ".join(SOLVERS)} (the QP path: proxsuite)'))
-        self.stale_timeout = declare(self, 'stale_timeout', 0.05,
-                                     'inputs older than this are refused, s',
-                                     bounds=(1e-3, 10.0))
-        f_acc = declare(self, 'accel_filter_frequency', 20.0,
-                        'low-pass of the twist derivative (acceleration), Hz',
-                        bounds=(1e-3, 500.0))
-        if not (rate > 0 and f_acc > 0 and self.stale_timeout > 0):
-            raise ValueError('rate, accel_filter_frequency and stale_timeout must be > 0')
-        self.rig = load_rig(rig_file) if rig_file else default_rig()
+        node = declare_table(self, PRELOAD_NODE_PARAMS)
+        params = declare_table(self, PRELOAD_PARAMS, PreloadParams)
+        rate, f_acc = node['rate'], node['accel_filter_frequency']
+        self.stale_timeout = node['stale_timeout']
+        self.rig = load_rig(node['rig_file']) if node['rig_file'] else default_rig()
         self.step = PreloadStep(self.rig, params, f_acc)
         self.core = self.step.optimizer
         prime(self.rig, params)  # kernels loaded before the first cycle

@@ -53,6 +53,7 @@ from hexabio_core.nodes.common import (
     run,
     stream_qos,
 )
+from hexabio_core.nodes.faults import FaultPublisher
 from hexabio_core.nodes.wire import (
     LegCommandsView,
     legs_state_bytes,
@@ -177,7 +178,7 @@ class SimRigNode(Node):
         self.pub_truth_wrench = self.create_publisher(
             WrenchStamped, NAMES['sim_specimen_wrench_true'], self.qos_stream) \
             if self.wrench_truth else None
-        self.pub_fault = self.create_publisher(Fault, NAMES['faults'], QOS_EVENTS)
+        self.faults = FaultPublisher(self)
         self.lockstep = self.clock_mode == 'lockstep'
         self._lock = threading.Lock()
         self._cmd: LegCommand | None = None
@@ -311,12 +312,13 @@ class SimRigNode(Node):
                 blocked = time.monotonic() - self._blocked_since
                 if blocked > self.lockstep_timeout and not self._timed_out:
                     self._timed_out = True
-                    self._publish_fault(
+                    self.faults.publish(
+                        Fault.FAULT_NODE_LOST,
                         f'stale command: step {self.k} waited {blocked:.1f} s for its '
                         f'subscribers to match or for the estimator (step '
                         f'{self._followed}) or the recorder (step {self._recorded}) to '
-                        'catch up; simulation stopped', Fault.FAULT_NODE_LOST,
-                        Fault.SEVERITY_FAULT, self.steps.stamp_pair(self.k))
+                        'catch up; simulation stopped', severity=Fault.SEVERITY_FAULT,
+                        stamp=self.steps.stamp_pair(self.k), log=True)
             else:
                 self._blocked_since = None
             return
@@ -328,8 +330,8 @@ class SimRigNode(Node):
             self._timed_out = True
             text = (f'stale command: no answer to step {self.k} for {waited:.1f} s '
                     '(leg_servo or an input it waits for is lost); simulation stopped')
-            self._publish_fault(text, Fault.FAULT_NODE_LOST, Fault.SEVERITY_FAULT,
-                                self.steps.stamp_pair(self.k))
+            self.faults.publish(Fault.FAULT_NODE_LOST, text, severity=Fault.SEVERITY_FAULT,
+                                stamp=self.steps.stamp_pair(self.k), log=True)
 
     # ---- both clocks -------------------------------------------------------------------
     def _command(self, data: bytes) -> tuple[LegCommand | None, int]:
@@ -423,17 +425,9 @@ class SimRigNode(Node):
 
     def _fault(self, state, stamp: tuple[int, int]) -> None:
         code = state.fault_code
-        self._publish_fault(state.fault, code, Fault.SEVERITY_FAULT
-                            if state.status == STATUS_FAULT or code == Fault.FAULT_STALE_COMMAND
-                            else Fault.SEVERITY_WARN, stamp)
-
-    def _publish_fault(self, text: str, code: int, severity: int,
-                       stamp: tuple[int, int]) -> None:
-        f = Fault(severity=severity, code=code, source=self.get_name(), field='',
-                  message=text)
-        f.header.stamp.sec, f.header.stamp.nanosec = stamp  # the sample's time
-        self.pub_fault.publish(f)
-        self.get_logger().warning(text)
+        self.faults.publish(code, state.fault, stamp=stamp, log=True, severity=(
+            Fault.SEVERITY_FAULT if state.status == STATUS_FAULT
+            or code == Fault.FAULT_STALE_COMMAND else Fault.SEVERITY_WARN))
 
     def diagnostics(self) -> dict[str, float]:
         with self._lock:

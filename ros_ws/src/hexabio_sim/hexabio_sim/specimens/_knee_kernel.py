@@ -50,9 +50,28 @@ N_PRM = 9
 
 
 @nb.njit(**_JIT)
-def _blankevoort(eps, eps_l, k):
-    """(force N, dforce/dstrain N) of a bundle at strain eps: slack below 0, quadratic toe
-    to 2 eps_l, linear beyond (Blankevoort & Huiskes 1991)."""
+def blankevoort(eps, eps_l, k):
+    """Return a ligament bundle's tension and its strain derivative.
+
+    Blankevoort & Huiskes (1991): slack below zero strain, a quadratic toe up to 2 eps_l,
+    linear beyond.
+
+    Parameters
+    ----------
+    eps : float
+        Strain of the bundle, L / L0 - 1.
+    eps_l : float
+        The toe-region parameter: the toe spans 0 < eps <= 2 eps_l.
+    k : float
+        Stiffness of the linear region, N per unit strain.
+
+    Returns
+    -------
+    force : float
+        Tension, N (0 when slack).
+    dforce : float
+        d force / d eps, N.
+    """
     if eps <= 0.0:
         return 0.0, 0.0
     if eps <= 2.0 * eps_l:
@@ -137,7 +156,7 @@ def knee_eval(T_tf, V, cond, lig, prm, out):
         d = a - t
         L = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
         L0 = lig[b, L_L0]
-        f, df = _blankevoort(L / L0 - 1.0, lig[b, L_EPS], lig[b, L_K])
+        f, df = blankevoort(L / L0 - 1.0, lig[b, L_EPS], lig[b, L_K])
         if df == 0.0:
             continue
         n = d / L

@@ -304,8 +304,8 @@ class KneeSpecimen(Specimen):
             row = self._lig[b]
             a = T_tf[:3, :3] @ row[kern.L_FEM:kern.L_FEM + 3] + T_tf[:3, 3]
             L = float(np.linalg.norm(a - row[kern.L_TIB:kern.L_TIB + 3]))
-            out[name] = kern._blankevoort(L / row[kern.L_L0] - 1.0, row[kern.L_EPS],
-                                          row[kern.L_K])[0]
+            out[name] = kern.blankevoort(L / row[kern.L_L0] - 1.0, row[kern.L_EPS],
+                                         row[kern.L_K])[0]
         return out
 
     def contacts(self, T_base_cor: npt.ArrayLike,
