@@ -462,8 +462,9 @@ def _recover(bag: Path, end_ns: int) -> dict[str, Any]:
 
 
 # what the recorder must have matched a publisher of before the first lockstep step
-_RECORDED_BEFORE_START = ('legs/state', 'legs/command', 'load_cell/wrench', 'platform/pose',
-                          'specimen/pose', 'sim/specimen_pose_true', 'trial/events')
+_RECORDED_BEFORE_START = tuple(TOPICS[k] for k in (
+    'legs_state', 'legs_command', 'load_cell_wrench', 'platform_pose', 'specimen_pose',
+    'sim_specimen_pose_true', 'trial_events'))
 
 
 def _wait_lockstep_ready(runner: TrialRunner, graph: Graph, timeout: float = 30.0) -> None:
@@ -471,7 +472,7 @@ def _wait_lockstep_ready(runner: TrialRunner, graph: Graph, timeout: float = 30.
     recorder's (from its status), leg_servo's and the recorder's setpoint subscriptions and
     sim_rig's grant subscription (from the runner's publishers). sim_rig itself waits for
     its state's subscriptions before step 0."""
-    needed = [f'/hexabio/{t}' for t in _RECORDED_BEFORE_START]
+    needed = list(_RECORDED_BEFORE_START)
     if runner.setpoints:
         needed += [TOPICS['setpoint_pose'], TOPICS['setpoint_twist']]
     t_end = time.monotonic() + timeout
@@ -502,8 +503,8 @@ def _wait_streams(runner: TrialRunner, graph: Graph, timeout: float = 30.0) -> N
         recorded = runner.recorder_status.get('publishers', {})
         if (runner.legs_seen > 10 and runner.pose_seen > 10
                 and runner.pub_pose.get_subscription_count() >= 2  # servo + recorder
-                and all(recorded.get(f'/hexabio/{t}', 0) >= 1 for t in _RECORDED_BEFORE_START
-                        if t != 'trial/events')):
+                and all(recorded.get(t, 0) >= 1 for t in _RECORDED_BEFORE_START
+                        if t != TOPICS['trial_events'])):
             return
         time.sleep(0.05)
     raise TimeoutError(f'graph not streaming after {timeout:.0f} s: legs/state '
