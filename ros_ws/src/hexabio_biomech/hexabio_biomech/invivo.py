@@ -44,6 +44,36 @@ SEGMENTS = {'forearm': anatomy.FOREARM_LANDMARKS, 'forearm (cut)': anatomy.FOREA
 
 @dataclass(frozen=True)
 class InVivoParams:
+    """Parameters of the in-vivo pipeline (module docstring), checked on construction.
+
+    Attributes
+    ----------
+    max_gap : float
+        Longest gap filled by a spline, s; default 0.1.
+    cutoff : float
+        Marker low-pass cutoff, Hz; hammering has content to ~5 Hz; default 8.
+    order : int
+        Butterworth order (applied forwards and backwards); default 4.
+    min_prominence : float
+        Prominence of the FE extension peaks between cycles, rad; default 5 deg.
+    min_period : float
+        Shortest cycle, s; default 0.3.
+    n_points : int
+        Samples per normalised cycle; default 101.
+    side : {'right', 'left', 'auto'}
+        'right', 'left' (checked against the data), or 'auto': read from the data (an EL/EM
+        swap then reads as the other side, which a stated side refuses instead); default
+        'right'.
+    marker_tolerance : float
+        Tolerance of ``mocap.check_segments``, m; default ``SEGMENT_TOLERANCE``.
+
+    Raises
+    ------
+    ValueError
+        Unless cutoff > 0, max_gap >= 0, min_period > 0, n_points >= 3, order >= 1 and
+        marker_tolerance > 0, and side is one of SIDES.
+    """
+
     max_gap: float = 0.1           # s, longest gap filled by a spline
     cutoff: float = 8.0            # Hz, marker low-pass; hammering has content to ~5 Hz
     order: int = 4                 # Butterworth order (applied forwards and backwards)
@@ -65,14 +95,46 @@ class InVivoParams:
 
 
 def landmark_names(data: MarkerData) -> tuple[str, ...]:
-    """The landmark markers a trial needs: forearm with EL/EM (in vivo) or FA_PROX."""
+    """The landmark markers a trial needs: forearm with EL/EM (in vivo) or FA_PROX.
+
+    Parameters
+    ----------
+    data : MarkerData
+        The trial; the forearm of a cut specimen when it has FA_PROX.
+
+    Returns
+    -------
+    tuple of str
+        ``anatomy.FOREARM_LANDMARKS`` (or ``FOREARM_LANDMARKS_CUT``), then
+        ``anatomy.HAND_LANDMARKS``.
+    """
     forearm = (anatomy.FOREARM_LANDMARKS if 'FA_PROX' not in data.labels
                else anatomy.FOREARM_LANDMARKS_CUT)
     return forearm + anatomy.HAND_LANDMARKS
 
 
 def prepare_markers(data: MarkerData, params: InVivoParams = InVivoParams()) -> MarkerData:
-    """Steps 1 of the module docstring: landmark markers gap-filled and low-pass filtered."""
+    """Step 1 of the module docstring: landmark markers gap-filled and low-pass filtered.
+
+    Parameters
+    ----------
+    data : MarkerData
+        The trial as read, m, in the ``lab`` frame.
+    params : InVivoParams
+        The pipeline's parameters (max_gap, cutoff, order); default ``InVivoParams()``.
+
+    Returns
+    -------
+    MarkerData
+        The landmark markers (``landmark_names``) only, gap-filled (``mocap.fill_gaps``, for
+        more than one frame) and filtered (``lowpass``).
+
+    Raises
+    ------
+    MocapError
+        A landmark marker is missing, a gap cannot be filled (longer than max_gap, or at the
+        first or last frame), or the cutoff is not below the Nyquist frequency.
+    """
     names = landmark_names(data)
     data = data.subset(names)
     if data.n_frames > 1:
@@ -82,8 +144,30 @@ def prepare_markers(data: MarkerData, params: InVivoParams = InVivoParams()) -> 
 
 
 def lowpass(data: MarkerData, cutoff: float, order: int = 4) -> MarkerData:
-    """Zero-lag Butterworth low-pass (scipy.signal.sosfiltfilt) of every marker; gaps must
-    be filled first. A trial too short for the filter's edge padding is returned as is."""
+    """Zero-lag Butterworth low-pass (scipy.signal.sosfiltfilt) of every marker.
+
+    Gaps must be filled first. A trial too short for the filter's edge padding is returned as
+    is.
+
+    Parameters
+    ----------
+    data : MarkerData
+        The markers, without gaps.
+    cutoff : float
+        Cutoff frequency, Hz, below the Nyquist frequency rate / 2.
+    order : int
+        Butterworth order (applied forwards and backwards); default 4.
+
+    Returns
+    -------
+    MarkerData
+        The filtered markers, m.
+
+    Raises
+    ------
+    MocapError
+        ``cutoff`` is not below the Nyquist frequency.
+    """
     if cutoff >= 0.5 * data.rate:
         raise MocapError(f'{data.source}: low-pass cutoff {cutoff:g} Hz is not below the '
                          f'Nyquist frequency {0.5 * data.rate:g} Hz')
@@ -98,11 +182,23 @@ def _landmarks(data: MarkerData) -> dict[str, np.ndarray]:
 
 
 def check_units(data: MarkerData) -> None:
-    """MocapError when the arm's segment lengths are a power of ten off an adult arm's.
+    """Check that the arm's segment lengths are not a power of ten off an adult arm's.
 
     ``anatomy.SEGMENT_LENGTHS`` gives each length a nominal value and a plausible range;
     when none is in its range and all are 10^k times their nominal (k = round(log10) the
     same for all, k != 0), the unit is named: mm labelled cm reads 10 times too long.
+
+    Parameters
+    ----------
+    data : MarkerData
+        The trial's landmark markers, m. Without the landmarks of any segment nothing is
+        checked.
+
+    Raises
+    ------
+    MocapError
+        A segment length is out of its range: the message lists the lengths and, when all
+        are 10^k times their nominal, names the unit; otherwise it names the segments off.
     """
     lengths = anatomy.segment_lengths(_landmarks(data))
     if not lengths:
@@ -128,9 +224,27 @@ def check_units(data: MarkerData) -> None:
 def resolve_side(data: MarkerData, side: str) -> str:
     """'right' or 'left': ``side`` checked against the data's (anatomy.arm_side), or read.
 
-    MocapError when they contradict (a left arm read as right comes back with FE and PS
-    sign-flipped) or, for 'auto', when the data cannot tell (no EL/EM, or the forearm near
-    full supination). A cut forearm (FA_PROX) has no epicondyles: ``side`` is taken as given.
+    A cut forearm (FA_PROX) has no epicondyles: ``side`` is taken as given, as it is when the
+    forearm is near full supination.
+
+    Parameters
+    ----------
+    data : MarkerData
+        The trial's landmark markers, m.
+    side : {'right', 'left', 'auto'}
+        The side stated, or 'auto' to read it.
+
+    Returns
+    -------
+    str
+        'right' or 'left'.
+
+    Raises
+    ------
+    MocapError
+        The stated side and the data's contradict (a left arm read as right comes back with
+        FE and PS sign-flipped) or, for 'auto', the data cannot tell (no EL/EM, or the
+        forearm near full supination).
     """
     if not {'EL', 'EM'} <= set(data.labels):
         if side == 'auto':
@@ -161,6 +275,25 @@ def check_markers(data: MarkerData, static: MarkerData | None = None,
     axis against the forearm's in every frame (of the static trial and of the trial: no
     wrist turns them more than 90 deg apart, which RS/US or MC2H/MC5H swapped in both
     trials does); the side of each, which must agree.
+
+    Parameters
+    ----------
+    data : MarkerData
+        The trial, prepared (``prepare_markers``).
+    static : MarkerData, optional
+        The static trial, prepared the same way.
+    params : InVivoParams
+        The pipeline's parameters (side, marker_tolerance); default ``InVivoParams()``.
+
+    Returns
+    -------
+    str
+        The arm's side, 'right' or 'left'.
+
+    Raises
+    ------
+    MocapError
+        A check fails; the message names the file and the markers.
     """
     check_units(data)
     if static is not None:
@@ -197,7 +330,29 @@ def check_markers(data: MarkerData, static: MarkerData | None = None,
 def marker_frames(data: MarkerData, side: str = 'right') -> tuple[np.ndarray, np.ndarray]:
     """(T_lab_forearm, T_lab_hand), each (N, 4, 4), from a trial's landmark markers.
 
-    ``side`` 'auto' is read from the markers (``resolve_side``).
+    ``side`` 'auto' is read from the markers (``resolve_side``). A left arm's markers are
+    mirrored first (``anatomy.mirror``): its poses are those of its mirror image in the lab.
+
+    Parameters
+    ----------
+    data : MarkerData
+        The trial's landmark markers, m, in the ``lab`` frame.
+    side : {'right', 'left', 'auto'}
+        The arm's side; default 'right'.
+
+    Returns
+    -------
+    T_lab_forearm : (N, 4, 4) ndarray
+        The ISB forearm frame's pose in the lab (``anatomy.forearm_frame``).
+    T_lab_hand : (N, 4, 4) ndarray
+        The ISB hand frame's pose in the lab (``anatomy.hand_frame``).
+
+    Raises
+    ------
+    MocapError
+        ``side`` 'auto' and the markers cannot tell (``resolve_side``).
+    AnatomyError
+        A landmark is missing or degenerate.
     """
     lm = _landmarks(data)
     if side == 'auto':
@@ -209,8 +364,29 @@ def marker_frames(data: MarkerData, side: str = 'right') -> tuple[np.ndarray, np
 
 def trial_angles(data: MarkerData, static: MarkerData | None = None,
                  params: InVivoParams = InVivoParams()) -> np.ndarray:
-    """Wrist angles (N, 3) [FE, RUD, PS], rad, of a trial; relative to the static trial's
-    mean when one is given (steps 1-3)."""
+    """Wrist angles (N, 3) [FE, RUD, PS], rad, of a trial (steps 1-3).
+
+    Relative to the static trial's mean when one is given.
+
+    Parameters
+    ----------
+    data : MarkerData
+        The trial as read, m.
+    static : MarkerData, optional
+        The static trial (the subject's neutral posture) as read.
+    params : InVivoParams
+        The pipeline's parameters; default ``InVivoParams()``.
+
+    Returns
+    -------
+    (N, 3) ndarray
+        [FE, RUD, PS], rad, per frame.
+
+    Raises
+    ------
+    MocapError
+        Step 1 or 2 fails (``prepare_markers``, ``check_markers``).
+    """
     trial = prepare_markers(data, params)
     neutral = prepare_markers(static, params) if static is not None else None
     side = check_markers(trial, neutral, params)
@@ -222,7 +398,22 @@ def trial_angles(data: MarkerData, static: MarkerData | None = None,
 
 def cycle_starts(t: np.ndarray, fe: np.ndarray, params: InVivoParams = InVivoParams()
                  ) -> np.ndarray:
-    """Indices of the extension peaks (FE minima) that start the cycles (step 3)."""
+    """Indices of the extension peaks (FE minima) that start the cycles (step 4).
+
+    Parameters
+    ----------
+    t : (N,) ndarray
+        Sample times, s.
+    fe : (N,) ndarray
+        Flexion-extension, rad.
+    params : InVivoParams
+        The pipeline's parameters (min_prominence, min_period); default ``InVivoParams()``.
+
+    Returns
+    -------
+    ndarray of int
+        The peaks' sample indices (``scipy.signal.find_peaks``).
+    """
     rate = 1.0 / np.median(np.diff(t))
     peaks, _ = find_peaks(-fe, prominence=params.min_prominence,
                           distance=max(1, int(params.min_period * rate)))
@@ -231,8 +422,28 @@ def cycle_starts(t: np.ndarray, fe: np.ndarray, params: InVivoParams = InVivoPar
 
 def normalise_cycles(t: np.ndarray, angles: np.ndarray, starts: Sequence[int],
                      n_points: int = 101) -> tuple[np.ndarray, np.ndarray]:
-    """(cycles (K, n_points, 3), durations (K,) s): each complete cycle [starts[k],
-    starts[k + 1]] resampled by a cubic spline onto normalised time 0 .. 1."""
+    """Each complete cycle [starts[k], starts[k + 1]] resampled onto normalised time 0 .. 1.
+
+    The resampling is a cubic spline.
+
+    Parameters
+    ----------
+    t : (N,) ndarray
+        Sample times, s.
+    angles : (N, 3) ndarray
+        [FE, RUD, PS], rad.
+    starts : sequence of int
+        Sample indices of the cycle starts (``cycle_starts``).
+    n_points : int
+        Samples per normalised cycle; default 101.
+
+    Returns
+    -------
+    cycles : (K, n_points, 3) ndarray
+        The K = len(starts) - 1 cycles, rad.
+    durations : (K,) ndarray
+        Their durations, s.
+    """
     out, dur = [], []
     u = np.linspace(0.0, 1.0, n_points)
     for a, b in zip(starts[:-1], starts[1:]):
@@ -245,18 +456,56 @@ def normalise_cycles(t: np.ndarray, angles: np.ndarray, starts: Sequence[int],
 
 @dataclass(frozen=True)
 class SubjectCycles:
+    """The complete hammering cycles of one subject (``subject_cycles``).
+
+    Attributes
+    ----------
+    name : str
+        The subject.
+    cycles : (K, n_points, 3) ndarray
+        [FE, RUD, PS], rad, of each cycle on normalised time.
+    durations : (K,) ndarray
+        Duration of each cycle, s.
+    """
+
     name: str
     cycles: np.ndarray     # (K, n_points, 3) rad
     durations: np.ndarray  # (K,) s
 
     @property
     def mean(self) -> np.ndarray:
+        """(n_points, 3) rad: the subject's mean cycle, the mean over its cycles."""
         return self.cycles.mean(axis=0)
 
 
 def subject_cycles(name: str, trials: Sequence[MarkerData], static: MarkerData | None,
                    params: InVivoParams = InVivoParams()) -> SubjectCycles:
-    """All complete hammering cycles of a subject's trials (steps 1-3)."""
+    """All complete hammering cycles of a subject's trials (steps 1-4).
+
+    Each trial's side is checked against ``params.side`` and the static trial's.
+
+    Parameters
+    ----------
+    name : str
+        The subject.
+    trials : sequence of MarkerData
+        The subject's trials as read, m.
+    static : MarkerData or None
+        The subject's static trial as read, or None.
+    params : InVivoParams
+        The pipeline's parameters; default ``InVivoParams()``.
+
+    Returns
+    -------
+    SubjectCycles
+        The cycles of all trials.
+
+    Raises
+    ------
+    MocapError
+        A trial has no complete hammering cycle (fewer than two extension peaks), or one of
+        steps 1-2 fails.
+    """
     cycles, durations = [], []
     for data in trials:  # each trial's side is checked against params.side and the static's
         angles = trial_angles(data, static, params)
@@ -273,6 +522,24 @@ def subject_cycles(name: str, trials: Sequence[MarkerData], static: MarkerData |
 
 @dataclass(frozen=True)
 class InVivoAverage:
+    """The in-vivo average over subjects (``average_subjects``).
+
+    Attributes
+    ----------
+    subjects : tuple of str
+        The subjects' names.
+    mean : (n_points, 3) ndarray
+        [FE, RUD, PS], rad: the mean over subjects of the subject means.
+    sd : (n_points, 3) ndarray
+        The SD over subjects, rad.
+    subject_means : (S, n_points, 3) ndarray
+        Each subject's mean cycle, rad.
+    cycle_time : float
+        Mean cycle duration over subjects, s.
+    cycles_per_subject : tuple of int
+        The number of cycles of each subject.
+    """
+
     subjects: tuple[str, ...]
     mean: np.ndarray          # (n_points, 3) rad, mean over subjects of the subject means
     sd: np.ndarray            # (n_points, 3) rad, SD over subjects
@@ -281,6 +548,15 @@ class InVivoAverage:
     cycles_per_subject: tuple[int, ...]
 
     def summary(self) -> dict:
+        """The average's figures as plain Python values, angles in degrees.
+
+        Returns
+        -------
+        dict
+            'subjects', 'cycles_per_subject', 'cycle_time' (s); 'range_deg': {angle: [min, max]
+            of the mean cycle, deg}; 'mean_sd_deg': {angle: the SD's mean over the cycle, deg};
+            angles named as ``anatomy.WRIST_ANGLES``.
+        """
         deg = np.degrees
         return {'subjects': list(self.subjects), 'cycles_per_subject':
                 list(self.cycles_per_subject), 'cycle_time': self.cycle_time,
@@ -292,7 +568,25 @@ class InVivoAverage:
 
 
 def average_subjects(subjects: Sequence[SubjectCycles]) -> InVivoAverage:
-    """Step 4: the mean and SD over subjects of each subject's mean cycle."""
+    """Step 5: the mean and SD over subjects of each subject's mean cycle.
+
+    The SD is the sample SD (ddof 1), zero for a single subject.
+
+    Parameters
+    ----------
+    subjects : sequence of SubjectCycles
+        At least one subject, all with the same ``n_points``.
+
+    Returns
+    -------
+    InVivoAverage
+        The average.
+
+    Raises
+    ------
+    ValueError
+        ``subjects`` is empty.
+    """
     if not subjects:
         raise ValueError('average_subjects needs at least one subject')
     means = np.array([s.mean for s in subjects])

@@ -1,7 +1,9 @@
-"""The knee's joint coordinate system (JCS) of Grood & Suntay: femoral and tibial frames from
-digitised landmarks, the six JCS coordinates of the tibia relative to the femur and back,
-the JCS loads of a wrench on the tibia and back, and the rate matrix of the coordinates.
-Pure numpy; every function takes one pose (4, 4) or a stack (N, 4, 4).
+"""The knee's joint coordinate system (JCS) of Grood & Suntay: frames, coordinates, loads, rates.
+
+Femoral and tibial frames from digitised landmarks, the six JCS coordinates of the tibia
+relative to the femur and back, the JCS loads of a wrench on the tibia and back, and the
+rate matrix of the coordinates. Pure numpy; every function takes one pose (4, 4) or a stack
+(N, 4, 4).
 
 References: Grood E.S., Suntay W.J. (1983) A joint coordinate system for the clinical
 description of three-dimensional motions: application to the knee. J Biomech Eng
@@ -120,8 +122,29 @@ def _frame(origin: np.ndarray, z: np.ndarray, to_left: np.ndarray, what: str,
 
 
 def femur_frame(landmarks: Mapping[str, npt.ArrayLike], side: str) -> np.ndarray:
-    """Femoral frame(s) (..., 4, 4) in the landmarks' frame, from FHC, FLE, FME (module
-    docstring); side 'right' or 'left'. AnatomyError names a missing or degenerate one."""
+    """Femoral frame(s) (..., 4, 4) in the landmarks' frame, from FHC, FLE, FME.
+
+    As in the module docstring: origin the FLE-FME midpoint; z towards FHC; y perpendicular
+    to z, to the subject's left; x = y x z (anterior). These are the rig's axes, not ISB's.
+
+    Parameters
+    ----------
+    landmarks : mapping of str to array_like
+        FHC, FLE and FME, each (3,) or a stack (N, 3), m, in one frame a (e.g. ``ct``).
+    side : {'right', 'left'}
+        The knee's side.
+
+    Returns
+    -------
+    (..., 4, 4) ndarray
+        ``T_a_femur``, the femur's pose in the landmarks' frame.
+
+    Raises
+    ------
+    AnatomyError
+        A landmark is missing or degenerate (the message names it), or ``side`` is not
+        'right' or 'left'.
+    """
     s = _signs(side)[0]
     fhc, fle, fme = (landmark(landmarks, name) for name in FEMUR_LANDMARKS)
     origin = 0.5 * (fle + fme)
@@ -130,8 +153,30 @@ def femur_frame(landmarks: Mapping[str, npt.ArrayLike], side: str) -> np.ndarray
 
 
 def tibia_frame(landmarks: Mapping[str, npt.ArrayLike], side: str) -> np.ndarray:
-    """Tibial frame(s) (..., 4, 4) in the landmarks' frame, from TLC, TMC, LM, MM (module
-    docstring); side 'right' or 'left'. AnatomyError names a missing or degenerate one."""
+    """Tibial frame(s) (..., 4, 4) in the landmarks' frame, from TLC, TMC, LM, MM.
+
+    As in the module docstring: origin the TLC-TMC midpoint; z from the LM-MM midpoint
+    towards the origin; y perpendicular to z, to the subject's left; x = y x z. These are the
+    rig's axes, not ISB's.
+
+    Parameters
+    ----------
+    landmarks : mapping of str to array_like
+        TLC, TMC, LM and MM, each (3,) or a stack (N, 3), m, in one frame a (e.g. ``ct``).
+    side : {'right', 'left'}
+        The knee's side.
+
+    Returns
+    -------
+    (..., 4, 4) ndarray
+        ``T_a_tibia``, the tibia's pose in the landmarks' frame.
+
+    Raises
+    ------
+    AnatomyError
+        A landmark is missing or degenerate (the message names it), or ``side`` is not
+        'right' or 'left'.
+    """
     s = _signs(side)[0]
     tlc, tmc, lm, mm = (landmark(landmarks, name) for name in TIBIA_LANDMARKS)
     origin = 0.5 * (tlc + tmc)
@@ -149,9 +194,12 @@ def _poses(T_base_femur: npt.ArrayLike, T_base_tibia: npt.ArrayLike
 
 
 def _jcs(Tf: np.ndarray, Tt: np.ndarray):
-    """Raw JCS of femur and tibia pose(s): (e1, e2, e3, d = e1.e3, 1 - d^2, [S1, S2, S3],
-    [alpha, beta, gamma]), the vectors in the base frame, the last axis stacked. Computed in
-    femoral axes: R = Rf^T Rt, h = Rf^T H, e1 = y, e2 = Ry(alpha) x, e3 = R z."""
+    """Raw JCS of femur and tibia pose(s), computed in femoral axes.
+
+    (e1, e2, e3, d = e1.e3, 1 - d^2, [S1, S2, S3], [alpha, beta, gamma]), the vectors in the
+    base frame, the last axis stacked. Computed in femoral axes: R = Rf^T Rt, h = Rf^T H,
+    e1 = y, e2 = Ry(alpha) x, e3 = R z.
+    """
     Rf = Tf[..., :3, :3]
     RfT = np.swapaxes(Rf, -1, -2)
     R = RfT @ Tt[..., :3, :3]
@@ -172,8 +220,10 @@ def _jcs(Tf: np.ndarray, Tt: np.ndarray):
 
 
 def _jcs_single(Tf: np.ndarray, Tt: np.ndarray) -> list[float]:
-    """[S1, S2, S3, alpha, beta, gamma] of one pose pair, as ``_jcs`` in scalars (the hot
-    path: a few microseconds)."""
+    """[S1, S2, S3, alpha, beta, gamma] of one pose pair, as ``_jcs`` in scalars.
+
+    The hot path: a few microseconds.
+    """
     D = Tt[:3, :].copy()
     D[:, 3] -= Tf[:3, 3]
     r00, r01, r02, h0, r10, r11, r12, h1, r20, r21, r22, h2 = (Tf[:3, :3].T @ D).ravel().tolist()
@@ -194,9 +244,28 @@ def _dual(e1: np.ndarray, e3: np.ndarray, d: np.ndarray, cb2: np.ndarray
 
 
 def jcs_axes(T_base_femur: npt.ArrayLike, T_base_tibia: npt.ArrayLike) -> np.ndarray:
-    """(..., 3, 3): the JCS axes e1 (femoral y), e2 (floating), e3 (tibial z) as columns,
-    unit vectors in the base frame. The same vectors on both sides (the anatomical signs are
-    the coordinates', not the axes')."""
+    """The JCS axes e1 (femoral y), e2 (floating), e3 (tibial z) as columns, (..., 3, 3).
+
+    Unit vectors in the base frame. The same vectors on both sides (the anatomical signs are
+    the coordinates', not the axes').
+
+    Parameters
+    ----------
+    T_base_femur : (4, 4) or (N, 4, 4) array_like
+        The femoral frame's pose in the base frame, translation in m.
+    T_base_tibia : (4, 4) or (N, 4, 4) array_like
+        The tibial frame's pose in the same base frame, broadcast against ``T_base_femur``.
+
+    Returns
+    -------
+    (..., 3, 3) ndarray
+        Columns e1, e2, e3, in the base frame.
+
+    Raises
+    ------
+    ValueError
+        A pose is not (..., 4, 4).
+    """
     Tf, Tt = _poses(T_base_femur, T_base_tibia)
     e1, e2, e3 = _jcs(Tf, Tt)[:3]
     return np.stack(np.broadcast_arrays(e1, e2, e3), axis=-1)
@@ -204,9 +273,33 @@ def jcs_axes(T_base_femur: npt.ArrayLike, T_base_tibia: npt.ArrayLike) -> np.nda
 
 def jcs_coordinates(T_base_femur: npt.ArrayLike, T_base_tibia: npt.ArrayLike,
                     side: str = 'right') -> np.ndarray:
-    """(..., 6): [medial shift, anterior drawer, distraction (m), flexion, varus, internal
-    rotation (rad)] of the tibia relative to the femur (module docstring for the signs).
-    Poses (4, 4) or stacks (N, 4, 4), broadcast against each other."""
+    """The six JCS coordinates (..., 6) of the tibia relative to the femur.
+
+    Poses (4, 4) or stacks (N, 4, 4), broadcast against each other; the module docstring gives
+    the signs.
+
+    Parameters
+    ----------
+    T_base_femur : (4, 4) or (N, 4, 4) array_like
+        The femoral frame's pose in the base frame, translation in m.
+    T_base_tibia : (4, 4) or (N, 4, 4) array_like
+        The tibial frame's pose in the same base frame, broadcast against ``T_base_femur``.
+    side : {'right', 'left'}
+        The knee's side, for the anatomical signs; default 'right'.
+
+    Returns
+    -------
+    (..., 6) ndarray
+        [medial shift, anterior drawer, distraction (m), flexion, varus, internal rotation
+        (rad)]: ``JCS_COORDINATES``.
+
+    Raises
+    ------
+    AnatomyError
+        ``side`` is not 'right' or 'left'.
+    ValueError
+        A pose is not (..., 4, 4).
+    """
     signs = _signs(side)
     Tf, Tt = _poses(T_base_femur, T_base_tibia)
     if Tf.shape == Tt.shape == (4, 4):
@@ -234,9 +327,33 @@ def _rotation_yxz(angles: np.ndarray) -> np.ndarray:
 
 def tibia_pose_from_jcs(T_base_femur: npt.ArrayLike, q: npt.ArrayLike,
                         side: str = 'right') -> np.ndarray:
-    """Tibial pose(s) (..., 4, 4) in the base frame at JCS coordinates q (..., 6) (as
-    ``jcs_coordinates`` returns them) of the femur at T_base_femur; the inverse of
-    ``jcs_coordinates`` for |varus| < pi/2 and flexion, internal rotation in (-pi, pi]."""
+    """Tibial pose(s) (..., 4, 4) in the base frame at JCS coordinates q (..., 6).
+
+    The inverse of ``jcs_coordinates`` for |varus| < pi/2 and flexion, internal rotation in
+    (-pi, pi].
+
+    Parameters
+    ----------
+    T_base_femur : (4, 4) or (N, 4, 4) array_like
+        The femoral frame's pose in the base frame, translation in m.
+    q : (..., 6) array_like
+        JCS coordinates as ``jcs_coordinates`` returns them: three translations, m, and three
+        angles, rad.
+    side : {'right', 'left'}
+        The knee's side, for the anatomical signs; default 'right'.
+
+    Returns
+    -------
+    (..., 4, 4) ndarray
+        ``T_base_tibia``, the tibial frame's pose in the base frame.
+
+    Raises
+    ------
+    AnatomyError
+        ``side`` is not 'right' or 'left'.
+    ValueError
+        ``q`` is not (..., 6) or ``T_base_femur`` not (..., 4, 4).
+    """
     raw = np.asarray(q, dtype=float) * _signs(side)
     if raw.shape[-1] != 6:
         raise ValueError(f'JCS coordinates must have shape (..., 6), got {raw.shape}')
@@ -263,11 +380,36 @@ def _wrench(wrench: npt.ArrayLike) -> np.ndarray:
 
 def jcs_loads(T_base_femur: npt.ArrayLike, T_base_tibia: npt.ArrayLike,
               wrench_tibia: npt.ArrayLike, side: str = 'right') -> np.ndarray:
-    """(..., 6): [medial force, anterior force, distraction force (N), flexion moment, varus
-    moment, internal-rotation moment (N*m)] of wrench_tibia (..., 6), [f; m] acting on the
-    tibia at its origin in tibial axes: the projections of f and m on e1, e2, e3 with the
-    coordinates' signs. The forces are the exact generalized forces of the translations;
-    the moments are those of the angles for a pure couple (module docstring)."""
+    """The JCS loads (..., 6) of a wrench on the tibia: its projections on e1, e2, e3.
+
+    The projections of f and m on e1, e2, e3 with the coordinates' signs. The forces are the
+    exact generalized forces of the translations; the moments are those of the angles for a
+    pure couple (module docstring).
+
+    Parameters
+    ----------
+    T_base_femur : (4, 4) or (N, 4, 4) array_like
+        The femoral frame's pose in the base frame, translation in m.
+    T_base_tibia : (4, 4) or (N, 4, 4) array_like
+        The tibial frame's pose in the same base frame, broadcast against ``T_base_femur``.
+    wrench_tibia : (..., 6) array_like
+        [f; m], N and N*m, acting on the tibia at its origin in tibial axes.
+    side : {'right', 'left'}
+        The knee's side, for the anatomical signs; default 'right'.
+
+    Returns
+    -------
+    (..., 6) ndarray
+        [medial force, anterior force, distraction force (N), flexion moment, varus moment,
+        internal-rotation moment (N*m)]: ``JCS_LOADS``.
+
+    Raises
+    ------
+    AnatomyError
+        ``side`` is not 'right' or 'left'.
+    ValueError
+        A pose is not (..., 4, 4) or ``wrench_tibia`` not (..., 6).
+    """
     signs = _signs(side)
     Tf, Tt = _poses(T_base_femur, T_base_tibia)
     w = _wrench(wrench_tibia)
@@ -282,9 +424,33 @@ def jcs_loads(T_base_femur: npt.ArrayLike, T_base_tibia: npt.ArrayLike,
 
 def wrench_from_jcs_loads(T_base_femur: npt.ArrayLike, T_base_tibia: npt.ArrayLike,
                           loads: npt.ArrayLike, side: str = 'right') -> np.ndarray:
-    """(..., 6): the wrench [f; m] on the tibia at its origin in tibial axes whose
-    ``jcs_loads`` are loads (..., 6): f = E^-T [f.e1, f.e2, f.e3] with E = [e1 e2 e3], the
-    same for m."""
+    """The wrench (..., 6) on the tibia whose ``jcs_loads`` are loads: their inverse.
+
+    f = E^-T [f.e1, f.e2, f.e3] with E = [e1 e2 e3], the same for m.
+
+    Parameters
+    ----------
+    T_base_femur : (4, 4) or (N, 4, 4) array_like
+        The femoral frame's pose in the base frame, translation in m.
+    T_base_tibia : (4, 4) or (N, 4, 4) array_like
+        The tibial frame's pose in the same base frame, broadcast against ``T_base_femur``.
+    loads : (..., 6) array_like
+        JCS loads as ``jcs_loads`` returns them: three forces, N, and three moments, N*m.
+    side : {'right', 'left'}
+        The knee's side, for the anatomical signs; default 'right'.
+
+    Returns
+    -------
+    (..., 6) ndarray
+        The wrench [f; m], N and N*m, on the tibia at its origin in tibial axes.
+
+    Raises
+    ------
+    AnatomyError
+        ``side`` is not 'right' or 'left'.
+    ValueError
+        A pose is not (..., 4, 4) or ``loads`` not (..., 6).
+    """
     raw = _wrench(loads) * _signs(side)
     Tf, Tt = _poses(T_base_femur, T_base_tibia)
     e1, e2, e3, d, cb2 = _jcs(Tf, Tt)[:5]
@@ -305,11 +471,35 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 def jcs_rate_matrix(T_base_femur: npt.ArrayLike, T_base_tibia: npt.ArrayLike,
                     side: str = 'right') -> np.ndarray:
-    """(..., 6, 6) J: dq/dt = J @ V for the tibia's body twist V = [v; w] (at its origin, in
-    tibial axes; the femur fixed) and q = ``jcs_coordinates``. Analytic: with
-    E = [e1 e2 e3], omega = Rt w = E d[alpha, beta, gamma] and d(H)/dt = Rt v = E dS/dt +
-    d(alpha) S2 e1 x e2 + S3 omega x e3 (e1 fixed in the femur, e2 turning with the flexion,
-    e3 with the tibia)."""
+    """(..., 6, 6) J: dq/dt = J @ V for the tibia's body twist V and q = ``jcs_coordinates``.
+
+    V = [v; w] is the tibia's body twist at its origin, in tibial axes, the femur fixed.
+    Analytic: with E = [e1 e2 e3], omega = Rt w = E d[alpha, beta, gamma] and
+    d(H)/dt = Rt v = E dS/dt + d(alpha) S2 e1 x e2 + S3 omega x e3 (e1 fixed in the femur, e2
+    turning with the flexion, e3 with the tibia). J is singular where e1 is parallel to e3
+    (|varus| = pi/2).
+
+    Parameters
+    ----------
+    T_base_femur : (4, 4) or (N, 4, 4) array_like
+        The femoral frame's pose in the base frame, translation in m.
+    T_base_tibia : (4, 4) or (N, 4, 4) array_like
+        The tibial frame's pose in the same base frame, broadcast against ``T_base_femur``.
+    side : {'right', 'left'}
+        The knee's side, for the anatomical signs; default 'right'.
+
+    Returns
+    -------
+    (..., 6, 6) ndarray
+        J, from V (m/s, rad/s) to the rates of ``JCS_COORDINATES`` (m/s, rad/s).
+
+    Raises
+    ------
+    AnatomyError
+        ``side`` is not 'right' or 'left'.
+    ValueError
+        A pose is not (..., 4, 4).
+    """
     signs = _signs(side)
     Tf, Tt = _poses(T_base_femur, T_base_tibia)
     e1, e2, e3, d, cb2, S = _jcs(Tf, Tt)[:6]
@@ -330,9 +520,34 @@ def jcs_rate_matrix(T_base_femur: npt.ArrayLike, T_base_tibia: npt.ArrayLike,
 
 def twist_from_jcs_rates(T_base_femur: npt.ArrayLike, T_base_tibia: npt.ArrayLike,
                          qdot: npt.ArrayLike, side: str = 'right') -> np.ndarray:
-    """(..., 6): the tibia's body twist [v; w] (at its origin, tibial axes; the femur fixed)
-    at JCS rates qdot (..., 6): the solution of ``jcs_rate_matrix(...) @ V = qdot``, in
-    closed form."""
+    """The tibia's body twist (..., 6) at JCS rates qdot: the solution of J @ V = qdot.
+
+    V = [v; w] at the tibia's origin, in tibial axes, the femur fixed: the solution of
+    ``jcs_rate_matrix(...) @ V = qdot``, in closed form.
+
+    Parameters
+    ----------
+    T_base_femur : (4, 4) or (N, 4, 4) array_like
+        The femoral frame's pose in the base frame, translation in m.
+    T_base_tibia : (4, 4) or (N, 4, 4) array_like
+        The tibial frame's pose in the same base frame, broadcast against ``T_base_femur``.
+    qdot : (..., 6) array_like
+        Rates of the ``JCS_COORDINATES``, m/s and rad/s.
+    side : {'right', 'left'}
+        The knee's side, for the anatomical signs; default 'right'.
+
+    Returns
+    -------
+    (..., 6) ndarray
+        [v; w], m/s and rad/s, at the tibia's origin in tibial axes.
+
+    Raises
+    ------
+    AnatomyError
+        ``side`` is not 'right' or 'left'.
+    ValueError
+        A pose is not (..., 4, 4) or ``qdot`` not (..., 6).
+    """
     raw = _wrench(qdot) * _signs(side)
     Tf, Tt = _poses(T_base_femur, T_base_tibia)
     e1, e2, e3, _, _, S = _jcs(Tf, Tt)[:6]

@@ -4,6 +4,8 @@ In memory everything is SI. ``MarkerData.points[i, j]`` is marker ``labels[j]`` 
 time ``i / rate`` s (frame i, t = 0 at the first frame held); a marker not seen in a frame is
 NaN in all three coordinates. Frame numbers in messages and in ``gaps`` are these indices i.
 Bad input raises ``MocapError`` naming the file, the marker and, for gaps, frames and times.
+Marker points are in the motion capture's ``lab`` frame; a landmark file names its frame
+(e.g. ``ct``).
 
 Marker table CSV (``read_marker_csv``, ``write_marker_csv``)::
 
@@ -95,6 +97,29 @@ class MarkerData:
     and does not shift ``time``. ``events`` are (label, time s on the clock of ``time``).
     ``units`` is the unit the file's numbers were in ('' when not read from a file): the
     points are in metres whatever it says; it is kept to name a mislabelled unit.
+
+    Attributes
+    ----------
+    labels : tuple of str
+        Marker names: non-empty one-line strings without surrounding spaces, none repeated.
+    rate : float
+        Sample rate, Hz, finite and > 0.
+    points : (n_frames, n_markers, 3) ndarray
+        Marker positions, m, in the ``lab`` frame; read-only, NaN where not seen.
+    first_frame : int
+        The C3D frame number (>= 0) of ``points[0]``; default 0.
+    source : str
+        Where the data came from (a file name), for the messages; default '<memory>'.
+    events : tuple of (str, float)
+        (label, time s on the clock of ``time``): a non-empty one-line label, a finite time.
+    units : str
+        '', 'mm', 'cm' or 'm': the unit of the file's numbers, not of ``points``.
+
+    Raises
+    ------
+    MocapError
+        On construction, when a field is not as above; the message names the source and, for
+        a bad sample, the marker and frame.
     """
 
     labels: tuple[str, ...]
@@ -162,11 +187,12 @@ class MarkerData:
 
     @property
     def n_frames(self) -> int:
+        """Number of frames, the first axis of ``points``."""
         return self.points.shape[0]
 
     @property
     def time(self) -> npt.NDArray[np.float64]:
-        """(n_frames,) s: i / rate."""
+        """(n_frames,) s: i / rate, 0 at ``points[0]``."""
         return np.arange(self.n_frames) / self.rate
 
     def _index(self, name: str) -> int:
@@ -177,13 +203,38 @@ class MarkerData:
                              f'(has: {", ".join(self.labels) or "no markers"})') from None
 
     def marker(self, name: str) -> npt.NDArray[np.float64]:
-        """(n_frames, 3) m of marker ``name`` (read-only); MocapError if there is none."""
+        """(n_frames, 3) m of marker ``name`` (read-only).
+
+        Parameters
+        ----------
+        name : str
+            The marker's label.
+
+        Returns
+        -------
+        (n_frames, 3) ndarray
+            Its positions, m, in the ``lab`` frame; NaN where not seen; read-only.
+
+        Raises
+        ------
+        MocapError
+            There is no marker ``name`` (the message lists those present).
+        """
         return self.points[:, self._index(name)]
 
     def require(self, names: str | Iterable[str]) -> None:
-        """MocapError unless every marker of ``names`` is present and seen in every frame.
+        """Check that every marker of ``names`` is present and seen in every frame.
 
-        The message names each missing marker and, per gappy marker, its first gap.
+        Parameters
+        ----------
+        names : str or iterable of str
+            The markers needed.
+
+        Raises
+        ------
+        MocapError
+            Unless every marker is present and seen in every frame. The message names each
+            missing marker and, per gappy marker, its first gap.
         """
         names = _names(names)
         problems = []
@@ -201,14 +252,34 @@ class MarkerData:
             raise MocapError(f'{self.source}: ' + '; '.join(problems))
 
     def subset(self, names: str | Iterable[str]) -> MarkerData:
-        """The markers ``names``, in that order."""
+        """The markers ``names``, in that order.
+
+        Parameters
+        ----------
+        names : str or iterable of str
+            The markers kept.
+
+        Returns
+        -------
+        MarkerData
+            Those markers; rate, first_frame, source, events and units as they were.
+
+        Raises
+        ------
+        MocapError
+            A marker of ``names`` is not in the data.
+        """
         names = _names(names)
         return replace(self, labels=names, points=self.points[:, [self._index(n) for n in names]])
 
     def gaps(self) -> Gaps:
-        """{marker: [(start, stop), ...]}: the [start, stop) frame ranges where it is not seen.
+        """The [start, stop) frame ranges where each marker is not seen.
 
-        Only markers with gaps are listed.
+        Returns
+        -------
+        Gaps
+            {marker: [(start, stop), ...]}, frame indices i of ``points``. Only markers with gaps
+            are listed.
         """
         missing = np.isnan(self.points[:, :, 0])
         out: Gaps = {}
@@ -218,7 +289,23 @@ class MarkerData:
         return out
 
     def with_points(self, points: npt.ArrayLike) -> MarkerData:
-        """The same markers, rate, events and source with other ``points`` (validated)."""
+        """The same markers, rate, events and source with other ``points`` (validated).
+
+        Parameters
+        ----------
+        points : (n_frames, n_markers, 3) array_like
+            Marker positions, m, in the ``lab`` frame; NaN where not seen.
+
+        Returns
+        -------
+        MarkerData
+            A copy with the new points.
+
+        Raises
+        ------
+        MocapError
+            ``points`` is not as ``MarkerData`` requires.
+        """
         return replace(self, points=points)
 
 
@@ -229,8 +316,18 @@ def marker_noise(data: MarkerData) -> npt.NDArray[np.float64]:
     sqrt(6) sigma; its median absolute deviation (x 1.4826, robust to the few differences a
     fast movement or a spike makes large) over every three consecutive seen samples gives
     sigma. The motion's own curvature adds little at lab rates (measured on synthetic
-    hammering at 100 Hz, 0.4 mm noise: 0.99-1.02 times the true SD over 4 trials). NaN for a
-    coordinate with fewer than 3 such triples.
+    hammering at 100 Hz, 0.4 mm noise: 0.99-1.02 times the true SD over 4 trials).
+
+    Parameters
+    ----------
+    data : MarkerData
+        The trial.
+
+    Returns
+    -------
+    (n_markers, 3) ndarray
+        sigma, m, per marker and ``lab`` axis; NaN for a coordinate with fewer than 3 such
+        triples.
     """
     d2 = np.diff(data.points, 2, axis=0)
     out = np.full((len(data.labels), 3), np.nan)
@@ -257,9 +354,31 @@ def fill_gaps(data: MarkerData, max_gap: float = 0.1,
     0.8 mm off the true path against 2.2 mm for the exact spline). Noise-free data (sigma
     0) are interpolated exactly. 'cubic': the exact not-a-knot cubic spline
     (``CubicSpline``) through all seen samples, as before. Seen samples are never changed.
-    A longer gap, or one touching the first or last frame (nothing to interpolate from),
-    raises MocapError naming each such marker, its frames and times; nothing is filled
-    then. ``names``: the markers to fill (default all); the others are left as they are.
+
+    Parameters
+    ----------
+    data : MarkerData
+        The trial.
+    max_gap : float
+        The longest gap filled, s (finite, >= 0); default 0.1.
+    names : str or iterable of str, optional
+        The markers to fill (default all); the others are left as they are.
+    method : {'smoothing', 'cubic'}
+        The spline, as above; default 'smoothing'.
+
+    Returns
+    -------
+    filled : MarkerData
+        The data with the gaps filled.
+    gaps : Gaps
+        The gaps filled, {marker: [(start, stop), ...]}, as ``MarkerData.gaps``.
+
+    Raises
+    ------
+    MocapError
+        A longer gap, or one touching the first or last frame (nothing to interpolate from),
+        naming each such marker, its frames and times; nothing is filled then. Also for a
+        ``max_gap`` or ``method`` not as above, or a name that is no marker.
     """
     max_gap = float(max_gap)
     if not (math.isfinite(max_gap) and max_gap >= 0):
@@ -328,7 +447,7 @@ def _handedness(points: np.ndarray) -> np.ndarray:
 def check_segments(data: MarkerData, reference: MarkerData,
                    segments: Mapping[str, Sequence[str]],
                    tolerance: float = SEGMENT_TOLERANCE) -> None:
-    """MocapError when a segment's markers do not keep the geometry of the reference trial.
+    """Check that each segment's markers keep the geometry of the reference trial.
 
     The markers of a segment (``segments``: {name: marker names}) move as one body: their
     distances to each other in every frame of ``data`` stay within ``tolerance`` (m) of the
@@ -337,12 +456,30 @@ def check_segments(data: MarkerData, reference: MarkerData,
     flips where they are out of plane by more than the tolerance). Per deviating frame the
     cause is named: two markers swapped (their exchange restores the reference geometry),
     one marker moved (the others keep theirs), or the segment deformed. A marker missing
-    in either trial, or a frame where one is not seen, is left out.
+    in either trial, or a frame where one is not seen, is left out; a segment with fewer
+    than 3 markers in both trials is not checked.
 
     It refuses rather than warns: a swapped pair turns the wrist angles by 26-186 deg and a
     warning among the trials of a study is not read; the message names the markers and
-    frames so that the lab relabels them in its own tool. ``tolerance`` math.inf turns the
-    check off.
+    frames so that the lab relabels them in its own tool.
+
+    Parameters
+    ----------
+    data : MarkerData
+        The trial checked.
+    reference : MarkerData
+        The reference trial (the static trial).
+    segments : mapping of str to sequence of str
+        {segment name: its marker names}.
+    tolerance : float
+        The largest change of a distance, m (> 0); default ``SEGMENT_TOLERANCE``, 8 mm.
+        ``tolerance`` math.inf turns the check off.
+
+    Raises
+    ------
+    MocapError
+        A segment's markers do not keep the reference geometry (the message names the
+        segment, the cause, the frames and the deviation), or ``tolerance`` is not > 0.
     """
     tolerance = float(tolerance)
     if not tolerance > 0:
@@ -416,18 +553,46 @@ def _subject_of(label: str) -> tuple[str, str]:
 
 
 def subjects(labels: Iterable[str]) -> tuple[str, ...]:
-    """The subject prefixes of marker labels ('Sub01' of 'Sub01:RS'), in order of appearance."""
+    """The subject prefixes of marker labels ('Sub01' of 'Sub01:RS'), in order of appearance.
+
+    Parameters
+    ----------
+    labels : iterable of str
+        Marker labels.
+
+    Returns
+    -------
+    tuple of str
+        Each prefix once.
+    """
     return tuple(dict.fromkeys(s for s, _ in map(_subject_of, labels) if s))
 
 
 def select_subject(data: MarkerData, subject: str | None = None) -> MarkerData:
     """The markers without their subject prefix ('Sub01:RS' -> 'RS', as Vicon Nexus labels them).
 
-    ``subject`` None: every prefix is dropped when that leaves no two markers with one name
-    (one subject, or a subject and a rig with their own marker names); otherwise MocapError
-    names the subjects and asks for one. ``subject`` given: that subject's markers and the
-    unprefixed ones; the other subjects' are left out; MocapError if the file has prefixes
-    but not this one. Data without prefixes are returned as they are.
+    Data without prefixes are returned as they are.
+
+    Parameters
+    ----------
+    data : MarkerData
+        The markers as read.
+    subject : str, optional
+        None: every prefix is dropped when that leaves no two markers with one name (one
+        subject, or a subject and a rig with their own marker names). Given: that subject's
+        markers and the unprefixed ones; the other subjects' are left out.
+
+    Returns
+    -------
+    MarkerData
+        The markers kept, without their prefix.
+
+    Raises
+    ------
+    MocapError
+        ``subject`` None and several subjects share marker names (the message names the
+        subjects and asks for one); the file has prefixes but not ``subject``; or a name
+        appears both with and without the prefix.
     """
     found = subjects(data.labels)
     if not found:
@@ -475,13 +640,36 @@ def read_c3d(path: str | os.PathLike, units: str | None = None,
     """Read the markers of a C3D file with ezc3d, in metres.
 
     Labels from POINT:LABELS (LABELS2, ... too; stripped), rate from POINT:RATE, units from
-    POINT:UNITS. ``units`` ('mm', 'cm', 'm') reads a file whose POINT:UNITS is missing or
-    unknown, and must agree with it otherwise. Samples with a negative residual, NaN
-    coordinates or all three exactly 0 (a gap as some exporters write it, with residual 0)
-    are not seen (NaN). Subject prefixes are dropped (``select_subject``; ``subject``
-    chooses one). ``first_frame`` is the header's (0-based). Events come from
+    POINT:UNITS. Samples with a negative residual, NaN coordinates or all three exactly 0 (a
+    gap as some exporters write it, with residual 0) are not seen (NaN). Subject prefixes are
+    dropped (``select_subject``). ``first_frame`` is the header's (0-based). Events come from
     EVENT:LABELS and EVENT:TIMES ((minutes, seconds) since the start of the capture, i.e. C3D
     frame 1) as (label, 60 min + s - first_frame / rate); EVENT:CONTEXTS is not kept.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The C3D file.
+    units : {'mm', 'cm', 'm'}, optional
+        Reads a file whose POINT:UNITS is missing or unknown, and must agree with it
+        otherwise.
+    subject : str, optional
+        Chooses one subject (``select_subject``).
+
+    Returns
+    -------
+    MarkerData
+        The markers, m, in the ``lab`` frame, with the file's rate (Hz), first frame, events
+        and units.
+
+    Raises
+    ------
+    FileNotFoundError
+        There is no file ``path``.
+    MocapError
+        The file is not a readable C3D file, its labels, rate, units or events are missing or
+        do not agree, its coordinates fail the unit check (module docstring), or the subject
+        is not as ``select_subject`` needs.
     """
     import ezc3d  # ~0.2 s, on use: only C3D files need it (CSV and landmark files do not)
 
@@ -551,6 +739,20 @@ def write_c3d(path: str | os.PathLike, data: MarkerData, units: str = 'mm') -> N
     are written as 0 with residual -1 (``read_c3d`` gives NaN back). Events go to the EVENT
     group (USED, LABELS, TIMES, CONTEXTS 'General', ...) as in ``read_c3d``. The file is
     written to a temporary name beside ``path`` and renamed (ezc3d appends '.c3d' otherwise).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The C3D file written.
+    data : MarkerData
+        The markers, m.
+    units : {'mm', 'cm', 'm'}
+        The file's unit; default 'mm'.
+
+    Raises
+    ------
+    MocapError
+        ``units`` is not one of UNIT_SCALE, or ``data`` has no frames.
     """
     import ezc3d  # ~0.2 s, on use: only C3D files need it (CSV and landmark files do not)
 
@@ -651,7 +853,27 @@ def read_marker_csv(path: str | os.PathLike, subject: str | None = None) -> Mark
     """Read a hexabio marker table (see the module docstring), in metres.
 
     A sample whose x, y and z are all 0 is not seen (a gap as some exporters write it).
-    Subject prefixes are dropped (``select_subject``; ``subject`` chooses one).
+    Subject prefixes are dropped (``select_subject``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The marker table.
+    subject : str, optional
+        Chooses one subject (``select_subject``).
+
+    Returns
+    -------
+    MarkerData
+        The markers, m, in the ``lab`` frame, with the file's rate (Hz), first frame, events
+        and units.
+
+    Raises
+    ------
+    MocapError
+        The file is not a marker table as the module docstring gives it (the message names
+        the line and column), its coordinates fail the unit check, or the subject is not as
+        ``select_subject`` needs.
     """
     src, meta, h, lines = _split(path, MARKER_TAG)
     rate_line, text = _one(meta, 'rate_hz', src, '100')
@@ -733,7 +955,22 @@ def read_marker_csv(path: str | os.PathLike, subject: str | None = None) -> Mark
 
 
 def write_marker_csv(path: str | os.PathLike, data: MarkerData, units: str = 'mm') -> None:
-    """Write ``data`` as a hexabio marker table (see the module docstring), 1 nm resolution."""
+    """Write ``data`` as a hexabio marker table (see the module docstring), 1 nm resolution.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The marker table written.
+    data : MarkerData
+        The markers, m.
+    units : {'mm', 'cm', 'm'}
+        The file's unit; default 'mm'.
+
+    Raises
+    ------
+    MocapError
+        ``units`` is not one of UNIT_SCALE, or a marker label holds a comma.
+    """
     scale = _scale(units, str(path))
     if bad := [label for label in data.labels if ',' in label]:
         raise MocapError(f'{path}: marker labels with a comma cannot go into CSV: {bad!r}')
@@ -750,7 +987,26 @@ def write_marker_csv(path: str | os.PathLike, data: MarkerData, units: str = 'mm
 
 
 def read_landmarks_csv(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], str]:
-    """Read a hexabio landmark file: ({name: (3,) m}, frame name)."""
+    """Read a hexabio landmark file: ({name: (3,) m}, frame name).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The landmark file.
+
+    Returns
+    -------
+    landmarks : dict of str to ndarray
+        {name: (3,) position, m}, in the file's frame.
+    frame : str
+        The file's frame, one word (e.g. 'ct').
+
+    Raises
+    ------
+    MocapError
+        The file is not a landmark file as the module docstring gives it (the message names
+        the line), or its coordinates exceed the 20 m unit check.
+    """
     src, meta, h, lines = _split(path, LANDMARK_TAG)
     frame_line, frame = _one(meta, 'frame', src, 'ct')
     if not frame or len(frame.split()) != 1:
@@ -784,7 +1040,26 @@ def read_landmarks_csv(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], 
 
 def write_landmarks_csv(path: str | os.PathLike, landmarks: Mapping[str, npt.ArrayLike],
                         frame: str, units: str = 'mm') -> None:
-    """Write a hexabio landmark file: ``landmarks`` {name: (3,) m} in frame ``frame``."""
+    """Write a hexabio landmark file: ``landmarks`` {name: (3,) m} in frame ``frame``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The landmark file written.
+    landmarks : mapping of str to array_like
+        {name: (3,) position, m}; names non-empty, one line, without commas or surrounding
+        spaces; coordinates finite.
+    frame : str
+        The landmarks' frame, one word (e.g. 'ct').
+    units : {'mm', 'cm', 'm'}
+        The file's unit; default 'mm'.
+
+    Raises
+    ------
+    MocapError
+        ``units`` is not one of UNIT_SCALE, ``frame`` is not one word, or a landmark's name
+        or coordinates are not as above.
+    """
     src = str(path)
     scale = _scale(units, src)
     if not isinstance(frame, str) or len(frame.split()) != 1 or frame != frame.strip():
