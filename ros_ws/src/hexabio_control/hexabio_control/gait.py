@@ -61,7 +61,7 @@ def _curve(points) -> PchipInterpolator:
 
 
 def _hermite(v0: float, m0: float, v1: float, m1: float, n: int) -> np.ndarray:
-    """n + 1 samples of the cubic from v0 (slope m0 per unit of the piece) to v1 (m1)."""
+    """Return n + 1 samples of the cubic from v0 (slope m0 per unit of the piece) to v1 (m1)."""
     s = np.arange(n + 1) / n
     return ((2 * s ** 3 - 3 * s ** 2 + 1) * v0 + (s ** 3 - 2 * s ** 2 + s) * m0
             + (-2 * s ** 3 + 3 * s ** 2) * v1 + (s ** 3 - s ** 2) * m1)
@@ -70,10 +70,40 @@ def _hermite(v0: float, m0: float, v1: float, m1: float, n: int) -> np.ndarray:
 def stance_cycle(stance_end: float = 55.0, return_fraction: float = 0.35,
                  dt: float = 0.01, time_scale: float = 10.0, gait_cycle: float = 1.0,
                  key_points: dict | None = None, ramp: float = 2.5) -> dict[str, np.ndarray]:
-    """One protocol cycle sampled every dt s: {'t' (N,) s, 'percent' (N,) of the gait cycle
-    (NaN in the return), 'flexion' rad, 'axial_force' N (compressive), 'ap_force' N,
-    'ie_torque' N*m}. The stance, 0..stance_end % of a gait_cycle-second cycle, lasts
-    stance_end / 100 * gait_cycle * time_scale s; the return return_fraction of that."""
+    """One protocol cycle, the stance and the return to its start, sampled every dt s.
+
+    The stance, 0..stance_end % of a gait_cycle-second cycle, lasts
+    stance_end / 100 * gait_cycle * time_scale s; the return return_fraction of that.
+
+    Parameters
+    ----------
+    stance_end : float, optional
+        End of the stance, percent of the gait cycle, in (0, 62] (toe-off at ~62 %).
+    return_fraction : float, optional
+        The return's duration over the stance's, in [0.05, 2].
+    dt : float, optional
+        Sample period, s (> 0).
+    time_scale : float, optional
+        The time stretch (> 0).
+    gait_cycle : float, optional
+        The gait cycle's duration before the stretch, s (> 0).
+    key_points : dict, optional
+        Percent of the gait cycle -> value per curve, as KEY_POINTS (None: KEY_POINTS).
+    ramp : float, optional
+        The return's first and last pieces, percent of the gait cycle each; 2 x ramp must
+        be shorter than the return.
+
+    Returns
+    -------
+    dict of str to (N,) ndarray
+        't' s, 'percent' of the gait cycle (NaN in the return), 'flexion' rad,
+        'axial_force' N (compressive), 'ap_force' N, 'ie_torque' N*m.
+
+    Raises
+    ------
+    ValueError
+        An argument is out of its range.
+    """
     if not 0.0 < stance_end <= 62.0:
         raise ValueError(f'stance_end: {stance_end} % must be in (0, 62] (toe-off at ~62 %)')
     if not (0.05 <= return_fraction <= 2.0 and dt > 0 and time_scale > 0 and gait_cycle > 0):
@@ -116,12 +146,35 @@ def stance_cycle(stance_end: float = 55.0, return_fraction: float = 0.35,
 def gait_protocol_dict(cycles: int = 10, name: str = 'knee_gait_stance',
                        move_time: float = 2.0, pause: float = 1.0,
                        preconditioning_cycles: int = 1, **cycle_args: Any) -> dict:
-    """The JCS load protocol document (hexabio_control.joint_load, ``coordinates: jcs``) of
+    """The JCS load protocol document of repeated stance cycles (stance_cycle).
+
+    A hexabio_control.joint_load document (``coordinates: jcs``) of
     preconditioning_cycles + cycles repeats of stance_cycle(**cycle_args): ILC learns from
     the first analysed cycle on (the first cycle after a rest, measured: its AP force error
     was 20 N RMS, the next ones' 40-50 N, with the same loop: the joint enters the cycle
     from the return, not from rest). The move ramps the flexion from home to heel strike's
-    and the compression to the swing's 168 N (the follower load) in move_time s."""
+    and the compression to the swing's 168 N (the follower load) in move_time s.
+
+    Parameters
+    ----------
+    cycles : int, optional
+        Analysed cycles.
+    name : str, optional
+        The protocol's name.
+    move_time : float, optional
+        The move, s.
+    pause : float, optional
+        The pause before and after the phase, s.
+    preconditioning_cycles : int, optional
+        Cycles before the analysed ones.
+    **cycle_args
+        stance_cycle's arguments.
+
+    Returns
+    -------
+    dict
+        The load protocol document.
+    """
     c = stance_cycle(**cycle_args)
     dt = float(c['t'][1] - c['t'][0])
     F0 = float(c['axial_force'][0])
@@ -150,8 +203,20 @@ def gait_protocol_dict(cycles: int = 10, name: str = 'knee_gait_stance',
 
 
 def percent_of_cycle(t_phase: np.ndarray, cycle: dict[str, np.ndarray]) -> np.ndarray:
-    """Percent of the gait cycle at phase times t_phase (s) of a stance_cycle (NaN in the
-    return)."""
+    """Percent of the gait cycle at phase times of a stance_cycle (NaN in the return).
+
+    Parameters
+    ----------
+    t_phase : ndarray
+        Phase times, s.
+    cycle : dict of str to ndarray
+        A stance_cycle result.
+
+    Returns
+    -------
+    ndarray
+        Percent of the gait cycle at t_phase, NaN in the return.
+    """
     t, pct = cycle['t'], cycle['percent']
     stance = np.isfinite(pct)
     t_end = t[stance][-1] + (t[1] - t[0])

@@ -103,6 +103,38 @@ class ILCParams(BaseModel):
       % at the noise floor; a single noisy cycle does not stop the learning;
     - divergence_factor 1.5: scatter is a few %, a 50 % growth over the best is the learning
       amplifying the error (converging learning never grows the error by that much).
+
+    Attributes
+    ----------
+    samples_per_cycle : int
+        Grid samples per cycle (>= 16).
+    gain : float or list of 6 float
+        Learning gain L (dimensionless, of the error per cycle), in (0, 1]: one for all
+        DOFs, or per DOF.
+    lead : float
+        The error advance, s (>= 0, shorter than the period).
+    q_cutoff : float
+        The Q-filter's cut-off, Hz (below the grid's Nyquist frequency).
+    periodic : bool
+        The cycle wraps around (else: clamped ends).
+    min_improvement : float
+        In (0, 1): the score must fall this fraction below the best cycle's.
+    patience : int
+        Cycles without improvement before learning stops (>= 1).
+    divergence_factor : float
+        A score above this times the best's stops the learning (> 1).
+    max_cycles : int or None
+        Cycles observed before learning stops (>= 2; None: no limit).
+    dofs : list of str or None
+        The DOFs that learn when a load protocol's cycles are learned
+        (joint_load.CycleLearning), by the protocol's DOF names (x..rz, or a JCS protocol's:
+        distraction, ...); None: every LOAD DOF.
+    min_samples : int
+        A cycle's fewest samples (>= 2).
+    max_gap : float
+        The longest gap between a cycle's samples (and to its ends), as a fraction of the
+        period, in (0, 1]: across a longer gap the interpolant would cut off a feature of
+        the waveform and the ILC would learn a wrong correction.
     """
 
     model_config = ConfigDict(extra='forbid', frozen=True)
@@ -130,7 +162,23 @@ class ILCParams(BaseModel):
 
 @dataclass(frozen=True)
 class CycleResult:
-    """One finished cycle, as end_cycle judged it."""
+    """One finished cycle, as end_cycle judged it.
+
+    Attributes
+    ----------
+    cycle : int
+        The cycle's index (0: the baseline, without correction).
+    rms : (6,) ndarray
+        RMS error per DOF (N, N*m or m, rad: the caller's units).
+    score : float
+        RMS over the learned DOFs of rms / cycle 0's rms (1).
+    learned : bool
+        The correction was updated from this cycle.
+    clipped : int
+        Grid samples x DOFs the limits clipped in this update.
+    stopped : bool
+        Learning stopped at this cycle (see stop_reason).
+    """
 
     cycle: int            # the cycle's index (0: the baseline, without correction)
     rms: np.ndarray       # (6,) RMS error per DOF (N, N*m or m, rad: the caller's units)
@@ -152,10 +200,45 @@ def _finite(name: str, value: Any, shape: tuple) -> np.ndarray:
 class IterativeLearning:
     """ILC by reference adjustment over repeated cycles of period ``period`` (s).
 
-    ``dofs_mask``: the DOFs that learn, 6 bools or axis names ('z', 'ry'); the others'
-    correction stays exactly 0. ``limits`` (6,): the trial's load/motion limits (> 0, the
-    caller's units): |r + u| <= limits wherever the correction is asked for. ``units`` (6
-    strings, optional) only label the figures of ``stop_reason``.
+    Parameters
+    ----------
+    params : ILCParams
+        The learning's parameters.
+    dofs_mask : sequence of 6 bool or of str
+        The DOFs that learn, 6 bools or axis names ('z', 'ry'); the others' correction stays
+        exactly 0.
+    period : float
+        The cycle's period, s (> 0).
+    limits : (6,) array_like
+        The trial's load/motion limits (> 0, the caller's units): |r + u| <= limits
+        wherever the correction is asked for.
+    units : sequence of 6 str, optional
+        Only label the figures of ``stop_reason``.
+
+    Attributes
+    ----------
+    params : ILCParams
+        As given.
+    mask : (6,) ndarray of bool
+        The DOFs that learn.
+    period : float
+        s.
+    limits : (6,) ndarray
+        As given.
+    units : tuple of 6 str
+        As given ('' each by default).
+    step : float
+        The grid's spacing, s.
+    grid : (samples_per_cycle,) ndarray
+        The grid's phase times, s.
+
+    Raises
+    ------
+    TypeError
+        params is not an ILCParams.
+    ValueError
+        A bad dofs_mask, period, limits or units; q_cutoff not below the grid's Nyquist
+        frequency samples_per_cycle / (2 period); a lead not shorter than the period.
     """
 
     def __init__(self, params: ILCParams, dofs_mask: Sequence, period: float,
@@ -268,13 +351,30 @@ class IterativeLearning:
 
     def correction(self, t_phase: npt.ArrayLike,
                    target: Optional[npt.ArrayLike] = None) -> np.ndarray:
-        """The correction u (6,) to add to the target at phase time ``t_phase`` (s) of the
-        next cycle (an array of N phase times: (N, 6)); the caller's units.
+        """The correction u to add to the target at phase time ``t_phase`` of the next cycle.
 
         On the grid r + u is within the limits; between grid points the interpolated target
-        may differ from the true one, so pass ``target`` (the target at t_phase, (6,) or
-        (N, 6)) to have |target + u| <= limits exactly there too (a target beyond a limit
-        gets the correction that brings it back to the limit; unlearned DOFs stay 0).
+        may differ from the true one, so pass ``target`` to have |target + u| <= limits
+        exactly there too (a target beyond a limit gets the correction that brings it back
+        to the limit; unlearned DOFs stay 0).
+
+        Parameters
+        ----------
+        t_phase : float or (N,) array_like
+            Phase time(s) of the next cycle, s.
+        target : (6,) or (N, 6) array_like, optional
+            The target at t_phase, the caller's units.
+
+        Returns
+        -------
+        (6,) or (N, 6) ndarray
+            u, the caller's units.
+
+        Raises
+        ------
+        ValueError
+            A non-finite t_phase or target, a target of another shape than u, or (a
+            non-periodic cycle) t_phase outside [0, period].
         """
         u = self._interp(self._u, t_phase)
         if target is not None:
@@ -285,8 +385,25 @@ class IterativeLearning:
         return u
 
     def correction_rate(self, t_phase: npt.ArrayLike) -> np.ndarray:
-        """du/dt (6,) or (N, 6) at phase time ``t_phase`` (s): the correction's rate for the
-        inner loop's feed-forward (units/s; central differences on the grid, interpolated)."""
+        """du/dt at phase time ``t_phase``: the correction's rate.
+
+        For the inner loop's feed-forward.
+
+        Parameters
+        ----------
+        t_phase : float or (N,) array_like
+            Phase time(s) of the next cycle, s.
+
+        Returns
+        -------
+        (6,) or (N, 6) ndarray
+            du/dt, units/s (central differences on the grid, interpolated).
+
+        Raises
+        ------
+        ValueError
+            A non-finite t_phase or (a non-periodic cycle) one outside [0, period].
+        """
         return self._interp(self._u_rate, t_phase)
 
     # --- a finished cycle ---------------------------------------------------------------
@@ -393,9 +510,29 @@ class IterativeLearning:
 
     def end_cycle(self, t_phase: npt.ArrayLike, target: npt.ArrayLike,
                   measured: npt.ArrayLike) -> CycleResult:
-        """Learn from a finished cycle: its phase times (N,) (s, increasing, in [0, period)),
-        targets (N, 6) and measured values (N, 6) (the caller's units; the target without
-        the correction). Updates the correction for the next cycle unless learning stopped.
+        """Learn from a finished cycle.
+
+        Updates the correction for the next cycle unless learning stopped.
+
+        Parameters
+        ----------
+        t_phase : (N,) array_like
+            The cycle's phase times, s, increasing, in [0, period) (non-periodic:
+            [0, period]); N >= min_samples, no gap longer than max_gap of the period.
+        target : (N, 6) array_like
+            The targets, the caller's units (the target without the correction).
+        measured : (N, 6) array_like
+            The measured values, the caller's units.
+
+        Returns
+        -------
+        CycleResult
+            The cycle as judged.
+
+        Raises
+        ------
+        ValueError
+            The samples break one of the conditions above, or are not finite.
         """
         t, r, y = self._check_cycle(t_phase, target, measured)
         p = self.params
@@ -464,9 +601,15 @@ class IterativeLearning:
                            clipped=clipped, stopped=stopped)
 
     def summary(self) -> dict:
-        """A JSON-ready account: per learned DOF the RMS error per cycle and the ratio of the
-        first cycle's to the last's (None if the last is 0), the scores, clips per cycle, the
-        best cycle and the stop reason."""
+        """A JSON-ready account of the learning.
+
+        Returns
+        -------
+        dict
+            Per learned DOF the RMS error per cycle and the ratio of the first cycle's to
+            the last's (None if the last is 0), the scores, clips per cycle, the best cycle
+            and the stop reason.
+        """
         learned = [AXES[i] for i in np.flatnonzero(self.mask)]
         rms = {a: [float(h[AXES.index(a)]) for h in self._history] for a in learned}
         ratio = {a: (v[0] / v[-1] if v and v[-1] > 0.0 else None) for a, v in rms.items()}
@@ -485,7 +628,24 @@ class IterativeLearning:
 
 
 def load_ilc_params(path: str | Path) -> ILCParams:
-    """ILCParams from a YAML file of its fields; ValueError naming the file and the field."""
+    """ILCParams from a YAML file of its fields.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML file (empty: the defaults).
+
+    Returns
+    -------
+    ILCParams
+        The parameters.
+
+    Raises
+    ------
+    ValueError
+        The file cannot be read or parsed, or a field is invalid; naming the file and the
+        field.
+    """
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text()) or {}

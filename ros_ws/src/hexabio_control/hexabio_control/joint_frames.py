@@ -48,6 +48,24 @@ class JointFramesError(ValueError):
 
 
 class JointFramesSpec(BaseModel):
+    """A joint frames document: a knee's landmarks, digitised at home (read_joint_frames).
+
+    Attributes
+    ----------
+    schema_version : 1
+        The document's schema.
+    joint : 'knee'
+        The joint (default 'knee').
+    side : 'right' or 'left'
+        The knee's side.
+    frame : 'cor_home'
+        The landmarks' coordinates: the COR frame at home, m.
+    femur : dict of str to [x, y, z]
+        The femur's landmarks (jcs.FEMUR_LANDMARKS: FHC, FLE, FME), m.
+    tibia : dict of str to [x, y, z]
+        The tibia's landmarks (jcs.TIBIA_LANDMARKS: TLC, TMC, LM, MM), m.
+    """
+
     model_config = ConfigDict(extra='forbid', frozen=True)
 
     schema_version: Literal[1]
@@ -59,9 +77,33 @@ class JointFramesSpec(BaseModel):
 
 
 class JointFrames:
-    """A knee's anatomical frames on the rig: T_home_cor_femur (4, 4), the femur in the home
-    COR frame (fixed in the base); T_cor_tibia (4, 4), the tibia in the COR frame (it moves
-    with the COR); side."""
+    """A knee's anatomical frames on the rig.
+
+    Parameters
+    ----------
+    spec : JointFramesSpec
+        The validated document.
+    source : str, optional
+        Where it came from, for the messages (a file's path).
+
+    Attributes
+    ----------
+    T_home_cor_femur : (4, 4) ndarray
+        The femur in the home COR frame (fixed in the base), m.
+    T_cor_tibia : (4, 4) ndarray
+        The tibia in the COR frame (it moves with the COR), m.
+    side : str
+        'right' or 'left'.
+    spec : JointFramesSpec
+        As given.
+    source : str
+        As given.
+
+    Raises
+    ------
+    JointFramesError
+        The landmarks are degenerate.
+    """
 
     def __init__(self, spec: JointFramesSpec, source: str = '<dict>'):
         self.spec, self.side, self.source = spec, spec.side, source
@@ -73,6 +115,26 @@ class JointFrames:
 
 
 def joint_frames_from_dict(data: Any, source: str = '<dict>') -> JointFrames:
+    """Validate a parsed joint frames document into JointFrames.
+
+    Parameters
+    ----------
+    data : Any
+        The parsed document (a mapping, as JointFramesSpec).
+    source : str, optional
+        Where it came from, for the messages (a file's path).
+
+    Returns
+    -------
+    JointFrames
+        The knee's frames.
+
+    Raises
+    ------
+    JointFramesError
+        The document is malformed (the message names the fields) or its landmarks are
+        degenerate.
+    """
     try:
         return JointFrames(JointFramesSpec.model_validate(data), source)
     except ValidationError as err:
@@ -81,6 +143,24 @@ def joint_frames_from_dict(data: Any, source: str = '<dict>') -> JointFrames:
 
 
 def read_joint_frames(path: str | Path) -> JointFrames:
+    """Read and validate a joint frames file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML file.
+
+    Returns
+    -------
+    JointFrames
+        The knee's frames.
+
+    Raises
+    ------
+    JointFramesError
+        The file cannot be read or parsed, its document is malformed or its landmarks are
+        degenerate.
+    """
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
@@ -90,7 +170,29 @@ def read_joint_frames(path: str | Path) -> JointFrames:
 
 
 def write_joint_frames(path: str | Path, side: str, femur: dict, tibia: dict) -> Path:
-    """A joint frames file of landmarks (name -> (3,) m, home COR frame)."""
+    """Write a joint frames file of landmarks (name -> (3,) m, home COR frame).
+
+    The document is validated first: what is written reads back.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML file to write.
+    side : str
+        'right' or 'left'.
+    femur, tibia : dict of str to (3,) array_like
+        The bones' landmarks, m in the home COR frame.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    JointFramesError
+        The document would not read back (malformed, or its landmarks degenerate).
+    """
     doc = {'schema_version': 1, 'joint': 'knee', 'side': side, 'frame': 'cor_home',
            'femur': {k: [float(x) for x in v] for k, v in femur.items()},
            'tibia': {k: [float(x) for x in v] for k, v in tibia.items()}}
@@ -101,9 +203,23 @@ def write_joint_frames(path: str | Path, side: str, femur: dict, tibia: dict) ->
 
 
 def offset_from_cor_pose(T_home_cor: np.ndarray, T_base_cor: np.ndarray) -> np.ndarray:
-    """Protocol offset (6,) of a COR pose: position in home COR axes and X-Y-Z fixed angles
-    (R = Rz Ry Rx) of T_home_cor^-1 T_base_cor; the inverse of protocol.cor.CorSetpoint.pose
-    up to the platform frame."""
+    """Protocol offset of a COR pose: its position and X-Y-Z fixed angles from home.
+
+    The inverse of protocol.cor.CorSetpoint.pose up to the platform frame.
+
+    Parameters
+    ----------
+    T_home_cor : (4, 4) ndarray
+        The COR's home pose in base, m.
+    T_base_cor : (4, 4) ndarray
+        The COR's pose in base, m.
+
+    Returns
+    -------
+    (6,) ndarray
+        Position in home COR axes, m, and X-Y-Z fixed angles (R = Rz Ry Rx), rad, of
+        T_home_cor^-1 T_base_cor.
+    """
     Rh = T_home_cor[:3, :3]
     R = Rh.T @ T_base_cor[:3, :3]
     p = Rh.T @ (T_base_cor[:3, 3] - T_home_cor[:3, 3])
@@ -112,7 +228,24 @@ def offset_from_cor_pose(T_home_cor: np.ndarray, T_base_cor: np.ndarray) -> np.n
 
 
 class CorCoordinates:
-    """q: the COR's protocol offset from home; L: the load on the specimen at the COR."""
+    """q: the COR's protocol offset from home; L: the load on the specimen at the COR.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig (its T_home and T_platform_cor).
+
+    Attributes
+    ----------
+    names : tuple of str
+        The DOFs: x, y, z, rx, ry, rz.
+    rig : hexabio_kinematics.Rig
+        As given.
+    T_home_cor : (4, 4) ndarray
+        The COR's home pose in base, m.
+    cor_setpoint : protocol.cor.CorSetpoint
+        The rig's.
+    """
 
     names = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 
@@ -123,18 +256,75 @@ class CorCoordinates:
 
     def measure(self, wrench_cor: npt.ArrayLike,
                 T_base_cor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(load (6,) on the specimen, offset (6,)) of the specimen's wrench on the platform
-        at the COR (COR axes) and the COR pose."""
+        """The load on the specimen and the COR offset, of the specimen's wrench and COR pose.
+
+        Parameters
+        ----------
+        wrench_cor : (6,) array_like
+            The specimen's wrench on the platform at the COR, COR axes, [force N; moment
+            N*m].
+        T_base_cor : (4, 4) ndarray
+            The COR pose in base, m.
+
+        Returns
+        -------
+        load : (6,) ndarray
+            The load on the specimen at the COR, COR axes, N and N*m (-wrench_cor).
+        offset : (6,) ndarray
+            The COR's protocol offset, m and rad.
+        """
         return -np.asarray(wrench_cor, dtype=float), offset_from_cor_pose(self.T_home_cor,
                                                                           T_base_cor)
 
     def setpoint(self, q: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Platform pose (4, 4) and twist (6,) (protocol.cor.CorSetpoint's) for q, dq/dt."""
+        """Platform pose and twist (protocol.cor.CorSetpoint's) for q and dq/dt.
+
+        Parameters
+        ----------
+        q : (6,) ndarray
+            COR offset, m and rad.
+        u : (6,) ndarray
+            Its rate dq/dt, m/s and rad/s.
+
+        Returns
+        -------
+        T_base_platform : (4, 4) ndarray
+            Platform pose in base, m.
+        twist : (6,) ndarray
+            Platform twist [v; w] in base axes (v of the platform origin), m/s and rad/s.
+        """
         return self.cor_setpoint(q, u)
 
 
 class JcsCoordinates:
-    """q: the knee's JCS coordinates less their home values; L: the JCS loads on the tibia."""
+    """q: the knee's JCS coordinates less their home values; L: the JCS loads on the tibia.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig (its T_home and T_platform_cor).
+    frames : JointFrames
+        The knee's anatomical frames.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The DOFs, jcs.JCS_COORDINATES.
+    rig, frames : hexabio_kinematics.Rig, JointFrames
+        As given.
+    side : str
+        The knee's side, 'right' or 'left'.
+    T_home_cor : (4, 4) ndarray
+        The COR's home pose in base, m.
+    T_base_femur : (4, 4) ndarray
+        The femur in base, m.
+    T_cor_tibia, T_tibia_cor : (4, 4) ndarray
+        The tibia in the COR frame and its inverse, m.
+    T_cor_platform : (4, 4) ndarray
+        The platform in the COR frame, m.
+    q_home : (6,) ndarray
+        The JCS coordinates at the rig's home pose, m and rad.
+    """
 
     names = jcs.JCS_COORDINATES
 
@@ -156,20 +346,55 @@ class JcsCoordinates:
         self._X_tibia_cor = X
 
     def tibia_pose(self, T_base_cor: np.ndarray) -> np.ndarray:
+        """The tibia's pose in base at a COR pose.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) ndarray
+            The COR pose in base, m.
+
+        Returns
+        -------
+        T_base_tibia : (4, 4) ndarray
+            The tibia pose in base, m.
+        """
         return np.asarray(T_base_cor, dtype=float) @ self.T_cor_tibia
 
     def measure(self, wrench_cor: npt.ArrayLike,
                 T_base_cor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(JCS loads (6,) on the tibia, JCS coordinates less home (6,)) of the specimen's
-        wrench on the platform at the COR (COR axes) and the COR pose."""
+        """The JCS loads on the tibia and the JCS offsets, of the specimen's wrench and COR pose.
+
+        Parameters
+        ----------
+        wrench_cor : (6,) array_like
+            The specimen's wrench on the platform at the COR, COR axes, [force N; moment
+            N*m].
+        T_base_cor : (4, 4) ndarray
+            The COR pose in base, m.
+
+        Returns
+        -------
+        load : (6,) ndarray
+            The JCS loads on the tibia, N and N*m.
+        offset : (6,) ndarray
+            The JCS coordinates less home, m and rad.
+        """
         T_t = self.tibia_pose(T_base_cor)
         w_tibia = self._X_tibia_cor @ -np.asarray(wrench_cor, dtype=float)
         load = jcs.jcs_loads(self.T_base_femur, T_t, w_tibia, self.side)
         return load, jcs.jcs_coordinates(self.T_base_femur, T_t, self.side) - self.q_home
 
     def cor_load_map(self) -> np.ndarray:
-        """A (6, 6): the load on the specimen at the COR (COR axes) of JCS loads L at home,
-        A @ L (a load protocol's targets through the rig's load limits before it runs)."""
+        """The map A of JCS loads L at home to the load on the specimen at the COR: A @ L.
+
+        A load protocol's targets go through it to the rig's load limits before it runs.
+
+        Returns
+        -------
+        A : (6, 6) ndarray
+            The load on the specimen at the COR (COR axes, N and N*m) of JCS loads L at home
+            (N and N*m) is A @ L.
+        """
         T_t = self.T_home_cor @ self.T_cor_tibia
         A = np.empty((6, 6))
         X_cor_tibia = np.linalg.inv(self._X_tibia_cor)
@@ -181,17 +406,54 @@ class JcsCoordinates:
         return A
 
     def absolute(self, q: npt.ArrayLike) -> np.ndarray:
-        """JCS coordinates of offsets q (from home)."""
+        """JCS coordinates of offsets q (from home).
+
+        Parameters
+        ----------
+        q : (6,) array_like
+            JCS offsets from home, m and rad.
+
+        Returns
+        -------
+        (6,) ndarray
+            The JCS coordinates, m and rad: q + q_home.
+        """
         return np.asarray(q, dtype=float) + self.q_home
 
     def cor_pose(self, q: npt.ArrayLike) -> np.ndarray:
-        """The COR pose (4, 4) in base at JCS offsets q (6,)."""
+        """The COR pose in base at JCS offsets q.
+
+        Parameters
+        ----------
+        q : (6,) array_like
+            JCS offsets from home, m and rad.
+
+        Returns
+        -------
+        T_base_cor : (4, 4) ndarray
+            The COR pose in base, m.
+        """
         T_t = jcs.tibia_pose_from_jcs(self.T_base_femur, self.absolute(q), self.side)
         return T_t @ self.T_tibia_cor
 
     def setpoint(self, q: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Platform pose (4, 4) and twist (6,) in base ([v of the platform origin; w], base
-        axes, as protocol.cor.CorSetpoint gives them) for JCS offsets q and rates u."""
+        """Platform pose and twist in base for JCS offsets q and rates u.
+
+        Parameters
+        ----------
+        q : (6,) ndarray
+            JCS offsets from home, m and rad.
+        u : (6,) ndarray
+            Their rates, m/s and rad/s.
+
+        Returns
+        -------
+        T_base_platform : (4, 4) ndarray
+            Platform pose in base, m.
+        twist : (6,) ndarray
+            Platform twist [v of the platform origin; w], base axes, m/s and rad/s, as
+            protocol.cor.CorSetpoint gives them.
+        """
         T_t = jcs.tibia_pose_from_jcs(self.T_base_femur, self.absolute(q), self.side)
         V_t = jcs.twist_from_jcs_rates(self.T_base_femur, T_t, u, self.side)  # tibia body
         T_p = T_t @ self.T_tibia_cor @ self.T_cor_platform
@@ -207,8 +469,27 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 
 def coordinates_for(rig, lp, frames: JointFrames | None):
-    """The coordinates a load protocol's DOFs are in (CorCoordinates or JcsCoordinates);
-    ProtocolError when a JCS protocol has no joint frames."""
+    """The coordinates a load protocol's DOFs are in (CorCoordinates or JcsCoordinates).
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig.
+    lp : joint_load.LoadProtocol
+        The load protocol (its ``coordinates``: 'cor', the default, or 'jcs').
+    frames : JointFrames or None
+        The joint's anatomical frames, which a JCS protocol needs.
+
+    Returns
+    -------
+    CorCoordinates or JcsCoordinates
+        The protocol's coordinates on the rig.
+
+    Raises
+    ------
+    ProtocolError
+        A JCS protocol has no joint frames.
+    """
     if getattr(lp, 'coordinates', 'cor') == 'jcs':
         if frames is None:
             raise ProtocolError(lp.source, [('coordinates', (

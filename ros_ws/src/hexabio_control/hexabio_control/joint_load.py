@@ -85,6 +85,101 @@ class JointLoadParams(StrictModel):
     its stiffness; the initial compliance is about its EZ's (a safe start); the noise band
     is ~3 sigma of the filtered load-cell noise at the COR; fixed_gain (the baseline) puts the
     default FSU's elastic-zone loop near 10 1/s.
+
+    The comments on the fields give the measurements behind the defaults.
+
+    Attributes
+    ----------
+    rate : float
+        Control rate, Hz (in lockstep: 250).
+    filter_cutoff : float
+        2nd-order low-pass of the measured load, Hz, below half the rate.
+    adaptive : bool
+        Adapt the gain to the tracking: gain = bandwidth * c_hat (c_hat the DOF's on-line
+        compliance estimate); false: gain = fixed_gain.
+    initial_bandwidth : float
+        adaptive: the starting bandwidth, 1/s, in [bandwidth_min, bandwidth_max].
+    bandwidth_min, bandwidth_max : float
+        adaptive: the least and the greatest bandwidth, 1/s.
+    delay_margin : float
+        The bandwidth stays below this over the loop delay and the input's age, rad.
+    loop_delay : float
+        The position loop's and the load filter's lag, and half a cycle, s.
+    fixed_gain : list of 6 float
+        The gain when not adaptive, (m/s)/N and (rad/s)/(N*m).
+    gain_min, gain_max : list of 6 float
+        The least and the greatest gain, (m/s)/N and (rad/s)/(N*m).
+    sinh_scale : list of 6 float
+        The load error where the rate law leaves its linear part, N and N*m.
+    boost_margin : float
+        The sinh's boost keeps the effective bandwidth below this over the loop delay and
+        the input's age, rad.
+    max_velocity : list of 6 float
+        The commanded rate limit, m/s and rad/s.
+    adapt_window : float
+        Period of the gain adaptation, s.
+    oscillation_window : float
+        The noise-band crossings of the error are counted over this, s.
+    adapt_up : float
+        Bandwidth factor of a lagging DOF, > 1.
+    adapt_down : float
+        Bandwidth factor of an oscillating DOF, in (0, 1).
+    oscillation_crossings : int
+        Crossings in oscillation_window that make a DOF oscillating (>= 1).
+    noise_band : list of 6 float
+        The band of the filtered load-cell noise, N and N*m.
+    tolerance : list of 6 float
+        A |mean error| above it (no crossing) is a lag, N and N*m.
+    feedforward : float
+        Weight of the feed-forward c_hat dL/dt, in [0, 2].
+    rate_filter : float
+        1st-order low-pass of the feedback part of the rate handed to the position loop, Hz.
+    compliance_min, compliance_max : list of 6 float
+        The least and the greatest compliance estimate, m/N and rad/(N*m).
+    compliance_initial : list of 6 float
+        The starting compliance estimate, m/N and rad/(N*m), in [compliance_min,
+        compliance_max].
+    motion_threshold : list of 6 float
+        The least motion in a window that is motion, m and rad.
+    estimate_load_step : float
+        A compliance is observed over a load change of this many noise bands (>= 1).
+    estimate_max_time : float
+        The longest span a compliance is observed over, s.
+    coupling_dofs : list of str
+        The free DOFs whose coupling to the LOAD DOF is fitted.
+    coupling_forgetting : float
+        The coupling fit's forgetting per adapt window, in (0.5, 1).
+    coupling_confidence : float
+        A stiffness whose standard error is below this fraction of it is used, in (0, 1].
+    coupling_step : float
+        A coupled motion's ratio moves at most this fraction of its bound a window, in
+        (0, 1].
+    coupling_span : float
+        The ratio is also taken over spans of this many motion thresholds of the LOAD DOF
+        (>= 1).
+    coupling_smoothing : float
+        Smoothing of the ratio over the spans, in (0, 1].
+    coupling_max : list of 2 float
+        The ratio's bounds: same kind (m/m, rad/rad), translation per rotation (m/rad); a
+        rotation per translation is bounded by 1 / the second.
+    load_limit : list of 6 float
+        Abort beyond this filtered load, N and N*m.
+    motion_limit : list of 6 float
+        Abort beyond this offset, m and rad.
+    failure_drop : float
+        A LOAD DOF's fall from its peak load that is a specimen failure, in (0, 1).
+    failure_min_load : list of 6 float
+        Peaks below this are not judged, N and N*m.
+    failure_time : float
+        The drop must last this long, the motion going on in the loading direction
+        throughout it, s.
+
+    Raises
+    ------
+    pydantic.ValidationError
+        A field out of its range, filter_cutoff not below half the rate, initial_bandwidth
+        outside [bandwidth_min, bandwidth_max], gain_min above gain_max, or
+        compliance_initial outside [compliance_min, compliance_max].
     """
 
     rate: Positive = 250.0                     # Hz
@@ -296,6 +391,15 @@ JOINT_LOAD_PARAMS: Table = (
 # --- load protocols ----------------------------------------------------------------------
 
 class ModeSpec(StrictModel):
+    """A load protocol's mode per DOF.
+
+    Attributes
+    ----------
+    x, y, z, rx, ry, rz : {'position', 'load', 'unconstrained'}
+        The DOF's mode (default 'unconstrained'; a JCS protocol names its DOFs as in the JCS,
+        rewritten onto these slots).
+    """
+
     x: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
     y: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
     z: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
@@ -304,12 +408,16 @@ class ModeSpec(StrictModel):
     rz: Literal['position', 'load', 'unconstrained'] = 'unconstrained'
 
     def codes(self) -> np.ndarray:
+        """The modes as DOF_* codes, (6,) int, in [x, y, z, rx, ry, rz] order."""
         return np.array([MODES[getattr(self, a)] for a in AXES], dtype=int)
 
 
 def _jcs_names_to_slots(data: Any) -> Any:
-    """A ``coordinates: jcs`` document with its DOFs named as in the JCS (modes, primary,
-    each phase's axes) rewritten onto the slots x..rz (the controller's six DOFs)."""
+    """A ``coordinates: jcs`` document with its DOFs rewritten onto the slots x..rz.
+
+    Its DOFs named as in the JCS (modes, primary, each phase's axes) are rewritten onto the
+    slots x..rz (the controller's six DOFs).
+    """
     if not (isinstance(data, dict) and data.get('coordinates') == 'jcs'):
         return data
     slot = dict(zip(JCS_COORDINATES, AXES))
@@ -339,6 +447,39 @@ def _jcs_names_to_slots(data: Any) -> Any:
 
 
 class LoadProtocolSpec(StrictModel):
+    """A load protocol document (``kind: joint_load``), validated for form.
+
+    Attributes
+    ----------
+    schema_version : 1
+        The document's schema.
+    kind : 'joint_load'
+        The document's kind.
+    name : str
+        Non-empty.
+    description : str
+        Free text (default '').
+    coordinates : {'cor', 'jcs'}
+        cor: the DOFs are the COR's (x, y, z, rx, ry, rz); jcs: a knee's joint coordinate
+        system (JCS_COORDINATES, hexabio_control.joint_frames), named so in the document.
+    primary : str
+        The axis reports analyse.
+    modes : ModeSpec
+        The mode per DOF.
+    follower_load : float
+        N (>= 0); needs z in load or unconstrained mode.
+    start : dict of str to float
+        POSITION DOFs' start (m, rad; their waveforms are from it): offsets from home for
+        cor, absolute JCS values for jcs (the move of move_time goes there from home). Only
+        a POSITION DOF has a start.
+    move_time : float
+        The follower ramp, s (>= 0).
+    preconditioning_cycles : int
+        Per phase, before its analysed cycles (>= 0).
+    phases : list of dict
+        protocol.PhaseSpec documents, at least one; an unconstrained DOF takes no waveform.
+    """
+
     schema_version: Literal[1] = 1
     kind: Literal['joint_load']
     name: Annotated[str, Field(min_length=1)]
@@ -378,8 +519,39 @@ class LoadProtocolSpec(StrictModel):
 
 
 class LoadProtocol:
-    """A validated load protocol: per-DOF modes and one target Protocol whose "offset" is, per
-    DOF, a load (N, N*m) for LOAD/UNCONSTRAINED and a motion (m, rad) for POSITION."""
+    """A validated load protocol: per-DOF modes and one target Protocol.
+
+    The target Protocol's "offset" is, per DOF, a load (N, N*m) for LOAD/UNCONSTRAINED and a
+    motion (m, rad) for POSITION.
+
+    Parameters
+    ----------
+    spec : LoadProtocolSpec
+        The validated document.
+    targets : Protocol
+        The targets.
+    source : str
+        Where the document came from (a file's path).
+
+    Attributes
+    ----------
+    spec, targets, source
+        As given.
+    name : str
+        The protocol's name.
+    modes : (6,) ndarray of int
+        DOF_* per DOF.
+    primary : int
+        Index of the axis reports analyse.
+    follower_load : float
+        N.
+    duration : float
+        The targets' duration, s.
+    coordinates : str
+        'cor' or 'jcs'.
+    dof_names : tuple of str
+        The DOFs' names: AXES, or JCS_COORDINATES for jcs.
+    """
 
     def __init__(self, spec: LoadProtocolSpec, targets: Protocol, source: str):
         self.spec = spec
@@ -394,6 +566,14 @@ class LoadProtocol:
         self.dof_names = JCS_COORDINATES if spec.coordinates == 'jcs' else AXES
 
     def summary(self) -> dict:
+        """JSON-ready description: the targets' summary, the modes, primary and follower load.
+
+        Returns
+        -------
+        dict
+            Protocol.summary's fields (the targets'), kind, coordinates, modes per DOF name,
+            primary (its name) and follower_load (N).
+        """
         return {**self.targets.summary(), 'kind': 'joint_load',
                 'coordinates': self.coordinates,
                 'modes': {n: getattr(self.spec.modes, a) for n, a in zip(self.dof_names, AXES)},
@@ -403,8 +583,33 @@ class LoadProtocol:
 def load_protocol_from_dict(data: Any, source: str = '<dict>',
                             load_limit: npt.ArrayLike | None = None,
                             motion_limit: npt.ArrayLike | None = None) -> LoadProtocol:
-    """Validate a load protocol document; ProtocolError names the field. Targets are checked
-    against load_limit (N, N*m; LOAD DOFs) and motion_limit (m, rad; POSITION DOFs)."""
+    """Validate a load protocol document into a LoadProtocol.
+
+    Targets are checked against load_limit (N, N*m; LOAD DOFs) and motion_limit (m, rad;
+    POSITION DOFs).
+
+    Parameters
+    ----------
+    data : Any
+        The parsed document (a mapping).
+    source : str, optional
+        Where it came from, for the messages (a file's path).
+    load_limit : (6,) array_like, optional
+        N and N*m (default JointLoadParams().load_limit).
+    motion_limit : (6,) array_like, optional
+        m and rad (default JointLoadParams().motion_limit; a JCS protocol's absolute targets
+        are checked from home at the trial, check_jcs_targets).
+
+    Returns
+    -------
+    LoadProtocol
+        The validated protocol.
+
+    Raises
+    ------
+    ProtocolError
+        The document is malformed or beyond the limits; it names the field.
+    """
     if not isinstance(data, dict):
         raise ProtocolError(source, [('<top level>', 'must be a mapping')])
     try:
@@ -438,17 +643,39 @@ def load_protocol_from_dict(data: Any, source: str = '<dict>',
 
 
 def load_protocol_dir() -> Path:
+    """The directory of the shipped load protocols, hexabio_control/load_protocols."""
     return Path(str(resources.files('hexabio_control') / 'load_protocols'))
 
 
 def available_load_protocols() -> list[str]:
+    """Names of the shipped load protocols (load_protocols/NAME.yaml), sorted."""
     return sorted(p.stem for p in load_protocol_dir().glob('*.yaml'))
 
 
 def load_load_protocol(arg: str | Path, follower_load: float | None = None,
                        **limits) -> LoadProtocol:
-    """A LoadProtocol from a file path or a shipped name (load_protocols/NAME.yaml),
-    follower_load (N) overriding the file's; limits as load_protocol_from_dict."""
+    """A LoadProtocol from a file path or a shipped name (load_protocols/NAME.yaml).
+
+    Parameters
+    ----------
+    arg : str or Path
+        A file's path (one ending in .yaml or .yml, or any that exists) or a shipped name.
+    follower_load : float, optional
+        N, overriding the file's.
+    **limits
+        load_limit and motion_limit, as load_protocol_from_dict.
+
+    Returns
+    -------
+    LoadProtocol
+        The validated protocol.
+
+    Raises
+    ------
+    ProtocolError
+        No such load protocol, a file that cannot be read, or a document that is malformed
+        or beyond the limits.
+    """
     path = Path(arg)
     if not (path.suffix in ('.yaml', '.yml') or path.exists()):
         path = load_protocol_dir() / f'{arg}.yaml'
@@ -474,6 +701,57 @@ class JointLoadController:
     the specimen (6,) and the measured COR offset (6,), and returns the commanded offset
     and its rate (6,) for the position loop. After an abort the command holds and
     ``abort_reason`` says why.
+
+    Parameters
+    ----------
+    modes : (6,) array_like of int
+        DOF_* per DOF.
+    params : JointLoadParams, optional
+        The controller's parameters (default: the defaults).
+
+    Attributes
+    ----------
+    p : JointLoadParams
+        The parameters.
+    modes : (6,) ndarray of int
+        DOF_* per DOF.
+    dt : float
+        Control period, s (1 / p.rate).
+    bandwidth : (6,) ndarray
+        The adapted bandwidth per DOF, 1/s.
+    bandwidth_ceiling : (6,) ndarray
+        The bandwidth the adaptation may not rise above, 1/s (inf; CycleLearning sets it).
+    bandwidth_cap : float
+        delay_margin / (loop_delay + the input's age), at most bandwidth_max, 1/s.
+    compliance : (6,) ndarray
+        The on-line compliance estimate c_hat, m/N and rad/(N*m).
+    gain : (6,) ndarray
+        The gain g, (m/s)/N and (rad/s)/(N*m).
+    q_cmd : (6,) ndarray
+        The commanded offset, m and rad.
+    u : (6,) ndarray
+        The commanded rate, m/s and rad/s.
+    rate_out : (6,) ndarray
+        The rate handed to the position loop, m/s and rad/s.
+    load_filtered : (6,) ndarray
+        The low-passed measured load, N and N*m.
+    error : (6,) ndarray
+        The load error of the free DOFs, N and N*m (0 on POSITION DOFs).
+    coupling : (6, 6) ndarray
+        r[i, j]: free DOF i's motion per LOAD DOF j's.
+    active : bool
+        Started and not aborted.
+    abort_reason : str
+        Why it aborted ('' until it does).
+    abort_code : int
+        The abort as data: a hexabio_core.hardware FAULT_*.
+    gain_changes : int
+        The adaptation's changes of a free DOF's gain, counted per DOF and window.
+
+    Raises
+    ------
+    ValueError
+        ``modes`` is not 6 of the DOF_* codes.
     """
 
     def __init__(self, modes: npt.ArrayLike, params: JointLoadParams | None = None):
@@ -522,6 +800,7 @@ class JointLoadController:
         self.reset()
 
     def reset(self) -> None:
+        """Return to the state before start: inactive, the initial gains, no abort."""
         # per DOF, the bandwidth the adaptation may not rise above (it falls on an
         # oscillation and regains up to it): a learning layer on top (CycleLearning) sets it
         # to the loop's bandwidth when learning starts, so that the loop the correction is
@@ -573,6 +852,13 @@ class JointLoadController:
         self.gain_changes = 0
 
     def start(self, offset0: npt.ArrayLike) -> None:
+        """Reset and arm the controller at the measured offset.
+
+        Parameters
+        ----------
+        offset0 : (6,) array_like
+            The measured offset, m and rad: the first commanded offset.
+        """
         self.reset()
         self.q_cmd = np.array(offset0, dtype=float)
         self.active = True
@@ -581,6 +867,13 @@ class JointLoadController:
         """Stop where the command is (a safe hold); ``reason`` and ``code`` (FAULT_*) say why.
 
         Only the first abort of a run is kept.
+
+        Parameters
+        ----------
+        reason : str
+            Why, for ``abort_reason``.
+        code : int, optional
+            A hexabio_core.hardware FAULT_*, for ``abort_code`` (default FAULT_LIMIT).
         """
         if self.active:
             self.active = False
@@ -603,8 +896,33 @@ class JointLoadController:
     def update(self, target: np.ndarray, target_rate: np.ndarray, load: np.ndarray,
                offset: np.ndarray, input_age: float | None = None
                ) -> tuple[np.ndarray, np.ndarray]:
-        """input_age: how old the load and pose are, s (default one cycle); a growing age
-        lowers the bandwidth cap (see JointLoadParams.delay_margin)."""
+        """One control step: the commanded offset and its rate for the position loop.
+
+        A growing input age lowers the bandwidth cap (see JointLoadParams.delay_margin). A
+        non-finite load or offset, a DOF beyond its limit or a specimen failure aborts;
+        while inactive the command holds.
+
+        Parameters
+        ----------
+        target : (6,) ndarray
+            The protocol's targets: loads, N and N*m (LOAD, UNCONSTRAINED), or offsets, m
+            and rad (POSITION).
+        target_rate : (6,) ndarray
+            Their rates, per s.
+        load : (6,) ndarray
+            The measured load on the specimen, N and N*m.
+        offset : (6,) ndarray
+            The measured offset, m and rad.
+        input_age : float, optional
+            How old the load and pose are, s (default one cycle).
+
+        Returns
+        -------
+        q_cmd : (6,) ndarray
+            The commanded offset, m and rad.
+        rate : (6,) ndarray
+            Its rate, m/s and rad/s (0 while inactive).
+        """
         age = self.dt if input_age is None else max(float(input_age), 0.0)
         self._age = max(age, self._age * self._age_decay)  # slow to forget a late sample
         self.bandwidth_cap = self._cap()
@@ -730,8 +1048,11 @@ class JointLoadController:
         self._crossings[:] = 0
 
     def _estimate(self, Lf: np.ndarray, q: np.ndarray) -> None:
-        """A LOAD DOF's compliance over the span its load changed by estimate_load_step
-        noise bands in (JointLoadParams), and the free DOFs' coupled-motion ratios over it."""
+        """A LOAD DOF's compliance, and the free DOFs' coupled-motion ratios, over a span.
+
+        The span is the one in which its load changed by estimate_load_step noise bands
+        (JointLoadParams).
+        """
         self._anchor_age += 1
         d = np.arange(6)
         dL = Lf - self._anchor_L[d, d]
@@ -754,11 +1075,14 @@ class JointLoadController:
             self._anchor_age[reset] = 0
 
     def _estimate_coupling(self, Lf: np.ndarray, q: np.ndarray) -> None:
-        """The fed-forward free DOFs' local stiffnesses [K_ip, K_ii] to the one LOAD DOF p
-        and their own motion, by weighted least squares over this window's increments of
-        the filtered motion and load; from them the coupled-motion ratios r = -K_ip / K_ii
-        and the free DOFs' own compliances; r over motion spans where the fit does not
-        separate K_ip from K_ii (JointLoadParams.coupling_forgetting)."""
+        """Fit the fed-forward free DOFs' local stiffnesses [K_ip, K_ii] and their ratios r.
+
+        The stiffnesses to the one LOAD DOF p and their own motion, by weighted least
+        squares over this window's increments of the filtered motion and load; from them
+        the coupled-motion ratios r = -K_ip / K_ii and the free DOFs' own compliances; r
+        over motion spans where the fit does not separate K_ip from K_ii
+        (JointLoadParams.coupling_forgetting).
+        """
         j, qf = self._ff_j, self._q_filtered
         rows = self._ff_pairs[:, j]
         if self._fit_q is None:
@@ -827,10 +1151,13 @@ class JointLoadController:
         return np.clip(bw * self.compliance, self._gmin, self._gmax)
 
     def _check_failure(self, Lf: np.ndarray, q: np.ndarray, target: np.ndarray) -> None:
-        """A LOAD DOF whose load fell by failure_drop of its peak (same sign), and short of
-        its target by as much, while its motion went on past the motion at the peak: the
+        """Abort on a specimen failure: a LOAD DOF whose load fell while its motion went on.
+
+        A LOAD DOF whose load fell by failure_drop of its peak (same sign), and short of its
+        target by as much, while its motion went on past the motion at the peak: the
         specimen gave way (a load that falls with its target, as a gait profile's AP force
-        does while the joint's coupled motion goes on, is not a failure)."""
+        does while the joint's coupled motion goes on, is not a failure).
+        """
         load_dof = self.modes == DOF_LOAD
         sgn = np.sign(Lf)
         bigger = load_dof & (np.abs(Lf) > np.abs(self._peak))
@@ -860,13 +1187,40 @@ class JointLoadController:
 
 
 class CycleLearning:
-    """Iterative learning control (hexabio_control.ilc) of a load protocol's repeated
-    cycles, on top of the joint load controller: the protocol's phase with the most analysed
-    cycles (two at least) is learned, cycle by cycle from its first analysed one (its
-    preconditioning cycles settle the specimen and the loop first); during a cycle the LOAD DOFs'
-    targets (and their rates) carry the correction learned from the cycles before, and at
-    its end the cycle's error (the target without the correction against the measured load)
-    updates it. The correction is clipped to the controller's load limits."""
+    """Iterative learning control (hexabio_control.ilc) of a load protocol's repeated cycles.
+
+    On top of the joint load controller: the protocol's phase with the most analysed cycles
+    (two at least) is learned, cycle by cycle from its first analysed one (its
+    preconditioning cycles settle the specimen and the loop first); during a cycle the LOAD
+    DOFs' targets (and their rates) carry the correction learned from the cycles before,
+    and at its end the cycle's error (the target without the correction against the
+    measured load) updates it. The correction is clipped to the controller's load limits.
+
+    Parameters
+    ----------
+    lp : LoadProtocol
+        The load protocol.
+    params : JointLoadParams
+        The controller's parameters (its load_limit clips the correction).
+    ilc_params : ILCParams
+        The learning's parameters (its ``dofs``: the LOAD DOFs that learn, None: all).
+
+    Attributes
+    ----------
+    phase : PhaseTiming
+        The phase learned.
+    n_cycles : int
+        Its analysed cycles.
+    mask : (6,) ndarray of bool
+        The DOFs that learn.
+    ilc : IterativeLearning
+        The learning, in the load's units (N, N*m).
+
+    Raises
+    ------
+    ValueError
+        No phase repeats an analysed cycle, or an ilc dof is not a LOAD DOF.
+    """
 
     def __init__(self, lp: LoadProtocol, params: JointLoadParams, ilc_params):
         from hexabio_control.ilc import IterativeLearning  # scipy.signal (~0.5 s): on use
@@ -894,9 +1248,33 @@ class CycleLearning:
     def update(self, tp: float, target: np.ndarray, rate: np.ndarray, load: np.ndarray,
                offset: np.ndarray, ctl: JointLoadController | None = None
                ) -> tuple[np.ndarray, np.ndarray]:
-        """The learned target and rate at protocol time tp (s) given the protocol's. From
-        the first learned cycle on, ctl's learned DOFs do not raise their bandwidth above
-        what it was then: the loop the correction is learned on stays."""
+        """The learned target and rate at protocol time tp, given the protocol's.
+
+        From the first learned cycle on, ctl's learned DOFs do not raise their bandwidth
+        above what it was then: the loop the correction is learned on stays.
+
+        Parameters
+        ----------
+        tp : float
+            Protocol time, s.
+        target : (6,) ndarray
+            The protocol's targets, N and N*m (LOAD) or m and rad.
+        rate : (6,) ndarray
+            Their rates, per s.
+        load : (6,) ndarray
+            The measured load on the specimen, N and N*m.
+        offset : (6,) ndarray
+            The measured offset, m and rad.
+        ctl : JointLoadController, optional
+            The controller whose bandwidth is held.
+
+        Returns
+        -------
+        target : (6,) ndarray
+            The target with the learned correction.
+        rate : (6,) ndarray
+            Its rate, per s.
+        """
         ph = self.phase
         c = int(math.floor((tp - self._first) / ph.period)) if tp >= self._first else -1
         if c != self._cycle:
@@ -923,25 +1301,71 @@ class CycleLearning:
         self.ilc.end_cycle(t, np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
 
     def summary(self) -> dict:
+        """Finish the cycle that ran (it learns unless cut short) and account for the learning.
+
+        Returns
+        -------
+        dict
+            phase (its name), cycles (its analysed cycles) and IterativeLearning.summary's
+            fields.
+        """
         self._finish()
         self._cycle = -1
         return {'phase': self.phase.name, 'cycles': self.n_cycles, **self.ilc.summary()}
 
 
 def position_targets(lp: LoadProtocol, coords) -> tuple[np.ndarray, Protocol]:
-    """(home (6,), targets): a JCS protocol's POSITION targets are absolute JCS values, the
-    controller's offsets are from home: its targets less home on those DOFs (zeros for the
-    COR's coordinates), and the target protocol whose move starts at home."""
+    """Home on the POSITION DOFs and the target protocol whose move starts there.
+
+    A JCS protocol's POSITION targets are absolute JCS values, the controller's offsets are
+    from home: its targets less home on those DOFs (zeros for the COR's coordinates), and
+    the target protocol whose move starts at home.
+
+    Parameters
+    ----------
+    lp : LoadProtocol
+        The load protocol.
+    coords : CorCoordinates or JcsCoordinates
+        Its coordinates (a JcsCoordinates' q_home).
+
+    Returns
+    -------
+    home : (6,) ndarray
+        Home on the POSITION DOFs, m and rad (zeros for the COR's coordinates), 0 on the
+        others.
+    targets : Protocol
+        The target protocol whose move starts at home.
+    """
     home = np.where(lp.modes == DOF_POSITION, getattr(coords, 'q_home', np.zeros(6)), 0.0)
     return home, (lp.targets.with_initial_offset(home) if home.any() else lp.targets)
 
 
 def check_jcs_targets(lp: LoadProtocol, coords, params: JointLoadParams | None, rig=None,
                       dt: float = 0.01) -> None:
-    """Before a JCS trial moves: its POSITION targets from this joint's home within the
-    controller's motion limits (params given), and (rig given) the COR poses they ask for
-    (the free DOFs at home) inside the rig's workspace. ProtocolError names the DOF, the
-    time and the limit."""
+    """Check a JCS trial's POSITION targets before it moves.
+
+    Its POSITION targets from this joint's home within the controller's motion limits
+    (params given), and (rig given) the COR poses they ask for (the free DOFs at home)
+    inside the rig's workspace.
+
+    Parameters
+    ----------
+    lp : LoadProtocol
+        The load protocol.
+    coords : JcsCoordinates
+        Its coordinates on the rig.
+    params : JointLoadParams or None
+        The controller's motion_limit (None: not checked).
+    rig : hexabio_kinematics.Rig, optional
+        The rig whose workspace is checked (None: not checked).
+    dt : float, optional
+        Sample period of the targets, s.
+
+    Raises
+    ------
+    ProtocolError
+        Naming the DOF, the time and the limit.
+    """
     home, targets = position_targets(lp, coords)
     held = lp.modes == DOF_POSITION
     t = np.arange(0.0, lp.duration + dt, dt)
@@ -971,8 +1395,24 @@ HOLD_AFTER_ABORT = 0.5  # s a joint load trial goes on holding after an abort
 
 def abort_end_step(clock, t0: float, abort_time: float,
                    hold: float = HOLD_AFTER_ABORT) -> int:
-    """The last step of a trial whose load control aborted at protocol time abort_time
-    (s; t0: the trial start, s of simulation time): the first step ``hold`` s later."""
+    """The last step of a trial whose load control aborted: the first step ``hold`` s later.
+
+    Parameters
+    ----------
+    clock : hexabio_core.lockstep.StepClock
+        The step grid.
+    t0 : float
+        The trial start, s of simulation time.
+    abort_time : float
+        Protocol time of the abort, s.
+    hold : float, optional
+        How long the trial goes on holding, s (default HOLD_AFTER_ABORT).
+
+    Returns
+    -------
+    int
+        The step.
+    """
     k = max(int((t0 + abort_time) / clock.dt) - 2, 0)
     while clock.time(k) - t0 < abort_time + hold:
         k += 1
@@ -980,16 +1420,51 @@ def abort_end_step(clock, t0: float, abort_time: float,
 
 
 class LoadStep:
-    """joint_load_controller's cycle, as the node (lockstep) and the offline runner run it:
-    on each due state (hexabio_core.lockstep.LOAD_SETPOINT) the load on the specimen
-    and the COR pose of that state make a platform setpoint, stamped with the state's time
-    and used by leg_servo from the next step on.
+    """The joint_load_controller cycle, as the node (lockstep) and the offline runner run it.
 
-    t0: the trial start (protocol time 0), s of simulation time. Until then, and after the
-    protocol or an abort, the command holds where it is. frames: the joint's anatomical
-    frames (joint_frames.JointFrames), which a ``coordinates: jcs`` protocol needs: its DOFs
-    are then the JCS's (joint_frames.JcsCoordinates), its POSITION targets absolute JCS
-    values, reached from home in the protocol's move."""
+    On each due state (hexabio_core.lockstep.LOAD_SETPOINT) the load on the specimen and the
+    COR pose of that state make a platform setpoint, stamped with the state's time and used
+    by leg_servo from the next step on.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig.
+    lp : LoadProtocol
+        The load protocol.
+    params : JointLoadParams
+        The controller's parameters.
+    clock : hexabio_core.lockstep.StepClock
+        The step grid.
+    t0 : float
+        The trial start (protocol time 0), s of simulation time. Until then, and after the
+        protocol or an abort, the command holds where it is.
+    frames : joint_frames.JointFrames, optional
+        The joint's anatomical frames, which a ``coordinates: jcs`` protocol needs: its DOFs
+        are then the JCS's (joint_frames.JcsCoordinates), its POSITION targets absolute JCS
+        values, reached from home in the protocol's move.
+    ilc : ILCParams, optional
+        Learn the protocol's cycles (CycleLearning); None: no learning.
+
+    Attributes
+    ----------
+    rig, lp, clock, t0
+        As given.
+    ctl : JointLoadController
+        The controller.
+    coords : joint_frames.CorCoordinates or joint_frames.JcsCoordinates
+        The protocol's coordinates.
+    targets : SetpointStream
+        The targets, per step.
+    q, u : (6,) ndarray
+        The commanded offset, m and rad, and its rate, m/s and rad/s.
+    target : (6,) ndarray
+        The last target given to the controller.
+    abort_time : float or None
+        Protocol time of an abort, s.
+    learning : CycleLearning or None
+        The learning, with ``ilc``.
+    """
 
     def __init__(self, rig, lp: LoadProtocol, params: JointLoadParams, clock, t0: float,
                  frames=None, ilc=None):
@@ -1003,8 +1478,25 @@ class LoadStep:
         self.learning = None if ilc is None else CycleLearning(lp, params, ilc)
 
     def update(self, k: int, wrench_cor, T_base_cor) -> tuple[np.ndarray, np.ndarray]:
-        """State k's wrench of the specimen on the platform (estimator, at the COR) and COR
-        pose -> platform setpoint pose and twist (base)."""
+        """State k's wrench and COR pose -> the platform setpoint pose and twist.
+
+        Parameters
+        ----------
+        k : int
+            The state's step.
+        wrench_cor : (6,) array_like
+            The specimen's wrench on the platform (estimator, at the COR), COR axes, N and
+            N*m.
+        T_base_cor : (4, 4) ndarray
+            The COR pose in base, m.
+
+        Returns
+        -------
+        T_base_platform : (4, 4) ndarray
+            The platform setpoint pose in base, m.
+        twist : (6,) ndarray
+            Its twist [v of the platform origin; w], base axes, m/s and rad/s.
+        """
         tp = self.clock.time(k) - self.t0
         ctl = self.ctl
         if 0.0 <= tp <= self.lp.duration and ctl.abort_reason == '':
@@ -1026,11 +1518,29 @@ class LoadStep:
         return self.coords.setpoint(self.q, self.u)
 
     def hold_setpoint(self) -> tuple[np.ndarray, np.ndarray]:
-        """The platform setpoint that holds the last command (no rate)."""
+        """The platform setpoint that holds the last command (no rate).
+
+        Returns
+        -------
+        T_base_platform : (4, 4) ndarray
+            The platform setpoint pose in base, m.
+        twist : (6,) ndarray
+            Its twist (zero rates), m/s and rad/s.
+        """
         return self.coords.setpoint(self.q, np.zeros(6))
 
     def abort(self, k: int, reason: str, code: int = FAULT_LIMIT) -> None:
-        """Abort at step k (see JointLoadController.abort)."""
+        """Abort at step k (see JointLoadController.abort).
+
+        Parameters
+        ----------
+        k : int
+            The step.
+        reason : str
+            Why.
+        code : int, optional
+            A hexabio_core.hardware FAULT_* (default FAULT_LIMIT).
+        """
         if self.ctl.active:
             self.ctl.abort(reason, code)
             self.abort_time = self.clock.time(k) - self.t0

@@ -1,4 +1,6 @@
-"""Position-based force control of the redundant leg through its shock absorber (thesis
+"""Force control of the redundant leg: RedundantForceController and leg_length_and_rate.
+
+Position-based force control of the redundant leg through its shock absorber (thesis
 ch. 3.4.4, Figs 3.10 and 3.11).
 
 The shock absorber turns position into force: with the platform joint at leg length L7,
@@ -28,6 +30,36 @@ import numpy as np
 
 @dataclass(frozen=True)
 class RedundantForceParams:
+    """Gains, demand filter and deadbands of RedundantForceController (SI).
+
+    The gains are tuned on the default leg (tests/test_redundant_leg.py); the comments on
+    the fields give the measurements behind the defaults.
+
+    Attributes
+    ----------
+    kp : float
+        Proportional force gain, - (a fraction of the spring's compliance).
+    ki : float
+        Integral gain, 1/s (~ the force loop's bandwidth, rad/s).
+    rate : float
+        Control rate, Hz (> 0).
+    demand_filter : float
+        Corner of the demand's low-pass, Hz (0: unfiltered).
+    damper_feedforward : float
+        Weight of the damper's feed-forward c dF_d/dt, -.
+    demand_band : float
+        The demand is held until it moves more than this from the held value, N.
+    error_deadband : float or None
+        Force errors inside +-error_deadband drive neither the P nor the I term, N (None:
+        the leg's hysteresis_force: errors inside the band are the band, not a wrong
+        piston).
+
+    Raises
+    ------
+    ValueError
+        A field is not finite and >= 0, or rate is not > 0.
+    """
+
     # Gains tuned on the default leg (tests/test_redundant_leg.py: -800 +- 300 N at 0.5 Hz
     # with the platform moving 1 mm): kp >= 0.2 or ki >= 80 set off a stick-slip limit
     # cycle with the hysteresis band. RMS error 7 N with the demand unfiltered, 39 N with
@@ -66,7 +98,26 @@ class RedundantForceParams:
 
 
 class RedundantForceController:
-    """One controller per redundant leg (``rig.redundant_leg``)."""
+    """One controller per redundant leg (``rig.redundant_leg``).
+
+    Parameters
+    ----------
+    leg : hexabio_kinematics.rig.RedundantLeg
+        The leg: its force limits, shock absorber and stroke.
+    params : RedundantForceParams, optional
+        Gains and filters (default: the defaults).
+
+    Attributes
+    ----------
+    leg : hexabio_kinematics.rig.RedundantLeg
+        As given.
+    params : RedundantForceParams
+        As given.
+    dt : float
+        Control period, s (1 / params.rate).
+    deadband : float
+        Force-error deadband, N (params.error_deadband, or the leg's hysteresis_force).
+    """
 
     def __init__(self, leg, params: RedundantForceParams = RedundantForceParams()):
         self.leg, self.params = leg, params
@@ -76,6 +127,7 @@ class RedundantForceController:
         self.reset()
 
     def reset(self) -> None:
+        """Clear the integral term and the held and filtered demand."""
         self._integral = 0.0
         self._held = None  # the demand inside its band, N
         self._demand = None  # the filtered demand, N, and its rate, N/s
@@ -83,7 +135,31 @@ class RedundantForceController:
 
     def update(self, force_demand: float, force_measured: float, L7: float,
                L7_rate: float) -> tuple[float, float]:
-        """(x_cmd m, v_ff m/s) for the redundant drive; non-finite inputs raise."""
+        """Return the redundant drive's command for a force demand.
+
+        Parameters
+        ----------
+        force_demand : float
+            The demanded leg force, N (clipped to the leg's force limits).
+        force_measured : float
+            The leg's load cell, N.
+        L7 : float
+            The leg's joint-to-joint length, m.
+        L7_rate : float
+            Its rate, m/s.
+
+        Returns
+        -------
+        x_cmd : float
+            Piston position command for the redundant drive, m.
+        v_ff : float
+            Its velocity feed-forward, m/s.
+
+        Raises
+        ------
+        ValueError
+            An input is not finite.
+        """
         for name, v in (('force_demand', force_demand), ('force_measured', force_measured),
                         ('L7', L7), ('L7_rate', L7_rate)):
             if not math.isfinite(v):
@@ -114,8 +190,24 @@ class RedundantForceController:
 
 def leg_length_and_rate(leg, T_base_platform: np.ndarray, twist: np.ndarray) -> tuple[float,
                                                                                     float]:
-    """The redundant leg's joint-to-joint length (m) and its rate (m/s) from the platform
-    pose and twist ([v of the platform origin; w], base axes)."""
+    """The redundant leg's joint-to-joint length and its rate from the platform pose and twist.
+
+    Parameters
+    ----------
+    leg : hexabio_kinematics.rig.RedundantLeg
+        The leg.
+    T_base_platform : (4, 4) ndarray
+        Platform pose in base, m.
+    twist : (6,) ndarray
+        Platform twist [v of the platform origin; w], base axes, m/s and rad/s.
+
+    Returns
+    -------
+    L : float
+        Joint-to-joint length, m.
+    rate : float
+        Its rate, m/s.
+    """
     L, rate, _ = leg.joint_geometry(T_base_platform[:3, :3], T_base_platform[:3, 3],
                                     twist[:3], twist[3:])
     return L, rate

@@ -65,9 +65,71 @@ NO_SETPOINT = 'no setpoint yet'  # the hold reason before the first setpoint
 
 @dataclass(frozen=True)
 class ServoParams:
-    """Gains and limits (SI). Defaults: outer position loop crossover ~25 Hz, well under
-    the drive velocity loop's ~150 Hz bandwidth and the 1 kHz rate (one-cycle delay costs
-    ~9 deg of phase at 25 Hz); integral corner ~3 Hz."""
+    """Gains and limits of LegServo (SI).
+
+    Defaults: outer position loop crossover ~25 Hz, well under the drive velocity loop's
+    ~150 Hz bandwidth and the 1 kHz rate (one-cycle delay costs ~9 deg of phase at 25 Hz);
+    integral corner ~3 Hz.
+
+    Attributes
+    ----------
+    controller : {'siso', 'decoupled', 'dynamics_pd'}
+        The control law (the module docstring).
+    rate : float
+        Control rate, Hz.
+    kp : float
+        Velocity demand per length error, 1/s.
+    ki : float
+        Integral gain, 1/s^2.
+    kd : float
+        Gain on the velocity error, -.
+    integral_limit : float
+        Anti-windup clamp of the integrated error, m.
+    blend_frequency : float
+        decoupled: sensing error below, encoders above, Hz.
+    pd_frequency : float
+        dynamics_pd: task-space natural frequency, Hz (25 Hz limit-cycles in the simulated
+        rig).
+    pd_damping : float
+        dynamics_pd: task-space damping ratio, -.
+    model_mass : float
+        dynamics_pd model: platform + load cell + fixture, kg.
+    model_com : (float, float, float)
+        dynamics_pd model: its centre of mass, m, in platform.
+    model_inertia : (float, float, float)
+        dynamics_pd model: its inertia about the COM (diagonal), kg*m^2.
+    model_leg_inertia : float
+        Drive inertia reflected to one leg, kg.
+    model_leg_viscous : float
+        Leg viscous friction, N*s/m.
+    model_leg_coulomb : float
+        Leg Coulomb friction, N, smoothed over +-1 mm/s of leg velocity.
+    gravity : (float, float, float)
+        m/s^2, in base.
+    max_velocity : float
+        Leg velocity limit, m/s per leg.
+    max_force : float
+        Leg force limit, N per leg.
+    max_setpoint_acceleration : float
+        The fastest change of a setpoint's leg velocities (J @ twist) the legs can follow,
+        m/s^2 per leg: max_force / model_leg_inertia = 9000 N / 884 kg, the load's share
+        ignored (an upper bound). Judged over max_velocity / max_setpoint_acceleration
+        (19.6 ms): within any such window a leg's setpoint velocity may change by
+        max_velocity at most.
+    stroke_margin : float
+        Kept from each stroke end, m.
+    max_pose_error : (float, float)
+        (m, rad): a pose error beyond this -> hold.
+    oscillation_growth : float
+        servo_step.OscillationGuard: hold when the ringing part of the pose error grows by
+        this factor in each of three 20 ms windows (0: no guard, e.g. to study a limit
+        cycle; else > 1).
+
+    Raises
+    ------
+    ValueError
+        A field is out of its range (also the ranges leg_servo declares, SERVO_PARAMS).
+    """
 
     controller: Controller = 'decoupled'
     rate: float = 1000.0                 # Hz
@@ -152,7 +214,21 @@ SERVO_PARAMS: Table = (
 
 @dataclass
 class ServoCommand:
-    """Leg command (arrays (6,), SI) with the reason when it is a hold."""
+    """Leg command (arrays (6,), SI) with the reason when it is a hold.
+
+    Attributes
+    ----------
+    mode : int
+        A hexabio_core.hardware MODE_*: MODE_VELOCITY, MODE_FORCE or MODE_HOLD.
+    length : (6,) ndarray
+        Leg lengths, m (at a hold, the legs' own).
+    velocity : (6,) ndarray
+        Leg velocities, m/s.
+    force : (6,) ndarray
+        Leg forces, N.
+    reason : str
+        Why it is a hold ('' otherwise).
+    """
 
     mode: int
     length: np.ndarray
@@ -162,7 +238,20 @@ class ServoCommand:
 
 
 def pose_error(T_desired: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """Twist-like pose error [t_d - t; log3(R_d R^T)] in base at the platform origin."""
+    """Twist-like pose error [t_d - t; log3(R_d R^T)] in base at the platform origin.
+
+    Parameters
+    ----------
+    T_desired : (4, 4) ndarray
+        The desired platform pose in base, m.
+    T : (4, 4) ndarray
+        The platform pose in base, m.
+
+    Returns
+    -------
+    (6,) ndarray
+        [translation m; rotation rad], base axes.
+    """
     return np.concatenate((T_desired[:3, 3] - T[:3, 3], pin.log3(T_desired[:3, :3] @ T[:3, :3].T)))
 
 
@@ -188,7 +277,29 @@ class _Counters:
 
 
 class LegServo:
-    """One instance per rig; call ``update`` once per cycle."""
+    """One instance per rig; call ``update`` once per cycle.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig whose legs are commanded.
+    params : ServoParams, optional
+        Gains and limits (default: the defaults).
+
+    Attributes
+    ----------
+    rig : hexabio_kinematics.Rig
+        As given.
+    params : ServoParams
+        As given.
+    dt : float
+        Control period, s (1 / params.rate).
+    counters : object
+        rejected_setpoints, holds, saturated (commands limited), last_reason and
+        by_reason (holds per reason).
+    refused_field : str
+        POSE or TWIST: what the last refusal was about.
+    """
 
     def __init__(self, rig: Rig, params: ServoParams = ServoParams()):
         self.rig = rig
@@ -225,6 +336,7 @@ class LegServo:
         self.reset()
 
     def reset(self) -> None:
+        """Start from a clean state: no setpoint, the integral and the blend cleared."""
         self._state = np.zeros(13)  # integral (6), blend (6), blend started
         self._integral = self._state[0:6]  # the integrated leg error, m (a view)
         self._blend = self._state[6:12]  # low-passed (sensing - encoder) leg-space error
@@ -240,10 +352,26 @@ class LegServo:
     # ---- setpoints -------------------------------------------------------------------
     def set_setpoint(self, T_base_platform: npt.ArrayLike,
                      twist: npt.ArrayLike | None = None, interval: float | None = None) -> str:
-        """Accept a platform pose setpoint (4x4) and its twist (6,); returns '' or why it
-        was refused (then the previous setpoint stays active; ``refused_field`` says whether
-        the pose or the twist). interval: s since the previous setpoint was made (None: one
-        period), for the acceleration check."""
+        """Accept a platform pose setpoint and its twist, or say why it was refused.
+
+        A refused setpoint leaves the previous one active; ``refused_field`` says whether
+        the pose or the twist was refused.
+
+        Parameters
+        ----------
+        T_base_platform : (4, 4) array_like
+            The platform pose setpoint in base, m.
+        twist : (6,) array_like, optional
+            Its twist [v of the platform origin; w], base axes, m/s and rad/s (default 0).
+        interval : float, optional
+            Time since the previous setpoint was made, s (None: one period), for the
+            acceleration check.
+
+        Returns
+        -------
+        str
+            '' or why it was refused.
+        """
         T = as_f64(T_base_platform)
         tw = np.zeros(6) if twist is None else as_f64(twist)
         T_sp = np.empty((4, 4))
@@ -275,11 +403,23 @@ class LegServo:
         return self._T_sp
 
     def advance_setpoint(self, dt: float) -> bool:
-        """Move the last accepted setpoint on along its own twist by dt s (a first-order
-        hold: p + v dt, exp(w dt) R, twist and acceleration unchanged), for a setpoint
-        stamped dt before the sample being answered. Always from the pose as given, so
-        calls do not accumulate. False (setpoint unchanged) when there is none or the moved
-        pose leaves the stroke."""
+        """Move the last accepted setpoint on along its own twist by dt.
+
+        A first-order hold: p + v dt, exp(w dt) R, twist and acceleration unchanged, for a
+        setpoint stamped dt before the sample being answered. Always from the pose as
+        given, so calls do not accumulate.
+
+        Parameters
+        ----------
+        dt : float
+            How far to move it, s.
+
+        Returns
+        -------
+        bool
+            False (setpoint unchanged) when there is none or the moved pose leaves the
+            stroke.
+        """
         if self._T_sp is None:
             return False
         T0, tw = self._T_sp_given, self._twist_sp
@@ -297,17 +437,33 @@ class LegServo:
         return True
 
     def refuse(self, why: str, field: str = POSE) -> str:
-        """Count a refused setpoint (also one refused before it reached the servo, e.g. for
-        its frame); returns why."""
+        """Count a refused setpoint, also one refused before it reached the servo.
+
+        E.g. one refused for its frame.
+
+        Parameters
+        ----------
+        why : str
+            Why it was refused.
+        field : str, optional
+            POSE or TWIST: what the refusal is about.
+
+        Returns
+        -------
+        str
+            ``why``.
+        """
         self.counters.rejected_setpoints += 1
         self.counters.last_reason = why
         self.refused_field = field
         return why
 
     def _motion_why(self, Ld: np.ndarray, interval: float | None) -> str:
-        """Why a setpoint's leg velocities Ld = J @ twist (m/s) are beyond the legs' limits,
-        or ''; leaves its time in _t_next. Compiled (_kernels.setpoint_motion: ~1 us, the
-        same in numpy ~25 us); _motion_why_numpy is the formulation."""
+        """Why a setpoint's leg velocities are beyond the legs' limits, or ''.
+
+        Ld = J @ twist (m/s); leaves its time in _t_next. Compiled (_kernels.setpoint_motion:
+        ~1 us, the same in numpy ~25 us); _motion_why_numpy is the formulation.
+        """
         p = self.params
         dt = interval if interval is not None and interval > 0.0 else self.dt
         self._t_next = t = self._t_sp + dt
@@ -358,8 +514,22 @@ class LegServo:
 
     # ---- control ---------------------------------------------------------------------
     def hold(self, actuator_length: npt.ArrayLike, reason: str) -> ServoCommand:
-        """A hold at the legs' lengths for a reason found outside the servo law (a stale
-        state, an oscillation), counted with the servo's own."""
+        """A hold at the legs' lengths for a reason found outside the servo law.
+
+        A stale state or an oscillation, say; counted with the servo's own holds.
+
+        Parameters
+        ----------
+        actuator_length : (6,) array_like
+            The legs' lengths, m (non-finite values become 0).
+        reason : str
+            Why.
+
+        Returns
+        -------
+        ServoCommand
+            MODE_HOLD at those lengths, with the reason.
+        """
         return self._hold(np.nan_to_num(np.asarray(actuator_length, dtype=float)), reason)
 
     def _hold(self, L_now: np.ndarray, reason: str) -> ServoCommand:
@@ -375,11 +545,25 @@ class LegServo:
                wrench_cor: npt.ArrayLike | None = None) -> ServoCommand:
         """One control cycle.
 
-        actuator_length/velocity (6,): actuator encoders, m and m/s. T_measured (4x4) and
-        twist_measured (6,): sensing-frame pose and twist of the platform in base (needed by
-        decoupled and dynamics_pd). wrench_cor (6,): the specimen's wrench on the platform at
-        the COR, specimen_cor axes, as the estimator gives it (dynamics_pd feed-forward;
-        zero if None).
+        Parameters
+        ----------
+        actuator_length, actuator_velocity : (6,) array_like
+            Actuator encoders, m and m/s.
+        T_measured : (4, 4) array_like, optional
+            Sensing-frame pose of the platform in base, m (needed by decoupled and
+            dynamics_pd).
+        twist_measured : (6,) array_like, optional
+            Sensing-frame twist of the platform in base, [v of the platform origin; w], m/s
+            and rad/s (needed by decoupled and dynamics_pd).
+        wrench_cor : (6,) array_like, optional
+            The specimen's wrench on the platform at the COR, specimen_cor axes, N and N*m,
+            as the estimator gives it (dynamics_pd feed-forward; zero if None).
+
+        Returns
+        -------
+        ServoCommand
+            The limited command (MODE_VELOCITY; dynamics_pd: MODE_FORCE), or a hold with
+            its reason.
         """
         L, Ld = as_f64(actuator_length), as_f64(actuator_velocity)
         T, tw = T_measured, twist_measured
@@ -411,9 +595,11 @@ class LegServo:
 
     def _update_numpy(self, L: np.ndarray, Ld: np.ndarray, T_measured, twist_measured,
                       wrench_cor) -> ServoCommand:
-        """update() in numpy: the formulation _kernels.servo_update compiles, and the path
-        of the holds before a setpoint or a measured pose exist and of inputs of other
-        shapes."""
+        """update() in numpy: the formulation _kernels.servo_update compiles.
+
+        Also the path of the holds before a setpoint or a measured pose exist and of inputs
+        of other shapes.
+        """
         if not (np.isfinite(L).all() and np.isfinite(Ld).all()):
             return self._hold(np.nan_to_num(L), 'leg state: non-finite actuator length/velocity')
         if self._T_sp is None:

@@ -12,9 +12,18 @@ from hexabio_kinematics import default_rig, inverse_kinematics
 
 
 def prime(rig, controllers=CONTROLLERS) -> None:
-    """Run throwaway servos through the demo's first setpoints, with and without one: a
-    node calls this at start-up, so that loading the kernels from the cache (~20 ms at the
-    first setpoint) does not stall the 1 kHz loop when the first setpoint arrives."""
+    """Run throwaway servos through the demo's first setpoints, with and without a setpoint.
+
+    A node calls this at start-up, so that loading the kernels from the cache (~20 ms at the
+    first setpoint) does not stall the 1 kHz loop when the first setpoint arrives.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig the servos run on.
+    controllers : sequence of str, optional
+        The control laws to run (default: all, servo.CONTROLLERS).
+    """
     protocol = load_protocol(protocol_path('demo'))
     L = inverse_kinematics(rig, rig.T_home)
     T = np.array(rig.T_home)  # writable, as a node's poses are: numba compiles per layout
@@ -29,6 +38,7 @@ def prime(rig, controllers=CONTROLLERS) -> None:
 
 
 def main() -> None:
+    """Compile the kernels on the default rig and print how long it took, s."""
     t0 = time.perf_counter()
     prime(default_rig())
     print(f'hexabio_control: kernels ready in {time.perf_counter() - t0:.1f} s')

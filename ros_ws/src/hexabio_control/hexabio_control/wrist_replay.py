@@ -51,6 +51,20 @@ class RegistrationError(ValueError):
 
 
 def cluster_names(cluster: str, n: int = CLUSTER_MARKERS) -> tuple[str, ...]:
+    """The marker names of a bone-pin cluster, e.g. RAD1 .. RAD4.
+
+    Parameters
+    ----------
+    cluster : str
+        The cluster's name ('RAD', 'MET').
+    n : int, optional
+        Its markers (default CLUSTER_MARKERS).
+
+    Returns
+    -------
+    tuple of str
+        cluster + '1' .. cluster + str(n).
+    """
     return tuple(f'{cluster}{k + 1}' for k in range(n))
 
 
@@ -62,9 +76,11 @@ def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 def _fit(reference: Mapping[str, np.ndarray], data: MarkerData, names: Sequence[str],
          what: str, max_residual: float) -> tuple[np.ndarray, float]:
-    """Reference -> lab pose from the mean of a static capture, and its marker rms, m. A
-    marker whose own residual exceeds max_residual (m) is named: it moved on its pin, was
-    mislabelled, or the reference is wrong."""
+    """Reference -> lab pose from the mean of a static capture, and its marker rms, m.
+
+    A marker whose own residual exceeds max_residual (m) is named: it moved on its pin, was
+    mislabelled, or the reference is wrong.
+    """
     missing = [n for n in names if n not in reference]
     if missing:
         raise RegistrationError(f'{what}: markers {missing} are not in the reference file')
@@ -84,6 +100,27 @@ def _fit(reference: Mapping[str, np.ndarray], data: MarkerData, names: Sequence[
 
 @dataclass(frozen=True)
 class WristRegistration:
+    """A cadaver wrist located in the rig: what ``register`` measures (the module docstring).
+
+    Attributes
+    ----------
+    T_base_forearm : (4, 4) ndarray
+        ISB forearm frame in base, m.
+    T_platform_hand : (4, 4) ndarray
+        Hand frame in platform, m.
+    cor_base : (3,) ndarray
+        Wrist COR in base, m.
+    T_base_platform_static : (4, 4) ndarray
+        The platform in base at the static capture, m.
+    T_base_lab : (4, 4) ndarray
+        Motion-capture frame in base, m.
+    residuals : dict
+        Marker rms per fit (base, platform, RAD, MET), m.
+    check : dict
+        The platform markers against the rig's pose (platform_markers_position_mm,
+        platform_markers_angle_deg).
+    """
+
     T_base_forearm: np.ndarray          # (4, 4) ISB forearm frame in the base frame
     T_platform_hand: np.ndarray         # (4, 4) hand frame in the platform frame
     cor_base: np.ndarray                # (3,) m, wrist COR in the base frame
@@ -105,27 +142,75 @@ class WristRegistration:
             self.T_base_forearm[:3, :3], self.cor_base)
 
     def rig(self, rig):
-        """The rig with its specimen COR at the wrist COR (forearm axes)."""
+        """The rig with its specimen COR at the wrist COR (forearm axes).
+
+        Parameters
+        ----------
+        rig : hexabio_kinematics.Rig
+            The rig the wrist is mounted on.
+
+        Returns
+        -------
+        hexabio_kinematics.Rig
+            The rig, its T_platform_cor this registration's.
+        """
         return rig.with_cor(self.T_platform_cor)
 
     def platform_poses(self, angles: npt.ArrayLike) -> np.ndarray:
-        """T_base_platform (N, 4, 4) that puts the hand at wrist angles (N, 3), rad, by a
-        rotation about the fixed COR from the static posture."""
+        """T_base_platform that puts the hand at wrist angles, by a rotation about the fixed COR.
+
+        The rotation is from the static posture.
+
+        Parameters
+        ----------
+        angles : (N, 3) array_like
+            Wrist angles [FE, RUD, PS], rad.
+
+        Returns
+        -------
+        (N, 4, 4) ndarray
+            T_base_platform, m.
+        """
         R_bf = self.T_base_forearm[:3, :3]
         dR = R_bf @ anatomy.wrist_rotation(angles) @ anatomy.wrist_rotation(
             self.mount_angles).T @ R_bf.T
         return anatomy.rotation_about(self.cor_base, dR) @ self.T_base_platform_static
 
     def offsets(self, rig, angles: npt.ArrayLike) -> np.ndarray:
-        """Protocol offsets (N, 6), m and rad, of the registered rig (``self.rig``) for
-        wrist angles (N, 3)."""
+        """Protocol offsets of the registered rig (``self.rig``) for wrist angles.
+
+        Parameters
+        ----------
+        rig : hexabio_kinematics.Rig
+            The registered rig (``self.rig``): its T_home.
+        angles : (N, 3) array_like
+            Wrist angles [FE, RUD, PS], rad.
+
+        Returns
+        -------
+        (N, 6) ndarray
+            COR offsets, m and rad.
+        """
         T_cor = self.platform_poses(angles) @ self.T_platform_cor
         T_home_cor = rig.T_home @ self.T_platform_cor
         return xyzrpy_from_poses(anatomy.invert(T_home_cor) @ T_cor)
 
     def check_workspace(self, rig, command: 'WristCommand') -> None:
-        """Raise ValueError at the first sample of command the rig cannot reach (stroke,
-        joint angles, singularity), before anything is sent to a leg."""
+        """Refuse a command the rig cannot reach, before anything is sent to a leg.
+
+        Parameters
+        ----------
+        rig : hexabio_kinematics.Rig
+            The rig, with its actuator and sensing legs.
+        command : WristCommand
+            The wrist-angle trajectory.
+
+        Raises
+        ------
+        ValueError
+            At the first sample of command the rig cannot reach (stroke, joint angles,
+            singularity).
+        """
         T = self.platform_poses(command.angles)
         legs = ('actuator', 'sensing')
         ok = np.array([workspace_check_batch(rig, T, s)['ok'] for s in legs])
@@ -139,11 +224,30 @@ class WristRegistration:
                              f'PS {a[2]:.1f} deg): {why}')
 
     def angles_from_platform(self, T_base_platform: npt.ArrayLike) -> np.ndarray:
-        """Wrist angles (N, 3), rad, of platform poses (the hand rigid with the platform)."""
+        """Wrist angles of platform poses (the hand rigid with the platform).
+
+        Parameters
+        ----------
+        T_base_platform : (N, 4, 4) array_like
+            Platform poses in base, m.
+
+        Returns
+        -------
+        (N, 3) ndarray
+            Wrist angles [FE, RUD, PS], rad.
+        """
         return anatomy.wrist_angles(self.T_base_forearm,
                                     np.asarray(T_base_platform) @ self.T_platform_hand)
 
     def summary(self) -> dict:
+        """JSON-ready account: mount angles (deg), COR (m), T_platform_cor, fit rms (mm), check.
+
+        Returns
+        -------
+        dict
+            mount_angles_deg, cor_base (m, base), T_platform_cor, fit_rms_mm per fit and the
+            ``check`` fields.
+        """
         return {'mount_angles_deg': np.degrees(self.mount_angles).tolist(),
                 'cor_base': self.cor_base.tolist(),
                 'T_platform_cor': self.T_platform_cor.tolist(),
@@ -156,10 +260,32 @@ LAB_FRAMES = ('lab', 'mocap')  # landmark files digitised in the capture's frame
 
 def reference_landmarks(landmarks: Mapping[str, np.ndarray], frame: str,
                         static: MarkerData) -> dict[str, np.ndarray]:
-    """The reference set ``register`` takes. Landmarks from a CT (frame 'ct') carry the
-    cluster markers as the CT saw them. Landmarks digitised with a pointer during the static
-    capture (frame 'lab' or 'mocap') have no markers: the capture's mean marker positions
-    then serve as the reference, so the clusters' fits are the identity at the capture."""
+    """The reference set ``register`` takes.
+
+    Landmarks from a CT (frame 'ct') carry the cluster markers as the CT saw them. Landmarks
+    digitised with a pointer during the static capture (frame 'lab' or 'mocap') have no
+    markers: the capture's mean marker positions then serve as the reference, so the
+    clusters' fits are the identity at the capture.
+
+    Parameters
+    ----------
+    landmarks : mapping of str to (3,) ndarray
+        Landmarks (and, from a CT, cluster markers), m.
+    frame : str
+        'ct', 'lab' or 'mocap'.
+    static : MarkerData
+        The static capture in the rig.
+
+    Returns
+    -------
+    dict of str to (3,) ndarray
+        The landmarks, and for a lab frame the capture's mean marker positions, m.
+
+    Raises
+    ------
+    RegistrationError
+        An unknown frame.
+    """
     ref = {k: np.asarray(v, dtype=float) for k, v in landmarks.items()}
     if frame in LAB_FRAMES:
         for name in static.labels:
@@ -175,13 +301,37 @@ def register(ct: Mapping[str, np.ndarray], static: MarkerData,
              rig_markers_platform: Mapping[str, np.ndarray], T_base_platform: np.ndarray,
              max_residual: float = 1.0e-3, max_platform_error: tuple[float, float] = (
                  1.0e-3, np.radians(0.5))) -> WristRegistration:
-    """Locate a cadaver wrist in the rig (module docstring). ct: landmarks and cluster
-    markers in the CT frame, m; static: the static capture in the rig; rig_markers_*: the
-    fixture markers in the base and platform frames, m; T_base_platform: the platform pose
-    the rig held during the capture (its own measurement; the platform markers check it).
-    max_residual: largest marker residual of a cluster fit, m (the capture's noise is
-    ~0.15 mm); max_platform_error: (m, rad) the platform markers may disagree with
-    T_base_platform before the registration is refused."""
+    """Locate a cadaver wrist in the rig (module docstring).
+
+    Parameters
+    ----------
+    ct : mapping of str to (3,) ndarray
+        Landmarks (the forearm's, the hand's and 'COR') and cluster markers in the CT
+        frame, m.
+    static : MarkerData
+        The static capture in the rig.
+    rig_markers_base, rig_markers_platform : mapping of str to (3,) ndarray
+        The fixture markers in the base and platform frames, m.
+    T_base_platform : (4, 4) ndarray
+        The platform pose the rig held during the capture, m (its own measurement; the
+        platform markers check it).
+    max_residual : float, optional
+        Largest marker residual of a cluster fit, m (the capture's noise is ~0.15 mm).
+    max_platform_error : (float, float), optional
+        (m, rad) the platform markers may disagree with T_base_platform before the
+        registration is refused.
+
+    Returns
+    -------
+    WristRegistration
+        The wrist's frames and COR in the rig.
+
+    Raises
+    ------
+    RegistrationError
+        A CT landmark is missing, a fit's marker is beyond max_residual, or the platform
+        markers disagree with T_base_platform.
+    """
     for name in anatomy.FOREARM_LANDMARKS_CUT + anatomy.HAND_LANDMARKS + ('COR',):
         if name not in ct:
             raise RegistrationError(f'CT landmark {name!r} missing (have: '
@@ -223,8 +373,19 @@ def register(ct: Mapping[str, np.ndarray], static: MarkerData,
 
 @dataclass(frozen=True)
 class WristCommand:
-    """A wrist-angle trajectory: t (N,) s from the trial start, angles (N, 3) [FE, RUD, PS]
-    rad; ``phases`` (name, start, end) s; the motion is held before t[0] and after t[-1]."""
+    """A wrist-angle trajectory; the motion is held before t[0] and after t[-1].
+
+    Attributes
+    ----------
+    name : str
+        The command's name.
+    t : (N,) ndarray
+        Times, s from the trial start.
+    angles : (N, 3) ndarray
+        Wrist angles [FE, RUD, PS], rad.
+    phases : tuple of (str, float, float)
+        The repetitions' (name, start, end), s.
+    """
 
     name: str
     t: np.ndarray
@@ -232,15 +393,49 @@ class WristCommand:
     phases: tuple[tuple[str, float, float], ...]
 
     def at(self, t: npt.ArrayLike) -> np.ndarray:
+        """Wrist angles at times t, linear between samples, held outside [t[0], t[-1]].
+
+        Parameters
+        ----------
+        t : array_like
+            Times, s from the trial start.
+
+        Returns
+        -------
+        ndarray
+            [FE, RUD, PS], rad, shape t.shape + (3,).
+        """
         t = np.clip(np.asarray(t, dtype=float), self.t[0], self.t[-1])
         return np.stack([np.interp(t, self.t, self.angles[:, i]) for i in range(3)], axis=-1)
 
     def motion_mask(self, t: npt.ArrayLike) -> np.ndarray:
-        """True inside the repetitions (not during positioning or pauses)."""
+        """True inside the repetitions (not during positioning or pauses).
+
+        Parameters
+        ----------
+        t : array_like
+            Times, s from the trial start.
+
+        Returns
+        -------
+        ndarray of bool
+            Shape t.shape.
+        """
         return self.repetition(t) >= 0
 
     def repetition(self, t: npt.ArrayLike) -> np.ndarray:
-        """Index of the repetition at t (-1 outside one)."""
+        """Index of the repetition at t (-1 outside one).
+
+        Parameters
+        ----------
+        t : array_like
+            Times, s from the trial start.
+
+        Returns
+        -------
+        ndarray of int
+            Shape t.shape.
+        """
         t = np.asarray(t, dtype=float)
         k = np.full(t.shape, -1)
         for i, (_, a, b) in enumerate(self.phases):
@@ -252,12 +447,44 @@ def assemble(name: str, cycle: np.ndarray, cycle_time: float, repetitions: int =
              pause: float = 2.0, positioning_time: float = 2.0, dt: float = 0.01,
              hold_ps: float | None = 0.0, start: npt.ArrayLike = (0.0, 0.0, 0.0)
              ) -> WristCommand:
-    """The robot input of thesis Fig 5.2: from ``start`` (rad: the mounted posture) a
-    smooth positioning move to the cycle's first sample, then ``repetitions`` cycles of
-    ``cycle_time`` s each followed by a ``pause`` s hold, and a move back to ``start``.
-    cycle (n, 3) rad over normalised time 0-1 (its drift end-to-start is removed linearly so
-    that each repetition ends where it began); hold_ps: PS held at this value, rad (None: PS
-    follows the cycle)."""
+    """The robot input of thesis Fig 5.2: a move, repeated cycles with pauses, a move back.
+
+    From ``start`` (rad: the mounted posture) a smooth positioning move to the cycle's first
+    sample, then ``repetitions`` cycles of ``cycle_time`` s each followed by a ``pause`` s
+    hold, and a move back to ``start``.
+
+    Parameters
+    ----------
+    name : str
+        The command's name.
+    cycle : (n, 3) ndarray
+        [FE, RUD, PS], rad, over normalised time 0-1, n >= 4 (its drift end-to-start is
+        removed linearly so that each repetition ends where it began).
+    cycle_time : float
+        One cycle, s (>= 4 dt).
+    repetitions : int, optional
+        Cycles (>= 1).
+    pause : float, optional
+        The hold after each cycle, s (>= 0).
+    positioning_time : float, optional
+        Each move, s (>= dt).
+    dt : float, optional
+        Sample period, s (> 0).
+    hold_ps : float or None, optional
+        PS held at this value, rad (None: PS follows the cycle).
+    start : (3,) array_like, optional
+        The mounted posture, rad.
+
+    Returns
+    -------
+    WristCommand
+        The trajectory, its phases the repetitions.
+
+    Raises
+    ------
+    ValueError
+        cycle is not (n >= 4, 3), or an argument is out of its range.
+    """
     cycle = np.array(cycle, dtype=float)
     if cycle.ndim != 2 or cycle.shape[1] != 3 or len(cycle) < 4:
         raise ValueError(f'cycle must be (n >= 4, 3), got {cycle.shape}')
@@ -292,8 +519,28 @@ def assemble(name: str, cycle: np.ndarray, cycle_time: float, repetitions: int =
 
 def pure_motion(axis: str, amplitude: tuple[float, float], cycle_time: float = 6.0,
                 n: int = 201, **kw) -> WristCommand:
-    """FE or RUD alone: one cycle 0 -> +amplitude[1] -> -amplitude[0] -> 0 (rad), a sine per
-    half; the other angles 0. kw: as assemble."""
+    """FE or RUD alone: one cycle 0 -> +amplitude[1] -> -amplitude[0] -> 0 (rad).
+
+    A sine per half; the other angles 0.
+
+    Parameters
+    ----------
+    axis : {'FE', 'RUD'}
+        The moving angle.
+    amplitude : (float, float)
+        The two halves' amplitudes, rad.
+    cycle_time : float, optional
+        One cycle, s.
+    n : int, optional
+        Samples of the cycle.
+    **kw
+        As assemble.
+
+    Returns
+    -------
+    WristCommand
+        ``'pure_' + axis``, assembled.
+    """
     i = {'FE': 0, 'RUD': 1}[axis]
     u = np.linspace(0.0, 1.0, n)
     s = np.sin(2 * np.pi * u)
@@ -304,9 +551,30 @@ def pure_motion(axis: str, amplitude: tuple[float, float], cycle_time: float = 6
 
 def protocol_dict(command: WristCommand, offsets: np.ndarray, move_time: float = 0.0
                   ) -> dict:
-    """A protocol document for offsets (N, 6) sampled at command.t (uniform): start_pose
-    the first offset, one phase whose 'table' axes carry the rest (hexabio_control.protocol).
-    Axes that do not move are left out."""
+    """A protocol document for offsets sampled at command.t (hexabio_control.protocol).
+
+    start_pose is the first offset, and one phase's 'table' axes carry the rest. Axes that
+    do not move are left out.
+
+    Parameters
+    ----------
+    command : WristCommand
+        The command, sampled uniformly.
+    offsets : (N, 6) ndarray
+        COR offsets at command.t, m and rad (WristRegistration.offsets).
+    move_time : float, optional
+        The protocol's move, s.
+
+    Returns
+    -------
+    dict
+        The protocol document.
+
+    Raises
+    ------
+    ValueError
+        The command is not sampled uniformly, or does not move.
+    """
     dt = float(command.t[1] - command.t[0])
     if not np.allclose(np.diff(command.t), dt, rtol=1e-9, atol=1e-12):
         raise ValueError('protocol_dict: the command must be sampled uniformly')

@@ -32,6 +32,11 @@ class CorSetpoint:
     ----------
     rig : hexabio_kinematics.Rig or any object with T_home and T_platform_cor
         The rig whose platform is commanded.
+
+    Attributes
+    ----------
+    rig : hexabio_kinematics.Rig or any object with T_home and T_platform_cor
+        The rig given.
     """
 
     def __init__(self, rig: Any):

@@ -25,14 +25,50 @@ from hexabio_control.protocol.timeline import Protocol
 def protocol_from_dict(data: Any, source: str = '<dict>',
                        limits: ProtocolLimits = DEFAULT_LIMITS,
                        units: tuple[str, ...] = UNITS) -> Protocol:
-    """Validate a parsed protocol document; raises ProtocolError naming the field. units:
-    per axis, for the messages (a load protocol's targets are N and N*m)."""
+    """Validate a parsed protocol document into a Protocol.
+
+    Parameters
+    ----------
+    data : Any
+        The parsed document (a mapping).
+    source : str, optional
+        Where it came from, for the messages (a file's path).
+    limits : ProtocolLimits, optional
+        Offsets (m, rad) and steps the protocol may not exceed.
+    units : tuple of 6 str, optional
+        Per axis, for the messages (a load protocol's targets are N and N*m).
+
+    Returns
+    -------
+    Protocol
+        The loaded protocol.
+
+    Raises
+    ------
+    ProtocolError
+        The document is malformed or beyond the limits; it names the field.
+    """
     return Protocol(validate_spec(data, source, limits, units), source=source)
 
 
 def read_protocol_file(path: str | Path) -> Any:
-    """The parsed YAML of a protocol file; ProtocolError ('<file>') when it cannot be read
-    or parsed."""
+    """The parsed YAML of a protocol file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The protocol file.
+
+    Returns
+    -------
+    Any
+        The parsed document, not yet validated.
+
+    Raises
+    ------
+    ProtocolError
+        Field ``'<file>'``: the file cannot be read or parsed.
+    """
     path = Path(path)
     try:
         text = path.read_text()
@@ -45,7 +81,26 @@ def read_protocol_file(path: str | Path) -> Any:
 
 
 def load_protocol(path: str | Path, limits: ProtocolLimits = DEFAULT_LIMITS) -> Protocol:
-    """Load and validate a YAML protocol file; raises ProtocolError naming the field."""
+    """Load and validate a YAML protocol file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The protocol file.
+    limits : ProtocolLimits, optional
+        Offsets (m, rad) and steps the protocol may not exceed.
+
+    Returns
+    -------
+    Protocol
+        The loaded protocol, its source the file's path.
+
+    Raises
+    ------
+    ProtocolError
+        The file cannot be read, or its document is malformed or beyond the limits; it
+        names the field.
+    """
     return protocol_from_dict(read_protocol_file(path), str(path), limits)
 
 
@@ -54,12 +109,35 @@ def _protocol_dir() -> Path:
 
 
 def available_protocols() -> list[str]:
-    """Names of the protocols shipped in hexabio_control/protocols."""
+    """Names of the protocols shipped in hexabio_control/protocols.
+
+    Returns
+    -------
+    list of str
+        The files' stems, sorted ('demo' for protocols/demo.yaml).
+    """
     return sorted(p.stem for p in _protocol_dir().glob('*.yaml'))
 
 
 def protocol_path(name: str) -> Path:
-    """Path of a shipped protocol by name ('demo' or 'demo.yaml'); ProtocolError if none."""
+    """Path of a shipped protocol by name.
+
+    Parameters
+    ----------
+    name : str
+        The protocol's name, 'demo' or 'demo.yaml'.
+
+    Returns
+    -------
+    Path
+        Its file, hexabio_control/protocols/<name>.yaml.
+
+    Raises
+    ------
+    ProtocolError
+        Field ``'<name>'``: no shipped protocol has that name (the message lists the
+        available ones).
+    """
     stem = name[:-5] if name.endswith('.yaml') else name
     path = _protocol_dir() / f'{stem}.yaml'
     if '/' in stem or not path.is_file():

@@ -34,8 +34,22 @@ Count = Annotated[int, Field(strict=True, ge=0)]
 class ProtocolError(ValueError):
     """A protocol file is malformed or unsafe; the message names the field.
 
-    ``fields`` lists the (dotted field path, message) pairs, e.g.
-    ``('phases.1.axes.rx.frequency', 'Input should be greater than 0')``.
+    The message is ``invalid protocol <source>:`` and a line per field.
+
+    Parameters
+    ----------
+    source : str
+        The document's source (a file's path, a name, ``'<dict>'``).
+    fields : list of (str, str)
+        The (dotted field path, message) pairs.
+
+    Attributes
+    ----------
+    source : str
+        As given.
+    fields : list of (str, str)
+        The (dotted field path, message) pairs, e.g.
+        ``('phases.1.axes.rx.frequency', 'Input should be greater than 0')``.
     """
 
     def __init__(self, source: str, fields: list[tuple[str, str]]):
@@ -49,10 +63,19 @@ class ProtocolError(ValueError):
 class ProtocolLimits:
     """Validation limits per axis [x, y, z, rx, ry, rz].
 
-    max_offset: largest |start_pose + waveform| per axis, m and rad (default 50 mm, 30 deg;
-    pass the rig's workspace when it is smaller or larger).
-    max_step: largest jump allowed in the command at a segment boundary, m and rad (default:
-    continuous; a nonzero ``hold`` or a sine with a phase needs it raised).
+    Attributes
+    ----------
+    max_offset : tuple of 6 float
+        Largest |start_pose + waveform| per axis, m and rad (default 50 mm, 30 deg; pass the
+        rig's workspace when it is smaller or larger).
+    max_step : tuple of 6 float
+        Largest jump allowed in the command at a segment boundary, m and rad (default:
+        continuous; a nonzero ``hold`` or a sine with a phase needs it raised).
+
+    Raises
+    ------
+    ValueError
+        Either is not 6 finite values >= 0.
     """
 
     max_offset: tuple[float, ...] = (0.05, 0.05, 0.05) + (math.radians(30.0),) * 3
@@ -67,7 +90,22 @@ class ProtocolLimits:
 
     @classmethod
     def uniform(cls, translation: float, rotation: float, step: float = 1e-9):
-        """Same offset limit on x, y, z (m) and on rx, ry, rz (rad)."""
+        """Same offset limit on x, y, z (m) and on rx, ry, rz (rad).
+
+        Parameters
+        ----------
+        translation : float
+            max_offset of x, y, z, m.
+        rotation : float
+            max_offset of rx, ry, rz, rad.
+        step : float, optional
+            max_step of every axis, m and rad (default 1e-9: continuous).
+
+        Returns
+        -------
+        ProtocolLimits
+            The limits.
+        """
         return cls((translation,) * 3 + (rotation,) * 3, (step,) * 6)
 
 
@@ -75,7 +113,15 @@ DEFAULT_LIMITS = ProtocolLimits()
 
 
 class Axes(StrictModel):
-    """Waveforms of the moving axes of a phase; an axis left out holds its start pose."""
+    """Waveforms of the moving axes of a phase; an axis left out holds its start pose.
+
+    A phase needs at least one axis.
+
+    Attributes
+    ----------
+    x, y, z, rx, ry, rz : Waveform or None
+        Each axis's waveform, m (x, y, z) or rad (rx, ry, rz); None: not moving.
+    """
 
     x: Waveform | None = None
     y: Waveform | None = None
@@ -91,11 +137,28 @@ class Axes(StrictModel):
         return self
 
     def items(self) -> list[tuple[int, str, Any]]:
+        """The moving axes as (index in AXES, name, waveform), in [x, y, z, rx, ry, rz] order."""
         return [(i, a, getattr(self, a)) for i, a in enumerate(AXES)
                 if getattr(self, a) is not None]
 
 
 class PhaseSpec(StrictModel):
+    """A phase of a protocol document: its pauses, its cycles and its axes' waveforms.
+
+    Attributes
+    ----------
+    name : str
+        Non-empty, unique among the protocol's phases.
+    pause_before, pause_after : float
+        Holds at start_pose before and after the motion, s (>= 0, default 0).
+    cycles : int
+        Analysed cycles (>= 1).
+    preconditioning_cycles : int or None
+        Overrides the protocol's (None: the protocol's).
+    axes : Axes
+        The moving axes' waveforms.
+    """
+
     name: Annotated[str, Field(min_length=1)]
     pause_before: NonNegative = 0.0  # s
     pause_after: NonNegative = 0.0  # s
@@ -105,6 +168,26 @@ class PhaseSpec(StrictModel):
 
 
 class ProtocolSpec(StrictModel):
+    """A protocol document's form (the package docstring); validate_spec checks its safety.
+
+    Attributes
+    ----------
+    schema_version : 1
+        The document's schema.
+    name : str
+        Non-empty.
+    description : str
+        Free text (default '').
+    start_pose : list of 6 float
+        Offset of the COR from its home pose, m and rad (default home).
+    move_time : float
+        The move from the initial offset to start_pose, s (>= 0).
+    preconditioning_cycles : int
+        Per phase, before its analysed cycles (>= 0, default 0).
+    phases : list of PhaseSpec
+        At least one, their names unique.
+    """
+
     schema_version: Literal[1] = 1
     name: Annotated[str, Field(min_length=1)]
     description: str = ''

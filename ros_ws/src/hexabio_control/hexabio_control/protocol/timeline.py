@@ -30,7 +30,25 @@ EVENT_INFO = 6
 
 
 class PhaseTiming(NamedTuple):
-    """Times of a phase, s from the trial start; period is P of the package docstring."""
+    """Times of a phase, s from the trial start; period is P of the package docstring.
+
+    Attributes
+    ----------
+    name : str
+        The phase's name.
+    start : float
+        Start of the phase (of its pause_before), s.
+    motion_start, motion_end : float
+        Start and end of its motion, s.
+    end : float
+        End of the phase (of its pause_after), s.
+    period : float
+        P, s: the longest period among its axes.
+    preconditioning_cycles : int
+        Its cycles before the analysed ones.
+    cycles : int
+        Its analysed cycles.
+    """
 
     name: str
     start: float
@@ -43,6 +61,22 @@ class PhaseTiming(NamedTuple):
 
 
 class Samples(NamedTuple):
+    """A protocol evaluated at N trial times (Protocol.sample).
+
+    Attributes
+    ----------
+    offset : (N, 6) ndarray
+        COR offset, m and rad.
+    velocity : (N, 6) ndarray
+        Its rate, m/s and rad/s.
+    phase_index : (N,) ndarray of int
+        The phase, -1 during the move and after the end.
+    cycle_index : (N,) ndarray of int
+        The cycle, 0-based within the phase, -1 outside cycles.
+    analysed : (N,) ndarray of bool
+        In an analysed cycle.
+    """
+
     offset: np.ndarray  # (N, 6) m, rad
     velocity: np.ndarray  # (N, 6) m/s, rad/s
     phase_index: np.ndarray  # (N,) int, -1 during the move and after the end
@@ -51,6 +85,22 @@ class Samples(NamedTuple):
 
 
 class Event(NamedTuple):
+    """A trial, phase or cycle event (Protocol.events).
+
+    Attributes
+    ----------
+    t : float
+        Time, s from the trial start.
+    event : int
+        One of EVENT_* (the ids of hexabio_msgs/TrialEvent).
+    phase : str
+        The phase's name, '' for trial events.
+    cycle : int
+        0-based cycle of the phase (CYCLE_START), else 0.
+    message : str
+        The event's text.
+    """
+
     t: float  # s from the trial start
     event: int  # one of EVENT_*
     phase: str  # '' for trial events
@@ -65,8 +115,38 @@ _HOLD, _MOVE, _MOTION = 0, 1, 2
 class Protocol:
     """A loaded, validated protocol: timeline, setpoints and events (the package docstring).
 
-    Attributes: name, description, spec (the validated ProtocolSpec), start_pose (6,) m/rad,
-    initial_offset (6,) m/rad, move_time s, phases (tuple of PhaseTiming), duration s.
+    Parameters
+    ----------
+    spec : ProtocolSpec
+        The validated document.
+    initial_offset : (6,) array_like, optional
+        Where the move starts, m and rad (default: home, zeros).
+    source : str, optional
+        Where the document came from (a file's path).
+
+    Attributes
+    ----------
+    name, description : str
+        The spec's.
+    spec : ProtocolSpec
+        The validated ProtocolSpec.
+    source : str
+        As given.
+    start_pose : (6,) ndarray
+        COR offset the phases start from, m and rad (read-only).
+    initial_offset : (6,) ndarray
+        COR offset the move starts from, m and rad (read-only).
+    move_time : float
+        Duration of the move, s.
+    phases : tuple of PhaseTiming
+        The phases' times.
+    duration : float
+        The trial's duration, s (from then on the command holds start_pose).
+
+    Raises
+    ------
+    ValueError
+        ``initial_offset`` is not 6 finite values.
     """
 
     def __init__(self, spec: ProtocolSpec, initial_offset: npt.ArrayLike | None = None,
@@ -84,7 +164,23 @@ class Protocol:
         self._compile()
 
     def with_initial_offset(self, offset: npt.ArrayLike) -> 'Protocol':
-        """A copy whose move starts at ``offset`` (6,) m/rad, e.g. the rig's current pose."""
+        """A copy whose move starts at ``offset``, e.g. the rig's current pose.
+
+        Parameters
+        ----------
+        offset : (6,) array_like
+            COR offset, m and rad.
+
+        Returns
+        -------
+        Protocol
+            The same spec and source, its move from ``offset``.
+
+        Raises
+        ------
+        ValueError
+            ``offset`` is not 6 finite values.
+        """
         return Protocol(self.spec, offset, self.source)
 
     def _compile(self) -> None:
@@ -121,7 +217,25 @@ class Protocol:
 
     # -- the 1 kHz path ----------------------------------------------------------------------
     def setpoint(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Offset (6,) m/rad and its rate (6,) m/s, rad/s at trial time t, s."""
+        """Offset and its rate at trial time t.
+
+        Parameters
+        ----------
+        t : float
+            Trial time, s.
+
+        Returns
+        -------
+        offset : (6,) ndarray
+            COR offset, m and rad.
+        rate : (6,) ndarray
+            Its rate, m/s and rad/s.
+
+        Raises
+        ------
+        ValueError
+            ``t`` is NaN.
+        """
         if t != t:
             raise ValueError('setpoint time is NaN')
         k = bisect_right(self._starts, t) - 1
@@ -145,7 +259,18 @@ class Protocol:
 
     # -- batch evaluation --------------------------------------------------------------------
     def sample(self, t: npt.ArrayLike) -> Samples:
-        """Evaluate the protocol at trial times t (N,), s; see Samples for the fields."""
+        """Evaluate the protocol at trial times t; see Samples for the fields.
+
+        Parameters
+        ----------
+        t : (N,) array_like
+            Trial times, s.
+
+        Returns
+        -------
+        Samples
+            The offsets, rates, phases and cycles at t.
+        """
         t = np.asarray(t, dtype=float).reshape(-1)
         n = t.size
         q = np.broadcast_to(self.initial_offset, (n, 6)).copy()
@@ -183,12 +308,25 @@ class Protocol:
         return Samples(q, v, phase, cycle, analysed)
 
     def analysed_intervals(self) -> list[tuple[float, float]]:
-        """[t0, t1) intervals of analysed cycles, s from the trial start, one per phase."""
+        """[t0, t1) intervals of analysed cycles, s from the trial start, one per phase.
+
+        Returns
+        -------
+        list of (float, float)
+            (t0, t1) per phase, s.
+        """
         return [(p.motion_start + p.preconditioning_cycles * p.period, p.motion_end)
                 for p in self.phases]
 
     def events(self) -> list[Event]:
-        """Trial, phase and cycle events in time order (ids of hexabio_msgs/TrialEvent)."""
+        """Trial, phase and cycle events in time order (ids of hexabio_msgs/TrialEvent).
+
+        Returns
+        -------
+        list of Event
+            TRIAL_START, each phase's PHASE_START, CYCLE_START per cycle and PHASE_END, then
+            TRIAL_END.
+        """
         out = [Event(0.0, EVENT_TRIAL_START, '', 0, self.name)]
         for p in self.phases:
             out.append(Event(p.start, EVENT_PHASE_START, p.name, 0, ''))
@@ -201,7 +339,14 @@ class Protocol:
         return out
 
     def summary(self) -> dict:
-        """JSON-ready description: name, duration, start pose and phase timings (SI)."""
+        """JSON-ready description: name, duration, start pose and phase timings (SI).
+
+        Returns
+        -------
+        dict
+            name, source, duration (s), move_time (s), start_pose (m, rad) and phases (each
+            PhaseTiming's fields, s).
+        """
         return {'name': self.name, 'source': self.source, 'duration': self.duration,
                 'move_time': self.move_time, 'start_pose': self.start_pose.tolist(),
                 'phases': [p._asdict() for p in self.phases]}
@@ -218,12 +363,34 @@ def _readonly(a: npt.ArrayLike) -> np.ndarray:
 
 
 class SetpointStream:
-    """The platform setpoint of each step of a trial: the protocol at step k's time less
-    ``settle`` (s of home hold first), evaluated in blocks of BLOCK steps aligned on
-    multiples of BLOCK. The trial runner node and the offline runner both read it, so they
-    compute each setpoint with the same arithmetic (a vectorised evaluation of a different
-    set of times may round differently in the last bit). ``cor_setpoint`` is the rig's
-    CorSetpoint, built once here."""
+    """The platform setpoint of each step of a trial.
+
+    The protocol at step k's time less ``settle`` (s of home hold first), evaluated in
+    blocks of BLOCK steps aligned on multiples of BLOCK. The trial runner node and the
+    offline runner both read it, so they compute each setpoint with the same arithmetic (a
+    vectorised evaluation of a different set of times may round differently in the last
+    bit). ``cor_setpoint`` is the rig's CorSetpoint, built once here.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig whose platform is commanded.
+    protocol : Protocol
+        The trial's protocol.
+    clock : hexabio_core.lockstep.StepClock
+        The step grid (its ``times``: the steps' times, s).
+    settle : float
+        The home hold before protocol time 0, s.
+
+    Attributes
+    ----------
+    BLOCK : int
+        Steps per evaluated block (4096).
+    rig, protocol, clock, settle
+        As given.
+    cor_setpoint : CorSetpoint
+        The rig's CorSetpoint, built once here.
+    """
 
     BLOCK = 4096
 
@@ -234,7 +401,20 @@ class SetpointStream:
         self._samples = None
 
     def offset_and_rate(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """COR offset and its rate (6,) at step k."""
+        """COR offset and its rate at step k.
+
+        Parameters
+        ----------
+        k : int
+            The step.
+
+        Returns
+        -------
+        offset : (6,) ndarray
+            COR offset, m and rad.
+        rate : (6,) ndarray
+            Its rate, m/s and rad/s.
+        """
         b, j = divmod(k, self.BLOCK)
         if b != self._block:
             self._samples = self.protocol.sample(
@@ -243,16 +423,45 @@ class SetpointStream:
         return self._samples.offset[j], self._samples.velocity[j]
 
     def at(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """Platform pose (4, 4) and twist (6,) in base at step k."""
+        """Platform pose and twist in base at step k.
+
+        Parameters
+        ----------
+        k : int
+            The step.
+
+        Returns
+        -------
+        T_base_platform : (4, 4) ndarray
+            Platform pose in base, m.
+        twist : (6,) ndarray
+            Platform twist [v; w] in base axes (v of the platform origin), m/s and rad/s.
+        """
         return self.cor_setpoint(*self.offset_and_rate(k))
 
 
 def trial_events(protocol: Protocol, settle: float,
                  abort: tuple[float, str] | None = None) -> list[tuple[int, int, str, int, str]]:
-    """The trial's events as (stamp_ns, event, phase, cycle, message), stamps from the start
-    of the settling hold (protocol time 0 is ``settle`` s in); with an abort (protocol time,
-    reason) the events after it are dropped and EVENT_ABORT ends the list. The trial runner
-    publishes these and the offline runner records them."""
+    """The trial's events as (stamp_ns, event, phase, cycle, message).
+
+    The trial runner publishes these and the offline runner records them.
+
+    Parameters
+    ----------
+    protocol : Protocol
+        The trial's protocol.
+    settle : float
+        The settling hold before protocol time 0, s.
+    abort : (float, str), optional
+        (protocol time s, reason) of an abort: the events after it are dropped and
+        EVENT_ABORT ends the list.
+
+    Returns
+    -------
+    list of (int, int, str, int, str)
+        (stamp_ns, event, phase, cycle, message), stamps in ns from the start of the
+        settling hold (protocol time 0 is ``settle`` s in).
+    """
     events = list(protocol.events())
     if not any(ev[1] == EVENT_TRIAL_START for ev in events):
         events.insert(0, (0.0, EVENT_TRIAL_START, '', 0, ''))

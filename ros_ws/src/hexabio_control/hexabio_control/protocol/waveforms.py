@@ -18,7 +18,17 @@ from hexabio_core.schema import Finite, NonNegative, Positive, StrictModel
 
 
 class Haversine(StrictModel):
-    """A (1 - cos 2 pi f t) / 2: from 0 up to A at half a period and back to 0."""
+    """A (1 - cos 2 pi f t) / 2: from 0 up to A at half a period and back to 0.
+
+    Attributes
+    ----------
+    waveform : 'haversine'
+        The discriminator.
+    amplitude : float
+        A, m or rad.
+    frequency : float
+        f, Hz (> 0).
+    """
 
     waveform: Literal['haversine']
     amplitude: Finite  # m or rad
@@ -26,14 +36,28 @@ class Haversine(StrictModel):
 
     @property
     def period(self) -> float:
+        """One cycle, s: 1 / frequency."""
         return 1.0 / self.frequency
 
     def extremes(self) -> tuple[float, float]:
+        """The least and the greatest value over a cycle, (min, max), m or rad."""
         return min(0.0, self.amplitude), max(0.0, self.amplitude)
 
 
 class Sine(StrictModel):
-    """A sin(2 pi f t + phase)."""
+    """A sin(2 pi f t + phase).
+
+    Attributes
+    ----------
+    waveform : 'sine'
+        The discriminator.
+    amplitude : float
+        A, m or rad.
+    frequency : float
+        f, Hz (> 0).
+    phase : float
+        rad (default 0; a nonzero phase starts the axis with a step: see max_step).
+    """
 
     waveform: Literal['sine']
     amplitude: Finite  # m or rad
@@ -42,14 +66,26 @@ class Sine(StrictModel):
 
     @property
     def period(self) -> float:
+        """One cycle, s: 1 / frequency."""
         return 1.0 / self.frequency
 
     def extremes(self) -> tuple[float, float]:
+        """The least and the greatest value over a cycle, (min, max), m or rad."""
         return -abs(self.amplitude), abs(self.amplitude)
 
 
 class Triangle(StrictModel):
-    """0 -> A -> 0 -> -A -> 0 per cycle, linear in between."""
+    """0 -> A -> 0 -> -A -> 0 per cycle, linear in between.
+
+    Attributes
+    ----------
+    waveform : 'triangle'
+        The discriminator.
+    amplitude : float
+        A, m or rad.
+    frequency : float
+        Hz (> 0).
+    """
 
     waveform: Literal['triangle']
     amplitude: Finite  # m or rad
@@ -57,18 +93,35 @@ class Triangle(StrictModel):
 
     @property
     def period(self) -> float:
+        """One cycle, s: 1 / frequency."""
         return 1.0 / self.frequency
 
     def extremes(self) -> tuple[float, float]:
+        """The least and the greatest value over a cycle, (min, max), m or rad."""
         return -abs(self.amplitude), abs(self.amplitude)
 
     def knots(self) -> tuple[list[float], list[float]]:
+        """The knots of the piecewise-linear cycle: (times s, values m or rad), 0 to period."""
         P, A = self.period, self.amplitude
         return [0.0, P / 4, 3 * P / 4, P], [0.0, A, -A, 0.0]
 
 
 class RampHold(StrictModel):
-    """Per cycle: linear ramp to A in ramp_time, hold hold_time, ramp back, rest at 0."""
+    """Per cycle: linear ramp to A in ramp_time, hold hold_time, ramp back, rest at 0.
+
+    Attributes
+    ----------
+    waveform : 'ramp_hold'
+        The discriminator.
+    amplitude : float
+        A, m or rad.
+    ramp_time : float
+        Each ramp, s (> 0).
+    hold_time : float
+        The hold at A, s (>= 0).
+    rest_time : float
+        The rest at 0 after the ramp back, s (>= 0, default 0).
+    """
 
     waveform: Literal['ramp_hold']
     amplitude: Finite  # m or rad
@@ -78,18 +131,33 @@ class RampHold(StrictModel):
 
     @property
     def period(self) -> float:
+        """One cycle, s: 2 ramp_time + hold_time + rest_time."""
         return 2 * self.ramp_time + self.hold_time + self.rest_time
 
     def extremes(self) -> tuple[float, float]:
+        """The least and the greatest value over a cycle, (min, max), m or rad."""
         return min(0.0, self.amplitude), max(0.0, self.amplitude)
 
     def knots(self) -> tuple[list[float], list[float]]:
+        """The knots of the piecewise-linear cycle: (times s, values m or rad), 0 to period."""
         r, h, A = self.ramp_time, self.hold_time, self.amplitude
         return [0.0, r, r + h, 2 * r + h, self.period], [0.0, A, A, 0.0, 0.0]
 
 
 class Hold(StrictModel):
-    """Constant A for ``duration`` s (one cycle). A nonzero A steps the axis: see max_step."""
+    """Constant A for ``duration`` s (one cycle).
+
+    A nonzero A steps the axis: see max_step.
+
+    Attributes
+    ----------
+    waveform : 'hold'
+        The discriminator.
+    amplitude : float
+        A, m or rad (default 0).
+    duration : float
+        s (> 0).
+    """
 
     waveform: Literal['hold']
     amplitude: Finite = 0.0  # m or rad
@@ -97,18 +165,33 @@ class Hold(StrictModel):
 
     @property
     def period(self) -> float:
+        """One cycle, s: the duration."""
         return self.duration
 
     def extremes(self) -> tuple[float, float]:
+        """The least and the greatest value over a cycle, (min, max), m or rad."""
         return self.amplitude, self.amplitude
 
     def knots(self) -> tuple[list[float], list[float]]:
+        """The knots of the piecewise-linear cycle: (times s, values m or rad), 0 to period."""
         return [0.0, self.duration], [self.amplitude, self.amplitude]
 
 
 class Table(StrictModel):
-    """A sampled trajectory (e.g. a recorded joint motion): values[k] at k * dt s of the
-    cycle, linear in between; one cycle lasts (len(values) - 1) * dt."""
+    """A sampled trajectory (e.g. a recorded joint motion), linear between its samples.
+
+    values[k] at k * dt s of the cycle, linear in between; one cycle lasts
+    (len(values) - 1) * dt.
+
+    Attributes
+    ----------
+    waveform : 'table'
+        The discriminator.
+    dt : float
+        Time between samples, s (> 0).
+    values : list of float
+        The samples, m or rad from the start pose (at least 2).
+    """
 
     waveform: Literal['table']
     dt: Positive  # s between samples
@@ -116,12 +199,15 @@ class Table(StrictModel):
 
     @property
     def period(self) -> float:
+        """One cycle, s: (len(values) - 1) * dt."""
         return (len(self.values) - 1) * self.dt
 
     def extremes(self) -> tuple[float, float]:
+        """The least and the greatest value over a cycle, (min, max), m or rad."""
         return min(self.values), max(self.values)
 
     def knots(self) -> tuple[list[float], list[float]]:
+        """The knots of the piecewise-linear cycle: (times s, values m or rad), 0 to period."""
         return [k * self.dt for k in range(len(self.values))], list(self.values)
 
 
