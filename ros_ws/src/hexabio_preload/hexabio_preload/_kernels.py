@@ -1,6 +1,8 @@
-"""Compiled 1 kHz path of the preload optimiser: structure matrix, inverse dynamics and the
-closed-form solve in one call (the numpy/pinocchio formulation in dynamics.py and
-optimizer.py is the reference the tests check this against).
+"""Compiled 1 kHz path of the preload optimiser.
+
+Structure matrix, inverse dynamics and the closed-form solve in one call (the
+numpy/pinocchio formulation in dynamics.py and optimizer.py is the reference the tests
+check this against).
 
 ctx (float64 array, built by PreloadOptimizer): the leg joints, the lumped rigid body
 (mass, COM in platform, rotational inertia at the COM in platform), gravity, the constraint
@@ -41,8 +43,10 @@ def _cross(a, b, out):
 
 @nb.njit(**_JIT)
 def _solve6(A, B):
-    """Solve A X = B in place (A (6, 6), B (6, k)) by Gaussian elimination with partial
-    pivoting; False when A is singular."""
+    """Solve A X = B in place (A (6, 6), B (6, k)).
+
+    By Gaussian elimination with partial pivoting; False when A is singular.
+    """
     n = 6
     k = B.shape[1]
     for c in range(n):
@@ -132,7 +136,8 @@ def line_and_interval(S, w, ctx, B, info):
 
     B (6, 2) <- [f_p, n] of the six legs (the redundant leg's: f_p7 = 0, n7 = -1), so
     f = f_p + t n; info[1:5] <- [t_lo, t_hi, leg setting t_lo, leg setting t_hi] (legs
-    1-based, 7 = redundant). Returns K_OK, K_SINGULAR or K_INFEASIBLE (t_lo > t_hi)."""
+    1-based, 7 = redundant). Returns K_OK, K_SINGULAR or K_INFEASIBLE (t_lo > t_hi).
+    """
     A = np.empty((6, 6))
     for a in range(6):
         for b in range(6):
@@ -164,7 +169,7 @@ def line_and_interval(S, w, ctx, B, info):
 
 @nb.njit(**_JIT)
 def on_line(B, t, f):
-    """f (7,) <- f_p + t n, the forces at tension t (B from line_and_interval)."""
+    """Set f (7,) <- f_p + t n, the forces at tension t (B from line_and_interval)."""
     for i in range(6):
         f[i] = B[i, 0] + t * B[i, 1]
     f[6] = -t
@@ -172,9 +177,11 @@ def on_line(B, t, f):
 
 @nb.njit(**_JIT)
 def qp_forces(B, x, scale, f):
-    """f (7,) <- the forces on the line at a QP answer's tension, -scale x[6] (x (7,) in
-    1/scale N); returns how far scale x is from f, N (the largest of the 7; NaN if x has
-    a NaN)."""
+    """Set f (7,) <- the forces on the line at a QP answer's tension, -scale x[6].
+
+    x (7,) is in 1/scale N; returns how far scale x is from f, N (the largest of the 7;
+    NaN if x has a NaN).
+    """
     on_line(B, -scale * x[6], f)
     off = 0.0
     for i in range(7):
@@ -187,9 +194,12 @@ def qp_forces(B, x, scale, f):
 
 @nb.njit(**_JIT)
 def closed_form(S, w, t_prev, ctx, f, info):
-    """The closed-form preload (optimizer.py): forces f (7,); info = [t, t_lo, t_hi,
-    leg setting t_lo, leg setting t_hi] (legs 1-based, 7 = redundant). The smoothing
-    pulls toward t_prev clipped into [t_lo, t_hi]. Returns K_*."""
+    """The closed-form preload (optimizer.py).
+
+    Forces f (7,); info = [t, t_lo, t_hi, leg setting t_lo, leg setting t_hi] (legs
+    1-based, 7 = redundant). The smoothing pulls toward t_prev clipped into
+    [t_lo, t_hi]. Returns K_*.
+    """
     B = np.empty((6, 2))
     code = line_and_interval(S, w, ctx, B, info)
     if code != K_OK:

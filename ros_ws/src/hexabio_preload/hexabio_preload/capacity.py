@@ -36,8 +36,16 @@ KINDS = ('legs', 'backlash_free', 'backlash_free_preloaded', 'load_cell')
 
 @dataclass(frozen=True)
 class Capacity:
-    """Largest load s >= 0 (N | N*m) in one direction, and what binds it ('' when none
-    within ``s_max``, or 'infeasible at zero load' when even no load breaks the limit)."""
+    """Largest load in one direction, and what binds it.
+
+    Attributes
+    ----------
+    load : float
+        The largest load s >= 0, N (force DOFs) or N*m (moment DOFs).
+    binding : str
+        The limit that binds it: '' when none within ``s_max``, or 'infeasible at zero
+        load' when even no load breaks the limit.
+    """
 
     load: float
     binding: str
@@ -62,9 +70,40 @@ def _ratio_limit(f0: np.ndarray, a: np.ndarray, lo: np.ndarray, hi: np.ndarray,
 
 
 class LoadCapacity:
-    """Capacities of one rig (module docstring). max_leg_force N (the drive limit, e.g.
-    sim params limits.max_leg_force); margin N (the preload optimiser's, PreloadParams);
-    load_cell_full_scale (6,) N, N*m or None; payload the moving masses."""
+    """Capacities of one rig (the four kinds of the module docstring).
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (hexabio_kinematics.rig.Rig); without a redundant leg the
+        ``backlash_free_preloaded`` capacity is NaN ('no redundant leg').
+    max_leg_force : float
+        The drive's force limit of an actuator leg, N (e.g. sim params
+        limits.max_leg_force).
+    margin : float
+        The least push of a preloaded leg, N (the preload optimiser's, PreloadParams).
+    load_cell_full_scale : (6,) array_like or None, optional
+        The load cell's full scale [Fx, Fy, Fz, Tx, Ty, Tz], N and N*m; None (default): no
+        ``load_cell`` capacity.
+    payload : PayloadParams, optional
+        The moving masses.
+    s_max : float, optional
+        The largest load searched, N or N*m (default 1e6).
+
+    Attributes
+    ----------
+    rig, max_leg_force, margin, s_max, payload
+        As given.
+    full_scale : (6,) ndarray or None
+        ``load_cell_full_scale``, N and N*m.
+    model : InverseDynamics or None
+        The leg-space model, when the rig has a redundant leg.
+
+    Raises
+    ------
+    ValueError
+        Unless max_leg_force is finite and max_leg_force > margin >= 0 N.
+    """
 
     def __init__(self, rig, max_leg_force: float, margin: float,
                  load_cell_full_scale: npt.ArrayLike | None = None,
@@ -94,7 +133,24 @@ class LoadCapacity:
         return np.concatenate([f, np.cross(r, f)])
 
     def capacities(self, T_base_platform: npt.ArrayLike) -> dict[str, dict[str, dict]]:
-        """{axis: {'negative'|'positive': {kind: Capacity}}} at one platform pose (4, 4)."""
+        """Every capacity at one platform pose.
+
+        Parameters
+        ----------
+        T_base_platform : (4, 4) array_like
+            T_base_platform, the platform's pose in base (m).
+
+        Returns
+        -------
+        dict
+            {axis: {'negative'|'positive': {kind: Capacity}}}, axis in AXES, kind in KINDS
+            (``load_cell`` only with a full scale).
+
+        Raises
+        ------
+        RuntimeError
+            When the ``backlash_free_preloaded`` linear programme fails.
+        """
         T = np.asarray(T_base_platform, dtype=float)
         S = self._structure(T)
         S6 = S[:, :6]
@@ -130,9 +186,24 @@ class LoadCapacity:
         return out
 
     def leg_forces(self, T_base_platform: npt.ArrayLike, loads_cor: npt.ArrayLike) -> np.ndarray:
-        """Actuator leg forces (N, 6), N (+ = push), that hold the moving masses still at one
-        platform pose (4, 4) while the platform applies loads (N, 6) to the specimen at the
-        COR (COR axes, N and N*m; several DOFs at once), no preload."""
+        """Actuator leg forces that hold the moving masses still under loads at the COR.
+
+        At one platform pose, while the platform applies loads to the specimen at the COR
+        (several DOFs at once), no preload.
+
+        Parameters
+        ----------
+        T_base_platform : (4, 4) array_like
+            T_base_platform, the platform's pose in base (m).
+        loads_cor : (N, 6) array_like
+            Loads [f; m] the platform applies to the specimen at the COR, COR axes, N and
+            N*m (one (6,) load too).
+
+        Returns
+        -------
+        (N, 6) ndarray
+            The six actuator leg forces per load, N (+ = push).
+        """
         T = np.asarray(T_base_platform, dtype=float)
         loads = np.atleast_2d(np.asarray(loads_cor, dtype=float))
         T_origin = np.eye(4)
@@ -143,16 +214,30 @@ class LoadCapacity:
         return f0 + np.linalg.solve(S6, X @ loads.T).T
 
     def load_cell_reading(self, loads_cor: npt.ArrayLike) -> np.ndarray:
-        """What the load cell reads (N, 6) [Fx, Fy, Fz, Tx, Ty, Tz] while the platform applies
-        loads (N, 6) to the specimen at the COR (the specimen's wrench on the platform, at
-        the load-cell origin in load-cell axes)."""
+        """What the load cell reads while the platform applies loads to the specimen at the COR.
+
+        Parameters
+        ----------
+        loads_cor : (N, 6) array_like
+            Loads [f; m] the platform applies to the specimen at the COR, COR axes, N and
+            N*m (one (6,) load too).
+
+        Returns
+        -------
+        (N, 6) ndarray
+            The readings [Fx, Fy, Fz, Tx, Ty, Tz], N and N*m: the specimen's wrench on the
+            platform, at the load-cell origin in load-cell axes.
+        """
         X_lc = force_transform(np.linalg.inv(self.rig.T_platform_load_cell)
                                @ self.rig.T_platform_cor)
         return -(X_lc @ np.atleast_2d(np.asarray(loads_cor, dtype=float)).T).T
 
     def _preloaded(self, S: np.ndarray, f0: np.ndarray, a: np.ndarray) -> Capacity:
-        """max s over (s, t): margin <= f0 + s a + t n <= F, t in the redundant leg's
-        force limits."""
+        """Largest load with the redundant leg at its best tension (a linear programme).
+
+        max s over (s, t): margin <= f0 + s a + t n <= F, t in the redundant leg's force
+        limits.
+        """
         if self.model is None:
             return Capacity(float('nan'), 'no redundant leg')
         n = np.linalg.solve(S[:, :6], -S[:, 6])             # legs' forces per unit t

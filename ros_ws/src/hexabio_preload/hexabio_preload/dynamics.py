@@ -34,13 +34,31 @@ class PreloadModelError(ValueError):
 
 @dataclass(frozen=True)
 class PayloadParams:
-    """Moving masses (defaults: the simulated rig's platform, sim_default.yaml, and the leg
-    masses below).
+    """Moving masses: the platform with its payload, and the actuator legs' moving parts.
 
-    actuator_leg_moving_mass: nut, piston and rod end of one actuator leg, lumped at its
-    platform joint: 1.2 kg (a 32 mm ballscrew nut ~0.6 kg, a 40 mm steel piston tube and
-    rod end ~0.6 kg; project choice). The redundant leg's platform-side mass comes from the
-    rig file.
+    Defaults: the simulated rig's platform (sim_default.yaml) and the leg masses below.
+
+    Attributes
+    ----------
+    mass : float
+        Mass of the platform and its payload, kg.
+    com : (3,) tuple of float
+        Their centre of mass, m, in platform.
+    inertia_diagonal : (3,) tuple of float
+        Their rotational inertia at the COM (diagonal, platform axes), kg*m^2.
+    actuator_leg_moving_mass : float
+        Nut, piston and rod end of one actuator leg, lumped at its platform joint, kg:
+        1.2 kg (a 32 mm ballscrew nut ~0.6 kg, a 40 mm steel piston tube and rod end
+        ~0.6 kg; project choice). The redundant leg's platform-side mass comes from the
+        rig file.
+    gravity : (3,) tuple of float
+        Gravity, m/s^2, in base.
+
+    Raises
+    ------
+    ValueError
+        When a mass is not finite and >= 0 kg, com, inertia_diagonal or gravity is not 3
+        finite numbers, or an inertia_diagonal entry is < 0.
     """
 
     mass: float = 50.0                                        # kg
@@ -63,7 +81,34 @@ class PayloadParams:
 
 
 class InverseDynamics:
-    """Leg-space model of one rig (with its redundant leg) and payload."""
+    """Leg-space model of one rig (with its redundant leg) and payload.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig, with a redundant leg.
+    payload : PayloadParams, optional
+        The moving masses.
+
+    Attributes
+    ----------
+    rig, payload
+        As given.
+    base_points : (7, 3) ndarray
+        The legs' base joints (six actuator legs, then the redundant leg), m, in base.
+    platform_points : (7, 3) ndarray
+        Their platform joints, m, in platform.
+    inertia : pinocchio.Inertia
+        The body, in platform: platform + payload + the legs' moving parts at their joints
+        (the redundant leg's platform-side mass from the rig file).
+    gravity : (3,) ndarray
+        Gravity, m/s^2, in base.
+
+    Raises
+    ------
+    PreloadModelError
+        When the rig has no redundant_leg.
+    """
 
     def __init__(self, rig: Rig, payload: PayloadParams = PayloadParams()):
         if rig.redundant_leg is None:
@@ -83,12 +128,31 @@ class InverseDynamics:
 
     @property
     def moving_mass(self) -> float:
+        """The body's mass, kg: platform, payload and the legs' moving parts."""
         return float(self.inertia.mass)
 
     def structure_matrix(self, T_base_platform: npt.ArrayLike) -> np.ndarray:
-        """S (6, 7): column i = [u_i; (R P_i) x u_i], u_i the unit leg direction from its
-        base joint to its platform joint, so that S f is the legs' wrench on the platform
-        (base axes, about the platform origin)."""
+        """The structure matrix S that maps the seven leg forces to their wrench on the platform.
+
+        Column i = [u_i; (R P_i) x u_i], u_i the unit leg direction from its base joint to
+        its platform joint, so that S f is the legs' wrench on the platform (base axes,
+        about the platform origin).
+
+        Parameters
+        ----------
+        T_base_platform : (4, 4) array_like
+            T_base_platform, the platform's pose in base (m).
+
+        Returns
+        -------
+        (6, 7) ndarray
+            S: a leg force, N, to a wrench [f; m], N and N*m.
+
+        Raises
+        ------
+        PreloadModelError
+            When a leg has zero length.
+        """
         T = np.asarray(T_base_platform, dtype=float)
         R, p = T[:3, :3], T[:3, 3]
         r = self.platform_points @ R.T                  # (7, 3) P_i - origin, base axes
@@ -103,6 +167,18 @@ class InverseDynamics:
         return S
 
     def leg_lengths(self, T_base_platform: npt.ArrayLike) -> np.ndarray:
+        """The seven legs' lengths, base joint to platform joint.
+
+        Parameters
+        ----------
+        T_base_platform : (4, 4) array_like
+            T_base_platform, the platform's pose in base (m).
+
+        Returns
+        -------
+        (7,) ndarray
+            The lengths, m (six actuator legs, then the redundant leg).
+        """
         T = np.asarray(T_base_platform, dtype=float)
         return np.linalg.norm(self.platform_points @ T[:3, :3].T + T[:3, 3]
                               - self.base_points, axis=1)
@@ -111,8 +187,30 @@ class InverseDynamics:
                         twist: npt.ArrayLike = (0, 0, 0, 0, 0, 0),
                         accel: npt.ArrayLike = (0, 0, 0, 0, 0, 0),
                         wrench_external: npt.ArrayLike = (0, 0, 0, 0, 0, 0)) -> np.ndarray:
-        """The wrench (6,) the legs must apply (base axes, about the platform origin) for
-        the motion, under gravity and the external wrench on the platform (same frame)."""
+        """The wrench the legs must apply for the motion, under gravity and the external wrench.
+
+        Newton-Euler on pinocchio's spatial algebra.
+
+        Parameters
+        ----------
+        T_base_platform : (4, 4) array_like
+            T_base_platform, the platform's pose in base (m).
+        twist : (6,) array_like, optional
+            [v; w]: v of the platform origin, m/s, and w, rad/s, both in base axes
+            (default 0).
+        accel : (6,) array_like, optional
+            The classical acceleration of the platform origin, m/s^2, and the angular
+            acceleration, rad/s^2, both in base axes (default 0).
+        wrench_external : (6,) array_like, optional
+            The external wrench [f; m] on the platform (what the load cell measures from
+            the specimen), N and N*m, base axes, about the platform origin (default 0).
+
+        Returns
+        -------
+        (6,) ndarray
+            The wrench [f; m] the legs must apply, N and N*m, base axes, about the platform
+            origin.
+        """
         T = np.asarray(T_base_platform, dtype=float)
         R = T[:3, :3]
         tw, ac = np.asarray(twist, dtype=float), np.asarray(accel, dtype=float)
@@ -129,8 +227,24 @@ class InverseDynamics:
 
 def platform_wrench_from_load_cell(rig: Rig, T_base_platform: npt.ArrayLike,
                                    wrench_load_cell: npt.ArrayLike) -> np.ndarray:
-    """The specimen's wrench on the platform, measured by the load cell (its frame), in base
-    axes about the platform origin: the external wrench of required_wrench."""
+    """The specimen's wrench on the platform, measured by the load cell, in base axes.
+
+    In base axes about the platform origin: the external wrench of required_wrench.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (its T_platform_load_cell).
+    T_base_platform : (4, 4) array_like
+        T_base_platform, the platform's pose in base (m).
+    wrench_load_cell : (6,) array_like
+        The load cell's reading [f; m], N and N*m, in its frame (load_cell).
+
+    Returns
+    -------
+    (6,) ndarray
+        The wrench [f; m], N and N*m, base axes, about the platform origin.
+    """
     T = np.asarray(T_base_platform, dtype=float)
     T_a_lc = T @ np.asarray(rig.T_platform_load_cell)
     T_a_lc[:3, 3] -= T[:3, 3]

@@ -1,5 +1,6 @@
-"""Backlash-free preload of the six ballscrew legs with the redundant 7th leg (thesis
-ch. 3.4.3, condition of Fig 3.4).
+"""Backlash-free preload of the six ballscrew legs with the redundant 7th leg.
+
+Thesis ch. 3.4.3, condition of Fig 3.4.
 
 The seven leg forces f satisfy S f = w (dynamics.InverseDynamics). With one redundant leg
 the solutions form a line: f = f_p + t n, where f_p = [S6^-1 w; 0] has the redundant leg
@@ -62,6 +63,30 @@ QP_TOLERANCE = 1.0  # N: a QP answer further off the solution line or the bounds
 
 @dataclass(frozen=True)
 class PreloadParams:
+    """The preload optimiser's parameters (preload_optimiser's, PRELOAD_PARAMS).
+
+    Attributes
+    ----------
+    margin : float
+        The least force a ballscrew leg keeps (backlash-free), N (default 600 N; measured
+        on the spec test: 100 N left backlash crossings, 300 N and 600 N none).
+    sign : int
+        +1: the six legs push (the redundant leg pulls); -1: they pull.
+    max_leg_force : float
+        The ballscrew legs' force limit, N (the servo's max_force).
+    smoothing : float
+        rho, dimensionless: weight of (f7 - f7_prev)^2 against effort.
+    solver : str
+        One of SOLVERS.
+
+    Raises
+    ------
+    ValueError
+        When margin is not finite and >= 0 N, sign not +1 or -1, max_leg_force not finite
+        and above margin, smoothing not finite and >= 0, solver not in SOLVERS, or a field
+        outside the range preload_optimiser declares (PRELOAD_PARAMS).
+    """
+
     # N: the least force a ballscrew leg keeps (backlash-free). Measured on the spec test
     # (offline, decoupled servo): the servo's own dynamic leg forces at a velocity step
     # exceed the inverse dynamics' quasi-static prediction by a few hundred N; 100 N left
@@ -102,6 +127,26 @@ PRELOAD_PARAMS: Table = (
 
 @dataclass(frozen=True)
 class PreloadSolution:
+    """One cycle's preload: the seven leg forces, or why there are none.
+
+    Attributes
+    ----------
+    status : int
+        OK, INFEASIBLE or INVALID.
+    forces : (7,) ndarray
+        Legs 1-6 and the redundant leg, N (+ pushes).
+    tension : float
+        The redundant leg's pull, -forces[6], N.
+    tension_range : tuple of float
+        The feasible interval of the tension, N (lo > hi when infeasible).
+    message : str
+        '' when OK; else which legs conflict / what is wrong.
+    violated : tuple of int
+        1-based legs (7 = redundant) whose limits conflict.
+    inexact : bool
+        OK, but a QP did not solve it: t_ref held (message why).
+    """
+
     status: int                    # OK, INFEASIBLE or INVALID
     forces: np.ndarray             # (7,) N: legs 1-6 and the redundant leg (+ pushes)
     tension: float                 # N: the redundant leg's pull, -forces[6]
@@ -112,11 +157,27 @@ class PreloadSolution:
 
     @property
     def ok(self) -> bool:
+        """True when status is OK."""
         return self.status == OK
 
 
 class PreloadProblem:
-    """The problem at one instant: the line f_p + t n and the bounds on t."""
+    """The problem at one instant: the line f_p + t n and the bounds on t.
+
+    Parameters
+    ----------
+    model : InverseDynamics
+        The leg-space model.
+    params : PreloadParams
+        The constraints and the cost weight.
+
+    Attributes
+    ----------
+    model, params
+        As given.
+    ctx : ndarray
+        The compiled kernels' description (_kernels' C_* offsets).
+    """
 
     def __init__(self, model: InverseDynamics, params: PreloadParams):
         self.model, self.params = model, params
@@ -125,7 +186,27 @@ class PreloadProblem:
         self.ctx = _context(model, params)  # the compiled kernels' description
 
     def line(self, S: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(f_p, n): all solutions of S f = w are f_p + t n, f7 = -t."""
+        """The solution line (f_p, n): all solutions of S f = w are f_p + t n, f7 = -t.
+
+        Parameters
+        ----------
+        S : (6, 7) ndarray
+            The structure matrix (InverseDynamics.structure_matrix).
+        w : (6,) ndarray
+            The required wrench, N and N*m (InverseDynamics.required_wrench).
+
+        Returns
+        -------
+        f_p : (7,) ndarray
+            The forces with the redundant leg idle, N.
+        n : (7,) ndarray
+            The forces per unit tension t (n7 = -1).
+
+        Raises
+        ------
+        PreloadModelError
+            When the six legs are singular at this pose.
+        """
         S6 = S[:, :6]
         try:
             sol = np.linalg.solve(S6, np.column_stack((w, S[:, 6])))
@@ -139,7 +220,20 @@ class PreloadProblem:
         return f_p, n
 
     def interval(self, f_p: np.ndarray, n: np.ndarray):
-        """Feasible t as (lo, hi, leg setting lo, leg setting hi); legs 1-based."""
+        """Feasible t as (lo, hi, leg setting lo, leg setting hi); legs 1-based.
+
+        Parameters
+        ----------
+        f_p, n : (7,) ndarray
+            The solution line (``line``).
+
+        Returns
+        -------
+        tuple
+            (lo, hi, leg setting lo, leg setting hi): the tension bounds, N (lo > hi when
+            infeasible), and the legs that set them (1-based, 7 = the redundant leg's own
+            force limits).
+        """
         p = self.params
         lo, hi = self._t_bounds
         lo_leg = hi_leg = 7
@@ -160,14 +254,50 @@ class PreloadProblem:
         return lo, hi, lo_leg, hi_leg
 
     def unconstrained_t(self, f_p: np.ndarray, n: np.ndarray, t_ref: float) -> float:
-        """argmin over t of sum f_i^2 + rho (t - t_ref)^2 on the line."""
+        """The tension t that minimises sum f_i^2 + rho (t - t_ref)^2 on the line (argmin).
+
+        Parameters
+        ----------
+        f_p, n : (7,) ndarray
+            The solution line (``line``).
+        t_ref : float
+            The reference tension, N.
+
+        Returns
+        -------
+        float
+            t, N, not clipped to the feasible interval.
+        """
         rho = self.params.smoothing
         return float((rho * t_ref - n @ (self._W * f_p)) / (n @ (self._W * n) + rho))
 
 
 def solve_closed_form(problem: PreloadProblem, S: np.ndarray, w: np.ndarray,
                       t_prev: float = 0.0) -> PreloadSolution:
-    """The reference solve (numpy): the parabola's minimum on the line, clipped."""
+    """The reference solve (numpy): the parabola's minimum on the line, clipped.
+
+    Parameters
+    ----------
+    problem : PreloadProblem
+        The problem.
+    S : (6, 7) ndarray
+        The structure matrix.
+    w : (6,) ndarray
+        The required wrench, N and N*m.
+    t_prev : float, optional
+        The previous cycle's tension, N (default 0 N), clipped into the feasible interval
+        as the smoothing's reference.
+
+    Returns
+    -------
+    PreloadSolution
+        OK, or INFEASIBLE with the legs whose constraints conflict.
+
+    Raises
+    ------
+    PreloadModelError
+        When the six legs are singular at this pose.
+    """
     f_p, n = problem.line(S, w)
     lo, hi, lo_leg, hi_leg = problem.interval(f_p, n)
     if lo > hi:
@@ -187,10 +317,13 @@ def _infeasible(lo, hi, lo_leg, hi_leg) -> PreloadSolution:
 
 
 class _QpPreload:
-    """What both QP solvers share: the 7-variable QP in kN (forces of ~1e3 N with eps 1e-6
-    took OSQP ~50 iterations, in kN ~40), the compiled line and interval before the solve
-    (an infeasible demand never reaches the solver: OSQP ran to its iteration limit on
-    one, ~1.2 ms) and the check of its answer after it."""
+    """What both QP solvers share.
+
+    The 7-variable QP in kN (forces of ~1e3 N with eps 1e-6 took OSQP ~50 iterations, in
+    kN ~40), the compiled line and interval before the solve (an infeasible demand never
+    reaches the solver: OSQP ran to its iteration limit on one, ~1.2 ms) and the check of
+    its answer after it.
+    """
 
     SCALE = 1e3  # N per unit of the QP's variables
     NAME = ''
@@ -251,14 +384,25 @@ class _QpPreload:
 
 
 class ProxsuitePreload(_QpPreload):
-    """The QP in proxsuite's dense ProxQP (the pinocchio team's solver): box constraints
-    for the legs' bounds, S f = w as equalities; set up on the first solve, then per
-    cycle S, w and q updated and warm-started from the previous result.
+    """The QP in proxsuite's dense ProxQP (the pinocchio team's solver).
+
+    Box constraints for the legs' bounds, S f = w as equalities; set up on the first
+    solve, then per cycle S, w and q updated and warm-started from the previous result.
 
     Measured (tests/benchmarks/bench_preload.py, the Table 3.5 stream): 3 iterations a
     cycle (median), 3.5-4x less time than OSQP at rho 0 and 1e3 (~400 ADMM iterations at
     rho 0), alike at 1e6; never inexact. The tolerances are in kN: eps 1e-5 left the
-    tension 1.8 N off the closed form, 1e-6 0.4 N."""
+    tension 1.8 N off the closed form, 1e-6 0.4 N.
+
+    Parameters
+    ----------
+    problem : PreloadProblem
+        The problem.
+    eps : float, optional
+        ProxQP's absolute tolerance, kN (default 1e-6).
+    max_iter : int, optional
+        ProxQP's iteration limit (default 1000).
+    """
 
     NAME = 'proxsuite'
 
@@ -289,13 +433,25 @@ class ProxsuitePreload(_QpPreload):
 
 
 class OsqpPreload(_QpPreload):
-    """The QP in OSQP: set up once, then per cycle only the values of S (fixed sparsity),
-    the bounds and q are updated, warm-started.
+    """The QP in OSQP, warm-started.
+
+    Set up once, then per cycle only the values of S (fixed sparsity), the bounds and q
+    are updated, warm-started.
 
     Speed (tests/benchmarks/bench_preload.py): the per-cycle calls go to OSQP's compiled
     solver object (``OSQP._solver``, osqp pinned in tools/requirements.in) instead of the
     Python ``update``/``solve`` wrappers, which re-clip the bounds, keep a derivative
-    cache and copy every info field into a namespace: ~25 us per cycle."""
+    cache and copy every info field into a namespace: ~25 us per cycle.
+
+    Parameters
+    ----------
+    problem : PreloadProblem
+        The problem.
+    eps : float, optional
+        OSQP's absolute and relative tolerance, kN (default 1e-6).
+    max_iter : int, optional
+        OSQP's iteration limit (default 4000).
+    """
 
     NAME = 'OSQP'
 
@@ -348,7 +504,26 @@ class PreloadOptimizer:
     compiled model feeds that QP (ProxsuitePreload, OsqpPreload). Holds the last feasible
     solution when the demand is infeasible or the input invalid (the returned solution
     then carries that status and the held forces; before any feasible one, the redundant
-    leg's least tension and the six legs' forces 0)."""
+    leg's least tension and the six legs' forces 0).
+
+    Parameters
+    ----------
+    model : InverseDynamics
+        The leg-space model.
+    params : PreloadParams, optional
+        The constraints, the cost weight and the solver.
+
+    Attributes
+    ----------
+    model, params
+        As given.
+    problem : PreloadProblem
+        The problem of ``model`` and ``params``.
+    last : PreloadSolution or None
+        The last feasible solution (None before the first).
+    infeasible_count, invalid_count, inexact_count : int
+        How many cycles were infeasible, invalid or inexact (a QP's t_ref held).
+    """
 
     def __init__(self, model: InverseDynamics, params: PreloadParams = PreloadParams()):
         self.model, self.params = model, params
@@ -363,6 +538,27 @@ class PreloadOptimizer:
 
     def update(self, T_base_platform: npt.ArrayLike, twist: npt.ArrayLike,
                accel: npt.ArrayLike, wrench_external: npt.ArrayLike) -> PreloadSolution:
+        """One cycle: the seven leg forces for a pose, twist, acceleration and wrench.
+
+        Parameters
+        ----------
+        T_base_platform : (4, 4) array_like
+            T_base_platform, the platform's pose in base (m).
+        twist : (6,) array_like
+            [v; w]: v of the platform origin, m/s, and w, rad/s, both in base axes.
+        accel : (6,) array_like
+            The classical acceleration of the platform origin, m/s^2, and the angular
+            acceleration, rad/s^2, both in base axes.
+        wrench_external : (6,) array_like
+            The specimen's wrench [f; m] on the platform, N and N*m, base axes, about the
+            platform origin (platform_wrench_from_load_cell).
+
+        Returns
+        -------
+        PreloadSolution
+            The solution; when not ok (a wrong shape, a non-finite input, a singular pose,
+            an infeasible demand), that status and message with the held forces.
+        """
         arrays = []
         for name, a, shape in (('pose', T_base_platform, (4, 4)), ('twist', twist, (6,)),
                                ('accel', accel, (6,)), ('wrench_external', wrench_external,
@@ -409,7 +605,19 @@ class PreloadOptimizer:
                                f'{", ".join(names) or "input"} must be finite')
 
     def hold(self, message: str) -> PreloadSolution:
-        """The last feasible solution again, as INVALID (e.g. its inputs went stale)."""
+        """The last feasible solution again, as INVALID (e.g. its inputs went stale).
+
+        Parameters
+        ----------
+        message : str
+            Why.
+
+        Returns
+        -------
+        PreloadSolution
+            INVALID, with the held forces (before any feasible solution: the redundant
+            leg's least tension and the six legs' forces 0).
+        """
         self.invalid_count += 1
         return self._held(INVALID, message)
 
@@ -449,10 +657,37 @@ def _t_bounds(model: InverseDynamics) -> tuple[float, float]:
 
 
 class PreloadStep:
-    """The preload_optimiser node's cycle, as the node (lockstep) and the offline runner
-    run it: the platform acceleration is the low-passed derivative of every twist sample
-    (first order, ``accel_filter_frequency`` Hz); a solve takes a state's pose, twist and
-    load-cell wrench."""
+    """The preload_optimiser node's cycle, as the node (lockstep) and the offline runner run it.
+
+    The platform acceleration is the low-passed derivative of every twist sample (first
+    order, ``accel_filter_frequency`` Hz); a solve takes a state's pose, twist and
+    load-cell wrench.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig, with its redundant leg (the payload: PayloadParams' defaults).
+    params : PreloadParams, optional
+        The optimiser's parameters.
+    accel_filter_frequency : float, optional
+        The low-pass's cut-off frequency, Hz (default 20 Hz).
+
+    Attributes
+    ----------
+    rig
+        As given.
+    optimizer : PreloadOptimizer
+        The optimiser.
+    f_acc : float
+        ``accel_filter_frequency``, Hz.
+    accel : (6,) ndarray
+        The filtered platform acceleration, m/s^2 and rad/s^2, base axes.
+
+    Raises
+    ------
+    ValueError
+        When accel_filter_frequency is not > 0 Hz.
+    """
 
     def __init__(self, rig, params: PreloadParams = PreloadParams(),
                  accel_filter_frequency: float = 20.0):
@@ -466,6 +701,18 @@ class PreloadStep:
         self._twist = self._stamp = None
 
     def observe_twist(self, stamp: float, twist: np.ndarray) -> None:
+        """Update the filtered acceleration with a twist sample.
+
+        A sample less than 0.1 s after the previous one (and after it) updates ``accel``;
+        any sample becomes the previous one.
+
+        Parameters
+        ----------
+        stamp : float
+            The sample's time, s.
+        twist : (6,) ndarray
+            The platform's twist [v; w], m/s and rad/s, base axes.
+        """
         if self._twist is not None:
             h = stamp - self._stamp
             if 0.0 < h < 0.1:
@@ -474,5 +721,21 @@ class PreloadStep:
         self._twist, self._stamp = twist, stamp
 
     def solve(self, T_base_platform, twist, wrench_load_cell):
+        """One cycle at a state's pose, twist and load-cell wrench, with the filtered accel.
+
+        Parameters
+        ----------
+        T_base_platform : (4, 4) array_like
+            T_base_platform, the platform's pose in base (m).
+        twist : (6,) array_like
+            The platform's twist [v; w], m/s and rad/s, base axes.
+        wrench_load_cell : (6,) array_like
+            The load cell's reading [f; m], N and N*m, in load_cell.
+
+        Returns
+        -------
+        PreloadSolution
+            PreloadOptimizer.update's.
+        """
         w_ext = platform_wrench_from_load_cell(self.rig, T_base_platform, wrench_load_cell)
         return self.optimizer.update(T_base_platform, twist, self.accel, w_ext)

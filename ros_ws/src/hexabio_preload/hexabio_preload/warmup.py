@@ -1,5 +1,7 @@
-"""Compile the preload kernels into numba's on-disk cache (after a build); ``prime`` runs
-them once in a node before its first cycle."""
+"""Compile the preload kernels into numba's on-disk cache (after a build).
+
+``prime`` runs them once in a node before its first cycle.
+"""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -13,8 +15,19 @@ from hexabio_preload.optimizer import PreloadOptimizer, PreloadParams, SOLVERS
 
 
 def prime(rig, params=None) -> None:
-    """A throwaway optimiser through a feasible and a non-finite cycle: the closed form and
-    params' solver (default: every solver, to fill the cache after a build)."""
+    """Run a throwaway optimiser through a feasible and a non-finite cycle.
+
+    The closed form and params' solver (default: every solver, to fill the cache after a
+    build), at the rig's home pose with zero twist, acceleration and wrench, then with a
+    non-finite twist.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (hexabio_kinematics.rig.Rig), with its redundant leg.
+    params : PreloadParams or None, optional
+        The node's parameters; None (default): every solver in SOLVERS.
+    """
     model = InverseDynamics(rig)
     for solver in SOLVERS if params is None else dict.fromkeys(('closed_form', params.solver)):
         opt = PreloadOptimizer(model, replace(params or PreloadParams(), solver=solver))
@@ -25,6 +38,7 @@ def prime(rig, params=None) -> None:
 
 
 def main() -> None:
+    """Prime the kernels for the default rig and print how long it took (s)."""
     t0 = time.perf_counter()
     prime(default_rig())
     print(f'hexabio_preload: kernels ready in {time.perf_counter() - t0:.1f} s')

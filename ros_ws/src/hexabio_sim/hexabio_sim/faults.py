@@ -24,7 +24,15 @@ _BLOCK = 1024  # cycles drawn per Generator call (~1 us per cycle with the block
 
 
 class InjectedFault(NamedTuple):
-    """What a cycle suffers: stall, s (0.0: none); drop True to discard its command."""
+    """What a cycle suffers: a stall and whether its command is dropped.
+
+    Attributes
+    ----------
+    stall : float
+        The stall, s (0.0: none).
+    drop : bool
+        True to discard the cycle's command.
+    """
 
     stall: float
     drop: bool
@@ -100,7 +108,23 @@ class FaultInjection:
         return self.stall_probability > 0.0 or self.drop_probability > 0.0
 
     def at(self, k: int) -> InjectedFault:
-        """The fault of cycle k (an integer >= 0)."""
+        """The fault of cycle k.
+
+        Parameters
+        ----------
+        k : int
+            The cycle index, an integer >= 0.
+
+        Returns
+        -------
+        InjectedFault
+            The cycle's stall, s, and drop (NO_FAULT when the schedule is not active).
+
+        Raises
+        ------
+        ValueError
+            When k is not an integer >= 0.
+        """
         if not (isinstance(k, Integral) and not isinstance(k, bool) and k >= 0):
             raise ValueError(f'k must be a cycle index >= 0, got {k!r}')
         if not self.active:

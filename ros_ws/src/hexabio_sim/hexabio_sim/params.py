@@ -35,11 +35,34 @@ class SimParamsError(ValueError):
 
 
 class PhysicsParams(StrictModel):
+    """The ``physics`` section: the compiled step's integration.
+
+    Attributes
+    ----------
+    rate : float
+        Integration rate, Hz (>= MIN_PHYSICS_RATE).
+    gravity : [x, y, z]
+        Gravity, m/s^2, in base.
+    """
+
     rate: Annotated[float, Field(allow_inf_nan=False, ge=MIN_PHYSICS_RATE)]  # Hz
     gravity: Vec3  # m/s^2 in base
 
 
 class PlatformParams(StrictModel):
+    """The ``platform`` section: the moving mass.
+
+    Attributes
+    ----------
+    mass : float
+        Platform, load cell and fixture, kg (> 0).
+    com : [x, y, z]
+        Centre of mass, m, in platform.
+    inertia_diagonal : [Ixx, Iyy, Izz]
+        Rotational inertia about the COM, platform axes, kg*m^2 (> 0, satisfying the
+        triangle inequality).
+    """
+
     mass: Positive                 # kg: platform, load cell and fixture
     com: Vec3                      # m, centre of mass in platform
     inertia_diagonal: PositiveVec3  # kg m^2 about the COM, platform axes
@@ -53,6 +76,38 @@ class PlatformParams(StrictModel):
 
 
 class DriveParams(StrictModel):
+    """The ``drive`` section: one actuator leg's ballscrew, motor and servo loops.
+
+    Attributes
+    ----------
+    ballscrew_lead : float
+        m/rev.
+    ballscrew_efficiency : float
+        Forward efficiency eta, in (0, 1].
+    motor_inertia, screw_inertia : float
+        kg*m^2.
+    motor_peak_torque : float
+        N*m.
+    coulomb_friction : float
+        N at the nut (>= 0).
+    viscous_friction : float
+        N*s/m at the nut (>= 0).
+    backlash : float
+        Total, m, in [0, 1e-3].
+    leg_damping : float
+        N*s/m, axial, while the leg is engaged (>= 0).
+    velocity_loop_bandwidth : float
+        Hz.
+    velocity_integral_time : float
+        s.
+    position_loop_gain : float
+        1/s.
+    current_loop_bandwidth : float
+        Hz.
+    encoder_counts_per_rev : int
+        Motor encoder counts per revolution (> 0).
+    """
+
     ballscrew_lead: Positive           # m/rev
     ballscrew_efficiency: Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=1.0)]
     motor_inertia: Positive            # kg m^2
@@ -90,6 +145,21 @@ class DriveParams(StrictModel):
 
 
 class LimitParams(StrictModel):
+    """The ``limits`` section: command limits, the watchdog and the specimen interlock.
+
+    Attributes
+    ----------
+    max_leg_velocity : float
+        m/s.
+    max_leg_force : float
+        N.
+    watchdog_timeout : float
+        s.
+    specimen_load : [fx, fy, fz, mx, my, mz]
+        |wrench| at the specimen COR, specimen_cor axes, N and N*m, beyond which the
+        interlock brakes the legs (SimRig).
+    """
+
     max_leg_velocity: Positive  # m/s
     max_leg_force: Positive     # N
     watchdog_timeout: Positive  # s
@@ -99,10 +169,36 @@ class LimitParams(StrictModel):
 
 
 class SensingEncoderParams(StrictModel):
+    """The ``sensing_encoder`` section: the leg length encoders.
+
+    Attributes
+    ----------
+    resolution : float
+        m per count; 0 = ideal (unquantised), for tests.
+    """
+
     resolution: NonNegative  # m per count; 0 = ideal (unquantised), for tests
 
 
 class LoadCellParams(StrictModel):
+    """The ``load_cell`` section: the 6-axis load cell.
+
+    Attributes
+    ----------
+    sample_rate : float
+        Hz.
+    bandwidth : float
+        Hz, -3 dB of the Butterworth low-pass (below half the sample_rate).
+    filter_order : int
+        Order of the low-pass, in [1, 8].
+    force_noise_std : float
+        N, of the filtered output.
+    torque_noise_std : float
+        N*m, of the filtered output.
+    full_scale : [Fx, Fy, Fz, Tx, Ty, Tz]
+        N and N*m: |reading| is clipped here.
+    """
+
     sample_rate: Positive                      # Hz
     bandwidth: Positive                        # Hz, -3 dB of the Butterworth low-pass
     filter_order: Annotated[int, Field(ge=1, le=8)]
@@ -118,6 +214,28 @@ class LoadCellParams(StrictModel):
 
 
 class SimParams(StrictModel):
+    """A simulation parameter file (``config/sim_default.yaml``), validated.
+
+    Attributes
+    ----------
+    schema_version : 1
+        The file's schema version.
+    physics : PhysicsParams
+    platform : PlatformParams
+    drive : DriveParams
+    limits : LimitParams
+    sensing_encoder : SensingEncoderParams
+    load_cell : LoadCellParams
+    seed : int
+        Seed of the simulated noise (>= 0).
+
+    Notes
+    -----
+    Across sections: drive.current_loop_bandwidth at most physics.rate / 5,
+    drive.velocity_loop_bandwidth at most physics.rate / 20, limits.max_leg_force within
+    the drive's peak force, load_cell.sample_rate at most physics.rate.
+    """
+
     schema_version: Literal[1]
     physics: PhysicsParams
     platform: PlatformParams
@@ -142,12 +260,31 @@ class SimParams(StrictModel):
         return self
 
     def leg_limits(self) -> LegLimits:
+        """The command limits: limits.max_leg_velocity, m/s, and limits.max_leg_force, N."""
         return LegLimits(max_velocity=self.limits.max_leg_velocity,
                          max_force=self.limits.max_leg_force)
 
 
 def sim_params_from_dict(data: Any, source: str = '<dict>') -> SimParams:
-    """Validate a parsed parameter document; raises SimParamsError naming the field."""
+    """Validate a parsed parameter document.
+
+    Parameters
+    ----------
+    data : Any
+        The parsed document (a mapping).
+    source : str, optional
+        Where it came from, for the messages.
+
+    Returns
+    -------
+    SimParams
+        The parameters.
+
+    Raises
+    ------
+    SimParamsError
+        Naming the field.
+    """
     if not isinstance(data, dict):
         raise SimParamsError(f'invalid sim parameter file {source}: top level must be a mapping')
     try:
@@ -158,8 +295,29 @@ def sim_params_from_dict(data: Any, source: str = '<dict>') -> SimParams:
 
 def with_dead_mass(params: SimParams, mass: float,
                    at: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SimParams:
-    """A copy with a dead mass (kg, a point at ``at`` in platform) added to the platform: the
-    passive preload the thesis compared active preload against."""
+    """A copy with a dead mass added to the platform.
+
+    The passive preload the thesis compared active preload against.
+
+    Parameters
+    ----------
+    params : SimParams
+        The parameters to copy.
+    mass : float
+        The dead mass, kg (>= 0), a point.
+    at : (3,) tuple of float, optional
+        Where, m, in platform.
+
+    Returns
+    -------
+    SimParams
+        The copy, platform.mass, com and inertia_diagonal updated, validated.
+
+    Raises
+    ------
+    SimParamsError
+        When mass is not finite and >= 0 kg, or the copy does not validate.
+    """
     if not (math.isfinite(mass) and mass >= 0.0):
         raise SimParamsError(f'dead mass must be >= 0 kg, got {mass!r}')
     p = params.platform
@@ -172,7 +330,25 @@ def with_dead_mass(params: SimParams, mass: float,
 
 
 def with_watchdog(params: SimParams, timeout: float) -> SimParams:
-    """A copy with limits.watchdog_timeout = timeout (s), validated."""
+    """A copy with limits.watchdog_timeout = timeout (s), validated.
+
+    Parameters
+    ----------
+    params : SimParams
+        The parameters to copy.
+    timeout : float
+        The watchdog timeout, s.
+
+    Returns
+    -------
+    SimParams
+        The copy.
+
+    Raises
+    ------
+    SimParamsError
+        When the timeout does not validate.
+    """
     data = params.model_dump()
     data['limits']['watchdog_timeout'] = timeout
     return sim_params_from_dict(data, 'watchdog_timeout override')
@@ -189,6 +365,11 @@ def with_specimen_load_limits(params: SimParams, limits: npt.ArrayLike) -> SimPa
         Six |wrench| limits at the specimen COR, specimen_cor axes, [fx, fy, fz, mx, my, mz],
         N and N*m, each finite and > 0.
 
+    Returns
+    -------
+    SimParams
+        The copy.
+
     Raises
     ------
     SimParamsError
@@ -201,11 +382,26 @@ def with_specimen_load_limits(params: SimParams, limits: npt.ArrayLike) -> SimPa
 
 
 def specimen_load_limits(specimen: Any) -> np.ndarray | None:
-    """The load limits a specimen carries (its ``load_limits``: six |wrench| limits at the
-    COR, N and N*m, as limits.specimen_load), validated; None when it carries none.
+    """The load limits a specimen carries, validated; None when it carries none.
 
+    Its ``load_limits``: six |wrench| limits at the COR, N and N*m, as limits.specimen_load.
     The hook for specimen files with their own limits: no shipped specimen has any yet.
     SimRig's interlock takes the smaller of these and limits.specimen_load, per axis.
+
+    Parameters
+    ----------
+    specimen : Any
+        The specimen.
+
+    Returns
+    -------
+    (6,) ndarray or None
+        The limits [fx, fy, fz, mx, my, mz], N and N*m, read-only.
+
+    Raises
+    ------
+    SimParamsError
+        When they are not six finite numbers > 0.
     """
     limits = getattr(specimen, 'load_limits', None)
     if limits is None:
@@ -220,7 +416,7 @@ def specimen_load_limits(specimen: Any) -> np.ndarray | None:
 
 
 def _numbers(name: str, values: Any) -> list[float]:
-    """values as a list of floats; SimParamsError naming the field when it is not numbers."""
+    """Values as a list of floats; SimParamsError naming the field when it is not numbers."""
     try:
         return [float(v) for v in values]
     except (TypeError, ValueError):
@@ -228,11 +424,28 @@ def _numbers(name: str, values: Any) -> list[float]:
 
 
 def default_sim_params_path() -> Path:
+    """The shipped parameter file, the package's config/sim_default.yaml."""
     return Path(str(resources.files('hexabio_sim') / 'config' / 'sim_default.yaml'))
 
 
 def load_sim_params(path: str | Path | None = None) -> SimParams:
-    """Load and validate a YAML parameter file (default: the shipped sim_default.yaml)."""
+    """Load and validate a YAML parameter file (default: the shipped sim_default.yaml).
+
+    Parameters
+    ----------
+    path : str or Path or None, optional
+        The file; None: default_sim_params_path().
+
+    Returns
+    -------
+    SimParams
+        The parameters.
+
+    Raises
+    ------
+    SimParamsError
+        When the file cannot be read or is malformed (the message names the field).
+    """
     path = default_sim_params_path() if path is None else Path(path)
     data = read_yaml(path, SimParamsError, 'sim parameter file')
     return sim_params_from_dict(data, str(path))

@@ -1,5 +1,7 @@
-"""Compiled physics of the simulated rig: six ballscrew legs and drives, the platform, the
-structure's quasi-static compliance and the specimen, stepped at the physics rate.
+"""Compiled physics of the simulated rig, stepped at the physics rate.
+
+Six ballscrew legs and drives, the platform, the structure's quasi-static compliance and
+the specimen.
 
 Why compiled: the step runs at >= 5 kHz inside the 1 kHz loop and the offline runner must
 reach 20x real time, so ten substeps get ~20 us; a Python substep alone costs more.
@@ -118,7 +120,22 @@ S_SIZE = 111
 
 @dataclass(frozen=True, eq=False)
 class PhysicsModel:
-    """The constant arrays of the compiled step (see the layout constants above)."""
+    """The constant arrays of the compiled step (see the layout constants above).
+
+    Attributes
+    ----------
+    prm : (P_SIZE,) ndarray
+        Drive, leg and platform parameters (P_*), SI; read-only.
+    geo : (4, 6, 3) ndarray
+        Joint centres (G_*): actuator base A_i and platform P_i, sensing base B_i and hub
+        E_i, m, in base (A, B) and platform (P, E); read-only.
+    mats : (9, 6, 6) ndarray
+        Compliances, the platform's spatial inertia and its inverse, the force transform
+        COR -> platform and the specimen's K and D (M_*); writable (for K and D).
+    frames : (3, 4, 4) ndarray
+        T_platform_specimen_cor, the neutral COR pose in base and T_base_platform at home
+        (F_*), m; read-only.
+    """
 
     prm: np.ndarray
     geo: np.ndarray
@@ -127,7 +144,18 @@ class PhysicsModel:
 
 
 def platform_inertia(params) -> pin.Inertia:
-    """Spatial inertia of the platform at its origin (platform) from params.platform."""
+    """Spatial inertia of the platform at its origin (platform) from params.platform.
+
+    Parameters
+    ----------
+    params : SimParams
+        The simulation's parameters (platform mass, kg, COM, m, inertia diagonal, kg*m^2).
+
+    Returns
+    -------
+    pinocchio.Inertia
+        At the platform origin, platform axes.
+    """
     p = params.platform
     return pin.Inertia(p.mass, np.array(p.com, dtype=float), np.diag(p.inertia_diagonal))
 
@@ -137,6 +165,18 @@ def build_model(rig, params) -> PhysicsModel:
 
     The specimen's K and D (mats[M_KSPEC], mats[M_DSPEC]) start at zero: the caller writes
     the specimen's linearization there (the arrays are writable for that reason only).
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig: joints, stroke, leg stiffness, compliances and frames.
+    params : SimParams
+        The simulation's parameters.
+
+    Returns
+    -------
+    PhysicsModel
+        The arrays (prm, geo and frames read-only).
     """
     d = params.drive
     gamma = d.force_per_torque
@@ -209,7 +249,15 @@ def _rotT(R, k, v0, v1, v2):
 
 @nb.njit(**_JIT)
 def rotvec(R, out):
-    """Rotation vector (3,) of a 3x3 rotation R (2-D array); angles below pi - 1e-6."""
+    """Rotation vector (3,) of a 3x3 rotation R (2-D array); angles below pi - 1e-6.
+
+    Parameters
+    ----------
+    R : (3, 3) ndarray
+        The rotation.
+    out : (3,) ndarray
+        Receives the rotation vector, rad.
+    """
     c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
     c = min(1.0, max(-1.0, c))
     sx = 0.5 * (R[2, 1] - R[1, 2])
@@ -227,9 +275,20 @@ def rotvec(R, out):
 def platform_acceleration(M, Minv, V, F, a, scratch):
     """Body spatial acceleration (6,) into a: a = M^-1 (F - V x* (M V)).
 
-    M, Minv (6, 6): spatial inertia at the body origin, body axes; V (6,) body twist
-    [v; w]; F (6,) applied body wrench [f; m] at the origin, body axes; scratch (12,). This
-    is the free-flyer dynamics pinocchio's aba computes without gravity.
+    This is the free-flyer dynamics pinocchio's aba computes without gravity.
+
+    Parameters
+    ----------
+    M, Minv : (6, 6) ndarray
+        Spatial inertia at the body origin, body axes (kg, kg*m, kg*m^2), and its inverse.
+    V : (6,) ndarray
+        Body twist [v; w], m/s and rad/s.
+    F : (6,) ndarray
+        Applied body wrench [f; m] at the origin, body axes, N and N*m.
+    a : (6,) ndarray
+        Receives the acceleration, m/s^2 and rad/s^2.
+    scratch : (12,) ndarray
+        Scratch.
     """
     h = scratch[0:6]
     r = scratch[6:12]
@@ -248,8 +307,10 @@ def platform_acceleration(M, Minv, V, F, a, scratch):
 
 @nb.njit(**_JIT)
 def _rotate_body(R, h, w0, w1, w2, E, out):
-    """R <- R Exp(h w): body-frame rotation update, Rodrigues' formula (R flat row-major);
-    E, out (9,) scratch."""
+    """R <- R Exp(h w): body-frame rotation update, Rodrigues' formula.
+
+    R flat row-major; E, out (9,) scratch.
+    """
     wx, wy, wz = h * w0, h * w1, h * w2
     th2 = wx * wx + wy * wy + wz * wz
     if th2 < 1e-30:
@@ -280,8 +341,10 @@ def _rotate_body(R, h, w0, w1, w2, E, out):
 
 @nb.njit(**_JIT)
 def _orthonormalise(R, S, out):
-    """One polar-decomposition iteration R <- R (3 I - R^T R) / 2 (R flat row-major);
-    S, out (9,) scratch."""
+    """One polar-decomposition iteration R <- R (3 I - R^T R) / 2.
+
+    R flat row-major; S, out (9,) scratch.
+    """
     for i in range(3):
         for j in range(3):
             S[3 * i + j] = -0.5 * (R[i] * R[j] + R[3 + i] * R[3 + j] + R[6 + i] * R[6 + j])
@@ -298,10 +361,26 @@ def _orthonormalise(R, S, out):
 
 @nb.njit(**_JIT)
 def evaluate(x, prm, geo, mats, frames, inp, s, sensing):
-    """Forces and measurements at the current state: the structure's deflection (from the
-    specimen wrench stored in x), leg lengths and forces, the new specimen wrench and the net
-    platform wrench, all written into x's output slots (X_WCOR .. X_WNET); the sensing leg
-    lengths too when sensing is True (the dynamics do not need them). s (S_SIZE,) scratch."""
+    """Forces and measurements at the current state, written into x's output slots.
+
+    The structure's deflection (from the specimen wrench stored in x), leg lengths and
+    forces, the new specimen wrench and the net platform wrench, all written into x's
+    output slots (X_WCOR .. X_WNET); the sensing leg lengths too when sensing is True (the
+    dynamics do not need them).
+
+    Parameters
+    ----------
+    x : (X_SIZE,) ndarray
+        The state (X_*), SI; its outputs updated.
+    prm, geo, mats, frames : ndarray
+        PhysicsModel's arrays.
+    inp : (I_SIZE,) ndarray
+        The command and inputs (I_*).
+    s : (S_SIZE,) ndarray
+        Scratch.
+    sensing : bool
+        Whether to compute the sensing leg lengths (X_LSEN) too.
+    """
     R = x[X_ROT:X_ROT + 9]
     px, py, pz = x[X_POS], x[X_POS + 1], x[X_POS + 2]
     V = x[X_TWIST:X_TWIST + 6]
@@ -443,8 +522,11 @@ def evaluate(x, prm, geo, mats, frames, inp, s, sensing):
 
 @nb.njit(**_JIT)
 def _drives(h, x, prm, inp):
-    """Advance the six drives and nuts by h from the leg forces in x; returns the index of
-    the first nut that left the stroke (the nuts are then braked), else STEP_OK."""
+    """Advance the six drives and nuts by h from the leg forces in x.
+
+    Returns the index of the first nut that left the stroke (the nuts are then braked),
+    else STEP_OK.
+    """
     mode = int(inp[I_MODE])
     gamma = prm[P_GAMMA]
     if mode == MODE_HOLD:
@@ -524,7 +606,17 @@ def _platform(h, x, mats, s):
 
 
 def evaluate_state(model: PhysicsModel, x: np.ndarray, inp: np.ndarray) -> None:
-    """evaluate() from Python: refresh x's outputs at its current state (no time step)."""
+    """evaluate() from Python: refresh x's outputs at its current state (no time step).
+
+    Parameters
+    ----------
+    model : PhysicsModel
+        The compiled step's arrays.
+    x : (X_SIZE,) ndarray
+        The state (X_*); its outputs, sensing lengths included, updated.
+    inp : (I_SIZE,) ndarray
+        The command and inputs (I_*).
+    """
     evaluate(x, model.prm, model.geo, model.mats, model.frames, inp, np.empty(S_SIZE), True)
 
 
@@ -534,9 +626,27 @@ def step(n, h, x, prm, geo, mats, frames, inp):
 
     Precondition: x's outputs describe its current state (as after evaluate_state(), or a
     previous step()); call evaluate_state() after changing the specimen inputs. Afterwards
-    they describe the end state. Returns STEP_OK, the index of the first leg whose nut left
-    the actuator stroke (the nuts are then braked and inp[I_MODE] set to MODE_HOLD) or
-    STEP_NOT_FINITE.
+    they describe the end state.
+
+    Parameters
+    ----------
+    n : int
+        Number of substeps.
+    h : float
+        Substep, s.
+    x : (X_SIZE,) ndarray
+        The state (X_*), advanced in place.
+    prm, geo, mats, frames : ndarray
+        PhysicsModel's arrays.
+    inp : (I_SIZE,) ndarray
+        The command and inputs (I_*); in MODE_POSITION its lengths move on at the commanded
+        velocities.
+
+    Returns
+    -------
+    int
+        STEP_OK, the index of the first leg whose nut left the actuator stroke (the nuts
+        are then braked and inp[I_MODE] set to MODE_HOLD) or STEP_NOT_FINITE.
     """
     code = STEP_OK
     s = np.empty(S_SIZE)

@@ -54,8 +54,31 @@ def _contact(xm, x1, vm, v1, prm):
 
 @nb.njit(**_JIT)
 def step(n, h, x, prm, L, Ld, x_cmd, v_ff):
-    """Advance n substeps of h s with the platform joint at length L (m), rate Ld (m/s)
-    (held over the step) and the drive command x_cmd (m), v_ff (m/s)."""
+    """Advance the leg's state n substeps of h s (compiled).
+
+    The platform joint at length L (m), rate Ld (m/s) (held over the step) and the drive
+    command x_cmd (m), v_ff (m/s).
+
+    Parameters
+    ----------
+    n : int
+        Number of substeps.
+    h : float
+        Substep, s.
+    x : (X_SIZE,) ndarray
+        The state [x_m, v_m, x1, v1, F_shock, F_contact] (m, m/s, N; X_*), advanced in
+        place.
+    prm : (R_SIZE,) ndarray
+        The model's parameters (R_*).
+    L : float
+        The platform joint's length along the leg, m, at the step's start.
+    Ld : float
+        Its rate, m/s.
+    x_cmd : float
+        The drive's commanded nut position, m.
+    v_ff : float
+        The drive's velocity feed-forward, m/s.
+    """
     for _ in range(n):
         v_ref = v_ff + prm[R_KP] * (x_cmd - x[X_M])
         v_ref = min(prm[R_VMAX], max(-prm[R_VMAX], v_ref))
@@ -77,9 +100,44 @@ def step(n, h, x, prm, L, Ld, x_cmd, v_ff):
 
 
 class RedundantLegModel:
-    """One redundant leg from the rig file (``rig.redundant_leg``), its drive like the
-    actuator legs' (velocity-loop bandwidth, position gain, speed limit, half backlash from
-    the sim parameters)."""
+    """One redundant leg from the rig file (``rig.redundant_leg``).
+
+    Its drive is like the actuator legs' (velocity-loop bandwidth, position gain, speed
+    limit, half backlash from the sim parameters).
+
+    Parameters
+    ----------
+    leg : RedundantLeg
+        The rig file's leg (hexabio_kinematics.rig.RedundantLeg): masses, spring, damper,
+        hysteresis band.
+    velocity_bandwidth : float, optional
+        The drive's velocity-loop bandwidth, Hz.
+    position_gain : float, optional
+        The drive's position gain kp, 1/s.
+    max_velocity : float, optional
+        The drive's speed limit, m/s.
+    half_backlash : float, optional
+        Half the screw's backlash hb, m.
+    contact_stiffness : float, optional
+        The screw-and-bearing contact stiffness beyond the backlash, N/m.
+    hysteresis_velocity : float, optional
+        v_h, the rate the hysteresis band is smoothed over, m/s.
+    gravity_axial : float, optional
+        Gravity along the leg axis, m/s^2.
+    rate : float, optional
+        Substeps per second, Hz (the contact stiffness sets the step).
+
+    Attributes
+    ----------
+    leg
+        As given.
+    prm : (R_SIZE,) ndarray
+        The model's parameters (R_*).
+    rate : float
+        Substeps per second, Hz.
+    x : (X_SIZE,) ndarray
+        The state [x_m, v_m, x1, v1, F_shock, F_contact] (m, m/s, N; X_*).
+    """
 
     def __init__(self, leg, velocity_bandwidth: float = 150.0, position_gain: float = 200.0,
                  max_velocity: float = 0.05, half_backlash: float = 1e-5,
@@ -100,8 +158,17 @@ class RedundantLegModel:
         self.x = np.zeros(X_SIZE)
 
     def configure(self, L7: float, force: float = 0.0) -> None:
-        """At rest at joint length L7 (m) with the shock carrying ``force`` (N, + pushes):
-        the piston where the spring needs it, the nut in contact on the loaded side."""
+        """Put the leg at rest at joint length L7 with the shock carrying ``force``.
+
+        The piston where the spring needs it, the nut in contact on the loaded side.
+
+        Parameters
+        ----------
+        L7 : float
+            The joint-to-joint length, m.
+        force : float, optional
+            The shock's force, N (+ pushes).
+        """
         p = self.prm
         x1 = L7 - (p[R_S0] - force / p[R_K])
         fc = force - p[R_M1] * p[R_GAX]  # the screw carries the shock force and m1's weight
@@ -109,6 +176,21 @@ class RedundantLegModel:
         self.x[:] = (xm, 0.0, x1, 0.0, force, fc)
 
     def step(self, dt: float, L7: float, L7_rate: float, x_cmd: float, v_ff: float) -> None:
+        """Advance the leg by dt in substeps of about 1 / rate.
+
+        Parameters
+        ----------
+        dt : float
+            The step, s.
+        L7 : float
+            The joint-to-joint length at the step's start, m.
+        L7_rate : float
+            Its rate, m/s (held over the step).
+        x_cmd : float
+            The drive's commanded nut position, m.
+        v_ff : float
+            The drive's velocity feed-forward, m/s.
+        """
         n = max(1, round(dt * self.rate))
         step(n, dt / n, self.x, self.prm, L7, L7_rate, x_cmd, v_ff)
 
@@ -119,8 +201,13 @@ class RedundantLegModel:
 
     @property
     def drive_position(self) -> float:
+        """The ballscrew nut's position x_m along the leg axis, m."""
         return float(self.x[X_M])
 
     @property
     def contact_force(self) -> float:
+        """The screw's force on the piston, N.
+
+        + pushes the piston away from the base; 0 inside the backlash.
+        """
         return float(self.x[X_FC])

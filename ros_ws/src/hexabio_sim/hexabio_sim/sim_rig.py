@@ -100,10 +100,25 @@ class SimulationError(RuntimeError):
 
 @nb.njit(cache=True, nogil=True)
 def worst_load_axis(X_limit_cor_lc: np.ndarray, wrench_load_cell: np.ndarray) -> int:
-    """The axis (0-5, [fx .. mz]) of a load-cell wrench (6,) furthest beyond its limit at
-    the COR, -1 when none is beyond. X_limit_cor_lc (6, 6): the force transform load cell ->
-    COR with row i divided by axis i's limit (the interlock's check, ~0.5 us; numpy's
-    matrix product, abs and argmax cost ~2 us of each read)."""
+    """The axis of a load-cell wrench furthest beyond its limit at the COR, -1 when none is.
+
+    The interlock's check, ~0.5 us; numpy's matrix product, abs and argmax cost ~2 us of
+    each read.
+
+    Parameters
+    ----------
+    X_limit_cor_lc : (6, 6) ndarray
+        The force transform load cell -> COR with row i divided by axis i's limit (N or
+        N*m), so that a row's product is the fraction of the limit.
+    wrench_load_cell : (6,) ndarray
+        The load cell's reading, load-cell origin and axes, N and N*m.
+
+    Returns
+    -------
+    int
+        The axis (0-5, [fx .. mz], specimen_cor axes) furthest beyond its limit, -1 when
+        none is beyond.
+    """
     worst, axis = 1.0, -1
     for i in range(6):
         s = 0.0
@@ -126,15 +141,34 @@ _NO_NOISE = np.zeros((1, 6))
 
 
 class SimRig(HardwareInterface):
-    """Simulated rig. rig: hexabio_kinematics Rig; params: SimParams (default: the shipped
-    sim_default.yaml); specimen: a specimen.Specimen (default: nothing mounted).
+    """Simulated rig behind the hardware interface (module docstring).
 
     The redundant (preload) leg, when the rig has one, is redundant_leg.RedundantLegModel:
     its drive takes MODE_HOLD or MODE_POSITION commands (redundant_length: the ballscrew
-    nut's position from the base joint, m; redundant_velocity its feed-forward); its force
-    acts on the platform at its joint, bypassing the load cell, held over each write();
-    read() gives the nut position and velocity and the leg's load cell (with its noise).
-    It holds whenever the actuator legs hold.
+    nut's position from the base joint, m; redundant_velocity its feed-forward, m/s); its
+    force acts on the platform at its joint, bypassing the load cell, held over each
+    write(); read() gives the nut position and velocity and the leg's load cell (with its
+    noise). It holds whenever the actuator legs hold.
+
+    Parameters
+    ----------
+    rig : Rig
+        The hexabio_kinematics Rig.
+    params : SimParams or None, optional
+        The simulation's parameters (default: the shipped sim_default.yaml).
+    specimen : Specimen or None, optional
+        A specimen.Specimen (default: nothing mounted).
+
+    Attributes
+    ----------
+    rig, params, specimen
+        As given (params and specimen with their defaults).
+    invalid_command_count : int
+        Commands refused since configure().
+    fault_count : int
+        Faults raised since configure().
+    interlock_trips : int
+        Interlock trips since configure().
     """
 
     def __init__(self, rig: Rig, params: SimParams | None = None,
@@ -236,9 +270,30 @@ class SimRig(HardwareInterface):
         self._configured = True
 
     def read(self, t: float, dt: float) -> HardwareState:
-        """Sensors at the current simulated time (t and dt are the caller's; the stamp is the
-        simulated time). Velocities are encoder differences over the interval since the
-        previous read; the load cell advances by the samples due since then."""
+        """Sensors at the current simulated time.
+
+        Velocities are encoder differences over the interval since the previous read; the
+        load cell advances by the samples due since then, and the interlock checks the
+        newest one.
+
+        Parameters
+        ----------
+        t, dt : float
+            The caller's time and cycle period, s (the stamp is the simulated time).
+
+        Returns
+        -------
+        HardwareState
+            Stamped with the simulated time, s: leg lengths, m, velocities, m/s, drive force
+            estimates, N, sensing lengths and velocities, the redundant leg's nut position,
+            velocity and load cell (NaN without the leg), the load cell's wrench (load-cell
+            origin and axes, N and N*m), status and fault.
+
+        Raises
+        ------
+        RuntimeError
+            Before configure().
+        """
         if not self._configured:
             self._require_configured()
         now = self._time
@@ -272,7 +327,26 @@ class SimRig(HardwareInterface):
                              self._fault_code)
 
     def write(self, t: float, dt: float, command: LegCommand | None) -> None:
-        """Apply command (None: keep the last one, watchdog permitting) and advance dt, s."""
+        """Apply command (None: keep the last one, watchdog permitting) and advance dt, s.
+
+        Parameters
+        ----------
+        t : float
+            The caller's time, s.
+        dt : float
+            The step, s (> 0), in substeps at the physics rate.
+        command : LegCommand or None
+            The command; an invalid one holds the legs with STATUS_FAULT.
+
+        Raises
+        ------
+        RuntimeError
+            Before configure().
+        ValueError
+            When dt is not a positive number of seconds.
+        SimulationError
+            When the physics produced a non-finite state (the legs are held first).
+        """
         if not self._configured:
             self._require_configured()
         if not (math.isfinite(dt) and dt > 0.0):
@@ -324,13 +398,15 @@ class SimRig(HardwareInterface):
                                      f'stroke [{lo}, {hi}] m', FAULT_LIMIT)
 
     def _step(self, n: int, h: float, t_start: float) -> int:
-        """ph.step n substeps of h s from simulated time t_start. Across a late cycle (one
-        that spans a load-cell sample before its end) the interlock is checked at every such
-        sample, as the rig's FPGA checks each one whatever the host loop does: a late loop
-        must not carry the legs past the specimen load limit for the whole cycle (measured:
-        a 30 ms cycle with a position command 2 mm ahead tripped a 300 N fz limit at 2269 N
-        without the check; with it at 362 N, as 1 ms cycles do at 360 N). The sample at the
-        cycle's end is left to read()."""
+        """Run ph.step n substeps of h s from simulated time t_start.
+
+        Across a late cycle (one that spans a load-cell sample before its end) the interlock
+        is checked at every such sample, as the rig's FPGA checks each one whatever the host
+        loop does: a late loop must not carry the legs past the specimen load limit for the
+        whole cycle (measured: a 30 ms cycle with a position command 2 mm ahead tripped a
+        300 N fz limit at 2269 N without the check; with it at 362 N, as 1 ms cycles do at
+        360 N). The sample at the cycle's end is left to read().
+        """
         m, x, inp = self._model, self._x, self._inp
         done = 0
         while not self._interlock:
@@ -357,9 +433,12 @@ class SimRig(HardwareInterface):
                                       and bool(self._inp[ph.I_VEL:ph.I_VEL + 6].any()))
 
     def _stop_drives(self) -> None:
-        """The command's horizon is over: POSITION references stop moving on, a VELOCITY
-        setpoint steps to zero, a FORCE command becomes a zero-speed stop (VELOCITY 0, its
-        force the feed-forward, the integrator set so that the torque does not jump)."""
+        """End the command's horizon: the drives come to a zero-speed stop.
+
+        POSITION references stop moving on, a VELOCITY setpoint steps to zero, a FORCE
+        command becomes a zero-speed stop (VELOCITY 0, its force the feed-forward, the
+        integrator set so that the torque does not jump).
+        """
         inp, x = self._inp, self._x
         if inp[ph.I_MODE] == MODE_FORCE:
             inp[ph.I_MODE] = MODE_VELOCITY
@@ -440,8 +519,11 @@ class SimRig(HardwareInterface):
         self._fault_code = FAULT_NONE
 
     def _check_interlock(self) -> None:
-        """Trip the interlock (brake, STATUS_FAULT, latched) when the newest load-cell
-        sample at the COR is beyond the specimen load limits on any axis."""
+        """Trip the interlock (brake, STATUS_FAULT, latched) on a load beyond the limits.
+
+        When the newest load-cell sample at the COR is beyond the specimen load limits on
+        any axis.
+        """
         if self._interlock:
             return
         i = worst_load_axis(self._X_limit_cor_lc, self._w_lc)
@@ -454,9 +536,12 @@ class SimRig(HardwareInterface):
             self._hold(STATUS_FAULT, self._interlock, FAULT_LIMIT)
 
     def _keep_interlock(self, cmd: LegCommand) -> None:
-        """While the interlock is latched: a valid MODE_HOLD command with the newest reading
+        """Reset or keep the latched interlock on a command.
+
+        While the interlock is latched: a valid MODE_HOLD command with the newest reading
         within the limits resets it (the legs stay held); any other valid command is held
-        with the interlock's fault (an invalid one keeps its own)."""
+        with the interlock's fault (an invalid one keeps its own).
+        """
         if self._fault:
             return  # invalid: held, with its fault
         if cmd.mode == MODE_HOLD and worst_load_axis(self._X_limit_cor_lc, self._w_lc) < 0:
@@ -476,8 +561,10 @@ class SimRig(HardwareInterface):
         self._fault_code = code
 
     def _refresh_specimen(self, T_cor: np.ndarray | None = None) -> None:
-        """The specimen's local linear model at the current state (T_cor: its COR pose, when
-        the caller has it), into the step's inputs."""
+        """Put the specimen's local linear model at the current state into the step's inputs.
+
+        T_cor: its COR pose, when the caller has it.
+        """
         c, K, D = self.specimen.linearization(
             self.true_specimen_pose() if T_cor is None else T_cor,
             self._x[ph.X_VCOR:ph.X_VCOR + 6])
@@ -499,10 +586,12 @@ class SimRig(HardwareInterface):
 
     @property
     def status(self) -> int:
+        """The rig's status (STATUS_OK, STATUS_HOLDING or STATUS_FAULT), as read() gives it."""
         return self._status
 
     @property
     def fault(self) -> str:
+        """The current fault's message, '' when none."""
         return self._fault
 
     @property
@@ -512,13 +601,24 @@ class SimRig(HardwareInterface):
 
     @property
     def interlock_latched(self) -> bool:
-        """True from an interlock trip until its reset (a MODE_HOLD command within the
-        limits)."""
+        """True from an interlock trip until its reset (a MODE_HOLD command within limits)."""
         return bool(self._interlock)
 
     def set_external_wrench(self, w_cor: npt.ArrayLike) -> None:
-        """An extra constant wrench (6,) on the platform at the COR, COR axes (N, N m), on top
-        of the specimen's: a disturbance or a test load. It passes through the load cell."""
+        """Set an extra constant wrench on the platform at the COR, on top of the specimen's.
+
+        A disturbance or a test load. It passes through the load cell.
+
+        Parameters
+        ----------
+        w_cor : (6,) array_like
+            The wrench [f; m] at the COR, COR (specimen_cor) axes, N and N*m.
+
+        Raises
+        ------
+        ValueError
+            When w_cor is not a finite (6,) wrench.
+        """
         w = np.asarray(w_cor, dtype=float)
         if w.shape != (6,) or not np.isfinite(w).all():
             raise ValueError(f'w_cor must be a finite (6,) wrench, got {w!r}')
@@ -564,6 +664,19 @@ def bench(n: int = 20000, seed: int = 0) -> dict:
 
     Default rig, parameters and specimen; POSITION commands tracking a 1 mm / 1 deg
     sinusoid on all six axes at 1 Hz, prepared before the timed loop.
+
+    Parameters
+    ----------
+    n : int, optional
+        Number of timed cycles.
+    seed : int, optional
+        Unused.
+
+    Returns
+    -------
+    dict
+        {'write'|'read': {'median_us', 'p99_us'}} in us, 'real_time_factor' (simulated
+        over wall time) and 'substeps_per_write'.
     """
     rig = default_rig()
     sim = SimRig(rig, load_sim_params(), load_specimen(rig))

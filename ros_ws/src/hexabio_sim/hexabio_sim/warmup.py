@@ -14,8 +14,20 @@ from hexabio_sim.specimens.knee import default_knee_path
 
 
 def prime(rig, params=None, specimen=None) -> None:
-    """A throwaway SimRig through a hold and a position command (a node calls this at
-    start-up: the first command then finds its kernels loaded)."""
+    """Run a throwaway SimRig through a hold and a position command.
+
+    A node calls this at start-up: the first command then finds its kernels loaded. With a
+    redundant leg, a throwaway RedundantLegModel steps once too.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (hexabio_kinematics.rig.Rig).
+    params : SimParams or None, optional
+        The simulation's parameters (None: SimRig's default).
+    specimen : Specimen or None, optional
+        The specimen (None: the rig's, load_specimen(rig)).
+    """
     sim = SimRig(rig, params, specimen or load_specimen(rig))
     sim.configure()
     L = inverse_kinematics(rig, rig.T_home)
@@ -30,6 +42,7 @@ def prime(rig, params=None, specimen=None) -> None:
 
 
 def main() -> None:
+    """Prime the default rig's kernels and the knee's, and print how long it took (s)."""
     t0 = time.perf_counter()
     rig = default_rig()
     prime(rig)

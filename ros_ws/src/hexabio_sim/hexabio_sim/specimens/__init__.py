@@ -45,6 +45,11 @@ def specimen_from_dict(rig, data: Any, source: str = '<dict>') -> Specimen:
     source : str
         Where it came from, for the error message.
 
+    Returns
+    -------
+    Specimen
+        The model ``model`` names, placed at the rig's home pose and COR.
+
     Raises
     ------
     SpecimenError
@@ -66,6 +71,24 @@ def default_specimen_path() -> Path:
 
 
 def load_specimen(rig, path: str | Path | None = None) -> Specimen:
-    """Load a specimen file (default: the shipped linear lumbar FSU) for ``rig``."""
+    """Load a specimen file (default: the shipped linear lumbar FSU) for ``rig``.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.rig.Rig
+        The rig the specimen is mounted on.
+    path : str or Path or None, optional
+        The specimen file; None: default_specimen_path().
+
+    Returns
+    -------
+    Specimen
+        specimen_from_dict's.
+
+    Raises
+    ------
+    SpecimenError
+        The file cannot be read or is malformed; the message names the file and the field.
+    """
     path = default_specimen_path() if path is None else Path(path)
     return specimen_from_dict(rig, read_yaml(path, SpecimenError, 'specimen file'), str(path))

@@ -81,9 +81,11 @@ def blankevoort(eps, eps_l, k):
 
 @nb.njit(**_JIT)
 def _contact(j, R, p, v, w, cond, prm, P, F):
-    """Compartment j's contact: the point P (3,) on the tibial surface and the force F (3,)
-    on the tibia there (normal, with its damping, plus friction), tibia axes, into P and F;
-    returns the normal force, N (0: no contact)."""
+    """Compartment j's contact into P and F; returns the normal force, N (0: no contact).
+
+    The point P (3,) on the tibial surface and the force F (3,) on the tibia there (normal,
+    with its damping, plus friction), tibia axes.
+    """
     c = np.empty(3)
     for i in range(3):
         c[i] = p[i] + R[i, 0] * cond[j, 0] + R[i, 1] * cond[j, 1] + R[i, 2] * cond[j, 2]
@@ -118,8 +120,10 @@ def _contact(j, R, p, v, w, cond, prm, P, F):
 
 @nb.njit(**_JIT)
 def knee_contacts(T_tf, V, cond, prm, P, F):
-    """Both compartments' contact points P (2, 3) and forces on the tibia F (2, 3) (tibia
-    axes) into P and F, for the femur at T_tf (4, 4) in the tibia frame, twist V (6,)."""
+    """Both compartments' contact points P (2, 3) and forces on the tibia F (2, 3).
+
+    Tibia axes, into P and F, for the femur at T_tf (4, 4) in the tibia frame, twist V (6,).
+    """
     for j in range(2):
         _contact(j, T_tf[:3, :3], T_tf[:3, 3], V[:3], V[3:], cond, prm, P[j], F[j])
 
@@ -130,7 +134,8 @@ def knee_eval(T_tf, V, cond, lig, prm, out):
 
     T_tf (4, 4): the femur's pose in the tibia frame; V (6,): the tibia's body twist
     [v; w] relative to the (fixed) femur, tibia axes. Returns (flexion, varus, internal
-    rotation) (rad, anatomical signs) and the two compartments' normal forces (N)."""
+    rotation) (rad, anatomical signs) and the two compartments' normal forces (N).
+    """
     for i in range(6):
         out[i] = 0.0
     R = T_tf[:3, :3]
@@ -208,8 +213,10 @@ def _exp(r, out):
 
 @nb.njit(**_JIT)
 def _femur_in_tibia(Tn, delta, T_nf, out):
-    """The femur's pose (4, 4) in the tibia frame for the tibia at deformation delta from
-    neutral Tn (T_nf: the femur in the neutral tibia frame) into out."""
+    """The femur's pose (4, 4) in the tibia frame for the tibia at deformation delta, into out.
+
+    Delta from neutral Tn (T_nf: the femur in the neutral tibia frame).
+    """
     Rd = np.empty((3, 3))
     _exp(delta[3:], Rd)
     # tibia in the neutral frame: [Rd, delta[:3]]; femur in tibia = inv(that) @ T_nf
@@ -229,11 +236,13 @@ def _femur_in_tibia(Tn, delta, T_nf, out):
 
 @nb.njit(**_JIT)
 def knee_linearize(Tn, T, V, T_nf, cond, lig, prm, c, K, D):
-    """c (6,), K (6, 6), D (6, 6) into the arrays: wrench ~= c - K delta - D V at pose T
-    (4, 4) of the tibia (the COR) and body twist V, delta = displacement(Tn, T).
+    """Local model c (6,), K (6, 6), D (6, 6) into the arrays: wrench ~= c - K delta - D V.
+
+    At pose T (4, 4) of the tibia (the COR) and body twist V, delta = displacement(Tn, T).
 
     T_nf: the femur's pose in the neutral tibia frame (fixed). Central differences of
-    knee_eval, h = 1e-7 m | rad and 1e-6 m/s | rad/s."""
+    knee_eval, h = 1e-7 m | rad and 1e-6 m/s | rad/s.
+    """
     delta = np.empty(6)
     Rn = Tn[:3, :3]
     R = np.empty((3, 3))  # Rn^T R_T, by hand (numba's @ wants contiguous operands)

@@ -80,7 +80,7 @@ def elastic_axis(prm, i, y, out):
 
 @nb.njit(**_JIT)
 def deformation(T_neutral, T, delta):
-    """delta (6,) = [R_n^T (p - p_n); rotvec(R_n^T R)] (specimen.displacement)."""
+    """Deformation delta (6,) = [R_n^T (p - p_n); rotvec(R_n^T R)] (specimen.displacement)."""
     Rrel = np.empty((3, 3))
     for i in range(3):
         delta[i] = (T_neutral[0, i] * (T[0, 3] - T_neutral[0, 3])
@@ -105,7 +105,10 @@ def axial_creep(glob, state):
 
 @nb.njit(**_JIT)
 def stiffening_factor(glob, f_axial):
-    """m = 1 + gain (1 - exp(-Fc / scale)), Fc = max(0, -f_axial) the axial compression, N."""
+    """The compression stiffening m = 1 + gain (1 - exp(-Fc / scale)).
+
+    Fc = max(0, -f_axial) the axial compression, N.
+    """
     fc = -f_axial if f_axial < 0.0 else 0.0
     return 1.0 + glob[G_GAIN] * (1.0 - math.exp(-fc / glob[G_SCALE]))
 
@@ -173,14 +176,16 @@ def spine_linearize(delta, prm, glob, C, state, c, K, D):
 
 @nb.njit(**_JIT)
 def spine_advance(delta, dt, prm, glob, C, state):
-    """Internal states on by dt at deformation delta; returns the number of axes that failed
-    in this step (their elastic load passed P_FAIL: m f_i on the axes that compression
-    stiffens, m at the axial load before this step's creep update, as spine_linearize; f_i
-    elsewhere).
+    """Internal states on by dt at deformation delta; returns the number of axes that failed.
+
+    The axes that failed in this step: their elastic load passed P_FAIL (m f_i on the axes
+    that compression stiffens, m at the axial load before this step's creep update, as
+    spine_linearize; f_i elsewhere).
 
     Poro branch j (Kelvin element in series with the axial elastic element, driven by its
     load F): w_j -> compliance_j F with PORO_TAU_OUT while w_j decreases (compresses
-    further), PORO_TAU_IN while it increases (recovers); exact for F constant over dt."""
+    further), PORO_TAU_IN while it increases (recovers); exact for F constant over dt.
+    """
     y = C @ delta
     fe = np.empty(2)
     failed = 0
@@ -218,9 +223,12 @@ def spine_advance(delta, dt, prm, glob, C, state):
 
 @nb.njit(**_JIT)
 def ideal_load_response(load, fixed, fixed_value, dt, prm, glob, C, state, iterations):
-    """The specimen under ideal control, step by step: rows of load (N, 6) are the loads
-    applied to it (the negative of its wrench on the platform), axes with fixed[i] are held
-    at fixed_value[k, i] instead. Returns delta (N, 6); state is advanced."""
+    """The specimen under ideal control, step by step.
+
+    Rows of load (N, 6) are the loads applied to it (the negative of its wrench on the
+    platform), axes with fixed[i] are held at fixed_value[k, i] instead. Returns delta
+    (N, 6); state is advanced.
+    """
     n = load.shape[0]
     out = np.empty((n, 6))
     d = np.zeros(6)

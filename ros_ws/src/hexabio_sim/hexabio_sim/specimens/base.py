@@ -32,7 +32,20 @@ class SpecimenError(ValueError):
 def displacement(T_base_neutral: npt.ArrayLike, T_base_cor: npt.ArrayLike) -> np.ndarray:
     """Deformation coordinates (6,) of the COR pose from neutral: [m; rad], neutral axes.
 
-    T_base_cor may be a stack (N, 4, 4): then (N, 6), one row per pose."""
+    T_base_cor may be a stack (N, 4, 4): then (N, 6), one row per pose.
+
+    Parameters
+    ----------
+    T_base_neutral : (4, 4) array_like
+        The neutral COR pose in base (m).
+    T_base_cor : (4, 4) or (N, 4, 4) array_like
+        The COR pose(s) in base (m).
+
+    Returns
+    -------
+    (6,) or (N, 6) ndarray
+        delta = [R_n^T (p - p_n); rotvec(R_n^T R)], m and rad.
+    """
     Tn = np.asarray(T_base_neutral, dtype=float)
     T = np.asarray(T_base_cor, dtype=float)
     Rn = Tn[:3, :3]
@@ -41,7 +54,20 @@ def displacement(T_base_neutral: npt.ArrayLike, T_base_cor: npt.ArrayLike) -> np
 
 
 def pose_from_displacement(T_base_neutral: npt.ArrayLike, delta: npt.ArrayLike) -> np.ndarray:
-    """Inverse of displacement(): the COR pose (4, 4) at deformation delta (6,)."""
+    """Inverse of displacement(): the COR pose (4, 4) at deformation delta (6,).
+
+    Parameters
+    ----------
+    T_base_neutral : (4, 4) array_like
+        The neutral COR pose in base (m).
+    delta : (6,) array_like
+        The deformation [m; rad], neutral axes.
+
+    Returns
+    -------
+    (4, 4) ndarray
+        T_base_cor, m.
+    """
     Tn = np.asarray(T_base_neutral, dtype=float)
     d = np.asarray(delta, dtype=float)
     T = np.eye(4)
@@ -53,7 +79,12 @@ def pose_from_displacement(T_base_neutral: npt.ArrayLike, delta: npt.ArrayLike) 
 class Specimen(ABC):
     """A specimen between the moving mount and the fixed reaction mount.
 
-    Attributes: name; T_base_neutral (4, 4), the COR pose at which it is undeformed.
+    Attributes
+    ----------
+    name : str
+        The specimen's name.
+    T_base_neutral : (4, 4) ndarray
+        The COR pose at which it is undeformed, in base (m).
     """
 
     name: str
@@ -63,16 +94,41 @@ class Specimen(ABC):
     def wrench(self, T_base_cor: npt.ArrayLike, twist_cor: npt.ArrayLike) -> np.ndarray:
         """Wrench (6,) the specimen applies to the platform, N and N*m, at the COR, COR axes.
 
-        T_base_cor (4, 4) is the pose of the moving COR; twist_cor (6,) its body twist.
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m).
+        twist_cor : (6,) array_like
+            Its body twist [v; w], m/s and rad/s, COR axes.
+
+        Returns
+        -------
+        (6,) ndarray
+            The wrench [f; m], N and N*m.
         """
 
     def linearization(self, T_base_cor: npt.ArrayLike,
                       twist_cor: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(c (6,), K (6, 6), D (6, 6)) with wrench ~= c - K delta - D twist near this state.
 
-        delta = displacement(T_base_neutral, T); K is N/m | N/rad | N*m/m | N*m/rad,
-        D likewise per m/s and rad/s. This default takes central differences (24 wrench
-        evaluations); models with a closed form override it.
+        delta = displacement(T_base_neutral, T). This default takes central differences (24
+        wrench evaluations); models with a closed form override it.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m).
+        twist_cor : (6,) array_like
+            Its body twist [v; w], m/s and rad/s, COR axes.
+
+        Returns
+        -------
+        c : (6,) ndarray
+            N and N*m.
+        K : (6, 6) ndarray
+            N/m | N/rad | N*m/m | N*m/rad.
+        D : (6, 6) ndarray
+            Likewise per m/s and rad/s.
         """
         T = np.asarray(T_base_cor, dtype=float)
         V = np.asarray(twist_cor, dtype=float)
@@ -92,8 +148,19 @@ class Specimen(ABC):
         return w0 + K @ d0 + D @ V, K, D
 
     def advance(self, T_base_cor: npt.ArrayLike, twist_cor: npt.ArrayLike, dt: float) -> None:
-        """Move internal states (viscoelastic, hysteresis, damage) on by dt at this state;
-        the rig calls it once per cycle. Stateless models: nothing to do."""
+        """Move internal states (viscoelastic, hysteresis, damage) on by dt at this state.
+
+        The rig calls it once per cycle. Stateless models: nothing to do.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m).
+        twist_cor : (6,) array_like
+            Its body twist [v; w], m/s and rad/s, COR axes.
+        dt : float
+            The step, s.
+        """
 
     def reset(self) -> None:
         """Back to the undeformed, relaxed state (the rig calls it in configure())."""
@@ -102,10 +169,31 @@ class Specimen(ABC):
 class LinearSpecimen(Specimen):
     """Linear viscoelastic specimen: wrench = preload_wrench - K delta - D twist.
 
-    stiffness K (6, 6) and damping D (6, 6) at the COR in specimen_cor axes (SI: N/m,
-    N*m/rad, N s/m, N*m*s/rad), symmetric positive semi-definite; preload_wrench (6,) a
-    constant wrench on the platform at the COR (e.g. [0, 0, -20000, 0, 0, 0] is a 20 kN
-    axial compression); T_base_neutral (4, 4).
+    Parameters
+    ----------
+    stiffness : (6, 6) array_like
+        K at the COR in specimen_cor axes (SI: N/m, N*m/rad), symmetric positive
+        semi-definite.
+    damping : (6, 6) array_like
+        D at the COR in specimen_cor axes (SI: N*s/m, N*m*s/rad), symmetric positive
+        semi-definite.
+    preload_wrench : (6,) array_like
+        A constant wrench on the platform at the COR, N and N*m (e.g.
+        [0, 0, -20000, 0, 0, 0] is a 20 kN axial compression).
+    T_base_neutral : (4, 4) array_like
+        The COR pose at which it is undeformed, in base (m).
+    name : str, optional
+        The specimen's name.
+
+    Attributes
+    ----------
+    name, stiffness, damping, preload_wrench, T_base_neutral
+        As given (read-only arrays).
+
+    Raises
+    ------
+    ValueError
+        When an array has the wrong shape or is not finite.
     """
 
     def __init__(self, stiffness: npt.ArrayLike, damping: npt.ArrayLike,
@@ -118,12 +206,44 @@ class LinearSpecimen(Specimen):
         self.T_base_neutral = _frozen(T_base_neutral, (4, 4), 'T_base_neutral')
 
     def wrench(self, T_base_cor: npt.ArrayLike, twist_cor: npt.ArrayLike) -> np.ndarray:
+        """Wrench (6,) on the platform, N and N*m, at the COR: preload - K delta - D twist.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m).
+        twist_cor : (6,) array_like
+            Its body twist [v; w], m/s and rad/s, COR axes.
+
+        Returns
+        -------
+        (6,) ndarray
+            The wrench [f; m], N and N*m.
+        """
         d = displacement(self.T_base_neutral, T_base_cor)
         return (self.preload_wrench - self.stiffness @ d
                 - self.damping @ np.asarray(twist_cor, dtype=float))
 
     def linearization(self, T_base_cor: npt.ArrayLike,
                       twist_cor: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The model itself, at any state: (preload_wrench, stiffness, damping).
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m); unused.
+        twist_cor : (6,) array_like
+            Its body twist; unused.
+
+        Returns
+        -------
+        c : (6,) ndarray
+            preload_wrench, N and N*m.
+        K : (6, 6) ndarray
+            stiffness.
+        D : (6, 6) ndarray
+            damping.
+        """
         return self.preload_wrench, self.stiffness, self.damping
 
 
@@ -138,7 +258,18 @@ def _frozen(a: npt.ArrayLike, shape: tuple[int, ...], name: str) -> np.ndarray:
 
 
 def no_specimen(rig) -> LinearSpecimen:
-    """Nothing mounted: zero wrench."""
+    """Nothing mounted: zero wrench.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (its home pose and COR give the neutral pose).
+
+    Returns
+    -------
+    LinearSpecimen
+        Named 'none', with zero stiffness, damping and preload.
+    """
     return LinearSpecimen(np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6),
                           rig.T_home @ rig.T_platform_cor, name='none')
 
@@ -161,6 +292,24 @@ class SymmetricPsd6(Matrix6):
 
 
 class LinearSpecimenSpec(StrictModel):
+    """A ``linear`` specimen file (LinearSpecimen).
+
+    Attributes
+    ----------
+    schema_version : 1
+        The file's schema version.
+    name : str
+        The specimen's name.
+    model : 'linear'
+        The model.
+    stiffness : SymmetricPsd6
+        K at the COR, specimen_cor axes, N/m and N*m/rad.
+    damping : SymmetricPsd6
+        D at the COR, specimen_cor axes, N*s/m and N*m*s/rad.
+    preload_wrench : [fx, fy, fz, mx, my, mz]
+        The constant wrench on the platform at the COR, N and N*m.
+    """
+
     schema_version: Literal[1]
     name: str
     model: Literal['linear']
@@ -170,7 +319,27 @@ class LinearSpecimenSpec(StrictModel):
 
 
 def validate_spec(model: type[BaseModel], data: Any, source: str) -> Any:
-    """data validated as a pydantic model; SpecimenError naming the file and the field."""
+    """Data validated as a pydantic model; SpecimenError naming the file and the field.
+
+    Parameters
+    ----------
+    model : type of pydantic.BaseModel
+        The schema.
+    data : Any
+        The parsed document.
+    source : str
+        Where it came from, for the error message.
+
+    Returns
+    -------
+    Any
+        The validated model.
+
+    Raises
+    ------
+    SpecimenError
+        Naming the file and the field.
+    """
     try:
         return model.model_validate(data)
     except ValidationError as err:

@@ -75,6 +75,22 @@ Strain = Annotated[float, Field(allow_inf_nan=False, gt=-0.5, lt=0.5)]
 
 
 class LigamentSpec(StrictModel):
+    """One ligament bundle, a Blankevoort & Huiskes spring (module docstring).
+
+    Attributes
+    ----------
+    femur : [x, y, z]
+        m, femoral insertion, femur frame.
+    tibia : [x, y, z]
+        m, tibial insertion, tibia frame.
+    stiffness : float
+        N per unit strain (linear region).
+    reference_strain : float
+        Strain at full extension, neutral (slack: < 0), in (-0.5, 0.5).
+    toe_strain : float
+        eps_l: the toe region ends at 2 eps_l (default 0.03).
+    """
+
     femur: Vec3              # m, femoral insertion, femur frame
     tibia: Vec3              # m, tibial insertion, tibia frame
     stiffness: Positive      # N per unit strain (linear region)
@@ -83,6 +99,22 @@ class LigamentSpec(StrictModel):
 
 
 class CompartmentSpec(StrictModel):
+    """One tibiofemoral compartment: a spherical condyle on a spherical plateau.
+
+    Attributes
+    ----------
+    condyle_centre : [x, y, z]
+        m, femur frame (on the flexion axis).
+    condyle_radius : float
+        m.
+    plateau_point : [x, y, z]
+        m, tibia frame: the surface point under the condyle centre.
+    plateau_radius : float
+        m, sagittal radius of the compartment's surface.
+    shape : 'concave' or 'convex'
+        A cup (medial) or convex (lateral) in the sagittal plane.
+    """
+
     condyle_centre: Vec3     # m, femur frame (on the flexion axis)
     condyle_radius: Positive  # m
     plateau_point: Vec3      # m, tibia frame: the surface point under the condyle centre
@@ -91,6 +123,19 @@ class CompartmentSpec(StrictModel):
 
 
 class ArticulationSpec(StrictModel):
+    """The two compartments and their contact law.
+
+    Attributes
+    ----------
+    medial, lateral : CompartmentSpec
+    contact_stiffness : float
+        N/m^1.5: F = k delta^1.5 per compartment.
+    friction : float
+        Coulomb coefficient.
+    friction_speed : float
+        m/s: friction is regularised below this sliding speed (default 1e-3).
+    """
+
     medial: CompartmentSpec
     lateral: CompartmentSpec
     contact_stiffness: Positive   # N/m^1.5: F = k delta^1.5 per compartment
@@ -99,8 +144,27 @@ class ArticulationSpec(StrictModel):
 
 
 class TraySpec(StrictModel):
-    """A cementless tibial tray: its footprint on the resected bone (a rectangle centred
-    under the tibial origin) and the seat's interface."""
+    """A cementless tibial tray: its footprint on the resected bone and the seat's interface.
+
+    The footprint is a rectangle centred under the tibial origin.
+
+    Attributes
+    ----------
+    half_length : float
+        m, antero-posterior (the anterior edge at +x).
+    half_width : float
+        m, medio-lateral.
+    insert_height : float
+        m, articular surface above the bone interface.
+    interface_stiffness : float
+        N/m^3, normal stiffness per area of the seat.
+    interface_tension : float
+        Pa, tensile strength (no ingrowth yet: 0, the default).
+    interface_friction : float
+        Friction coefficient, porous coating on cancellous bone (default 0.6).
+    grid : [nx, ny]
+        AP x ML points of the seat, each in [3, 201] (default [11, 15]).
+    """
 
     half_length: Positive          # m, antero-posterior (the anterior edge at +x)
     half_width: Positive           # m, medio-lateral
@@ -113,6 +177,41 @@ class TraySpec(StrictModel):
 
 
 class KneeSpecimenSpec(StrictModel):
+    """A ``knee`` specimen file (KneeSpecimen, module docstring).
+
+    Attributes
+    ----------
+    schema_version : 1
+        The file's schema version.
+    name : str
+        The specimen's name.
+    model : 'knee'
+        The model.
+    description : str
+        Free text (default '').
+    side : 'right' or 'left'
+        Default 'right'; a left knee is the right one's mirror image.
+    mount_flexion : float
+        rad, in [0, 1.6]: the knee's flexion at the rig's home pose.
+    home_compression : float
+        N, the axial load the home pose settles under (default 5).
+    articulation : ArticulationSpec
+    ligaments : dict of str to LigamentSpec
+        The bundles (at least one: a knee without any is unstable).
+    ie_stiffness : float
+        N*m/rad about the screw-home neutral.
+    screw_home : float
+        rad: gamma0's limit at large flexion.
+    screw_home_angle : float
+        rad: gamma0's flexion scale.
+    flexion_stiffness : float
+        N*m/rad, passive flexion about full extension.
+    damping_time : float
+        s, stiffness-proportional damping (default 1e-3).
+    tray : TraySpec or None
+        The optional tibial tray.
+    """
+
     schema_version: Literal[1]
     name: str
     model: Literal['knee']
@@ -156,7 +255,34 @@ def _rz(a: float) -> np.ndarray:
 
 
 class KneeSpecimen(Specimen):
-    """The knee of the module docstring. ``T_base_femur`` is the femur's fixed pose."""
+    """The knee of the module docstring. ``T_base_femur`` is the femur's fixed pose.
+
+    Parameters
+    ----------
+    spec : KneeSpecimenSpec
+        The validated specimen file.
+    T_base_neutral : (4, 4) array_like
+        The COR pose at which it is undeformed (the rig's home), in base (m).
+
+    Attributes
+    ----------
+    spec, name, side
+        The file, its name and side.
+    ligament_names : tuple of str
+        The bundles, in the file's order.
+    T_base_neutral : (4, 4) ndarray
+        As given, read-only.
+    T_neutral_femur : (4, 4) ndarray
+        The femur's pose in the home COR (tibia) frame: the knee at mount_flexion in
+        equilibrium under home_compression.
+    T_base_femur : (4, 4) ndarray
+        The femur's fixed pose in base, read-only.
+
+    Raises
+    ------
+    SpecimenError
+        When the home pose has no equilibrium.
+    """
 
     def __init__(self, spec: KneeSpecimenSpec, T_base_neutral: npt.ArrayLike):
         self.spec = spec
@@ -212,8 +338,11 @@ class KneeSpecimen(Specimen):
     # --- geometry ---------------------------------------------------------------------
 
     def _touching_offset(self) -> np.ndarray:
-        """The femur origin's position in the tibia frame at full extension with the deeper
-        compartment just touching: its condyle centre straight above the plateau point."""
+        """The femur origin's position in the tibia frame at full extension, just touching.
+
+        With the deeper compartment just touching: its condyle centre straight above the
+        plateau point.
+        """
         cond = self._cond
         heights = []
         for j in range(2):
@@ -226,7 +355,18 @@ class KneeSpecimen(Specimen):
         return np.array([top[0] - cond[j, 0], 0.0, max(heights)])
 
     def femur_in_tibia(self, T_base_cor: npt.ArrayLike) -> np.ndarray:
-        """The femur's pose (4, 4) in the tibia (COR) frame at COR pose T_base_cor."""
+        """The femur's pose (4, 4) in the tibia (COR) frame at COR pose T_base_cor.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The COR pose in base (m).
+
+        Returns
+        -------
+        (4, 4) ndarray
+            T_cor_femur, m.
+        """
         return invert(np.asarray(T_base_cor, dtype=float)) @ self.T_base_femur
 
     def _eval_rel(self, T_tf: np.ndarray, V: np.ndarray) -> tuple:
@@ -244,9 +384,11 @@ class KneeSpecimen(Specimen):
 
     def _settle(self, flexion: float, p_ft0: np.ndarray,
                 load: npt.ArrayLike | None = None) -> np.ndarray:
-        """The femur's pose (4, 4) in the tibia frame at equilibrium with flexion fixed:
-        the knee's wrench plus load (on the tibia, tibia axes; default home_compression
-        along +z) zero on the five free coordinates."""
+        """The femur's pose (4, 4) in the tibia frame at equilibrium with flexion fixed.
+
+        The knee's wrench plus load (on the tibia, tibia axes; default home_compression
+        along +z) zero on the five free coordinates.
+        """
         w_ext = np.array([0.0, 0.0, self.spec.home_compression, 0, 0, 0]) if load is None \
             else np.asarray(load, dtype=float)
         sol = self.equilibrium(flexion, w_ext, guess=np.r_[_ry(flexion) @ p_ft0, 0.0, 0.0])
@@ -254,10 +396,32 @@ class KneeSpecimen(Specimen):
 
     def equilibrium(self, flexion: float, load: npt.ArrayLike,
                     guess: npt.ArrayLike | None = None) -> np.ndarray:
-        """The tibia's pose in the femur frame, x = [p (3,) m, b, c rad] (Ry(flexion) Rx(b)
-        Rz(c); raw angles, right-knee signs), at which the knee's wrench plus load (6,) (on
-        the tibia at its origin, tibia axes) vanishes on the five coordinates other than
-        flexion (a quasi-static solve with flexion held, as a rig holds it)."""
+        """The tibia's pose in the femur frame at which the knee is in equilibrium under load.
+
+        The knee's wrench plus load (6,) (on the tibia at its origin, tibia axes) vanishes on
+        the five coordinates other than flexion (a quasi-static solve with flexion held, as
+        a rig holds it).
+
+        Parameters
+        ----------
+        flexion : float
+            The flexion held, rad.
+        load : (6,) array_like
+            The load on the tibia at its origin, tibia axes, N and N*m.
+        guess : (5,) array_like or None, optional
+            The solve's start (default 0).
+
+        Returns
+        -------
+        (5,) ndarray
+            x = [p (3,) m, b, c rad] (Ry(flexion) Rx(b) Rz(c); raw angles, right-knee
+            signs).
+
+        Raises
+        ------
+        SpecimenError
+            When there is no equilibrium (the residual stays above 1e-3).
+        """
         load = np.asarray(load, dtype=float)
         x0 = np.zeros(5) if guess is None else np.asarray(guess, dtype=float)
 
@@ -280,10 +444,42 @@ class KneeSpecimen(Specimen):
     # --- the Specimen interface -------------------------------------------------------
 
     def wrench(self, T_base_cor: npt.ArrayLike, twist_cor: npt.ArrayLike) -> np.ndarray:
+        """Wrench (6,) the specimen applies to the platform, N and N*m, at the COR, COR axes.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m).
+        twist_cor : (6,) array_like
+            Its body twist [v; w], m/s and rad/s, COR axes.
+
+        Returns
+        -------
+        (6,) ndarray
+            The wrench [f; m] on the tibia, N and N*m.
+        """
         return self._eval_rel(self.femur_in_tibia(T_base_cor), np.asarray(twist_cor))[0]
 
     def linearization(self, T_base_cor: npt.ArrayLike,
                       twist_cor: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The local model wrench ~= c - K delta - D twist, compiled (_knee_kernel).
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m).
+        twist_cor : (6,) array_like
+            Its body twist [v; w], m/s and rad/s, COR axes.
+
+        Returns
+        -------
+        c : (6,) ndarray
+            N and N*m.
+        K : (6, 6) ndarray
+            N/m | N/rad | N*m/m | N*m/rad.
+        D : (6, 6) ndarray
+            Likewise per m/s and rad/s.
+        """
         kern.knee_linearize(self.T_base_neutral, np.ascontiguousarray(T_base_cor, dtype=float),
                             np.ascontiguousarray(twist_cor, dtype=float), self.T_neutral_femur,
                             self._cond, self._lig, self._prm, self._c, self._K, self._D)
@@ -292,12 +488,34 @@ class KneeSpecimen(Specimen):
     # --- analysis -----------------------------------------------------------------------
 
     def angles(self, T_base_cor: npt.ArrayLike) -> np.ndarray:
-        """[flexion, varus, internal rotation] (rad, anatomical signs) at a COR pose."""
+        """[flexion, varus, internal rotation] (rad, anatomical signs) at a COR pose.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The COR pose in base (m).
+
+        Returns
+        -------
+        (3,) ndarray
+            The JCS angles, rad.
+        """
         _, info = self._eval_rel(self.femur_in_tibia(T_base_cor), np.zeros(6))
         return np.array(info[:3])
 
     def ligament_forces(self, T_base_cor: npt.ArrayLike) -> dict[str, float]:
-        """Each bundle's elastic tension (N) at a COR pose (no damping)."""
+        """Each bundle's elastic tension (N) at a COR pose (no damping).
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The COR pose in base (m).
+
+        Returns
+        -------
+        dict of str to float
+            {bundle: tension, N}.
+        """
         T_tf = self.femur_in_tibia(T_base_cor)
         out = {}
         for b, name in enumerate(self.ligament_names):
@@ -310,8 +528,22 @@ class KneeSpecimen(Specimen):
 
     def contacts(self, T_base_cor: npt.ArrayLike,
                  twist_cor: npt.ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(points (2, 3), forces on the tibia (2, 3)) of the medial and lateral contacts,
-        m and N, tibia axes."""
+        """The medial and lateral contacts: their points and forces on the tibia.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The COR pose in base (m).
+        twist_cor : (6,) array_like or None, optional
+            Its body twist, m/s and rad/s, COR axes (default 0).
+
+        Returns
+        -------
+        points : (2, 3) ndarray
+            m, tibia axes.
+        forces : (2, 3) ndarray
+            Forces on the tibia, N, tibia axes.
+        """
         P, F = np.zeros((2, 3)), np.zeros((2, 3))
         V = np.zeros(6) if twist_cor is None else np.asarray(twist_cor, dtype=float)
         kern.knee_contacts(np.ascontiguousarray(self.femur_in_tibia(T_base_cor)), V,
@@ -320,10 +552,27 @@ class KneeSpecimen(Specimen):
 
     def tray_state(self, T_base_cor: npt.ArrayLike,
                    twist_cor: npt.ArrayLike | None = None) -> dict[str, float]:
-        """The tray's seat under the insert's contact forces at a COR pose (needs ``tray``):
-        anterior and posterior lift-off at the edges' midpoints (m, >= 0), the seat's
-        compressed fraction of
-        the footprint, and whether the in-plane load exceeds the seat's friction."""
+        """The tray's seat under the insert's contact forces at a COR pose (needs ``tray``).
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The COR pose in base (m).
+        twist_cor : (6,) array_like or None, optional
+            Its body twist, m/s and rad/s, COR axes (default 0).
+
+        Returns
+        -------
+        dict
+            tray_seat's: anterior and posterior lift-off at the edges' midpoints (m, >= 0),
+            the seat's compressed fraction of the footprint, and whether the in-plane load
+            exceeds the seat's friction.
+
+        Raises
+        ------
+        ValueError
+            When the specimen file has no tray block.
+        """
         if self.spec.tray is None:
             raise ValueError(f'{self.name}: no tray (the specimen file has no tray block)')
         P, F = self.contacts(T_base_cor, twist_cor)
@@ -331,11 +580,24 @@ class KneeSpecimen(Specimen):
 
     def landmarks(self, rng: np.random.Generator | None = None,
                   noise: float = 0.0) -> tuple[dict, dict]:
-        """(femur, tibia) landmarks (name -> (3,) m) in the home COR frame, as a lab
-        digitises them with the knee mounted and the rig at home (hexabio_biomech.jcs's
-        names), each with isotropic Gaussian digitising noise of SD noise, m (rng needed
-        then). Their frames are the model's own: the femur's at its fixed pose, the tibia's
-        the COR frame."""
+        """(femur, tibia) landmarks (name -> (3,) m) in the home COR frame.
+
+        As a lab digitises them with the knee mounted and the rig at home
+        (hexabio_biomech.jcs's names). Their frames are the model's own: the femur's at its
+        fixed pose, the tibia's the COR frame.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator or None, optional
+            The noise's generator (needed when noise > 0).
+        noise : float, optional
+            SD of each landmark's isotropic Gaussian digitising noise, m (default 0).
+
+        Returns
+        -------
+        femur, tibia : dict of str to (3,) ndarray
+            The landmarks, m, in the home COR frame.
+        """
         s = 1.0 if self.side == 'right' else -1.0
         Tf = self.T_neutral_femur
 
@@ -350,7 +612,14 @@ class KneeSpecimen(Specimen):
         return femur, tibia
 
     def summary(self) -> dict:
-        """The specimen's home: mount flexion, the five settled coordinates, its wrench."""
+        """The specimen's home: mount flexion, the five settled coordinates, its wrench.
+
+        Returns
+        -------
+        dict
+            name, model, side, angles_at_home_rad (rad), wrench_at_home (N, N*m) and
+            whether it has a tray.
+        """
         T_home = self.T_base_neutral
         return {'name': self.name, 'model': 'knee', 'side': self.side,
                 'angles_at_home_rad': self.angles(T_home).tolist(),
@@ -359,16 +628,34 @@ class KneeSpecimen(Specimen):
 
 
 def tray_seat(tray: TraySpec, P: np.ndarray, F: np.ndarray) -> dict[str, float]:
-    """The rigid tray on its seat of unilateral springs (normal only: the in-plane load is
-    held by friction, flagged when it exceeds it). P, F (n, 3): the insert's contact points
-    (tibia frame; the seat is insert_height below z = 0) and the forces on the tray there.
+    """The rigid tray on its seat of unilateral springs.
+
+    Normal only: the in-plane load is held by friction, flagged when it exceeds it.
 
     Unknowns: the tray's normal displacement w and tilts (tx about x, ty about y) at the
     footprint's centre; the gap at a seat point (x, y) is g = w + tx y - ty x (> 0: lifted
     off). The seat is a grid of cells (``grid``, their centres); each pushes the tray up
     with k dA max(0, -g) while compressed, and holds it down in tension with k dA g up to
     its tensile strength times dA (then with that strength). Active-set Newton: exact for a
-    given set of points in their linear range, repeated until the set is stable."""
+    given set of points in their linear range, repeated until the set is stable.
+
+    Parameters
+    ----------
+    tray : TraySpec
+        The tray.
+    P : (n, 3) ndarray
+        The insert's contact points, m (tibia frame; the seat is insert_height below
+        z = 0).
+    F : (n, 3) ndarray
+        The forces on the tray there, N.
+
+    Returns
+    -------
+    dict
+        anterior_liftoff, posterior_liftoff (m, >= 0, at the edges' midpoints),
+        seated_fraction (the seat's compressed fraction of the footprint), normal_load (N)
+        and slip (whether the in-plane load exceeds the seat's friction).
+    """
     a, b, h = tray.half_length, tray.half_width, tray.insert_height
     nx, ny = tray.grid
     xs = (np.arange(nx) + 0.5) * (2 * a / nx) - a  # cell centres (the midpoint rule)
@@ -413,19 +700,60 @@ def tray_seat(tray: TraySpec, P: np.ndarray, F: np.ndarray) -> dict[str, float]:
 
 
 def knee_from_spec_dict(rig, data: Any, source: str) -> KneeSpecimen:
+    """Build a KneeSpecimen from a parsed ``knee`` document, at the rig's home pose.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (its home pose and COR give T_base_neutral).
+    data : Any
+        The parsed document.
+    source : str
+        Where it came from, for the error message.
+
+    Returns
+    -------
+    KneeSpecimen
+        The specimen.
+
+    Raises
+    ------
+    SpecimenError
+        The document is malformed (the message names the file and the field), or the home
+        pose has no equilibrium.
+    """
     return KneeSpecimen(validate_spec(KneeSpecimenSpec, data, source),
                         rig.T_home @ rig.T_platform_cor)
 
 
 def default_knee_path() -> Path:
+    """The shipped knee, config/specimen_knee_default.yaml (a right cadaver knee)."""
     return Path(str(resources.files('hexabio_sim') / 'config' / 'specimen_knee_default.yaml'))
 
 
 def tray_knee_path() -> Path:
+    """The shipped knee with a tibial tray, config/specimen_knee_tray.yaml."""
     return Path(str(resources.files('hexabio_sim') / 'config' / 'specimen_knee_tray.yaml'))
 
 
 def read_knee_dict(path: str | Path | None = None) -> dict:
+    """The parsed knee document of a file (default: the shipped knee).
+
+    Parameters
+    ----------
+    path : str or Path or None, optional
+        The file; None: default_knee_path().
+
+    Returns
+    -------
+    dict
+        The parsed document (not validated).
+
+    Raises
+    ------
+    SpecimenError
+        When the file cannot be read or is not YAML.
+    """
     path = default_knee_path() if path is None else Path(path)
     return read_yaml(path, SpecimenError, 'specimen file')
 
@@ -433,11 +761,32 @@ def read_knee_dict(path: str | Path | None = None) -> dict:
 def random_knee_dict(rng: np.random.Generator, base: dict | None = None, name: str = '',
                      size_cv: float = 0.06, ligament_cv: float = 0.25,
                      laxity_sd: float = 0.015, contact_cv: float = 0.2) -> dict:
-    """One random knee drawn from base (default: the shipped knee): a size factor on every
-    length (CV size_cv: Caucasian adult knees' ML widths, ~70-90 mm), lognormal factors per
-    bundle on its stiffness (CV ligament_cv), a normal offset of each bundle's reference
-    strain (SD laxity_sd: the laxity of cadaver knees varies by ~2x), a factor on the
-    contact stiffness (CV contact_cv). The factors are recorded in ``description``."""
+    """One random knee drawn from base (default: the shipped knee).
+
+    A size factor on every length (CV size_cv: Caucasian adult knees' ML widths, ~70-90 mm),
+    lognormal factors per bundle on its stiffness (CV ligament_cv), a normal offset of each
+    bundle's reference strain (SD laxity_sd: the laxity of cadaver knees varies by ~2x), a
+    factor on the contact stiffness (CV contact_cv). The factors are recorded in
+    ``description``.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The factors' generator.
+    base : dict or None, optional
+        A knee document (default: the shipped knee).
+    name : str, optional
+        The document's name (default: base's name + '-random').
+    size_cv, ligament_cv, contact_cv : float, optional
+        The lognormal factors' coefficients of variation.
+    laxity_sd : float, optional
+        SD of the reference strains' offsets (clipped to +-0.45).
+
+    Returns
+    -------
+    dict
+        The document.
+    """
     spec = KneeSpecimenSpec.model_validate(read_knee_dict() if base is None else base)
     doc = spec.model_dump(mode='json')
     size = lognormal_factor(rng, size_cv)

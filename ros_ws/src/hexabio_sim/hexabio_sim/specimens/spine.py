@@ -60,17 +60,47 @@ Pair = Annotated[list[Positive], Field(min_length=2, max_length=2)]
 
 
 class Viscoelastic(StrictModel):
+    """An axis's viscoelastic (Maxwell) branch: km (y - q), dq/dt = (y - q) / tau.
+
+    Attributes
+    ----------
+    stiffness : float
+        km, N/m | N*m/rad (>= 0).
+    time_constant : float
+        tau, s.
+    """
+
     stiffness: NonNegative  # N/m | N*m/rad
     time_constant: Positive  # s
 
 
 class Hysteresis(StrictModel):
+    """An axis's hysteresis (spring and slider): h = kh (y - z) clipped to +-fh.
+
+    Attributes
+    ----------
+    stiffness : float
+        kh, N/m | N*m/rad while the slider sticks (>= 0).
+    slip_load : float
+        fh, N | N*m (>= 0).
+    """
+
     stiffness: NonNegative  # N/m | N*m/rad while the slider sticks
     slip_load: NonNegative  # N | N*m
 
 
 class PoroBranch(StrictModel):
-    """One fluid-flow creep element of the axial poro-viscoelastic branch."""
+    """One fluid-flow creep element of the axial poro-viscoelastic branch.
+
+    Attributes
+    ----------
+    compliance : float
+        c_j, m/N: creep at equilibrium per N of axial load.
+    time_constant : float
+        tau_out_j, s: while it creeps further (fluid exudation).
+    recovery_time_constant : float
+        tau_in_j, s: while it recovers (imbibition).
+    """
 
     compliance: Positive              # m/N: creep at equilibrium per N of axial load
     time_constant: Positive           # s: while it creeps further (fluid exudation)
@@ -78,15 +108,45 @@ class PoroBranch(StrictModel):
 
 
 class Poroelastic(StrictModel):
-    """The axial poro-viscoelastic branch: Kelvin elements in series with z's elastic
-    element (module docstring)."""
+    """The axial poro-viscoelastic branch (module docstring).
+
+    Kelvin elements in series with z's elastic element.
+
+    Attributes
+    ----------
+    branches : list of PoroBranch
+        1 to MAX_PORO (the kernel's) elements.
+    """
 
     branches: Annotated[list[PoroBranch], Field(min_length=1, max_length=kern.MAX_PORO)]
 
 
 class AxisSpec(StrictModel):
-    """One elastic coordinate; m and N for x, y, z, rad and N*m for rx, ry, rz. Pairs are
-    [negative direction, positive direction]."""
+    """One elastic coordinate; m and N for x, y, z, rad and N*m for rx, ry, rz.
+
+    Pairs are [negative direction, positive direction].
+
+    Attributes
+    ----------
+    neutral_zone : [neg, pos]
+        NZ extent from neutral (m | rad).
+    neutral_stiffness : float
+        knz, in the NZ (N/m | N*m/rad).
+    elastic_stiffness : [neg, pos]
+        kez, at the NZ boundary (N/m | N*m/rad).
+    stiffening : [neg, pos]
+        xs: the EZ stiffness grows by elastic_stiffness per this (m | rad).
+    transition : float
+        Width of the NZ/EZ boundary (m | rad).
+    damping : float
+        d, N*s/m | N*m*s/rad.
+    viscoelastic : Viscoelastic
+    hysteresis : Hysteresis
+    compression_stiffening : bool
+        Whether the axial compression stiffens it (default True); ignored on z.
+    failure_load : float or None
+        N | N*m on the elastic element; None (default): never.
+    """
 
     neutral_zone: Pair             # NZ extent from neutral (m | rad)
     neutral_stiffness: NonNegative  # in the NZ
@@ -101,6 +161,13 @@ class AxisSpec(StrictModel):
 
 
 class Axes6(StrictModel):
+    """The six elastic coordinates, [x, y, z, rx, ry, rz].
+
+    Attributes
+    ----------
+    x, y, z, rx, ry, rz : AxisSpec
+    """
+
     x: AxisSpec
     y: AxisSpec
     z: AxisSpec
@@ -110,6 +177,18 @@ class Axes6(StrictModel):
 
 
 class Coupling(StrictModel):
+    """One coupling term of C: y_axis += coefficient * delta_to (axis and to differ).
+
+    Attributes
+    ----------
+    axis : str
+        One of AXES.
+    to : str
+        One of AXES, not axis.
+    coefficient : float
+        unit(axis) / unit(to).
+    """
+
     axis: Literal[AXES]
     to: Literal[AXES]
     coefficient: Finite  # unit(axis) / unit(to): y_axis += coefficient * delta_to
@@ -122,11 +201,47 @@ class Coupling(StrictModel):
 
 
 class CompressionStiffening(StrictModel):
+    """The stiffening by axial compression: m = 1 + gain (1 - exp(-Fc / scale)).
+
+    Attributes
+    ----------
+    gain : float
+        m - 1 at full effect (>= 0).
+    force_scale : float
+        scale, N.
+    """
+
     gain: NonNegative     # m - 1 at full effect
     force_scale: Positive  # N
 
 
 class SpineSpecimenSpec(StrictModel):
+    """A ``spine_fsu`` specimen file (SpineSpecimen, module docstring).
+
+    Attributes
+    ----------
+    schema_version : 1
+        The file's schema version.
+    name : str
+        The specimen's name.
+    model : 'spine_fsu'
+        The model.
+    description : str
+        Free text (default '').
+    axes : Axes6
+        The six elastic coordinates.
+    coupling : list of Coupling
+        The coupling terms (default none); each (axis, to) pair at most once, and the
+        coupling matrix's condition number at most 10.
+    compression_stiffening : CompressionStiffening
+    failure_residual : float
+        Elastic stiffness fraction left on a failed axis, in (0, 1] (default 0.05).
+    preload_wrench : [fx, fy, fz, mx, my, mz]
+        A constant wrench on the platform at the COR, N and N*m (default 0).
+    poroelastic : Poroelastic or None
+        None (default): no axial fluid-flow creep.
+    """
+
     schema_version: Literal[1]
     name: str
     model: Literal['spine_fsu']
@@ -151,6 +266,18 @@ class SpineSpecimenSpec(StrictModel):
 
 
 def coupling_matrix(coupling: list[Coupling]) -> np.ndarray:
+    """The coupling matrix C (y = C delta): the identity plus the coupling terms.
+
+    Parameters
+    ----------
+    coupling : list of Coupling
+        The terms.
+
+    Returns
+    -------
+    (6, 6) ndarray
+        C, C[axis, to] = coefficient.
+    """
     C = np.eye(6)
     for c in coupling:
         C[AXES.index(c.axis), AXES.index(c.to)] = c.coefficient
@@ -158,7 +285,28 @@ def coupling_matrix(coupling: list[Coupling]) -> np.ndarray:
 
 
 class SpineSpecimen(Specimen):
-    """The nonlinear FSU of the module docstring; stateful (call reset() before a trial)."""
+    """The nonlinear FSU of the module docstring; stateful (call reset() before a trial).
+
+    Parameters
+    ----------
+    spec : SpineSpecimenSpec
+        The validated specimen file.
+    T_base_neutral : (4, 4) array_like
+        The COR pose at which it is undeformed, in base (m).
+
+    Attributes
+    ----------
+    spec, name
+        The file and its name.
+    T_base_neutral : (4, 4) ndarray
+        As given, read-only.
+    C : (6, 6) ndarray
+        The coupling matrix.
+    preload_wrench : (6,) ndarray
+        The file's constant wrench on the platform at the COR, N and N*m.
+    failed_axes : list of str
+        The axes (AXES) that failed.
+    """
 
     def __init__(self, spec: SpineSpecimenSpec, T_base_neutral: npt.ArrayLike):
         self.spec = spec
@@ -217,16 +365,60 @@ class SpineSpecimen(Specimen):
 
     def linearization(self, T_base_cor: npt.ArrayLike,
                       twist_cor: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The compiled local model: wrench ~= c - K delta - D twist, internal states frozen.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m).
+        twist_cor : (6,) array_like
+            Its body twist [v; w], m/s and rad/s, COR axes (unused: the model is linear
+            in it).
+
+        Returns
+        -------
+        c : (6,) ndarray
+            N and N*m, preload_wrench included.
+        K : (6, 6) ndarray
+            N/m | N/rad | N*m/m | N*m/rad.
+        D : (6, 6) ndarray
+            Likewise per m/s and rad/s.
+        """
         d = self._deformation(T_base_cor)
         kern.spine_linearize(d, self._prm, self._glob, self.C, self._state,
                              self._c, self._K, self._D)
         return self._c + self.preload_wrench, self._K.copy(), self._D.copy()
 
     def wrench(self, T_base_cor: npt.ArrayLike, twist_cor: npt.ArrayLike) -> np.ndarray:
+        """Wrench (6,) the specimen applies to the platform, N and N*m, at the COR, COR axes.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m).
+        twist_cor : (6,) array_like
+            Its body twist [v; w], m/s and rad/s, COR axes.
+
+        Returns
+        -------
+        (6,) ndarray
+            The wrench [f; m], N and N*m (the internal states as they are).
+        """
         c, K, D = self.linearization(T_base_cor, twist_cor)
         return c - K @ self._delta - D @ np.asarray(twist_cor, dtype=float)
 
     def advance(self, T_base_cor: npt.ArrayLike, twist_cor: npt.ArrayLike, dt: float) -> None:
+        """Move the dashpots, sliders, axial creep and failures on by dt at this state.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m).
+        twist_cor : (6,) array_like
+            Its body twist; unused.
+        dt : float
+            The step, s.
+        """
         d = self._deformation(T_base_cor)
         if kern.spine_advance(d, float(dt), self._prm, self._glob, self.C, self._state):
             self.failed_axes = [AXES[i] for i in range(6) if self._state[kern.S_FAILED, i]]
@@ -235,9 +427,31 @@ class SpineSpecimen(Specimen):
                        fixed: npt.ArrayLike | None = None,
                        fixed_value: npt.ArrayLike | None = None,
                        iterations: int = 3) -> np.ndarray:
-        """Deformation (N, 6) of a fresh copy of this specimen under ideal control: load
-        (N, 6) applied to it every dt (N, N*m; the constant preload_wrench counts as applied
-        by the platform too), the axes with fixed[i] held at fixed_value (N, 6) instead."""
+        """Deformation of a fresh copy of this specimen under ideal control.
+
+        Load (N, 6) applied to it every dt (N, N*m; the constant preload_wrench counts as
+        applied by the platform too), the axes with fixed[i] held at fixed_value (N, 6)
+        instead.
+
+        Parameters
+        ----------
+        load : (N, 6) array_like
+            Loads applied to the specimen (the negative of its wrench on the platform), N
+            and N*m, one row per step.
+        dt : float
+            The step, s.
+        fixed : (6,) array_like of bool or None, optional
+            The axes held in deformation (default none).
+        fixed_value : (N, 6) array_like or None, optional
+            Their deformation, m and rad (default 0).
+        iterations : int, optional
+            Linearise-and-solve iterations per step.
+
+        Returns
+        -------
+        (N, 6) ndarray
+            The deformation delta per step, m and rad.
+        """
         load = np.ascontiguousarray(load, dtype=float) + self.preload_wrench
         fixed = np.zeros(6, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
         fv = np.zeros_like(load) if fixed_value is None else \
@@ -247,7 +461,20 @@ class SpineSpecimen(Specimen):
                                         self.C, state, iterations)
 
     def elastic_curve(self, axis: int, y: npt.ArrayLike) -> np.ndarray:
-        """Elastic load f(y) of one axis, uncoupled and unstiffened (documentation, tests)."""
+        """Elastic load f(y) of one axis, uncoupled and unstiffened (documentation, tests).
+
+        Parameters
+        ----------
+        axis : int
+            The axis, 0-5 (AXES).
+        y : array_like
+            Elastic coordinates, m or rad.
+
+        Returns
+        -------
+        ndarray
+            f(y), N or N*m, one per y.
+        """
         out = np.empty(2)
         vals = []
         for v in np.atleast_1d(np.asarray(y, dtype=float)):
@@ -257,11 +484,33 @@ class SpineSpecimen(Specimen):
 
 
 def spine_from_spec_dict(rig, data: Any, source: str) -> SpineSpecimen:
+    """Build a SpineSpecimen from a parsed ``spine_fsu`` document, at the rig's neutral pose.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (its home pose and COR give T_base_neutral).
+    data : Any
+        The parsed document.
+    source : str
+        Where it came from, for the error message.
+
+    Returns
+    -------
+    SpineSpecimen
+        The specimen.
+
+    Raises
+    ------
+    SpecimenError
+        The document is malformed; the message names the file and the field.
+    """
     return SpineSpecimen(validate_spec(SpineSpecimenSpec, data, source),
                          rig.T_home @ rig.T_platform_cor)
 
 
 def default_spine_path() -> Path:
+    """The shipped spine_fsu specimen file: an ovine lumbar FSU."""
     return Path(str(resources.files('hexabio_sim') / 'config' / 'specimen_ovine_lumbar_fsu.yaml'))
 
 
@@ -273,8 +522,17 @@ def disc_creep_spine_path() -> Path:
 # --- random specimens ---------------------------------------------------------------------
 
 def scale_axis_stiffness(ax: dict, k: float) -> None:
-    """Every stiffness and damping of one axis document (AxisSpec's dict) x k, in place; the
-    relaxation times and the zones' extents stay."""
+    """Scale every stiffness and damping of one axis document (AxisSpec's dict) by k.
+
+    In place; the relaxation times and the zones' extents stay.
+
+    Parameters
+    ----------
+    ax : dict
+        The axis document.
+    k : float
+        The factor.
+    """
     ax['neutral_stiffness'] *= k
     ax['elastic_stiffness'] = [v * k for v in ax['elastic_stiffness']]
     ax['damping'] *= k
@@ -286,11 +544,40 @@ def random_spine_dict(base: dict, rng: np.random.Generator,
                       stiffness_range: tuple[float, float] = (0.3, 3.0),
                       neutral_zone_range: tuple[float, float] = (0.5, 2.0),
                       coupling: bool | None = None, name: str | None = None) -> dict:
-    """A random specimen document from base (a spine_fsu document): per axis one stiffness
-    factor, log-uniform in stiffness_range, scales every stiffness and damping of the axis
-    (so relaxation times stay); one NZ factor, log-uniform in neutral_zone_range, scales the
-    NZ extents and the transition; coupling kept (True), dropped (False) or either at random
-    (None). Failure loads are dropped (robustness runs must not break their specimen)."""
+    """A random specimen document from base (a spine_fsu document).
+
+    Per axis one stiffness factor, log-uniform in stiffness_range, scales every stiffness
+    and damping of the axis (so relaxation times stay); one NZ factor, log-uniform in
+    neutral_zone_range, scales the NZ extents and the transition; coupling kept (True),
+    dropped (False) or either at random (None). Failure loads are dropped (robustness runs
+    must not break their specimen). The axial poro branches' compliances scale with the
+    axial compliance.
+
+    Parameters
+    ----------
+    base : dict
+        A spine_fsu document.
+    rng : numpy.random.Generator
+        The factors' generator.
+    stiffness_range, neutral_zone_range : (float, float), optional
+        (lo, hi), 0 < lo <= hi: the factors' ranges.
+    coupling : bool or None, optional
+        Keep the coupling (True), drop it (False) or either at random (None).
+    name : str or None, optional
+        The document's name (default: base's name + '-random').
+
+    Returns
+    -------
+    dict
+        The document, its description naming the factors.
+
+    Raises
+    ------
+    ValueError
+        When the ranges are not positive and ordered.
+    pydantic.ValidationError
+        When base is not a valid spine_fsu document.
+    """
     lo, hi = stiffness_range
     nlo, nhi = neutral_zone_range
     if not (0 < lo <= hi and 0 < nlo <= nhi):

@@ -62,7 +62,34 @@ _NZ_KEYS = {'rx': 'lb', 'ry': 'fe', 'rz': 'ar'}
 
 @dataclass(frozen=True)
 class SpineClass:
-    """Ranges of one specimen class; (lo, hi) are drawn uniformly unless noted."""
+    """Ranges of one specimen class; (lo, hi) are drawn uniformly unless noted.
+
+    Attributes
+    ----------
+    name, description : str
+        The class's name and what it is.
+    test_moment : float
+        N*m the moment tests apply.
+    reference_moment : float
+        N*m the ROM ranges are stated at.
+    rom : dict of str to (float, float)
+        deg a side: flex, ext, lb, ar.
+    nz_total : dict of str to (float, float) or None
+        deg, both sides: fe, lb, ar.
+    nz_fraction : (float, float) or None
+        Or: NZ a side as a fraction of ROM.
+    shear_factor : (float, float)
+        x the ovine default's x, y axes.
+    axial_factor : (float, float)
+        x the ovine default's z axis.
+    nz_scale : (float, float)
+        Applied after calibration.
+    elastic_scale : (float, float)
+        x kez after calibration.
+    coupling : dict of (str, str) to (float, float)
+        (axis, to): |coefficient| range, random sign; absent pairs keep the ovine
+        default's.
+    """
 
     name: str
     description: str
@@ -107,8 +134,10 @@ TEST_SEED = 0
 
 def _calibrate(ax: dict, rom: tuple[float, float], nz: tuple[float, float], M: float,
                psi: float) -> None:
-    """Write one rotational axis's elastic parameters (rad, N*m) for ROM (neg, pos) and NZ
-    (neg, pos) a side at moment M (module docstring)."""
+    """Write one rotational axis's elastic parameters (rad, N*m) (module docstring).
+
+    For ROM (neg, pos) and NZ (neg, pos) a side at moment M.
+    """
     slip = 0.025 * M
     nz_mean = 0.5 * (nz[0] + nz[1])
     knz = psi * M / (0.5 * (rom[0] + rom[1]))
@@ -128,7 +157,23 @@ def _calibrate(ax: dict, rom: tuple[float, float], nz: tuple[float, float], M: f
 
 
 def spine_class(cls: str | SpineClass) -> SpineClass:
-    """The class named cls (ValueError naming it and the known ones if unknown)."""
+    """The class named cls (ValueError naming it and the known ones if unknown).
+
+    Parameters
+    ----------
+    cls : str or SpineClass
+        A name in CLASSES, or a class (returned as it is).
+
+    Returns
+    -------
+    SpineClass
+        The class.
+
+    Raises
+    ------
+    ValueError
+        Naming cls and the known classes, when it is unknown.
+    """
     if isinstance(cls, SpineClass):
         return cls
     if cls not in CLASSES:
@@ -138,9 +183,34 @@ def spine_class(cls: str | SpineClass) -> SpineClass:
 
 def random_class_spine(base: dict, cls: str | SpineClass, rng: np.random.Generator,
                        name: str | None = None) -> dict:
-    """A spine_fsu document of class cls drawn with rng; base: the ovine default document
-    (its translational axes and coupling are the template). The document's ``description``
-    names the class and every drawn value; failure loads are dropped."""
+    """A spine_fsu document of class cls drawn with rng.
+
+    The document's ``description`` names the class and every drawn value; failure loads
+    are dropped.
+
+    Parameters
+    ----------
+    base : dict
+        The ovine default document (its translational axes and coupling are the template).
+    cls : str or SpineClass
+        The class.
+    rng : numpy.random.Generator
+        The draws' generator.
+    name : str or None, optional
+        The document's name (default: the class's name + '-random').
+
+    Returns
+    -------
+    dict
+        The document, validated (the coupling's condition number included).
+
+    Raises
+    ------
+    ValueError
+        When cls is unknown or a drawn ROM is within 1.5x its NZ.
+    pydantic.ValidationError
+        When base or the drawn document is not a valid spine_fsu document.
+    """
     c = spine_class(cls)
     doc = SpineSpecimenSpec.model_validate(base).model_dump(mode='json')
     doc.pop('poroelastic', None)
@@ -202,8 +272,32 @@ def random_class_spine(base: dict, cls: str | SpineClass, rng: np.random.Generat
 
 def class_specimens(base: dict, n_per_class: int, seed: int,
                     classes: list[str] | None = None) -> list[tuple[str, dict]]:
-    """[(class, document)]: n_per_class draws of each class, reproducible from seed (each
-    class its own stream, keyed by its name: adding a class leaves the others' draws)."""
+    """Draw n_per_class documents of each class, reproducibly from seed.
+
+    Each class its own stream, keyed by its name: adding a class leaves the others' draws.
+
+    Parameters
+    ----------
+    base : dict
+        The ovine default document.
+    n_per_class : int
+        Draws per class.
+    seed : int
+        The seed.
+    classes : list of str or None, optional
+        The classes' names (default: every one in CLASSES), each checked before anything
+        is drawn.
+
+    Returns
+    -------
+    list of (str, dict)
+        [(class, document)], named '<class>-<seed>-<n>'.
+
+    Raises
+    ------
+    ValueError
+        When a class is unknown.
+    """
     out = []
     names = classes or list(CLASSES)
     for cname in names:  # every name checked before anything is drawn

@@ -57,16 +57,49 @@ STIFFNESS_UNITS = ('N/m', 'N/m', 'N/m', 'N*m/rad', 'N*m/rad', 'N*m/rad')
 
 
 class MaterialSpec(StrictModel):
+    """One bone material's moduli.
+
+    Attributes
+    ----------
+    modulus : float
+        Pa, Young's modulus along the bone (z).
+    shear_modulus : float
+        Pa, in planes containing z (torsion, transverse shear).
+    """
+
     modulus: Positive        # Pa, Young's modulus along the bone (z)
     shear_modulus: Positive  # Pa, in planes containing z (torsion, transverse shear)
 
 
 class MaterialsSpec(StrictModel):
+    """The bone's two materials.
+
+    Attributes
+    ----------
+    cortical, cancellous : MaterialSpec
+    """
+
     cortical: MaterialSpec
     cancellous: MaterialSpec
 
 
 class SegmentSpec(StrictModel):
+    """One segment of the beam, of uniform circular section.
+
+    Attributes
+    ----------
+    name : str
+        The segment's name.
+    length : float
+        m along z.
+    outer_diameter : float
+        m, of the equivalent circular section.
+    cortical_thickness : float
+        m, less than half the outer_diameter.
+    core : 'cancellous' or 'hollow'
+        hollow: the medullary canal (marrow: no stiffness).
+    """
+
     name: str
     length: Positive               # m along z
     outer_diameter: Positive       # m, of the equivalent circular section
@@ -82,6 +115,22 @@ class SegmentSpec(StrictModel):
 
 
 class GraftSpec(StrictModel):
+    """The impaction-bone-grafted defect (module docstring).
+
+    Attributes
+    ----------
+    modulus, shear_modulus : float
+        The graft's moduli, Pa.
+    depth : float
+        m below the plateau (the COR).
+    sector_deg : [a, b]
+        deg from +x toward +y, increasing and spanning at most 360 deg.
+    inner_radius_fraction : float
+        Of the core's radius, in [0, 1): graft outside it.
+    uncontained : bool
+        The shell's arc in the sector is graft too.
+    """
+
     modulus: Positive
     shear_modulus: Positive
     depth: Positive                          # m below the plateau (the COR)
@@ -100,6 +149,30 @@ class GraftSpec(StrictModel):
 
 
 class TibiaConstructSpec(StrictModel):
+    """A ``tibia_construct`` specimen file (module docstring).
+
+    Attributes
+    ----------
+    schema_version : 1
+        The file's schema version.
+    name : str
+        The specimen's name.
+    model : 'tibia_construct'
+        The model.
+    description : str
+        Free text (default '').
+    materials : MaterialsSpec
+    segments : list of SegmentSpec
+        From the COR down (at least one).
+    graft : GraftSpec or None
+        The treatment (None: intact); no deeper than the segments, and within cancellous
+        cores only.
+    damping_time : float
+        s: damping = damping_time * stiffness.
+    preload_wrench : [fx, fy, fz, mx, my, mz]
+        A constant wrench on the platform at the COR, N and N*m.
+    """
+
     schema_version: Literal[1]
     name: str
     model: Literal['tibia_construct']
@@ -136,15 +209,19 @@ class TibiaConstructSpec(StrictModel):
 # --- the beam derivation ------------------------------------------------------------------
 
 def _cowper_shear_coefficient(m: float, nu: float = 0.3) -> float:
-    """Timoshenko shear coefficient of a hollow circle, radius ratio m = r_in / r_out
-    (Cowper 1966, J Appl Mech 33:335); nu 0.3 (bone; the coefficient varies 2 % over 0.2-0.4)."""
+    """Timoshenko shear coefficient of a hollow circle, radius ratio m = r_in / r_out.
+
+    Cowper 1966, J Appl Mech 33:335; nu 0.3 (bone; the coefficient varies 2 % over 0.2-0.4).
+    """
     m2 = (1.0 + m * m) ** 2
     return 6.0 * (1.0 + nu) * m2 / ((7.0 + 6.0 * nu) * m2 + (20.0 + 12.0 * nu) * m * m)
 
 
 def _cell_moments(r1: float, r2: float, t1: float, t2: float) -> np.ndarray:
-    """[A, Sx, Sy, Ixx, Iyy, Ixy] = int [1, x, y, x^2, y^2, xy] dA of the annular sector
-    r1..r2 (m), t1..t2 (rad from +x toward +y); exact."""
+    """Area moments [A, Sx, Sy, Ixx, Iyy, Ixy] = int [1, x, y, x^2, y^2, xy] dA, exact.
+
+    Of the annular sector r1..r2 (m), t1..t2 (rad from +x toward +y).
+    """
     dr2, dr3, dr4 = (r2 ** 2 - r1 ** 2) / 2, (r2 ** 3 - r1 ** 3) / 3, (r2 ** 4 - r1 ** 4) / 4
     dt = t2 - t1
     s2 = math.sin(2 * t2) - math.sin(2 * t1)
@@ -156,9 +233,24 @@ def _cell_moments(r1: float, r2: float, t1: float, t2: float) -> np.ndarray:
 
 def section_stiffness(segment: SegmentSpec, materials: MaterialsSpec,
                       graft: GraftSpec | None = None) -> dict[str, Any]:
-    """Stiffness of one cross-section: ``A3`` (3, 3) [N, Mx, My] per [strain, curvature_x,
-    curvature_y] about the COR's z axis (N, N*m, N*m^2), ``GA_shear`` (k G A, N), ``GJ``
-    (N*m^2/rad) and the shear coefficient k; graft None for the intact section."""
+    """Stiffness of one cross-section (module docstring).
+
+    Parameters
+    ----------
+    segment : SegmentSpec
+        The segment.
+    materials : MaterialsSpec
+        The bone's materials.
+    graft : GraftSpec or None, optional
+        The graft; None for the intact section.
+
+    Returns
+    -------
+    dict
+        ``A3`` (3, 3) [N, Mx, My] per [strain, curvature_x, curvature_y] about the COR's z
+        axis (N, N*m, N*m^2), ``GA_shear`` (k G A, N), ``GJ`` (N*m^2/rad) and the shear
+        coefficient k (``shear_coefficient``).
+    """
     R = 0.5 * segment.outer_diameter
     r_core = R - segment.cortical_thickness
     cort, canc = materials.cortical, materials.cancellous
@@ -213,8 +305,10 @@ def _section_compliance(sec: dict[str, Any]) -> np.ndarray:
 
 
 def _transfer(s: float) -> np.ndarray:
-    """B (6, 6): the wrench [f; m] on the specimen at the COR -> the resultants [Vx, Vy, N,
-    Mx, My, T] at the section s (m) below the COR (COR axes)."""
+    """B (6, 6): the wrench [f; m] on the specimen at the COR -> the section's resultants.
+
+    The resultants [Vx, Vy, N, Mx, My, T] at the section s (m) below the COR (COR axes).
+    """
     B = np.eye(6)
     B[3, 1] = -s
     B[4, 0] = s
@@ -222,7 +316,18 @@ def _transfer(s: float) -> np.ndarray:
 
 
 def beam_pieces(spec: TibiaConstructSpec) -> list[tuple[float, float, str, bool]]:
-    """(s_top, s_bottom, segment name, grafted) of each uniform piece, from the COR down (m)."""
+    """(s_top, s_bottom, segment name, grafted) of each uniform piece, from the COR down (m).
+
+    Parameters
+    ----------
+    spec : TibiaConstructSpec
+        The specimen.
+
+    Returns
+    -------
+    list of (float, float, str, bool)
+        The pieces: a segment is cut at the graft's depth.
+    """
     depth = spec.graft.depth if spec.graft is not None else 0.0
     pieces, top = [], 0.0
     for seg in spec.segments:
@@ -235,8 +340,21 @@ def beam_pieces(spec: TibiaConstructSpec) -> list[tuple[float, float, str, bool]
 
 
 def construct_compliance(spec: TibiaConstructSpec) -> np.ndarray:
-    """C (6, 6) at the COR, COR axes (m/N, rad/(N*m) ...): the unit-load integral of the
-    module docstring, each uniform piece by 2-point Gauss-Legendre (exact: quadratic in s)."""
+    """The compliance C (6, 6) at the COR, COR axes: the unit-load integral.
+
+    The unit-load integral of the module docstring, each uniform piece by 2-point
+    Gauss-Legendre (exact: quadratic in s).
+
+    Parameters
+    ----------
+    spec : TibiaConstructSpec
+        The specimen.
+
+    Returns
+    -------
+    (6, 6) ndarray
+        C, symmetric (m/N, rad/(N*m) ...).
+    """
     by_name = {s.name: s for s in spec.segments}
     C = np.zeros((6, 6))
     g = 0.5 / math.sqrt(3.0)
@@ -250,19 +368,56 @@ def construct_compliance(spec: TibiaConstructSpec) -> np.ndarray:
 
 
 def construct_stiffness(spec: TibiaConstructSpec) -> np.ndarray:
-    """K (6, 6) at the COR (N/m, N/rad, N*m/m, N*m/rad): the inverse of construct_compliance."""
+    """K (6, 6) at the COR (N/m, N/rad, N*m/m, N*m/rad): the inverse of construct_compliance.
+
+    Parameters
+    ----------
+    spec : TibiaConstructSpec
+        The specimen.
+
+    Returns
+    -------
+    (6, 6) ndarray
+        K, symmetric, COR axes.
+    """
     K = np.linalg.inv(construct_compliance(spec))
     return 0.5 * (K + K.T)
 
 
 def held_stiffness(K: npt.ArrayLike) -> np.ndarray:
-    """Per-direction stiffness (6,) with the other five DOFs held: the diagonal of K."""
+    """Per-direction stiffness (6,) with the other five DOFs held: the diagonal of K.
+
+    Parameters
+    ----------
+    K : (6, 6) array_like
+        The stiffness at the COR.
+
+    Returns
+    -------
+    (6,) ndarray
+        N/m and N*m/rad (STIFFNESS_UNITS).
+    """
     return np.diag(np.asarray(K, dtype=float)).copy()
 
 
 class TibiaConstructSpecimen(LinearSpecimen):
-    """A tibia_construct document as a LinearSpecimen (K from construct_stiffness, damping
-    damping_time * K); ``spec`` keeps the validated document."""
+    """A tibia_construct document as a LinearSpecimen.
+
+    K from construct_stiffness, damping damping_time * K; ``spec`` keeps the validated
+    document.
+
+    Parameters
+    ----------
+    spec : TibiaConstructSpec
+        The validated document.
+    T_base_neutral : (4, 4) array_like
+        The COR pose at which it is undeformed, in base (m).
+
+    Attributes
+    ----------
+    spec : TibiaConstructSpec
+        The validated document.
+    """
 
     def __init__(self, spec: TibiaConstructSpec, T_base_neutral: npt.ArrayLike):
         K = construct_stiffness(spec)
@@ -273,10 +428,26 @@ class TibiaConstructSpecimen(LinearSpecimen):
     def ideal_response(self, load: npt.ArrayLike, dt: float,
                        fixed: npt.ArrayLike | None = None,
                        fixed_value: npt.ArrayLike | None = None) -> np.ndarray:
-        """Deformation (N, 6) under ideal control, quasi-static (the damping's phase lag,
-        damping_time * 2 pi f, is ~2 % of a radian at 1 Hz): load (N, 6) applied (N, N*m;
-        with the constant preload_wrench), the axes with fixed[i] held at fixed_value (N, 6).
-        dt is unused (the interface of spine.SpineSpecimen)."""
+        """Deformation under ideal control, quasi-static.
+
+        The damping's phase lag, damping_time * 2 pi f, is ~2 % of a radian at 1 Hz.
+
+        Parameters
+        ----------
+        load : (N, 6) array_like
+            Loads applied (N, N*m; with the constant preload_wrench).
+        dt : float
+            Unused (the interface of spine.SpineSpecimen).
+        fixed : (6,) array_like of bool or None, optional
+            The axes held at fixed_value (default none).
+        fixed_value : (N, 6) array_like or None, optional
+            Their deformation, m and rad (default 0).
+
+        Returns
+        -------
+        (N, 6) ndarray
+            The deformation delta, m and rad.
+        """
         load = np.atleast_2d(np.asarray(load, dtype=float)) + self.preload_wrench
         fixed = np.zeros(6, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
         d = np.zeros_like(load) if fixed_value is None else \
@@ -291,11 +462,33 @@ class TibiaConstructSpecimen(LinearSpecimen):
 
 
 def tibia_from_spec_dict(rig, data: Any, source: str) -> TibiaConstructSpecimen:
+    """Build a TibiaConstructSpecimen from a parsed document, at the rig's neutral pose.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (its home pose and COR give T_base_neutral).
+    data : Any
+        The parsed ``tibia_construct`` document.
+    source : str
+        Where it came from, for the error message.
+
+    Returns
+    -------
+    TibiaConstructSpecimen
+        The specimen.
+
+    Raises
+    ------
+    SpecimenError
+        The document is malformed; the message names the file and the field.
+    """
     return TibiaConstructSpecimen(validate_spec(TibiaConstructSpec, data, source),
                                   rig.T_home @ rig.T_platform_cor)
 
 
 def default_tibia_path() -> Path:
+    """The shipped tibia_construct file, config/specimen_proximal_tibia_ibg.yaml."""
     return Path(str(resources.files('hexabio_sim') / 'config'
                     / 'specimen_proximal_tibia_ibg.yaml'))
 
@@ -303,7 +496,25 @@ def default_tibia_path() -> Path:
 # --- groups of specimens ------------------------------------------------------------------
 
 def lognormal_factor(rng: np.random.Generator, cv: float) -> float:
-    """A lognormal factor with mean 1 and coefficient of variation cv (0: exactly 1)."""
+    """A lognormal factor with mean 1 and coefficient of variation cv (0: exactly 1).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator.
+    cv : float
+        The coefficient of variation, >= 0.
+
+    Returns
+    -------
+    float
+        The factor.
+
+    Raises
+    ------
+    ValueError
+        When cv is not a non-negative finite number.
+    """
     if not (cv >= 0 and math.isfinite(cv)):
         raise ValueError(f'cv must be a non-negative finite number, got {cv!r}')
     if cv == 0:
@@ -313,7 +524,18 @@ def lognormal_factor(rng: np.random.Generator, cv: float) -> float:
 
 
 def intact_dict(doc: dict) -> dict:
-    """The document without its graft: the intact tibia of the same bone."""
+    """The document without its graft: the intact tibia of the same bone.
+
+    Parameters
+    ----------
+    doc : dict
+        A tibia_construct document.
+
+    Returns
+    -------
+    dict
+        The document, graft None, named '<name>-intact'.
+    """
     spec = TibiaConstructSpec.model_validate(doc)
     out = spec.model_dump(mode='json')
     out['graft'] = None
@@ -329,7 +551,31 @@ def random_tibia_dict(base: dict, rng: np.random.Generator, treated: bool,
     factor (mean 1, CV bone_cv) scales the cortical and cancellous moduli and shear moduli
     together (bone quality: modulus ~ density^2, one donor's bones alike); for a treated
     specimen a second factor (CV graft_cv) scales the graft's (impaction quality). The
-    factors are recorded under ``description``."""
+    factors are recorded under ``description``.
+
+    Parameters
+    ----------
+    base : dict
+        A tibia_construct document with a graft.
+    rng : numpy.random.Generator
+        The factors' generator.
+    treated : bool
+        The grafted construct (True) or the intact tibia (False).
+    bone_cv, graft_cv : float
+        The factors' coefficients of variation.
+    name : str
+        The document's name.
+
+    Returns
+    -------
+    dict
+        The document.
+
+    Raises
+    ------
+    ValueError
+        When base has no graft.
+    """
     spec = TibiaConstructSpec.model_validate(base)
     if spec.graft is None:
         raise ValueError(f'{spec.name}: the base document needs a graft (the treatment)')

@@ -81,8 +81,22 @@ NonNegativeVec3 = Annotated[list[NonNegative], Field(min_length=3, max_length=3)
 
 
 class AngleSpec(StrictModel):
-    """One JCS angle; pairs are [negative direction, positive direction]: FE [extension,
-    flexion], RUD [radial, ulnar], PS [supination, pronation] (right hand)."""
+    """One JCS angle's passive moment and damping.
+
+    Pairs are [negative direction, positive direction]: FE [extension, flexion], RUD
+    [radial, ulnar], PS [supination, pronation] (right hand).
+
+    Attributes
+    ----------
+    range_of_motion : [neg, pos]
+        rad at reference_moment.
+    end_stiffness : [neg, pos]
+        N*m/rad, dM/dtheta there.
+    neutral_stiffness : float
+        N*m/rad, k0.
+    damping : float
+        N*m*s/rad.
+    """
 
     range_of_motion: Pair          # rad at reference_moment
     end_stiffness: Pair            # N*m/rad, dM/dtheta there
@@ -91,13 +105,36 @@ class AngleSpec(StrictModel):
 
 
 class Angles(StrictModel):
+    """The three JCS angles, [FE, RUD, PS].
+
+    Attributes
+    ----------
+    fe, rud, ps : AngleSpec
+    """
+
     fe: AngleSpec
     rud: AngleSpec
     ps: AngleSpec
 
 
 class BoneSpec(StrictModel):
-    """A carpal bone's rotation relative to the radius per wrist angle (rad/rad)."""
+    """A carpal bone's rotation relative to the radius per wrist angle (rad/rad).
+
+    Attributes
+    ----------
+    fe_ratio : [extension, flexion]
+        r_fe, rad/rad.
+    rud_ratio : [radial, ulnar]
+        r_rud, rad/rad.
+    ps_ratio : float
+        r_ps, rad/rad.
+    fe_quadratic : float
+        1/rad: FE_b += q FE^2 (default 0).
+    rud_quadratic : float
+        1/rad (default 0).
+    fe_per_rud : float
+        FE_b += c RUD (rad/rad; default 0).
+    """
 
     fe_ratio: RatioPair            # [extension, flexion]
     rud_ratio: RatioPair           # [radial, ulnar]
@@ -108,6 +145,13 @@ class BoneSpec(StrictModel):
 
 
 class Carpal(StrictModel):
+    """The carpal bones of ``carpal_angles``.
+
+    Attributes
+    ----------
+    SCA, LUN, TRI, CAP : BoneSpec
+    """
+
     SCA: BoneSpec
     LUN: BoneSpec
     TRI: BoneSpec
@@ -115,6 +159,35 @@ class Carpal(StrictModel):
 
 
 class WristSpecimenSpec(StrictModel):
+    """A ``wrist`` specimen file (WristSpecimen, module docstring).
+
+    Attributes
+    ----------
+    schema_version : 1
+        The file's schema version.
+    name : str
+        The specimen's name.
+    model : 'wrist'
+        The model.
+    description : str
+        Free text (default '').
+    mount_angles : [FE, RUD, PS]
+        rad, of the potted hand (default 0); RUD within +-1.2 rad (the JCS is singular at
+        90 deg).
+    reference_moment : float
+        N*m, at which range_of_motion is given.
+    angles : Angles
+        Each direction's end_stiffness above its secant stiffness at the range_of_motion,
+        and k0 * range_of_motion below reference_moment.
+    centre_offset : [x, y, z]
+        m, COR axes, within 0.05 m of the rig COR.
+    translational_stiffness : [x, y, z]
+        N/m, neutral axes.
+    translational_damping : [x, y, z]
+        N*s/m.
+    carpal : Carpal
+    """
+
     schema_version: Literal[1]
     name: str
     model: Literal['wrist']
@@ -198,7 +271,7 @@ def _cross(a, b):
 
 @nb.njit(**_JIT)
 def elastic_moment(prm, i, t):
-    """(M_i(t), M_i'(t)): resistive moment of angle i at t rad, N*m and N*m/rad."""
+    """Resistive moment M_i(t) and its slope M_i'(t) of angle i at t rad, N*m and N*m/rad."""
     if t >= 0.0:
         a, tr, s = prm[P_A_POS, i], prm[P_TR_POS, i], 1.0
     else:
@@ -209,8 +282,32 @@ def elastic_moment(prm, i, t):
 
 @nb.njit(**_JIT)
 def wrist_eval(Tn, T, V, prm, trans, Rm, jac):
-    """(wrench (6,), c (6,), K (6, 6), D (6, 6), delta (6,), theta (3,)) of the module
-    docstring at the COR pose T (4, 4), twist V (6,); c, K, D only when jac (else zeros)."""
+    """The wrist model of the module docstring at one COR pose and twist (compiled).
+
+    Parameters
+    ----------
+    Tn : (4, 4) ndarray
+        T_base_neutral, m.
+    T : (4, 4) ndarray
+        The COR pose in base, m.
+    V : (6,) ndarray
+        The COR's body twist [v; w], m/s and rad/s, COR axes.
+    prm : (N_PRM, 3) ndarray
+        The angles' moment parameters (P_*), one column per FE, RUD, PS.
+    trans : (3, 3) ndarray
+        Rows K_t (N/m), D_t (N*s/m), centre_offset (m) (T_*).
+    Rm : (3, 3) ndarray
+        R_mount.
+    jac : bool
+        Whether to compute c, K and D.
+
+    Returns
+    -------
+    tuple
+        (wrench (6,), c (6,), K (6, 6), D (6, 6), delta (6,), theta (3,)): N and N*m,
+        the linearization (c, K, D only when jac, else zeros), the deformation (m, rad)
+        and the JCS angles (rad).
+    """
     u = np.zeros(3)
     R = np.zeros((3, 3))
     for i in range(3):
@@ -311,8 +408,34 @@ def wrist_eval(Tn, T, V, prm, trans, Rm, jac):
 
 def fit_exponential(rom: float, moment: float, end_stiffness: float,
                     k0: float) -> tuple[float, float]:
-    """(A, theta_ref) with k0 rom + A (e^(rom/theta_ref) - 1) = moment and k0 + A /
-    theta_ref e^(rom/theta_ref) = end_stiffness (the module docstring's fit)."""
+    """Fit (A, theta_ref) of one direction's exponential (the module docstring's fit).
+
+    k0 rom + A (e^(rom/theta_ref) - 1) = moment and k0 + A / theta_ref e^(rom/theta_ref)
+    = end_stiffness.
+
+    Parameters
+    ----------
+    rom : float
+        Range of motion, rad.
+    moment : float
+        The moment there, N*m.
+    end_stiffness : float
+        dM/dtheta there, N*m/rad.
+    k0 : float
+        Neutral stiffness, N*m/rad.
+
+    Returns
+    -------
+    A : float
+        N*m.
+    theta_ref : float
+        rad.
+
+    Raises
+    ------
+    ValueError
+        No stiffening fit: end_stiffness not above the secant stiffness.
+    """
     me = moment - k0 * rom
     r = (end_stiffness - k0) * rom / me
     if not (me > 0.0 and r > 1.0):
@@ -322,7 +445,24 @@ def fit_exponential(rom: float, moment: float, end_stiffness: float,
 
 
 class WristSpecimen(Specimen):
-    """The cadaver wrist of the module docstring (stateless)."""
+    """The cadaver wrist of the module docstring (stateless).
+
+    Parameters
+    ----------
+    spec : WristSpecimenSpec
+        The validated specimen file.
+    T_base_neutral : (4, 4) array_like
+        The COR pose at which it is undeformed, in base (m).
+
+    Attributes
+    ----------
+    spec, name
+        The file and its name.
+    T_base_neutral : (4, 4) ndarray
+        As given, read-only.
+    R_mount : (3, 3) ndarray
+        The posture the hand was potted in (mount_angles).
+    """
 
     def __init__(self, spec: WristSpecimenSpec, T_base_neutral: npt.ArrayLike):
         self.spec = spec
@@ -349,28 +489,93 @@ class WristSpecimen(Specimen):
                           self._trans, self.R_mount, jac)
 
     def wrench(self, T_base_cor: npt.ArrayLike, twist_cor: npt.ArrayLike) -> np.ndarray:
+        """Wrench (6,) the specimen applies to the platform, N and N*m, at the COR, COR axes.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m).
+        twist_cor : (6,) array_like
+            Its body twist [v; w], m/s and rad/s, COR axes.
+
+        Returns
+        -------
+        (6,) ndarray
+            The wrench [f_b; m_rot + c x f_b], N and N*m.
+        """
         return self._eval(T_base_cor, twist_cor, False)[0]
 
     def linearization(self, T_base_cor: npt.ArrayLike,
                       twist_cor: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The exact local model (c, K, D) in closed form, one compiled call.
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) array_like
+            The pose of the moving COR in base (m).
+        twist_cor : (6,) array_like
+            Its body twist [v; w], m/s and rad/s, COR axes.
+
+        Returns
+        -------
+        c : (6,) ndarray
+            N and N*m.
+        K : (6, 6) ndarray
+            N/m | N/rad | N*m/m | N*m/rad.
+        D : (6, 6) ndarray
+            Likewise per m/s and rad/s.
+        """
         _, c, K, D, _, _ = self._eval(T_base_cor, twist_cor, True)
         return c, K, D
 
     def wrist_angles(self, T_base_cor: npt.ArrayLike) -> np.ndarray:
-        """JCS [FE, RUD, PS] (rad) of the hand at COR pose(s) T (4, 4) or (N, 4, 4)."""
+        """JCS [FE, RUD, PS] (rad) of the hand at COR pose(s) T (4, 4) or (N, 4, 4).
+
+        Parameters
+        ----------
+        T_base_cor : (4, 4) or (N, 4, 4) array_like
+            The COR pose(s) in base (m).
+
+        Returns
+        -------
+        (3,) or (N, 3) ndarray
+            The angles, rad.
+        """
         T = np.asarray(T_base_cor, dtype=float)
         R = self.T_base_neutral[:3, :3].T @ T[..., :3, :3] @ self.R_mount
         return anatomy.joint_angles(R)
 
     def elastic_moment(self, angle: int, theta: npt.ArrayLike) -> np.ndarray:
-        """Resistive moment M_i(theta) (N*m) of JCS angle i (0 FE, 1 RUD, 2 PS)."""
+        """Resistive moment M_i(theta) (N*m) of JCS angle i (0 FE, 1 RUD, 2 PS).
+
+        Parameters
+        ----------
+        angle : int
+            i: 0 FE, 1 RUD, 2 PS.
+        theta : array_like
+            Angles, rad.
+
+        Returns
+        -------
+        ndarray
+            M_i(theta), N*m, of theta's shape.
+        """
         th = np.asarray(theta, dtype=float)
         return np.vectorize(lambda t: elastic_moment(self._prm, angle, t)[0])(th)
 
     def rom_at(self, moment: float | None = None) -> np.ndarray:
-        """Range of motion (3, 2) rad, [negative, positive] magnitudes per angle (FE, RUD,
-        PS), where the elastic moment of the angle alone reaches moment (default: the file's
-        reference_moment)."""
+        """Range of motion where the elastic moment of the angle alone reaches moment.
+
+        Parameters
+        ----------
+        moment : float or None, optional
+            The moment, N*m (default: the file's reference_moment).
+
+        Returns
+        -------
+        (3, 2) ndarray
+            Range of motion, rad, [negative, positive] magnitudes per angle (FE, RUD, PS).
+        """
         m = self.spec.reference_moment if moment is None else float(moment)
         out = np.empty((3, 2))
         for i in range(3):
@@ -383,13 +588,42 @@ class WristSpecimen(Specimen):
         return out
 
     def carpal_angles(self, wrist_angles: npt.ArrayLike) -> dict[str, np.ndarray]:
+        """The carpal bones' angles at the wrist JCS angles, with this specimen's carpal spec.
+
+        Parameters
+        ----------
+        wrist_angles : (3,) or (N, 3) array_like
+            [FE, RUD, PS], rad.
+
+        Returns
+        -------
+        dict of str to ndarray
+            Per bone of BONES its [FE, RUD, PS], rad (module-level carpal_angles).
+        """
         return carpal_angles(wrist_angles, self.spec.carpal)
 
 
 def carpal_angles(wrist_angles: npt.ArrayLike, carpal: Carpal | None = None
                   ) -> dict[str, np.ndarray]:
-    """Per bone of BONES its [FE, RUD, PS] (rad) relative to the radius at the wrist JCS
-    angles (3,) or (N, 3) (module docstring); carpal: the bones' spec (default file's)."""
+    """Per bone of BONES its [FE, RUD, PS] (rad) relative to the radius (module docstring).
+
+    Parameters
+    ----------
+    wrist_angles : (3,) or (N, 3) array_like
+        The wrist JCS angles [FE, RUD, PS], rad.
+    carpal : Carpal or None, optional
+        The bones' spec (default: the default file's).
+
+    Returns
+    -------
+    dict of str to ndarray
+        {bone: (3,) or (N, 3)}, rad; MET is the wrist angle itself.
+
+    Raises
+    ------
+    ValueError
+        When wrist_angles is not (3,) or (N, 3).
+    """
     th = np.asarray(wrist_angles, dtype=float)
     if th.shape[-1:] != (3,) or th.ndim > 2:
         raise ValueError(f'wrist_angles must have shape (3,) or (N, 3), got {th.shape}')
@@ -415,11 +649,33 @@ def _default_carpal() -> Carpal:
 
 
 def wrist_from_spec_dict(rig, data: Any, source: str) -> WristSpecimen:
+    """Build a WristSpecimen from a parsed ``wrist`` document, at the rig's neutral pose.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (its home pose and COR give T_base_neutral).
+    data : Any
+        The parsed document.
+    source : str
+        Where it came from, for the error message.
+
+    Returns
+    -------
+    WristSpecimen
+        The specimen.
+
+    Raises
+    ------
+    SpecimenError
+        The document is malformed; the message names the file and the field.
+    """
     return WristSpecimen(validate_spec(WristSpecimenSpec, data, source),
                          rig.T_home @ rig.T_platform_cor)
 
 
 def default_wrist_path() -> Path:
+    """The shipped wrist file, config/specimen_cadaver_wrist.yaml."""
     return Path(str(resources.files('hexabio_sim') / 'config' / 'specimen_cadaver_wrist.yaml'))
 
 
@@ -434,7 +690,29 @@ def random_wrist_dict(rng: np.random.Generator, base: dict | None = None,
     factor uniform in [0.85, 1.15] (stiffer joints move less; the fit stays a stiffening
     one). The translational stiffness and damping scale by one factor in [0.6, 1.6];
     centre_offset gets uniform +-3 mm per axis; every carpal ratio and coupling its own
-    factor uniform in [0.85, 1.15]. mount_angles and reference_moment stay."""
+    factor uniform in [0.85, 1.15]. mount_angles and reference_moment stay.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The factors' generator.
+    base : dict or None, optional
+        A wrist document (default: the shipped file).
+    name : str or None, optional
+        The document's name (default: base's name + '-random').
+
+    Returns
+    -------
+    dict
+        The document, validated, its description naming the factors.
+
+    Raises
+    ------
+    SpecimenError
+        When the shipped file cannot be read or is not YAML.
+    pydantic.ValidationError
+        When base or the drawn document is not a valid wrist document.
+    """
     if base is None:
         base = read_yaml(default_wrist_path(), SpecimenError, 'specimen file')
     doc = WristSpecimenSpec.model_validate(base).model_dump(mode='json')
