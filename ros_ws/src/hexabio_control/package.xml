@@ -13,7 +13,6 @@
   <exec_depend>hexabio_kinematics</exec_depend>
   <exec_depend>hexabio_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
 
   <exec_depend>pinocchio</exec_depend>
