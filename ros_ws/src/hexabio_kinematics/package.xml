@@ -22,7 +22,6 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend version_gte="2.0">python3-pydantic</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <!-- pip keys: rosdep/python.yaml, or tools/rosdep.yaml where rosdistro has none -->
   <exec_depend>python3-filterpy-pip</exec_depend>
 

@@ -13,9 +13,16 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import numpy.typing as npt
 from pydantic import Field, model_validator, ValidationError
-import yaml
 
-from hexabio_core.schema import Finite, format_validation, Positive, StrictModel, Vec3, Vec6
+from hexabio_core.schema import (
+    Finite,
+    format_validation,
+    Positive,
+    read_yaml,
+    StrictModel,
+    Vec3,
+    Vec6,
+)
 from hexabio_kinematics import _kernels as K
 from hexabio_kinematics.kinematics import workspace_check
 from hexabio_kinematics.transforms import cross, pose_from_xyzrpy
@@ -664,15 +671,7 @@ def load_rig(path: str | Path) -> Rig:
         rig_from_dict).
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise RigError(f'cannot read rig file {path}: {err.strerror}') from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise RigError(f'invalid rig file {path}: not valid YAML: {err}') from None
-    return rig_from_dict(data, str(path))
+    return rig_from_dict(read_yaml(path, RigError, 'rig file'), str(path))
 
 
 def default_rig_path() -> Path:
