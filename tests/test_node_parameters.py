@@ -17,25 +17,20 @@ from hexabio_control.joint_load import JOINT_LOAD_PARAMS, JointLoadParams
 from hexabio_control.servo import SERVO_PARAMS, ServoParams
 from hexabio_core.params import build, check, check_fields, defaults, Param, values_of
 from hexabio_kinematics.estimator import ESTIMATOR_PARAMS, EstimatorParams
+from hexabio_kinematics.rig_view import VIEW_PARAMS, ViewParams
 from hexabio_preload.optimizer import PRELOAD_PARAMS, PreloadParams
 
 from helpers.processes import REPO
 
 TABLES = {'servo': (SERVO_PARAMS, ServoParams), 'estimator': (ESTIMATOR_PARAMS, EstimatorParams),
           'joint_load': (JOINT_LOAD_PARAMS, JointLoadParams),
-          'preload': (PRELOAD_PARAMS, PreloadParams)}
-
-
-def _view_table():
-    from hexabio_kinematics.nodes.rig_view_node import VIEW_PARAMS
-    from hexabio_kinematics.rig_view import ViewParams
-    return VIEW_PARAMS, ViewParams
+          'preload': (PRELOAD_PARAMS, PreloadParams), 'view': (VIEW_PARAMS, ViewParams)}
 
 
 # ---- the tables against their parameter objects --------------------------------------------
-@pytest.mark.parametrize('name', [*TABLES, 'view'])
+@pytest.mark.parametrize('name', TABLES)
 def test_a_tables_defaults_are_its_objects_defaults_and_valid(name):
-    table, cls = _view_table() if name == 'view' else TABLES[name]
+    table, cls = TABLES[name]
     assert len({p.name for p in table}) == len(table)
     assert values_of(cls(), table) == defaults(table)
     assert build(cls, table, defaults(table)) == cls()
@@ -108,6 +103,8 @@ def test_a_table_default_outside_its_own_range_is_refused():
     (lambda: PreloadParams(smoothing=1e13), 'smoothing'),
     (lambda: JointLoadParams(rate=0.0), 'rate'),
     (lambda: JointLoadParams(fixed_gain=[1e-4] * 5), 'fixed_gain'),
+    (lambda: ViewParams(force_scale=2.0), 'force_scale'),
+    (lambda: ViewParams(stroke_warning=math.nan), 'stroke_warning'),
 ])
 def test_a_bad_field_is_refused_naming_it(make, field):
     with pytest.raises(ValueError, match=field):

@@ -209,8 +209,10 @@ def test_bad_input_is_refused_naming_the_field(rig, view, field, value, match):
 
 
 def test_view_parameters_are_checked_by_name():
-    with pytest.raises(ValueError, match='force_scale must be a positive finite number'):
-        ViewParams(force_scale=-1.0)
+    with pytest.raises(ValueError, match=r'force_scale: must be in \[1e-09, 1\] m/N'):
+        ViewParams(force_scale=-1.0)  # a field of the node's table: its range
+    with pytest.raises(ValueError, match='leg_width must be a positive finite number'):
+        ViewParams(leg_width=0.0)
     with pytest.raises(ValueError, match='backlash_force .* must be below max_leg_force'):
         ViewParams(backlash_force=1e4, max_leg_force=9e3)
 

@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hexabio_core.arrays import Mat4, Vec6
+from hexabio_core.params import check_fields, Param, Table
 from hexabio_kinematics.rig import Rig
 from hexabio_kinematics.workspace import cor_offsets, limit_margins
 
@@ -106,6 +107,7 @@ class ViewParams:
     specimen_size: float = 0.05         # m, specimen sphere diameter
 
     def __post_init__(self):
+        check_fields(self, VIEW_PARAMS)  # the fields a node sets: its ranges and words
         for f in fields(self):
             v = getattr(self, f.name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)
@@ -114,6 +116,23 @@ class ViewParams:
         if self.backlash_force >= self.max_leg_force:
             raise ValueError(f'backlash_force ({self.backlash_force} N) must be below '
                              f'max_leg_force ({self.max_leg_force} N)')
+
+
+# the fields the rig_view node declares as parameters (the sizes keep their defaults)
+VIEW_PARAMS: Table = (
+    Param('max_leg_force', ViewParams.max_leg_force,
+          'actuator leg force at the end of the colour map (the limit)', 'N', (1.0, 1e6)),
+    Param('backlash_force', ViewParams.backlash_force,
+          'leg forces within +- this are flagged (backlash band)', 'N', (0.0, 1e6)),
+    Param('stroke_warning', ViewParams.stroke_warning,
+          'stroke margin below which a joint turns towards red', 'm', (1e-6, 1.0)),
+    Param('joint_warning', ViewParams.joint_warning,
+          'joint-angle margin below which a joint turns towards red', 'rad', (1e-6, math.pi)),
+    Param('force_scale', ViewParams.force_scale, 'load-cell force arrow length per newton',
+          'm/N', (1e-9, 1.0)),
+    Param('moment_scale', ViewParams.moment_scale, 'load-cell moment arrow length per N*m',
+          'm/(N*m)', (1e-9, 10.0)),
+)
 
 
 @dataclass(frozen=True)

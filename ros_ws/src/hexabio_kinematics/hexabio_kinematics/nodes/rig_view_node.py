@@ -12,7 +12,6 @@ carry frame_prefix, as robot_state_publisher's, for a rig in a namespace.
 """
 from __future__ import annotations
 
-import math
 import sys
 
 from builtin_interfaces.msg import Time
@@ -40,7 +39,7 @@ from hexabio_core.nodes.wire import LegStatesView, read_pose, read_spatial, stam
 from hexabio_core.params import Param, RIG_FILE, Table
 from hexabio_core.streams import NAMES
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.rig_view import RigState, RigView, ViewParams
+from hexabio_kinematics.rig_view import RigState, RigView, VIEW_PARAMS, ViewParams
 
 # tf2_ros's own: /tf reliable, depth 100; /tf_static reliable, transient local, depth 1
 QOS_TF = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
@@ -52,28 +51,13 @@ QOS_MARKERS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE)
 TF_TOPIC, TF_STATIC_TOPIC = '/tf', '/tf_static'  # absolute, by ROS convention
 
-# the node's own parameters, and the ViewParams fields it declares (the rest keep their
-# defaults)
+# the node's own parameters (ViewParams': rig_view.VIEW_PARAMS)
 RIG_VIEW_PARAMS: Table = (
     RIG_FILE,
     Param('tf_rate', 50.0, '/tf publish rate', 'Hz', (0.1, 1000.0)),
     Param('marker_rate', 20.0, 'marker publish rate', 'Hz', (0.1, 100.0)),
     Param('frame_prefix', '', 'prefix of every frame name (a rig in a namespace), as '
           "robot_state_publisher's"),
-)
-VIEW_PARAMS: Table = (
-    Param('max_leg_force', ViewParams.max_leg_force,
-          'actuator leg force at the end of the colour map (the limit)', 'N', (1.0, 1e6)),
-    Param('backlash_force', ViewParams.backlash_force,
-          'leg forces within +- this are flagged (backlash band)', 'N', (0.0, 1e6)),
-    Param('stroke_warning', ViewParams.stroke_warning,
-          'stroke margin below which a joint turns towards red', 'm', (1e-6, 1.0)),
-    Param('joint_warning', ViewParams.joint_warning,
-          'joint-angle margin below which a joint turns towards red', 'rad', (1e-6, math.pi)),
-    Param('force_scale', ViewParams.force_scale, 'load-cell force arrow length per newton',
-          'm/N', (1e-9, 1.0)),
-    Param('moment_scale', ViewParams.moment_scale, 'load-cell moment arrow length per N*m',
-          'm/(N*m)', (1e-9, 10.0)),
 )
 
 
