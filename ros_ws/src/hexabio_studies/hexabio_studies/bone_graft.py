@@ -95,12 +95,22 @@ RESULTS = ('bone_graft.json', 'bone_graft.txt', 'fig6_4.png', 'specimens')
 
 
 def bone_load_params():
-    """JointLoadParams for bone constructs. The defaults span a spinal unit, 10-1000x
-    softer. Here the compliance bounds span tibia constructs at 0.1x-10x the beam-theory
-    intact tibia of the shipped file (shear ~2e6 N/m, axial ~4e7 N/m, bending ~2e4 and
-    torsion ~2e3 N*m/rad). The start is the stiff end (a safe start: a low gain). The
-    motion thresholds of the compliance estimate are near the sensing legs' resolution
-    (0.1 um; ~1 urad over the 0.12 m hub), since a 40 ms window moves bone by microns only."""
+    """JointLoadParams for bone constructs.
+
+    The defaults span a spinal unit, 10-1000x softer. Here the compliance bounds span tibia
+    constructs at 0.1x-10x the beam-theory intact tibia of the shipped file (shear ~2e6 N/m,
+    axial ~4e7 N/m, bending ~2e4 and torsion ~2e3 N*m/rad). The start is the stiff end (a
+    safe start: a low gain). The motion thresholds of the compliance estimate are near the
+    sensing legs' resolution (0.1 um; ~1 urad over the 0.12 m hub), since a 40 ms window
+    moves bone by microns only.
+
+    Returns
+    -------
+    hexabio_control.joint_load.JointLoadParams
+        The defaults with compliance_min, compliance_max, compliance_initial (m/N,
+        rad/(N*m)), gain_min ((m/s)/N, (rad/s)/(N*m)) and motion_threshold (m, rad) set
+        for bone.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_control.joint_load import JointLoadParams
     return JointLoadParams(
@@ -112,9 +122,29 @@ def bone_load_params():
 
 
 def load_protocol(axis: str, amplitude: float, frequency: float = FREQUENCY):
-    """The small-amplitude load test of one direction: the DOF loaded (DIRECTIONS' waveform,
-    amplitude in N or N*m), the other five held at neutral; one preconditioning cycle, one
-    analysed; LoadProtocol (hexabio_control.joint_load)."""
+    """The small-amplitude load test of one direction, the other five DOFs held at neutral.
+
+    The DOF is loaded with DIRECTIONS' waveform; one preconditioning cycle, one analysed.
+
+    Parameters
+    ----------
+    axis : str
+        The direction, one of AXES.
+    amplitude : float
+        The load amplitude on the specimen at the COR, N or N*m (z: negative, compression).
+    frequency : float, optional
+        Hz.
+
+    Returns
+    -------
+    hexabio_control.joint_load.LoadProtocol
+        The validated protocol.
+
+    Raises
+    ------
+    hexabio_control.protocol.spec.ProtocolError
+        When the amplitude is beyond bone_load_params' load limits.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_control.joint_load import load_protocol_from_dict
     label, waveform, _ = DIRECTIONS[axis]
@@ -137,11 +167,34 @@ def _limits() -> dict[str, list[float]]:
 # --- stiffness from the bag ---------------------------------------------------------------
 
 def stiffness_from_bag(bag: Path, lp, T_base_neutral: np.ndarray, rig) -> dict[str, Any]:
-    """Stiffness of lp's primary DOF from a recorded trial: the slope of the measured load
-    on the measured displacement over the analysed cycle (module docstring).
+    """Stiffness of lp's primary DOF from a recorded trial (module docstring).
 
-    Returns ``stiffness`` (N/m or N*m/rad), ``r_squared``, ``samples`` and the analysed
-    cycle's load and displacement ranges (``load_range``, ``displacement_range``)."""
+    The least-squares slope of the measured load (minus specimen/wrench, at the COR) on the
+    measured displacement (specimen/pose's deformation coordinates from neutral, plus the
+    fixture deflection) over the analysed cycle.
+
+    Parameters
+    ----------
+    bag : Path
+        The trial's bag.
+    lp : hexabio_control.joint_load.LoadProtocol
+        The trial's protocol (its primary DOF and analysed cycle).
+    T_base_neutral : (4, 4) ndarray
+        The specimen's neutral COR pose in base, m.
+    rig : hexabio_kinematics.rig.Rig
+        The rig (its fixture's sensing-path compliance).
+
+    Returns
+    -------
+    dict
+        stiffness (N/m or N*m/rad), r_squared, samples, and the analysed cycle's
+        load_range (N or N*m) and displacement_range (m or rad), each [min, max].
+
+    Raises
+    ------
+    RuntimeError
+        When the analysed cycle has fewer than 10 samples or no displacement range.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.load_trials import fixture_deflection
     from hexabio_bringup.record.bag import read_series
@@ -181,8 +234,25 @@ TARGET_REACH = 0.8
 
 
 def load_shortfall(axis: str, amplitude: float, load_range: list[float]) -> str:
-    """'' when the analysed cycle's measured load (load_range [min, max], N or N*m) reached
-    TARGET_REACH of the test's amplitude in each loaded direction, else the reason."""
+    """Why a test's load fell short of its target, '' when it did not.
+
+    The analysed cycle's load must reach TARGET_REACH of the amplitude in each loaded
+    direction: both for a sine, the amplitude's sign for a haversine.
+
+    Parameters
+    ----------
+    axis : str
+        The direction, one of AXES.
+    amplitude : float
+        The test's amplitude, N or N*m.
+    load_range : list of float
+        [min, max] of the analysed cycle's measured load, N or N*m.
+
+    Returns
+    -------
+    str
+        '' when the load reached its target, else the reason.
+    """
     lo, hi = load_range
     sine = DIRECTIONS[axis][1] == 'sine'
     reach = min(hi, -lo) if sine else (hi if amplitude > 0 else -lo)
@@ -197,8 +267,24 @@ def load_shortfall(axis: str, amplitude: float, load_range: list[float]) -> str:
 
 def fieller_ratio_ci(treated: np.ndarray, intact: np.ndarray,
                      alpha: float) -> tuple[float, float] | None:
-    """1 - alpha CI of mean(treated) / mean(intact), independent samples (Fieller, Welch-
-    Satterthwaite degrees of freedom at the estimate); None when unbounded."""
+    """Fieller's 1 - alpha CI of mean(treated) / mean(intact) for independent samples.
+
+    The t quantile takes the Welch-Satterthwaite degrees of freedom at the estimate (module
+    docstring).
+
+    Parameters
+    ----------
+    treated, intact : ndarray
+        The two samples (two or more values each), in one unit.
+    alpha : float
+        1 - the confidence level.
+
+    Returns
+    -------
+    tuple of (float, float) or None
+        (low, high); (ratio, ratio) when both samples have no spread; None when the
+        interval is unbounded (the intact mean not clear of zero).
+    """
     # scipy.stats (~1 s): on use, so that --help stays fast
     from scipy.stats import t as student_t
     a_, b_ = np.asarray(treated, dtype=float), np.asarray(intact, dtype=float)
@@ -219,8 +305,27 @@ def fieller_ratio_ci(treated: np.ndarray, intact: np.ndarray,
 
 
 def direction_summary(intact: np.ndarray, treated: np.ndarray, alpha: float) -> dict[str, Any]:
-    """Normalised means, CIs and Welch's test of one direction (module docstring); the
-    stiffnesses in any one unit. Needs two specimens or more per group."""
+    """Normalised means, CIs and Welch's test of one direction (module docstring).
+
+    Parameters
+    ----------
+    intact, treated : ndarray
+        The groups' stiffnesses, in any one unit, two or more each.
+    alpha : float
+        Significance level, and 1 - the CIs' level.
+
+    Returns
+    -------
+    dict
+        intact_mean, treated_mean, intact_sd, treated_sd (the unit of the input);
+        normalised_mean and ci per group (over the intact mean; the treated CI Fieller's,
+        None when unbounded); p_value (Welch's, None when not finite) and significant.
+
+    Raises
+    ------
+    ValueError
+        When a group has fewer than two values.
+    """
     # scipy.stats (~1 s): on use, so that --help stays fast
     from scipy.stats import t as student_t
     from scipy.stats import ttest_ind
@@ -247,7 +352,19 @@ def direction_summary(intact: np.ndarray, treated: np.ndarray, alpha: float) -> 
 # --- tables and figure --------------------------------------------------------------------
 
 def format_table(result: dict[str, Any]) -> str:
-    """bone_graft.txt: one line per direction."""
+    """bone_graft.txt: one line per direction, then the rig's ratios and the invalid trials.
+
+    Parameters
+    ----------
+    result : dict
+        run_study's result.
+
+    Returns
+    -------
+    str
+        The table: per direction the intact mean and units, the normalised means with
+        their CIs, p and the model's ratio.
+    """
     alpha = result['parameters']['alpha']
     level = f'{100 * (1 - alpha):g} %'
     n = result['parameters']
@@ -289,8 +406,17 @@ def format_table(result: dict[str, Any]) -> str:
 
 
 def plot_fig6_4(result: dict[str, Any], path: Path) -> None:
-    """Bars of the normalised means with CI whiskers, the specimens as dots, * where
-    significant (thesis Fig 6.4)."""
+    """Thesis Fig 6.4: the normalised means' bars with CI whiskers, the specimens as dots.
+
+    A * marks a significant difference; the directions without statistics are left out.
+
+    Parameters
+    ----------
+    result : dict
+        run_study's result.
+    path : Path
+        The PNG to write.
+    """
     # matplotlib (~0.5 s): on use, only the figures need it
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -335,7 +461,25 @@ def plot_fig6_4(result: dict[str, Any], path: Path) -> None:
 
 def draw_specimens(base: dict, n_intact: int, n_treated: int, seed: int, bone_cv: float,
                    graft_cv: float) -> list[tuple[str, dict]]:
-    """(group, document) of every specimen: the intact ones first, then the treated."""
+    """Draw the specimens' documents: the intact ones first, then the treated.
+
+    Parameters
+    ----------
+    base : dict
+        A tibia_construct document with a graft.
+    n_intact, n_treated : int
+        The groups' sizes.
+    seed : int
+        Seed of the draws.
+    bone_cv, graft_cv : float
+        CVs of the bone and graft moduli between specimens
+        (hexabio_sim.specimens.tibia.random_tibia_dict).
+
+    Returns
+    -------
+    list of (str, dict)
+        (group, document) per specimen, named GROUP-NN.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_sim.specimens.tibia import random_tibia_dict
     rng = np.random.default_rng(seed)
@@ -373,6 +517,15 @@ def _amplitudes(text: str | None, axes: list[str]) -> dict[str, float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``hexabio study bone-graft`` parser.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Its options: --n-intact, --n-treated, --out (required), --seed, --alpha,
+        --specimen-file, --directions, --amplitude (N, N*m), --frequency (Hz), --bone-cv
+        and --graft-cv.
+    """
     p = argparse.ArgumentParser(
         prog='hexabio study bone-graft',
         description='Thesis Fig 6.4: stiffness of impaction-bone-grafted tibiae against '
@@ -431,8 +584,40 @@ def _check_args(args, p) -> tuple[list[str], dict[str, float]]:
 
 def run_study(base: dict, protocols: dict[str, Any], amp: dict[str, float], args, rig,
               out: Path) -> tuple[dict[str, Any], dict[str, list[str]]]:
-    """Every trial (protocols: direction -> LoadProtocol, in AXES order), then the
-    statistics; (result, the failures per trial label)."""
+    """Every trial on every specimen drawn, then the statistics.
+
+    Each specimen's document goes to OUT/specimens/NAME/specimen.yaml and each trial to
+    OUT/specimens/NAME/DIRECTION (run with the adaptive controller, bone_load_params). A
+    trial that raises ValueError, RuntimeError or OSError is invalid, not the end of the
+    study.
+
+    Parameters
+    ----------
+    base : dict
+        The tibia_construct document with a graft.
+    protocols : dict of str to LoadProtocol
+        Per direction, in AXES order, its load test (load_protocol).
+    amp : dict of str to float
+        Per direction, its amplitude, N or N*m.
+    args : argparse.Namespace
+        The parsed arguments (group sizes, seed, CVs, alpha, frequency, specimen_file).
+    rig : hexabio_kinematics.rig.Rig
+        The rig.
+    out : Path
+        The output directory.
+
+    Returns
+    -------
+    result : dict
+        study, thesis, parameters, methods; summary: per direction direction_summary's
+        figures (or an error) with label, units, n, load_amplitude, load_units,
+        model_ratio (the specimen files' nominal K_ii ratio), rig_stiffness and
+        rig_over_intact (the rig's collocated and non-collocated stiffness at home over the
+        intact mean); specimens: per specimen its trials (stiffness_from_bag's figures,
+        valid, invalid_reasons); valid.
+    failures : dict of str to list of str
+        Per trial label ('NAME DIRECTION'), its invalid reasons (empty when valid).
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.load_trials import run_load_trial
     from hexabio_sim.specimens import specimen_from_dict
@@ -533,6 +718,24 @@ def _result(base, axes, amp, args, rig, specimens) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``hexabio study bone-graft``: run the study, write and print its results.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``hexabio study bone-graft`` (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0 when every trial is valid, 1 when one is invalid or could not run (the reasons
+        last on stderr), 2 for a bad specimen file or an amplitude beyond the load limits.
+
+    Raises
+    ------
+    SystemExit
+        With 2 from argparse for bad arguments or an --out that holds results.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.report.trial_report import json_ready
     from hexabio_core.schema import read_yaml

@@ -80,7 +80,37 @@ def disc_protocol_dict(cycles: int = 1000, frequency: float = 1.0, trough: float
     """The load protocol document of the module docstring (hexabio_control.joint_load).
 
     Loads are compressions in N (positive numbers, applied to the specimen along -z) and the
-    flexion moment in N*m; rest None: as long as the loading (cycles / frequency), 0: none.
+    flexion moment in N*m. The trough is the follower load; z and ry are LOAD DOFs (the
+    others unconstrained), both haversines in phase.
+
+    Parameters
+    ----------
+    cycles : int, optional
+        Loading cycles, >= 1.
+    frequency : float, optional
+        Cycle frequency, Hz, > 0.
+    trough, peak : float, optional
+        Compression at the trough and at the peak, N, 0 <= trough < peak.
+    moment : float, optional
+        Flexion moment at the peak, N*m, >= 0 (0: no ry waveform).
+    rest : float or None, optional
+        The rest's hold, s: None as long as the loading (cycles / frequency), 0 no rest.
+    rest_load : float, optional
+        Compression during the rest, N, >= 0.
+    reload_cycles : int, optional
+        Loading cycles after the rest, >= 0.
+
+    Returns
+    -------
+    dict
+        The joint_load document (hexabio_control.joint_load.load_protocol_from_dict): the
+        phases loading (after a 2 s pause), rest (when rest > 0) and reload (when
+        reload_cycles > 0).
+
+    Raises
+    ------
+    ValueError
+        When an argument is outside the ranges above or not finite.
     """
     if not (isinstance(cycles, int) and cycles >= 1):
         raise ValueError(f'cycles must be an integer >= 1, got {cycles!r}')
@@ -136,6 +166,41 @@ class CycleAnalysis:
     loads are those applied to the specimen (N, N*m; compression negative), the errors the
     controller's (target - filtered load) on its due steps. Snapshot cycles keep their z,
     ry and loads every ``snapshot_every`` steps (Fig 6.5-like traces).
+
+    Parameters
+    ----------
+    lp : hexabio_control.joint_load.LoadProtocol
+        The trial's protocol (disc_protocol_dict's, validated).
+    settle : float
+        The offline run's settle time before protocol time 0, s.
+    rig : hexabio_kinematics.rig.Rig
+        The rig (its home and COR: the offsets' reference).
+    snapshot_cycles : iterable of (str, int), optional
+        The (phase, 1-based cycle) whose traces are kept.
+    snapshot_every : int, optional
+        Steps between a snapshot's samples.
+
+    Attributes
+    ----------
+    T_home_cor : (4, 4) ndarray
+        The COR at home in base, m: the offsets' reference.
+    settle : float
+        As given, s.
+    phases : dict of str to phase
+        The protocol's phases by name (their motion_start, motion_end, period, cycles).
+    rows : dict
+        Unused (always empty); cycles() builds the rows.
+    snapshot_cycles : set of (str, int)
+        As given.
+    snapshot_every : int
+        As given.
+    snapshots : dict of (str, int) to list of tuple
+        Per snapshot cycle, its samples (cycle fraction, z m, ry rad, load z N, load ry
+        N*m).
+    rest_windows : tuple of 2 (float, float) or None
+        Protocol-time windows, s, in which the rest's early and late z are averaged: the
+        second from 0.5 to 1.5 s after the ramp down, and the last second before the ramp
+        back; None without a rest.
     """
 
     def __init__(self, lp, settle: float, rig, snapshot_cycles=(), snapshot_every: int = 10):
@@ -165,9 +230,22 @@ class CycleAnalysis:
         self._rest = [np.zeros(3), np.zeros(3)]  # sum z, sum z_true, n
 
     def where(self, tp: float) -> tuple[str, int, float] | None:
-        """(phase, 1-based cycle, fraction of the cycle in [-WINDOW, 1 - WINDOW)) of
-        protocol time tp in a cyclic phase: a cycle's trough window straddles its start;
-        else None."""
+        """Which cycle of a cyclic phase a protocol time is in, and where in the cycle.
+
+        A cycle's trough window straddles its start, so the cycle runs from WINDOW of a
+        period before its start.
+
+        Parameters
+        ----------
+        tp : float
+            Protocol time, s.
+
+        Returns
+        -------
+        tuple of (str, int, float) or None
+            (phase, 1-based cycle, fraction of the cycle in [-WINDOW, 1 - WINDOW)); None
+            outside the loading and reload phases.
+        """
         for name, t0, period, cycles in self._cyclic:
             u = (tp - t0) / period
             c = math.floor(u + WINDOW)
@@ -176,6 +254,28 @@ class CycleAnalysis:
         return None
 
     def __call__(self, k: int, t: float, e, sim, load) -> None:
+        """Take one step of the offline run (run_offline's observe).
+
+        On the controller's due steps (every 4th, while active) the load errors accumulate;
+        within WINDOW of a period of a target's peak (fraction 0.5) or trough (0) the
+        displacements and loads accumulate for the cycle; snapshot cycles keep a sample
+        every snapshot_every steps; the rest windows accumulate z.
+
+        Parameters
+        ----------
+        k : int
+            The step.
+        t : float
+            Its simulation time, s.
+        e : hexabio_kinematics.estimator.Estimate
+            The sensing frame estimator's estimate of the step (its ok, T_base_cor and
+            wrench_cor: the specimen's wrench on the platform at the COR in specimen_cor
+            axes, N and N*m).
+        sim : hexabio_sim.sim_rig.SimRig
+            The simulated rig (its true specimen pose and wrench).
+        load : hexabio_control.joint_load.LoadStep
+            The joint load step (its controller ctl and target, N and N*m).
+        """
         tp = t - self.settle
         ctl = load.ctl
         if k % 4 == 0 and ctl.active:  # the controller's due steps (lockstep.LOAD_SETPOINT)
@@ -224,10 +324,17 @@ class CycleAnalysis:
                                  load_cor[AXIS_Z], load_cor[AXIS_RY], 1.0)
 
     def cycles(self) -> list[dict]:
-        """One dict per cycle in time order: phase, cycle, t_peak (s of simulation time),
-        z_peak, z_trough, ry_peak, ry_trough (m, rad; also *_true), load_z_peak ...
-        (N, N*m), rms_error_z, rms_error_ry, max_error_z, max_error_ry (N, N*m); NaN where
-        a window measured nothing."""
+        """The figures of every cycle seen, one row each, in time order.
+
+        Returns
+        -------
+        list of dict
+            Per cycle: phase, cycle, t_peak (s of simulation time); per side (peak,
+            trough) the means z_SIDE, ry_SIDE, z_true_SIDE, ry_true_SIDE (m, rad),
+            load_z_SIDE, load_ry_SIDE (N, N*m on the specimen, compression negative) and
+            samples_SIDE; rms_error_z, rms_error_ry, max_error_z, max_error_ry (N, N*m).
+            NaN where a window measured nothing.
+        """
         out = []
         for (phase, cycle), acc in self._acc.items():
             p = self.phases[phase]
@@ -248,16 +355,30 @@ class CycleAnalysis:
         return sorted(out, key=lambda r: (order[r['phase']], r['cycle']))
 
     def loads_held(self) -> dict:
-        """RMS and peak load error over the whole test (controller's filtered error) and the
-        RMS against the true load, per DOF [x, y, z, rx, ry, rz], N and N*m."""
+        """How well the loads were held over the whole test, per DOF [x, y, z, rx, ry, rz].
+
+        Returns
+        -------
+        dict
+            rms_error and max_error: of the controller's error (target - filtered load);
+            rms_error_true: of the target against the true load; each a list of 6, N and
+            N*m; samples: the due steps counted.
+        """
         n = max(self._n_err, 1)
         return {'rms_error': (np.sqrt(self._sq / n)).tolist(),
                 'rms_error_true': (np.sqrt(self._sq_true / n)).tolist(),
                 'max_error': self._peak_err.tolist(), 'samples': self._n_err}
 
     def rest_lengthening(self) -> dict | None:
-        """z at the rest load early and late in the rest, m, and the change (+ = the disc
-        regained height)."""
+        """The axial offset z at the rest load early and late in the rest, and the change.
+
+        Returns
+        -------
+        dict or None
+            z_start and z_end (m, the estimator's), lengthening = z_end - z_start (m, + =
+            the disc regained height), lengthening_true (the same from the truth) and
+            windows (rest_windows); None without a rest or when a window measured nothing.
+        """
         if self.rest_windows is None or not (self._rest[0][2] and self._rest[1][2]):
             return None
         (a, at, na), (b, bt, nb) = self._rest
@@ -266,9 +387,26 @@ class CycleAnalysis:
 
 
 def creep_figures(rows: list[dict], checkpoints=(10, 100, 1000)) -> dict:
-    """Creep (m, + = shortened) at peak and trough load of each loading cycle relative to its
-    first, at the checkpoints and the last cycle, and the recovery after the rest from the
-    first reload cycle's peak."""
+    """Creep at peak and trough load since the first loading cycle, and the recovery.
+
+    Parameters
+    ----------
+    rows : list of dict
+        CycleAnalysis.cycles' rows: the loading cycles 1..N in order (at least one), then
+        the reload cycles.
+    checkpoints : iterable of int, optional
+        The loading cycles to report (those beyond the last are dropped; the last is
+        added).
+
+    Returns
+    -------
+    dict
+        cycles: the last loading cycle; at_cycle: per checkpoint (str), the creep at peak
+        and trough, estimated and true (peak_true, trough_true), m, + = shortened since
+        cycle 1; last: that of the last cycle; recovery (with reload cycles): the creep at
+        the last loading peak (creep_before_rest) and at the first reload peak
+        (residual_creep), m, and the fraction recovered in between (and its truth).
+    """
     loading = [r for r in rows if r['phase'] == 'loading']
     first = loading[0]
     last = loading[-1]
@@ -298,9 +436,23 @@ def creep_figures(rows: list[dict], checkpoints=(10, 100, 1000)) -> dict:
 
 # -- the run ---------------------------------------------------------------------------------
 def recording_windows(lp, settle: float, analysed: list[int]) -> tuple[tuple[float, float], ...]:
-    """Simulation-time windows recorded at 1 kHz in analysed-cycles mode: the listed loading
-    cycles (1-based; beyond the last: dropped), the last, the rest's first and last 2 s
-    and the reload."""
+    """Simulation-time windows recorded at 1 kHz in analysed-cycles mode.
+
+    Parameters
+    ----------
+    lp : hexabio_control.joint_load.LoadProtocol
+        The trial's protocol.
+    settle : float
+        The settle time before protocol time 0, s.
+    analysed : list of int
+        Loading cycles to record, 1-based (those beyond the last are dropped).
+
+    Returns
+    -------
+    tuple of (float, float)
+        (start, end) windows, s of simulation time: the listed loading cycles and the last
+        one, the rest's first and last RAMP_TIME + 2 s, and the whole reload.
+    """
     ph = {p.name: p for p in lp.targets.phases}
     load = ph['loading']
     out = []
@@ -317,7 +469,18 @@ def recording_windows(lp, settle: float, analysed: list[int]) -> tuple[tuple[flo
 
 
 def progress_bar(quiet: bool):
-    """A progress callback (t, total s simulated) drawing a bar with the time left, stderr."""
+    """A progress callback that draws a bar with the time left on stderr.
+
+    Parameters
+    ----------
+    quiet : bool
+        No progress: return None.
+
+    Returns
+    -------
+    callable or None
+        show(t, total): t of total s simulated; None when quiet.
+    """
     if quiet:
         return None
     start = time.monotonic()
@@ -334,7 +497,36 @@ def progress_bar(quiet: bool):
 
 
 def run_study(args) -> tuple[dict, list[dict], Any]:
-    """Run the trial of the parsed arguments; returns (summary dict, cycle rows, analysis)."""
+    """Run the trial of the parsed arguments offline with the adaptive controller.
+
+    Writes protocol.yaml, specimen.yaml and the bag into args.out. The trial is invalid when
+    hexabio_bringup.report.validity.load_trial_validity says so or a cycle measured nothing
+    at its peak or trough (or, the run complete, never came).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        build_parser's arguments.
+
+    Returns
+    -------
+    summary : dict
+        protocol (the document and its duration, s), specimen, record, runtime (wall and
+        simulated s, peak memory bytes), loads_held, rest (CycleAnalysis), creep
+        (creep_figures; when every cycle measured), run (run_offline's statistics), valid
+        and invalid_reasons.
+    rows : list of dict
+        CycleAnalysis.cycles.
+    analysis : CycleAnalysis
+        The analysis (its snapshots).
+
+    Raises
+    ------
+    hexabio_control.protocol.spec.ProtocolError
+        When the protocol is invalid or the rig cannot run it.
+    hexabio_sim.specimens.base.SpecimenError
+        When the specimen file is invalid.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.load_trials import INTERLOCK_MARGIN
     from hexabio_bringup.offline import OfflineConfig, run_offline
@@ -421,6 +613,19 @@ def run_study(args) -> tuple[dict, list[dict], Any]:
 
 
 def write_outputs(out: Path, summary: dict, rows: list[dict], analysis) -> None:
+    """Write disc_cycles.json, disc_cycles.csv and, with rows, creep.png and displacement.png.
+
+    Parameters
+    ----------
+    out : Path
+        The output directory.
+    summary : dict
+        run_study's summary (disc_cycles.json gets it and the rows under 'cycles').
+    rows : list of dict
+        The cycle rows (disc_cycles.csv: one row per cycle).
+    analysis : CycleAnalysis
+        Its snapshots (displacement.png's loops).
+    """
     # the figures' module loads matplotlib (~0.5 s): on use
     from hexabio_studies.disc_plots import plot_creep, plot_displacement
     (out / 'disc_cycles.json').write_text(json.dumps(
@@ -443,7 +648,18 @@ def _json_default(v):
 
 
 def summary_lines(summary: dict) -> list[str]:
-    """The terminal summary (mm, deg, N, N*m)."""
+    """The terminal summary: protocol, creep, recovery, loads held, runtime (mm, N, N*m).
+
+    Parameters
+    ----------
+    summary : dict
+        run_study's summary.
+
+    Returns
+    -------
+    list of str
+        The lines.
+    """
     p = summary['protocol']
     loading = p['phases'][0]['axes']
     lines = [f'disc-cycles: {p["phases"][0]["cycles"]} cycles at '
@@ -492,6 +708,13 @@ def _cycle_list(text: str) -> list[int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``hexabio study disc-cycles`` parser (the options of the module docstring).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The parser.
+    """
     p = argparse.ArgumentParser(
         prog='hexabio study disc-cycles',
         description='Repetitive loading of a lumbar disc (thesis 6.3.2, Figs 6.5, 6.6): creep '
@@ -532,6 +755,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``hexabio study disc-cycles``: run the trial, write DIR and print the summary.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``hexabio study disc-cycles`` (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0 for a valid trial, 1 when it is not (the reasons last on stderr), 2 when --out
+        already has results or the protocol or specimen is invalid.
+
+    Raises
+    ------
+    SystemExit
+        With 2 from argparse for bad arguments.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     prog = parser.prog

@@ -30,9 +30,27 @@ def _loading(rows: list[dict]) -> tuple[np.ndarray, dict]:
 
 
 def plot_creep(path: str | Path, rows: list[dict], creep: dict | None) -> Path:
-    """Creep (shortening since cycle 1, mm) at peak and trough load against the cycle
-    number, log axis; measured (estimator) solid, the simulation's truth dashed; the first
-    reload cycle after the rest as markers."""
+    """Plot the creep at peak and trough load against the cycle number (Fig 6.6).
+
+    Creep is the shortening since cycle 1, mm, on a log cycle axis: measured (estimator)
+    solid, the simulation's truth dashed; the first reload cycle after the rest as open
+    markers at the last loading cycle.
+
+    Parameters
+    ----------
+    path : str or Path
+        The PNG to write.
+    rows : list of dict
+        disc_cycles.CycleAnalysis.cycles' rows (z_peak, z_trough, z_true_* in m); at least
+        one loading cycle.
+    creep : dict or None
+        disc_cycles.creep_figures' result: its recovered fraction goes in the title.
+
+    Returns
+    -------
+    Path
+        path.
+    """
     cycle, c = _loading(rows)
     fig, (ax,) = _figure(1, (9, 5))
     for side, colour in (('peak', 'C3'), ('trough', 'C0')):
@@ -58,9 +76,28 @@ def plot_creep(path: str | Path, rows: list[dict], creep: dict | None) -> Path:
 
 
 def plot_displacement(path: str | Path, rows: list[dict], snapshots: dict) -> Path:
-    """Axial and flexion displacement at peak and trough load per cycle (log cycle axis),
-    and the load-displacement loops of the snapshot cycles (thesis Fig 6.5's per-cycle
-    snapshots)."""
+    """Plot the displacement per cycle and the snapshot cycles' load-displacement loops.
+
+    Axial (mm) and flexion (deg) displacement at peak and trough load per cycle on a log
+    cycle axis, and the compression (N) against axial displacement of the snapshot cycles
+    (thesis Fig 6.5's per-cycle snapshots).
+
+    Parameters
+    ----------
+    path : str or Path
+        The PNG to write.
+    rows : list of dict
+        disc_cycles.CycleAnalysis.cycles' rows (z_* in m, ry_* in rad); at least one
+        loading cycle.
+    snapshots : dict of (str, int) to list of tuple
+        disc_cycles.CycleAnalysis.snapshots: per (phase, cycle), samples (cycle fraction, z
+        m, ry rad, load z N, load ry N*m).
+
+    Returns
+    -------
+    Path
+        path.
+    """
     cycle, c = _loading(rows)
     fig, (az, ary, aloop) = _figure(3, (9, 11))
     for side, colour in (('peak', 'C3'), ('trough', 'C0')):

@@ -71,16 +71,49 @@ FAILURE_ALARM = 'specimen failure'  # hexabio_control.joint_load's abort reason 
 # --- the protocols -----------------------------------------------------------------------
 
 def moment_tag(value: float) -> str:
-    """7.5 -> '7p5' (a protocol name's number)."""
+    """A number as a protocol name writes it: 7.5 -> '7p5', -1.5 -> 'm1p5'.
+
+    Parameters
+    ----------
+    value : float
+        The number (a moment, N*m).
+
+    Returns
+    -------
+    str
+        Its %g text, '.' as 'p' and '-' as 'm'.
+    """
     return f'{value:g}'.replace('.', 'p').replace('-', 'm')
 
 
 def class_protocol(test: str, test_moment: float, follower_load: float | None = None):
-    """The load protocol ``test`` (a shipped name or a file) for a class tested at test_moment
-    (N*m): a moment test's primary amplitudes scaled by test_moment over the file's peak
-    amplitude and its name's number replaced (flexion_ry_7p5Nm -> flexion_ry_1p5Nm); a force
-    test (shear, compression) as the file has it. follower_load (N) overrides the file's.
-    ProtocolError names the file and the field."""
+    """The load protocol ``test`` for a class tested at its test moment.
+
+    A moment test's primary amplitudes are scaled by test_moment over the file's peak
+    amplitude and its name's number replaced (flexion_ry_7p5Nm -> flexion_ry_1p5Nm; a name
+    without one gets _<moment>Nm appended); a force test (shear, compression) is as the file
+    has it.
+
+    Parameters
+    ----------
+    test : str
+        A shipped load protocol's name or a file.
+    test_moment : float
+        The class's test moment, N*m.
+    follower_load : float, optional
+        N, overriding the file's.
+
+    Returns
+    -------
+    hexabio_control.joint_load.LoadProtocol
+        The validated protocol.
+
+    Raises
+    ------
+    ProtocolError
+        No such protocol, an invalid one, or a moment test whose primary amplitude is 0;
+        it names the file and the field.
+    """
     lp = load_load_protocol(test, follower_load)  # resolves the name, validates the file
     if lp.primary < 3:
         return lp
@@ -109,17 +142,41 @@ def class_protocol(test: str, test_moment: float, follower_load: float | None = 
 # --- judging -----------------------------------------------------------------------------
 
 def off_axis_score(off: dict[str, float] | None) -> float | None:
-    """max(force / 0.5 N, moment / 0.03 N*m) of an off-axis pair ({'force', 'moment'},
-    load_trials.off_axis_max); <= 1 meets both targets; None without figures."""
+    """The off-axis score of a run: max(force / 0.5 N, moment / 0.03 N*m).
+
+    Parameters
+    ----------
+    off : dict of str to float or None
+        The largest off-axis RMS errors, {'force': N, 'moment': N*m}
+        (load_trials.off_axis_max).
+
+    Returns
+    -------
+    float or None
+        The score, dimensionless: <= 1 meets both OFF_AXIS_TARGETS; None without figures.
+    """
     if off is None:
         return None
     return max(off['force'] / OFF_AXIS_TARGETS[0], off['moment'] / OFF_AXIS_TARGETS[1])
 
 
 def judge(report: dict[str, Any] | None) -> dict[str, Any]:
-    """The targets one run met: {'targets': {TARGETS: bool}, 'meets', 'false_alarm',
-    'off_axis_score', 'off_axis_score_true'}; report None: a run that could not run.
-    Every target needs a completed trial (an aborted one's figures are over what ran)."""
+    """The targets one run met (module docstring).
+
+    Every target needs a completed trial (an aborted one's figures are over what ran).
+
+    Parameters
+    ----------
+    report : dict or None
+        The run's report (load_trials.run_load_trial's); None for a run that could not run.
+
+    Returns
+    -------
+    dict
+        targets: per name of TARGETS, whether it was met; meets: all of them on a valid
+        trial; false_alarm: an abort named a specimen failure; off_axis_score and
+        off_axis_score_true (off_axis_score of the filtered and of the true load).
+    """
     if report is None:
         return {'targets': dict.fromkeys(TARGETS, False), 'meets': False,
                 'false_alarm': False, 'off_axis_score': None, 'off_axis_score_true': None}
@@ -147,7 +204,24 @@ ROW_FIELDS = ('complete', 'aborts', 'primary_rms_error_fraction', 'rom_error_fra
 
 def make_row(job: dict[str, Any], report: dict[str, Any] | None,
              error: str | None = None) -> dict[str, Any]:
-    """robustness.json's row of one run: what it was, its report's figures, its verdict."""
+    """robustness.json's row of one run: what it was, its report's figures, its verdict.
+
+    Parameters
+    ----------
+    job : dict
+        The run (_plan's job: class, specimen, test, protocol, test_moment, follower_load,
+        controller, preload, dir).
+    report : dict or None
+        Its report; None when it could not run.
+    error : str, optional
+        Why it could not run.
+
+    Returns
+    -------
+    dict
+        The job's fields, the report's ROW_FIELDS (or error, valid and invalid_reasons
+        when it could not run) and judge's verdict.
+    """
     row = {k: job[k] for k in ('class', 'specimen', 'test', 'protocol', 'test_moment',
                                'follower_load', 'controller', 'preload', 'dir')}
     if report is None:
@@ -179,9 +253,22 @@ def _worst(rows: list[dict]) -> str:
 
 
 def robustness_summary(rows: list[dict]) -> list[str]:
-    """The table of robustness.txt: per class and controller the runs, the share (%) meeting
-    each target and all of them, the false failure alarms and the worst run by its true
-    off-axis score; then one overall line per controller."""
+    """The table of robustness.txt, one line per class and controller.
+
+    Each line has the runs, the share (%) meeting each target and all of them, the false
+    failure alarms and the worst run by its true off-axis score.
+
+    Parameters
+    ----------
+    rows : list of dict
+        make_row's rows.
+
+    Returns
+    -------
+    list of str
+        The header, the lines per class and controller, one line per controller over all
+        classes, a sentence per controller and the targets.
+    """
     widths = [max(len(t) + 2, 7) for t in TARGETS]
     head = (f'{"class":16s} {"controller":>10s} {"runs":>4s} ' + ' '.join(
         f'{t + " %":>{w}s}' for t, w in zip(TARGETS, widths)) + f' {"all %":>7s} '
@@ -224,8 +311,22 @@ def _pair(off: dict | None) -> str:
 
 
 def robust_line(r: dict) -> str:
-    """One run: its label, verdict and figures (printed as it finishes, and in the list of
-    failing runs)."""
+    """One run as text: its label, verdict and figures.
+
+    Printed as the run finishes, and in the list of failing runs.
+
+    Parameters
+    ----------
+    r : dict
+        make_row's row.
+
+    Returns
+    -------
+    str
+        The label and, for a run that could not run, FAILED and its error; else the
+        verdict, the off-axis RMS errors (N, N*m; filtered and true) and score, the primary
+        and ROM errors (%) and any abort; an invalid run is marked.
+    """
     mark = f'  {validity.INVALID_MARK}' if r.get('invalid_reasons') else ''
     if 'error' in r:
         return f'{_label(r)}: FAILED: {r["error"]}{mark}'
@@ -245,7 +346,19 @@ def robust_line(r: dict) -> str:
 
 
 def format_report(rows: list[dict]) -> str:
-    """robustness.txt: the table, then every run that missed a target, with its figures."""
+    """robustness.txt: the table, then every run that missed a target, with its figures.
+
+    Parameters
+    ----------
+    rows : list of dict
+        make_row's rows.
+
+    Returns
+    -------
+    str
+        robustness_summary's table, the failing runs (robust_line), the false alarms and
+        the invalid runs' footnotes (load_table.invalid_notes).
+    """
     lines = robustness_summary(rows)
     failing = [r for r in rows if not r['meets']]
     lines += ['', f'runs that missed a target or are invalid: {len(failing)} of {len(rows)}']
@@ -259,8 +372,19 @@ def format_report(rows: list[dict]) -> str:
 
 
 def plot_robustness(rows: list[dict], path: Path) -> None:
-    """robustness.png: the share meeting every target per class (a bar per controller), and
-    each run's true off-axis score per class on a log scale with the target at 1."""
+    """robustness.png: the share meeting every target, and each run's true off-axis score.
+
+    Top: per class a bar per controller, the share of runs meeting every target. Bottom:
+    each run's true off-axis score per class on a log scale with the target at 1 (a run
+    without one drawn as x at 1e-3).
+
+    Parameters
+    ----------
+    rows : list of dict
+        make_row's rows.
+    path : Path
+        The PNG to write.
+    """
     # matplotlib (~0.5 s): on use, only the figures need it
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -319,8 +443,23 @@ def plot_robustness(rows: list[dict], path: Path) -> None:
 # --- running -----------------------------------------------------------------------------
 
 def run_job(job: dict[str, Any]) -> tuple[dict[str, Any] | None, str | None, float]:
-    """One run in a worker: (report, None, wall s), or (None, the error, wall s) when it could
-    not run; every argument is in job (picklable), so a worker process can run it."""
+    """One run in a worker; every argument is in job (picklable), so a process can run it.
+
+    Parameters
+    ----------
+    job : dict
+        _plan's job (its protocol, test_moment, follower_load, doc, specimen_file,
+        controller, dir and preload).
+
+    Returns
+    -------
+    report : dict or None
+        load_trials.run_load_trial's report; None when the run could not run.
+    error : str or None
+        Why it could not run (the exception's type and message); None when it ran.
+    wall : float
+        The run's wall time, s.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_sim.specimens import specimen_from_dict
 
@@ -363,6 +502,14 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``hexabio load-robustness`` parser.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Its options: --out (required), --classes, --n-per-class, --seed, --tests,
+        --follower-load (N), --controller, --preload, --jobs, --keep-bags and --require.
+    """
     p = argparse.ArgumentParser(
         prog='hexabio load-robustness',
         description='The robustness benchmark of joint load control (issue #19): random '
@@ -403,7 +550,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _plan(args) -> tuple[list[dict], dict[str, dict]] | str:
     """(jobs in table order, {specimen: document}) or the message of a bad argument."""
-
     classes = comma_list(args.classes)
     bad = [k for k in classes if k not in CLASSES]
     if bad or not classes:
@@ -461,8 +607,10 @@ def _plan(args) -> tuple[list[dict], dict[str, dict]] | str:
 
 
 def _die_with_parent() -> None:
-    """A worker ends when the command does, however it ends (a SIGTERM or SIGKILL of the
-    command left its workers running their trials): Linux's PR_SET_PDEATHSIG."""
+    """Make a worker end when the command does, however it ends: Linux's PR_SET_PDEATHSIG.
+
+    Without it, a SIGTERM or SIGKILL of the command left its workers running their trials.
+    """
     try:
         ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):  # not Linux: the pool's own shutdown only
@@ -472,7 +620,20 @@ def _die_with_parent() -> None:
 
 
 def robustness_main(argv: list[str] | None = None) -> int:
-    """hexabio load-robustness (module docstring)."""
+    """``hexabio load-robustness`` (module docstring): run the benchmark, write its outputs.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``hexabio load-robustness`` (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        validity.exit_status's (0, or 1 when a run fails its table: TABLE_EXIT_RULE); 1
+        also when, with --require, the adaptive controller's share of runs meeting every
+        target is below it; 2 for a bad argument or protocol.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.report.trial_report import json_ready
     prog = 'hexabio load-robustness'

@@ -37,7 +37,23 @@ TABLE_EXIT_RULE = (
 
 
 def format_table(rows: list[dict]) -> str:
-    """Table 4.3: RMS load error on all six axes per test, one line per test and controller."""
+    """Table 4.3: RMS load error on all six axes per test, one line per test and controller.
+
+    Parameters
+    ----------
+    rows : list of dict
+        One per trial: run_load_trial's report (rms_load_error per axis, N and N*m; modes
+        per axis; primary_rms_error_fraction; rom_error_fraction or None), or {'error':
+        why} for a trial that could not run or aborted; each with test, follower_load (N),
+        controller and, once judged (table_row_verdict), invalid_reasons.
+
+    Returns
+    -------
+    str
+        A header and a rule, then one line per row (a held DOF's error starred, an invalid
+        row marked validity.INVALID_MARK, a failed one FAILED and its error), then the
+        footnotes: the held DOF's and invalid_notes'.
+    """
     head = f'{"test":34s} {"follower":>8s} {"ctl":>8s} ' + ' '.join(
         f'{a + " (" + u + ")":>11s}' for a, u in zip(AXES, UNITS)) + \
         f' {"prim %":>7s} {"ROM err %":>9s}'
@@ -62,7 +78,21 @@ def format_table(rows: list[dict]) -> str:
 
 
 def invalid_notes(rows: list[dict], label) -> list[str]:
-    """Footnotes of a table's invalid rows: each row's reasons, then the rule."""
+    """Footnotes of a table's invalid rows: each row's reasons, then the rule.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The table's rows; those with a non-empty invalid_reasons get a footnote.
+    label : callable
+        Row -> the text that names it in its footnote.
+
+    Returns
+    -------
+    list of str
+        One line per invalid row, then the line that says what the mark means; empty when
+        no row is invalid.
+    """
     notes = [f'{validity.INVALID_MARK} {label(r)}: {"; ".join(r["invalid_reasons"])}'
              for r in rows if r.get('invalid_reasons')]
     if notes:
@@ -73,8 +103,24 @@ def invalid_notes(rows: list[dict], label) -> list[str]:
 
 
 def table_row_verdict(r: dict, report: dict | None) -> list[str]:
-    """Set a table row's valid / invalid_reasons (from its report, or its error when it
-    could not run); returns the reasons it fails its table command for."""
+    """Set a table row's valid and invalid_reasons; the reasons it fails its table for.
+
+    Parameters
+    ----------
+    r : dict
+        The row, updated in place: its report's invalid_reasons, or [its error] when the
+        trial could not run.
+    report : dict or None
+        The trial's report (run_load_trial's, with its invalid_reasons), None when it could
+        not run.
+
+    Returns
+    -------
+    list of str
+        The reasons the row fails the table command for (validity.load_table_failures: a
+        baseline controller's own abort is a result, not a failure); [its error] when it
+        could not run.
+    """
     if report is None:
         validity.mark(r, [r['error']])
         return [r['error']]
@@ -83,6 +129,30 @@ def table_row_verdict(r: dict, report: dict | None) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``hexabio load-trials``: run the tests, print and write table43.txt / table43.json.
+
+    Each test runs per follower load and controller into DIR/NAME_F<load>/CONTROLLER (the
+    compression test, primary axis z, only without a follower load); a trial that raises
+    ValueError or RuntimeError is a FAILED row, not the end of the table.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line after ``hexabio load-trials`` (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        validity.exit_status's: 0, or 1 when a row fails (TABLE_EXIT_RULE), its reasons
+        last on stderr.
+
+    Raises
+    ------
+    hexabio_control.protocol.spec.ProtocolError
+        When a --tests name is no load protocol.
+    ValueError
+        When a --follower-load value is not a number.
+    """
     p = argparse.ArgumentParser(prog='hexabio load-trials',
                                 description='Table 4.3: the six unconstrained tests, with '
                                             'and without a follower load (offline).',

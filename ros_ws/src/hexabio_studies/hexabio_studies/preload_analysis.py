@@ -1,6 +1,8 @@
-"""Preload analyses of a rig with a redundant leg (thesis ch. 3.5): distribution efficiency
-over the workspace (their Figs 3.12-3.17) and the leg forces of the thesis's load cases
-without preload, with a dead mass and with active preload (Figs 3.18-3.29).
+"""Preload analyses of a rig with a redundant leg (thesis ch. 3.5): efficiency, leg forces.
+
+The distribution efficiency over the workspace (their Figs 3.12-3.17) and the leg forces of
+the thesis's load cases without preload, with a dead mass and with active preload (Figs
+3.18-3.29).
 
     hexabio preload --out DIR [--rig FILE] [--margin N] [--dead-mass KG]
 
@@ -42,7 +44,28 @@ SWEEP = (0.02, 0.02, 0.02, np.radians(10), np.radians(10), np.radians(10))  # m,
 
 
 def null_vectors(model: InverseDynamics, T: np.ndarray) -> np.ndarray:
-    """(N, 7) null vectors of the structure matrices at poses T (N, 4, 4), n7 = -1."""
+    """The null vectors of the structure matrices at N poses, scaled to n7 = -1.
+
+    n is the leg-force pattern that adds no wrench on the platform: a redundant-leg tension
+    t adds t n_i to leg i's force (N, + pushes).
+
+    Parameters
+    ----------
+    model : InverseDynamics
+        The leg-space model (its base_points and platform_points, m).
+    T : (N, 4, 4) ndarray
+        Poses of platform in base, m.
+
+    Returns
+    -------
+    (N, 7) ndarray
+        Per pose, n: the six actuator legs, then the redundant leg (-1), dimensionless.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When the six actuator legs' structure matrix is singular at a pose.
+    """
     R, p = T[:, :3, :3], T[:, :3, 3]
     r = np.einsum('nij,kj->nki', R, model.platform_points)      # (N, 7, 3)
     d = r + p[:, None, :] - model.base_points[None]
@@ -53,14 +76,54 @@ def null_vectors(model: InverseDynamics, T: np.ndarray) -> np.ndarray:
 
 
 def efficiency(model: InverseDynamics, T: np.ndarray, sign: int = 1) -> np.ndarray:
-    """Preload distribution efficiency (N,) at poses T (N, 4, 4); see the module doc."""
+    """Preload distribution efficiency at N poses (see the module docstring).
+
+    Parameters
+    ----------
+    model : InverseDynamics
+        The leg-space model.
+    T : (N, 4, 4) ndarray
+        Poses of platform in base, m.
+    sign : int, optional
+        +1: the six legs are preloaded in compression (they push), -1: in tension
+        (PreloadParams.sign).
+
+    Returns
+    -------
+    (N,) ndarray
+        eta = min_i(sign n_i) / max_i(sign n_i) over the six actuator legs, dimensionless:
+        1 for an equal share, <= 0 when some leg gets none of the preload.
+    """
     sn = sign * null_vectors(model, T)[:, :6]
     return sn.min(axis=1) / sn.max(axis=1)
 
 
 def axis_sweeps(rig, points: int = 81) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Per axis: (offsets (points,), platform poses (points, 4, 4)) about the COR, with
-    the poses whose legs leave their strokes (the redundant leg's too) marked NaN."""
+    """Sweeps of the platform along and about each COR axis from home, SWEEP either side.
+
+    The pose of a sweep is home moved by the offset along (about) one axis of the specimen
+    COR (T_home @ T_platform_cor @ offset @ T_platform_cor^-1).
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.rig.Rig
+        The rig, with a redundant leg.
+    points : int, optional
+        Poses per sweep, evenly spaced from -SWEEP to +SWEEP (an odd count puts home in
+        the middle).
+
+    Returns
+    -------
+    dict of str to (ndarray, ndarray)
+        Per axis name of AXES: the offsets (points,), m or rad, and the platform poses in
+        base (points, 4, 4), m; a pose at which an actuator leg or the redundant leg leaves
+        its stroke is all NaN.
+
+    Raises
+    ------
+    AttributeError
+        When the rig has no redundant leg.
+    """
     out = {}
     T_pc = np.asarray(rig.T_platform_cor)
     T_cp = np.linalg.inv(T_pc)
@@ -82,7 +145,19 @@ def axis_sweeps(rig, points: int = 81) -> dict[str, tuple[np.ndarray, np.ndarray
 
 
 def sign_changes(f: np.ndarray) -> np.ndarray:
-    """Sign changes per leg of forces f (N, legs): crossings of zero (backlash)."""
+    """How often each leg's force changes sign: its crossings of the backlash.
+
+    Parameters
+    ----------
+    f : (N, legs) ndarray
+        Leg forces over N samples, N.
+
+    Returns
+    -------
+    (legs,) ndarray of int
+        Per leg, the consecutive samples of opposite sign (a sample of exactly 0 N breaks
+        the pair: it is not counted).
+    """
     s = np.sign(f)
     return np.sum(s[1:] * s[:-1] < 0, axis=0)
 
@@ -90,7 +165,43 @@ def sign_changes(f: np.ndarray) -> np.ndarray:
 def load_case(model: InverseDynamics, wrench: np.ndarray, params: PreloadParams,
               dead_mass: float, seconds: float = 4.0, frequency: float = 0.5,
               dt: float = 1e-3) -> dict[str, np.ndarray]:
-    """Leg forces over two load cycles at home: none / dead mass / active (each (N, 7))."""
+    """Leg forces over a sinusoidal load case at home: no preload, a dead mass, active.
+
+    The external wrench sin(2 pi frequency t) * wrench is applied on the platform at rest at
+    home (under gravity); the defaults make it two cycles.
+
+    Parameters
+    ----------
+    model : InverseDynamics
+        The leg-space model (its rig and gravity).
+    wrench : (6,) ndarray
+        The load case's amplitude [f; m] on the platform, N and N*m, base axes, about the
+        platform origin.
+    params : PreloadParams
+        The active preload's optimiser parameters.
+    dead_mass : float
+        The dead mass on the platform, kg (its weight acts at the platform origin; its
+        inertia is not modelled).
+    seconds : float, optional
+        Duration, s.
+    frequency : float, optional
+        The load's frequency, Hz.
+    dt : float, optional
+        Sample period, s.
+
+    Returns
+    -------
+    dict of str to ndarray
+        'none', 'dead_mass', 'active': the leg forces (N, 7), N (+ pushes; the six legs,
+        then the redundant leg, 0 for none and dead_mass, which solve the six legs alone);
+        't': the sample times (N,), s; 'status': the optimiser's status per sample (N,)
+        (hexabio_preload.optimizer's OK, INFEASIBLE or INVALID).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When the six legs' structure matrix at home is singular.
+    """
     rig = model.rig
     t = np.arange(0.0, seconds, dt)
     T = np.asarray(rig.T_home)
@@ -117,6 +228,38 @@ def load_case(model: InverseDynamics, wrench: np.ndarray, params: PreloadParams,
 
 def run(rig, params: PreloadParams, dead_mass: float, out_dir: Path,
         plot: bool = True) -> dict:
+    """Run the analyses and write DIR/preload_report.json (and the figures).
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.rig.Rig
+        The rig, with a redundant leg.
+    params : PreloadParams
+        The preload optimiser's parameters (its sign also that of the efficiency).
+    dead_mass : float
+        The dead-mass baseline, kg.
+    out_dir : Path
+        The directory to write to (created if needed).
+    plot : bool, optional
+        Also write efficiency.png and loads_<case>.png.
+
+    Returns
+    -------
+    dict
+        The report (as written): rig, margin_N, dead_mass_kg; efficiency per axis (the
+        sweep's reachable range, m or rad, or None; min, mean and at_home of eta); per
+        load case of LOAD_CASES and per kind (none, dead_mass, active) the sign changes per
+        ballscrew leg and its least and greatest force, N; for active also the redundant
+        leg's force range, N, and the count of samples the optimiser did not solve
+        (infeasible_cycles); plots: the figures' file names, when plot.
+
+    Raises
+    ------
+    hexabio_preload.dynamics.PreloadModelError
+        When the rig has no redundant leg.
+    OSError
+        When out_dir or a file in it cannot be written.
+    """
     model = InverseDynamics(rig, PayloadParams())
     report: dict = {'rig': rig.name, 'margin_N': params.margin, 'dead_mass_kg': dead_mass,
                     'efficiency': {}, 'load_cases': {}}
@@ -187,6 +330,19 @@ def _plots(curves, series, out_dir: Path) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``hexabio preload``: run the analyses, print the summary and write the report.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line after ``hexabio preload`` (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0, or 2 when the rig or the parameters are invalid or the output cannot be written
+        (the error goes to stderr).
+    """
     ap = argparse.ArgumentParser(prog='hexabio preload', description=__doc__.split('\n')[0])
     ap.add_argument('--out', required=True, type=Path)
     ap.add_argument('--rig', help='rig YAML file (default: the shipped default rig)')

@@ -42,6 +42,15 @@ GAINS = {  # name -> --servo-param values
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``hexabio preload-trials`` parser.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Its options: --out (required), --protocols, --preload, --gains, --controller,
+        --dead-mass (kg), --preload-smoothing, --limit-cycle (crossings per leg per s) and
+        --quiet.
+    """
     p = argparse.ArgumentParser(
         prog='hexabio preload-trials', description=__doc__.split('\n')[0],
         epilog='Exit status: 1 when any trial is invalid (hexabio trial\'s rule: it aborted, '
@@ -77,8 +86,34 @@ def _trial_args(args, protocol: str, gain: dict, out: Path) -> list[str]:
 
 
 def summarise(reports: dict[str, dict], analysed: list[str], limit_cycle: float) -> dict:
-    """One protocol at one gain: {mode: errors, crossings}, and where the last mode beats
-    the first."""
+    """One protocol at one gain set: each mode's figures, and where the last beats the first.
+
+    Parameters
+    ----------
+    reports : dict of str to dict
+        Per preload mode, in the order given (the first the baseline), its ``hexabio trial``
+        report (rms_tracking_error per axis, its statistics under 'run').
+    analysed : list of str
+        The axes of AXES the protocol moves.
+    limit_cycle : float
+        Backlash crossings per leg per second of simulated time above which a mode is a
+        limit cycle.
+
+    Returns
+    -------
+    dict
+        modes: per mode, rms_tracking_error and rms_tracking_error_true per axis (m, rad;
+        None where not analysed), backlash_crossings_per_leg, limit_cycle (bool),
+        servo_holds, valid and invalid_reasons (hexabio_bringup.report.validity.reasons_of);
+        baseline and compared: the first and the last mode; lower_on_axes: the axes on
+        which the last mode's RMS error is lower than the first's; lower_on_every_axis and
+        lower_on_analysed_axes (bool).
+
+    Raises
+    ------
+    KeyError
+        When a report has no rms_tracking_error.
+    """
     modes = list(reports)
     out = {'modes': {}}
     for mode, rep in reports.items():
@@ -110,6 +145,21 @@ def _analysed_axes(protocol) -> list[str]:
 
 
 def format_summary(table: dict) -> str:
+    """Table 3.5 as text: per gain set, the RMS tracking errors and crossings of each mode.
+
+    Parameters
+    ----------
+    table : dict
+        main's table (table35.json): servo_params and, per gain set and protocol,
+        summarise's result.
+
+    Returns
+    -------
+    str
+        Per gain set, one row per protocol and mode (RMS error per axis in um and mdeg, the
+        most backlash crossings of a leg, and whether that is a limit cycle), a row of the
+        axes on which the compared mode is lower, and a note per invalid trial.
+    """
     scale = {a: (1e6, 'um') if a in ('x', 'y', 'z') else (180e3 / math.pi, 'mdeg')
              for a in AXES}
     lines = []
@@ -144,6 +194,24 @@ def format_summary(table: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``hexabio preload-trials``: run the trials and write DIR/table35.json and table35.txt.
+
+    Each protocol runs offline through hexabio_bringup.trial.main with every mode of
+    --preload, per gain set, into DIR/GAIN/PROTOCOL; table35.json is rewritten after each
+    protocol.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line after ``hexabio preload-trials`` (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0 when every trial is valid; 1 when any is invalid (the table still written, the
+        reasons last on stderr); 2 for bad arguments, an unreadable protocol, or the code
+        of a trial that failed otherwise.
+    """
     args = build_parser().parse_args(argv)
     gains = trial.comma_list(args.gains)
     bad = [g for g in gains if g not in GAINS]

@@ -72,8 +72,26 @@ class SpecError(ValueError):
 # -- the load-cell noise spectrum (pure) -------------------------------------------------------
 
 def resample(x: np.ndarray, fs_in: float, fs_out: float) -> np.ndarray:
-    """x (N, ...) sampled at fs_in, Hz, resampled to fs_out with an anti-aliasing polyphase
-    filter (scipy.signal.resample_poly); the ratio must be rational to 1e-9."""
+    """Resample a signal with an anti-aliasing polyphase filter (scipy.signal.resample_poly).
+
+    Parameters
+    ----------
+    x : (N, ...) ndarray
+        The samples, along the first axis.
+    fs_in, fs_out : float
+        The rates in and out, Hz; their ratio must be a fraction of denominator <= 10000 to
+        1e-9.
+
+    Returns
+    -------
+    ndarray
+        x at fs_out (x itself, as float, when the rates are equal).
+
+    Raises
+    ------
+    SpecError
+        When the ratio is not such a fraction.
+    """
     if fs_out == fs_in:
         return np.asarray(x, dtype=float)
     r = Fraction(fs_out / fs_in).limit_denominator(10000)
@@ -84,11 +102,32 @@ def resample(x: np.ndarray, fs_in: float, fs_out: float) -> np.ndarray:
 
 def noise_spectrum(x: np.ndarray, fs: float, nfft: int = 512, window: str = 'hann',
                    overlap: float = 0.75) -> dict[str, np.ndarray]:
-    """Welch power spectral density of each column of x (N, k) sampled at fs, Hz.
+    """Welch power spectral density of each column of x sampled at fs.
 
-    Returns f (M,) Hz, psd (M, k) unit^2/Hz (one-sided, mean removed per segment), db (M, k)
-    = 10 log10(psd / 1 unit^2/Hz), rms (k,) = sqrt of the PSD's integral (the noise's
-    standard deviation within 0 .. fs / 2). Needs at least nfft samples.
+    Parameters
+    ----------
+    x : (N, k) or (N,) ndarray
+        The samples, at least nfft.
+    fs : float
+        The sample rate, Hz.
+    nfft : int, optional
+        Points per segment (and of the FFT).
+    window : str, optional
+        The window, a scipy.signal name.
+    overlap : float, optional
+        The segments' overlap, in [0, 1).
+
+    Returns
+    -------
+    dict of str to ndarray
+        f (M,) Hz; psd (M, k) unit^2/Hz (one-sided, mean removed per segment); db (M, k) =
+        10 log10(psd / 1 unit^2/Hz); rms (k,) = sqrt of the PSD's integral (the noise's
+        standard deviation within 0 .. fs / 2).
+
+    Raises
+    ------
+    SpecError
+        When overlap is outside [0, 1) or x has fewer than nfft samples.
     """
     x = np.asarray(x, dtype=float)
     if x.ndim == 1:
@@ -107,9 +146,31 @@ def noise_spectrum(x: np.ndarray, fs: float, nfft: int = 512, window: str = 'han
 
 
 def batch_mean(x: np.ndarray, batches: int = 10) -> tuple[np.ndarray, np.ndarray]:
-    """(mean (k,), standard uncertainty of the mean (k,)) of x (N, k) by batch means: the
-    spread of ``batches`` consecutive batch means / sqrt(batches), robust to the samples'
-    correlation (noise filtered by the cell, the loop's motion)."""
+    """The mean of x and its standard uncertainty by batch means.
+
+    The uncertainty is the spread of ``batches`` consecutive batch means / sqrt(batches),
+    robust to the samples' correlation (noise filtered by the cell, the loop's motion).
+
+    Parameters
+    ----------
+    x : (N, k) ndarray
+        The samples.
+    batches : int, optional
+        The number of batches (the samples beyond batches * (N // batches) are in the mean
+        only).
+
+    Returns
+    -------
+    mean : (k,) ndarray
+        The mean of all samples.
+    u : (k,) ndarray
+        The standard uncertainty of the mean.
+
+    Raises
+    ------
+    SpecError
+        When a batch would have fewer than 2 samples.
+    """
     x = np.asarray(x, dtype=float)
     n = len(x) // batches
     if n < 2:
@@ -121,8 +182,25 @@ def batch_mean(x: np.ndarray, batches: int = 10) -> tuple[np.ndarray, np.ndarray
 # -- protocols the sheet runs -------------------------------------------------------------------
 
 def accuracy_protocol(amplitude: tuple[float, float], frequency: float, cycles: int) -> dict:
-    """Table 6.1's test: a sinusoid on each axis in turn (amplitude m, rad), a lead-in cycle
-    then ``cycles`` analysed (the lead-in's start is a velocity step, not tracking)."""
+    """Table 6.1's test protocol: a sinusoid on each axis in turn.
+
+    Each phase is a lead-in cycle (its start is a velocity step, not tracking), then
+    ``cycles`` analysed, with 0.5 s pauses either side.
+
+    Parameters
+    ----------
+    amplitude : (float, float)
+        The translations' amplitude, m, and the rotations', rad.
+    frequency : float
+        Hz.
+    cycles : int
+        Analysed cycles per axis.
+
+    Returns
+    -------
+    dict
+        The position protocol document (without schema_version), phases sine_<axis>.
+    """
     phases = [{'name': f'sine_{a}', 'pause_before': 0.5, 'pause_after': 0.5, 'cycles': cycles,
                'axes': {a: {'waveform': 'sine', 'frequency': frequency,
                             'amplitude': amplitude[0] if i < 3 else amplitude[1]}}}
@@ -135,8 +213,18 @@ VERIFY_RAMP, VERIFY_HOLD, VERIFY_REST, VERIFY_WINDOW = 0.5, 1.5, 0.25, 1.0  # s
 
 
 def verification_points(points: list[float]) -> list[tuple[int, float]]:
-    """(axis, offset m | rad) per set point: each value of points (mm for x, y, z; deg for
-    rx, ry, rz) with both signs, on each axis."""
+    """The verification set points: each value of points with both signs, on each axis.
+
+    Parameters
+    ----------
+    points : list of float
+        The set points' sizes, mm for x, y, z and deg for rx, ry, rz.
+
+    Returns
+    -------
+    list of (int, float)
+        (axis index, offset m or rad) per set point, axis by axis, - before +.
+    """
     out = []
     for i in range(6):
         for p in points:
@@ -146,7 +234,21 @@ def verification_points(points: list[float]) -> list[tuple[int, float]]:
 
 
 def verification_protocol(points: list[tuple[int, float]]) -> dict:
-    """Ramp to each set point, hold VERIFY_HOLD s (its last VERIFY_WINDOW s analysed), back."""
+    """Table 6.2's protocol: ramp to each set point, hold, ramp back.
+
+    Each set point ramps in VERIFY_RAMP s, holds VERIFY_HOLD s (its last VERIFY_WINDOW s
+    analysed) and rests VERIFY_REST s.
+
+    Parameters
+    ----------
+    points : list of (int, float)
+        verification_points' (axis index, offset m or rad).
+
+    Returns
+    -------
+    dict
+        The position protocol document (without schema_version), one phase per set point.
+    """
     phases = [{'name': f'verify_{AXES[i]}_{k}', 'cycles': 1,
                'axes': {AXES[i]: {'waveform': 'ramp_hold', 'amplitude': q,
                                   'ramp_time': VERIFY_RAMP, 'hold_time': VERIFY_HOLD,
@@ -157,6 +259,18 @@ def verification_protocol(points: list[tuple[int, float]]) -> dict:
 
 
 def hold_protocol(duration: float) -> dict:
+    """The noise records' protocol: holding home for duration.
+
+    Parameters
+    ----------
+    duration : float
+        s.
+
+    Returns
+    -------
+    dict
+        The position protocol document (without schema_version): one hold phase.
+    """
     return {'name': 'spec_noise_hold', 'description': 'hexabio spec: at rest, holding home',
             'move_time': 0.0, 'phases': [{'name': 'hold', 'cycles': 1, 'axes': {
                 'z': {'waveform': 'hold', 'amplitude': 0.0, 'duration': duration}}}]}
@@ -165,7 +279,41 @@ def hold_protocol(duration: float) -> dict:
 # -- the sheet ----------------------------------------------------------------------------------
 
 class Sheet:
-    """Computes the sheet's sections for one rig; trials go to out/trials."""
+    """Computes the sheet's sections for one rig; trials go to out/trials.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        build_parser's arguments, checked (_check).
+
+    Attributes
+    ----------
+    args : argparse.Namespace
+        As given.
+    rig : hexabio_kinematics.rig.Rig
+        The rig of --rig (default: the shipped default rig).
+    sim_params : hexabio_sim.params.SimParams
+        The simulation parameters of --sim-params (default: the shipped ones).
+    specimen_file : Path or None
+        --specimen.
+    specimen : hexabio_sim.specimens.base.Specimen
+        The trials' specimen (default: the shipped linear specimen).
+    out : Path
+        The output directory.
+    invalid : dict of str to list of str
+        Per trial that was not valid, its reasons.
+    timing : dict of str to float
+        Per trial (and the braked record), its wall time, s.
+
+    Raises
+    ------
+    hexabio_kinematics.rig.RigError
+        When the rig file is invalid.
+    hexabio_sim.params.SimParamsError
+        When the simulation parameter file cannot be read or is malformed.
+    hexabio_sim.specimens.base.SpecimenError
+        When the specimen file is invalid.
+    """
 
     def __init__(self, args):
         # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
@@ -183,6 +331,20 @@ class Sheet:
 
     # workspace --------------------------------------------------------------------------------
     def workspace(self) -> dict[str, Any]:
+        """The workspace section: each DOF's reach from home and the combined ranges.
+
+        Also keeps the x-y and rx-ry slices for workspace.png.
+
+        Returns
+        -------
+        dict
+            from_home: per DOF and direction, its travel (m or rad, from home at the COR)
+            and the binding limits; translation_at_tilt (tilt_rad, ranges) and
+            rotation_at_offset (offset_m, ranges): the translation ranges at +- --tilt of
+            rx and ry, the rotation ranges at +- --offset along x, y and z; limits: the
+            legs' strokes (m) and joint angles (rad), the redundant leg's stroke (m) and the
+            largest condition number.
+        """
         # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_kinematics import workspace as ws
         rig, a = self.rig, self.args
@@ -215,6 +377,26 @@ class Sheet:
 
     # load capacity ----------------------------------------------------------------------------
     def capacity(self, ranges: dict) -> dict[str, Any]:
+        """The load capacity section: per DOF at the COR, at home and the worst over poses.
+
+        The poses are drawn uniformly (seed --seed) in --capacity-span of the DOF ranges'
+        box, the reachable ones kept, at most --capacity-poses.
+
+        Parameters
+        ----------
+        ranges : dict
+            workspace()['from_home'].
+
+        Returns
+        -------
+        dict
+            max_leg_force_N, preload_margin_N, redundant_force_limits_N (or None),
+            load_cell_full_scale (N, N*m); home: per DOF, direction and kind of
+            hexabio_preload.capacity.KINDS its load (N or N*m on the specimen) and binding
+            limit; over_workspace: the same at the worst pose, with at_offset (m, rad) and
+            share_of_poses_carrying (the share of poses where it carries a load), None
+            where no pose gives one; workspace_poses, workspace_span.
+        """
         # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_kinematics import workspace as ws
         from hexabio_preload.capacity import KINDS, LoadCapacity
@@ -268,6 +450,13 @@ class Sheet:
 
     # stiffness --------------------------------------------------------------------------------
     def stiffness(self) -> dict[str, Any]:
+        """The stiffness section: the directional stiffness at the COR at home.
+
+        Returns
+        -------
+        dict
+            Per design (collocated, non_collocated), per DOF its 1 / C_ii, N/m or N*m/rad.
+        """
         # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_kinematics.stiffness import axis_stiffness, DESIGNS, system_compliance
         return {d: dict(zip(AXES, axis_stiffness(system_compliance(
@@ -297,6 +486,22 @@ class Sheet:
         return report
 
     def accuracy(self) -> dict[str, Any]:
+        """The accuracy section (Table 6.1): the sinusoid trial's errors per axis.
+
+        Returns
+        -------
+        dict
+            amplitude (m, rad), frequency_hz, cycles, controller, mode, preload, valid,
+            report (its path); measured and true: per axis the RMS and peak tracking error
+            of its own phase, m or rad (None when missing).
+
+        Raises
+        ------
+        ValueError, OSError, FileExistsError
+            From the trial's inputs and output (hexabio_bringup.trial.run_trial).
+        RuntimeError, TimeoutError
+            When the node graph did not run the trial.
+        """
         a = self.args
         amp = (a.amplitude[0] * 1e-3, math.radians(a.amplitude[1]))
         extra = ['--specimen', str(self.specimen_file)] if self.specimen_file else []
@@ -314,6 +519,32 @@ class Sheet:
         return out
 
     def verification(self) -> dict[str, Any]:
+        """The verification section (Table 6.2): every set point against the reference.
+
+        Per set point, over the last VERIFY_WINDOW s of its hold: the commanded offset (the
+        setpoint's median), the reference's (the simulation's true COR offset) and the
+        indicated (the rig's estimate), by batch means; the load the load cell indicates
+        against the reference load (the specimen model at the true pose).
+
+        Returns
+        -------
+        dict
+            points: per set point its axis, commanded, reference, indicated, error
+            (reference - commanded), indication_error (indicated - reference) and
+            expanded_uncertainty (k = 2), m or rad; load_reference, load_indicated,
+            load_error and load_expanded_uncertainty, N or N*m; valid, coverage_factor,
+            reference_displacement_uncertainty (m, rad), reference_load_uncertainty_fraction,
+            specimen, window_s and load_convention.
+
+        Raises
+        ------
+        SpecError
+            When a set point is outside the workspace.
+        ValueError, OSError, FileExistsError
+            From the trial's inputs and output (hexabio_bringup.trial.run_trial).
+        RuntimeError, TimeoutError
+            When the node graph did not run the trial.
+        """
         # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_bringup.report.trial_report import cor_offsets
         from hexabio_control.protocol.files import protocol_from_dict
@@ -383,8 +614,11 @@ class Sheet:
 
     # noise ------------------------------------------------------------------------------------
     def _braked_wrench(self, duration: float) -> tuple[np.ndarray, float]:
-        """The load cell (N, 6) at rest with the legs braked: the simulated rig alone, every
-        cycle a MODE_HOLD command (no loop runs). Returns (samples, rate Hz)."""
+        """The load cell at rest with the legs braked: samples (N, 6) and their rate, Hz.
+
+        The simulated rig alone, every cycle a MODE_HOLD command (no loop runs); the first
+        --settle s are dropped.
+        """
         # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_core.hardware import LegCommand, MODE_HOLD
         from hexabio_sim.sim_rig import SimRig
@@ -417,6 +651,30 @@ class Sheet:
         return d['wrench'][keep], 1.0 / period, r
 
     def noise(self) -> dict[str, Any]:
+        """The load-cell noise section (Fig 6.2): per condition the spectrum and RMS noise.
+
+        Every condition's record is resampled to --fs and its Welch spectrum taken
+        (noise_spectrum); 'filtered' is the holding record at the joint load controller's
+        rate through its load filter.
+
+        Returns
+        -------
+        dict
+            settings (fs_hz, nfft, window, overlap, duration_s, psd_units), channels,
+            units and, per condition, rms per channel (N, N*m), std_at_source_rate,
+            source_rate_hz, samples, mean_db (over the bins above 0 Hz), f_hz and db (per
+            channel, dB re 1 unit^2/Hz).
+
+        Raises
+        ------
+        SpecError
+            When the condition 'preload' is asked of a rig without a redundant leg, or a
+            record is too short for the spectrum.
+        ValueError, OSError, FileExistsError
+            From the trials' inputs and output (hexabio_bringup.trial.run_trial).
+        RuntimeError, TimeoutError
+            When the node graph did not run a trial.
+        """
         # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
         from hexabio_control.joint_load import JointLoadParams
         a = self.args
@@ -466,6 +724,21 @@ def _fmt(v, scale=1.0, digits=4) -> str:
 
 
 def format_sheet(sheet: dict) -> str:
+    """spec.txt: the sheet's sections as text tables, in display units.
+
+    Motions in mm and deg, stiffness in N/um and N*m/deg, accuracy errors in um and mdeg,
+    loads in N and N*m.
+
+    Parameters
+    ----------
+    sheet : dict
+        main's sheet: rig, rig_source, workspace and the sections computed.
+
+    Returns
+    -------
+    str
+        The sheet.
+    """
     L = [f"hexabio specification sheet: {sheet['rig']} ({sheet['rig_source']})", '']
     ws = sheet['workspace']
     L.append('Workspace at the COR (from home, one DOF at a time): reach, binding limit')
@@ -599,6 +872,19 @@ def _plots(sheet_obj: Sheet, out: Path, sheet: dict) -> list[str]:
 
 
 def write_html(out: Path, sheet: dict, table: str, images: list[str]) -> None:
+    """Write out/spec.html: one page with the verdict, the text sheet and the plots inline.
+
+    Parameters
+    ----------
+    out : Path
+        The output directory (the images are read from it).
+    sheet : dict
+        main's sheet (rig, rig_source, project_revision, created, invalid).
+    table : str
+        format_sheet's text.
+    images : list of str
+        The PNGs' file names in out, embedded as base64.
+    """
     imgs = ''.join(
         f'<figure><img src="data:image/png;base64,'
         f'{base64.b64encode((out / n).read_bytes()).decode()}" alt="{n}"><figcaption>{n}'
@@ -620,6 +906,13 @@ def write_html(out: Path, sheet: dict, table: str, images: list[str]) -> None:
 # -- the command --------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``hexabio spec`` parser (the options of the module docstring).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The parser; _check validates what it cannot.
+    """
     p = argparse.ArgumentParser(
         prog='hexabio spec',
         description="A rig file's specification sheet (thesis ch. 6.2.3, Tables 6.1, 6.2, "
@@ -724,6 +1017,20 @@ def _check(args) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``hexabio spec``: compute the sheet, write DIR/spec.json, spec.txt, spec.html, plots.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``hexabio spec`` (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0 when every trial is valid; 1 when one is not (the sheet still written, the
+        reasons last on stderr) or a trial did not run; 2 for bad arguments or inputs
+        (nothing is written then but the trials run so far).
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.report.trial_report import json_ready
     from hexabio_bringup.trial import project_revision

@@ -31,7 +31,28 @@ _ERR_DISPLAY = np.array([1e6] * 3 + [180 / np.pi] * 3)
 
 
 def compute(rig, T_base_platform, wrench_cor) -> dict:
-    """Everything the report prints, SI units, as plain lists (JSON-ready)."""
+    """Everything the report prints, SI units, as plain lists (JSON-ready).
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.rig.Rig
+        The rig, its COR (T_platform_cor) the specimen's.
+    T_base_platform : (4, 4) array_like
+        Pose of platform in base, m.
+    wrench_cor : (6,) array_like
+        The load case [f; m] at the COR in specimen_cor axes, N and N*m.
+
+    Returns
+    -------
+    dict
+        rig, rig_source, T_base_platform, T_platform_cor, load_case_wrench_cor and, per
+        design of hexabio_kinematics.stiffness.DESIGNS, its axis_stiffness (N/m, N*m/rad),
+        stiffness_matrix, compliance_matrix (m/N, rad/(N*m)) and pose_error under the load
+        case (m, rad), all at the COR in specimen_cor axes; stiffness_ratio per axis
+        (non-collocated over collocated); compliance_share_collocated: per part of the
+        actuator path (actuator_legs, platform_actuator_path, frame_actuator_path), its
+        share of the collocated compliance's diagonal per axis.
+    """
     out = {'rig': rig.name, 'rig_source': rig.source,
            'T_base_platform': np.asarray(T_base_platform).tolist(),
            'T_platform_cor': rig.T_platform_cor.tolist(),
@@ -57,6 +78,19 @@ def compute(rig, T_base_platform, wrench_cor) -> dict:
 
 
 def format_table(r: dict) -> str:
+    """The report as text: stiffness per axis, pose errors and compliance shares.
+
+    Parameters
+    ----------
+    r : dict
+        compute's result.
+
+    Returns
+    -------
+    str
+        The tables, in display units: N/mm and N*m/deg for the stiffness, um and deg for
+        the pose errors.
+    """
     kc = np.array(r['designs']['collocated']['axis_stiffness']) * _K_DISPLAY
     kn = np.array(r['designs']['non_collocated']['axis_stiffness']) * _K_DISPLAY
     ec = np.array(r['designs']['collocated']['pose_error']) * _ERR_DISPLAY
@@ -86,6 +120,15 @@ def format_table(r: dict) -> str:
 
 
 def plot(r: dict, path: Path) -> None:
+    """Write the bar chart of the two designs' axis stiffness (log scale) as a PNG.
+
+    Parameters
+    ----------
+    r : dict
+        compute's result.
+    path : Path
+        The PNG to write; translations in N/mm, rotations in N*m/deg.
+    """
     # matplotlib (~0.5 s): on use, only the figures need it
     import matplotlib
     matplotlib.use('Agg')
@@ -110,6 +153,21 @@ def plot(r: dict, path: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Print the stiffness report of a rig (``stiffness_report``); optionally write it to --out.
+
+    The COR is put --cor-height above the platform origin (unless --rig-cor) and loaded with
+    --axial-load in compression; the platform is at --pose (default: home).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0, or 2 when the rig file cannot be loaded (the error goes to stderr).
+    """
     p = argparse.ArgumentParser(prog='stiffness_report', description=__doc__.split('\n')[0])
     p.add_argument('--rig', help='rig YAML file (default: the shipped default rig)')
     p.add_argument('--pose', type=float, nargs=6, metavar=('X', 'Y', 'Z', 'RX', 'RY', 'RZ'),

@@ -20,11 +20,37 @@ STUDIES = {
 
 
 def build_parser():
+    """The ``hexabio study`` parser: its first argument picks one of STUDIES.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        hexabio_bringup.cli.dispatcher's parser over STUDIES; every option after NAME goes
+        to the study itself.
+    """
     return dispatcher('hexabio study', "The thesis's applications of the rig (ch. 6.3).",
                       STUDIES, metavar='NAME', item='study')
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the study argv names with the rest of argv (``hexabio study NAME ...``).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``hexabio study`` (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        The study's exit code (0 when it returns None).
+
+    Raises
+    ------
+    SystemExit
+        From argparse on a missing or unknown NAME (and on -h), or with 2 when the study's
+        module cannot be loaded.
+    """
     return dispatch(build_parser(), argv, prefix='study ')
 
 

@@ -76,14 +76,27 @@ LIFTOFF_SEEN = 1e-6  # m: a lift-off the rim's LVDTs resolve (~1 um)
 
 
 def ilc_params(time_scale: float):
-    """The study's ILC (hexabio_control.ilc.ILCParams), measured on the default tray knee
-    at --time-scale 10: the compression learned (the AP force and IE torque follow the
-    compression's coupling in the dished insert and are left to the inner loop: learned,
-    their corrections rang the servo into its oscillation hold); gain 0.4 and a Q-filter at
-    1 Hz at time scale 10, scaled with it (the stance's content is the same in its own
-    time; gain 0.6 at 1.5 Hz rang the servo as well); lead 0.05 s (the load loop's lag);
-    the divergence guard at 2x the best cycle's error (the inner loop's own cycle-to-cycle
-    scatter is +-30 %, measured without ILC) and three cycles of patience."""
+    """The study's ILC, measured on the default tray knee at --time-scale 10.
+
+    The compression is learned (the AP force and IE torque follow the compression's
+    coupling in the dished insert and are left to the inner loop: learned, their
+    corrections rang the servo into its oscillation hold); gain 0.4 and a Q-filter at 1 Hz
+    at time scale 10, scaled with it (the stance's content is the same in its own time;
+    gain 0.6 at 1.5 Hz rang the servo as well); lead 0.05 s (the load loop's lag); the
+    divergence guard at 2x the best cycle's error (the inner loop's own cycle-to-cycle
+    scatter is +-30 %, measured without ILC) and three cycles of patience.
+
+    Parameters
+    ----------
+    time_scale : float
+        The gait cycle's time stretch (--time-scale).
+
+    Returns
+    -------
+    hexabio_control.ilc.ILCParams
+        Gain 0.4, lead 0.005 * time_scale s, q_cutoff 10 / time_scale Hz, divergence
+        factor 2, patience 3, the DOF distraction.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_control.ilc import ILCParams
     return ILCParams(gain=0.4, lead=0.05 * time_scale / 10.0, q_cutoff=10.0 / time_scale,
@@ -91,6 +104,13 @@ def ilc_params(time_scale: float):
 
 
 def knee_params():
+    """The knee's joint load controller parameters (KNEE_PARAMS over the defaults).
+
+    Returns
+    -------
+    hexabio_control.joint_load.JointLoadParams
+        The parameters.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_control.joint_load import JointLoadParams
     return JointLoadParams(**KNEE_PARAMS)
@@ -100,8 +120,51 @@ def knee_params():
 
 def run_trial(label: str, out: Path, rig, lp, knee, spec_path: Path, frames, frames_path,
               params, ilc, ilc_path, mode: str, progress=None) -> dict[str, Any]:
-    """One trial (offline, or through the graph in lockstep) into out/label/bag; the runner's
-    statistics."""
+    """One trial, offline or through the graph in lockstep, into out/label/bag.
+
+    The trial is checked first (hexabio_bringup.load_trials.check_load_trial, the JCS
+    targets against the controller's motion limits); the redundant leg preloads.
+
+    Parameters
+    ----------
+    label : str
+        The trial's name ('ilc', 'baseline'): its directory in out.
+    out : Path
+        The study's directory.
+    rig : hexabio_kinematics.rig.Rig
+        The rig.
+    lp : hexabio_control.joint_load.LoadProtocol
+        The gait protocol (JCS coordinates).
+    knee : hexabio_sim.specimens.knee.KneeSpecimen
+        The specimen (reset before the trial).
+    spec_path : Path
+        Its file (the graph's sim_rig reads it).
+    frames : joint_frames.JointFrames
+        The knee's anatomical frames.
+    frames_path : Path
+        Their file (for the graph).
+    params : hexabio_control.joint_load.JointLoadParams
+        The controller's parameters.
+    ilc : hexabio_control.ilc.ILCParams or None
+        The learning; None: no ILC.
+    ilc_path : Path
+        Its file (for the graph).
+    mode : {'offline', 'processes', 'composed'}
+        How the trial runs.
+    progress : callable, optional
+        progress(t, total) of the simulated time, s.
+
+    Returns
+    -------
+    dict
+        The runner's statistics (with clock).
+
+    Raises
+    ------
+    hexabio_control.protocol.spec.ProtocolError
+        When the protocol is beyond the rig, the load cell, the interlock or the
+        controller's motion limits.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.load_trials import check_load_trial
     from hexabio_control.joint_frames import coordinates_for
@@ -140,8 +203,38 @@ def run_trial(label: str, out: Path, rig, lp, knee, spec_path: Path, frames, fra
 
 def analyse(bag: Path, lp, coords, knee, cycle: dict, q_cutoff: float,
             liftoff_every: int = 5) -> dict[str, Any]:
-    """The JCS loads and kinematics of a trial against the demanded, per analysed cycle
-    (RMS errors, whole band and below q_cutoff), and the tray's lift-off over the stance."""
+    """The JCS loads and kinematics of a trial against the demanded, and the tray's lift-off.
+
+    Loads and coordinates are the estimator's (specimen wrench and pose, through the
+    joint's frames); the lift-off is the seat model's at the simulation's true pose.
+
+    Parameters
+    ----------
+    bag : Path
+        The trial's bag.
+    lp : hexabio_control.joint_load.LoadProtocol
+        The gait protocol.
+    coords : joint_frames.JcsCoordinates
+        The protocol's coordinates (coordinates_for).
+    knee : hexabio_sim.specimens.knee.KneeSpecimen
+        The specimen (its tray_state).
+    cycle : dict of str to ndarray
+        The protocol's stance_cycle (percent of the gait cycle).
+    q_cutoff : float
+        The ILC's Q-filter cutoff, Hz: the in-band errors are low-passed there.
+    liftoff_every : int, optional
+        Every how many true poses the lift-off is evaluated.
+
+    Returns
+    -------
+    dict
+        cycles: per analysed cycle (0-based) rms_<dof> and rms_in_band_<dof> of each of
+        LOAD_DOFS (demanded - measured, N or N*m) and rms_flexion (rad); tray (None without
+        a tray or truth): per_cycle percent, anterior_m and posterior_m over the stance
+        (m), their peaks, anterior_liftoff_fraction (of the stance above LIFTOFF_SEEN) and
+        percent_at_peak_anterior; aborts; complete; series and first_series (the last and
+        the first analysed cycle's percent, load, demand and q); peak_compression (N).
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from scipy.signal import butter, sosfiltfilt
 
@@ -223,8 +316,21 @@ def analyse(bag: Path, lp, coords, knee, cycle: dict, q_cutoff: float,
 
 
 def ilc_figures(rows: list[dict]) -> dict[str, Any]:
-    """Per load DOF: RMS per cycle (whole band, in band), first / best learned and first /
-    last, and whether the aim (AIM x within 10 cycles) was met."""
+    """The learning figures per load DOF, and whether the aim (AIM x in 10 cycles) was met.
+
+    Parameters
+    ----------
+    rows : list of dict
+        analyse's cycles (at least one).
+
+    Returns
+    -------
+    dict
+        Per name of LOAD_DOFS: rms and rms_in_band per cycle, unit, first_over_best (the
+        first cycle's RMS over the least of cycles 2-10), first_over_last,
+        first_over_best_in_band (each None when undefined) and aim_met (first_over_best
+        >= AIM).
+    """
     out = {}
     for name in LOAD_DOFS:
         r = [row[f'rms_{name}'] for row in rows]
@@ -243,6 +349,27 @@ def ilc_figures(rows: list[dict]) -> dict[str, Any]:
 # --- figures --------------------------------------------------------------------------------
 
 def plot(out: Path, analyses: dict[str, dict], lp) -> list[str]:
+    """Write the study's figures (of the ILC trial, or the baseline without one).
+
+    liftoff.png (Fig 6.7, um; with a tray), kinematics.png (the last analysed cycle's JCS
+    coordinates, mm and deg), loads.png (the first and last analysed cycles' loads against
+    the demanded, compression positive) and ilc.png (the RMS error per cycle of every
+    trial).
+
+    Parameters
+    ----------
+    out : Path
+        The directory to write to.
+    analyses : dict of str to dict
+        Per trial label, analyse's result.
+    lp : hexabio_control.joint_load.LoadProtocol
+        The protocol (its DOF names).
+
+    Returns
+    -------
+    list of str
+        The file names written.
+    """
     # matplotlib (~0.5 s): on use, only the figures need it
     import matplotlib
     matplotlib.use('Agg')
@@ -317,6 +444,31 @@ def _save(fig, path: Path) -> str:
 # --- the study ------------------------------------------------------------------------------
 
 def run_study(args) -> dict[str, Any]:
+    """Run the study of the parsed arguments and write DIR (module docstring).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        build_parser's arguments, checked by main.
+
+    Returns
+    -------
+    dict
+        The report (as tibial_tray.json, JSON-ready): study, specimen, specimen_file, draw,
+        specimen_description, mode, cycles, time_scale, jcs, gait_profile, ilc_params;
+        trials: per trial its cycles, errors (ilc_figures), complete, aborts,
+        invalid_reasons, run, controller_ilc and liftoff (the per-cycle figures); ilc_aim;
+        figures; invalid_reasons (those that fail the study) and valid.
+
+    Raises
+    ------
+    hexabio_control.protocol.spec.ProtocolError
+        When the protocol is invalid or beyond the rig.
+    hexabio_sim.specimens.base.SpecimenError
+        When the specimen file is invalid.
+    hexabio_control.joint_frames.JointFramesError
+        When the joint's frames cannot be made from the landmarks.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_biomech import jcs
     from hexabio_control.gait import gait_protocol_dict, KEY_POINTS, SOURCE, stance_cycle
@@ -416,6 +568,18 @@ def _progress(label):
 
 
 def summary_lines(report: dict) -> list[str]:
+    """The terminal summary: RMS errors per cycle, lift-off peaks (um), the ILC's ratio.
+
+    Parameters
+    ----------
+    report : dict
+        run_study's report.
+
+    Returns
+    -------
+    list of str
+        The lines.
+    """
     lines = []
     for label, tr in report['trials'].items():
         e = tr['errors']
@@ -435,6 +599,13 @@ def summary_lines(report: dict) -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``hexabio study tibial-tray`` parser (the options of the module docstring).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The parser.
+    """
     p = argparse.ArgumentParser(prog='hexabio study tibial-tray', description=__doc__.split(
         '\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--out', type=Path, required=True, help='output directory (new or empty)')
@@ -457,6 +628,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``hexabio study tibial-tray``: run the study, write DIR and print the summary.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``hexabio study tibial-tray`` (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0 when the study is valid, 1 when it is not (the reasons last on stderr), 2 when
+        --out already has results or the protocol, specimen or frames are invalid.
+
+    Raises
+    ------
+    SystemExit
+        With 2 from argparse for bad arguments.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     prog = parser.prog

@@ -46,6 +46,50 @@ PIN_CLUSTERS = ('RAD',) + CARPAL_BONES
 
 @dataclass(frozen=True)
 class SyntheticParams:
+    """The generator's parameters (the module docstring's models; sources in the comments).
+
+    Attributes
+    ----------
+    rate : float
+        Motion-capture rate, Hz.
+    noise : float
+        SD of the skin markers' white noise, m.
+    ct_noise : float
+        SD of a CT landmark's digitising, m.
+    ct_marker_noise : float
+        SD of a cluster marker's centroid in the CT, m.
+    pin_noise : float
+        SD of an in-vitro (bone-pin and rig) marker, m.
+    misplacement : float
+        SD of a skin marker's offset from its landmark (per axis, fixed per subject), m.
+    sta : float
+        SD of the soft-tissue artefact's gain, per marker, axis and wrist angle, m/rad.
+    fe_centre, fe_amplitude : float
+        Population mean of the hammering path's FE centre and amplitude, rad.
+    rud_centre, rud_amplitude : float
+        The same for RUD, rad.
+    fe_ellipse, rud_ellipse : float
+        The path's opening (its sin 2 pi w term) in FE and RUD, rad.
+    ps_centre, ps_amplitude : float
+        Centre and amplitude of pronation-supination, rad.
+    subject_sd : float
+        Relative SD between subjects of the amplitudes and openings.
+    centre_sd : float
+        SD between subjects of the path centres, rad.
+    period_range : (float, float)
+        A subject's hammering cycle period, uniform in this range, s.
+    warp_range : (float, float)
+        A subject's phase warp (strike faster than the wind-up), uniform in this range.
+    rud_axis_offset : float
+        Mean distance of the RUD axis distal of the FE axis (SD 1 mm), m.
+    platform_drop : float
+        The mounting and static pose: home lowered by this, m.
+    trial_time : float
+        Duration of a hammering trial, s.
+    static_time : float
+        Duration of a static capture, s.
+    """
+
     rate: float = 100.0               # Hz, motion capture
     noise: float = 0.5e-3             # m, marker noise SD (issue #6)
     ct_noise: float = 0.3e-3          # m, CT landmark digitising SD (0.3-0.6 mm voxels)
@@ -76,6 +120,33 @@ class SyntheticParams:
 
 @dataclass(frozen=True)
 class Subject:
+    """One synthetic subject of the in-vivo study (random_subject).
+
+    Attributes
+    ----------
+    name : str
+        The subject's name.
+    forearm : dict of str to (3,) ndarray
+        Forearm landmarks (RS, US, EL, EM, FA_PROX) in the forearm frame, m.
+    hand : dict of str to (3,) ndarray
+        Hand landmarks (MC3B, MC3H, MC2H, MC5H) in the hand frame, m.
+    T_forearm_hand0 : (4, 4) ndarray
+        The hand frame at 0 deg in the forearm frame, m.
+    centre : (3,) ndarray
+        A point of the FE axis in the forearm frame, m.
+    rud_offset : (3,) ndarray
+        The RUD axis's point minus the FE axis's point, forearm axes, m.
+    misplaced : dict of str to (3,) ndarray
+        Per skin marker, its offset from its landmark in its bone's frame, m.
+    sta : dict of str to (3, 3) ndarray
+        Per skin marker, its soft-tissue displacement per [FE, RUD, PS], m/rad.
+    pattern : dict of str to float
+        The subject's hammering path (hammering_angles): fe_c, fe_a, fe_e, rud_c, rud_a,
+        rud_e, ps_c, ps_a (rad) and warp.
+    period : float
+        The hammering cycle's period, s.
+    """
+
     name: str
     forearm: dict[str, np.ndarray]   # landmarks in the forearm frame, m
     hand: dict[str, np.ndarray]      # landmarks in the hand frame, m
@@ -90,13 +161,33 @@ class Subject:
 
 def arm_geometry(rng: np.random.Generator, scale: float) -> tuple[dict, dict, np.ndarray,
                                                                  np.ndarray]:
-    """(forearm landmarks, hand landmarks, T_forearm_hand0, centre) of a right arm, m.
+    """The landmarks, the neutral hand frame and the FE centre of a random right arm.
 
     Forearm frame: origin US, Y to the elbow, Z radial. Sizes: forearm 0.26 m, styloid
     distance 0.055 m, 3rd metacarpal 0.065 m (adult means), times scale. The epicondyles
     (0.06 m apart) are turned about the forearm's axis by FOREARM_PRONATION: the lateral one
     dorsal (anatomy.arm_side); their midpoint, and so the forearm frame, does not depend
-    on it."""
+    on it.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator (the centre's 1 mm SD jitter per axis).
+    scale : float
+        The arm's size relative to the adult means.
+
+    Returns
+    -------
+    forearm : dict of str to (3,) ndarray
+        RS, US, EL, EM and FA_PROX in the forearm frame, m.
+    hand : dict of str to (3,) ndarray
+        MC3B, MC3H, MC2H and MC5H in the hand frame, m.
+    T_forearm_hand0 : (4, 4) ndarray
+        The hand frame at 0 deg in the forearm frame (a translation: MC3B 20 mm times scale
+        distal of the centre), m.
+    centre : (3,) ndarray
+        The wrist's FE centre in the forearm frame, m.
+    """
     j = lambda sd: rng.normal(0.0, sd, 3)  # noqa: E731
     w = 0.055 * scale
     lateral = 0.030 * np.array([-np.sin(FOREARM_PRONATION), 0.0, np.cos(FOREARM_PRONATION)])
@@ -116,6 +207,22 @@ def arm_geometry(rng: np.random.Generator, scale: float) -> tuple[dict, dict, np
 
 def random_subject(rng: np.random.Generator, name: str,
                    p: SyntheticParams = SyntheticParams()) -> Subject:
+    """A random subject: arm size (7 % SD), marker errors, hammering path and period.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator.
+    name : str
+        The subject's name.
+    p : SyntheticParams, optional
+        The population's parameters.
+
+    Returns
+    -------
+    Subject
+        The subject.
+    """
     forearm, hand, T0, centre = arm_geometry(rng, rng.normal(1.0, 0.07))
     names = anatomy.FOREARM_LANDMARKS + anatomy.HAND_LANDMARKS
     s = lambda: rng.normal(1.0, p.subject_sd)  # noqa: E731
@@ -133,7 +240,20 @@ def random_subject(rng: np.random.Generator, name: str,
 
 
 def hammering_angles(phase: np.ndarray, pattern: dict[str, float]) -> np.ndarray:
-    """[FE, RUD, PS] (N, 3), rad, at cycle phase (N,) (cycles; 0 = the extension peak)."""
+    """The wrist angles of a hammering path at cycle phases (the module docstring's model).
+
+    Parameters
+    ----------
+    phase : (N,) ndarray
+        Cycle phase, in cycles (0: the extension peak, radial-extension).
+    pattern : dict of str to float
+        A Subject's pattern.
+
+    Returns
+    -------
+    (N, 3) ndarray
+        [FE, RUD, PS], rad.
+    """
     w = phase + pattern['warp'] / (2 * np.pi) * np.sin(2 * np.pi * phase)
     u, v = -np.cos(2 * np.pi * w), np.sin(2 * np.pi * w)
     return np.stack([pattern['fe_c'] + pattern['fe_a'] * u + pattern['fe_e'] * v,
@@ -142,7 +262,24 @@ def hammering_angles(phase: np.ndarray, pattern: dict[str, float]) -> np.ndarray
 
 
 def hand_in_forearm(subject: Subject, angles: np.ndarray) -> np.ndarray:
-    """T_forearm_hand (N, 4, 4) of the in-vivo joint (FE axis at centre, RUD axis shifted)."""
+    """The hand's poses in the forearm of the in-vivo joint at wrist angles.
+
+    FE turns about the forearm's Z axis through subject.centre; RUD and PS turn about axes
+    through the parallel-shifted point centre + rud_offset (R = Rz(FE) Rx(RUD) Ry(PS), as
+    anatomy.wrist_rotation).
+
+    Parameters
+    ----------
+    subject : Subject
+        The subject (centre, rud_offset, T_forearm_hand0).
+    angles : (N, 3) ndarray
+        [FE, RUD, PS], rad.
+
+    Returns
+    -------
+    (N, 4, 4) ndarray
+        T_forearm_hand, m.
+    """
     n = len(angles)
     R_fe = Rotation.from_euler('Z', angles[:, :1]).as_matrix()
     R_rest = Rotation.from_euler('XY', angles[:, 1:]).as_matrix()
@@ -157,8 +294,23 @@ def hand_in_forearm(subject: Subject, angles: np.ndarray) -> np.ndarray:
 
 
 def forearm_in_lab(t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """A moving forearm (N, 4, 4): held horizontal in front of the subject, with the elbow
-    and shoulder moving a few degrees and centimetres at the hammering rate."""
+    """A moving forearm: held horizontal in front of the subject, the elbow and shoulder moving.
+
+    The forearm turns by up to (4, 2, 3) deg and moves by up to (2, 3) cm (lab y, z) at a
+    random frequency of 1 to 1.6 Hz, about the hammering rate.
+
+    Parameters
+    ----------
+    t : (N,) ndarray
+        Times, s.
+    rng : numpy.random.Generator
+        The generator (the frequency).
+
+    Returns
+    -------
+    (N, 4, 4) ndarray
+        T_lab_forearm, m.
+    """
     f = rng.uniform(1.0, 1.6)
     base = Rotation.from_euler('xyz', [90.0, 0.0, 90.0], degrees=True)
     wobble = Rotation.from_rotvec(np.outer(np.sin(2 * np.pi * f * t), D([4.0, 2.0, 3.0])))
@@ -176,7 +328,27 @@ def _apply(T: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 def subject_markers(subject: Subject, angles: np.ndarray, T_lab_forearm: np.ndarray,
                     rng: np.random.Generator, p: SyntheticParams) -> dict[str, np.ndarray]:
-    """Skin markers (N, 3) in the lab: landmark + misplacement + artefact + noise."""
+    """Skin markers in the lab: landmark + misplacement + soft-tissue artefact + noise.
+
+    Parameters
+    ----------
+    subject : Subject
+        The subject.
+    angles : (N, 3) ndarray
+        True wrist angles [FE, RUD, PS], rad.
+    T_lab_forearm : (N, 4, 4) ndarray
+        The forearm's poses in the lab, m.
+    rng : numpy.random.Generator
+        The generator (the noise).
+    p : SyntheticParams
+        Its noise (m).
+
+    Returns
+    -------
+    dict of str to (N, 3) ndarray
+        Per landmark of anatomy.FOREARM_LANDMARKS and anatomy.HAND_LANDMARKS, its marker in
+        the lab frame, m.
+    """
     T_lab_hand = T_lab_forearm @ hand_in_forearm(subject, angles)
     out = {}
     for name in anatomy.FOREARM_LANDMARKS + anatomy.HAND_LANDMARKS:
@@ -191,6 +363,29 @@ def subject_markers(subject: Subject, angles: np.ndarray, T_lab_forearm: np.ndar
 
 def marker_data(markers: dict[str, np.ndarray], rate: float, source: str,
                 events: tuple = ()) -> MarkerData:
+    """A MarkerData of marker trajectories, labelled in the mapping's order.
+
+    Parameters
+    ----------
+    markers : dict of str to (N, 3) ndarray
+        Per label, its positions, m, lab frame.
+    rate : float
+        Sample rate, Hz.
+    source : str
+        Where the data came from, for the messages.
+    events : tuple of (str, float), optional
+        (label, time s) events.
+
+    Returns
+    -------
+    MarkerData
+        The trajectories.
+
+    Raises
+    ------
+    hexabio_biomech.mocap.MocapError
+        When a label or a sample is not as MarkerData requires.
+    """
     labels = tuple(markers)
     return MarkerData(labels, rate, np.stack([markers[k] for k in labels], axis=1),
                       source=source, events=events)
@@ -198,7 +393,28 @@ def marker_data(markers: dict[str, np.ndarray], rate: float, source: str,
 
 def subject_trials(subject: Subject, rng: np.random.Generator, n_trials: int = 2,
                    p: SyntheticParams = SyntheticParams()) -> dict[str, Any]:
-    """{'static': MarkerData, 'trials': [MarkerData], 'angles': [(N, 3) true angles]}."""
+    """A subject's static trial and hammering trials, with the true angles.
+
+    The static trial holds the wrist at 0 deg and the forearm still for p.static_time; each
+    hammering trial lasts p.trial_time, starts anywhere in the cycle and jitters the rate.
+
+    Parameters
+    ----------
+    subject : Subject
+        The subject.
+    rng : numpy.random.Generator
+        The generator.
+    n_trials : int, optional
+        Hammering trials.
+    p : SyntheticParams, optional
+        Rates, durations and noise.
+
+    Returns
+    -------
+    dict
+        'static': MarkerData; 'trials': list of MarkerData (sources NAME/hammering_K);
+        'angles': per trial the true [FE, RUD, PS] (N, 3), rad.
+    """
     dt = 1.0 / p.rate
     t = np.arange(0.0, p.static_time, dt)
     static = subject_markers(subject, np.zeros((len(t), 3)), forearm_in_lab(t * 0.0, rng),
@@ -218,8 +434,32 @@ def subject_trials(subject: Subject, rng: np.random.Generator, n_trials: int = 2
 
 def write_invivo(root: Path, n_subjects: int = 12, seed: int = 6,
                  p: SyntheticParams = SyntheticParams(), n_trials: int = 2) -> dict:
-    """Write invivo/subject_XX/{static.c3d, hammering_1.c3d, hammering_2.csv, ...} and
-    truth.yaml under root; returns the manifest."""
+    """Write the in-vivo data set under root/invivo.
+
+    Per subject, invivo/subject_XX/: static.c3d, the hammering trials (odd-numbered as
+    C3D, even-numbered as CSV marker tables: hammering_1.c3d, hammering_2.csv, ...) and
+    truth_angles.npy (the true angles, (n_trials, N, 3) rad); then invivo/manifest.yaml.
+
+    Parameters
+    ----------
+    root : Path
+        The data set's directory.
+    n_subjects : int, optional
+        Subjects.
+    seed : int, optional
+        Seed of the generator.
+    p : SyntheticParams, optional
+        The generator's parameters.
+    n_trials : int, optional
+        Hammering trials per subject.
+
+    Returns
+    -------
+    dict
+        The manifest: 'subjects', per subject its name, side ('right'), static and trial
+        file names, and the generator's truth (period, s; centre_forearm and
+        rud_axis_offset, m; the hammering pattern).
+    """
     rng = np.random.default_rng(seed)
     manifest = {'subjects': []}
     for i in range(n_subjects):
@@ -264,7 +504,31 @@ RIG_PLATFORM_MARKERS = np.array([[0.14, 0.02, 0.01], [-0.05, 0.13, 0.01],
 
 @dataclass(frozen=True)
 class Cadaver:
-    """The generator's truth of one cadaver specimen (frames: F forearm, base, lab)."""
+    """The generator's truth of one cadaver specimen (frames: F forearm, base, lab).
+
+    Attributes
+    ----------
+    name : str
+        The specimen's name.
+    landmarks : dict of str to (3,) ndarray
+        Landmarks in F at 0 deg (the forearm's of a cut forearm, the hand's, and COR: the
+        wrist centre), m.
+    clusters : dict of str to (4, 3) ndarray
+        Per bone of PIN_CLUSTERS, its pin's four markers in F at 0 deg, m.
+    T_base_forearm : (4, 4) ndarray
+        F in base, m.
+    mount_angles : (3,) ndarray
+        [FE, RUD, PS] of the hand as potted in the platform (at the static pose), rad.
+    ct_angles : (3,) ndarray
+        [FE, RUD, PS] of the posture in the CT, rad.
+    T_ct_forearm : (4, 4) ndarray
+        F in the CT frame, m.
+    specimen : dict
+        The hexabio_sim.specimens.wrist specimen document.
+    T_base_platform_static : (4, 4) ndarray
+        The platform in base while the hand was potted and captured, m.
+    """
+
     name: str
     landmarks: dict[str, np.ndarray]   # F at 0 deg (hand landmarks too), m; COR included
     clusters: dict[str, np.ndarray]    # (4, 3) per bone, F at 0 deg, m
@@ -277,9 +541,27 @@ class Cadaver:
 
     def bone_poses(self, specimen, angles: np.ndarray,
                    T_forearm_hand: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """T_F_bone (N, 4, 4) per cluster at wrist angles (N, 3): RAD fixed, the carpal
-        bones by the specimen's carpal kinematics, MET the hand: rotated about the COR, or
-        where T_forearm_hand (N, 4, 4) puts the hand frame."""
+        """Each pinned bone's motion in F from 0 deg to wrist angles.
+
+        RAD is fixed; the carpal bones and MET (the hand) turn about the COR by the
+        specimen's carpal kinematics; MET instead goes where T_forearm_hand puts the hand
+        frame when that is given.
+
+        Parameters
+        ----------
+        specimen : hexabio_sim.specimens.wrist.WristSpecimen
+            The specimen (its carpal_angles).
+        angles : (N, 3) ndarray
+            Wrist angles [FE, RUD, PS], rad.
+        T_forearm_hand : (N, 4, 4) ndarray, optional
+            The hand frame's poses in F, m.
+
+        Returns
+        -------
+        dict of str to (N, 4, 4) ndarray
+            T_F_bone per bone of PIN_CLUSTERS: a point of the bone at 0 deg (F coordinates)
+            to its position at the angles, m.
+        """
         c = self.landmarks['COR']
         n = len(angles)
         out = {'RAD': np.broadcast_to(np.eye(4), (n, 4, 4))}
@@ -292,8 +574,25 @@ class Cadaver:
 
     def markers_forearm(self, specimen, angles: np.ndarray, with_landmarks: bool = False,
                         T_forearm_hand: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """Cluster markers (N, 3) in F at wrist angles (N, 3) (+ landmarks for the CT);
-        T_forearm_hand: as bone_poses."""
+        """The pins' cluster markers in F at wrist angles, and optionally the landmarks.
+
+        Parameters
+        ----------
+        specimen : hexabio_sim.specimens.wrist.WristSpecimen
+            The specimen (its carpal_angles).
+        angles : (N, 3) ndarray
+            Wrist angles [FE, RUD, PS], rad.
+        with_landmarks : bool, optional
+            Add the landmarks (for the CT): the hand's moved with MET, the others fixed.
+        T_forearm_hand : (N, 4, 4) ndarray, optional
+            As bone_poses.
+
+        Returns
+        -------
+        dict of str to (N, 3) ndarray
+            Per marker BONEk (k = 1..4; and per landmark, with_landmarks), its position in
+            F, m.
+        """
         poses = self.bone_poses(specimen, angles, T_forearm_hand)
         out = {}
         for bone, pts in self.clusters.items():
@@ -307,7 +606,14 @@ class Cadaver:
         return out
 
     def T_platform_hand(self) -> np.ndarray:
-        """The hand frame's pose in the platform (potted at the mounting posture)."""
+        """The hand frame's pose in the platform (potted at the mounting posture).
+
+        Returns
+        -------
+        (4, 4) ndarray
+            T_platform_hand, m: the hand at mount_angles about the COR, with the platform
+            at T_base_platform_static.
+        """
         c = self.landmarks['COR']
         T_F_h = (anatomy.rotation_about(c, anatomy.wrist_rotation(self.mount_angles))
                  @ _hand_frame0(self))
@@ -319,8 +625,20 @@ def _hand_frame0(cad: Cadaver) -> np.ndarray:
 
 
 def static_pose(rig, p: SyntheticParams) -> np.ndarray:
-    """The platform pose of the mounting and of the static capture: home lowered by
-    p.platform_drop."""
+    """The platform pose of the mounting and of the static capture: home lowered.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.rig.Rig
+        The rig (its T_home).
+    p : SyntheticParams
+        Its platform_drop, m (along base z).
+
+    Returns
+    -------
+    (4, 4) ndarray
+        T_base_platform, m.
+    """
     T = np.array(rig.T_home)
     T[2, 3] -= p.platform_drop
     return T
@@ -328,7 +646,30 @@ def static_pose(rig, p: SyntheticParams) -> np.ndarray:
 
 def random_cadaver(rng: np.random.Generator, name: str, rig, specimen: dict,
                    p: SyntheticParams = SyntheticParams()) -> Cadaver:
-    """A cadaver wrist: anatomy, pins, CT pose, mounting in the rig, its specimen."""
+    """A cadaver wrist: anatomy, pins, CT pose, mounting in the rig, its specimen.
+
+    The forearm is mounted along the base's axes (the handshake posture) with its wrist
+    centre at the rig's COR at the static pose, give or take 1.5 deg and 2 mm (SD); the
+    hand is potted at random mount_angles (2 deg SD), the CT posture 3 deg SD.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator.
+    name : str
+        The specimen's name.
+    rig : hexabio_kinematics.rig.Rig
+        The rig (its home and COR).
+    specimen : dict
+        A wrist specimen document (random_wrist_dict); its name and mount_angles are set.
+    p : SyntheticParams, optional
+        The generator's parameters.
+
+    Returns
+    -------
+    Cadaver
+        The truth.
+    """
     forearm, hand, T0, centre = arm_geometry(rng, rng.normal(1.0, 0.07))
     lm = {k: forearm[k] for k in anatomy.FOREARM_LANDMARKS_CUT}
     lm.update({k: _apply(T0, v) for k, v in hand.items()})
@@ -361,8 +702,24 @@ def random_cadaver(rng: np.random.Generator, name: str, rig, specimen: dict,
 
 def ct_landmarks(cad: Cadaver, specimen, rng: np.random.Generator,
                  p: SyntheticParams) -> dict[str, np.ndarray]:
-    """Landmarks and cluster markers in the CT frame, digitised with ct_noise (markers
-    ct_marker_noise)."""
+    """Landmarks and cluster markers in the CT frame, at the CT posture, with digitising noise.
+
+    Parameters
+    ----------
+    cad : Cadaver
+        The truth.
+    specimen : hexabio_sim.specimens.wrist.WristSpecimen
+        Its specimen (the carpal bones' posture).
+    rng : numpy.random.Generator
+        The generator.
+    p : SyntheticParams
+        ct_noise (landmarks) and ct_marker_noise (markers), m.
+
+    Returns
+    -------
+    dict of str to (3,) ndarray
+        The landmarks and the markers BONEk, m, in the CT frame.
+    """
     pts = cad.markers_forearm(specimen, cad.ct_angles[None], with_landmarks=True)
     return {k: _apply(cad.T_ct_forearm, v[0]) + rng.normal(
         0.0, p.ct_noise if k in cad.landmarks else p.ct_marker_noise, 3)
@@ -370,7 +727,18 @@ def ct_landmarks(cad: Cadaver, specimen, rng: np.random.Generator,
 
 
 def lab_frame(rng: np.random.Generator) -> np.ndarray:
-    """T_lab_base: where the motion-capture system's frame puts the rig."""
+    """Where the motion-capture system's frame puts the rig: a random turn about z.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator (the angle, uniform in 0 to 360 deg).
+
+    Returns
+    -------
+    (4, 4) ndarray
+        T_lab_base, m (the base at (1.2, 0.4, 0.7) m in the lab).
+    """
     T = np.eye(4)
     T[:3, :3] = Rotation.from_euler('z', rng.uniform(0, 360), degrees=True).as_matrix()
     T[:3, 3] = [1.2, 0.4, 0.7]
@@ -380,9 +748,35 @@ def lab_frame(rng: np.random.Generator) -> np.ndarray:
 def invitro_capture(cad: Cadaver, specimen, T_lab_base: np.ndarray,
                     T_base_platform: np.ndarray, rng: np.random.Generator,
                     p: SyntheticParams, source: str) -> tuple[MarkerData, np.ndarray]:
-    """Motion capture of the rig and the bone pins at platform poses (N, 4, 4) sampled at
-    p.rate: (markers, the true wrist angles (N, 3)). The hand moves with the platform; the
-    carpal bones follow the specimen's carpal kinematics."""
+    """Motion capture of the rig and the bone pins at platform poses sampled at p.rate.
+
+    The hand moves with the platform; the carpal bones follow the specimen's carpal
+    kinematics.
+
+    Parameters
+    ----------
+    cad : Cadaver
+        The truth.
+    specimen : hexabio_sim.specimens.wrist.WristSpecimen
+        Its specimen.
+    T_lab_base : (4, 4) ndarray
+        The rig in the lab, m.
+    T_base_platform : (N, 4, 4) ndarray
+        The platform's poses in base, m.
+    rng : numpy.random.Generator
+        The generator (the markers' noise, p.pin_noise).
+    p : SyntheticParams
+        Its rate (Hz) and pin_noise (m).
+    source : str
+        The data's source name.
+
+    Returns
+    -------
+    markers : MarkerData
+        The pin clusters' markers BONEk, BASE1-4 and PLAT1-4 in the lab frame, m.
+    angles : (N, 3) ndarray
+        The true wrist angles [FE, RUD, PS], rad.
+    """
     T_forearm_hand = anatomy.invert(cad.T_base_forearm) @ T_base_platform @ \
         cad.T_platform_hand()
     angles = anatomy.joint_angles(T_forearm_hand[:, :3, :3])
@@ -400,6 +794,13 @@ def invitro_capture(cad: Cadaver, specimen, T_lab_base: np.ndarray,
 
 
 def write_rig_markers(root: Path) -> None:
+    """Write the rig's fixture markers: rig/rig_markers_base.csv and rig_markers_platform.csv.
+
+    Parameters
+    ----------
+    root : Path
+        The data set's directory.
+    """
     d = root / 'rig'
     d.mkdir(parents=True, exist_ok=True)
     write_landmarks_csv(d / 'rig_markers_base.csv', {f'BASE{k + 1}': q for k, q in
@@ -411,8 +812,30 @@ def write_rig_markers(root: Path) -> None:
 
 def write_cadavers(root: Path, rig, n_specimens: int = 8, seed: int = 7,
                    p: SyntheticParams = SyntheticParams()) -> list[Cadaver]:
-    """Write cadaver/specimen_XX/{ct_landmarks.csv, static_rig.c3d, specimen.yaml,
-    truth.yaml} and rig/ under root."""
+    """Write the cadaver data set under root.
+
+    rig/: the fixture markers (write_rig_markers) and static_pose.yaml (the static pose,
+    xyzrpy m, rad); per specimen, cadaver/specimen_XX/: ct_landmarks.csv, static_rig.c3d,
+    specimen.yaml and truth.yaml (cadaver_truth).
+
+    Parameters
+    ----------
+    root : Path
+        The data set's directory.
+    rig : hexabio_kinematics.rig.Rig
+        The rig the specimens are mounted on.
+    n_specimens : int, optional
+        Specimens.
+    seed : int, optional
+        Seed of the generator.
+    p : SyntheticParams, optional
+        The generator's parameters.
+
+    Returns
+    -------
+    list of Cadaver
+        The specimens' truth.
+    """
     rng = np.random.default_rng(seed)
     write_rig_markers(root)
     (root / 'rig' / 'static_pose.yaml').write_text(yaml.safe_dump({
@@ -442,6 +865,21 @@ def write_cadavers(root: Path, rig, n_specimens: int = 8, seed: int = 7,
 
 
 def cadaver_truth(cad: Cadaver, T_lab_base: np.ndarray) -> dict:
+    """The truth.yaml document of a cadaver (cadaver_from_truth reads it back).
+
+    Parameters
+    ----------
+    cad : Cadaver
+        The truth.
+    T_lab_base : (4, 4) ndarray
+        The rig in the lab at its capture, m.
+
+    Returns
+    -------
+    dict
+        name, the poses (nested lists, m), mount_angles and ct_angles (rad), and the
+        landmarks and clusters in the forearm frame (m), as plain lists.
+    """
     return {'name': cad.name, 'T_base_forearm': cad.T_base_forearm.tolist(),
             'mount_angles': cad.mount_angles.tolist(), 'ct_angles': cad.ct_angles.tolist(),
             'T_ct_forearm': cad.T_ct_forearm.tolist(), 'T_lab_base': T_lab_base.tolist(),
@@ -451,7 +889,27 @@ def cadaver_truth(cad: Cadaver, T_lab_base: np.ndarray) -> dict:
 
 
 def cadaver_from_truth(data: dict, specimen: dict) -> tuple[Cadaver, np.ndarray]:
-    """(Cadaver, T_lab_base) back from truth.yaml and specimen.yaml."""
+    """A cadaver's truth back from truth.yaml and specimen.yaml.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed truth.yaml (cadaver_truth's document).
+    specimen : dict
+        The parsed specimen.yaml.
+
+    Returns
+    -------
+    cadaver : Cadaver
+        The truth.
+    T_lab_base : (4, 4) ndarray
+        The rig in the lab, m.
+
+    Raises
+    ------
+    KeyError
+        When data lacks a field.
+    """
     a = lambda k: np.array(data[k], dtype=float)  # noqa: E731
     return Cadaver(data['name'], {k: np.array(v) for k, v in
                                   data['landmarks_forearm'].items()},

@@ -21,6 +21,22 @@ def _save(fig, path: Path) -> None:
 
 
 def fig52(out: Path, average, hammering, scale: float) -> None:
+    """Fig 5.2, the hammering input: the in-vivo average and the robot's command.
+
+    A: the in-vivo mean +- SD per angle over the normalised cycle and the scaled input; B:
+    the robot input over time. Writes fig5_2_hammering_input.png.
+
+    Parameters
+    ----------
+    out : Path
+        The directory to write to.
+    average : hexabio_biomech.invivo.InVivoAverage
+        The in-vivo average (mean, sd: (n, 3) rad).
+    hammering : hexabio_control.wrist_replay.WristCommand
+        The hammering command (t s, angles rad).
+    scale : float
+        The input's fraction of the average.
+    """
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
     u = np.linspace(0, 100, len(average.mean))
     for i, name in enumerate(ANGLES):
@@ -56,6 +72,18 @@ def _angle_figure(out: Path, rows: list[dict], indices, title: str, name: str) -
 
 
 def fig58(out: Path, load: dict) -> None:
+    """Fig 5.8: the load at the wrist COR during hammering, mean +- SD over specimens.
+
+    Writes fig5_8_load_response.png.
+
+    Parameters
+    ----------
+    out : Path
+        The directory to write to.
+    load : dict
+        wrist_trials.load_response's: mean and sd, (n, 6) over normalised time, N and N*m
+        at the COR in COR axes.
+    """
     fig, axes = plt.subplots(2, 3, figsize=(12, 6))
     m, s = np.asarray(load['mean']), np.asarray(load['sd'])
     u = np.linspace(0, 100, len(m))
@@ -69,6 +97,20 @@ def fig58(out: Path, load: dict) -> None:
 
 
 def carpal_figure(out: Path, summary: dict, title: str, name: str) -> None:
+    """Figs 5.9 / 5.10: per angle window, each bone's rotation ratio (mean +- SD) and R^2.
+
+    Parameters
+    ----------
+    out : Path
+        The directory to write to.
+    summary : dict
+        Per window, wrist_trials.carpal_summary's per bone (ratio_mean, ratio_sd, r2_mean,
+        or None: drawn as 0).
+    title : str
+        The figure's title.
+    name : str
+        The PNG's file name in out.
+    """
     windows = list(summary)
     fig, axes = plt.subplots(1, len(windows), figsize=(3.6 * len(windows), 3.6),
                              squeeze=False)
@@ -88,6 +130,21 @@ def carpal_figure(out: Path, summary: dict, title: str, name: str) -> None:
 
 
 def all_figures(out: Path, average, commands: dict, results: dict, report: dict) -> None:
+    """Write every figure of the study whose data it has (Figs 5.2 and 5.5 to 5.10).
+
+    Parameters
+    ----------
+    out : Path
+        The directory to write to.
+    average : hexabio_biomech.invivo.InVivoAverage
+        The in-vivo average.
+    commands : dict of str to WristCommand
+        The robot inputs per motion (wrist_trials.commands).
+    results : dict of str to list of dict
+        Per motion, wrist_trials.analyse_trial's result per specimen.
+    report : dict
+        The study's report (its params, load_response_hammering and carpal).
+    """
     if 'hammering' in commands:
         fig52(out, average, commands['hammering'], report['params']['scale'])
     spec = {'fe': ((0,), 'Fig 5.5: FE during flexion-extension', 'fig5_5_fe.png'),

@@ -99,8 +99,56 @@ D = np.radians
 
 @dataclass(frozen=True)
 class StudyParams:
-    """Robot input and analysis (thesis Fig 5.2; values the thesis body would give are
-    choices, marked)."""
+    """Robot input and analysis of the wrist study (thesis Fig 5.2).
+
+    Values the thesis body would give are choices, marked in the comments.
+
+    Attributes
+    ----------
+    scale : float
+        The hammering input's fraction of the in-vivo average (thesis Fig 5.2: 0.5).
+    hammering_cycle_time : float
+        Duration of one robot hammering repetition, s (a quasi-static replay; in vivo
+        ~0.7 s).
+    pure_cycle_time : float
+        Duration of one pure FE or RUD cycle, s.
+    fe_range : (float, float)
+        Pure FE's extension and flexion amplitudes, rad.
+    rud_range : (float, float)
+        Pure RUD's radial and ulnar amplitudes, rad.
+    rud_window, fe_window : float
+        Fig 5.9's RUD and FE windows: 0 to this either way, rad.
+    repetitions : int
+        Repetitions of each motion, >= 1.
+    pause : float
+        Hold between repetitions, s, >= 0.
+    positioning_time : float
+        The move from the mounted posture to the first sample and back, s.
+    dt : float
+        Time between the protocol's samples, s.
+    capture_rate : float
+        In-vitro motion-capture rate, Hz.
+    capture_cutoff : float
+        Low-pass of the in-vitro markers, Hz, below half capture_rate.
+    max_gap : float
+        Longest marker gap filled, s (mocap.fill_gaps).
+    hold_ps : float
+        PS held at this constant, rad (thesis Fig 5.2).
+    helical_min_angle : float
+        Least rotation between the two poses of a finite helical axis, rad.
+    carpal_min_amplitude : float
+        A bone that turns less than this over a window gets no ratio, rad.
+    n_points : int
+        Samples of the normalised time of a repetition.
+
+    Raises
+    ------
+    ValueError
+        When scale, the cycle and positioning times, dt, capture_rate or capture_cutoff is
+        not finite and > 0, repetitions is not an integer >= 1, pause is not finite and
+        >= 0, or capture_cutoff is not below half capture_rate.
+    """
+
     scale: float = 0.5                 # of the in-vivo average (thesis Fig 5.2)
     hammering_cycle_time: float = 3.0  # s per robot repetition (choice: quasi-static
     #                                    replay; in vivo ~0.7 s)
@@ -143,8 +191,26 @@ class StudyParams:
 # --- data files -----------------------------------------------------------------------------
 
 def read_markers(path: Path, subject: str | None = None) -> MarkerData:
-    """A marker trial: .c3d (ezc3d) or .csv (hexabio marker table); ``subject``: the one
-    whose prefixed labels (Vicon's 'Sub01:RS') to read when the file holds several."""
+    """A marker trial from a .c3d (ezc3d) or .csv (hexabio marker table) file.
+
+    Parameters
+    ----------
+    path : Path
+        The file; its suffix (any case) picks the reader.
+    subject : str, optional
+        The subject whose prefixed labels (Vicon's 'Sub01:RS') to read when the file holds
+        several.
+
+    Returns
+    -------
+    MarkerData
+        The trial, m.
+
+    Raises
+    ------
+    MocapError
+        When the suffix is neither, or the file cannot be read.
+    """
     if path.suffix.lower() == '.c3d':
         return read_c3d(path, subject=subject)
     if path.suffix.lower() == '.csv':
@@ -168,10 +234,29 @@ def _manifest(root: Path) -> dict:
 
 def helical_wander(T_forearm_hand: np.ndarray, min_angle: float,
                    centre: np.ndarray | None = None) -> dict:
-    """How far the finite helical axes of a motion (the hand in the forearm frame) wander
-    from their best fixed centre (the pivot point) and, if given, from ``centre`` (the fixed
-    COR the replay assumed; forearm frame, m). fixed_centre_residual: how far the motion
-    moves that centre (0 for a rotation about it)."""
+    """How far a motion's finite helical axes wander from a fixed centre.
+
+    The motion is the hand in the forearm frame; the centres are its best fixed centre (the
+    pivot point) and, if given, ``centre`` (the fixed COR the replay assumed).
+    fixed_centre_residual: how far the motion moves that centre (0 for a rotation about it).
+
+    Parameters
+    ----------
+    T_forearm_hand : (N, 4, 4) ndarray
+        The hand's poses in the forearm frame, m.
+    min_angle : float
+        Least rotation between the two poses of an axis, rad (anatomy.helical_axes).
+    centre : (3,) ndarray, optional
+        The assumed COR in the forearm frame, m (also the pivot point's prior).
+
+    Returns
+    -------
+    dict
+        axes: the number of axes; with two or more, also pivot_forearm (m),
+        axis_distance_mean and _max (the axes' distance from the pivot, m) and
+        fixed_centre_residual_rms and _max (m); with centre, also centre_to_pivot,
+        centre_axis_distance_mean and _max and centre_residual_rms and _max (m).
+    """
     axes = anatomy.helical_axes(T_forearm_hand, min_angle)
     if len(axes.angle) < 2:
         return {'axes': int(len(axes.angle))}
@@ -197,8 +282,35 @@ def invivo_study(root: Path, params: InVivoParams = InVivoParams(),
                  study: StudyParams = StudyParams(), subject: str | None = None
                  ) -> dict[str, Any]:
     """Step 1: the average over subjects and the helical-axis wander, per subject.
-    ``subject``: the capture software's subject name to read from files that hold several
-    (a manifest entry's 'subject:' wins); a manifest entry's 'side:' wins over params.side."""
+
+    The subjects are those of DATA/invivo/manifest.yaml; the wander is that of each
+    subject's first trial.
+
+    Parameters
+    ----------
+    root : Path
+        The data set.
+    params : InVivoParams, optional
+        The in-vivo pipeline's parameters; a manifest entry's 'side:' wins over params.side.
+    study : StudyParams, optional
+        Its helical_min_angle.
+    subject : str, optional
+        The capture software's subject name to read from files that hold several (a
+        manifest entry's 'subject:' wins).
+
+    Returns
+    -------
+    dict
+        'average': the InVivoAverage; 'subjects': the SubjectCycles; 'wander': per subject
+        helical_wander's result.
+
+    Raises
+    ------
+    MocapError
+        When the manifest or a marker file cannot be read or is invalid.
+    ValueError
+        When the markers fail the pipeline's checks or no subject is listed.
+    """
     subjects, wander = [], {}
     for entry in _manifest(root)['subjects']:
         d = root / 'invivo' / entry['name']
@@ -217,7 +329,22 @@ def invivo_study(root: Path, params: InVivoParams = InVivoParams(),
 # --- 2. robot input -------------------------------------------------------------------------
 
 def commands(average_cycle: np.ndarray, start: np.ndarray, s: StudyParams) -> dict:
-    """The three robot inputs, starting from the mounted posture ``start`` (rad)."""
+    """The three robot inputs (thesis Fig 5.2), starting from the mounted posture.
+
+    Parameters
+    ----------
+    average_cycle : (n, 3) ndarray
+        The in-vivo average hammering cycle [FE, RUD, PS], rad (scaled by s.scale).
+    start : (3,) ndarray
+        The mounted posture [FE, RUD, PS], rad.
+    s : StudyParams
+        The inputs' timing, ranges and repetitions.
+
+    Returns
+    -------
+    dict of str to WristCommand
+        'hammering', 'fe' and 'rud'.
+    """
     kw = dict(repetitions=s.repetitions, pause=s.pause, positioning_time=s.positioning_time,
               dt=s.dt, hold_ps=s.hold_ps, start=start)
     return {'hammering': assemble('hammering', s.scale * average_cycle,
@@ -230,8 +357,31 @@ def commands(average_cycle: np.ndarray, start: np.ndarray, s: StudyParams) -> di
 
 @dataclass
 class Cadaver:
-    """A cadaver's files, its registration and, for synthetic data (truth.yaml), the
-    simulation's ground truth and specimen."""
+    """A cadaver's files, its registration and, for synthetic data, the ground truth.
+
+    Attributes
+    ----------
+    name : str
+        The specimen's name (its directory's).
+    dir : Path
+        DATA/cadaver/NAME.
+    ct : dict of str to (3,) ndarray
+        The reference landmarks and cluster markers (wrist_replay.reference_landmarks), m.
+    registration : hexabio_control.wrist_replay.WristRegistration
+        The wrist located in the rig.
+    rig : hexabio_kinematics.rig.Rig
+        The trial rig: home at the static pose, COR at the wrist centre (forearm axes).
+    rig_doc : dict
+        Its rig file.
+    truth : hexabio_studies.wrist_data.Cadaver or None
+        The simulation's ground truth (truth.yaml); None for data without it.
+    T_lab_base : (4, 4) ndarray or None
+        The rig in the lab (truth.yaml), m.
+    specimen_doc : dict
+        The wrist specimen the simulated rig mounts (simulated_specimen); empty without a
+        truth.
+    """
+
     name: str
     dir: Path
     ct: dict
@@ -244,10 +394,37 @@ class Cadaver:
 
 
 def load_cadaver(root: Path, name: str, rig, subject: str | None = None) -> Cadaver:
-    """Read a cadaver's files, register it, and make its trial rig: ``rig`` with its home at
-    the static capture's platform pose (rig/static_pose.yaml) and its COR at the wrist.
-    Landmarks: ct_landmarks.csv (CT frame, with the pin markers) or landmarks.csv (digitised
-    in the capture's frame, 'lab'). ``subject``: as read_markers."""
+    """Read a cadaver's files, register it, and make its trial rig.
+
+    The trial rig is ``rig`` with its home at the static capture's platform pose
+    (rig/static_pose.yaml) and its COR at the wrist. Landmarks: ct_landmarks.csv (CT frame,
+    with the pin markers) or landmarks.csv (digitised in the capture's frame, 'lab').
+
+    Parameters
+    ----------
+    root : Path
+        The data set.
+    name : str
+        The cadaver (DATA/cadaver/NAME).
+    rig : hexabio_kinematics.rig.Rig
+        The rig; its file (rig.source) is the trial rig's base.
+    subject : str, optional
+        As read_markers.
+
+    Returns
+    -------
+    Cadaver
+        The cadaver; with truth.yaml, its truth, T_lab_base and specimen_doc.
+
+    Raises
+    ------
+    MocapError
+        When a file is missing or cannot be read.
+    hexabio_control.wrist_replay.RegistrationError
+        When the registration fails (wrist_replay.register).
+    hexabio_kinematics.rig.RigError
+        When the trial rig is invalid.
+    """
     d = root / 'cadaver' / name
     static = read_c3d(d / 'static_rig.c3d', subject=subject)
     lm_file = next((d / n for n in ('ct_landmarks.csv', 'landmarks.csv') if (d / n).exists()),
@@ -270,8 +447,23 @@ def load_cadaver(root: Path, name: str, rig, subject: str | None = None) -> Cada
 
 
 def simulated_specimen(cad: Cadaver, spec: dict) -> dict:
-    """The wrist specimen the simulated rig mounts: the file's model, its joint centre moved
-    by where the registration put the rig's COR (truth - registered, in COR axes)."""
+    """The wrist specimen the simulated rig mounts, its joint centre where the truth has it.
+
+    The file's model, its centre_offset moved by the registration's error: the true wrist
+    centre minus the registered COR, in COR axes (the registered forearm's), m.
+
+    Parameters
+    ----------
+    cad : Cadaver
+        The cadaver, with its truth.
+    spec : dict
+        The parsed specimen.yaml.
+
+    Returns
+    -------
+    dict
+        The specimen document, its centre_offset (m, COR axes) shifted.
+    """
     T_bf = cad.truth.T_base_forearm
     cor_true = T_bf[:3, :3] @ cad.truth.landmarks['COR'] + T_bf[:3, 3]
     R_cor = cad.registration.T_base_forearm[:3, :3]
@@ -281,7 +473,22 @@ def simulated_specimen(cad: Cadaver, spec: dict) -> dict:
 
 
 def write_trial_files(cad: Cadaver, command, out: Path) -> dict[str, Path]:
-    """rig.yaml (COR at the wrist centre), specimen.yaml and protocol.yaml for a trial."""
+    """Write rig.yaml (COR at the wrist centre), specimen.yaml and protocol.yaml for a trial.
+
+    Parameters
+    ----------
+    cad : Cadaver
+        The cadaver (its rig_doc, specimen_doc and registration).
+    command : WristCommand
+        The wrist-angle command (protocol.yaml: its COR offsets on the trial rig).
+    out : Path
+        The directory to write to (created if needed).
+
+    Returns
+    -------
+    dict of str to Path
+        'rig', 'specimen' and 'protocol': the files written.
+    """
     out.mkdir(parents=True, exist_ok=True)
     files = {'rig': out / 'rig.yaml', 'specimen': out / 'specimen.yaml',
              'protocol': out / 'protocol.yaml'}
@@ -301,8 +508,48 @@ def _resample_poses(t_src: np.ndarray, T: np.ndarray, t: np.ndarray) -> np.ndarr
 def run_trial(cad: Cadaver, motion: str, command, out: Path, offline: bool = True,
               quiet: bool = True, seed: int = 0, study: StudyParams = StudyParams(),
               extra_args: list[str] | None = None) -> dict[str, Any]:
-    """Replay one command on one cadaver (``hexabio trial``), capture the bone pins and
-    analyse the trial; returns its results (also out/wrist.json)."""
+    """Replay one command on one cadaver (``hexabio trial``), capture the pins, analyse it.
+
+    The trial runs with the decoupled controller and no preload into out/trial; the true
+    COR poses of its bag, resampled at study.capture_rate, drive the simulated in-vitro
+    capture (out/invitro_MOTION.c3d).
+
+    Parameters
+    ----------
+    cad : Cadaver
+        The cadaver, with its truth (synthetic data).
+    motion : str
+        One of MOTIONS.
+    command : WristCommand
+        Its wrist-angle command.
+    out : Path
+        The trial's directory.
+    offline : bool, optional
+        Run offline; False: through the ROS graph.
+    quiet : bool, optional
+        No progress output.
+    seed : int, optional
+        Seed of the capture's noise.
+    study : StudyParams, optional
+        The capture and analysis parameters.
+    extra_args : list of str, optional
+        More ``hexabio trial`` arguments.
+
+    Returns
+    -------
+    dict
+        analyse_trial's result with tracking_rms (the trial's RMS tracking error per
+        axis, m and rad), run (sim_time, wall_time, realtime_factor, servo_holds, clock),
+        valid and invalid_reasons; also written to out/wrist.json.
+
+    Raises
+    ------
+    ValueError
+        When the cadaver has no truth, the command leaves the workspace, or the trial's
+        inputs are invalid.
+    FileExistsError
+        When out/trial/bag exists.
+    """
     if cad.truth is None:
         raise ValueError(f'{cad.dir}: no truth.yaml: a simulated trial needs the synthetic '
                          f'specimen and its truth (hexabio wrist-data)')
@@ -339,7 +586,28 @@ def run_trial(cad: Cadaver, motion: str, command, out: Path, offline: bool = Tru
 
 def capture_invitro(cad: Cadaver, T_base_platform: np.ndarray, path: Path, seed: int,
                     study: StudyParams) -> tuple[Path, np.ndarray]:
-    """The simulated motion capture of the bone pins during a trial, written as C3D."""
+    """The simulated motion capture of the bone pins during a trial, written as C3D.
+
+    Parameters
+    ----------
+    cad : Cadaver
+        The cadaver, with its truth.
+    T_base_platform : (N, 4, 4) ndarray
+        The platform's true poses at the capture's samples, m.
+    path : Path
+        The C3D to write.
+    seed : int
+        Seed of the markers' noise.
+    study : StudyParams
+        Its capture_rate, Hz.
+
+    Returns
+    -------
+    path : Path
+        As given.
+    angles : (N, 3) ndarray
+        The true wrist angles [FE, RUD, PS], rad.
+    """
     specimen = wrist_from_spec_dict(cad.rig, cad.specimen_doc, cad.name)
     p = SyntheticParams(rate=study.capture_rate)
     data, angles = invitro_capture(cad.truth, specimen, cad.T_lab_base,
@@ -357,16 +625,45 @@ def _cor_forearm(cad: Cadaver) -> np.ndarray:
 
 
 def cluster_poses(cad: Cadaver, data: MarkerData, cluster: str) -> np.ndarray:
-    """(N, 4, 4): CT -> lab pose of a bone-pin cluster per frame (NaN: < 3 markers seen)."""
+    """The pose of a bone-pin cluster per frame: the CT's coordinates to the lab's.
+
+    Parameters
+    ----------
+    cad : Cadaver
+        The cadaver (its CT markers).
+    data : MarkerData
+        The in-vitro capture.
+    cluster : str
+        The bone (wrist_replay.cluster_names gives its markers).
+
+    Returns
+    -------
+    (N, 4, 4) ndarray
+        T_lab_ct of the cluster, m; NaN where fewer than 3 of its markers are seen.
+    """
     names = cluster_names(cluster)
     return anatomy.fit_cluster(np.stack([cad.ct[n] for n in names]),
                                np.stack([data.marker(n) for n in names], axis=1)).T
 
 
 def measured_frames(cad: Cadaver, data: MarkerData) -> dict[str, np.ndarray]:
-    """Lab poses (N, 4, 4) of the forearm and hand frames (the RAD and MET clusters
-    carrying the CT's anatomical frames) and, per carpal bone, the forearm frame of the CT
-    carried by the bone's cluster (so its angles are 0 at the CT posture)."""
+    """The lab poses of the forearm and hand frames and of each carpal bone's frame.
+
+    The RAD and MET clusters carry the CT's anatomical frames; each carpal bone's cluster
+    carries the CT's forearm frame, so that its angles are 0 at the CT posture.
+
+    Parameters
+    ----------
+    cad : Cadaver
+        The cadaver (its CT landmarks and markers).
+    data : MarkerData
+        The in-vitro capture.
+
+    Returns
+    -------
+    dict of str to (N, 4, 4) ndarray
+        'forearm', 'hand' and one per bone of CARPAL: poses in the lab, m.
+    """
     T_ct_f = anatomy.forearm_frame({k: cad.ct[k] for k in anatomy.FOREARM_LANDMARKS_CUT})
     out = {'forearm': cluster_poses(cad, data, 'RAD') @ T_ct_f,
            'hand': cluster_poses(cad, data, 'MET') @ anatomy.hand_frame(cad.ct)}
@@ -377,9 +674,27 @@ def measured_frames(cad: Cadaver, data: MarkerData) -> dict[str, np.ndarray]:
 
 def carpal_ratios(wrist: np.ndarray, bones: dict[str, np.ndarray], windows: dict,
                   min_amplitude: float) -> dict:
-    """Per window (name: (angle index, lo, hi) rad) and bone: the slope of the bone's angle
-    against the wrist's (the ratio) and the R^2 of the linear fit; None when the bone turns
-    less than min_amplitude over the window or the window has too few samples."""
+    """Per window and bone: the bone's rotation per wrist rotation, and the fit's R^2.
+
+    Parameters
+    ----------
+    wrist : (N, 3) ndarray
+        Wrist angles [FE, RUD, PS], rad.
+    bones : dict of str to (N, 3) ndarray
+        Per bone, its angles, rad.
+    windows : dict of str to (int, float, float)
+        Per window, (angle index, lo, hi): the samples whose wrist angle is in [lo, hi],
+        rad.
+    min_amplitude : float
+        Least rotation of a bone over a window (|slope| * (hi - lo)), rad.
+
+    Returns
+    -------
+    dict
+        Per window and bone: ratio (the slope of the linear fit of the bone's angle
+        against the wrist's, rad/rad), r2 and amplitude (rad); None when the bone turns
+        less than min_amplitude over the window or the window has fewer than 10 samples.
+    """
     out = {}
     for wname, (i, lo, hi) in windows.items():
         m = (wrist[:, i] >= lo) & (wrist[:, i] <= hi)
@@ -397,8 +712,24 @@ def carpal_ratios(wrist: np.ndarray, bones: dict[str, np.ndarray], windows: dict
 
 
 def carpal_windows(motion: str, command, s: StudyParams) -> dict:
-    """The angle windows of thesis Figs 5.9 (pure motions: 0 to fe_window, rud_window) and
-    5.10 (hammering: 0 to the input's extremes)."""
+    """The angle windows of thesis Figs 5.9 and 5.10 for a motion.
+
+    Parameters
+    ----------
+    motion : str
+        'fe', 'rud' or 'hammering'.
+    command : WristCommand
+        The motion's command (hammering: its extremes within the repetitions).
+    s : StudyParams
+        Its fe_window and rud_window.
+
+    Returns
+    -------
+    dict of str to (int, float, float)
+        Per window (flexion, extension for fe; ulnar, radial for rud; all four for
+        hammering), (angle index, lo, hi), rad: 0 to fe_window or rud_window for the pure
+        motions, 0 to the input's extremes for hammering.
+    """
     if motion == 'fe':
         return {'flexion': (0, 0.0, s.fe_window), 'extension': (0, -s.fe_window, 0.0)}
     if motion == 'rud':
@@ -423,7 +754,40 @@ def _per_repetition(t: np.ndarray, command, values: np.ndarray, n: int) -> np.nd
 
 def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap, true_angles,
                   series: dict, t0: int, s: StudyParams) -> dict:
-    """Angles, errors, loads and carpal ratios of one trial (thesis sec. 5.4)."""
+    """Angles, errors, loads and carpal ratios of one trial (thesis sec. 5.4).
+
+    Parameters
+    ----------
+    cad : Cadaver
+        The cadaver.
+    motion : str
+        One of MOTIONS.
+    command : WristCommand
+        Its command.
+    capture : MarkerData
+        The in-vitro capture (gaps filled up to s.max_gap, low-passed at s.capture_cutoff).
+    t_cap : (N,) ndarray
+        The capture's sample times, s from the trial start.
+    true_angles : (N, 3) ndarray
+        The true wrist angles at t_cap, rad.
+    series : dict
+        The bag's series (read_series): the estimator's COR pose and the specimen wrench.
+    t0 : int
+        The trial start, ns (trial_start).
+    s : StudyParams
+        The analysis parameters.
+
+    Returns
+    -------
+    dict
+        specimen, motion; rms_error_deg (measured - command within the repetitions, per
+        angle), rms_error_per_repetition_deg, rig_estimate_rms_error_deg (the rig's
+        estimated pose against the command), capture_rms_error_deg (measured - truth),
+        all deg; angles_per_repetition and command_per_repetition ((R, n_points, 3) rad),
+        load_per_repetition ((R, n_points, 6) N and N*m at the COR); carpal
+        (carpal_ratios); helical_wander (about the CT's wrist centre); registration (its
+        summary).
+    """
     frames = measured_frames(cad, lowpass(fill_gaps(capture, s.max_gap)[0], s.capture_cutoff))
     measured = anatomy.wrist_angles(frames['forearm'], frames['hand'])
     cmd = command.at(t_cap)
@@ -464,9 +828,21 @@ def analyse_trial(cad: Cadaver, motion: str, command, capture: MarkerData, t_cap
 # --- 4. results -----------------------------------------------------------------------------
 
 def table52(results: dict[str, list[dict]]) -> dict:
-    """RMS error between command and measured angle, deg: per motion the angle(s) it
-    moves, mean and SD over specimens (each the RMS over time and repetitions), and the
-    mean and SD over repetitions."""
+    """Table 5.2: the RMS error between command and measured angle, deg.
+
+    Parameters
+    ----------
+    results : dict of str to list of dict
+        Per motion, analyse_trial's result per specimen (with invalid_reasons).
+
+    Returns
+    -------
+    dict
+        Per 'MOTION/ANGLE' of the angle(s) the motion moves: specimens, invalid_specimens,
+        mean, sd_over_specimens and max over specimens (each the RMS over time and
+        repetitions), per_repetition_mean (a list) and sd_over_repetitions (the mean over
+        specimens of the SD over repetitions), deg.
+    """
     moved = {'fe': (0,), 'rud': (1,), 'hammering': (0, 1)}
     out = {}
     for motion, rows in results.items():
@@ -488,6 +864,18 @@ def table52(results: dict[str, list[dict]]) -> dict:
 
 
 def format_table52(t: dict) -> str:
+    """Table 5.2 as text, invalid rows marked and footnoted.
+
+    Parameters
+    ----------
+    t : dict
+        table52's result.
+
+    Returns
+    -------
+    str
+        A title, a header and one line per motion and angle, deg.
+    """
     lines = ['Table 5.2: RMS error between command and measured wrist angle (deg)',
              f'{"motion/angle":18s} {"mean":>6s} {"SD spec":>8s} {"max":>6s} '
              f'{"SD reps":>8s}  per repetition']
@@ -507,8 +895,19 @@ def format_table52(t: dict) -> str:
 
 
 def load_response(rows: list[dict]) -> dict:
-    """Fig 5.8: the 6-DOF load at the COR over normalised hammering time: per specimen the
-    mean over repetitions, then mean and SD over specimens (N, N*m)."""
+    """Fig 5.8: the 6-DOF load at the COR over normalised hammering time.
+
+    Parameters
+    ----------
+    rows : list of dict
+        analyse_trial's results of the hammering trials, at least one.
+
+    Returns
+    -------
+    dict
+        mean and sd over specimens of each specimen's mean over repetitions, (n_points, 6),
+        and peak_abs_mean, the largest |mean| per DOF (6,), N and N*m.
+    """
     per = np.array([np.mean(r['load_per_repetition'], axis=0) for r in rows])  # (S, n, 6)
     return {'mean': per.mean(axis=0), 'sd': per.std(axis=0, ddof=1) if len(per) > 1
             else np.zeros_like(per[0]),
@@ -516,8 +915,22 @@ def load_response(rows: list[dict]) -> dict:
 
 
 def carpal_summary(rows: list[dict]) -> dict:
-    """Figs 5.9 / 5.10: per window and bone, mean and SD of the ratio over specimens and
-    the mean R^2; bones without a ratio in a specimen (negligible rotation) are counted."""
+    """Figs 5.9 / 5.10: per window and bone, the ratio's mean and SD over specimens.
+
+    A specimen whose bone has no ratio in a window (negligible rotation) is left out of
+    that bone's figures; ``specimens`` counts those that have one.
+
+    Parameters
+    ----------
+    rows : list of dict
+        analyse_trial's results of one motion, at least one.
+
+    Returns
+    -------
+    dict
+        Per window and bone: ratio_mean, ratio_sd (rad/rad), r2_mean and specimens; None
+        when no specimen has a ratio.
+    """
     out = {}
     for wname in rows[0]['carpal']:
         out[wname] = {}
@@ -539,6 +952,46 @@ def run_study(root: Path, out: Path, specimens: list[str] | None = None,
               motions: tuple[str, ...] = MOTIONS, offline: bool = True,
               study: StudyParams = StudyParams(), quiet: bool = True,
               extra_args: list[str] | None = None, subject: str | None = None) -> dict:
+    """The whole study: in vivo, robot input, every trial on every cadaver, the results.
+
+    Writes per cadaver and motion OUT/NAME/MOTION (run_trial), the figures, report.json
+    and table52.txt.
+
+    Parameters
+    ----------
+    root : Path
+        The data set (hexabio wrist-data).
+    out : Path
+        The output directory (created if needed).
+    specimens : list of str, optional
+        The cadavers (default: every directory of DATA/cadaver).
+    motions : tuple of str, optional
+        Of MOTIONS.
+    offline : bool, optional
+        Run offline; False: through the ROS graph.
+    study : StudyParams, optional
+        The input and analysis parameters.
+    quiet : bool, optional
+        No progress output from the trials.
+    extra_args : list of str, optional
+        More ``hexabio trial`` arguments.
+    subject : str, optional
+        As read_markers.
+
+    Returns
+    -------
+    dict
+        The report: data, mode, specimens, motions, params, invivo (the average's summary),
+        helical_wander_invivo (wander_summary) and helical_wander, table52, valid,
+        invalid_trials, targets (RMS error <= 1 deg on every row, met by valid trials
+        only), carpal (carpal_summary per motion), wall_time (s) and, with hammering,
+        load_response_hammering.
+
+    Raises
+    ------
+    MocapError, ValueError, OSError
+        From the data (invivo_study, load_cadaver) and the trials (run_trial).
+    """
     out.mkdir(parents=True, exist_ok=True)
     wall0 = time.monotonic()
     vivo = invivo_study(root, study=study, subject=subject)
@@ -578,6 +1031,20 @@ def run_study(root: Path, out: Path, specimens: list[str] | None = None,
 
 
 def wander_summary(wander: dict) -> dict:
+    """The helical-axis wander over subjects: mean and max of each figure, mm.
+
+    Parameters
+    ----------
+    wander : dict
+        Per subject, helical_wander's result.
+
+    Returns
+    -------
+    dict
+        Per figure (axis_distance_mean, axis_distance_max, fixed_centre_residual_rms,
+        fixed_centre_residual_max), mean_mm and max_mm over the subjects that have it;
+        empty when none has.
+    """
     rows = [w for w in wander.values() if 'axis_distance_mean' in w]
     keys = ('axis_distance_mean', 'axis_distance_max', 'fixed_centre_residual_rms',
             'fixed_centre_residual_max')
@@ -589,6 +1056,20 @@ def wander_summary(wander: dict) -> dict:
 # --- commands -------------------------------------------------------------------------------
 
 def data_main(argv: list[str] | None = None) -> int:
+    """``hexabio wrist-data OUT``: write the synthetic data set (write_invivo, write_cadavers).
+
+    The cadavers' seed is --seed + 1.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``hexabio wrist-data`` (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0.
+    """
     p = argparse.ArgumentParser(prog='hexabio wrist-data',
                                 description='write the synthetic wrist data set')
     p.add_argument('out', type=Path)
@@ -603,6 +1084,19 @@ def data_main(argv: list[str] | None = None) -> int:
 
 
 def study_main(argv: list[str] | None = None) -> int:
+    """``hexabio wrist-study DATA --out OUT``: run the study, print Table 5.2.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``hexabio wrist-study`` (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0 when every replay is valid; 1 when any is not (the reasons last on stderr); 2
+        for bad arguments or data.
+    """
     p = argparse.ArgumentParser(
         prog='hexabio wrist-study', description=__doc__.split('\n')[0],
         epilog='Exit status: 1 when any replay is invalid (hexabio trial\'s rule: it aborted, '
