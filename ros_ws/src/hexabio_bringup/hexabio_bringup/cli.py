@@ -30,8 +30,30 @@ SUBCOMMANDS = {
 
 def dispatcher(prog: str, description: str, table: dict, metavar: str = 'COMMAND',
                item: str = 'command'):
-    """A parser whose first argument picks one entry of table ({name: ('module:function',
-    help)}); the entry's function gets the remaining arguments (see dispatch)."""
+    """A parser whose first argument picks one entry of a table of subcommands.
+
+    The entry's function gets the remaining arguments (see dispatch); -h/--help after the
+    subcommand goes to it too.
+
+    Parameters
+    ----------
+    prog : str
+        The command's name in usage and help.
+    description : str
+        Its help's description.
+    table : dict of str to tuple of (str, str)
+        Subcommand name to ('module:function', help text).
+    metavar : str, optional
+        The subcommand's name in usage.
+    item : str, optional
+        What a subcommand is called in the epilog.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The parser; its namespace has ``command`` (the name) and ``target`` (the entry's
+        'module:function').
+    """
     parser = argparse.ArgumentParser(
         prog=prog, description=description,
         epilog=f'Run "{prog} {metavar} --help" for the options of a {item}.')
@@ -43,14 +65,42 @@ def dispatcher(prog: str, description: str, table: dict, metavar: str = 'COMMAND
 
 
 def dispatch(parser, argv, prefix: str = '') -> int:
-    """Run the entry argv names with the rest of argv; its exit code (None: 0)."""
+    """Run the entry argv names with the rest of argv.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        A dispatcher's parser.
+    argv : list of str or None
+        The arguments (None: sys.argv[1:]).
+    prefix : str, optional
+        Put before the subcommand's name in the message when it cannot be loaded.
+
+    Returns
+    -------
+    int
+        The function's exit code (None: 0).
+
+    Raises
+    ------
+    SystemExit
+        No or an unknown subcommand, --help (argparse), or a function that cannot be
+        loaded (load).
+    """
     args, rest = parser.parse_known_args(argv)
     status = load(f'{prefix}{args.command}', args.target)(rest)
     return 0 if status is None else status
 
 
 def commands() -> dict:
-    """SUBCOMMANDS and every installed package's table of the ``hexabio.commands`` group."""
+    """SUBCOMMANDS and every installed package's table of the ``hexabio.commands`` group.
+
+    Returns
+    -------
+    dict of str to tuple of (str, str)
+        Subcommand name to ('module:function', help text); the entry points' tables, in
+        the order of their names, update SUBCOMMANDS.
+    """
     table = dict(SUBCOMMANDS)
     for point in sorted(entry_points(group='hexabio.commands'), key=lambda p: p.name):
         table.update(point.load())
@@ -58,10 +108,31 @@ def commands() -> dict:
 
 
 def build_parser():
+    """The ``hexabio`` parser: a dispatcher of every subcommand (commands)."""
     return dispatcher('hexabio', 'Tools of the hexabio Gough-Stewart test rig.', commands())
 
 
 def load(command, target):
+    """Import a subcommand's function.
+
+    Parameters
+    ----------
+    command : str
+        The subcommand's name, for the message.
+    target : str
+        'module:function'.
+
+    Returns
+    -------
+    callable
+        The function.
+
+    Raises
+    ------
+    SystemExit
+        With code 2, after a message on stderr, when the module cannot be imported or has no
+        such function.
+    """
     module_name, function_name = target.split(':')
     try:
         return getattr(importlib.import_module(module_name), function_name)
@@ -72,6 +143,18 @@ def load(command, target):
 
 
 def main(argv=None):
+    """``hexabio``: run the subcommand argv names with the rest of argv.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        The subcommand's exit code (None: 0).
+    """
     return dispatch(build_parser(), argv)
 
 

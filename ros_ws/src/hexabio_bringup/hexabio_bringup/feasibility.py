@@ -1,4 +1,4 @@
-"""Before anything moves: can the rig run this protocol as written?
+"""Before anything moves: whether the rig can run this protocol as written.
 
 A protocol file is validated for its form (hexabio_control.protocol: fields, a generic
 +-50 mm / 30 deg box, steps); this module checks it against the rig it is about to run on,
@@ -52,8 +52,32 @@ WORKSPACE_STRIDE = 10  # every 10 ms: see _first_unreachable
 
 @dataclass(frozen=True)
 class Envelope:
-    """What a trial must stay within (SI). Build it from the trial's inputs with
-    ``envelope``; the defaults are the shipped sim_default.yaml's and ServoParams'."""
+    """What a trial must stay within (SI).
+
+    Build it from the trial's inputs with ``envelope``; the defaults are the shipped
+    sim_default.yaml's and ServoParams'.
+
+    Attributes
+    ----------
+    max_leg_velocity : float
+        The legs' velocity limit, m/s.
+    max_leg_acceleration : float
+        The servo's setpoint acceleration limit, m/s^2 (judged over a window:
+        acceleration_time).
+    stroke_margin : float
+        Kept from each end of an actuator's stroke, m.
+    period : float
+        Time between setpoints, s.
+    max_leg_force : float
+        The legs' force limit, N.
+    load_cell_full_scale : tuple of 6 float or None
+        The load cell's full scale [Fx, Fy, Fz, Tx, Ty, Tz], N and N*m (None: not checked).
+    specimen_load : tuple of 6 float or None
+        The specimen-load interlock at the COR, N and N*m (None: not checked).
+    redundant_leg : bool
+        The trial drives the redundant leg (active preload): its limits refuse a protocol;
+        false: they only make a note.
+    """
 
     max_leg_velocity: float = 0.2                      # m/s
     max_leg_acceleration: float = 9000.0 / 884.0       # m/s^2 (servo: over a window, below)
@@ -68,13 +92,37 @@ class Envelope:
 
     @property
     def acceleration_time(self) -> float:
-        """s: the servo's window of the legs' acceleration (LegServo)."""
+        """The servo's window of the legs' acceleration (LegServo), s.
+
+        Returns
+        -------
+        float
+            max_leg_velocity / max_leg_acceleration, s: within it a leg's velocity may
+            change by max_leg_velocity at most.
+        """
         return self.max_leg_velocity / self.max_leg_acceleration
 
 
 def envelope(sim_params: Any, servo: Any, redundant_leg: bool = True) -> Envelope:
-    """The Envelope of a trial: its hexabio_sim SimParams (limits, load cell), its
-    hexabio_control ServoParams, whether it drives the redundant leg."""
+    """The Envelope of a trial from its simulation and servo parameters.
+
+    Parameters
+    ----------
+    sim_params : hexabio_sim SimParams
+        Its limits (leg velocity and force, the specimen-load interlock) and load cell (full
+        scale).
+    servo : hexabio_control ServoParams
+        Its max_velocity, max_setpoint_acceleration, stroke_margin, rate and max_force.
+    redundant_leg : bool, optional
+        The trial drives the redundant leg (active preload).
+
+    Returns
+    -------
+    Envelope
+        The smaller of the rig's and the servo's leg velocity and force limits, the servo's
+        acceleration limit, stroke margin and setpoint period (1 / rate), the load cell's full
+        scale and the interlock.
+    """
     lim = sim_params.limits
     return Envelope(redundant_leg=redundant_leg,
                     max_leg_velocity=min(lim.max_leg_velocity, servo.max_velocity),
@@ -87,9 +135,28 @@ def envelope(sim_params: Any, servo: Any, redundant_leg: bool = True) -> Envelop
 
 def leg_velocities(rig: Any, offsets: np.ndarray, rates: np.ndarray,
                    T_base_platform: np.ndarray | None = None) -> np.ndarray:
-    """Actuator leg velocities (N, 6), m/s, of COR offsets (N, 6) moving at their rates (N, 6)
-    (protocol coordinates: m/s and X-Y-Z fixed-angle rates, rad/s): u_i . v at each platform
-    joint, v the platform's velocity there."""
+    """Actuator leg velocities of COR offsets moving at their rates.
+
+    Per leg i, u_i . v: u_i the unit vector from its base joint to its platform joint, v the
+    platform's velocity at that joint.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig.
+    offsets : (N, 6) ndarray
+        COR offsets from home (protocol coordinates), m and rad.
+    rates : (N, 6) ndarray
+        Their rates: m/s and the X-Y-Z fixed-angle rates, rad/s.
+    T_base_platform : (N, 4, 4) ndarray, optional
+        The platform poses of the offsets in base, if already computed (default:
+        platform_poses).
+
+    Returns
+    -------
+    (N, 6) ndarray
+        The actuator legs' velocities, m/s (+ = lengthening).
+    """
     q, dq = np.asarray(offsets, dtype=float), np.asarray(rates, dtype=float)
     T = platform_poses(rig, q) if T_base_platform is None else T_base_platform
     R_hc = (rig.T_home @ rig.T_platform_cor)[:3, :3]
@@ -109,8 +176,10 @@ def leg_velocities(rig: Any, offsets: np.ndarray, rates: np.ndarray,
 
 
 def _joints(rig: Any, T: np.ndarray) -> np.ndarray:
-    """Platform joint centres (N, 6, 3) in base of poses T (N, 4, 4) (matmul: einsum's
-    generic loop is ~10x slower here)."""
+    """Platform joint centres (N, 6, 3) in base of poses T (N, 4, 4).
+
+    With matmul: einsum's generic loop is ~10x slower here.
+    """
     return np.swapaxes(T[:, :3, :3] @ rig.platform_points.T, 1, 2) + T[:, None, :3, 3]
 
 
@@ -144,8 +213,10 @@ def _rate_units(q: np.ndarray) -> str:
 
 
 def _stroke_ok(rig: Any, T: np.ndarray, margin: float) -> np.ndarray:
-    """(N, 6) bool: each actuator leg of poses T (N, 4, 4) at least margin m inside its
-    stroke (the leg servo's own check of a setpoint)."""
+    """(N, 6) bool: each actuator leg of poses T (N, 4, 4) at least margin m inside its stroke.
+
+    The leg servo's own check of a setpoint.
+    """
     L = np.linalg.norm(_joints(rig, T) - rig.base_points, axis=2)
     lo, hi = rig.stroke('actuator')
     return (L >= lo + margin) & (L <= hi - margin)
@@ -153,12 +224,14 @@ def _stroke_ok(rig: Any, T: np.ndarray, margin: float) -> np.ndarray:
 
 def _first_unreachable(rig: Any, q: np.ndarray, T: np.ndarray, margin: float,
                        mine: Callable[[str], bool]) -> int | None:
-    """Index of the first offset of q (N, 6) (poses T) beyond a limit of limit_margins whose
-    name is mine(name), or None; the actuator strokes (what the servo checks) less margin m
-    at every sample when they are mine. The other limits (joint angles and singularity vary
-    smoothly and are never the servo's) at every WORKSPACE_STRIDE-th sample, the extremes
-    of each DOF and the first stroke failure, then at every sample up to the first
-    failure."""
+    """Index of the first offset of q (N, 6) (poses T) beyond a limit that is mine, or None.
+
+    The limits are limit_margins' whose name is mine(name). The actuator strokes (what the
+    servo checks) less margin m are checked at every sample when they are mine. The other
+    limits (joint angles and singularity vary smoothly and are never the servo's) at every
+    WORKSPACE_STRIDE-th sample, the extremes of each DOF and the first stroke failure, then
+    at every sample up to the first failure.
+    """
     def bad_of(idx: np.ndarray) -> np.ndarray:
         m = [v for k, v in limit_margins(rig, q[idx]).items() if mine(k)]
         return idx[~np.all(np.stack(m) >= 0.0, axis=0)] if m else idx[:0]
@@ -178,11 +251,32 @@ def _first_unreachable(rig: Any, q: np.ndarray, T: np.ndarray, margin: float,
 def motion_problems(rig: Any, protocol: Any, env: Envelope,
                     moving: np.ndarray | None = None,
                     notes: list[str] | None = None) -> list[tuple[str, str]]:
-    """The (field, message) of the first sample beyond each kind of limit (workspace, leg
-    velocity, leg acceleration) of a protocol.Protocol on its setpoint grid; [] when it
-    fits. moving (6,) bool: the DOFs whose offsets are motions (a load protocol's POSITION
-    DOFs; default all). Without env.redundant_leg the redundant leg's first violation goes
-    to notes instead."""
+    """The first sample of a protocol beyond each kind of limit, on its setpoint grid.
+
+    The kinds: the workspace (limit_margins, the actuator strokes less env.stroke_margin),
+    the leg velocity and the leg acceleration (as Envelope), each at its first violation.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig.
+    protocol : hexabio_control.protocol.Protocol
+        The motion, sampled every env.period s from 0 through its duration.
+    env : Envelope
+        The limits.
+    moving : (6,) array_like of bool, optional
+        The DOFs whose offsets are motions (a load protocol's POSITION DOFs; default all);
+        the others are held at 0.
+    notes : list of str, optional
+        Without env.redundant_leg, the redundant leg's first violation is appended here
+        instead of refused (None: its limits are not checked then).
+
+    Returns
+    -------
+    list of tuple of (str, str)
+        (field path, message) per kind of limit exceeded, e.g. ('phases.0', 'phase bend_rx
+        at t = 3.420 s: rx 25.0 deg: actuator leg 2 stroke exceeded'); [] when it fits.
+    """
     mask = np.ones(6, dtype=bool) if moving is None else np.asarray(moving, dtype=bool)
     if not mask.any():
         return []
@@ -258,10 +352,31 @@ LOAD_UNITS = ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')
 
 def load_problems(rig: Any, load_protocol: Any, env: Envelope, capacity: Any,
                   load_map: np.ndarray | None = None) -> list[tuple[str, str]]:
-    """The (field, message) of the first target load beyond each limit of a joint_load
-    LoadProtocol: the legs' force at home (capacity: a hexabio_preload LoadCapacity), the
-    load cell's full scale, the specimen-load interlock; [] when it fits. load_map (6, 6):
-    the COR load of a JCS protocol's loads (joint_frames.JcsCoordinates.cor_load_map)."""
+    """The first target load of a load protocol beyond each limit, on its setpoint grid.
+
+    The limits: the legs' force at home, the load cell's full scale and the specimen-load
+    interlock, for the targets of the LOAD and UNCONSTRAINED DOFs (the follower load
+    included, all DOFs at once; the POSITION DOFs' load 0).
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig (its home pose).
+    load_protocol : hexabio_control.joint_load.LoadProtocol
+        The protocol; its targets are sampled every env.period s.
+    env : Envelope
+        The limits (max_leg_force; load_cell_full_scale and specimen_load when not None).
+    capacity : hexabio_preload.capacity.LoadCapacity
+        The rig's leg forces and load-cell readings of a load at the COR.
+    load_map : (6, 6) ndarray, optional
+        Maps a JCS protocol's loads to the COR's, N and N*m
+        (joint_frames.JcsCoordinates.cor_load_map); None: the loads are the COR's.
+
+    Returns
+    -------
+    list of tuple of (str, str)
+        (field path, message) per limit exceeded; [] when the loads fit.
+    """
     targets = load_protocol.targets
     loading = load_protocol.modes != DOF_POSITION
     n = int(math.floor(targets.duration / env.period + 1e-9)) + 1
@@ -309,12 +424,40 @@ _checked: dict[tuple, tuple] = {}  # (ids, envelope) -> (the objects, to keep th
 
 def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
           joint_frames: Any = None) -> list[str]:
-    """Raise ProtocolError naming the phase, the time and the limit when the rig cannot run
-    the protocol (a protocol.Protocol, or a joint_load.LoadProtocol with capacity a
-    LoadCapacity); else return the notes (the redundant leg's limits, passed in a trial that
-    does not drive it). A protocol once passed on a rig with an envelope is not checked
-    again. A ``coordinates: jcs`` load protocol needs joint_frames: its position targets are
-    checked through the joint's JCS (joint_load.check_jcs_targets), its loads at the COR."""
+    """Refuse a protocol the rig cannot run; the notes of one it can.
+
+    A motion protocol is checked with motion_problems; a load protocol's POSITION DOFs so
+    too and, with a capacity, its loads with load_problems. A ``coordinates: jcs`` load
+    protocol needs joint_frames: its position targets are checked through the joint's JCS
+    (joint_load.check_jcs_targets, the workspace only), its loads at the COR. A protocol
+    once passed on a rig with an envelope (and joint frames) is not checked again.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig.
+    protocol : hexabio_control.protocol.Protocol or hexabio_control.joint_load.LoadProtocol
+        The protocol.
+    env : Envelope
+        The limits.
+    capacity : hexabio_preload.capacity.LoadCapacity, optional
+        A load protocol's loads are checked only with it.
+    joint_frames : hexabio_control.joint_frames.JointFrames, optional
+        The joint's frames, for a JCS load protocol.
+
+    Returns
+    -------
+    list of str
+        The notes: the redundant leg's first violation, passed in a trial that does not
+        drive it (env.redundant_leg false).
+
+    Raises
+    ------
+    ProtocolError
+        The rig cannot run it: one entry per kind of limit, naming the phase, the time and
+        the limit; or a JCS protocol without joint frames, or its targets beyond the
+        workspace.
+    """
     key = (id(rig), id(protocol), env, id(joint_frames))
     if key in _checked:
         return list(_checked[key][2])
@@ -340,8 +483,20 @@ def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
 
 
 def load_capacity(rig: Any, sim_params: Any) -> Any:
-    """The LoadCapacity (hexabio_preload) of a rig with its sim parameters' leg force limit
-    and load cell; the preload margin plays no part in leg_forces."""
+    """The LoadCapacity (hexabio_preload) of a rig with its simulation's limits.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig.
+    sim_params : hexabio_sim SimParams
+        Its limits.max_leg_force (N) and load_cell.full_scale (N and N*m).
+
+    Returns
+    -------
+    hexabio_preload.capacity.LoadCapacity
+        With no preload margin (it plays no part in leg_forces).
+    """
     # scipy.optimize and the preload model (~0.1 s): on use, only load protocols need them
     from hexabio_preload.capacity import LoadCapacity
     return LoadCapacity(rig, sim_params.limits.max_leg_force, 0.0,
@@ -350,8 +505,35 @@ def load_capacity(rig: Any, sim_params: Any) -> Any:
 
 def check_trial(rig: Any, protocol: Any, sim_params: Any, servo: Any,
                 redundant_leg: bool = False, joint_frames: Any = None) -> list[str]:
-    """check() with the envelope of a trial's sim parameters and servo parameters (and, for
-    a load protocol, the rig's load capacity); redundant_leg: the trial drives the
-    redundant leg (active preload), so its limits refuse too."""
+    """Check a protocol against the envelope of a trial's simulation and servo parameters.
+
+    check() with envelope(sim_params, servo, redundant_leg) and, for a load protocol (one
+    with targets), the rig's load_capacity.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig.
+    protocol : hexabio_control.protocol.Protocol or hexabio_control.joint_load.LoadProtocol
+        The protocol.
+    sim_params : hexabio_sim SimParams
+        The trial's simulation parameters.
+    servo : hexabio_control ServoParams
+        The trial's servo parameters.
+    redundant_leg : bool, optional
+        The trial drives the redundant leg (active preload), so its limits refuse too.
+    joint_frames : hexabio_control.joint_frames.JointFrames, optional
+        The joint's frames, for a JCS load protocol.
+
+    Returns
+    -------
+    list of str
+        The notes (see check).
+
+    Raises
+    ------
+    ProtocolError
+        The rig cannot run the protocol (see check).
+    """
     cap = load_capacity(rig, sim_params) if hasattr(protocol, 'targets') else None
     return check(rig, protocol, envelope(sim_params, servo, redundant_leg), cap, joint_frames)

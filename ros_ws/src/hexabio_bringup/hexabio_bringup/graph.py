@@ -50,8 +50,24 @@ _EVERY_NODES_TOPICS = ('/rosout', '/parameter_events')
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """One node: its package and executable, parameters and, for composition, the
-    ``module:Class`` of its Node (constructed with no arguments)."""
+    """One node of a graph: its package and executable, parameters and Node class.
+
+    Attributes
+    ----------
+    package : str
+        The ROS package that installs the executable.
+    executable : str
+        The executable's name (``<prefix>/lib/<package>/<executable>``).
+    parameters : dict of str to Any
+        ROS parameters, name to value (bool, int, float, str, Path or a list of them).
+    plugin : str
+        ``module:Class`` of its Node, constructed with no arguments: what composed mode
+        builds ('': it cannot be composed).
+    name : str
+        The name the node gives itself ('': the executable's name); readiness is checked by
+        it.
+    """
+
     package: str
     executable: str
     parameters: dict[str, Any] = field(default_factory=dict)
@@ -60,13 +76,30 @@ class NodeSpec:
 
     @property
     def node_name(self) -> str:
+        """The node's name: ``name``, or the executable's when it is ''."""
         return self.name or self.executable
 
 
 # ---- ROS arguments ----------------------------------------------------------------------
 def ros_arg_value(value: Any) -> str:
-    """A parameter value as the YAML text of ``-p name:=VALUE`` (strings single-quoted, so
-    JSON or digits stay strings)."""
+    """A parameter value as the YAML text of ``-p name:=VALUE``.
+
+    Parameters
+    ----------
+    value : bool, int, float, str, Path, or list or tuple of them
+        The value.
+
+    Returns
+    -------
+    str
+        ``true``/``false``, the repr of a number, a string or path single-quoted (quotes
+        doubled, so that JSON or digits stay strings), a list as ``[a, b, ...]``.
+
+    Raises
+    ------
+    GraphError
+        A value of any other type.
+    """
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, (int, float)):
@@ -79,15 +112,52 @@ def ros_arg_value(value: Any) -> str:
 
 
 def parameter_args(spec: NodeSpec, node_prefix: bool = False) -> list[str]:
-    """``-p name:=value`` for each parameter; ``node_prefix`` targets the node by name
-    (``-p node:name:=value``), as a process holding several nodes needs."""
+    """The ``-p name:=value`` ROS arguments of a node's parameters.
+
+    Parameters
+    ----------
+    spec : NodeSpec
+        The node.
+    node_prefix : bool, optional
+        Target the node by name (``-p node:name:=value``), as a process holding several
+        nodes needs.
+
+    Returns
+    -------
+    list of str
+        '-p' and 'name:=value' per parameter (values as ros_arg_value).
+
+    Raises
+    ------
+    GraphError
+        A parameter value ros_arg_value cannot pass.
+    """
     prefix = f'{spec.node_name}:' if node_prefix else ''
     return [arg for k, v in spec.parameters.items()
             for arg in ('-p', f'{prefix}{k}:={ros_arg_value(v)}')]
 
 
 def executable_path(spec: NodeSpec) -> Path:
-    """``<prefix>/lib/<package>/<executable>`` from the ament index (AMENT_PREFIX_PATH)."""
+    """The path of a node's executable, ``<prefix>/lib/<package>/<executable>``.
+
+    The prefix comes from the ament index (AMENT_PREFIX_PATH).
+
+    Parameters
+    ----------
+    spec : NodeSpec
+        The node.
+
+    Returns
+    -------
+    Path
+        The executable.
+
+    Raises
+    ------
+    GraphError
+        The package is not in the ament index, or it has no such executable (or it is not
+        executable).
+    """
     try:
         path = Path(get_package_prefix(spec.package)) / 'lib' / spec.package / spec.executable
     except (PackageNotFoundError, ValueError) as err:
@@ -99,7 +169,24 @@ def executable_path(spec: NodeSpec) -> Path:
 
 
 def full_namespace(namespace: str) -> str:
-    """``rig2`` or ``/rig2`` -> ``/rig2``; '' -> ``/``. GraphError for a name ROS refuses."""
+    """A namespace as an absolute ROS namespace: ``rig2`` or ``/rig2`` -> ``/rig2``.
+
+    Parameters
+    ----------
+    namespace : str
+        The namespace, with or without its leading (and trailing) '/'; '' is the root.
+
+    Returns
+    -------
+    str
+        The absolute namespace, ``/`` for the root.
+
+    Raises
+    ------
+    GraphError
+        A part that is not letters, digits and '_' or starts with a digit, or an empty part
+        (``a//b``).
+    """
     parts = [p for p in namespace.strip().strip('/').split('/') if p] if namespace else []
     bad = [p for p in parts if not re.fullmatch(r'[A-Za-z_][A-Za-z0-9_]*', p)]
     if bad or '//' in namespace.strip().strip('/'):
@@ -109,14 +196,48 @@ def full_namespace(namespace: str) -> str:
 
 
 def namespace_remaps(namespace: str) -> list[tuple[str, str]]:
-    """The remappings every node of a namespaced graph needs: rclpy's time source subscribes
-    the absolute /clock, which must be this rig's (sim_rig publishes its relative ``clock``)."""
+    """The remappings every node of a namespaced graph needs.
+
+    rclpy's time source subscribes the absolute /clock, which must be this rig's (sim_rig
+    publishes its relative ``clock``).
+
+    Parameters
+    ----------
+    namespace : str
+        The graph's namespace (as full_namespace takes it).
+
+    Returns
+    -------
+    list of tuple of (str, str)
+        (from, to) remappings: [('/clock', '/NS/clock')]; [] for the root.
+
+    Raises
+    ------
+    GraphError
+        An invalid namespace (full_namespace).
+    """
     ns = full_namespace(namespace)
     return [] if ns == '/' else [('/clock', f'{ns}/clock')]
 
 
 def namespace_args(namespace: str) -> list[str]:
-    """``-r __ns:=NS`` and namespace_remaps as ROS arguments ([] for the root)."""
+    """``-r __ns:=NS`` and namespace_remaps as ROS arguments.
+
+    Parameters
+    ----------
+    namespace : str
+        The graph's namespace (as full_namespace takes it).
+
+    Returns
+    -------
+    list of str
+        The '-r' arguments; [] for the root.
+
+    Raises
+    ------
+    GraphError
+        An invalid namespace (full_namespace).
+    """
     ns = full_namespace(namespace)
     if ns == '/':
         return []
@@ -126,10 +247,39 @@ def namespace_args(namespace: str) -> list[str]:
 
 # ---- the graph --------------------------------------------------------------------------
 class Graph:
-    """Start ``specs`` in ``mode`` (``processes`` or ``composed``), logs in ``log_dir``,
-    every node in ``namespace`` (default the root).
+    """A set of nodes started as processes or composed in one, watched and stopped.
 
-    A context manager: entering starts the graph, leaving stops it.
+    A context manager: entering starts the graph (it does not wait: see wait_ready), leaving
+    stops it.
+
+    Parameters
+    ----------
+    specs : list of NodeSpec
+        The nodes; their node names must be unique.
+    log_dir : str or Path
+        Where the logs go: ``<name>.log`` per process (``container.log`` when composed) and,
+        when composed, the container's graph.json.
+    mode : str, optional
+        PROCESSES ('processes': one process per node) or COMPOSED ('composed': every node
+        in one process).
+    namespace : str, optional
+        Every node's namespace ('' = the root).
+
+    Attributes
+    ----------
+    specs : list of NodeSpec
+        The nodes.
+    mode : str
+        PROCESSES or COMPOSED.
+    log_dir : Path
+        The logs' directory.
+    namespace : str
+        The absolute namespace (full_namespace).
+
+    Raises
+    ------
+    GraphError
+        An unknown mode, an invalid namespace or two nodes of one name.
     """
 
     def __init__(self, specs: list[NodeSpec], log_dir: str | Path, mode: str = PROCESSES,
@@ -148,11 +298,27 @@ class Graph:
 
     @property
     def names(self) -> list[str]:
+        """The nodes' names, in the order of specs."""
         return [s.node_name for s in self.specs]
 
     def commands(self) -> dict[str, list]:
-        """{log name: command line} of the processes start() runs (composed: writes the
-        container's graph.json into log_dir)."""
+        """The command lines of the processes start() runs.
+
+        Composed, this writes the container's graph.json (the specs) into log_dir, which
+        must exist.
+
+        Returns
+        -------
+        dict of str to list
+            Log name (the node's; 'container' when composed) to its command line (str and
+            Path items).
+
+        Raises
+        ------
+        GraphError
+            Processes: a node's executable is not found (executable_path) or a parameter
+            cannot be passed; composed: a node has no plugin.
+        """
         if self.mode == PROCESSES:
             return {s.node_name: [executable_path(s), '--ros-args',
                                   *namespace_args(self.namespace), *parameter_args(s)]
@@ -166,7 +332,16 @@ class Graph:
                               graph_file, *namespace_args(self.namespace)]}
 
     def start(self) -> None:
-        """Start every node (does not wait for them: see wait_ready)."""
+        """Start every node's process, each in a session of its own; it does not wait.
+
+        See wait_ready. Each process writes stdout and stderr to ``log_dir/<name>.log``;
+        composed, the container reads its commands (``kill NAME``) from a pipe.
+
+        Raises
+        ------
+        GraphError
+            The graph is already started, or a command cannot be made (commands).
+        """
         if self._procs:
             raise GraphError('graph already started')
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -181,18 +356,40 @@ class Graph:
         return self._procs.get('container' if self.mode == COMPOSED else name)
 
     def alive(self) -> dict[str, bool]:
-        """{node name: running}; a node killed in a composed graph is not running."""
+        """Which nodes are running.
+
+        Returns
+        -------
+        dict of str to bool
+            Node name to running: its process started and not exited, and the node not
+            killed (in a composed graph a killed node's container still runs).
+        """
         return {n: n not in self._killed and self._process(n) is not None
                 and self._process(n).poll() is None for n in self.names}
 
     def wait_ready(self, timeout: float = 30.0, settle: float = 0.5) -> None:
-        """Return once every node is in the ROS graph (by name) with a topic of its own (a
+        """Wait until every node is up in the ROS graph and has stayed up ``settle`` s.
+
+        Up: in the ROS graph (by name, in the graph's namespace) with a topic of its own (a
         publisher or subscription besides the /rosout and /parameter_events every rclpy node
-        gets at once: its constructor got that far) and every process has stayed alive
-        ``settle`` s longer. A node that fails in its constructor is visible for a moment,
-        and on a starved host its process can take longer than ``settle`` to exit (measured
-        in CI). GraphError, with the log's tail, when a process ends first or after
-        ``timeout`` s."""
+        gets at once: its constructor got that far), and every process alive. The settle
+        time is there because a node that fails in its constructor is visible for a moment,
+        and on a starved host its process can take longer than that to exit (measured in
+        CI). Polls every 50 ms.
+
+        Parameters
+        ----------
+        timeout : float, optional
+            The longest wait, s.
+        settle : float, optional
+            How long every node must have been up, s.
+
+        Raises
+        ------
+        GraphError
+            A node's process ended first, or the nodes were not up after ``timeout`` s;
+            with the tail of that node's log.
+        """
         deadline = time.monotonic() + timeout
         visible_since = None
         while True:
@@ -224,16 +421,37 @@ class Graph:
         return any(t not in _EVERY_NODES_TOPICS for t in topics)
 
     def visible_nodes(self) -> set[str]:
-        """Names of the nodes (in the graph's namespace) the ROS graph shows now. A process
-        that died without cleaning up stays visible until its DDS lease expires (Fast DDS:
-        20 s)."""
+        """Names of the nodes in the graph's namespace that the ROS graph shows now.
+
+        A process that died without cleaning up stays visible until its DDS lease expires
+        (Fast DDS: 20 s). The graph is read by a probe node of the launcher's own.
+
+        Returns
+        -------
+        set of str
+            The nodes' names (any node in the namespace, not only the graph's).
+        """
         probe = self._probe_node()
         return {name for name, ns in probe.get_node_names_and_namespaces()
                 if ns == self.namespace}
 
     def kill(self, name: str) -> None:
-        """Fault injection: SIGKILL the node's process (no clean-up, as in a crash); in a
-        composed graph the container destroys that node instead."""
+        """Fault injection: kill one node, as in a crash.
+
+        Processes: SIGKILL its process (no clean-up) and reap it; composed: the container
+        destroys that node (``kill NAME`` on its stdin). The node is not running afterwards
+        (alive).
+
+        Parameters
+        ----------
+        name : str
+            The node's name.
+
+        Raises
+        ------
+        GraphError
+            No node of that name in the graph.
+        """
         if name not in self.names:
             raise GraphError(f'no node {name!r} in the graph: {self.names}')
         process = self._process(name)
@@ -246,9 +464,23 @@ class Graph:
         self._killed.add(name)
 
     def stop(self, timeout: float = 10.0) -> dict[str, int | None]:
-        """SIGINT every process, wait up to ``timeout`` s, then SIGTERM and SIGKILL what is
-        left (2 s each). Returns {node name: exit code}; None for a node killed in a
-        composed graph (it had no process of its own)."""
+        """Stop every process: SIGINT, then SIGTERM, then SIGKILL.
+
+        SIGINT every process and wait up to ``timeout`` s, then SIGTERM and SIGKILL what is
+        left (waiting 2 s after each); then close the probe node.
+
+        Parameters
+        ----------
+        timeout : float, optional
+            How long the processes have to exit after SIGINT, s.
+
+        Returns
+        -------
+        dict of str to int or None
+            Node name to its process's exit code (negative: the signal that ended it; None:
+            still running after SIGKILL's wait); None for a node that was never started or
+            was killed in a composed graph (it had no process of its own).
+        """
         procs = list(self._procs.values())
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0),
                           (signal.SIGKILL, 2.0)):
@@ -313,13 +545,45 @@ def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: 
                   metadata: dict[str, Any] | None = None,
                   active_preload: bool = False, clock: str = 'lockstep',
                   view: bool = False, foxglove: bool = False) -> list[NodeSpec]:
-    """The rig graph: recorder (when ``record_to`` names a bag directory), sim_rig,
+    """The rig graph's nodes.
+
+    The recorder (first, when ``record_to`` names a bag directory), sim_rig,
     sensing_frame_estimator, leg_servo, and with ``active_preload`` the preload_optimiser
     (leg_servo then force-controls the redundant leg), with ``view`` rig_view (/tf and the
     rig's markers, for RViz), with ``foxglove`` the Foxglove bridge on its default
-    ws://127.0.0.1:8765. Empty arguments leave the nodes'
-    defaults. ``clock`` 'lockstep': sim_rig steps when the loop has answered and every node
-    runs on simulation time (use_sim_time); 'realtime': the wall clock."""
+    ws://127.0.0.1:8765. Empty arguments leave the nodes' defaults.
+
+    Parameters
+    ----------
+    rig_file, sim_params_file, specimen_file : str, optional
+        YAML files of the rig (sim_rig, the estimator, leg_servo, the preload optimiser,
+        rig_view), the simulation parameters and the specimen (sim_rig).
+    controller : str, optional
+        leg_servo's controller.
+    record_to : str or Path, optional
+        The bag directory the recorder writes ('': no recorder).
+    metadata : dict, optional
+        The recorder's metadata (JSON-serialisable): the bag's custom_data.
+    active_preload : bool, optional
+        Run the preload optimiser and let leg_servo force-control the redundant leg.
+    clock : str, optional
+        'lockstep': sim_rig steps when the loop has answered and every node runs on
+        simulation time (use_sim_time); 'realtime': the wall clock.
+    view : bool, optional
+        Also rig_view.
+    foxglove : bool, optional
+        Also the Foxglove bridge.
+
+    Returns
+    -------
+    list of NodeSpec
+        The nodes, with the clock's parameters (with_clock).
+
+    Raises
+    ------
+    GraphError
+        A clock other than 'lockstep' or 'realtime'.
+    """
     if clock not in ('lockstep', 'realtime'):
         raise GraphError(f"clock must be 'lockstep' or 'realtime', not {clock!r}")
     def given(**values):
@@ -358,7 +622,21 @@ def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: 
 
 
 def with_clock(specs: list[NodeSpec], clock: str) -> list[NodeSpec]:
-    """sim_rig's clock parameter, and use_sim_time on every node in lockstep."""
+    """Nodes with a clock's parameters: sim_rig's clock, and use_sim_time in lockstep.
+
+    Parameters
+    ----------
+    specs : list of NodeSpec
+        The nodes.
+    clock : str
+        'lockstep' (use_sim_time true on every node) or 'realtime'; sim_rig's ``clock``
+        parameter.
+
+    Returns
+    -------
+    list of NodeSpec
+        Copies of the specs with those parameters added.
+    """
     sim_time = {'use_sim_time': True} if clock == 'lockstep' else {}
     return [replace(s, parameters={**s.parameters, **sim_time,
                                    **({'clock': clock} if s.executable == 'sim_rig' else {})})
@@ -370,8 +648,17 @@ def _interrupt(*_) -> None:
 
 
 def add_viewer_options(parser: argparse.ArgumentParser, mode: str = '') -> None:
-    """--view and --foxglove (default_specs' view and foxglove), for hexabio graph and for
-    the trial commands' graph mode (``mode`` 'graph mode: ' in their help)."""
+    """Add the --view and --foxglove options (default_specs' view and foxglove) to a parser.
+
+    For hexabio graph and for the trial commands' graph mode.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The parser.
+    mode : str, optional
+        A prefix of the options' help (the trial commands: 'graph mode: ').
+    """
     parser.add_argument('--view', action='store_true',
                         help=f'{mode}also rig_view: /tf, /tf_static and the rig as markers '
                              '(hexabio/rig/markers) for RViz and Foxglove')
@@ -381,7 +668,24 @@ def add_viewer_options(parser: argparse.ArgumentParser, mode: str = '') -> None:
 
 
 def graph_arguments(argv: list[str] | None = None) -> argparse.Namespace:
-    """``hexabio graph``'s options (also what rig.launch.py's launch arguments become)."""
+    """Parse ``hexabio graph``'s options (also what rig.launch.py's launch arguments become).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: sys.argv[1:]).
+
+    Returns
+    -------
+    argparse.Namespace
+        The options; ``metadata`` parsed into a dict.
+
+    Raises
+    ------
+    SystemExit
+        Bad options, or --metadata not a JSON object (argparse's usage error, exit code 2);
+        --help.
+    """
     parser = argparse.ArgumentParser(prog='hexabio graph', description='Run the rig graph '
                                      '(sim_rig, estimator, leg_servo, recorder) until Ctrl-C.')
     parser.add_argument('--composed', action='store_true',
@@ -414,8 +718,19 @@ def graph_arguments(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def graph_specs(args: argparse.Namespace) -> list[NodeSpec]:
-    """The nodes ``hexabio graph`` runs with ``args`` (graph_arguments); rig.launch.py
-    launches the same."""
+    """The nodes ``hexabio graph`` runs with its options; rig.launch.py launches the same.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        graph_arguments' options.
+
+    Returns
+    -------
+    list of NodeSpec
+        default_specs of the options; the recorder's metadata is the given files and
+        controller (those not empty) updated with --metadata.
+    """
     metadata = {**{k: v for k, v in (('rig_file', args.rig), ('controller', args.controller),
                                      ('sim_params_file', args.sim_params),
                                      ('specimen_file', args.specimen)) if v}, **args.metadata}
@@ -425,7 +740,23 @@ def graph_specs(args: argparse.Namespace) -> list[NodeSpec]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``hexabio graph``: run the rig graph until Ctrl-C (or SIGTERM)."""
+    """``hexabio graph``: run the rig graph until Ctrl-C (or SIGTERM).
+
+    Starts the graph, waits until it is ready, reports every node that exits, then stops
+    it.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The options (graph_arguments; default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0 after Ctrl-C or SIGTERM with every process ending with 0; 1 when every node
+        exited, the graph did not come up or a process ended otherwise; 2 when the graph
+        cannot be made (GraphError of its arguments).
+    """
     args = graph_arguments(argv)
     specs = graph_specs(args)
     for sig in (signal.SIGINT, signal.SIGTERM):  # SIGINT too: a script's '&' ignores it

@@ -68,12 +68,69 @@ _STALL_TIMEOUT = 30.0  # wall s without a step: the trial is aborted
 
 
 class TrialRunner(Node):
-    """Setpoint streamer and observer of one trial."""
+    """Setpoint streamer and observer of one trial: the node ``trial_runner``.
+
+    It publishes setpoint/pose and setpoint/twist (in base) and the trial events, and watches
+    the faults (a FAULT aborts the trial once it streams), the diagnostics, the recorder's
+    status and (``graph`` set) the graph's nodes. Lockstep, it also grants sim_rig its steps
+    (sim/run_until) as it follows /clock.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig.
+    protocol : hexabio_control.protocol.Protocol
+        The trial's motion (a joint load trial: its targets, for the schedule and events).
+    trial_id : str
+        The events' trial id.
+    settle : float
+        The settling hold before protocol time 0, s.
+    setpoints : bool, optional
+        Stream the setpoints; false: another node (joint_load_controller) streams them and
+        the runner keeps the schedule, publishes the events and watches the faults.
+    clock : str, optional
+        'lockstep' (simulation time, stream_lockstep) or 'realtime' (the wall clock,
+        stream).
+
+    Attributes
+    ----------
+    rig, protocol, trial_id, settle, setpoints
+        As given.
+    lockstep : bool
+        The clock is 'lockstep'.
+    faults : list of str
+        Every fault seen, 'source: message'.
+    abort : str
+        Why the trial was aborted ('' while it runs).
+    operator_abort : str
+        Lockstep: the operator's ABORT, which the trial holds out to its end ('': none).
+    streaming : bool
+        The protocol runs (faults abort the trial only then).
+    diagnostics : dict of str to dict of str to str
+        Node name to its last diagnostics values.
+    recorder_status : dict
+        The recorder's last status (recording.STATUS_TOPIC).
+    graph : Graph or None
+        The graph watched while the trial runs (None: not watched).
+    nodes_lost : list of str
+        The graph's nodes that died.
+    legs_seen, pose_seen : int
+        legs/state and platform/pose messages received before the trial started.
+    steps : hexabio_core.lockstep.StepClock
+        Lockstep: the step grid.
+    n_steps : int
+        Lockstep: the trial's steps (the settling hold and the protocol).
+    step_now : int
+        Lockstep: the newest step on /clock (-1: none yet).
+    last_step : int
+        Lockstep: the trial's last step (earlier after an abort held out).
+    load_abort : tuple of (float, str) or None
+        Lockstep: (protocol time s, message) of the abort that ends the events (load
+        control's or the operator's).
+    """
 
     def __init__(self, rig, protocol, trial_id: str, settle: float, setpoints: bool = True,
                  clock: str = 'lockstep'):
-        """setpoints False: another node (joint_load_controller) streams the setpoints; the
-        runner keeps the schedule, publishes the events and watches the faults."""
         super().__init__('trial_runner')
         self.rig, self.protocol, self.trial_id, self.settle = rig, protocol, trial_id, settle
         self.setpoints = setpoints
@@ -145,8 +202,27 @@ class TrialRunner(Node):
 
     def stream_lockstep(self, progress: Callable[[float, float], None] | None
                         ) -> dict[str, Any]:
-        """Run the trial's steps in lockstep; returns when the rig has run the last step (or
-        a fault aborted the trial) and the recorder has written it."""
+        """Run the trial's steps in lockstep.
+
+        Streams the setpoints (when the runner streams them) and grants the steps up to
+        LOCKSTEP_WINDOW ahead of /clock, until the rig has run the last step or the trial
+        is aborted (a fault, a node lost, or no step for 30 s of wall time); then publishes
+        the trial's events, stamped in simulation time (an abort ends them, as offline),
+        and waits until the recorder has written the trial (at most 60 s).
+
+        Parameters
+        ----------
+        progress : callable or None
+            Called about every simulated second with (t, total), s of simulation time.
+
+        Returns
+        -------
+        dict of str to Any
+            clock ('lockstep'), steps (run) and steps_expected, sim_time (s),
+            stream_wall_time (s), realtime_factor (None when no wall time passed), aborted
+            (the reason, '' when completed), nodes_lost, and recorder_short (topics the
+            recorder had not written in full, {} when it had).
+        """
         for sub in self._start_watch:
             self.destroy_subscription(sub)
         self._start_watch = []
@@ -185,9 +261,12 @@ class TrialRunner(Node):
                 'recorder_short': self.recorder_short}
 
     def _wait_recorded(self) -> None:
-        """Until the recorder has written every sample of the trial (its status): the rig's,
-        the servo's and the runner's streams one per step, the estimator's one per estimate
-        (its diagnostics) once it has worked through the last state."""
+        """Wait until the recorder has written every sample of the trial (its status).
+
+        The rig's, the servo's and the runner's streams one per step, the estimator's one per
+        estimate (its diagnostics) once it has worked through the last state. At most
+        _END_TIMEOUT s; then recorder_short names what was missing.
+        """
         n = self.step_now + 1
         per_step = ['legs_state', 'legs_command', 'load_cell_wrench', 'sim_specimen_pose_true']
         if self.setpoints:
@@ -247,16 +326,27 @@ class TrialRunner(Node):
             self.abort = text
 
     def _hold_out(self, t_abort: float, message: str, keep: bool = False) -> None:
-        """Lockstep: end the trial HOLD_AFTER_ABORT after the abort at simulation time
-        t_abort (s); the events end with it (``keep``: an earlier abort's stay)."""
+        """Lockstep: end the trial HOLD_AFTER_ABORT after the abort at simulation time t_abort.
+
+        t_abort in s; the events end with it (``keep``: an earlier abort's stay).
+        """
         t0 = StepClock.seconds(int(round(self.settle * 1e9)))
         if not keep:
             self.load_abort = (t_abort - t0, message)
         self.last_step = min(self.last_step, abort_end_step(self.steps, t0, t_abort - t0))
 
     def watch_graph(self) -> bool:
-        """False (and the trial aborted, with a FAULT_NODE_LOST) once a node of the graph has
-        died: a trial without its rig, estimator, servo or recorder says so."""
+        """Check the graph's nodes; abort the trial once one has died.
+
+        A trial without its rig, estimator, servo or recorder says so: the abort names the
+        lost nodes and a FAULT_NODE_LOST is published (lockstep: stamped at the current
+        step).
+
+        Returns
+        -------
+        bool
+            The trial goes on: not aborted (True too when no graph is watched).
+        """
         if self.graph is None or self.abort:
             return not self.abort
         lost = [n for n, ok in self.graph.alive().items() if not ok]
@@ -276,7 +366,23 @@ class TrialRunner(Node):
 
     def event(self, event: int, phase: str = '', cycle: int = 0, message: str = '',
               stamp: float | None = None, stamp_ns: int | None = None) -> None:
-        """Publish a TrialEvent stamped now, at ``stamp`` (wall time, s) or ``stamp_ns``."""
+        """Publish a TrialEvent of this trial.
+
+        Parameters
+        ----------
+        event : int
+            TrialEvent.EVENT_*.
+        phase : str, optional
+            The phase's name.
+        cycle : int, optional
+            The cycle (negative: 0).
+        message : str, optional
+            The event's text.
+        stamp : float, optional
+            Its stamp, wall time, s.
+        stamp_ns : int, optional
+            Its stamp, ns (before stamp); neither: the node's clock now.
+        """
         m = TrialEvent(event=event, trial_id=self.trial_id, phase=phase,
                        cycle=max(int(cycle), 0), message=message)
         if stamp_ns is not None:
@@ -288,7 +394,25 @@ class TrialRunner(Node):
         self.pub_event.publish(m)
 
     def stream(self, progress: Callable[[float, float], None] | None) -> dict[str, Any]:
-        """Publish setpoints until the protocol ends (or a fault aborts); timing stats."""
+        """Run the trial on the wall clock: setpoints at 1 kHz until the protocol ends.
+
+        Publishes the setpoints (when the runner streams them) and the protocol's events at
+        their wall times, the settling hold first; missed 1 ms slots are skipped, never made
+        up in a burst. Ends early when the trial is aborted (a fault, a node lost: the graph
+        is checked every 100 slots); EVENT_TRIAL_END then carries the reason.
+
+        Parameters
+        ----------
+        progress : callable or None
+            Called about every second with (t, total), s from the start of the settling hold.
+
+        Returns
+        -------
+        dict of str to Any
+            setpoint_period_mean_s and setpoint_period_max_s (s), setpoint_late_fraction
+            (periods beyond 1.5 ms; None without periods), aborted ('' when completed) and
+            nodes_lost.
+        """
         dt = 1e-3
         total = self.settle + self.protocol.duration
         events = sorted(self.protocol.events(), key=lambda ev: ev[0])
@@ -338,7 +462,46 @@ class TrialRunner(Node):
 
 def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, metadata,
                     progress=None) -> dict[str, Any]:
-    """Run one trial through the graph; the bag is written by the recorder node."""
+    """Run one trial through the graph; the bag is written by the recorder node.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        hexabio trial's options: rig, sim_params, specimen, preload_mode, dead_mass,
+        external_load, fault_stalls, fault_drops, fault_seed, clock, composed, settle (s),
+        view, foxglove.
+    loaded : dict of str to Any
+        The loaded inputs: rig, protocol, sim_params (its watchdog and specimen-load
+        interlock go to sim_rig) and servo (leg_servo's parameters).
+    controller : str
+        leg_servo's controller.
+    bag : str or Path
+        The bag directory the recorder writes.
+    out : Path
+        The trial's output directory (the nodes' logs go to out/logs).
+    metadata : dict
+        The bag's custom_data; its trial_id names the trial's events.
+    progress : callable, optional
+        Called with (t, total), s, as the trial runs.
+
+    Returns
+    -------
+    dict of str to Any
+        The run's statistics (TrialRunner.stream_lockstep's or stream's, and diagnostics,
+        cpu_time_s, faults, exit_codes, wall_time; bag_recovery when the recorder left the
+        bag unfinished).
+
+    Raises
+    ------
+    ValueError
+        Fault injection (--fault-stalls, --fault-drops) in lockstep.
+    GraphError
+        The graph cannot be started or did not come up.
+    RuntimeError
+        A node died while the graph was starting.
+    TimeoutError
+        The graph did not get ready to run the trial in 30 s.
+    """
     specs = default_specs(rig_file=args.rig or '', sim_params_file=args.sim_params or '',
                           specimen_file=args.specimen or '', controller=controller,
                           record_to=str(bag), metadata=metadata,
@@ -370,8 +533,10 @@ def run_graph_trial(args, loaded: dict[str, Any], controller: str, bag, out, met
 
 
 def _run(specs, make_runner, out, mode: str, progress, bag=None) -> dict[str, Any]:
-    """Start the graph, wait until it streams, run the trial runner's schedule; stats
-    (with ``bag_recovery`` when the recorder left ``bag`` unfinished)."""
+    """Start the graph, wait until it streams, run the trial runner's schedule; its stats.
+
+    The stats have ``bag_recovery`` when the recorder left ``bag`` unfinished.
+    """
     rclpy.init()
     runner = make_runner()
     executor = make_executor()
@@ -418,14 +583,65 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
                          joint_frames_file: str | None = None,
                          ilc_params_file: str | None = None,
                          view: bool = False, foxglove: bool = False) -> dict[str, Any]:
-    """A joint load trial through the graph: the rig graph plus joint_load_controller, which
-    streams the setpoints from the trial start on; the bag is the recorder's.
-    watchdog: the rig's stale-command watchdog, s (None: the sim parameter file's);
-    load_limits: its specimen-load interlock (6,), N and N*m (None: the file's);
-    preload: 'active' runs the preload optimiser on the redundant leg, 'none' leaves it;
-    joint_frames_file: the joint's landmarks (a coordinates: jcs protocol); ilc_params_file:
-    learn the repeated cycles (hexabio_control.ilc, lockstep); view: also rig_view;
-    foxglove: also the Foxglove bridge."""
+    """Run a joint load trial through the graph.
+
+    The rig graph (the default rig) plus joint_load_controller, which streams the setpoints
+    from the trial start on; the trial runner keeps the schedule, publishes the events and
+    watches the faults. sim_rig publishes the specimen's true wrench; in lockstep leg_servo
+    takes the controller's setpoints every LOAD_SETPOINT.every steps, LOAD_SETPOINT.delay
+    late. The bag is the recorder's.
+
+    Parameters
+    ----------
+    lp : hexabio_control.joint_load.LoadProtocol
+        The protocol (its file is the controller's ``protocol`` parameter).
+    specimen_file : str
+        sim_rig's specimen YAML file ('': its default).
+    params : hexabio_control.joint_load.JointLoadParams
+        The controller's parameters (those not the default are passed).
+    bag : str or Path
+        The bag directory the recorder writes.
+    out : Path
+        The trial's output directory (the nodes' logs go to out/logs).
+    metadata : dict
+        The bag's custom_data; its trial_id names the trial's events.
+    settle : float, optional
+        The settling hold before protocol time 0, s.
+    mode : str, optional
+        'processes' or 'composed' (Graph).
+    progress : callable, optional
+        Called with (t, total), s, as the trial runs.
+    watchdog : float, optional
+        The rig's stale-command watchdog, s (None: the sim parameter file's).
+    clock : str, optional
+        'lockstep' or 'realtime'.
+    load_limits : (6,) array_like, optional
+        The rig's specimen-load interlock at the COR, N and N*m (None: the file's).
+    preload : str, optional
+        'active' runs the preload optimiser on the redundant leg; 'none' leaves it.
+    joint_frames_file : str, optional
+        The joint's landmarks (a ``coordinates: jcs`` protocol).
+    ilc_params_file : str, optional
+        Learn the repeated cycles (hexabio_control.ilc; lockstep).
+    view : bool, optional
+        Also rig_view.
+    foxglove : bool, optional
+        Also the Foxglove bridge.
+
+    Returns
+    -------
+    dict of str to Any
+        The run's statistics, as run_graph_trial's.
+
+    Raises
+    ------
+    GraphError
+        The graph cannot be started or did not come up.
+    RuntimeError
+        A node died while the graph was starting.
+    TimeoutError
+        The graph did not get ready to run the trial in 30 s.
+    """
     rig_parameters = {'publish_wrench_truth': True}
     if load_limits is not None:  # the rig's interlock, N and N*m at the COR
         rig_parameters['specimen_load_limits'] = [float(v) for v in load_limits]
@@ -453,8 +669,11 @@ def run_graph_load_trial(lp, specimen_file: str, params, bag, out, metadata: dic
 
 
 def _recover(bag: Path, end_ns: int) -> dict[str, Any]:
-    """The recorder did not finish the bag (it died): make it readable from its intact
-    chunks; what was recovered and lost up to ``end_ns`` (the trial's last log time)."""
+    """Recover a bag the recorder did not finish (it died) from its intact chunks.
+
+    Returns what was recovered and lost up to ``end_ns`` (the trial's last log time), or the
+    error when it could not be recovered.
+    """
     try:
         return recover_bag(bag, end_ns)
     except (BagError, OSError) as err:
@@ -468,10 +687,13 @@ _RECORDED_BEFORE_START = tuple(TOPICS[k] for k in (
 
 
 def _wait_lockstep_ready(runner: TrialRunner, graph: Graph, timeout: float = 30.0) -> None:
-    """Until every subscription the first step needs has matched its publisher: the
-    recorder's (from its status), leg_servo's and the recorder's setpoint subscriptions and
-    sim_rig's grant subscription (from the runner's publishers). sim_rig itself waits for
-    its state's subscriptions before step 0."""
+    """Wait until every subscription the first lockstep step needs has matched its publisher.
+
+    The recorder's (from its status), leg_servo's and the recorder's setpoint subscriptions
+    and sim_rig's grant subscription (from the runner's publishers). sim_rig itself waits
+    for its state's subscriptions before step 0. RuntimeError when a node dies meanwhile,
+    TimeoutError after ``timeout`` s.
+    """
     needed = list(_RECORDED_BEFORE_START)
     if runner.setpoints:
         needed += [TOPICS['setpoint_pose'], TOPICS['setpoint_twist']]
@@ -495,7 +717,10 @@ def _wait_lockstep_ready(runner: TrialRunner, graph: Graph, timeout: float = 30.
 
 
 def _wait_streams(runner: TrialRunner, graph: Graph, timeout: float = 30.0) -> None:
-    """Until the rig streams, the estimator answers, and the servo and recorder listen."""
+    """Wait until the rig streams, the estimator answers, and the servo and recorder listen.
+
+    RuntimeError when a node dies meanwhile, TimeoutError after ``timeout`` s.
+    """
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
         if not all(graph.alive().values()):

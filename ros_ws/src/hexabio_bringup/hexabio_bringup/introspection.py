@@ -1,5 +1,6 @@
-"""Looking at a running graph: message classes by type name and a subscription QoS that
-matches a topic's publishers. Shared by the recorder and the topic tool.
+"""Looking at a running graph: message classes by type name, QoS matching a topic's publishers.
+
+Shared by the recorder and the topic tool.
 """
 from __future__ import annotations
 
@@ -10,7 +11,23 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 
 def message_class(type_name: str):
-    """The generated class of a type name such as 'hexabio_msgs/msg/LegStates'."""
+    """The generated class of a type name such as 'hexabio_msgs/msg/LegStates'.
+
+    Parameters
+    ----------
+    type_name : str
+        'package/interface/Name'.
+
+    Returns
+    -------
+    type
+        The message class, imported from ``package.interface``.
+
+    Raises
+    ------
+    LookupError
+        The name does not have three parts, or its module or class cannot be imported.
+    """
     try:
         package, interface, name = type_name.split('/')
         return getattr(importlib.import_module(f'{package}.{interface}'), name)
@@ -22,7 +39,21 @@ def publisher_qos(node: Node, topic: str, depth: int | None) -> QoSProfile | Non
     """A subscription QoS that matches every publisher of ``topic``; None if it has none.
 
     Reliable unless a publisher is best effort; transient_local when every publisher is (so
-    latched data arrives), else volatile. KEEP_LAST ``depth``, or KEEP_ALL when None.
+    latched data arrives), else volatile.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node that reads the graph.
+    topic : str
+        The topic's full name.
+    depth : int or None
+        KEEP_LAST this many messages; None: KEEP_ALL.
+
+    Returns
+    -------
+    rclpy.qos.QoSProfile or None
+        The QoS; None when the topic has no publisher.
     """
     infos = node.get_publishers_info_by_topic(topic)
     if not infos:

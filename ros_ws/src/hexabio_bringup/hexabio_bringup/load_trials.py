@@ -76,9 +76,27 @@ DISP_UNITS = ('m', 'm', 'm', 'rad', 'rad', 'rad')
 # --- ground truth: the specimen under ideal control ---------------------------------------
 
 def ideal_response(lp, specimen, dt: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
-    """(t (N,) s from the trial start, delta (N, 6)) of the specimen model under ideal
-    control of protocol lp: LOAD/UNCONSTRAINED DOFs at their target load exactly, POSITION
-    DOFs at their target motion (offset angles ~ deformation coordinates at these sizes)."""
+    """The specimen model's deformation under ideal control of a load protocol.
+
+    LOAD/UNCONSTRAINED DOFs at their target load exactly, POSITION DOFs at their target
+    motion (offset angles ~ deformation coordinates at these sizes).
+
+    Parameters
+    ----------
+    lp : hexabio_control.joint_load.LoadProtocol
+        The protocol.
+    specimen : hexabio_sim specimen
+        The specimen model (its ideal_response; a spine's runs on a fresh copy).
+    dt : float, optional
+        Sample period, s.
+
+    Returns
+    -------
+    t : (N,) ndarray
+        s from the trial start (protocol time 0), over [0, lp.duration).
+    delta : (N, 6) ndarray
+        The deformation coordinates (hexabio_sim.specimens.base.displacement), m and rad.
+    """
     t = np.arange(0.0, lp.duration, dt)
     s = lp.targets.sample(t)
     fixed = lp.modes == DOF_POSITION
@@ -90,13 +108,35 @@ def curve_metrics(t: np.ndarray, load: np.ndarray, disp: np.ndarray, target: np.
                   window: tuple[float, float]) -> dict[str, Any]:
     """Range of motion, neutral zone and elastic-zone stiffness of one axis in one cycle.
 
-    t (N,) s; load (N,) on the specimen; disp (N,) deformation; target (N,) the load target;
-    window [t0, t1). Per direction (``pos``: positive load): range of motion = the extreme
-    deformation; neutral zone = the deformation left when the target load returns to zero
-    after that direction's peak (the laxity of the unloaded joint, Panjabi's NZ measured on
-    the third cycle); elastic-zone stiffness = the slope of a line fitted to the loading
-    part above half the peak load. ``rom`` is pos - neg; a one-directional test has None
-    for the other direction."""
+    Per direction (``pos``: positive target load, ``neg``: negative; the samples whose
+    target exceeds 5 % of the cycle's peak |target| that way): range of motion = the
+    extreme deformation; neutral zone = the deformation left when the target load returns
+    to zero after that direction's peak (the laxity of the unloaded joint, Panjabi's NZ
+    measured on the third cycle); elastic-zone stiffness = the slope of a line fitted to
+    the loading part above half the peak load (at least 5 samples).
+
+    Parameters
+    ----------
+    t : (N,) ndarray
+        Sample times, s.
+    load : (N,) ndarray
+        The load on the specimen, N or N*m.
+    disp : (N,) ndarray
+        The deformation, m or rad.
+    target : (N,) ndarray
+        The load target, N or N*m.
+    window : tuple of (float, float)
+        The cycle [t0, t1), s.
+
+    Returns
+    -------
+    dict of str to Any
+        rom_pos, rom_neg (m or rad), neutral_zone_pos, neutral_zone_neg (m or rad),
+        ez_stiffness_pos, ez_stiffness_neg (N/m, N*m/rad), each None for a direction the
+        test does not load (or that cannot be measured); rom = rom_pos - rom_neg (a missing
+        side counts 0); neutral_zone = neutral_zone_pos - neutral_zone_neg (None when
+        either is).
+    """
     m = (t >= window[0]) & (t < window[1])
     t, L, d, r = t[m], load[m], disp[m], target[m]
     out: dict[str, Any] = {}
@@ -132,11 +172,45 @@ def curve_metrics(t: np.ndarray, load: np.ndarray, disp: np.ndarray, target: np.
 
 def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
                       filter_cutoff: float = 40.0, rig=None) -> dict[str, Any]:
-    """report.json content of a joint load trial (module docstring); writes the PNGs.
+    """The report.json content of a joint load trial (module docstring); writes the PNGs.
 
-    lp: the protocol run; reference: the load protocol the loads are judged against (the
-    position baseline runs a motion protocol, judged against the load test it stands in
-    for; default lp)."""
+    The analysed window is the reference's first analysed interval; a trial aborted before
+    it is reported over what ran. The measured load is the negated specimen/wrench (the
+    load on the specimen) low-passed with a zero-phase 2nd-order Butterworth at
+    filter_cutoff; the displacement is the specimen/pose's from the specimen's neutral pose
+    (plus the fixture's deflection when the rig is given), interpolated at the wrench's
+    stamps. The plots load_displacement.png and load_error.png go to out_dir.
+
+    Parameters
+    ----------
+    bag : Path
+        The trial's bag.
+    out_dir : Path
+        Where the plots go.
+    lp : hexabio_control.joint_load.LoadProtocol
+        The protocol run.
+    specimen : hexabio_sim specimen
+        The specimen model (its neutral pose; the ideal response, the ground truth).
+    reference : hexabio_control.joint_load.LoadProtocol, optional
+        The load protocol the loads are judged against (the position baseline runs a
+        motion protocol, judged against the load test it stands in for; default lp).
+    filter_cutoff : float, optional
+        The measured load's low-pass, Hz.
+    rig : hexabio_kinematics.Rig, optional
+        Corrects the displacement for the fixture's deflection (fixture_deflection); None:
+        not corrected.
+
+    Returns
+    -------
+    dict of str to Any
+        The report (JSON-ready), without the runner's statistics and the verdict
+        (run_load_trial adds them).
+
+    Raises
+    ------
+    RuntimeError
+        The bag has no specimen/wrench after the trial start.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.report.trial_report import EVENTS, json_ready, SETPOINT, trial_start
     from hexabio_kinematics.transforms import poses_from_xyzrpy
@@ -226,25 +300,65 @@ def joint_load_report(bag: Path, out_dir: Path, lp, specimen, reference=None,
 
 
 def off_axis_max(rms_error: dict[str, float], off_axis: list[str]) -> dict[str, float]:
-    """{'force': N, 'moment': N*m}: the largest RMS error over the off_axis DOFs of each
-    kind (0.0 when none of that kind is off-axis)."""
+    """The largest RMS error over the off-axis DOFs of each kind.
+
+    Parameters
+    ----------
+    rms_error : dict of str to float
+        RMS error per axis name (x ... rz), N and N*m.
+    off_axis : list of str
+        The off-axis DOFs' names.
+
+    Returns
+    -------
+    dict of str to float
+        {'force': N, 'moment': N*m}; 0.0 for a kind none of whose DOFs is off-axis.
+    """
     return {'force': max([rms_error[a] for a in off_axis if a in AXES[:3]], default=0.0),
             'moment': max([rms_error[a] for a in off_axis if a in AXES[3:]], default=0.0)}
 
 
 def percent(fraction: float | None, width: int = 0, unit: bool = False) -> str:
-    """A fraction as a percentage with 2 decimals (and ' %' with unit), 'n/a' for None,
-    right-aligned in width."""
+    """A fraction as a percentage with 2 decimals, right-aligned in ``width``.
+
+    Parameters
+    ----------
+    fraction : float or None
+        The fraction (0.05: '5.00'); None: 'n/a'.
+    width : int, optional
+        The least width, characters.
+    unit : bool, optional
+        Append ' %'.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     text = 'n/a' if fraction is None else f'{100 * fraction:.2f}{" %" if unit else ""}'
     return f'{text:>{width}s}'
 
 
 def fixture_deflection(rig, wrench_cor: np.ndarray) -> np.ndarray:
-    """Deflection (N, 6) of the specimen mount from the sensing hub under the specimen's
-    wrench on the platform (N, 6) at the COR, COR axes: the platform assembly's sensing-path
-    compliance of the rig file (Ad(T_pc^-1) C_ps w_p, first order). The sensing frame measures
-    the hub, so a lab adds this to the measured COR motion (the rig's compliance correction);
-    the default rig's is ~0.01 um at 300 N axial, far below an ovine FSU's 0.4 mm."""
+    """Deflection of the specimen mount from the sensing hub under the specimen's wrench.
+
+    The platform assembly's sensing-path compliance of the rig file (Ad(T_pc^-1) C_ps w_p,
+    first order). The sensing frame measures the hub, so a lab adds this to the measured
+    COR motion (the rig's compliance correction); the default rig's is ~0.01 um at 300 N
+    axial, far below an ovine FSU's 0.4 mm.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig (T_platform_cor, platform_compliance_sensing).
+    wrench_cor : (N, 6) ndarray
+        The specimen's wrench on the platform at the COR, COR axes, N and N*m.
+
+    Returns
+    -------
+    (N, 6) ndarray
+        The deflection in deformation coordinates at the COR, m and rad.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_kinematics.transforms import force_transform, motion_transform
     T_pc = np.asarray(rig.T_platform_cor)
@@ -290,9 +404,30 @@ def _plot(out_dir, t, L, target, delta, window, t_id, d_id, r_id, i, held, title
 # --- running trials ----------------------------------------------------------------------
 
 def position_baseline(lp, specimen):
-    """The load test as pure position control of its primary axis: the same waveform type
-    with the specimen's ideal motion amplitude, the other DOFs held (z stays under the
-    follower load if there is one)."""
+    """The load test as pure position control of its primary axis.
+
+    The same waveform type with the specimen's ideal motion amplitude (ideal_response: half
+    its range for a sine or triangle, else its extreme in the direction of the load), the
+    other DOFs held (z stays under the follower load, unconstrained, if there is one and the
+    test is not axial).
+
+    Parameters
+    ----------
+    lp : hexabio_control.joint_load.LoadProtocol
+        The load test.
+    specimen : hexabio_sim specimen
+        The specimen model.
+
+    Returns
+    -------
+    hexabio_control.joint_load.LoadProtocol
+        The baseline, named ``<name>_position``.
+
+    Raises
+    ------
+    ProtocolError
+        The baseline is beyond the protocol limits.
+    """
     spec = lp.spec
     i = lp.primary
     _, d = ideal_response(lp, specimen)
@@ -329,14 +464,69 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
                    watchdog: float | None = None, clock: str = 'lockstep',
                    preload: str = 'active', view: bool = False,
                    foxglove: bool = False) -> dict[str, Any]:
-    """One trial, offline or through the graph (mode 'processes' or 'composed'; the
-    sim_rig node reads specimen_file, the same specimen as ``specimen``, which serves the
-    report's ground truth); writes out/{bag, report.json, *.png}; returns the report.
+    """Run one joint load trial, offline or through the graph; write and return its report.
 
-    preload: 'active' (the rig as designed: the redundant leg keeps every actuator leg's
-    force one-signed, so the ballscrews' 20 um backlash never opens) or 'none'. Measured on
-    a human cervical unit in flexion under 300 N: the true axial load error 3.29 N RMS
-    without the preload, 0.90 N with it (the stiff disc turns um of backlash into N)."""
+    Checks the trial first (check_load_trial), then writes out/{bag, report.json, *.png};
+    the report is joint_load_report's with the controller, the specimen, the run's
+    statistics and the verdict (validity.load_trial_validity).
+
+    Parameters
+    ----------
+    lp : hexabio_control.joint_load.LoadProtocol
+        The load test.
+    specimen : hexabio_sim specimen
+        The specimen: simulated offline, and the report's ground truth.
+    controller : str
+        One of CONTROLLERS: 'adaptive', 'fixed' (the same with JointLoadParams.fixed_gain)
+        or 'position' (position_baseline; offline only).
+    out : Path
+        The trial's directory; its bag must not exist yet.
+    rig : hexabio_kinematics.Rig, optional
+        The rig (default: the default rig).
+    sim_params : hexabio_sim SimParams, optional
+        The simulation parameters (default: the shipped ones); the trial's interlock
+        replaces their specimen-load limits.
+    params : hexabio_control.joint_load.JointLoadParams, optional
+        The controller's parameters (default: the defaults).
+    metadata : dict, optional
+        Added to the bag's custom_data.
+    progress : callable, optional
+        Called with the run's progress.
+    mode : str, optional
+        'offline', or through the graph: 'processes' or 'composed'.
+    specimen_file : str or Path, optional
+        Graph: the specimen file the sim_rig node reads, the same specimen as ``specimen``.
+    watchdog : float, optional
+        Graph: the rig's stale-command watchdog, s (None: the sim parameter file's).
+    clock : str, optional
+        Graph: 'lockstep' or 'realtime'.
+    preload : str, optional
+        'active' (the rig as designed: the redundant leg keeps every actuator leg's force
+        one-signed, so the ballscrews' 20 um backlash never opens) or 'none'. Measured on a
+        human cervical unit in flexion under 300 N: the true axial load error 3.29 N RMS
+        without the preload, 0.90 N with it (the stiff disc turns um of backlash into N).
+    view : bool, optional
+        Graph: also rig_view.
+    foxglove : bool, optional
+        Graph: also the Foxglove bridge.
+
+    Returns
+    -------
+    dict of str to Any
+        The report, as written to out/report.json.
+
+    Raises
+    ------
+    ValueError
+        An unknown controller; a graph trial without specimen_file, or of the position
+        baseline.
+    ProtocolError
+        The rig cannot run the trial (refused before anything moves).
+    FileExistsError
+        out/bag exists.
+    RuntimeError
+        The bag has no specimen/wrench after the trial start.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.offline import OfflineConfig, run_offline
     from hexabio_bringup.report.trial_report import json_ready
@@ -390,10 +580,41 @@ def run_load_trial(lp, specimen, controller: str, out: Path, rig=None, sim_param
 
 def check_load_trial(rig, lp, params=None, sim_params=None, preload: str = 'active',
                      joint_frames=None):
-    """(interlock (6,) N and N*m, the trial's sim parameters) of a load trial running lp;
-    raises ProtocolError before anything moves when the rig cannot run it: the targets
-    against the legs, the load cell and the interlock, the POSITION DOFs against the
-    workspace (hexabio_bringup.feasibility); a JCS protocol through its joint_frames."""
+    """Check a load trial before anything moves; its interlock and simulation parameters.
+
+    The targets against the legs, the load cell and the interlock, the POSITION DOFs
+    against the workspace (hexabio_bringup.feasibility.check_trial, with the default
+    ServoParams); a JCS protocol through its joint_frames.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig.
+    lp : hexabio_control.joint_load.LoadProtocol
+        The protocol the trial runs.
+    params : hexabio_control.joint_load.JointLoadParams, optional
+        The controller's parameters (default: the defaults): its load_limit sets the
+        interlock.
+    sim_params : hexabio_sim SimParams, optional
+        The simulation parameters (default: the shipped ones).
+    preload : str, optional
+        'active': the trial drives the redundant leg, so its limits refuse too.
+    joint_frames : hexabio_control.joint_frames.JointFrames, optional
+        The joint's frames, for a JCS protocol.
+
+    Returns
+    -------
+    interlock : (6,) ndarray
+        The rig's specimen-load interlock, INTERLOCK_MARGIN times params.load_limit, N and
+        N*m.
+    trial_params : hexabio_sim SimParams
+        sim_params with that interlock as their specimen-load limits.
+
+    Raises
+    ------
+    ProtocolError
+        The rig cannot run the trial.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.feasibility import check_trial
     from hexabio_control.servo import ServoParams
@@ -408,6 +629,25 @@ def check_load_trial(rig, lp, params=None, sim_params=None, preload: str = 'acti
 
 
 def load_trial_specimen(rig, path: str | None):
+    """Load a joint load trial's specimen: a file, or the default spine.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig the specimen is mounted on.
+    path : str or None
+        The specimen file; None or '': the default spine (the ovine lumbar FSU).
+
+    Returns
+    -------
+    hexabio_sim specimen
+        The specimen.
+
+    Raises
+    ------
+    SpecimenError
+        The file cannot be read or is malformed.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_sim.specimens import load_specimen
     from hexabio_sim.specimens.spine import default_spine_path
@@ -415,6 +655,20 @@ def load_trial_specimen(rig, path: str | None):
 
 
 def summary_line(report: dict) -> str:
+    """A joint load report as one line for a person.
+
+    Parameters
+    ----------
+    report : dict
+        run_load_trial's report.
+
+    Returns
+    -------
+    str
+        The controller, the RMS load error per axis, the primary's as a percentage of its
+        peak target, the measured and true ROM of the primary axis, any abort and the
+        verdict.
+    """
     e = report['rms_load_error']
     cells = ', '.join(f'{a} {e[a]:.3g} {u}' for a, u in zip(AXES, UNITS))
     p = report['primary_axis']
@@ -430,6 +684,7 @@ def summary_line(report: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``hexabio load-trial``'s options."""
     p = argparse.ArgumentParser(prog='hexabio load-trial',
                                 description='Run a joint load test (offline), write its '
                                             'bag and report.',
@@ -470,6 +725,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``hexabio load-trial``: run a joint load test with each controller asked for.
+
+    Writes OUT/<controller>/ per controller and prints each report's summary_line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The options (build_parser; default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0 when every trial is valid; 1 when any is invalid (validity.exit_status); 2 for bad
+        arguments, a protocol or specimen that cannot be loaded, a JCS protocol, or a trial
+        the rig cannot run.
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.trial import comma_list
     from hexabio_kinematics import default_rig

@@ -45,7 +45,62 @@ PRELOAD_MODES = ('none', 'active', 'dead_mass')  # OfflineConfig.preload, hexabi
 
 @dataclass
 class OfflineConfig:
-    """Everything a trial needs besides the protocol (SI)."""
+    """Everything an offline trial needs besides the protocol (SI).
+
+    Attributes
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig.
+    sim_params : hexabio_sim SimParams
+        The simulation's parameters.
+    specimen : hexabio_sim specimen
+        The specimen the rig loads.
+    servo : hexabio_control.servo.ServoParams
+        leg_servo's parameters (its rate is the step rate).
+    estimator : hexabio_kinematics.estimator.EstimatorParams
+        The sensing-frame estimator's parameters.
+    settle_time : float
+        How long the rig holds home before the protocol starts, s.
+    latency_cycles : int
+        Steps between a state and the command made from it reaching the rig (>= 0).
+    external_wrench_cor : (6,) ndarray or None
+        A constant extra wrench on the platform at the COR, N and N*m (e.g. a large load).
+    record_every : int
+        Record one cycle in this many (1: every cycle, as the graph).
+    preload : str
+        Backlash prevention, one of PRELOAD_MODES: 'none', 'active' (the redundant leg,
+        issue #4; the rig must have one) or 'dead_mass' (sim_params must then carry the
+        mass: hexabio_sim.params.with_dead_mass).
+    preload_params : hexabio_preload.optimizer.PreloadParams or None
+        The preload optimiser's parameters (None: its defaults).
+    joint_load : hexabio_control.joint_load.JointLoadParams or None
+        A LoadProtocol trial's controller parameters (None: the defaults); it runs on the
+        due steps of hexabio_core.lockstep.LOAD_SETPOINT, as the node does, its rate set to
+        match them.
+    joint_frames : hexabio_control.joint_frames.JointFrames or None
+        The joint's frames, for a ``coordinates: jcs`` load protocol.
+    ilc : hexabio_control.ilc.ILCParams or None
+        Learn the repeated cycles of a load trial (None: no learning).
+    record_windows : tuple of (float, float) or None
+        [t0, t1) intervals of simulation time, s, recorded one cycle in record_every;
+        outside them one cycle in record_between. None: one cycle in record_every
+        throughout.
+    record_between : int
+        With record_windows: record one cycle in this many outside them (0: none).
+    flush_rows : int
+        > 0: the recorded cycles go to the bag every flush_rows of them (memory bounded by
+        that) instead of at the end.
+    split_bytes : int
+        > 0 (with flush_rows): start a new file of the bag once the current one holds this
+        many bytes.
+
+    Raises
+    ------
+    ValueError
+        An unknown preload, 'active' on a rig without a redundant leg, record_every not an
+        integer >= 1, latency_cycles, record_between, flush_rows or split_bytes not an
+        integer >= 0, or split_bytes without flush_rows.
+    """
 
     rig: Any
     sim_params: Any
@@ -238,12 +293,45 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
                 observe: Callable | None = None) -> dict[str, Any]:
     """Run the protocol on the simulated rig; write the bag; return run statistics.
 
-    protocol: a protocol.Protocol (position trial) or a joint_load.LoadProtocol (the joint
-    load controller makes the setpoints from its targets; an abort ends the trial after a
-    short hold). observe(k, t, estimate, sim, load_step) is called after every step (the
-    SensingFrameEstimator's estimate of step k, the SimRig, the joint load trial's LoadStep
-    or None). A protocol the rig cannot run raises ProtocolError before anything moves
-    (hexabio_bringup.feasibility)."""
+    The settling hold (cfg.settle_time) then the protocol, one step per servo cycle; the
+    bag holds the graph's topics, stamped in simulation time from 0, and the trial events.
+
+    Parameters
+    ----------
+    cfg : OfflineConfig
+        The trial's rig, parameters and recording.
+    protocol : hexabio_control.protocol.Protocol or hexabio_control.joint_load.LoadProtocol
+        A position trial's protocol, or a load protocol (the joint load controller makes the
+        setpoints from its targets; an abort ends the trial after a short hold,
+        joint_load.HOLD_AFTER_ABORT).
+    bag_path : str or Path
+        The bag directory to write (BagWriter).
+    metadata : dict of str to Any
+        The bag's custom_data; its trial_id goes into the trial events.
+    progress : callable, optional
+        Called about every simulated second with (t, total), s of simulation time.
+    observe : callable, optional
+        Called after every step as observe(k, t, estimate, sim, load_step): the step, its
+        time (s), the SensingFrameEstimator's estimate of step k, the SimRig, and the joint
+        load trial's LoadStep or None.
+
+    Returns
+    -------
+    dict of str to Any
+        sim_time (s), wall_time (s, writing the bag included), realtime_factor,
+        loop_wall_time (s), cycles (run; fewer after an abort), recorded_every,
+        servo_holds, setpoints_rejected, servo_counters, sim_status, sim_fault,
+        estimator_fk_failures, preload, backlash_crossings_per_leg,
+        cycles_with_a_leg_in_its_backlash; with active preload the optimiser's stats, with
+        a load protocol the controller's (load_control_*, ilc); with record_windows or
+        flush_rows, recorded_cycles and bag_files.
+
+    Raises
+    ------
+    ProtocolError
+        The rig cannot run the protocol (hexabio_bringup.feasibility), before anything
+        moves.
+    """
     check_trial(cfg.rig, protocol, cfg.sim_params, cfg.servo, cfg.preload == 'active',
                 cfg.joint_frames)
     rig = cfg.rig
@@ -366,9 +454,11 @@ def _recorded_steps(cfg: OfflineConfig, clock, n: int) -> np.ndarray | None:
 
 
 class _BagStream:
-    """A long trial's bag written as it runs (OfflineConfig.flush_rows): each flush writes
-    the recorded rows and the trial events up to their time, then splits the bag into a new
-    file past split_bytes; the files are in time order."""
+    """A long trial's bag written as it runs (OfflineConfig.flush_rows).
+
+    Each flush writes the recorded rows and the trial events up to their time, then splits
+    the bag into a new file past split_bytes; the files are in time order.
+    """
 
     def __init__(self, cfg: OfflineConfig, bag_path, metadata: dict, store, protocol):
         self.bag = BagWriter(bag_path, metadata, store)
@@ -404,9 +494,11 @@ class _BagStream:
 
 
 class _LoadLoop:
-    """The joint_load_controller node's cycle (hexabio_control.joint_load.LoadStep) with
-    the graph's delays: the setpoint made from due state j reaches the servo at step j + 1
-    (through the wire) and is moved on along its twist until the next one."""
+    """The joint_load_controller node's cycle (hexabio_control.joint_load.LoadStep).
+
+    With the graph's delays: the setpoint made from due state j reaches the servo at step
+    j + 1 (through the wire) and is moved on along its twist until the next one.
+    """
 
     def __init__(self, rig, cfg: OfflineConfig, protocol, clock):
         params = cfg.joint_load or JointLoadParams()
@@ -460,9 +552,11 @@ class _LoadLoop:
 
 
 class _ActivePreload:
-    """The preload_optimiser node's cycle (hexabio_preload.optimizer.PreloadStep) with the
-    graph's delays: the demand solved on due state j is used by the servo's force control
-    of the redundant leg from step j + 1 on."""
+    """The preload_optimiser node's cycle (hexabio_preload.optimizer.PreloadStep).
+
+    With the graph's delays: the demand solved on due state j is used by the servo's force
+    control of the redundant leg from step j + 1 on.
+    """
 
     def __init__(self, rig, cfg: OfflineConfig, clock):
         self.rig, self.clock = rig, clock

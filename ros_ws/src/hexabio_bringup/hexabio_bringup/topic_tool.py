@@ -34,7 +34,20 @@ def _is_message(value: Any) -> bool:
 
 
 def scalar_text(value: Any) -> str:
-    """A field value that is not a message as YAML flow text; numpy arrays as lists."""
+    """A field value that is not a message as YAML flow text.
+
+    Parameters
+    ----------
+    value : Any
+        The value: a number, bool, str, bytes (a byte/octet field), numpy scalar, or a
+        list, tuple, numpy array or array.array of them.
+
+    Returns
+    -------
+    str
+        ``true``/``false``, a string single-quoted (quotes doubled), a sequence as ``[a,
+        b]`` (one byte as its number), any other value's repr.
+    """
     if isinstance(value, (np.ndarray, array.array)):
         value = value.tolist()
     if isinstance(value, np.generic):
@@ -51,7 +64,21 @@ def scalar_text(value: Any) -> str:
 
 
 def message_lines(msg: Any, indent: int = 0) -> Iterator[str]:
-    """A message as YAML-like lines, nested messages indented by two spaces."""
+    """A message as YAML-like lines, ``ros2 topic echo``'s format.
+
+    Parameters
+    ----------
+    msg : Any
+        A generated ROS message.
+    indent : int, optional
+        Spaces before each of its fields.
+
+    Yields
+    ------
+    str
+        ``name: value`` per field (values as scalar_text); a nested message under
+        ``name:``, indented by two spaces more; a sequence of messages as ``- `` items.
+    """
     pad = ' ' * indent
     for name in msg.get_fields_and_field_types():
         value = getattr(msg, name)
@@ -69,7 +96,19 @@ def message_lines(msg: Any, indent: int = 0) -> Iterator[str]:
 
 
 def rate_stats(times: Sequence[float]) -> dict[str, float] | None:
-    """Receive times (s) -> rate (Hz) and min, max, std of the period (s); None if < 2."""
+    """Rate and period statistics of a stream's receive times.
+
+    Parameters
+    ----------
+    times : sequence of float
+        Receive times, s.
+
+    Returns
+    -------
+    dict of str to float or None
+        rate (Hz: 1 / the mean period), min, max and std of the period (s), and window (the
+        number of periods); None with fewer than 2 times.
+    """
     if len(times) < 2:
         return None
     periods = np.diff(np.asarray(times, dtype=float))
@@ -78,14 +117,29 @@ def rate_stats(times: Sequence[float]) -> dict[str, float] | None:
 
 
 def stats_text(stats: dict[str, float]) -> str:
+    """One line of rate_stats' statistics, as ``ros2 topic hz`` prints them."""
     return (f'average rate: {stats["rate"]:.3f} Hz  min: {stats["min"]:.6f} s  '
             f'max: {stats["max"]:.6f} s  std dev: {stats["std"]:.6f} s  '
             f'window: {stats["window"]}')
 
 
 class RateMeter:
-    """Receive times of a stream (s): statistics over the last ``window`` periods and a
-    summary of all of it."""
+    """Receive times of a stream: statistics over the last periods and a summary of all.
+
+    Parameters
+    ----------
+    window : int
+        The number of periods the statistics (report) cover.
+
+    Attributes
+    ----------
+    times : collections.deque of float
+        The last window + 1 receive times, s.
+    first, last : float or None
+        The first and the last receive time, s (None before any).
+    count : int
+        Messages received.
+    """
 
     def __init__(self, window: int):
         self.times: deque = deque(maxlen=window + 1)
@@ -93,16 +147,25 @@ class RateMeter:
         self.count = 0
 
     def tick(self, now: float) -> None:
+        """Count a message received at ``now``, s."""
         self.times.append(now)
         self.first = now if self.first is None else self.first
         self.last = now
         self.count += 1
 
     def report(self) -> str:
+        """The statistics of the last window as one line (stats_text).
+
+        'no messages yet' until two messages have arrived.
+        """
         stats = rate_stats(self.times)
         return stats_text(stats) if stats else 'no messages yet'
 
     def summary(self) -> str:
+        """The whole stream as one line: messages, span (s), overall rate (Hz), last window.
+
+        With fewer than 2 messages, only their number.
+        """
         if self.count < 2:
             return f'summary: {self.count} messages'
         span = self.last - self.first
@@ -112,8 +175,10 @@ class RateMeter:
 
 # ---- ROS --------------------------------------------------------------------------------
 def _wait_for_publisher(node, executor, topic: str, timeout: float, depth: int):
-    """(message class, QoS) once ``topic`` has a publisher; None after ``timeout`` s (0:
-    wait for ever)."""
+    """(message class, QoS) once ``topic`` has a publisher; None after ``timeout`` s.
+
+    A timeout of 0 waits for ever.
+    """
     start, warned = time.monotonic(), False
     while True:
         types = dict(node.get_topic_names_and_types()).get(topic)
@@ -210,6 +275,20 @@ def _interrupt(*_) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``hexabio topic``: list, echo or hz, with a node of its own.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command and its options (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0 on success, after Ctrl-C or SIGTERM, or when stdout's reader is gone; 1 when echo
+        or hz found no publisher within --timeout, or hz ended (its duration or Ctrl-C)
+        with fewer than 2 messages.
+    """
     args = _parser().parse_args(argv)
     # KeyboardInterrupt between spins for SIGINT and SIGTERM (set even where SIGINT came
     # ignored, as in a background job of a script), not rclpy's context shutdown.

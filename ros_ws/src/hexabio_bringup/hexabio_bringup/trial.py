@@ -43,7 +43,13 @@ from hexabio_sim.params import (
 
 
 def project_revision() -> str:
-    """git describe of the checkout this file lives in, or "unknown"."""
+    """The ``git describe --always --dirty`` of the checkout this file lives in.
+
+    Returns
+    -------
+    str
+        The revision; "unknown" outside a git checkout or when git fails (10 s timeout).
+    """
     for parent in Path(__file__).resolve().parents:
         if (parent / '.git').exists():
             try:
@@ -56,6 +62,7 @@ def project_revision() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``hexabio trial``'s options (its description: the module's first line)."""
     p = argparse.ArgumentParser(
         prog='hexabio trial', description=__doc__.split('\n')[0],
         epilog='Exit status: 0 when every trial is valid; 1 when any is not (it aborted, '
@@ -119,12 +126,40 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def comma_list(text: str) -> list[str]:
-    """"a, b,,c" -> ['a', 'b', 'c']."""
+    """Split a comma-separated list, dropping blanks: "a, b,,c" -> ['a', 'b', 'c'].
+
+    Parameters
+    ----------
+    text : str
+        The list.
+
+    Returns
+    -------
+    list of str
+        Its items, stripped; the empty ones left out.
+    """
     return [x.strip() for x in text.split(',') if x.strip()]
 
 
 def servo_overrides(items: list[str]) -> dict[str, float]:
-    """KEY=VALUE strings -> ServoParams fields (numbers); ValueError names a bad one."""
+    """Parse ``--servo-param`` KEY=VALUE strings into ServoParams overrides.
+
+    Parameters
+    ----------
+    items : list of str
+        KEY=VALUE strings, KEY a float field of hexabio_control.servo.ServoParams.
+
+    Returns
+    -------
+    dict of str to float
+        Field name to value (SI, as ServoParams); a later item overrides an earlier one.
+
+    Raises
+    ------
+    ValueError
+        An item without '=', a KEY that is not a float field of ServoParams, or a VALUE
+        that is not a number; the message names it.
+    """
     numeric = {f.name for f in dataclasses.fields(ServoParams)
                if f.type in ('float', float)}
     out = {}
@@ -184,10 +219,35 @@ def load_inputs(args: argparse.Namespace) -> dict[str, Any]:
 
 def check_feasible(rig, protocol, sim_params, servo: dict[str, float],
                    redundant_leg: bool) -> list[str]:
-    """ProtocolError naming the phase, the time and the limit when the rig cannot run the
-    protocol as written (hexabio_bringup.feasibility: workspace, leg velocity and
-    acceleration; the redundant leg's limits when the trial drives it), else the notes for
-    the report; once passed, not checked again."""
+    """Check that the rig can run the protocol as written; the notes for the report.
+
+    hexabio_bringup.feasibility.check_trial: the workspace, leg velocity and acceleration,
+    and the redundant leg's limits when the trial drives it. Once passed, a protocol is not
+    checked again.
+
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig.
+    protocol : hexabio_control.protocol.Protocol
+        The protocol.
+    sim_params : hexabio_sim SimParams
+        The trial's simulation parameters.
+    servo : dict of str to float
+        The servo parameter overrides (servo_overrides).
+    redundant_leg : bool
+        The trial drives the redundant leg (active preload).
+
+    Returns
+    -------
+    list of str
+        The notes: the redundant leg's limits exceeded in a trial that does not drive it.
+
+    Raises
+    ------
+    ProtocolError
+        The rig cannot run it, naming the phase, the time and the limit.
+    """
     return check_trial(rig, protocol, sim_params, ServoParams(**servo), redundant_leg)
 
 
@@ -203,6 +263,41 @@ def _progress(quiet: bool):
 
 
 def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[str, Any]:
+    """Run one trial, offline or through the graph, and write its report.
+
+    Writes out/bag and out/report.json (and the report's plots): trial_report.make_report
+    with the run's statistics (``run``), the feasibility notes and refused setpoints as
+    warnings, and the verdict (validity.trial_validity; a bag that cannot be read makes a
+    minimal, invalid report).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        build_parser()'s arguments, with ``preload_mode`` set: 'none', 'active' or
+        'dead_mass'.
+    loaded : dict of str to Any
+        load_inputs' result.
+    controller : str
+        leg_servo's controller (one of hexabio_control.servo.CONTROLLERS).
+    out : Path
+        The trial's directory; its bag must not exist yet.
+
+    Returns
+    -------
+    dict of str to Any
+        The report, as written.
+
+    Raises
+    ------
+    ProtocolError
+        The rig cannot run the protocol.
+    FileExistsError
+        out/bag exists.
+    ValueError
+        Invalid trial parameters (e.g. OfflineConfig's, or fault injection in lockstep).
+    RuntimeError, TimeoutError
+        The graph did not run the trial (GraphError is a RuntimeError).
+    """
     # on use, so that --help stays fast: the trial stack (numba kernels, ~1-2 s)
     from hexabio_bringup.report.trial_report import make_report
 
@@ -274,11 +369,31 @@ def run_one(args, loaded: dict[str, Any], controller: str, out: Path) -> dict[st
 
 
 def run_trial(argv: list[str]) -> dict[str, Any]:
-    """One trial from ``hexabio trial`` arguments (one controller, one preload mode), as
-    other commands run theirs (``hexabio spec``); returns its report (with 'valid').
+    """Run one trial from ``hexabio trial`` arguments, as other commands run theirs.
 
-    Raises ProtocolError, ValueError, OSError for bad inputs, FileExistsError when the bag
-    exists, RuntimeError or TimeoutError when a graph did not run the trial."""
+    One controller and one preload mode (e.g. ``hexabio spec``).
+
+    Parameters
+    ----------
+    argv : list of str
+        ``hexabio trial``'s arguments.
+
+    Returns
+    -------
+    dict of str to Any
+        Its report (run_one's, with 'valid' and 'invalid_reasons').
+
+    Raises
+    ------
+    ProtocolError, ValueError, OSError
+        Bad inputs (also several controllers or preload modes).
+    FileExistsError
+        The bag exists.
+    RuntimeError, TimeoutError
+        A graph did not run the trial.
+    SystemExit
+        Arguments argparse refuses.
+    """
     args = build_parser().parse_args(argv)
     if args.controller not in CONTROLLERS or ',' in args.preload:
         raise ValueError(f'run_trial runs one trial: --controller {args.controller!r}, '
@@ -288,7 +403,19 @@ def run_trial(argv: list[str]) -> dict[str, Any]:
 
 
 def summary(report: dict[str, Any]) -> str:
-    """One line: valid or not, the RMS tracking errors, the real-time factor, the clock."""
+    """A trial report as one line: valid or not, RMS tracking errors, real-time factor, clock.
+
+    Parameters
+    ----------
+    report : dict of str to Any
+        run_one's report.
+
+    Returns
+    -------
+    str
+        The verdict, the RMS tracking error per axis (um and deg; 'no analysed samples' when
+        any is missing), the run's real-time factor and its clock.
+    """
     e = report['rms_tracking_error']
     run = report.get('run', {})
     if any(v is None for v in e.values()):
@@ -305,6 +432,23 @@ def summary(report: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``hexabio trial``: run the protocol once per controller and preload mode.
+
+    Each trial goes to OUT (one trial) or OUT/<controller> (OUT/<controller>-<preload> with
+    several preload modes); with several, OUT/comparison.txt holds the comparison table.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The options (build_parser; default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0 when every trial is valid; 1 when any is not, or a graph did not run a trial; 2
+        for bad arguments or inputs, a protocol the rig cannot run (before anything moves)
+        or an existing bag.
+    """
     args = build_parser().parse_args(argv)
     controllers = comma_list(args.controller)
     bad = [c for c in controllers if c not in CONTROLLERS]

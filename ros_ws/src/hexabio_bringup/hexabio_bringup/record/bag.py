@@ -68,8 +68,22 @@ _EVENT_TOPICS = frozenset({TOPICS['trial_events'], TOPICS['faults']})
 
 
 def graph_offered_qos(topic: str) -> list[Qos]:
-    """The offered_qos_profiles the lockstep graph's recorder stores for ``topic`` (one
-    publisher), for bags written without a graph (the offline runner's)."""
+    """The offered_qos_profiles the lockstep graph's recorder stores for a topic.
+
+    For bags written without a graph (the offline runner's): one publisher, as DDS
+    discovery reports it (reliable; history and depth unknown, durations infinite).
+
+    Parameters
+    ----------
+    topic : str
+        The topic's full name.
+
+    Returns
+    -------
+    list of rosbags.interfaces.Qos
+        One profile: volatile for the trial events and the faults, transient_local for the
+        streams.
+    """
     return [_QOS_EVENTS if topic in _EVENT_TOPICS else _QOS_STREAM]
 
 
@@ -88,6 +102,16 @@ def msg_dir() -> Path:
     The installed package's share directory (ament index) when ament_index_python imports
     and AMENT_PREFIX_PATH is set; else the source tree ``ros_ws/src/hexabio_msgs/msg`` found
     from this file (in the source tree or in a colcon install space of the workspace).
+
+    Returns
+    -------
+    Path
+        A directory that holds .msg files.
+
+    Raises
+    ------
+    BagError
+        No such directory is found.
     """
     if os.environ.get('AMENT_PREFIX_PATH'):
         try:  # on use: without the ament index the source tree's msg directory serves
@@ -117,7 +141,24 @@ def _typestore(directory: str):
 
 
 def typestore(directory: str | Path | None = None):
-    """rosbags Jazzy typestore with every hexabio_msgs message registered (cached)."""
+    """The rosbags Jazzy typestore with every hexabio_msgs message registered (cached).
+
+    Parameters
+    ----------
+    directory : str or Path, optional
+        The .msg files' directory (default: msg_dir()).
+
+    Returns
+    -------
+    rosbags.typesys.store.Typestore
+        The typestore; one per directory, shared (types a bag defines may be registered
+        into it when read).
+
+    Raises
+    ------
+    BagError
+        No directory given and msg_dir() finds none.
+    """
     return _typestore(str(Path(directory) if directory else msg_dir()))
 
 
@@ -162,8 +203,10 @@ def _message_dtype(size: int) -> np.dtype:
 
 
 def _message_records(n: int, size: int) -> np.ndarray:
-    """n MCAP Message records (zeros) whose ``data`` field, (n, size) uint8, takes the
-    payloads; _McapStorage.write_records fills in the rest."""
+    """A block of n MCAP Message records (zeros) whose ``data``, (n, size) uint8, takes payloads.
+
+    _McapStorage.write_records fills in the rest.
+    """
     return np.zeros(n, dtype=_message_dtype(size))  # fresh pages: zeroed for free
 
 
@@ -253,8 +296,10 @@ class _McapStorage:
             self._write_metadata(CUSTOM_DATA_RECORD, self._custom_data)
 
     def _write_metadata(self, name: str, entries: dict[str, str]) -> None:
-        """A Metadata record (between chunks: the open chunk is still in memory) and its
-        Metadata Index for the summary."""
+        """Write a Metadata record and keep its Metadata Index for the summary.
+
+        It lands between chunks: the open chunk is still in memory.
+        """
         f = self._file
         body = b''.join(_string(k) + _string(v) for k, v in entries.items())
         start = f.tell()
@@ -263,8 +308,10 @@ class _McapStorage:
             '<QQ', start, f.tell() - start) + _string(name)))
 
     def write_custom_data(self, custom_data: dict[str, str]) -> None:
-        """The custom_data as it is now, in a CUSTOM_DATA_RECORD written at once (and at the
-        start of every later file): recovery finds the newest."""
+        """Write the custom_data as it is now in a CUSTOM_DATA_RECORD, at once.
+
+        Also at the start of every later file: recovery finds the newest.
+        """
         self._custom_data = dict(custom_data)
         self._write_metadata(CUSTOM_DATA_RECORD, self._custom_data)
         self._to_os()
@@ -323,9 +370,11 @@ class _McapStorage:
             self._close_chunk()
 
     def write_records(self, connection, t_ns: np.ndarray, records: np.ndarray) -> None:
-        """Messages of one channel: t_ns (n,) int ns, records (n,) from _message_records
-        with their payloads in (the rest is filled in here); the file of the same messages
-        written one by one with write()."""
+        """Write n messages of one channel at once, as n write() calls would.
+
+        t_ns (n,) int ns, records (n,) from _message_records with their payloads in (the
+        rest is filled in here).
+        """
         n = len(records)
         t = np.asarray(t_ns, dtype=np.int64).reshape(n)
         if n and t.min() < 0:
@@ -383,9 +432,12 @@ class _McapStorage:
         return self._file.tell() + self._chunk.size
 
     def split(self) -> None:
-        """Finish this file (summary and footer, no rosbag2 metadata record) and go on in
-        the next, ``<name>_<i>.mcap``, which repeats the schemas and channels; the first
-        file becomes ``<name>_0.mcap``. Nothing to do while this file holds no message."""
+        """Finish this file and go on in the next, ``<name>_<i>.mcap``.
+
+        This file gets its summary and footer, no rosbag2 metadata record; the next repeats
+        the schemas and channels; the first file becomes ``<name>_0.mcap``. Nothing to do
+        while this file holds no message.
+        """
         if not any(self.counts.values()):
             return
         self._finish(None)
@@ -450,9 +502,11 @@ class _McapStorage:
             self._to_os()
 
     def close(self, version: int, metadata: str) -> None:
-        """The last chunk, the metadata record (``metadata``: rosbag2's YAML), the summary
-        (schemas, channels, chunk indexes, metadata index, statistics), summary offsets and
-        the footer, as rosbags writes them."""
+        """Finish the file as rosbags does; ``metadata`` is rosbag2's YAML.
+
+        The last chunk, the metadata record, the summary (schemas, channels, chunk indexes,
+        metadata index, statistics), summary offsets and the footer.
+        """
         del version  # rosbags writes the same MCAP for rosbag2 v8 and v9
         info = _safe_yaml().load(metadata)
         info['ros_distro'] = ROS_DISTRO
@@ -507,8 +561,11 @@ class _McapStorage:
 
 
 class _Rosbag2Writer(Writer):
-    """rosbags' rosbag2 writer on _McapStorage; BagWriter writes messages to the storage
-    itself, so the counts and time range reach the writer at close (metadata.yaml)."""
+    """The rosbags rosbag2 writer on _McapStorage.
+
+    BagWriter writes messages to the storage itself, so the counts and time range reach the
+    writer at close (metadata.yaml).
+    """
 
     STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _McapStorage}
 
@@ -547,22 +604,46 @@ def _custom_value(value: Any) -> str:
 class BagWriter:
     """Write a rosbag2 v9 MCAP bag; ``metadata`` goes into custom_data.
 
-    Values of ``metadata`` that are not str are JSON-encoded. ``write`` serializes a rosbags
-    message object (CDR); ``write_raw`` takes CDR bytes, e.g. from rclpy's
-    ``serialize_message`` (the two are interchangeable); ``write_block`` (payload arrays)
-    and ``write_columns`` (cdr.FixedLayout columns) write n fixed-size messages of a topic
-    at once, the same bytes as n write_raw calls. Times are int ns (log time).
+    ``write`` serializes a rosbags message object (CDR); ``write_raw`` takes CDR bytes, e.g.
+    from rclpy's ``serialize_message`` (the two are interchangeable); ``write_block``
+    (payload arrays) and ``write_columns`` (cdr.FixedLayout columns) write n fixed-size
+    messages of a topic at once, the same bytes as n write_raw calls. Times are int ns (log
+    time).
 
     ``close()`` is idempotent and may be called from a signal handler or another thread:
     when it interrupts a write in progress on the same thread it is deferred until that write
     returns, so everything written before close is in the file. Writes after close raise
     BagClosedError. The context manager closes (never aborts), also on an exception.
 
-    ``chunk_duration`` (s of log time; None: chunks of 1 MiB only, rosbags' file byte for
-    byte) makes the bag crash-safe: a chunk also closes once it spans more than that, and
-    goes to the OS at once (``fsync``: to the disk too); the custom_data is written at open
-    (and again by each set_metadata); ``flush()`` writes the open chunk out. A writer killed
-    then loses at most the open chunk: ``hexabio bag recover`` makes a bag of the rest.
+    ``chunk_duration`` makes the bag crash-safe: a chunk also closes once it spans more than
+    that, and goes to the OS at once (``fsync``: to the disk too); the custom_data is written
+    at open (and again by each set_metadata); ``flush()`` writes the open chunk out. A
+    writer killed then loses at most the open chunk: ``hexabio bag recover`` makes a bag of
+    the rest.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory; it must not exist yet.
+    metadata : dict of str to Any, optional
+        The custom_data; values that are not str are JSON-encoded.
+    store : rosbags typestore, optional
+        The message definitions (default: typestore()).
+    chunk_duration : float, optional
+        s of log time a chunk may span (crash-safe); None: chunks of 1 MiB only, rosbags'
+        file byte for byte.
+    fsync : bool, optional
+        With chunk_duration: os.fsync every closed chunk.
+
+    Attributes
+    ----------
+    path : Path
+        The bag directory.
+
+    Raises
+    ------
+    BagError
+        chunk_duration not a positive number of s (below 1e9).
     """
 
     def __init__(self, path: str | Path, metadata: dict[str, Any] | None = None,
@@ -589,6 +670,7 @@ class BagWriter:
 
     @property
     def closed(self) -> bool:
+        """The bag is closed: close() has finished it (or is finishing it)."""
         return self._closed
 
     @property
@@ -609,27 +691,72 @@ class BagWriter:
         return [self.path / f['path'] for f in st.files] + [st.path]
 
     def split(self) -> None:
-        """Finish the current file and write on into the next (a split bag: each file
-        holds the messages written between two splits; split between messages of
-        increasing time for a bag read in time order). No-op while the file is empty."""
+        """Finish the current file and write on into the next.
+
+        A split bag: each file holds the messages written between two splits (split between
+        messages of increasing time for a bag read in time order). No-op while the file
+        holds no message.
+
+        Raises
+        ------
+        BagClosedError
+            After close.
+        """
         with self._locked('split'):
             self._storage.split()
 
     def set_metadata(self, key: str, value: Any) -> None:
-        """Add or replace a custom_data entry (written at close; a crash-safe bag's now)."""
+        """Add or replace a custom_data entry (written at close; a crash-safe bag's now).
+
+        Parameters
+        ----------
+        key : str
+            The entry's name.
+        value : Any
+            Its value; not a str: JSON-encoded.
+
+        Raises
+        ------
+        BagClosedError
+            After close.
+        """
         with self._locked('set_metadata'):
             self._writer.set_custom_data(str(key), _custom_value(value))
             if self._storage.chunk_span_ns != _NO_SPAN:
                 self._storage.write_custom_data(self._writer.custom_data)
 
     def flush(self) -> None:
-        """Write the open chunk out and hand the file to the OS (os.fsync with ``fsync``):
-        what was written so far survives the writer being killed."""
+        """Write the open chunk out and hand the file to the OS (os.fsync with ``fsync``).
+
+        What was written so far then survives the writer being killed.
+
+        Raises
+        ------
+        BagClosedError
+            After close.
+        """
         with self._locked('flush'):
             self._storage.flush()
 
     def add_topic(self, name: str, msgtype: str, offered_qos_profiles=()) -> None:
-        """Declare a topic; again with the same type is a no-op, another type an error."""
+        """Declare a topic; again with the same type is a no-op.
+
+        Parameters
+        ----------
+        name : str
+            The topic's full name.
+        msgtype : str
+            Its message type, e.g. 'hexabio_msgs/msg/LegStates'.
+        offered_qos_profiles : sequence of rosbags.interfaces.Qos, optional
+            Its publishers' QoS, as rosbag2 stores them (e.g. graph_offered_qos).
+
+        Raises
+        ------
+        BagError
+            The topic is declared with another type, or the type is not in the typestore.
+        BagClosedError
+            After close.
+        """
         with self._locked('add_topic'):
             self._add(name, msgtype, offered_qos_profiles)
 
@@ -647,13 +774,47 @@ class BagWriter:
         return conn
 
     def write(self, topic: str, t_ns: int, msg: Any) -> None:
-        """Serialize and write a rosbags message; declares the topic on first use."""
+        """Serialize and write a rosbags message; declares the topic on first use.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        t_ns : int
+            Log time, ns.
+        msg : Any
+            A message object of the typestore.
+
+        Raises
+        ------
+        BagError
+            The topic has another type, or the log time is not in [0, 2**64) ns.
+        BagClosedError
+            After close.
+        """
         data = self._store.serialize_cdr(msg, msg.__msgtype__)
         with self._locked('write'):
             self._write(self._add(topic, msg.__msgtype__), t_ns, data)
 
     def write_raw(self, topic: str, t_ns: int, data: bytes | memoryview) -> None:
-        """Write CDR bytes to a topic declared with add_topic."""
+        """Write CDR bytes to a topic declared with add_topic.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        t_ns : int
+            Log time, ns.
+        data : bytes or memoryview
+            The CDR message, encapsulation header included.
+
+        Raises
+        ------
+        BagError
+            The topic is not declared, or the log time is not in [0, 2**64) ns.
+        BagClosedError
+            After close.
+        """
         with self._locked('write_raw'):
             conn = self._connections.get(topic)
             if conn is None:
@@ -668,8 +829,25 @@ class BagWriter:
                 from None
 
     def write_block(self, topic: str, t_ns: np.ndarray, payloads: np.ndarray) -> None:
-        """Write n messages of a declared topic at once: t_ns (n,) int ns, payloads
-        (n, size) uint8 (CDR, encapsulation header included; fixed-size messages)."""
+        """Write n fixed-size messages of a declared topic at once.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        t_ns : (n,) ndarray of int
+            Log times, ns.
+        payloads : (n, size) ndarray of uint8
+            The CDR messages, encapsulation header included.
+
+        Raises
+        ------
+        BagError
+            The topic is not declared, payloads not (n, size) uint8, or a log time before
+            the epoch.
+        BagClosedError
+            After close.
+        """
         with self._locked('write_block'):
             conn = self._connections.get(topic)
             if conn is None:
@@ -685,10 +863,32 @@ class BagWriter:
 
     def write_columns(self, topic: str, t_ns: np.ndarray, layout,
                       columns: dict[str, np.ndarray]) -> None:
-        """Write n messages of a declared topic from columns: t_ns (n,) int ns, ``layout``
-        the topic's cdr.FixedLayout, ``columns`` {field path: (n,) or (n, k) array} (see
-        FixedLayout.encode_rows). The bytes of write_block(topic, t_ns,
-        layout.encode_rows(columns)), encoded straight into the file's records."""
+        """Write n messages of a declared topic from columns.
+
+        The bytes of write_block(topic, t_ns, layout.encode_rows(columns)), encoded straight
+        into the file's records.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        t_ns : (n,) ndarray of int
+            Log times, ns.
+        layout : cdr.FixedLayout
+            The topic's layout.
+        columns : dict of str to ndarray
+            Field path to (n,) or (n, k) values (see FixedLayout.encode_rows).
+
+        Raises
+        ------
+        BagError
+            The topic is not declared or the layout is of another type, or a log time
+            before the epoch.
+        KeyError
+            A field of the layout has no column.
+        BagClosedError
+            After close.
+        """
         with self._locked('write_columns'):
             conn = self._connections.get(topic)
             if conn is None:
@@ -730,8 +930,11 @@ class BagWriter:
 
 
 class _WriteGuard:
-    """Serialises writes; marks this thread as writing so that a close() from a signal
-    handler on it is deferred to the end of the write instead of corrupting it."""
+    """Serialises writes; marks this thread as writing.
+
+    A close() from a signal handler on this thread is then deferred to the end of the write
+    instead of corrupting it.
+    """
 
     def __init__(self, bag: BagWriter, what: str):
         self.bag, self.what = bag, what
@@ -759,8 +962,21 @@ class _WriteGuard:
 def read_metadata(path: str | Path) -> dict[str, str]:
     """The bag's custom_data as stored (str -> str; non-strings were JSON-encoded).
 
-    ``path`` is a bag directory (its metadata.yaml) or a bare .mcap file (its ``rosbag2``
-    metadata record, which rosbag2 and rosbags write at close).
+    Parameters
+    ----------
+    path : str or Path
+        A bag directory (its metadata.yaml is read) or a bare .mcap file (its ``rosbag2``
+        metadata record, which rosbag2 and rosbags write at close).
+
+    Returns
+    -------
+    dict of str to str
+        The custom_data; {} when there is none (or the file has no rosbag2 record).
+
+    Raises
+    ------
+    OSError
+        The bag directory has no metadata.yaml, or the file cannot be opened.
     """
     path = Path(path)
     load = YAML(typ='safe').load  # YAML 1.2, as rosbags writes it ('yes' stays a string)
@@ -784,7 +1000,25 @@ def _ensure_type(store, conn) -> bool:
 
 
 def iter_bag(path: str | Path, topics: Iterable[str] | None = None, store=None):
-    """Yield (topic, t_ns, msg) in log-time order; t_ns is the receive (log) time."""
+    """Read a bag's messages in log-time order.
+
+    A type the typestore does not know is registered from the definition stored in the
+    bag; a topic whose definition cannot be read is skipped.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory.
+    topics : iterable of str, optional
+        The topics to read (default: all).
+    store : rosbags typestore, optional
+        The message definitions (default: typestore()).
+
+    Yields
+    ------
+    tuple of (str, int, Any)
+        (topic, t_ns, msg): t_ns the receive (log) time, ns; msg the deserialized message.
+    """
     store = store or typestore()
     with Reader(Path(path)) as reader:
         wanted = None if topics is None else set(topics)
@@ -798,7 +1032,22 @@ def iter_bag(path: str | Path, topics: Iterable[str] | None = None, store=None):
 
 def read_bag(path: str | Path, topics: Iterable[str] | None = None,
              store=None) -> dict[str, list[tuple[int, Any]]]:
-    """{topic: [(t_ns, msg), ...]} in log-time order; requested topics absent are []."""
+    """Read a bag's messages into lists per topic, in log-time order.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory.
+    topics : iterable of str, optional
+        The topics to read (default: all).
+    store : rosbags typestore, optional
+        The message definitions (default: typestore()).
+
+    Returns
+    -------
+    dict of str to list of tuple of (int, Any)
+        Topic to [(t_ns, msg), ...] (iter_bag's); requested topics absent are [].
+    """
     out: dict[str, list] = {t: [] for t in topics} if topics is not None else {}
     for topic, t_ns, msg in iter_bag(path, topics, store):
         out.setdefault(topic, []).append((t_ns, msg))
@@ -806,7 +1055,18 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None,
 
 
 def topic_types(path: str | Path) -> dict[str, str]:
-    """{topic: msgtype} of a bag."""
+    """The message type of every topic of a bag.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory.
+
+    Returns
+    -------
+    dict of str to str
+        Topic to its message type.
+    """
     with Reader(Path(path)) as reader:
         return {c.topic: c.msgtype for c in reader.connections}
 
@@ -819,8 +1079,19 @@ def _stamp_ns(msg) -> int:
 def xyzrpy_from_position_quaternion(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """(N, 3) positions and (N, 4) quaternions [x, y, z, w] -> (N, 6) [x, y, z, rx, ry, rz].
 
-    X-Y-Z fixed angles (R = Rz Ry Rx), as hexabio_kinematics.transforms; a zero quaternion
-    gives NaN angles.
+    X-Y-Z fixed angles (R = Rz Ry Rx), as hexabio_kinematics.transforms.
+
+    Parameters
+    ----------
+    p : (N, 3) ndarray
+        Positions, m.
+    q : (N, 4) ndarray
+        Orientations as quaternions [x, y, z, w] (normalised by the conversion).
+
+    Returns
+    -------
+    (N, 6) ndarray
+        The poses, m and rad; a zero quaternion gives NaN angles.
     """
     angles = np.full((len(q), 3), np.nan)
     ok = np.linalg.norm(q, axis=1) > 0.0
@@ -877,9 +1148,22 @@ _SERIES = {
 
 
 def series_of(msgtype: str, items: list[tuple[int, Any]]) -> dict[str, np.ndarray]:
-    """Columns of one topic's [(t_ns, msg)]: receive time 't' s and 't_ns', header stamp
-    'stamp' s and 'stamp_ns', 'frame_id' (str, of the first message) and the fields (see
-    read_series)."""
+    """Columns of one topic's messages.
+
+    Parameters
+    ----------
+    msgtype : str
+        The topic's message type.
+    items : list of tuple of (int, Any)
+        [(t_ns, msg), ...], as read_bag's.
+
+    Returns
+    -------
+    dict of str to ndarray
+        Receive time 't' s and 't_ns'; for messages with a header, its stamp 'stamp' s and
+        'stamp_ns' and 'frame_id' (str, of the first message); and the fields (see
+        read_series).
+    """
     msgs = [m for _, m in items]
     out = {'t_ns': np.array([t for t, _ in items], dtype=np.int64)}
     out['t'] = out['t_ns'] * 1e-9
@@ -894,7 +1178,7 @@ def series_of(msgtype: str, items: list[tuple[int, Any]]) -> dict[str, np.ndarra
 
 def read_series(path: str | Path, topics: Iterable[str] | None = None,
                 store=None) -> dict[str, dict[str, np.ndarray]]:
-    """Columnar arrays of a bag's topics: {topic: {column: array}}.
+    """Columnar arrays of a bag's topics.
 
     Every topic has 't' (N,) receive time, s, and, for messages with a header, 'stamp' (N,)
     header stamp, s, and 'frame_id'; 't_ns' and 'stamp_ns' are the same times as int64 ns
@@ -903,7 +1187,21 @@ def read_series(path: str | Path, topics: Iterable[str] | None = None,
     WrenchStamped 'wrench' (N, 6) N, N*m; TwistStamped 'twist' (N, 6) m/s, rad/s; other
     messages (LegStates, LegCommands, TrialEvent, Fault, ...) one column per field
     ((N,) scalars or strings, (N, k) arrays; a geometry_msgs/Wrench field as (N, 6)).
-    Requested topics absent from the bag are left out.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory.
+    topics : iterable of str, optional
+        The topics to read (default: all).
+    store : rosbags typestore, optional
+        The message definitions (default: typestore()).
+
+    Returns
+    -------
+    dict of str to dict of str to ndarray
+        Topic to its columns (series_of); requested topics absent from the bag are left
+        out.
     """
     types = topic_types(path)
     data = read_bag(path, topics, store)

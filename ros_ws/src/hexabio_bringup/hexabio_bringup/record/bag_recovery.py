@@ -1,5 +1,7 @@
-"""Recovery of an unfinished bag: the MCAP a killed writer left, without summary, footer or
-metadata.yaml, made a complete rosbag2 bag again. No rclpy.
+"""Recovery of an unfinished bag: the MCAP a killed writer left made a complete bag again.
+
+The MCAP a killed writer leaves has no summary, footer or metadata.yaml; this makes a
+complete rosbag2 bag of it again. No rclpy.
 
 ``scan_mcap`` reads a file's records from its magic on and keeps every intact one: a chunk
 is kept when its record is whole, its CRC (when it has one) matches and its records parse;
@@ -55,6 +57,18 @@ class _Corrupt(ValueError):
 
 @dataclass
 class Schema:
+    """An MCAP Schema record: a message type's definition.
+
+    Attributes
+    ----------
+    name : str
+        The message type, e.g. 'hexabio_msgs/msg/LegStates'.
+    encoding : str
+        'ros2msg' or 'ros2idl'.
+    data : str
+        The definition's text.
+    """
+
     name: str
     encoding: str
     data: str
@@ -62,6 +76,20 @@ class Schema:
 
 @dataclass
 class Channel:
+    """An MCAP Channel record: a topic.
+
+    Attributes
+    ----------
+    topic : str
+        The topic's name.
+    schema_id : int
+        Its Schema's id in the file.
+    encoding : str
+        The messages' encoding ('cdr').
+    metadata : dict of str to str
+        The channel's metadata (rosbag2: offered_qos_profiles).
+    """
+
     topic: str
     schema_id: int
     encoding: str
@@ -70,7 +98,40 @@ class Channel:
 
 @dataclass
 class FileScan:
-    """What scan_mcap found in one MCAP file."""
+    """What scan_mcap found in one MCAP file.
+
+    Attributes
+    ----------
+    path : Path
+        The file.
+    size : int
+        Its size, bytes.
+    kept_bytes : int
+        The end of the last intact record, bytes from the start.
+    complete : bool
+        The footer was reached: nothing to recover.
+    stop : str
+        Why the scan stopped before the footer ('' when complete).
+    chunks : int
+        Intact chunks.
+    messages : int
+        Intact messages.
+    first_ns, last_ns : int or None
+        The first and last log time of the intact messages, ns (None: none).
+    partial_chunk_ns : tuple of (int, int) or None
+        The log time span a cut-off chunk's header gives, ns.
+    schemas : dict of int to Schema
+        The intact schemas by id.
+    channels : dict of int to Channel
+        The intact channels by id.
+    custom_data : dict of str to str or None
+        The newest CUSTOM_DATA_RECORD's entries (a crash-safe bag's).
+    rosbag2_metadata : str or None
+        rosbag2's own metadata record (YAML, written at close).
+    segments : list of tuple of (int, int, int, bytes or None)
+        (opcode, offset, length, decompressed records or None) of the intact chunks (their
+        bodies) and top-level messages (whole records), in file order.
+    """
 
     path: Path
     size: int = 0
@@ -164,8 +225,10 @@ class _Scanner:
         self.scan = scan
 
     def inner(self, buf, op: int, a: int, b: int, lo: int = 0, hi: int = 2**64) -> None:
-        """A schema, channel or message record (top level or in a chunk of log time
-        [lo, hi])."""
+        """Take in a schema, channel or message record (top level or in a chunk).
+
+        A message must lie in the chunk's log time [lo, hi], ns.
+        """
         scan = self.scan
         if op == OP_SCHEMA:
             sid, schema = _schema(buf, a, b)
@@ -190,8 +253,11 @@ class _Scanner:
             raise _Corrupt(f'unknown opcode 0x{op:02x}')
 
     def chunk(self, buf, a: int, b: int) -> bytes | None:
-        """A whole chunk record's body: its records, checked; the decompressed records (None
-        when uncompressed: they are the file's bytes)."""
+        """Check a whole chunk record's body and take in its records.
+
+        Returns the decompressed records (None when uncompressed: they are the file's
+        bytes).
+        """
         if b - a < _CHUNK_HEAD.size:
             raise _Corrupt('chunk record too short')
         lo, hi, size, crc = _CHUNK_HEAD.unpack_from(buf, a)
@@ -231,7 +297,23 @@ class _Scanner:
 
 
 def scan_mcap(path: str | Path) -> FileScan:
-    """Every intact record of an MCAP file from its magic on (see the module doc)."""
+    """Every intact record of an MCAP file from its magic on (see the module doc).
+
+    Parameters
+    ----------
+    path : str or Path
+        The MCAP file.
+
+    Returns
+    -------
+    FileScan
+        What was found; a file without the MCAP magic keeps nothing.
+
+    Raises
+    ------
+    OSError
+        The file cannot be read.
+    """
     path = Path(path)
     scan = FileScan(path=path, size=path.stat().st_size)
     with path.open('rb') as f:
@@ -314,7 +396,18 @@ def _scan_summary(buf, scan: FileScan, at: int) -> None:
 
 
 def iter_messages(scan: FileScan):
-    """(channel id, log time ns, data bytes) of a scan's intact messages, in file order."""
+    """The intact messages of a scanned file, in file order.
+
+    Parameters
+    ----------
+    scan : FileScan
+        scan_mcap's result (the file is read again).
+
+    Yields
+    ------
+    tuple of (int, int, bytes)
+        (channel id, log time ns, the message's data).
+    """
     if not scan.segments:
         return
     with scan.path.open('rb') as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
@@ -333,7 +426,23 @@ def iter_messages(scan: FileScan):
 
 
 def bag_files(directory: Path) -> list[Path]:
-    """A bag directory's MCAP files in time order: ``<name>.mcap`` or ``<name>_<i>.mcap``."""
+    """A bag directory's MCAP files in time order: ``<name>.mcap`` or ``<name>_<i>.mcap``.
+
+    Parameters
+    ----------
+    directory : Path
+        The bag directory (``<name>``).
+
+    Returns
+    -------
+    list of Path
+        The split files ``<name>_<i>.mcap`` by i, then any other .mcap by name.
+
+    Raises
+    ------
+    BagError
+        The directory holds no .mcap file.
+    """
     files = sorted(directory.glob('*.mcap'))
     if not files:
         raise BagError(f'{directory}: no .mcap file to recover')
@@ -370,17 +479,55 @@ def _custom_data(scans: list[FileScan]) -> tuple[dict[str, str], str]:
 
 
 def scan_bag(directory: str | Path) -> list[FileScan]:
-    """scan_mcap of every MCAP file of a bag directory, in time order."""
+    """Scan every MCAP file of a bag directory, in time order.
+
+    Parameters
+    ----------
+    directory : str or Path
+        The bag directory.
+
+    Returns
+    -------
+    list of FileScan
+        scan_mcap's of bag_files'.
+
+    Raises
+    ------
+    BagError
+        The directory holds no .mcap file.
+    """
     return [scan_mcap(p) for p in bag_files(Path(directory))]
 
 
 def recover_bag(directory: str | Path, end_time_ns: int | None = None) -> dict:
-    """Rebuild a complete bag (MCAP files and metadata.yaml) from the intact records of an
-    unfinished one; returns what was recovered and lost (JSON-ready).
+    """Rebuild a complete bag from the intact records of an unfinished one.
 
-    ``end_time_ns``: the log time the recording should have reached (e.g. the trial's last
-    step), which makes the lost span known when no cut-off chunk shows it. Raises BagError
-    when the bag has its metadata.yaml already (it is complete) or holds no MCAP file.
+    The new MCAP files and metadata.yaml replace the old files in the directory (built in
+    ``.recovery`` first; metadata.yaml comes last); the unfinished files are kept as
+    ``<file>.orig``.
+
+    Parameters
+    ----------
+    directory : str or Path
+        The bag directory.
+    end_time_ns : int, optional
+        The log time the recording should have reached, ns (e.g. the trial's last step),
+        which makes the lost span known when no cut-off chunk shows it.
+
+    Returns
+    -------
+    dict
+        What was recovered and lost (JSON-ready): bag, files, original_files, messages,
+        topics (messages per topic), custom_data_from, first_log_time_ns and
+        last_log_time_ns, lost_bytes (after the last intact records), lost_log_time_ns
+        ([last recovered, lost end] or None when unknown), lost_duration_s, and scans (one
+        account per file).
+
+    Raises
+    ------
+    BagError
+        The bag has its metadata.yaml already (it is complete), holds no MCAP file, or a
+        schema cannot be read.
     """
     directory = Path(directory)
     if (directory / 'metadata.yaml').exists():

@@ -18,6 +18,7 @@ from hexabio_bringup.record.bag import BagError
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``hexabio bag``'s actions (its description: the module's first paragraph)."""
     p = argparse.ArgumentParser(prog='hexabio bag', description=__doc__.split('\n\n')[0])
     sub = p.add_subparsers(dest='action', required=True, metavar='ACTION')
     rec = sub.add_parser('recover', help='rebuild a complete bag from an unfinished MCAP')
@@ -36,7 +37,20 @@ def _seconds(ns: int | None) -> str:
 
 
 def recover_lines(report: dict) -> list[str]:
-    """A recovery's account (bag_recovery.recover_bag) as lines for a person."""
+    """A recovery's account as lines for a person.
+
+    Parameters
+    ----------
+    report : dict
+        bag_recovery.recover_bag's account.
+
+    Returns
+    -------
+    list of str
+        What was recovered (messages, topics, log times, where custom_data came from), what
+        was lost (bytes, and the log time span when known), a line per scanned file, and
+        the names the unfinished files are kept under.
+    """
     out = [f'recovered {report["bag"]}: {report["messages"]} messages on '
            f'{len(report["topics"])} topics, log time {_seconds(report["first_log_time_ns"])}'
            f' to {_seconds(report["last_log_time_ns"])}; custom_data: '
@@ -55,6 +69,19 @@ def recover_lines(report: dict) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``hexabio bag``: info or recover.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The action and its options (default: sys.argv[1:]).
+
+    Returns
+    -------
+    int
+        0 on success (also when recover finds the bag complete: nothing to do); 1 when the
+        bag cannot be read or recovered (BagError, OSError).
+    """
     args = build_parser().parse_args(argv)
 
     try:

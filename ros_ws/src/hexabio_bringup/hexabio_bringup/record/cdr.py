@@ -29,10 +29,35 @@ class LayoutError(ValueError):
 class FixedLayout:
     """Byte layout of one message type with given string values.
 
-    ``strings`` maps dotted field paths (e.g. 'header.frame_id') to the value every message
-    of the stream carries. ``fields`` lists the numeric leaf paths (arrays as one field of
-    shape (n,)). ``encode(columns)`` takes {path: array (N,) or (N, n)} and returns N bytes
-    objects.
+    ``encode(columns)`` takes {path: array (N,) or (N, n)} and returns N bytes objects.
+
+    Parameters
+    ----------
+    store : rosbags typestore
+        The typestore that defines the message type (its fielddefs).
+    msgtype : str
+        The message type, e.g. 'geometry_msgs/msg/PoseStamped'.
+    strings : dict of str to str, optional
+        Dotted field paths (e.g. 'header.frame_id') to the value every message of the stream
+        carries; a string field not named is ''.
+
+    Attributes
+    ----------
+    msgtype : str
+        The message type.
+    size : int
+        Bytes of a message after the 4-byte encapsulation header.
+    dtype : numpy.dtype
+        The structured dtype of the numeric fields at their offsets, itemsize ``size``.
+    fields : tuple of str
+        The numeric leaf paths (an array as one field of shape (n,)).
+
+    Raises
+    ------
+    LayoutError
+        A field that is not a primitive, a fixed array of primitives, a string or a message
+        of those (e.g. a sequence, an array of messages), or a path in ``strings`` that is
+        not a string field of the type.
     """
 
     def __init__(self, store, msgtype: str, strings: dict[str, str] | None = None):
@@ -87,12 +112,29 @@ class FixedLayout:
 
     def encode_rows(self, columns: dict[str, np.ndarray],
                     out: np.ndarray | None = None) -> np.ndarray:
-        """The CDR payloads (with the encapsulation header) of the rows of the columns, as
-        an (N, 4 + size) uint8 array.
+        """The CDR payloads (with the encapsulation header) of the rows of the columns.
 
-        ``out``: an (N, 4 + size) uint8 array of zeros to encode into instead (its rows may
-        be strided, e.g. the payload field of a block of bag records: the messages are then
-        encoded where the file needs them, with no copy); it is returned.
+        Parameters
+        ----------
+        columns : dict of str to ndarray
+            Every numeric field path (``fields``) to its values, (N,) or (N, n); further
+            keys are ignored.
+        out : (N, 4 + size) ndarray of uint8, optional
+            Zeros to encode into instead (its rows may be strided, e.g. the payload field of
+            a block of bag records: the messages are then encoded where the file needs
+            them, with no copy; each row's bytes must be contiguous).
+
+        Returns
+        -------
+        (N, 4 + size) ndarray of uint8
+            One message per row: ``out`` when given.
+
+        Raises
+        ------
+        KeyError
+            A field has no column.
+        ValueError
+            ``out`` is not (N, 4 + size) uint8 with contiguous rows.
         """
         missing = set(self._names) - set(columns)
         if missing:
@@ -112,5 +154,21 @@ class FixedLayout:
         return out
 
     def encode(self, columns: dict[str, np.ndarray]) -> list[bytes]:
-        """One CDR payload (bytes, with the encapsulation header) per row of the columns."""
+        """One CDR payload (bytes, with the encapsulation header) per row of the columns.
+
+        Parameters
+        ----------
+        columns : dict of str to ndarray
+            As encode_rows.
+
+        Returns
+        -------
+        list of bytes
+            N payloads, 4 + size bytes each.
+
+        Raises
+        ------
+        KeyError
+            A field has no column.
+        """
         return [row.tobytes() for row in self.encode_rows(columns)]

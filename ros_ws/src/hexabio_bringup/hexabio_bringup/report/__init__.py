@@ -1,2 +1,4 @@
-"""What a trial measured: its report (trial_report), plots, validity and the comparison of
-two reports."""
+"""What a trial measured: its report, plots, validity and the comparison of two reports.
+
+The modules: trial_report, plots, validity and compare.
+"""

@@ -1,5 +1,8 @@
-"""Compare two trial reports figure by figure: what the lockstep graph must reproduce of
-the offline runner (issue #13), and two runs of the same trial of each other."""
+"""Compare two trial reports figure by figure.
+
+What the lockstep graph must reproduce of the offline runner (issue #13), and two runs of
+the same trial of each other.
+"""
 from __future__ import annotations
 
 import math
@@ -17,9 +20,31 @@ RUN_KEYS = ('run', 'metadata', 'bag', 'plots', 'timing')
 def report_differences(a: Any, b: Any, rtol: float = 1e-9,
                        skip: tuple[str, ...] = RUN_KEYS, path: str = '',
                        atol: float = ATOL) -> list[str]:
-    """Every place where report b differs from report a: a float by more than rtol relative
-    (of the larger magnitude) and more than atol absolute, any other value, a key or a list
-    length; keys in ``skip`` are left out at every level. Empty: the reports agree."""
+    """Every place where report b differs from report a.
+
+    A float by more than rtol relative (of the larger magnitude) and more than atol
+    absolute (two NaN agree), any other value (an int and a float of equal value agree), a
+    key or a list length; keys in ``skip`` are left out at every level.
+
+    Parameters
+    ----------
+    a, b : Any
+        The reports (or parts of them): dicts, lists and values as loaded from JSON.
+    rtol : float, optional
+        The relative tolerance of a float.
+    skip : tuple of str, optional
+        Keys left out (default RUN_KEYS: how a trial ran, not what it measured).
+    path : str, optional
+        The path of a and b in the reports, prefixed to the messages.
+    atol : float, optional
+        Below this a float's difference is rounding (SI units).
+
+    Returns
+    -------
+    list of str
+        One message per difference, '/key/key[i]: a against b' ...; empty when the reports
+        agree.
+    """
     if isinstance(a, dict) and isinstance(b, dict):
         out = []
         for k in sorted(set(a) | set(b), key=str):
@@ -49,7 +74,22 @@ def report_differences(a: Any, b: Any, rtol: float = 1e-9,
 
 
 def largest_relative_difference(a: Any, b: Any, skip: tuple[str, ...] = RUN_KEYS) -> float:
-    """The largest relative difference of any float the two reports share (0: equal)."""
+    """The largest relative difference of any float the two reports share.
+
+    Parameters
+    ----------
+    a, b : Any
+        The reports (or parts of them), as loaded from JSON; only keys in both and lists of
+        one length are compared.
+    skip : tuple of str, optional
+        Keys left out at every level (default RUN_KEYS).
+
+    Returns
+    -------
+    float
+        |a - b| / max(|a|, |b|) at its largest; 0.0 when the shared floats are equal (or
+        not finite).
+    """
     if isinstance(a, dict) and isinstance(b, dict):
         return max([largest_relative_difference(a[k], b[k], skip) for k in a
                     if k in b and k not in skip] or [0.0])

@@ -1,5 +1,7 @@
-"""Trial report plots (PNG, matplotlib Agg; no pyplot state). Inputs are SI (m, rad);
-the plots show mm and deg."""
+"""Trial report plots (PNG, matplotlib Agg; no pyplot state).
+
+Inputs are SI (m, rad); the plots show mm and deg.
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -15,7 +17,18 @@ DISPLAY_SCALE = np.array([1e3, 1e3, 1e3] + [180.0 / np.pi] * 3)  # SI -> mm, deg
 
 
 def to_display(q: np.ndarray) -> np.ndarray:
-    """(N, 6) m/rad -> mm/deg."""
+    """Offsets in display units: m and rad -> mm and deg.
+
+    Parameters
+    ----------
+    q : (N, 6) array_like
+        Offsets [x, y, z, rx, ry, rz], m and rad.
+
+    Returns
+    -------
+    (N, 6) ndarray
+        The same in mm and deg.
+    """
     return np.asarray(q, dtype=float) * DISPLAY_SCALE
 
 
@@ -35,11 +48,28 @@ def _shade(ax, intervals: Sequence[tuple[float, float]]):
 def plot_tracking(path: str | Path, t: np.ndarray, command: np.ndarray, measured: np.ndarray,
                   true: tuple[np.ndarray, np.ndarray] | None = None,
                   analysed: Sequence[tuple[float, float]] = (), title: str = '') -> Path:
-    """Command vs measured offset per axis.
+    """Plot the command against the measured offset, one panel per axis; write a PNG.
 
-    t (N,) s from the trial start; command, measured (N, 6) m/rad (command interpolated at
-    the measurement stamps); true: optional (t_true (M,), pose (M, 6)) ground truth;
-    analysed: [t0, t1) intervals to shade.
+    Parameters
+    ----------
+    path : str or Path
+        The PNG file (its directory is made if missing).
+    t : (N,) ndarray
+        s from the trial start.
+    command, measured : (N, 6) ndarray
+        The COR offsets commanded (interpolated at the measurement stamps) and measured, m
+        and rad.
+    true : tuple of ((M,) ndarray, (M, 6) ndarray), optional
+        (t_true, offsets) of the ground truth, s and m, rad.
+    analysed : sequence of tuple of (float, float), optional
+        [t0, t1) intervals to shade, s.
+    title : str, optional
+        The figure's title (default: 'Tracking: command vs measured (specimen COR)').
+
+    Returns
+    -------
+    Path
+        The file written.
     """
     fig, axes = _figure(title or 'Tracking: command vs measured (specimen COR)')
     c, m = to_display(command), to_display(measured)
@@ -60,8 +90,28 @@ def plot_tracking(path: str | Path, t: np.ndarray, command: np.ndarray, measured
 def plot_error(path: str | Path, t: np.ndarray, error: np.ndarray,
                true: tuple[np.ndarray, np.ndarray] | None = None,
                analysed: Sequence[tuple[float, float]] = (), title: str = '') -> Path:
-    """Tracking error per axis: error (N, 6) m/rad at t (N,) s (measured - command); true:
-    optional (t_true, error_true) against the ground truth."""
+    """Plot the tracking error (measured - command), one panel per axis; write a PNG.
+
+    Parameters
+    ----------
+    path : str or Path
+        The PNG file (its directory is made if missing).
+    t : (N,) ndarray
+        s from the trial start.
+    error : (N, 6) ndarray
+        Measured - command, m and rad.
+    true : tuple of ((M,) ndarray, (M, 6) ndarray), optional
+        (t_true, error_true): the ground truth's error against the command, s and m, rad.
+    analysed : sequence of tuple of (float, float), optional
+        [t0, t1) intervals to shade, s.
+    title : str, optional
+        The figure's title (default: 'Tracking error (measured - command)').
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     fig, axes = _figure(title or 'Tracking error (measured - command)')
     e = to_display(error)
     g = (true[0], to_display(true[1])) if true is not None else None

@@ -51,10 +51,29 @@ class ReportError(RuntimeError):
 
 # -- poses -----------------------------------------------------------------------------------
 def cor_offsets(rig: Any, xyzrpy_base: np.ndarray, frame: str = 'cor') -> np.ndarray:
-    """Poses in base (N, 6) -> protocol offsets of the COR (N, 6), m/rad.
+    """Poses in base as protocol offsets of the COR from its home, m and rad.
 
-    frame 'cor': the poses are of the COR; 'platform': of the platform (moved to the COR
-    with rig.T_platform_cor).
+    Parameters
+    ----------
+    rig : hexabio_kinematics.Rig
+        The rig (its T_home and T_platform_cor).
+    xyzrpy_base : (N, 6) array_like
+        Poses in base as [x, y, z, rx, ry, rz] (X-Y-Z fixed angles,
+        hexabio_kinematics.transforms), m and rad.
+    frame : str, optional
+        'cor': the poses are of the COR; 'platform': of the platform (moved to the COR with
+        rig.T_platform_cor).
+
+    Returns
+    -------
+    (N, 6) ndarray
+        The COR's offsets [x, y, z, rx, ry, rz] in its home frame (T_home @
+        T_platform_cor), m and rad.
+
+    Raises
+    ------
+    ValueError
+        A frame other than 'cor' or 'platform'.
     """
     T = poses_from_xyzrpy(np.asarray(xyzrpy_base, dtype=float).reshape(-1, 6))
     if frame == 'platform':
@@ -66,7 +85,18 @@ def cor_offsets(rig: Any, xyzrpy_base: np.ndarray, frame: str = 'cor') -> np.nda
 
 
 def wrap_angles(e: np.ndarray) -> np.ndarray:
-    """Wrap the angular columns (3..5) of (N, 6) differences to [-pi, pi)."""
+    """Wrap the angular columns of offset differences to [-pi, pi).
+
+    Parameters
+    ----------
+    e : (N, 6) array_like
+        Differences of offsets, m and rad.
+
+    Returns
+    -------
+    (N, 6) ndarray
+        A copy with columns 3..5 (rad) wrapped.
+    """
     e = np.array(e, dtype=float)
     e[:, ANGULAR] = (e[:, ANGULAR] + np.pi) % (2 * np.pi) - np.pi
     return e
@@ -74,10 +104,26 @@ def wrap_angles(e: np.ndarray) -> np.ndarray:
 
 def interpolate_command(t_cmd: np.ndarray, q_cmd: np.ndarray,
                         t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Command (N, 6) at stamps t (M,), s: linear between the bracketing commands.
+    """The command at other stamps: linear between the bracketing commands.
 
-    Returns (q (M, 6), inside (M,) bool); rows outside [t_cmd[0], t_cmd[-1]] are NaN.
-    Stamps are sorted and duplicates keep the last command; angles are unwrapped first.
+    The command's stamps are sorted and duplicates keep the last command; its angles are
+    unwrapped first.
+
+    Parameters
+    ----------
+    t_cmd : (N,) ndarray
+        The command's stamps, s.
+    q_cmd : (N, 6) ndarray
+        The command, offsets in m and rad.
+    t : (M,) ndarray
+        The stamps to interpolate at, s.
+
+    Returns
+    -------
+    q : (M, 6) ndarray
+        The command at t, m and rad (angles unwrapped); NaN outside [t_cmd[0], t_cmd[-1]].
+    inside : (M,) ndarray of bool
+        The stamps within the command's span.
     """
     order = np.argsort(t_cmd, kind='stable')
     t_cmd, q_cmd = t_cmd[order], q_cmd[order]
@@ -115,12 +161,28 @@ def _period_stats(t: np.ndarray, nominal: float) -> dict:
 
 def timing_stats(stamp: np.ndarray, receive: np.ndarray, sequence: np.ndarray | None,
                  nominal_period: float) -> dict:
-    """Cycle timing of one stream (N messages, in receive order).
+    """Cycle timing of one stream of N messages, in receive order.
 
-    stamp, receive (N,) s: header stamps and bag receive times; sequence (N,) uint32 counter.
-    Periods (s) from each clock, late = period > 1.5 x nominal_period; sequence: missing
-    (numbers skipped, with uint32 wrap-around), gaps (places where some were skipped) and
-    out_of_order (repeated or decreasing numbers); latency = receive - stamp, s.
+    Parameters
+    ----------
+    stamp : (N,) ndarray
+        The header stamps, s.
+    receive : (N,) ndarray
+        The bag's receive (log) times, s.
+    sequence : (N,) ndarray of uint32 or None
+        The messages' sequence counter (None: not judged).
+    nominal_period : float
+        The stream's period, s.
+
+    Returns
+    -------
+    dict
+        messages; nominal_period; stamp_period and receive_period, the periods of each
+        clock (count, and with periods mean, std, min, max, p99 in s, late_count and
+        late_fraction: late = a period > LATE_FACTOR x nominal_period); latency (mean, max,
+        min of receive - stamp, s) with messages; sequence with 2 messages or more: first,
+        last, missing (numbers skipped, with uint32 wrap-around), gaps (places where some
+        were skipped) and out_of_order (repeated or decreasing numbers).
     """
     out = {'messages': int(len(stamp)), 'nominal_period': nominal_period,
            'stamp_period': _period_stats(np.asarray(stamp), nominal_period),
@@ -175,7 +237,19 @@ def _faults(series: dict | None, t0: int, keep: int = 100) -> dict:
 
 # -- the report ------------------------------------------------------------------------------
 def json_ready(x: Any) -> Any:
-    """x with numpy values as plain Python ones and NaN/inf as None, ready for json.dumps."""
+    """A value ready for json.dumps: numpy values as plain Python ones, NaN and inf as None.
+
+    Parameters
+    ----------
+    x : Any
+        A value: dicts (keys made str), lists and tuples (made lists) and ndarrays are
+        converted throughout.
+
+    Returns
+    -------
+    Any
+        The converted value; other types as they are.
+    """
     if isinstance(x, dict):
         return {str(k): json_ready(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
@@ -277,12 +351,37 @@ def _tracking(rig, protocol, t0_ns, t_cmd, q_cmd, pose: dict) -> dict:
 
 def make_report(bag_path: str | Path, out_dir: str | Path, protocol: Protocol | str | Path,
                 rig: Any, nominal_period: float | None = None, plot: bool = True) -> dict:
-    """Analyse a trial bag; writes out_dir/report.json (SI) and, with plot, tracking.png and
-    error.png (mm, deg). Returns the report dict (as written to JSON, NaN as None).
+    """Analyse a trial bag; write out_dir/report.json and the plots.
 
-    protocol: a Protocol, a protocol file or a shipped protocol name; rig: the
-    hexabio_kinematics Rig of the trial (its T_home and T_platform_cor) or its rig file;
-    nominal_period: s, default the metadata's 'control_period' or 1 ms.
+    The tracking errors of the measured (and, when recorded, the true) specimen pose against
+    the setpoints (module docstring), overall and per phase over the analysed cycles; the
+    setpoints against the protocol; the timing of legs/command and legs/state; the events
+    and the faults. report.json is SI; with plot, tracking.png and error.png (mm, deg).
+
+    Parameters
+    ----------
+    bag_path : str or Path
+        The trial's bag.
+    out_dir : str or Path
+        Where report.json and the plots go (made if missing).
+    protocol : Protocol or str or Path
+        The protocol the trial ran: a Protocol, a protocol file or a shipped protocol name.
+    rig : hexabio_kinematics.Rig or str or Path
+        The trial's rig (its T_home and T_platform_cor) or its rig file.
+    nominal_period : float, optional
+        The loop's period, s (default: the metadata's 'control_period', else 1 ms).
+    plot : bool, optional
+        Write the plots.
+
+    Returns
+    -------
+    dict
+        The report, as written to JSON (NaN as None).
+
+    Raises
+    ------
+    ReportError
+        The bag has no setpoint/pose or no specimen/pose message.
     """
     bag_path, out_dir = Path(bag_path), Path(out_dir)
     protocol = _as_protocol(protocol)
@@ -363,11 +462,25 @@ def format_table(reports: dict[str, dict], key: str = 'rms_tracking_error',
                  baseline: str | None = None) -> str:
     """Thesis Table 2.7-style comparison of RMS errors per axis between controllers.
 
-    reports: {label: report} (make_report's dict or a loaded report.json); x, y, z in um,
-    rx, ry, rz in deg. Each report after the baseline (default: the first) gets a column of
-    the percent reduction per axis, (baseline - it) / baseline x 100, and its mean over the
+    x, y, z in um, rx, ry, rz in deg. Each report but the baseline gets a column of the
+    percent reduction per axis, (baseline - it) / baseline x 100, and its mean over the
     axes in the last row. A trial that is not valid (its report's invalid_reasons,
-    hexabio_bringup.report.validity) is marked *invalid* in the head, its reasons in a footnote.
+    hexabio_bringup.report.validity) is marked *invalid* in the head, its reasons in a
+    footnote.
+
+    Parameters
+    ----------
+    reports : dict of str to dict
+        Label to report (make_report's dict or a loaded report.json).
+    key : str, optional
+        The reports' per-axis figures compared (SI: m and rad).
+    baseline : str, optional
+        The label the others are compared with (default: the first).
+
+    Returns
+    -------
+    str
+        The table, a title line first; '' without reports.
     """
     labels = list(reports)
     if not labels:
@@ -423,5 +536,16 @@ def _num(v: float) -> str:
 
 
 def load_reports(paths: Iterable[str | Path]) -> dict[str, dict]:
-    """{parent directory name: report} of report.json files, for format_table."""
+    """Read report.json files for format_table.
+
+    Parameters
+    ----------
+    paths : iterable of str or Path
+        The report.json files.
+
+    Returns
+    -------
+    dict of str to dict
+        Each file's parent directory name (its label) to its report.
+    """
     return {Path(p).parent.name: json.loads(Path(p).read_text()) for p in paths}

@@ -96,36 +96,103 @@ def load_trial_validity(report: dict[str, Any]) -> list[str]:
 def load_table_failures(report: dict[str, Any], baseline: bool) -> list[str]:
     """The reasons a joint load trial fails a table command (load-trials, load-robustness).
 
-    baseline False (the controller under test): every reason of load_trial_validity.
-    baseline True: only the reasons its run failed for (a node, the host's timing, the
-    recording); what its own control did (an abort, a hold, a rig fault) is a result.
+    Parameters
+    ----------
+    report : dict
+        A joint load report (as load_trial_validity's).
+    baseline : bool
+        False (the controller under test): every reason of load_trial_validity. True (a
+        BASELINE_CONTROLLERS trial): only the reasons its run failed for (a node, the
+        host's timing, the recording); what its own control did (an abort, a hold, a rig
+        fault) is a result.
+
+    Returns
+    -------
+    list of str
+        The reasons; empty when the trial does not fail the command.
     """
     return [text for kind, text in _load_reasons(report) if not baseline or kind == _RUN]
 
 
 def mark(report: dict[str, Any], reasons: list[str]) -> dict[str, Any]:
-    """Set report['valid'] and report['invalid_reasons'] from reasons; returns report."""
+    """Set a report's verdict from its reasons, in place.
+
+    Parameters
+    ----------
+    report : dict
+        The report.
+    reasons : list of str
+        Why it is not valid (empty: valid).
+
+    Returns
+    -------
+    dict
+        The report, with 'valid' (no reasons) and 'invalid_reasons' (a copy of reasons).
+    """
     report['valid'] = not reasons
     report['invalid_reasons'] = list(reasons)
     return report
 
 
 def reasons_of(report: dict[str, Any]) -> list[str]:
-    """The invalid_reasons a report carries, or trial_validity's for an older report that
-    has a 'run' but no verdict (none for one that has neither)."""
+    """The reasons a report is not valid, as it carries them.
+
+    Parameters
+    ----------
+    report : dict
+        A trial report.
+
+    Returns
+    -------
+    list of str
+        Its invalid_reasons; for an older report that has a 'run' but no verdict,
+        trial_validity's; [] for one that has neither.
+    """
     if 'invalid_reasons' in report:
         return list(report['invalid_reasons'] or [])
     return trial_validity(report) if 'run' in report else []
 
 
 def invalid_line(prog: str, label: str, reasons: Iterable[str]) -> str:
-    """'hexabio trial: decoupled: invalid: leg_servo held 6512 cycles (pose error)'."""
+    """The line a command prints for an invalid trial.
+
+    E.g. 'hexabio trial: decoupled: invalid: leg_servo held 6512 cycles (pose error)'.
+
+    Parameters
+    ----------
+    prog : str
+        The command ('hexabio trial').
+    label : str
+        The trial's label (its controller, a table row).
+    reasons : iterable of str
+        Why it is not valid, joined with '; '.
+
+    Returns
+    -------
+    str
+        The line.
+    """
     return f'{prog}: {label}: invalid: {"; ".join(reasons)}'
 
 
 def exit_status(prog: str, failures: dict[str, list[str]]) -> int:
-    """1 after writing one invalid_line per failing label to stderr, last (stdout flushed
-    first, so that they stay the last lines of the output); 0 when nothing fails."""
+    """A command's exit status from its trials' failures; writes them to stderr.
+
+    One invalid_line per failing label goes to stderr, after stdout is flushed, so that
+    they stay the last lines of the output.
+
+    Parameters
+    ----------
+    prog : str
+        The command ('hexabio trial').
+    failures : dict of str to list of str
+        Label to the reasons it fails the command (empty: it does not).
+
+    Returns
+    -------
+    int
+        1 when any label fails, 0 when none does.
+    """
     failing = {label: r for label, r in failures.items() if r}
     if not failing:
         return 0
@@ -164,8 +231,10 @@ def _load_reasons(report: dict) -> list[tuple[str, str]]:
 
 
 def _reached_reasons(report: dict) -> list[tuple[str, str]]:
-    """A completed load trial whose primary load stayed below REACHED_FRACTION of its peak
-    target (a report without peak_primary_load, older, is not judged on it)."""
+    """A completed load trial whose primary load stayed below REACHED_FRACTION of its peak.
+
+    The peak target's; a report without peak_primary_load, older, is not judged on it.
+    """
     peak, reached = (_number(report.get(k)) for k in ('peak_target_load', 'peak_primary_load'))
     if peak is None or reached is None or peak <= 0 or reached >= REACHED_FRACTION * peak:
         return []
@@ -230,7 +299,20 @@ def _run_reasons(run: dict, report: dict, load_aborted: bool = False
 
 
 def recovery_reason(recovery: dict) -> str:
-    """What a recovered bag (graph_trial: bag_recovery.recover_bag's account) lost."""
+    """The reason that names what a recovered bag lost.
+
+    Parameters
+    ----------
+    recovery : dict
+        The run's bag_recovery: bag_recovery.recover_bag's account (graph_trial), or
+        {'error': ...} when it could not be recovered.
+
+    Returns
+    -------
+    str
+        One sentence: the error, or the log time recovered up to (s), the lost span (ms,
+        when known) and the bytes cut off.
+    """
     if recovery.get('error'):
         return f'the recorder did not finish the bag, which could not be recovered: ' \
                f'{recovery["error"]}'
@@ -242,8 +324,19 @@ def recovery_reason(recovery: dict) -> str:
 
 
 def refused_setpoints(run: dict[str, Any]) -> int:
-    """How many setpoints leg_servo refused in a run (offline: its counters; graph: its
-    last diagnostics), 0 when none or not reported."""
+    """How many setpoints leg_servo refused in a run.
+
+    Parameters
+    ----------
+    run : dict of str to Any
+        The run's statistics (a report's 'run').
+
+    Returns
+    -------
+    int
+        The first of: the servo's counters (offline), its last diagnostics (graph), the
+        run's setpoints_rejected; 0 when none is reported.
+    """
     counters = run.get('servo_counters') or {}
     diag = (run.get('diagnostics') or {}).get('leg_servo') or {}
     n = next((v for v in (_number(counters.get('rejected_setpoints')),
@@ -341,8 +434,10 @@ def _lockstep_reasons(run: dict, report: dict, aborted: bool) -> list[tuple[str,
 
 
 def _protocol_steps(report: dict) -> int | None:
-    """Steps of settle + protocol (hexabio_core.lockstep.StepClock.steps), when the
-    report has both."""
+    """Steps of settle + protocol (hexabio_core.lockstep.StepClock.steps), or None.
+
+    None unless the report has both the settle time and the protocol's duration.
+    """
     meta = report.get('metadata') or {}
     duration = _number((report.get('protocol') or {}).get('duration'))
     settle = _number(meta.get('settle_time'))
