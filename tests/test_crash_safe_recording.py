@@ -27,6 +27,7 @@ from rosbags.rosbag2.metadata import parse_qos
 from ruamel.yaml import YAML
 
 from hexabio_bringup import trial
+from hexabio_bringup.graph import ros_arg_value
 from hexabio_bringup.record import bag_tool
 from hexabio_bringup.record.bag import (
     BagWriter,
@@ -36,6 +37,7 @@ from hexabio_bringup.record.bag import (
     typestore,
 )
 from hexabio_bringup.record.bag_recovery import recover_bag, scan_bag
+from hexabio_bringup.record.recording import metadata_entries
 from hexabio_bringup.report.validity import recovery_reason
 
 METADATA = {'trial_id': 'crash1', 'protocol': 'demo', 'cycles': 3}
@@ -208,7 +210,7 @@ if mode == 'end':
 def _recorder(install_dir, spawn, bag):
     exe = install_dir / 'hexabio_bringup' / 'lib' / 'hexabio_bringup' / 'recorder'
     return spawn('recorder', exe, '--ros-args', '-p', f'output:={bag}',
-                 '-p', f"metadata:='{json.dumps(METADATA)}'")
+                 '-p', 'metadata:=' + ros_arg_value(metadata_entries(METADATA)))
 
 
 def _values(data) -> dict[str, list[float]]:

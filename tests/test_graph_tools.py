@@ -150,7 +150,7 @@ def test_default_specs_name_the_rig_graph():
     by_name = {s.node_name: s.parameters for s in specs}
     assert by_name['leg_servo'] == {'rig_file': 'rig.yaml', 'controller': 'decoupled',
                                     'use_sim_time': True}
-    assert by_name['recorder'] == {'output': 'out/bag', 'metadata': '{"protocol": "sine"}',
+    assert by_name['recorder'] == {'output': 'out/bag', 'metadata': ['protocol=sine'],
                                    'use_sim_time': True}
     assert by_name['sim_rig']['clock'] == 'lockstep'
     realtime = {s.node_name: s.parameters for s in default_specs(clock='realtime')}

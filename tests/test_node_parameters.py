@@ -13,18 +13,29 @@ import time
 
 import pytest
 
+from hexabio_bringup.console.server import CONSOLE_PARAMS
+from hexabio_bringup.foxglove_bridge import FOXGLOVE_BRIDGE_PARAMS
+from hexabio_bringup.record.recording import RECORDER_PARAMS, RecorderConfig
 from hexabio_control.joint_load import JOINT_LOAD_PARAMS, JointLoadParams
 from hexabio_control.servo import SERVO_PARAMS, ServoParams
 from hexabio_core.params import build, check, check_fields, defaults, Param, values_of
 from hexabio_kinematics.estimator import ESTIMATOR_PARAMS, EstimatorParams
-from hexabio_kinematics.rig_view import VIEW_PARAMS, ViewParams
+from hexabio_kinematics.rig_view import RIG_VIEW_PARAMS, VIEW_PARAMS, ViewParams
 from hexabio_preload.optimizer import PRELOAD_PARAMS, PreloadParams
+from hexabio_sim.faults import FAULT_INJECTION_PARAMS, FaultInjection
+from hexabio_sim.sim_rig_config import SIM_RIG_PARAMS, SimRigConfig
 
 from helpers.processes import REPO
 
 TABLES = {'servo': (SERVO_PARAMS, ServoParams), 'estimator': (ESTIMATOR_PARAMS, EstimatorParams),
           'joint_load': (JOINT_LOAD_PARAMS, JointLoadParams),
-          'preload': (PRELOAD_PARAMS, PreloadParams), 'view': (VIEW_PARAMS, ViewParams)}
+          'preload': (PRELOAD_PARAMS, PreloadParams), 'view': (VIEW_PARAMS, ViewParams),
+          'sim_rig': (SIM_RIG_PARAMS, SimRigConfig),
+          'fault_injection': (FAULT_INJECTION_PARAMS, FaultInjection),
+          'recorder': (RECORDER_PARAMS, RecorderConfig)}
+# the tables of nodes whose values go to their cores as they are (no parameter object)
+PLAIN_TABLES = {'rig_view': RIG_VIEW_PARAMS, 'console': CONSOLE_PARAMS,
+                'foxglove_bridge': FOXGLOVE_BRIDGE_PARAMS}
 
 
 # ---- the tables against their parameter objects --------------------------------------------
@@ -40,6 +51,19 @@ def test_a_tables_defaults_are_its_objects_defaults_and_valid(name):
         if p.range is not None:
             assert p.range[0] <= (min(p.default) if isinstance(p.default, list)
                                   else p.default) <= p.range[1], p.name
+
+
+@pytest.mark.parametrize('name', PLAIN_TABLES)
+def test_a_plain_tables_defaults_are_valid_and_described(name):
+    table = PLAIN_TABLES[name]
+    assert len({p.name for p in table}) == len(table)
+    assert all(p.description and check(p, p.default) == p.default for p in table)
+
+
+def test_an_empty_list_default_needs_its_element_type():
+    assert RECORDER_PARAMS[1].kind == 'str[]' and RECORDER_PARAMS[1].default == []
+    with pytest.raises(ValueError, match='an empty one needs list_of'):
+        Param('metadata', [], 'm')
 
 
 def test_the_joint_load_table_is_every_field_of_joint_load_params():
@@ -105,6 +129,13 @@ def test_a_table_default_outside_its_own_range_is_refused():
     (lambda: JointLoadParams(fixed_gain=[1e-4] * 5), 'fixed_gain'),
     (lambda: ViewParams(force_scale=2.0), 'force_scale'),
     (lambda: ViewParams(stroke_warning=math.nan), 'stroke_warning'),
+    (lambda: SimRigConfig(rate=0.0), 'rate'),
+    (lambda: SimRigConfig(clock='fast'), 'clock: must be one of lockstep, realtime'),
+    (lambda: SimRigConfig(lockstep_window=0), 'lockstep_window'),
+    (lambda: SimRigConfig(external_wrench=[0.0, math.nan, 0, 0, 0, 0]),
+     r'external_wrench\[1\]: must be finite'),
+    (lambda: SimRigConfig(specimen_load_limits=[1.0] * 5), 'specimen_load_limits'),
+    (lambda: SimRigConfig(dead_mass=-1.0), 'dead_mass'),
 ])
 def test_a_bad_field_is_refused_naming_it(make, field):
     with pytest.raises(ValueError, match=field):
@@ -229,3 +260,16 @@ def test_joint_load_controller_starts_with_its_shipped_params_file():
         'joint_load_controller.yaml'
     r = _joint_load('--params-file', shipped)  # every key known, every type right (a bare
     assert r['coupling_dofs'] == JointLoadParams().coupling_dofs  # y would be a bool to rcl)
+
+
+def test_a_sim_rig_config_applies_its_overrides_to_the_parameter_file():
+    base = SimRigConfig().sim_params()
+    cfg = SimRigConfig(watchdog_timeout=0.05, specimen_load_limits=[500.0] * 3 + [20.0] * 3,
+                       dead_mass=5.0, external_wrench=[0, 0, -10.0, 0, 0, 0])
+    params = cfg.sim_params()
+    assert params.limits.watchdog_timeout == 0.05 != base.limits.watchdog_timeout
+    assert list(params.limits.specimen_load) == [500.0] * 3 + [20.0] * 3
+    assert params != base and SimRigConfig().external() is None
+    assert list(cfg.external()) == [0, 0, -10.0, 0, 0, 0]
+    with pytest.raises(ValueError, match='specimen_load'):
+        SimRigConfig(specimen_load_limits=[500.0, 0, 0, 0, 0, 0]).sim_params()

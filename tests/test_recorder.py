@@ -12,11 +12,14 @@ from mcap.reader import make_reader
 import numpy as np
 import pytest
 
+from hexabio_bringup.graph import ros_arg_value
 from hexabio_bringup.record.bag import read_bag, read_metadata
 from hexabio_bringup.record.recording import (
     check_output,
     DEFAULT_TOPICS_REGEX,
+    metadata_entries,
     parse_metadata,
+    RecorderConfig,
     RecorderConfigError,
     STATUS_TOPIC,
     topic_filter,
@@ -94,7 +97,8 @@ def wait_for_exit(process, timeout=20):
 def test_recorder_records_every_message_of_the_matching_topics(install_dir, spawn, tmp_path):
     bag = tmp_path / 'trial_bag'
     recorder = spawn('recorder', *recorder_command(
-        install_dir, f'output:={bag}', f"metadata:='{json.dumps(METADATA)}'"))
+        install_dir, f'output:={bag}',
+        'metadata:=' + ros_arg_value(metadata_entries(METADATA))))
     publisher = subprocess.run([sys.executable, '-c', PUBLISHER, str(N), *RECORDED, EXCLUDED],
                                capture_output=True, text=True, timeout=120)
     assert publisher.returncode == 0, publisher.stderr + recorder.log.read_text()
@@ -152,7 +156,7 @@ def test_recorder_closes_the_bag_on_sigterm(install_dir, spawn, tmp_path):
 def test_invalid_metadata_is_refused_naming_the_parameter(install_dir, tmp_path):
     result = subprocess.run(
         [str(a) for a in recorder_command(install_dir, f'output:={tmp_path / "bag"}',
-                                          "metadata:='{\"protocol\": }'")],
+                                          "metadata:=['protocol']")],
         capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert 'metadata' in result.stderr and 'Traceback' not in result.stderr
@@ -181,11 +185,27 @@ def test_topic_filter_records_the_regex_and_optionally_rosout():
         topic_filter('([')
 
 
-def test_metadata_must_be_a_json_object():
-    assert parse_metadata('{"cycles": 3}') == {'cycles': 3} and parse_metadata('') == {}
-    for text in ('{"a": ', '[1, 2]'):
-        with pytest.raises(RecorderConfigError, match='metadata'):
-            parse_metadata(text)
+def test_metadata_is_key_value_entries():
+    assert parse_metadata(['cycles=3', 'note=a=b']) == {'cycles': '3', 'note': 'a=b'}
+    assert parse_metadata([]) == {}
+    assert parse_metadata(metadata_entries(METADATA)) == {
+        k: v if isinstance(v, str) else json.dumps(v) for k, v in METADATA.items()}
+    for entries, why in ((['protocol'], r'metadata\[0\]: must be key=value'),
+                         (['a=1', '=2'], r'metadata\[1\]'),
+                         (['a=1', 'a=2'], "key 'a' given twice")):
+        with pytest.raises(RecorderConfigError, match=why):
+            parse_metadata(entries)
+
+
+def test_the_recorder_config_names_a_bad_parameter():
+    assert RecorderConfig().custom_data() == {}
+    with pytest.raises(RecorderConfigError, match='parameter take_period: must be in'):
+        RecorderConfig(take_period=0.0)
+    with pytest.raises(RecorderConfigError, match='topics_regex'):
+        RecorderConfig(topics_regex='([')
+    with pytest.raises(RecorderConfigError, match=r'metadata\[0\]'):
+        RecorderConfig(metadata=['x'])
+    assert RecorderConfig().wanted('/rig2', ())('/rig2/hexabio/legs/state')
 
 
 def test_output_must_be_new(tmp_path):

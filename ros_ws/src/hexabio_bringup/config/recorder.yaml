@@ -5,7 +5,8 @@
     chunk_duration: 0.1
     chunk_fsync: false
     discovery_period: 0.2
-    metadata: '{}'
+    metadata: []
     output: ''
     record_rosout: false
     take_period: 0.02
+    topics_regex: ''

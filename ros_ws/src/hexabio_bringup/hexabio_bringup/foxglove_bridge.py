@@ -28,7 +28,24 @@ import threading
 from typing import Iterable, Mapping, Sequence
 
 from hexabio_bringup.record.recording import in_namespace, STATUS_TOPIC
+from hexabio_core.params import Param, Table
 from hexabio_core.streams import NS, TOPICS
+
+# the foxglove_bridge node's parameters
+FOXGLOVE_BRIDGE_PARAMS: Table = (
+    Param('host', '127.0.0.1', 'address the WebSocket server binds to (0.0.0.0: every '
+          'interface; the default keeps it on this machine)'),
+    Param('port', 8765, "TCP port of the WebSocket server (8765: the Foxglove app's "
+          'default; 0: any free port, see port_file)', range=(0, 65535)),
+    Param('port_file', '', 'file to write the bound port to (empty: none); written once the '
+          'server listens'),
+    Param('discovery_period', 1.0, 'period of looking for new and gone topics (wall clock)',
+          's', (0.01, 60.0)),
+    Param('take_period', 0.005, 'period of forwarding what has arrived (wall clock)', 's',
+          (1e-3, 1.0)),
+    Param('message_backlog', 1024, 'messages queued per client; the oldest is dropped when a '
+          'slow client lets it fill', range=(16, 1_000_000)),
+)
 
 SEPARATOR = '=' * 80
 # rosbag2's list, and wstring (rosbag2 would look for a message type 'wstring')

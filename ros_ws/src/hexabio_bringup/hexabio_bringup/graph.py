@@ -38,6 +38,8 @@ from typing import Any
 
 from ament_index_python.packages import get_package_prefix, PackageNotFoundError
 
+from hexabio_bringup.record.recording import metadata_entries
+
 PROCESSES, COMPOSED = 'processes', 'composed'
 
 
@@ -563,7 +565,8 @@ def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: 
     record_to : str or Path, optional
         The bag directory the recorder writes ('': no recorder).
     metadata : dict, optional
-        The recorder's metadata (JSON-serialisable): the bag's custom_data.
+        The recorder's metadata (JSON-serialisable): the bag's custom_data, passed as
+        key=value entries (record.recording.metadata_entries).
     active_preload : bool, optional
         Run the preload optimiser and let leg_servo force-control the redundant leg.
     clock : str, optional
@@ -616,7 +619,7 @@ def default_specs(rig_file: str = '', sim_params_file: str = '', specimen_file: 
     if record_to:  # first, so that it is subscribed as early as possible
         specs.insert(0, NodeSpec('hexabio_bringup', 'recorder',
                                  {'output': str(record_to),
-                                  'metadata': json.dumps(metadata or {})},
+                                  'metadata': metadata_entries(metadata or {})},
                                  'hexabio_bringup.nodes.recorder_node:RecorderNode'))
     return with_clock(specs, clock)
 

@@ -48,6 +48,8 @@ class Param:
         The values a string, or each element of a list of strings, may take (empty: any).
     length : int or None
         A list's length (None: any).
+    list_of : str
+        A list's elements, STR or FLOAT, when its default is empty ('': from the default).
     field : str
         The parameter object's field it sets ('': its name).
     index : int or None
@@ -67,6 +69,7 @@ class Param:
     read_only: bool = True
     choices: tuple[str, ...] = ()
     length: int | None = None
+    list_of: str = ''
     field: str = ''
     index: int | None = None
 
@@ -87,12 +90,14 @@ class Param:
             return FLOAT
         if isinstance(d, str):
             return STR
+        if isinstance(d, Sequence) and not d and self.list_of in (STR, FLOAT):
+            return STRS if self.list_of == STR else FLOATS
         if isinstance(d, Sequence) and d and all(isinstance(v, str) for v in d):
             return STRS
         if isinstance(d, Sequence) and d:
             return FLOATS
         raise ValueError(f'{self.name}: default {d!r} is not a bool, int, float, str or a '
-                         'non-empty list of numbers or strings')
+                         'list of numbers or strings (an empty one needs list_of)')
 
     @property
     def attribute(self) -> str:

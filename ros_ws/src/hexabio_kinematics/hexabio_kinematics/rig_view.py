@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hexabio_core.arrays import Mat4, Vec6
-from hexabio_core.params import check_fields, Param, Table
+from hexabio_core.params import check_fields, Param, RIG_FILE, Table
 from hexabio_kinematics.rig import Rig
 from hexabio_kinematics.workspace import cor_offsets, limit_margins
 
@@ -117,6 +117,15 @@ class ViewParams:
             raise ValueError(f'backlash_force ({self.backlash_force} N) must be below '
                              f'max_leg_force ({self.max_leg_force} N)')
 
+
+# the rig_view node's own parameters (ViewParams': VIEW_PARAMS)
+RIG_VIEW_PARAMS: Table = (
+    RIG_FILE,
+    Param('tf_rate', 50.0, '/tf publish rate', 'Hz', (0.1, 1000.0)),
+    Param('marker_rate', 20.0, 'marker publish rate', 'Hz', (0.1, 100.0)),
+    Param('frame_prefix', '', 'prefix of every frame name (a rig in a namespace), as '
+          "robot_state_publisher's"),
+)
 
 # the fields the rig_view node declares as parameters (the sizes keep their defaults)
 VIEW_PARAMS: Table = (

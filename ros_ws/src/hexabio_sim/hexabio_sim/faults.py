@@ -20,6 +20,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from hexabio_core.params import Param, Table
+
 _BLOCK = 1024  # cycles drawn per Generator call (~1 us per cycle with the block cached)
 
 
@@ -66,7 +68,8 @@ class FaultInjection:
     stall_probability : float
         Probability that a cycle stalls, in [0, 1].
     stall_min, stall_max : float
-        Range of a stall's length, s, 0 <= stall_min <= stall_max.
+        Range of a stall's length, s, 0 <= stall_min <= stall_max (default 20-100 ms: a
+        preempted or paging host).
     drop_probability : float
         Probability that a cycle's command is dropped, in [0, 1].
     seed : int
@@ -79,8 +82,8 @@ class FaultInjection:
     """
 
     stall_probability: float = 0.0
-    stall_min: float = 0.0
-    stall_max: float = 0.0
+    stall_min: float = 0.02
+    stall_max: float = 0.1
     drop_probability: float = 0.0
     seed: int = 0
     # the two newest blocks, ((block index, (stalls, drops)), ...): a node's command callback
@@ -146,3 +149,20 @@ class FaultInjection:
         length = self.stall_min + (self.stall_max - self.stall_min) * u[1]
         stall = np.where(u[0] < self.stall_probability, length, 0.0)
         return stall, u[2] < self.drop_probability
+
+
+# the sim_rig node's parameters of its FaultInjection (real time only)
+FAULT_INJECTION_PARAMS: Table = (
+    Param('fault_stall_probability', FaultInjection.stall_probability,
+          "real time, fault injection: probability that a cycle's state stalls on its way "
+          'to the loop', range=(0.0, 1.0), field='stall_probability'),
+    Param('fault_stall_min', FaultInjection.stall_min, 'shortest stall', 's', (0.0, 10.0),
+          field='stall_min'),
+    Param('fault_stall_max', FaultInjection.stall_max, 'longest stall', 's', (0.0, 10.0),
+          field='stall_max'),
+    Param('fault_drop_probability', FaultInjection.drop_probability,
+          'probability that a command is dropped', range=(0.0, 1.0),
+          field='drop_probability'),
+    Param('fault_seed', FaultInjection.seed, 'seed of the injected faults',
+          range=(0, 2 ** 62), field='seed'),
+)

@@ -37,6 +37,17 @@ from urllib.parse import parse_qs, urlparse
 
 from hexabio_bringup.console.live import LiveData
 from hexabio_bringup.console.trials import ChoiceError, rms_table, shipped, TrialManager
+from hexabio_core.params import Param, Table
+
+# the console node's parameters
+CONSOLE_PARAMS: Table = (
+    Param('host', '127.0.0.1', 'address the page is served on; beyond 127.0.0.1, ::1 and '
+          'localhost a token is required'),
+    Param('port', 8080, 'TCP port of the page (0: a free one)', range=(0, 65535)),
+    Param('port_file', '', 'file the bound port is written to (empty: none)'),
+    Param('out_dir', 'out', 'output root: trials go to <out_dir>/console/<id>; earlier trials '
+          'are listed from it'),
+)
 
 TRUSTED_HOSTS = ('127.0.0.1', '::1', 'localhost')
 TOKEN_HEADER = 'X-Hexabio-Token'

@@ -37,10 +37,14 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
 from hexabio_bringup.console.live import LiveData, progress, RateMeter
-from hexabio_bringup.console.server import ConsoleApp, ConsoleServer, new_token
+from hexabio_bringup.console.server import (
+    CONSOLE_PARAMS,
+    ConsoleApp,
+    ConsoleServer,
+    new_token,
+)
 from hexabio_bringup.console.trials import TrialManager
 from hexabio_core.nodes.common import (
-    declare,
     io_node,
     never_called,
     QOS_CONTROL,
@@ -49,6 +53,7 @@ from hexabio_core.nodes.common import (
     take_raw,
 )
 from hexabio_core.nodes.faults import FaultPublisher
+from hexabio_core.nodes.parameters import declare_table
 from hexabio_core.nodes.wire import (
     codec,
     LegCommandsView,
@@ -95,14 +100,8 @@ class ConsoleNode(Node):
 
     def __init__(self):
         super().__init__('console')
-        host = declare(self, 'host', '127.0.0.1', 'address the page is served on; beyond '
-                       '127.0.0.1, ::1 and localhost a token is required')
-        port = declare(self, 'port', 8080, 'TCP port of the page (0: a free one)',
-                       bounds=(0, 65535))
-        port_file = declare(self, 'port_file', '', 'file the bound port is written to '
-                            '(empty: none)')
-        out_dir = declare(self, 'out_dir', 'out', 'output root: trials go to '
-                          '<out_dir>/console/<id>; earlier trials are listed from it')
+        config = declare_table(self, CONSOLE_PARAMS)
+        host, port, port_file = config['host'], config['port'], config['port_file']
         self.live = LiveData()
         self.rate = RateMeter()
         self.margin = backlash_margin()
@@ -123,7 +122,7 @@ class ConsoleNode(Node):
                                  QOS_EVENTS)
         self.faults = FaultPublisher(self, source='console')
         self.create_timer(DECODE_PERIOD, self._decode)
-        self.manager = TrialManager(Path(out_dir), on_start=self._on_trial_start)
+        self.manager = TrialManager(Path(config['out_dir']), on_start=self._on_trial_start)
         app = ConsoleApp(self.manager, self.live, self.abort, self.progress, new_token(host))
         self.server = ConsoleServer(app, host, port)
         self.server.start()

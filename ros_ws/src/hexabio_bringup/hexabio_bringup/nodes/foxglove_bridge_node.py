@@ -45,12 +45,12 @@ from hexabio_bringup.foxglove_bridge import (
     Demand,
     EVENT,
     EVENT_DEPTH,
+    FOXGLOVE_BRIDGE_PARAMS,
     STREAM_DEPTH,
 )
 from hexabio_bringup.introspection import message_class, publisher_qos
 from hexabio_core.health import Rule
 from hexabio_core.nodes.common import (
-    declare,
     io_node,
     never_called,
     publish_diagnostics,
@@ -58,6 +58,7 @@ from hexabio_core.nodes.common import (
     StartupError,
     take_raw,
 )
+from hexabio_core.nodes.parameters import declare_table
 
 QOS_STREAM_VIEW = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
                              reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -84,20 +85,8 @@ class FoxgloveBridgeNode(Node):
 
     def __init__(self, serve: bool = True):
         super().__init__('foxglove_bridge')
-        host = declare(self, 'host', '127.0.0.1', 'address the WebSocket server binds to '
-                       '(0.0.0.0: every interface; the default keeps it on this machine)')
-        port = declare(self, 'port', 8765, 'TCP port of the WebSocket server (8765: the '
-                       'Foxglove app\'s default; 0: any free port, see port_file)',
-                       bounds=(0, 65535))
-        self.port_file = declare(self, 'port_file', '', 'file to write the bound port to '
-                                 '(empty: none); written once the server listens')
-        discovery = declare(self, 'discovery_period', 1.0, 'period of looking for new and '
-                            'gone topics, s (wall clock)', bounds=(0.01, 60.0))
-        take = declare(self, 'take_period', 0.005, 'period of forwarding what has arrived, '
-                       's (wall clock)', bounds=(1e-3, 1.0))
-        backlog = declare(self, 'message_backlog', 1024, 'messages queued per client; the '
-                          'oldest is dropped when a slow client lets it fill',
-                          bounds=(16, 1_000_000))
+        config = declare_table(self, FOXGLOVE_BRIDGE_PARAMS)
+        host, port, self.port_file = config['host'], config['port'], config['port_file']
         self.table = ChannelTable(self.get_namespace())
         self.demand = Demand()
         self.forwarded = 0
@@ -116,7 +105,7 @@ class FoxgloveBridgeNode(Node):
             self.server = foxglove.start_server(
                 name=f'hexabio {self.get_fully_qualified_name()}', host=host, port=port,
                 server_listener=_Listener(self.demand), context=self._fox_context,
-                message_backlog_size=backlog)
+                message_backlog_size=config['message_backlog'])
         except RuntimeError as err:  # the SDK's FoxgloveError: a port taken, a bad host
             self._io.destroy_node()
             raise StartupError(f'cannot serve on {host}:{port}: {err}') from None
@@ -125,8 +114,8 @@ class FoxgloveBridgeNode(Node):
             _write_atomically(Path(self.port_file), f'{self.port}\n')
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # simulation time may stand still
         self._discover()
-        self.create_timer(discovery, self._discover, clock=wall)
-        self.create_timer(take, self.forward, clock=wall)
+        self.create_timer(config['discovery_period'], self._discover, clock=wall)
+        self.create_timer(config['take_period'], self.forward, clock=wall)
         publish_diagnostics(self, lambda: {
             'forwarded': self.forwarded, 'clients': self.demand.clients(),
             'channels': len(self._channels), 'subscribed': len(self._subscriptions),

@@ -46,6 +46,7 @@ import time
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -63,18 +64,24 @@ from hexabio_bringup.introspection import message_class, publisher_qos
 from hexabio_bringup.record.bag import BagError, BagWriter
 from hexabio_bringup.record.recording import (
     check_output,
-    default_topics_regex,
     GRANT_TOPIC,
     in_namespace,
-    parse_metadata,
     PROGRESS_TOPIC,
     PROGRESS_TOPICS,
-    RecorderConfigError,
+    RECORDER_PARAMS,
+    RecorderConfig,
     status_json,
     STATUS_TOPIC,
-    topic_filter,
 )
-from hexabio_core.nodes.common import declare, io_node, make_executor, never_called, run, take_raw
+from hexabio_core.nodes.common import (
+    io_node,
+    make_executor,
+    never_called,
+    one_line,
+    run,
+    take_raw,
+)
+from hexabio_core.nodes.parameters import declare_table
 from hexabio_core.nodes.wire import stamp_ns
 
 STATUS_PERIOD = 1.0  # s
@@ -87,29 +94,10 @@ class RecorderNode(Node):
 
     def __init__(self, open_bag: bool = True, **node_kwargs):
         super().__init__('recorder', **node_kwargs)
-        output = declare(self, 'output', '', 'bag directory to create (required; an existing '
-                         'non-empty path is refused)')
-        metadata = declare(self, 'metadata', '{}', 'JSON object -> bag custom_data (protocol, '
-                           'rig, specimen, controller, project revision, ...)')
+        config = declare_table(self, RECORDER_PARAMS, RecorderConfig)
         ns = self.get_namespace()  # the rig's topics are in it (common.NAMES are relative)
-        regex = declare(self, 'topics_regex', default_topics_regex(ns),
-                        'record the topics this regular expression matches (re.search); '
-                        'default: the rig\'s (<namespace>/hexabio/) and /diagnostics')
-        rosout = declare(self, 'record_rosout', False, 'also record /rosout')
-        discovery = declare(self, 'discovery_period', 0.2,
-                            'graph polling period for new topics, s', bounds=(1e-3, 60.0))
-        take = declare(self, 'take_period', 0.02, 'period of taking what has arrived, s',
-                       bounds=(1e-3, 10.0))
-        chunk = declare(self, 'chunk_duration', 0.1, 'crash safety: a bag chunk closes after '
-                        'this span of log time, s, and goes to the OS at once')
-        fsync = declare(self, 'chunk_fsync', False, 'crash safety: also fsync each chunk')
-        for name, value in (('discovery_period', discovery), ('take_period', take),
-                            ('chunk_duration', chunk)):
-            if not value > 0.0:
-                raise RecorderConfigError(f'parameter {name} must be > 0, not {value}')
-        meta = parse_metadata(metadata)
         own = [in_namespace(t, ns) for t in (STATUS_TOPIC, GRANT_TOPIC, PROGRESS_TOPIC)]
-        self._wanted = topic_filter(regex, rosout, own)
+        self._wanted = config.wanted(ns, own)
         self._progress_topics = [in_namespace(t, ns) for t in PROGRESS_TOPICS]
         # topic -> (subscription, message class, message_lost event or None)
         self._recorded: dict[str, tuple] = {}
@@ -120,7 +108,8 @@ class RecorderNode(Node):
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
         if not open_bag:
             return
-        self._bag = BagWriter(check_output(output), meta, chunk_duration=chunk, fsync=fsync)
+        self._bag = BagWriter(check_output(config.output), config.custom_data(),
+                              chunk_duration=config.chunk_duration, fsync=config.chunk_fsync)
         self._io = io_node(self)
         self._status_pub = self.create_publisher(String, own[0], QOS_STATUS)
         self._last_ns: dict[str, int] = {}  # topic -> the newest stamp written (sim time)
@@ -130,8 +119,8 @@ class RecorderNode(Node):
         self.get_logger().info(f'recording {len(self._recorded)} topics to '
                                f'{self._bag.path}')
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # simulation time may stand still
-        self.create_timer(discovery, self._discover, clock=wall)
-        self.create_timer(take, self.take, clock=wall)
+        self.create_timer(config.discovery_period, self._discover, clock=wall)
+        self.create_timer(config.take_period, self.take, clock=wall)
         self.create_timer(STATUS_PERIOD, self._publish_status, clock=wall)
 
     @property
@@ -296,8 +285,8 @@ def main(args=None) -> int:
         while not stop:
             executor.spin_once(timeout_sec=0.1)
         node.drain()
-    except RecorderConfigError as err:
-        print(f'recorder: {err}', file=sys.stderr)
+    except (ValueError, ParameterException) as err:  # RecorderConfigError, a refused value
+        print(f'recorder: {one_line(err)}', file=sys.stderr)
         return 2
     finally:
         if node is not None:

@@ -3,11 +3,13 @@ report. No rclpy: the recorder node (nodes/recorder_node.py) is the subscription
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import json
 from pathlib import Path
 import re
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Mapping
 
+from hexabio_core.params import check_fields, Param, STR, Table
 from hexabio_core.streams import TOPICS
 
 
@@ -38,16 +40,99 @@ class RecorderConfigError(ValueError):
     """A recorder parameter is refused; the message names the parameter."""
 
 
-def parse_metadata(text: str) -> dict[str, Any]:
-    """The ``metadata`` parameter (a JSON object) -> bag custom_data entries."""
-    try:
-        value = json.loads(text or '{}')
-    except json.JSONDecodeError as err:
-        raise RecorderConfigError(f'parameter metadata is not valid JSON: {err}') from None
-    if not isinstance(value, dict):
-        raise RecorderConfigError('parameter metadata must be a JSON object, not '
-                                  f'{type(value).__name__}')
-    return value
+RECORDER_PARAMS: Table = (
+    Param('output', '', 'bag directory to create (required; an existing non-empty path is '
+          'refused)'),
+    Param('metadata', [], 'key=value entries -> bag custom_data (protocol, rig, specimen, '
+          'controller, project revision, ...)', list_of=STR),
+    Param('topics_regex', '', "record the topics this regular expression matches "
+          "(re.search); empty: the rig's (<namespace>/hexabio/) and /diagnostics"),
+    Param('record_rosout', False, 'also record /rosout'),
+    Param('discovery_period', 0.2, 'graph polling period for new topics', 's', (1e-3, 60.0)),
+    Param('take_period', 0.02, 'period of taking what has arrived', 's', (1e-3, 10.0)),
+    Param('chunk_duration', 0.1, 'crash safety: a bag chunk closes after this span of log '
+          'time and goes to the OS at once', 's', (1e-3, 3600.0)),
+    Param('chunk_fsync', False, 'crash safety: also fsync each chunk'),
+)
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """The recorder node's parameters (SI; RECORDER_PARAMS describes each).
+
+    Attributes
+    ----------
+    output : str
+        The bag directory to create.
+    metadata : list of str
+        ``key=value`` entries of the bag's custom_data.
+    topics_regex : str
+        What is recorded ('': the rig's topics, default_topics_regex).
+    record_rosout : bool
+        Also record /rosout.
+    discovery_period, take_period, chunk_duration : float
+        Graph polling and taking periods, and a chunk's span of log time, s.
+    chunk_fsync : bool
+        Also fsync each chunk.
+
+    Raises
+    ------
+    RecorderConfigError
+        Naming the parameter, when a value is not one of its parameter's (a metadata entry
+        that is not key=value, a regex that does not compile).
+    """
+
+    output: str = ''
+    metadata: list[str] = field(default_factory=list)
+    topics_regex: str = ''
+    record_rosout: bool = False
+    discovery_period: float = 0.2
+    take_period: float = 0.02
+    chunk_duration: float = 0.1
+    chunk_fsync: bool = False
+
+    def __post_init__(self):
+        try:
+            check_fields(self, RECORDER_PARAMS)
+        except ValueError as err:
+            raise RecorderConfigError(f'parameter {err}') from None
+        parse_metadata(self.metadata)
+        if self.topics_regex:
+            topic_filter(self.topics_regex)
+
+    def custom_data(self) -> dict[str, str]:
+        """The metadata as the bag's custom_data."""
+        return parse_metadata(self.metadata)
+
+    def wanted(self, namespace: str, own: Iterable[str]) -> Callable[[str], bool]:
+        """What a recorder in ``namespace`` records (topic_filter), never ``own`` topics."""
+        return topic_filter(self.topics_regex or default_topics_regex(namespace),
+                            self.record_rosout, own)
+
+
+def parse_metadata(entries: Iterable[str]) -> dict[str, str]:
+    """The ``metadata`` parameter (``key=value`` strings) -> bag custom_data entries.
+
+    Raises
+    ------
+    RecorderConfigError
+        Naming the entry, when it has no ``=`` or no key, or repeats a key.
+    """
+    out: dict[str, str] = {}
+    for i, entry in enumerate(entries):
+        key, eq, value = entry.partition('=')
+        if not eq or not key.strip():
+            raise RecorderConfigError(f'metadata[{i}]: must be key=value, not {entry!r}')
+        if key.strip() in out:
+            raise RecorderConfigError(f'metadata[{i}]: key {key.strip()!r} given twice')
+        out[key.strip()] = value
+    return out
+
+
+def metadata_entries(metadata: Mapping[str, Any]) -> list[str]:
+    """A metadata dict as the ``metadata`` parameter: ``key=value``, a value that is not a
+    str JSON-encoded (as BagWriter stores it)."""
+    return [f'{k}={v if isinstance(v, str) else json.dumps(v)}' for k, v in metadata.items()]
 
 
 def check_output(path: str) -> Path:

@@ -232,7 +232,8 @@ def _print_help(node: Node, doc: str) -> None:
     for name in sorted(node._parameters):
         if name in ('use_sim_time', 'start_type_description_service'):
             continue
-        value = node.get_parameter(name).value
+        value = node.get_parameter_or(name).value  # None: a list declared empty
+        value = [] if value is None else value
         value = list(value) if hasattr(value, 'typecode') else value  # an array.array
         d = node.describe_parameters([name])[0]
         more = f' ({d.additional_constraints})' if d.additional_constraints else ''

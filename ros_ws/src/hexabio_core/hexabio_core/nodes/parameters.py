@@ -9,6 +9,7 @@ from typing import Any, Callable
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from hexabio_core.nodes.common import declare, one_line
 from hexabio_core.params import build, check, FLOAT, FLOATS, INT, STRS, Table
@@ -71,7 +72,10 @@ def declare_table(node: Node, table: Table, cls=None, *,
     values = {}
     for p in table:
         words = p.constraints()
-        declare(node, p.name, p.default, p.text(), settable=not p.read_only,
+        # an empty list's type is declared (rclpy would take [] for a byte array)
+        default = p.default if p.default != [] else \
+            Parameter.Type.STRING_ARRAY if p.kind == STRS else Parameter.Type.DOUBLE_ARRAY
+        declare(node, p.name, default, p.text(), settable=not p.read_only,
                 bounds=p.range if p.kind in (INT, FLOAT) else None,
                 **({'additional_constraints': words} if words else {}))
         values[p.name] = check(p, _value(node, p))

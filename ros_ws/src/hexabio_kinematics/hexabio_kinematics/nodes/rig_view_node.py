@@ -36,10 +36,15 @@ from hexabio_core.nodes.common import (
 )
 from hexabio_core.nodes.parameters import declare_table
 from hexabio_core.nodes.wire import LegStatesView, read_pose, read_spatial, stamp_ns, WireError
-from hexabio_core.params import Param, RIG_FILE, Table
 from hexabio_core.streams import NAMES
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_kinematics.rig_view import RigState, RigView, VIEW_PARAMS, ViewParams
+from hexabio_kinematics.rig_view import (
+    RIG_VIEW_PARAMS,
+    RigState,
+    RigView,
+    VIEW_PARAMS,
+    ViewParams,
+)
 
 # tf2_ros's own: /tf reliable, depth 100; /tf_static reliable, transient local, depth 1
 QOS_TF = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
@@ -50,15 +55,6 @@ QOS_TF_STATIC = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 QOS_MARKERS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE)
 TF_TOPIC, TF_STATIC_TOPIC = '/tf', '/tf_static'  # absolute, by ROS convention
-
-# the node's own parameters (ViewParams': rig_view.VIEW_PARAMS)
-RIG_VIEW_PARAMS: Table = (
-    RIG_FILE,
-    Param('tf_rate', 50.0, '/tf publish rate', 'Hz', (0.1, 1000.0)),
-    Param('marker_rate', 20.0, 'marker publish rate', 'Hz', (0.1, 100.0)),
-    Param('frame_prefix', '', 'prefix of every frame name (a rig in a namespace), as '
-          "robot_state_publisher's"),
-)
 
 
 def _transform_msg(transform, stamp) -> TransformStamped:

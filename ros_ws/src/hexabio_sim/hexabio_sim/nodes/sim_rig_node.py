@@ -45,7 +45,6 @@ from hexabio_core.hardware import LegCommand, STATUS_FAULT
 from hexabio_core.health import ALIVE, ERROR, late_rule, Rule, VALUE
 from hexabio_core.lockstep import StepClock
 from hexabio_core.nodes.common import (
-    declare,
     publish_diagnostics,
     QOS_CONTROL,
     QOS_EVENTS,
@@ -54,6 +53,7 @@ from hexabio_core.nodes.common import (
     stream_qos,
 )
 from hexabio_core.nodes.faults import FaultPublisher
+from hexabio_core.nodes.parameters import declare_table
 from hexabio_core.nodes.wire import (
     LegCommandsView,
     legs_state_bytes,
@@ -64,16 +64,9 @@ from hexabio_core.nodes.wire import (
     wrench_bytes,
 )
 from hexabio_core.streams import FRAMES, NAMES
-from hexabio_kinematics import default_rig, load_rig
-from hexabio_sim.faults import FaultInjection
-from hexabio_sim.params import (
-    load_sim_params,
-    with_dead_mass,
-    with_specimen_load_limits,
-    with_watchdog,
-)
+from hexabio_sim.faults import FAULT_INJECTION_PARAMS, FaultInjection
 from hexabio_sim.sim_rig import SimRig
-from hexabio_sim.specimens import load_specimen
+from hexabio_sim.sim_rig_config import SIM_RIG_PARAMS, SimRigConfig
 from hexabio_sim.warmup import prime
 
 _RING = 4096  # publish times kept for latency matching, cycles
@@ -95,80 +88,24 @@ class SimRigNode(Node):
 
     def __init__(self):
         super().__init__('sim_rig')
-        rig_file = declare(self, 'rig_file', '', 'rig YAML file; empty = the default rig')
-        params_file = declare(self, 'sim_params_file', '',
-                              'simulation parameter YAML; empty = the shipped default')
-        specimen_file = declare(self, 'specimen_file', '',
-                                'specimen YAML; empty = the default linear specimen')
-        self.rate = declare(self, 'rate', 1000.0, 'publish and control rate, Hz',
-                            bounds=(1.0, 10000.0))
-        self.clock_mode = declare(self, 'clock', 'lockstep',
-                                  "'lockstep': simulation time, one step per answered state "
-                                  "(/clock; nodes use_sim_time); 'realtime': the wall clock")
-        self.lockstep_timeout = declare(self, 'lockstep_timeout', 10.0,
-                                        'lockstep: wall s without the answer to a state '
-                                        'before a FAULT (a node lost)', bounds=(0.1, 3600.0))
-        self.window = declare(self, 'lockstep_window', 200,
-                              'lockstep: steps the estimator (platform/pose) may lag the rig '
-                              'by; the rig waits beyond it, so its writer history (1000) never '
-                              'overflows and nothing is lost', bounds=(1, 999))
-        self.recorder_window = declare(self, 'recorder_window', 500,
-                                       'lockstep: steps the recorder (its progress topic) '
-                                       'may lag the rig by', bounds=(1, 999))
-        run_until = declare(self, 'run_until', -1,
-                            'lockstep: steps granted from the start (the last step to run; '
-                            '-1: none until sim/run_until grants them)')
-        inject = FaultInjection(
-            stall_probability=declare(self, 'fault_stall_probability', 0.0,
-                                      'real time, fault injection: probability that a '
-                                      "cycle's state stalls on its way to the loop",
-                                      bounds=(0.0, 1.0)),
-            stall_min=declare(self, 'fault_stall_min', 0.02, 'shortest stall, s',
-                              bounds=(0.0, 10.0)),
-            stall_max=declare(self, 'fault_stall_max', 0.1, 'longest stall, s',
-                              bounds=(0.0, 10.0)),
-            drop_probability=declare(self, 'fault_drop_probability', 0.0,
-                                     'probability that a command is dropped',
-                                     bounds=(0.0, 1.0)),
-            seed=declare(self, 'fault_seed', 0, 'seed of the injected faults'))
-        self.inject = inject if (inject.stall_probability or inject.drop_probability) else None
+        config = declare_table(self, SIM_RIG_PARAMS, SimRigConfig)
+        inject = declare_table(self, FAULT_INJECTION_PARAMS, FaultInjection)
+        self.rate, self.clock_mode = config.rate, config.clock
+        self.lockstep_timeout = config.lockstep_timeout
+        self.window, self.recorder_window = config.lockstep_window, config.recorder_window
+        self.wrench_truth = config.publish_wrench_truth
+        self.inject = inject if inject.active else None
         self._stall_until = 0.0
         self.stalls = self.dropped = 0
-        if self.clock_mode not in ('lockstep', 'realtime'):
-            raise ValueError(f"clock: must be 'lockstep' or 'realtime', not "
-                             f"{self.clock_mode!r}")
-        if not self.lockstep_timeout > 0:
-            raise ValueError(f'lockstep_timeout: must be > 0 s, not {self.lockstep_timeout}')
-        self.wrench_truth = declare(self, 'publish_wrench_truth', False,
-                                    'also publish sim/specimen_wrench_true (1 kHz; joint load '
-                                    'trials report against it)')
-        watchdog = declare(self, 'watchdog_timeout', 0.0,
-                           'stale-command watchdog, s; 0 = the sim parameter file\'s',
-                           bounds=(0.0, 10.0))
-        dead_mass = declare(self, 'dead_mass', 0.0,
-                            'kg added at the platform origin (dead-mass preload)',
-                            bounds=(0.0, 10000.0))
-        load_limits = declare(self, 'specimen_load_limits', [0.0] * 6,
-                              'interlock: |fx| |fy| |fz| N, |mx| |my| |mz| N*m at the COR '
-                              'beyond which the legs brake; all 0 = the sim parameter file\'s')
-        external = declare(self, 'external_wrench', [0.0] * 6,
-                           'constant wrench on the specimen at the COR, N and N*m')
-        self.rig = load_rig(rig_file) if rig_file else default_rig()
-        params = load_sim_params(params_file or None)
-        if watchdog:
-            params = with_watchdog(params, watchdog)  # raises naming a bad value
-        if dead_mass:
-            params = with_dead_mass(params, dead_mass)
-        if any(load_limits):
-            params = with_specimen_load_limits(params, load_limits)  # raises naming a bad one
-        specimen = load_specimen(self.rig, specimen_file or None)
+        self.rig = config.rig()
+        params = config.sim_params()  # raises naming a bad file or override
+        specimen = config.specimen(self.rig)
         prime(self.rig, params, specimen)  # kernels loaded before the loop starts
         self.core = SimRig(self.rig, params, specimen)
         self.core.configure()
-        if len(external) != 6 or not np.all(np.isfinite(external)):
-            raise ValueError('external_wrench: must be 6 finite numbers (N, N*m)')
-        if np.any(external):
-            self.core.set_external_wrench(np.array(external, dtype=float))
+        external = config.external()
+        if external is not None:
+            self.core.set_external_wrench(external)
         self.qos_stream = stream_qos(self.clock_mode == 'lockstep')
         self.pub_state = self.create_publisher(LegStates, NAMES['legs_state'], self.qos_stream)
         self.pub_wrench = self.create_publisher(WrenchStamped, NAMES['load_cell_wrench'],
@@ -195,7 +132,7 @@ class SimRigNode(Node):
             self.steps = StepClock.from_rate(self.rate)
             self.k = 0  # the step whose state is out (or next out)
             self._waiting_since: float | None = None  # wall s the state went out
-            self._run_until = run_until
+            self._run_until = config.run_until
             self._pending: deque[LegCommand | None] = deque()
             self._timed_out = False
             self._blocked_since: float | None = None
