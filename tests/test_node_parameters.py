@@ -16,12 +16,14 @@ import pytest
 from hexabio_bringup.console.server import CONSOLE_PARAMS
 from hexabio_bringup.foxglove_bridge import FOXGLOVE_BRIDGE_PARAMS
 from hexabio_bringup.record.recording import RECORDER_PARAMS, RecorderConfig
-from hexabio_control.joint_load import JOINT_LOAD_PARAMS, JointLoadParams
+from hexabio_control.joint_load import JOINT_LOAD_NODE_PARAMS, JOINT_LOAD_PARAMS, JointLoadParams
 from hexabio_control.servo import SERVO_PARAMS, ServoParams
+from hexabio_control.servo_step import LEG_SERVO_PARAMS
+from hexabio_core.lockstep import PRELOAD_SOLUTION, rate_of, rate_params
 from hexabio_core.params import build, check, check_fields, defaults, Param, values_of
 from hexabio_kinematics.estimator import ESTIMATOR_PARAMS, EstimatorParams
 from hexabio_kinematics.rig_view import RIG_VIEW_PARAMS, VIEW_PARAMS, ViewParams
-from hexabio_preload.optimizer import PRELOAD_PARAMS, PreloadParams
+from hexabio_preload.optimizer import PRELOAD_NODE_PARAMS, PRELOAD_PARAMS, PreloadParams
 from hexabio_sim.faults import FAULT_INJECTION_PARAMS, FaultInjection
 from hexabio_sim.sim_rig_config import SIM_RIG_PARAMS, SimRigConfig
 
@@ -35,7 +37,9 @@ TABLES = {'servo': (SERVO_PARAMS, ServoParams), 'estimator': (ESTIMATOR_PARAMS, 
           'recorder': (RECORDER_PARAMS, RecorderConfig)}
 # the tables of nodes whose values go to their cores as they are (no parameter object)
 PLAIN_TABLES = {'rig_view': RIG_VIEW_PARAMS, 'console': CONSOLE_PARAMS,
-                'foxglove_bridge': FOXGLOVE_BRIDGE_PARAMS}
+                'foxglove_bridge': FOXGLOVE_BRIDGE_PARAMS, 'leg_servo': LEG_SERVO_PARAMS,
+                'joint_load_controller': JOINT_LOAD_NODE_PARAMS,
+                'preload_optimiser': PRELOAD_NODE_PARAMS}
 
 
 # ---- the tables against their parameter objects --------------------------------------------
@@ -58,6 +62,14 @@ def test_a_plain_tables_defaults_are_valid_and_described(name):
     table = PLAIN_TABLES[name]
     assert len({p.name for p in table}) == len(table)
     assert all(p.description and check(p, p.default) == p.default for p in table)
+
+
+def test_a_loop_inputs_rate_is_two_parameters_and_every_0_waits_for_none():
+    table = rate_params('preload', PRELOAD_SOLUTION, 'the preload solution')
+    assert [p.name for p in table] == ['preload_every', 'preload_delay']
+    assert rate_of(defaults(table), 'preload') == PRELOAD_SOLUTION
+    assert rate_of({'preload_every': 0, 'preload_delay': 3}, 'preload') is None
+    assert {'setpoint_every', 'preload_delay'} <= {p.name for p in LEG_SERVO_PARAMS}
 
 
 def test_an_empty_list_default_needs_its_element_type():

@@ -63,7 +63,7 @@ from hexabio_core.hardware import (
     FAULT_NONE,
     FAULT_SPECIMEN_FAILURE,
 )
-from hexabio_core.params import Param, Table
+from hexabio_core.params import Param, RIG_FILE, Table
 from hexabio_core.schema import Positive, StrictModel
 
 # a DOF's mode: hexabio_msgs/LoadControlStatus's MODE_*, named DOF_* here so that they are
@@ -385,6 +385,22 @@ JOINT_LOAD_PARAMS: Table = (
     _dofs('failure_min_load', 'peaks below this are not judged', _LOAD),
     Param('failure_time', _D.failure_time, 'the drop must last this long, the motion going '
           'on', 's', (0.0, 100.0)),
+)
+
+# the joint_load_controller node's own parameters (JointLoadParams': JOINT_LOAD_PARAMS)
+JOINT_LOAD_NODE_PARAMS: Table = (
+    RIG_FILE,
+    Param('protocol', 'flexion_ry_7p5Nm', 'load protocol YAML file or shipped name'),
+    Param('follower_load', -1.0, "compressive follower load; negative: the protocol's", 'N',
+          (-1.0, 1e5)),
+    Param('stale_timeout', 0.25, 'without a specimen/wrench or pose this long: abort '
+          '(shorter gaps hold the command)', 's', (1e-3, 10.0)),
+    Param('start_time', 0.5, 'lockstep: simulation time of the trial start (protocol time 0)',
+          's', (0.0, 1e6)),
+    Param('joint_frames_file', '', "joint frames YAML (the knee's landmarks; a coordinates: "
+          'jcs protocol needs it); empty = none'),
+    Param('ilc_params_file', '', 'YAML file of ILCParams fields: learn the repeated cycles '
+          '(lockstep); empty = no learning'),
 )
 
 

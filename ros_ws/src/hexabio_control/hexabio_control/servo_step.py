@@ -25,6 +25,8 @@ import numpy as np
 from hexabio_control.redundant_force import leg_length_and_rate, RedundantForceController
 from hexabio_control.servo import LegServo, pose_error, ServoCommand, ServoParams
 from hexabio_core.hardware import MODE_HOLD, MODE_POSITION
+from hexabio_core.lockstep import PRELOAD_SOLUTION, rate_params, SETPOINT_EVERY_STEP
+from hexabio_core.params import Param, RIG_FILE, Table
 from hexabio_kinematics.estimator import Estimate, SensingFrameEstimator
 
 
@@ -177,6 +179,25 @@ class StepResult:
     command: ServoCommand
     estimate: Estimate
     redundant: tuple[int, float, float]  # (mode, nut position m, velocity m/s)
+
+
+# the leg_servo node's own parameters (ServoParams': servo.SERVO_PARAMS; the estimator's:
+# estimator.ESTIMATOR_PARAMS), with the lockstep rates of its inputs
+LEG_SERVO_PARAMS: Table = (
+    RIG_FILE,
+    Param('active_preload', False, "command the redundant leg's force from preload/solution"),
+    Param('setpoint_hold_limit', 0.02,
+          "a setpoint stamped up to this long before the leg state being answered is moved "
+          "on along its twist to the state's stamp; older ones are used as they are", 's',
+          (0.0, 1.0)),
+    Param('max_state_age', 0.0,
+          'real time: a leg state older than this (wall clock against its stamp) is not '
+          "acted on: the legs hold; 0 = from the loop's delay margin "
+          '(servo_step.stale_state_limit)', 's', (0.0, 1.0)),
+    *rate_params('setpoint', SETPOINT_EVERY_STEP,
+                 'the setpoint (trial runner: every state, at once)'),
+    *rate_params('preload', PRELOAD_SOLUTION, 'the preload solution'),
+)
 
 
 class ServoStep:

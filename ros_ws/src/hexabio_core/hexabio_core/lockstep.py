@@ -23,6 +23,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import Any, Mapping
+
+from hexabio_core.params import Param, Table
 
 NS_PER_S = 1_000_000_000
 
@@ -116,6 +119,39 @@ class Rate:
         """The step whose output step k uses (< 0: none yet)."""
         j = k - self.delay
         return j - j % self.every if j >= 0 else -1
+
+
+def rate_params(name: str, default: Rate, what: str) -> Table:
+    """The parameters ``<name>_every`` and ``<name>_delay`` of a loop input's Rate.
+
+    Parameters
+    ----------
+    name : str
+        The input's name, the parameters' prefix.
+    default : Rate
+        Their defaults.
+    what : str
+        The input in words, for the descriptions.
+
+    Returns
+    -------
+    tuple of Param
+        ``<name>_every`` (0: the loop does not wait for the input) and ``<name>_delay``,
+        steps.
+    """
+    return (
+        Param(f'{name}_every', default.every,
+              f'lockstep: {what} is made on every Nth state (0: do not wait for it)',
+              range=(0, 1000)),
+        Param(f'{name}_delay', default.delay,
+              f'lockstep: steps after its state that {what} is used from', range=(0, 1000)),
+    )
+
+
+def rate_of(values: Mapping[str, Any], name: str) -> Rate | None:
+    """The Rate of a loop input from its rate_params' values (None: ``<name>_every`` 0)."""
+    every = values[f'{name}_every']
+    return None if every == 0 else Rate(every, values[f'{name}_delay'])
 
 
 # What each loop input of leg_servo is made from (the offline runner uses the same).

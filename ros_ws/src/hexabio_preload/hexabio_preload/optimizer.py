@@ -46,7 +46,7 @@ import proxsuite
 from scipy import sparse
 
 from hexabio_core.arrays import as_f64
-from hexabio_core.params import check_fields, Param, Table
+from hexabio_core.params import check_fields, Param, RIG_FILE, Table
 from hexabio_preload import _kernels as K
 from hexabio_preload.dynamics import (
     InverseDynamics,
@@ -122,6 +122,15 @@ PRELOAD_PARAMS: Table = (
           'weight of the redundant force change against effort', '', (0.0, 1e12)),
     Param('solver', PreloadParams.solver, 'the solver (the QP path: proxsuite)',
           choices=SOLVERS),
+)
+
+# the preload_optimiser node's own parameters (PreloadParams': PRELOAD_PARAMS)
+PRELOAD_NODE_PARAMS: Table = (
+    RIG_FILE,
+    Param('rate', 250.0, 'solve rate', 'Hz', (1.0, 1000.0)),
+    Param('stale_timeout', 0.05, 'inputs older than this are refused', 's', (1e-3, 10.0)),
+    Param('accel_filter_frequency', 20.0, 'low-pass of the twist derivative (acceleration)',
+          'Hz', (1e-3, 500.0)),
 )
 
 

@@ -29,6 +29,7 @@ from rclpy.node import Node
 from hexabio_control.ilc import load_ilc_params
 from hexabio_control.joint_frames import coordinates_for, read_joint_frames
 from hexabio_control.joint_load import (
+    JOINT_LOAD_NODE_PARAMS,
     JOINT_LOAD_PARAMS,
     JointLoadController,
     JointLoadParams,
@@ -60,7 +61,6 @@ from hexabio_core.nodes.wire import (
     twist_bytes,
     WireError,
 )
-from hexabio_core.params import Param, RIG_FILE, Table
 from hexabio_core.streams import FRAMES, NAMES
 from hexabio_kinematics import default_rig, load_rig
 
@@ -70,23 +70,6 @@ JOINT_LOAD_HEALTH = (
     Rule('aborted', 'aborted', VALUE, ERROR),
     Rule('held_cycles', 'cycles held (an input missing)'),
     late_rule('late_cycles', 'cycles'),
-)
-
-
-# the node's own parameters (JointLoadParams': JOINT_LOAD_PARAMS)
-JOINT_LOAD_NODE_PARAMS: Table = (
-    RIG_FILE,
-    Param('protocol', 'flexion_ry_7p5Nm', 'load protocol YAML file or shipped name'),
-    Param('follower_load', -1.0, "compressive follower load; negative: the protocol's", 'N',
-          (-1.0, 1e5)),
-    Param('stale_timeout', 0.25, 'without a specimen/wrench or pose this long: abort '
-          '(shorter gaps hold the command)', 's', (1e-3, 10.0)),
-    Param('start_time', 0.5, 'lockstep: simulation time of the trial start (protocol time 0)',
-          's', (0.0, 1e6)),
-    Param('joint_frames_file', '', "joint frames YAML (the knee's landmarks; a coordinates: "
-          'jcs protocol needs it); empty = none'),
-    Param('ilc_params_file', '', 'YAML file of ILCParams fields: learn the repeated cycles '
-          '(lockstep); empty = no learning'),
 )
 
 

@@ -30,11 +30,16 @@ import numpy as np
 from rclpy.node import Node
 
 from hexabio_control.servo import LegServo, NO_SETPOINT, SERVO_PARAMS, ServoParams, TWIST
-from hexabio_control.servo_step import OscillationGuard, ServoStep, stale_state_limit
+from hexabio_control.servo_step import (
+    LEG_SERVO_PARAMS,
+    OscillationGuard,
+    ServoStep,
+    stale_state_limit,
+)
 from hexabio_control.warmup import prime
 from hexabio_core.hardware import MODE_HOLD
 from hexabio_core.health import ALIVE, ERROR, Rule
-from hexabio_core.lockstep import PRELOAD_SOLUTION, SETPOINT_EVERY_STEP, StepClock
+from hexabio_core.lockstep import rate_of, StepClock
 from hexabio_core.nodes.common import (
     BurstLog,
     drop_through,
@@ -44,7 +49,6 @@ from hexabio_core.nodes.common import (
     QOS_EVENTS,
     QOS_LOCKSTEP,
     run,
-    step_rate,
     stream_qos,
 )
 from hexabio_core.nodes.faults import FaultPublisher
@@ -58,25 +62,11 @@ from hexabio_core.nodes.wire import (
     stamp_ns,
     WireError,
 )
-from hexabio_core.params import Param, RIG_FILE, Table
 from hexabio_core.streams import FRAMES, NAMES
 from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.estimator import ESTIMATOR_PARAMS, EstimatorParams, SensingFrameEstimator
 from hexabio_kinematics.warmup import prime_estimator
 
-# the node's own parameters (ServoParams': SERVO_PARAMS; the estimator's: ESTIMATOR_PARAMS)
-LEG_SERVO_PARAMS: Table = (
-    RIG_FILE,
-    Param('active_preload', False, "command the redundant leg's force from preload/solution"),
-    Param('setpoint_hold_limit', 0.02,
-          "a setpoint stamped up to this long before the leg state being answered is moved "
-          "on along its twist to the state's stamp; older ones are used as they are", 's',
-          (0.0, 1.0)),
-    Param('max_state_age', 0.0,
-          'real time: a leg state older than this (wall clock against its stamp) is not '
-          "acted on: the legs hold; 0 = from the loop's delay margin "
-          '(servo_step.stale_state_limit)', 's', (0.0, 1.0)),
-)
 # the level of its /diagnostics status (hexabio_core.health): a hold other than
 # waiting for the first setpoint makes a trial invalid
 LEG_SERVO_HEALTH = (
@@ -95,10 +85,8 @@ class LegServoNode(Node):
         self.preload, self.hold_limit = node['active_preload'], node['setpoint_hold_limit']
         params = declare_table(self, SERVO_PARAMS, ServoParams, apply=self._new_params)
         estimator = declare_table(self, ESTIMATOR_PARAMS, EstimatorParams)
-        self.setpoint_rate = step_rate(self, 'setpoint', SETPOINT_EVERY_STEP,
-                                       'the setpoint (trial runner: every state, at once)')
-        self.preload_rate = step_rate(self, 'preload', PRELOAD_SOLUTION,
-                                      'the preload solution')
+        self.setpoint_rate = rate_of(node, 'setpoint')
+        self.preload_rate = rate_of(node, 'preload')
         self.lockstep = lockstep_enabled(self)
         self.rig = load_rig(node['rig_file']) if node['rig_file'] else default_rig()
         self.clock = StepClock.from_rate(params.rate)

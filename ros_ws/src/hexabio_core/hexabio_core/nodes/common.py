@@ -124,19 +124,6 @@ def drop_through(inputs: dict, ns: int) -> None:
         del inputs[key]
 
 
-def step_rate(node: Node, name: str, default, what: str):
-    """Declare ``<name>_every`` and ``<name>_delay`` (lockstep.Rate) and return the Rate."""
-    from hexabio_core.lockstep import Rate
-
-    every = declare(node, f'{name}_every', default.every,
-                    f'lockstep: {what} is made on every Nth state (0: do not wait for it)',
-                    bounds=(0, 1000))
-    delay = declare(node, f'{name}_delay', default.delay,
-                    f'lockstep: steps after its state that {what} is used from',
-                    bounds=(0, 1000))
-    return None if every == 0 else Rate(every, delay)
-
-
 # ---- logging ----------------------------------------------------------------------------
 class BurstLog:
     """Log the first of a burst of similar problems, then one summary when it ends.

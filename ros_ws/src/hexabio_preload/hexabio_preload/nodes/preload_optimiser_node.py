@@ -41,10 +41,14 @@ from hexabio_core.nodes.common import (
 )
 from hexabio_core.nodes.parameters import declare_table
 from hexabio_core.nodes.wire import read_pose, read_spatial, stamp_ns, stamp_pair, WireError
-from hexabio_core.params import Param, RIG_FILE, Table
 from hexabio_core.streams import NAMES
 from hexabio_kinematics import default_rig, load_rig
-from hexabio_preload.optimizer import PRELOAD_PARAMS, PreloadParams, PreloadStep
+from hexabio_preload.optimizer import (
+    PRELOAD_NODE_PARAMS,
+    PRELOAD_PARAMS,
+    PreloadParams,
+    PreloadStep,
+)
 from hexabio_preload.warmup import prime
 
 # the level of its /diagnostics status (hexabio_core.health): a solver failure leaves
@@ -55,15 +59,6 @@ PRELOAD_HEALTH = (
     Rule('infeasible', 'infeasible demands (the last feasible preload held)'),
     Rule('inexact', 'QP solves not converged (the nearest feasible tension held)'),
     late_rule('late_cycles', 'cycles'),
-)
-
-# the node's own parameters (PreloadParams': PRELOAD_PARAMS)
-PRELOAD_NODE_PARAMS: Table = (
-    RIG_FILE,
-    Param('rate', 250.0, 'solve rate', 'Hz', (1.0, 1000.0)),
-    Param('stale_timeout', 0.05, 'inputs older than this are refused', 's', (1e-3, 10.0)),
-    Param('accel_filter_frequency', 20.0, 'low-pass of the twist derivative (acceleration)',
-          'Hz', (1e-3, 500.0)),
 )
 
 
