@@ -115,8 +115,10 @@ def test_joint_frames_files_are_validated(knee, tmp_path):
     with pytest.raises(JointFramesError, match='TLC'):
         joint_frames_from_dict(bad)
     (tmp_path / 'x.yaml').write_text('femur: [1, 2')
-    with pytest.raises(JointFramesError, match='cannot read'):
+    with pytest.raises(JointFramesError, match='invalid joint frames .*x.yaml: not valid YAML'):
         read_joint_frames(tmp_path / 'x.yaml')
+    with pytest.raises(JointFramesError, match='cannot read joint frames .*none.yaml'):
+        read_joint_frames(tmp_path / 'none.yaml')
 
 
 def test_the_conversions_are_each_other_s_inverse(rig, frames):

@@ -285,3 +285,14 @@ def test_a_sim_rig_config_applies_its_overrides_to_the_parameter_file():
     assert list(cfg.external()) == [0, 0, -10.0, 0, 0, 0]
     with pytest.raises(ValueError, match='specimen_load'):
         SimRigConfig(specimen_load_limits=[500.0, 0, 0, 0, 0, 0]).sim_params()
+
+
+def test_every_node_declares_its_parameters_from_tables_beside_its_core():
+    """No node file defines a table or declares a parameter one by one."""
+    src = REPO / 'ros_ws' / 'src'
+    for path in src.glob('hexabio_*/hexabio_*/nodes/*.py'):
+        if path.parent.parent.name == 'hexabio_core':
+            continue  # the plumbing: declare and declare_table themselves
+        text = path.read_text()
+        assert ': Table = (' not in text, path
+        assert 'declare(self' not in text and '.declare_parameter(' not in text, path

@@ -70,17 +70,17 @@ from typing import Annotated, Any, Optional, Sequence, Union
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 from scipy import signal
-import yaml
 
 from hexabio_control.protocol.spec import AXES, validation_fields
+from hexabio_core.schema import read_yaml, StrictModel
 
 Gain = Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=1.0)]
 Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
 
 
-class ILCParams(BaseModel):
+class ILCParams(StrictModel):
     """ILC parameters (SI; per-DOF lists in [x, y, z, rx, ry, rz] order).
 
     Defaults (project choices):
@@ -136,8 +136,6 @@ class ILCParams(BaseModel):
         period, in (0, 1]: across a longer gap the interpolant would cut off a feature of
         the waveform and the ILC would learn a wrong correction.
     """
-
-    model_config = ConfigDict(extra='forbid', frozen=True)
 
     samples_per_cycle: Annotated[int, Field(strict=True, ge=16)] = 200  # grid samples/cycle
     # learning gain L (dimensionless, of the error per cycle): one for all DOFs, or per DOF
@@ -647,11 +645,9 @@ def load_ilc_params(path: str | Path) -> ILCParams:
         field.
     """
     path = Path(path)
+    data = read_yaml(path, ValueError, 'ILC parameters') or {}
     try:
-        data = yaml.safe_load(path.read_text()) or {}
         return ILCParams.model_validate(data)
-    except (OSError, yaml.YAMLError) as err:
-        raise ValueError(f'cannot read ILC parameters {path}: {err}') from None
     except ValidationError as err:
         fields = '; '.join(f'{f}: {m}' for f, m in validation_fields(err))
         raise ValueError(f'invalid ILC parameters {path}: {fields}') from None

@@ -31,13 +31,14 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 import yaml
 
 from hexabio_biomech import jcs
 from hexabio_biomech.anatomy import AnatomyError
 from hexabio_control.protocol.cor import CorSetpoint
 from hexabio_control.protocol.spec import ProtocolError, validation_fields
+from hexabio_core.schema import read_yaml, StrictModel
 
 Vec3 = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]],
                  Field(min_length=3, max_length=3)]
@@ -47,7 +48,7 @@ class JointFramesError(ValueError):
     """A joint frames file is malformed or its landmarks are degenerate; names the field."""
 
 
-class JointFramesSpec(BaseModel):
+class JointFramesSpec(StrictModel):
     """A joint frames document: a knee's landmarks, digitised at home (read_joint_frames).
 
     Attributes
@@ -65,8 +66,6 @@ class JointFramesSpec(BaseModel):
     tibia : dict of str to [x, y, z]
         The tibia's landmarks (jcs.TIBIA_LANDMARKS: TLC, TMC, LM, MM), m.
     """
-
-    model_config = ConfigDict(extra='forbid', frozen=True)
 
     schema_version: Literal[1]
     joint: Literal['knee'] = 'knee'
@@ -161,11 +160,7 @@ def read_joint_frames(path: str | Path) -> JointFrames:
         The file cannot be read or parsed, its document is malformed or its landmarks are
         degenerate.
     """
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise JointFramesError(f'cannot read joint frames {path}: {err}') from None
+    data = read_yaml(path, JointFramesError, 'joint frames')
     return joint_frames_from_dict(data, str(path))
 
 

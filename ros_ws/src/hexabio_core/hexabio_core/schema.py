@@ -56,20 +56,61 @@ def format_validation(err: ValidationError, what: str) -> str:
     return '\n'.join(lines)
 
 
-def read_yaml(path: str | Path, error: type[ValueError], what: str) -> Any:
-    """Return the parsed YAML of ``path``.
+class YamlFileError(ValueError):
+    """A YAML file that cannot be read or parsed.
+
+    Attributes
+    ----------
+    path : Path
+        The file.
+    parsed : bool
+        False: the file cannot be read (the OS refused it); True: it was read and is not
+        YAML.
+    detail : str
+        The OS's or the parser's words.
+    """
+
+    def __init__(self, path: Path, parsed: bool, detail: str):
+        self.path, self.parsed, self.detail = path, parsed, detail
+        super().__init__(f'{path}: {self.reason}')
+
+    @property
+    def reason(self) -> str:
+        """``'cannot read: <detail>'`` or ``'not valid YAML: <detail>'``."""
+        return f'{"not valid YAML" if self.parsed else "cannot read"}: {self.detail}'
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Return the parsed YAML of ``path``; the one reader of every configuration file.
 
     Raises
     ------
-    error
-        The file cannot be read or is not YAML; the message names ``what`` and the file.
+    YamlFileError
+        The file cannot be read or is not YAML.
     """
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as err:
-        raise error(f'cannot read {what} {path}: {err.strerror}') from None
+        raise YamlFileError(path, False, err.strerror) from None
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as err:
-        raise error(f'invalid {what} {path}: not valid YAML: {err}') from None
+        raise YamlFileError(path, True, str(err)) from None
+
+
+def read_yaml(path: str | Path, error: type[ValueError], what: str) -> Any:
+    """Return the parsed YAML of ``path`` (load_yaml), its errors in a module's own type.
+
+    Raises
+    ------
+    error
+        The file cannot be read or is not YAML; the message names ``what`` and the file:
+        ``cannot read <what> <path>: ...`` or ``invalid <what> <path>: not valid YAML: ...``.
+    """
+    try:
+        return load_yaml(path)
+    except YamlFileError as err:
+        head = f'invalid {what} {err.path}: not valid YAML' if err.parsed else \
+            f'cannot read {what} {err.path}'
+        raise error(f'{head}: {err.detail}') from None

@@ -24,6 +24,7 @@ from pathlib import Path
 import sys
 import time
 
+from ament_index_python.packages import get_package_share_directory
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from hexabio_msgs.msg import (
     Fault,
@@ -62,8 +63,11 @@ from hexabio_core.nodes.wire import (
     read_spatial,
     stamp_ns,
 )
+from hexabio_core.schema import load_yaml
 from hexabio_core.streams import NAMES
+from hexabio_kinematics import default_rig, load_rig
 from hexabio_kinematics.workspace import cor_offsets
+from hexabio_preload.optimizer import PreloadParams
 
 DECODE_PERIOD = 0.05  # s: the newest sample of each stream, 20 times a second
 # the raw streams the page shows (key in NAMES): only the newest message of each is kept
@@ -84,13 +88,10 @@ def backlash_margin() -> float:
     """The preload's least actuator-leg force, N: preload_optimiser's ``margin`` from its
     installed config (share/hexabio_preload/config/preload_optimiser.yaml), else the core's
     default."""
-    from hexabio_preload.optimizer import PreloadParams
     try:
-        from ament_index_python.packages import get_package_share_directory
-        import yaml
         path = (Path(get_package_share_directory('hexabio_preload')) / 'config'
                 / 'preload_optimiser.yaml')
-        doc = yaml.safe_load(path.read_text())
+        doc = load_yaml(path)
         return float(next(iter(doc.values()))['ros__parameters']['margin'])
     except Exception:  # noqa: BLE001 - no installed file: the core's default is the truth
         return float(PreloadParams().margin)
@@ -211,8 +212,7 @@ class ConsoleNode(Node):
 
     # ---- trials ----------------------------------------------------------------------
     def _load_rig(self, rig_file: str | None):
-        import hexabio_kinematics as hk
-        return hk.load_rig(rig_file) if rig_file else hk.default_rig()
+        return load_rig(rig_file) if rig_file else default_rig()
 
     def _on_trial_start(self, info: dict) -> None:
         """A trial process started (an HTTP thread): forget the last trial's live data."""

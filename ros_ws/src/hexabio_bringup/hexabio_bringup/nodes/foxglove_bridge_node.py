@@ -27,6 +27,7 @@ and nothing else, and the graph nothing.
 """
 from __future__ import annotations
 
+import argparse
 import os
 from pathlib import Path
 import sys
@@ -232,7 +233,6 @@ def main(args=None) -> int:
 
 def hexabio_main(argv: list[str] | None = None) -> int:
     """``hexabio foxglove [--host H] [--port P] [--ros-args ...]``: the bridge, as main()."""
-    import argparse
 
     argv = sys.argv[1:] if argv is None else list(argv)
     split = argv.index('--ros-args') if '--ros-args' in argv else len(argv)

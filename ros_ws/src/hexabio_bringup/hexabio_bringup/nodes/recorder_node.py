@@ -244,7 +244,7 @@ def _lost_counter(subscription):
     on every message of the topic (measured: +80 us of CPU per message). rclpy has no public
     way to poll an event; None (losses not counted) where its internal one is missing.
     """
-    try:
+    try:  # lazy: rclpy internals, which another rclpy may lack
         from rclpy.event_handler import QoSSubscriptionEventType
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         with subscription.handle:

@@ -10,8 +10,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from hexabio_control.protocol.spec import (
     DEFAULT_LIMITS,
     ProtocolError,
@@ -20,6 +18,7 @@ from hexabio_control.protocol.spec import (
     validate_spec,
 )
 from hexabio_control.protocol.timeline import Protocol
+from hexabio_core.schema import load_yaml, YamlFileError
 
 
 def protocol_from_dict(data: Any, source: str = '<dict>',
@@ -69,15 +68,10 @@ def read_protocol_file(path: str | Path) -> Any:
     ProtocolError
         Field ``'<file>'``: the file cannot be read or parsed.
     """
-    path = Path(path)
     try:
-        text = path.read_text()
-    except OSError as err:
-        raise ProtocolError(str(path), [('<file>', f'cannot read: {err.strerror}')]) from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ProtocolError(str(path), [('<file>', f'not valid YAML: {err}')]) from None
+        return load_yaml(path)
+    except YamlFileError as err:
+        raise ProtocolError(str(path), [('<file>', err.reason)]) from None
 
 
 def load_protocol(path: str | Path, limits: ProtocolLimits = DEFAULT_LIMITS) -> Protocol:

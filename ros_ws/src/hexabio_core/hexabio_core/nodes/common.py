@@ -6,13 +6,18 @@ Only node code imports this module (it imports rclpy); cores never do.
 """
 from __future__ import annotations
 
+import difflib
 import signal
 import sys
+import threading
 import time
 from typing import Any, Callable, Iterable
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -20,6 +25,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from hexabio_core.health import Health, Rule
+from hexabio_core.schema import load_yaml, YamlFileError
 from hexabio_core.streams import NAMES
 
 # 1 kHz streams: reliable (the recorder must lose nothing on loopback); 1000 samples (1 s)
@@ -173,8 +179,6 @@ def publish_diagnostics(node: Node, values: Callable[[], dict[str, Any]],
     ``rules`` (hexabio_core.health: OK, WARN, ERROR, STALE over the last period), its
     message what decided it, then the node's own ``message``.
     """
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from rclpy.clock import Clock, ClockType
 
     pub = node.create_publisher(DiagnosticArray, NAMES['diagnostics'], QOS_EVENTS)
     name = node.get_fully_qualified_name().lstrip('/')
@@ -238,9 +242,9 @@ def make_executor():
     dispatched from C++), which costs a third of the CPU per message of the Python
     SingleThreadedExecutor (measured: a 1 kHz echo node 11 % of a core vs 23 %)."""
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
-    try:
+    try:  # lazy: the fallback is for an rclpy without it
         from rclpy.experimental import EventsExecutor
-    except ImportError:  # an rclpy without it
+    except ImportError:
         from rclpy.executors import SingleThreadedExecutor as EventsExecutor
     return EventsExecutor()
 
@@ -250,8 +254,6 @@ class BackgroundSpin:
     thread ends between callbacks and the executor can then be shut down safely."""
 
     def __init__(self, executor):
-        import threading
-
         self.executor = executor
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name='spin', daemon=True)
@@ -287,17 +289,14 @@ def params_file_keys(argv: list[str]) -> tuple[set[str], set[str]]:
     its wildcard sections (``/**``: meant for whichever nodes declare them) and of the
     sections naming a node (``sim_rig``, ``/rig2/sim_rig``, ``/**/sim_rig``). StartupError
     naming the file when one is not readable YAML of ``node: {ros__parameters: {...}}``."""
-    import yaml
-
     ros = argv[argv.index('--ros-args') + 1:] if '--ros-args' in argv else []
     paths = [ros[i + 1] for i, a in enumerate(ros[:-1]) if a == '--params-file']
     wildcard, named = set(), set()
     for path in paths:
         try:
-            with open(path) as f:
-                data = yaml.safe_load(f) or {}
-        except (OSError, yaml.YAMLError) as err:
-            raise StartupError(f'params file {path}: {one_line(err)}') from None
+            data = load_yaml(path) or {}
+        except YamlFileError as err:
+            raise StartupError(f'params file {path}: {one_line(err.reason)}') from None
         if not isinstance(data, dict):
             raise StartupError(f'params file {path}: must map node names to '
                                f'ros__parameters, not a {type(data).__name__}')
@@ -325,7 +324,6 @@ def check_parameter_overrides(node: Node, wildcard: set[str] = frozenset(),
     """StartupError when a parameter given to the node (``-p``, or a params file's section
     for it) is not one it declares: a misspelt name would otherwise be ignored silently.
     Names from a wildcard section only are left alone (other nodes may declare them)."""
-    import difflib
 
     # rclpy keeps the overrides the ROS arguments give this node here (no public accessor)
     given = set(getattr(node, '_parameter_overrides', {}))
@@ -351,8 +349,6 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     the wrong type, out of range or unknown, a value its core refuses) is one line on
     stderr, ``<executable>: <what>``, and exit code 2.
     """
-    from rclpy._rclpy_pybind11 import RCLError
-
     argv = sys.argv if args is None else args
     exe = (argv[0] if argv else 'node').rsplit('/', 1)[-1]
     user_args = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
