@@ -419,7 +419,8 @@ def load_problems(rig: Any, load_protocol: Any, env: Envelope, capacity: Any,
     return list(found.values())
 
 
-_checked: dict[tuple, tuple] = {}  # (ids, envelope) -> (the objects, to keep the ids valid)
+# (ids, envelope) -> (the objects, which keeps the ids valid; the notes)
+_checked: dict[tuple, tuple] = {}
 
 
 def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
@@ -430,7 +431,8 @@ def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
     too and, with a capacity, its loads with load_problems. A ``coordinates: jcs`` load
     protocol needs joint_frames: its position targets are checked through the joint's JCS
     (joint_load.check_jcs_targets, the workspace only), its loads at the COR. A protocol
-    once passed on a rig with an envelope (and joint frames) is not checked again.
+    once passed on a rig with an envelope (and a capacity, joint frames) is not checked
+    again.
 
     Parameters
     ----------
@@ -458,9 +460,10 @@ def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
         the limit; or a JCS protocol without joint frames, or its targets beyond the
         workspace.
     """
-    key = (id(rig), id(protocol), env, id(joint_frames))
+    objects = (rig, protocol, capacity, joint_frames)
+    key = (*map(id, objects), env)
     if key in _checked:
-        return list(_checked[key][2])
+        return list(_checked[key][1])
     notes: list[str] = []
     targets = getattr(protocol, 'targets', None)
     if targets is None:
@@ -478,7 +481,7 @@ def check(rig: Any, protocol: Any, env: Envelope, capacity: Any = None,
         raise ProtocolError(f'{protocol.source} on rig {rig.name!r}', problems)
     if len(_checked) > 32:
         _checked.clear()
-    _checked[key] = (rig, protocol, tuple(notes))
+    _checked[key] = (objects, tuple(notes))
     return notes
 
 
