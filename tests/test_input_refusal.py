@@ -160,7 +160,7 @@ def test_a_load_protocol_beyond_the_capacity_is_refused_before_anything_moves(ri
     assert feasibility.check_trial(rig, ok, trial_params, ServoParams()) == []
     # passed once without a capacity (its motion only), it is still refused with one
     big = load_protocol_from_dict(_compression(7000.0), 'compression_7kN', load_limit=limits)
-    env = feasibility.envelope(trial_params, ServoParams())
+    env = feasibility.envelope(trial_params, ServoParams(), redundant_leg=False)
     assert feasibility.check(rig, big, env) == []
     with pytest.raises(ProtocolError, match='full scale 6250'):
         feasibility.check_trial(rig, big, trial_params, ServoParams())
