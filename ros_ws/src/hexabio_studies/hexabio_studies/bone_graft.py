@@ -211,7 +211,9 @@ def stiffness_from_bag(bag: Path, lp, T_base_neutral: np.ndarray, rig) -> dict[s
     tp = (pose['stamp_ns'] - t0) * 1e-9
     delta = displacement(T_base_neutral, poses_from_xyzrpy(pose['xyzrpy']))
     delta = np.array([np.interp(t, tp, delta[:, i]) for i in range(6)]).T
-    delta = delta + fixture_deflection(rig, load)  # the sensing hub -> the specimen mount
+    # the sensing hub -> the specimen mount, under the specimen's wrench on the platform
+    # (minus the load on it), as load_trials corrects it
+    delta = delta + fixture_deflection(rig, -load)
     t_a, t_b = lp.targets.analysed_intervals()[0]
     m = (t >= t_a) & (t < t_b)
     i = lp.primary
