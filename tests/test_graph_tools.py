@@ -20,7 +20,7 @@ from hexabio_bringup.graph import (
     parameter_args,
     ros_arg_value,
 )
-from hexabio_bringup.topic_tool import message_lines, rate_stats
+from hexabio_bringup.topic_tool import message_lines, rate_stats, RateMeter
 
 RATE = 100.0  # Hz, of the test publisher
 TEST_TOPIC = '/hexabio/test/pose'
@@ -175,3 +175,13 @@ def test_rate_statistics():
     assert stats['rate'] == pytest.approx(1000.0) and stats['window'] == 10
     assert stats['std'] == pytest.approx(0.0, abs=1e-12)
     assert rate_stats([1.0]) is None
+
+
+def test_a_rate_summary_needs_a_span_of_time():
+    meter = RateMeter(10)
+    assert meter.summary() == 'summary: 0 messages'
+    meter.tick(5.0)
+    meter.tick(5.0)  # two at one time: no rate, not a division by zero
+    assert meter.summary() == 'summary: 2 messages'
+    meter.tick(6.0)
+    assert meter.summary().startswith('summary: 3 messages in 1.000 s, 2.000 Hz overall')

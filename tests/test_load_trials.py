@@ -186,6 +186,17 @@ def test_the_table_command_writes_its_table(tmp_path, capsys):
     assert f'{row["rms_load_error"]["ry"]:11.4f}' in table[2]
 
 
+@pytest.mark.parametrize('args, why', [
+    (['--tests', 'no_such_test'], 'no such load protocol'),
+    (['--follower-load', '0,heavy'], 'heavy'),
+])
+def test_a_bad_table_argument_is_a_usage_error_before_any_trial(tmp_path, capsys, args, why):
+    with pytest.raises(SystemExit) as exit_:
+        load_table.main(['--out', str(tmp_path / 't'), *args])
+    assert exit_.value.code == 2 and why in capsys.readouterr().err
+    assert not (tmp_path / 't').exists()
+
+
 def test_an_abort_before_any_load_reports_no_percentage_of_it(tmp_path):
     """The controller aborts while the 300 N follower load ramps in (z's load limit set to
     160 N), before the primary is loaded: the analysed window's peak target is 0, so there

@@ -366,6 +366,7 @@ def run_offline(cfg: OfflineConfig, protocol, bag_path, metadata: dict[str, Any]
     holds = rejected = 0
     wall0 = time.perf_counter()
     next_report = 0.0
+    k = -1  # the last step run (none: n is 0)
     for k in range(n):
         t = clock.time(k)
         s = sim.read(t, dt)

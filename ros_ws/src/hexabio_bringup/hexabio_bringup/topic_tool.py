@@ -164,11 +164,11 @@ class RateMeter:
     def summary(self) -> str:
         """The whole stream as one line: messages, span (s), overall rate (Hz), last window.
 
-        With fewer than 2 messages, only their number.
+        With fewer than 2 messages (or all at one time), only their number.
         """
-        if self.count < 2:
+        span = self.last - self.first if self.count >= 2 else 0.0
+        if span <= 0.0:  # fewer than 2 messages, or all at once: no rate
             return f'summary: {self.count} messages'
-        span = self.last - self.first
         return (f'summary: {self.count} messages in {span:.3f} s, '
                 f'{(self.count - 1) / span:.3f} Hz overall; last window: {self.report()}')
 
@@ -286,8 +286,8 @@ def main(argv: list[str] | None = None) -> int:
     -------
     int
         0 on success, after Ctrl-C or SIGTERM, or when stdout's reader is gone; 1 when echo
-        or hz found no publisher within --timeout, or hz ended (its duration or Ctrl-C)
-        with fewer than 2 messages.
+        or hz found no publisher within --timeout, the topic's type cannot be imported, or
+        hz ended (its duration or Ctrl-C) with fewer than 2 messages.
     """
     args = _parser().parse_args(argv)
     # KeyboardInterrupt between spins for SIGINT and SIGTERM (set even where SIGINT came
@@ -306,6 +306,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # piped into head: the reader is gone
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except LookupError as err:  # a topic of a type this installation cannot import
+        print(f'hexabio topic: {err}', file=sys.stderr)
+        return 1
     finally:
         executor.shutdown()
         node.destroy_node()

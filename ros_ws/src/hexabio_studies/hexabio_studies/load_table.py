@@ -148,10 +148,9 @@ def main(argv: list[str] | None = None) -> int:
 
     Raises
     ------
-    hexabio_control.protocol.spec.ProtocolError
-        When a --tests name is no load protocol.
-    ValueError
-        When a --follower-load value is not a number.
+    SystemExit
+        Status 2 (a usage error, before any trial runs) when a --tests name is no load
+        protocol, a --follower-load value is not a number or the specimen is not valid.
     """
     p = argparse.ArgumentParser(prog='hexabio load-trials',
                                 description='Table 4.3: the six unconstrained tests, with '
@@ -164,11 +163,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--tests', default=','.join(available_load_protocols()))
     args = p.parse_args(argv)
     rig = default_rig()
-    specimen = load_trial_specimen(rig, args.specimen)
+    try:  # every input checked before the first trial runs (a usage error, exit 2)
+        loads = [float(v) for v in comma_list(args.follower_load)]
+        protocols = {(name, F): load_load_protocol(name, F)
+                     for name in comma_list(args.tests) for F in loads}
+        specimen = load_trial_specimen(rig, args.specimen)
+    except ValueError as err:  # ProtocolError, SpecimenError, a follower load not a number
+        p.error(str(err))
     rows, failures = [], {}
     for name in comma_list(args.tests):
-        for F in (float(v) for v in comma_list(args.follower_load)):
-            lp = load_load_protocol(name, F)
+        for F in loads:
+            lp = protocols[name, F]
             if F > 0 and lp.primary == 2:  # a follower load on the compression test is
                 continue                   # more of the same axial load: skipped
             for c in comma_list(args.controller):
