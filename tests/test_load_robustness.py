@@ -206,6 +206,9 @@ def test_bad_arguments_exit_2_before_anything_runs(tmp_path, capsys):
     assert 'no such load protocol' in capsys.readouterr().err
     assert lr.robustness_main(['--out', out, '--controller', 'fixed', '--require', '0.9']) == 2
     assert '--require judges the adaptive controller' in capsys.readouterr().err
+    assert lr.robustness_main(['--out', out, '--tests', 'compression_z_300N',
+                               '--follower-load', '300', '--jobs', '2']) == 2
+    assert 'nothing to run' in capsys.readouterr().err
     (tmp_path / 'full').mkdir()
     (tmp_path / 'full' / 'f').write_text('')
     assert lr.robustness_main(['--out', str(tmp_path / 'full')]) == 2

@@ -7,6 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from hexabio_studies import tibial_tray
+
 from helpers.processes import run
 
 
@@ -79,3 +81,12 @@ def test_the_study_runs_through_the_lockstep_graph(install_dir, tmp_path):
 def test_bad_arguments_are_refused(install_dir, tmp_path, args, message):
     r = run('hexabio', 'study', 'tibial-tray', '--out', tmp_path / 'x', *args, timeout=60)
     assert r.returncode == 2 and message in r.stderr, r.stderr
+
+
+def test_the_summary_of_an_ilc_run_too_short_to_learn_says_so():
+    errors = {name: {'rms': [1.0], 'unit': 'N', 'first_over_best': None,
+                     'first_over_best_in_band': None, 'aim_met': False}
+              for name in tibial_tray.LOAD_DOFS}
+    lines = tibial_tray.summary_lines({'trials': {'ilc': {'errors': errors}}})
+    assert lines[-1].startswith('ILC on the compression: first / best learned cycle n/a')
+    assert 'not met' in lines[-1]

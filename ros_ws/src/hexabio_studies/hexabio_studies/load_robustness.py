@@ -603,6 +603,9 @@ def _plan(args) -> tuple[list[dict], dict[str, dict]] | str:
                                  'preload': args.preload, 'doc': doc,
                                  'specimen_file': str(args.out / doc['name'] / 'specimen.yaml'),
                                  'dir': str(run_dir)})
+    if not jobs:  # e.g. only the compression test, with follower loads only
+        return ('nothing to run: every test of --tests is skipped at every --follower-load '
+                '(the compression test takes no follower load)')
     return jobs, docs
 
 

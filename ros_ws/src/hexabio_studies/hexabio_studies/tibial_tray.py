@@ -591,9 +591,10 @@ def summary_lines(report: dict) -> list[str]:
             lines.append(f'{label:8s} anterior lift-off peak per cycle (um): {peaks}')
     if 'ilc' in report['trials']:
         d = report['trials']['ilc']['errors']['distraction']
-        fb = d['first_over_best']
-        lines.append(f'ILC on the compression: first / best learned cycle {fb:.2f}x '
-                     f'(in band {d["first_over_best_in_band"]:.2f}x); aim {AIM:g}x: '
+        fb, fb_band = (f'{v:.2f}x' if v is not None else 'n/a (too few cycles)'
+                       for v in (d['first_over_best'], d['first_over_best_in_band']))
+        lines.append(f'ILC on the compression: first / best learned cycle {fb} '
+                     f'(in band {fb_band}); aim {AIM:g}x: '
                      f'{"met" if d["aim_met"] else "not met"}')
     return lines
 
