@@ -79,14 +79,40 @@ class DefinitionError(LookupError):
 
 
 def ament_prefixes(environ: Mapping[str, str] | None = None) -> tuple[Path, ...]:
-    """The install prefixes of AMENT_PREFIX_PATH, in lookup order."""
+    """The install prefixes of AMENT_PREFIX_PATH, in lookup order.
+
+    Parameters
+    ----------
+    environ : mapping of str to str, optional
+        The environment to read (default os.environ).
+
+    Returns
+    -------
+    tuple of Path
+        The prefixes (none when the variable is unset or empty).
+    """
     text = (os.environ if environ is None else environ).get('AMENT_PREFIX_PATH', '')
     return tuple(Path(p) for p in text.split(os.pathsep) if p)
 
 
 def split_type_name(type_name: str) -> tuple[str, str]:
-    """``pkg/msg/Type`` or ``pkg/Type`` -> (pkg, Type); DefinitionError for anything else
-    (a service or an action type among them)."""
+    """Split a message type's name into its package and type.
+
+    Parameters
+    ----------
+    type_name : str
+        ``pkg/msg/Type`` or ``pkg/Type``.
+
+    Returns
+    -------
+    tuple of str
+        (pkg, Type).
+
+    Raises
+    ------
+    DefinitionError
+        For any other name (a service or an action type among them).
+    """
     match = _TYPE_NAME.fullmatch(type_name)
     if match is None:
         raise DefinitionError(f'message type {type_name!r} is not pkg/msg/Type or pkg/Type')
@@ -94,8 +120,25 @@ def split_type_name(type_name: str) -> tuple[str, str]:
 
 
 def msg_file(type_name: str, prefixes: Sequence[Path]) -> Path:
-    """The .msg file of a message type: ``<prefix>/share/<pkg>/msg/<Type>.msg`` of the first
-    prefix that has it."""
+    """The .msg file of a message type.
+
+    Parameters
+    ----------
+    type_name : str
+        ``pkg/msg/Type`` or ``pkg/Type``.
+    prefixes : sequence of Path
+        Install prefixes, in lookup order.
+
+    Returns
+    -------
+    Path
+        ``<prefix>/share/<pkg>/msg/<Type>.msg`` of the first prefix that has it.
+
+    Raises
+    ------
+    DefinitionError
+        When the name is not a message type's, or no prefix has its .msg file.
+    """
     package, name = split_type_name(type_name)
     for prefix in prefixes:
         path = Path(prefix) / 'share' / package / 'msg' / f'{name}.msg'
@@ -106,8 +149,21 @@ def msg_file(type_name: str, prefixes: Sequence[Path]) -> Path:
 
 
 def msg_dependencies(text: str, package: str) -> list[str]:
-    """The message types a .msg text's fields use, ``pkg/Type`` (a bare ``Type`` is of
-    ``package``), sorted (rosbag2's std::set order)."""
+    """The message types a .msg text's fields use.
+
+    Parameters
+    ----------
+    text : str
+        A .msg file's text.
+    package : str
+        Its package: a bare ``Type`` is of it.
+
+    Returns
+    -------
+    list of str
+        The types as ``pkg/Type``, primitive types left out, sorted (rosbag2's std::set
+        order).
+    """
     found = set()
     for match in _FIELD_TYPE.finditer(text):
         name = match.group(1)
@@ -172,7 +228,20 @@ def qos_kind(topic: str, namespace: str = '/') -> str:
 
 @dataclass(frozen=True)
 class ChannelSpec:
-    """One channel the bridge advertises: a ROS topic, its type and complete definition."""
+    """One channel the bridge advertises: a ROS topic, its type and complete definition.
+
+    Attributes
+    ----------
+    topic : str
+        The ROS topic (absolute).
+    type_name : str
+        Its type, ``pkg/msg/Type``: the schema's name.
+    schema : str
+        ros2msg_definition(type_name).
+    qos : str
+        STREAM or EVENT (qos_kind): how the topic is subscribed.
+    """
+
     topic: str
     type_name: str
     schema: str     # ros2msg_definition(type_name)
@@ -190,6 +259,24 @@ class ChannelTable:
     ``update`` takes the topics that have a publisher now and returns what to advertise and
     what to unadvertise; a topic that changed its type is both. A topic the bridge cannot
     offer (several types, no definition) is in ``skipped`` with the reason, until it is gone.
+
+    Parameters
+    ----------
+    namespace : str
+        The node's namespace: the rig's topics are those under ``<namespace>/hexabio/``.
+    prefixes : sequence of Path, optional
+        Install prefixes the definitions are read from; default AMENT_PREFIX_PATH's.
+
+    Attributes
+    ----------
+    namespace : str
+        As given.
+    prefixes : tuple of Path
+        The install prefixes.
+    channels : dict of str to ChannelSpec
+        The advertised channels by topic.
+    skipped : dict of str to str
+        The topics not offered: why not.
     """
 
     def __init__(self, namespace: str = '/', prefixes: Sequence[Path] | None = None):
@@ -200,7 +287,22 @@ class ChannelTable:
 
     def update(self, topics: Iterable[tuple[str, Sequence[str]]]
                ) -> tuple[list[ChannelSpec], list[ChannelSpec]]:
-        """(topic, [type names]) of the graph -> (added, removed) ChannelSpecs."""
+        """Bring the channels in step with the graph's topics.
+
+        Parameters
+        ----------
+        topics : iterable of (str, sequence of str)
+            (topic, [type names]) of the graph's topics that have a publisher; those the
+            bridge does not offer (``offered``) are left out.
+
+        Returns
+        -------
+        added : list of ChannelSpec
+            The channels to advertise.
+        removed : list of ChannelSpec
+            The channels to unadvertise: gone, or of another type now (then also in
+            ``added``, unless the new type cannot be offered).
+        """
         present: dict[str, tuple[str, ...]] = {t: tuple(types) for t, types in topics
                                                if offered(t, self.namespace)}
         removed = [spec for topic, spec in self.channels.items()
@@ -227,11 +329,16 @@ class ChannelTable:
 
 
 class Demand:
-    """Which channels the clients subscribe to; thread-safe (the WebSocket server's threads
-    report subscriptions, the node's executor thread reads them).
+    """Which channels the clients subscribe to, thread-safe.
 
-    ``version`` changes with every subscription or unsubscription, so the node reconciles its
-    ROS subscriptions only when something changed.
+    The WebSocket server's threads report subscriptions, the node's executor thread reads
+    them.
+
+    Attributes
+    ----------
+    version : int
+        Changes with every subscription or unsubscription, so the node reconciles its ROS
+        subscriptions only when something changed.
     """
 
     def __init__(self):
@@ -240,11 +347,13 @@ class Demand:
         self.version = 0
 
     def subscribe(self, client_id: int, channel_id: int) -> None:
+        """A client subscribed to a channel (ids as the WebSocket server gives them)."""
         with self._lock:
             self._subscribers.setdefault(channel_id, set()).add(client_id)
             self.version += 1
 
     def unsubscribe(self, client_id: int, channel_id: int) -> None:
+        """A client unsubscribed from a channel (nothing to forget when it was not on it)."""
         with self._lock:
             clients = self._subscribers.get(channel_id)
             if clients is not None:

@@ -33,11 +33,30 @@ from hexabio_kinematics.transforms import force_transform
 class EstimatorParams:
     """Noise model of the constant-velocity filter (per DOF, SI).
 
-    measurement_std: pose noise of the sensing frame, m and rad (0.1 um encoders through
-    the sensing Jacobian: ~0.1 um and ~1 urad). accel_std: white-noise acceleration of
-    the platform, m/s^2 and rad/s^2, which sets the filter bandwidth. 0.05 m/s^2 gave the
-    lowest velocity error on a 1 mm, 1 Hz sinusoid with 0.1 um noise (alpha-beta gains
-    0.63 / 0.30; 2 m/s^2 amplifies noise 7x, 0.02 m/s^2 lags); rotations scaled alike.
+    The translation value applies to each of x, y, z, the rotation value to each component
+    of phi (the rotation vector from home, base axes).
+
+    Attributes
+    ----------
+    rate : float
+        The sample rate the filter's gain is computed for, Hz.
+    measurement_std : tuple of 2 float
+        Pose noise of the sensing frame, (translation m, rotation rad): 0.1 um encoders
+        through the sensing Jacobian give ~0.1 um and ~1 urad.
+    accel_std : tuple of 2 float
+        White-noise acceleration of the platform, (m/s^2, rad/s^2), which sets the filter
+        bandwidth. 0.05 m/s^2 gave the lowest velocity error on a 1 mm, 1 Hz sinusoid with
+        0.1 um noise (alpha-beta gains 0.63 / 0.30; 2 m/s^2 amplifies noise 7x, 0.02 m/s^2
+        lags); rotations scaled alike.
+    max_gap : float
+        A longer gap between two samples' stamps restarts the filter at the measurement, s.
+
+    Raises
+    ------
+    ValueError
+        When rate or max_gap is not a positive finite number, measurement_std or accel_std
+        is not two positive finite numbers, or a field is outside the range its node
+        parameter declares (ESTIMATOR_PARAMS).
     """
 
     rate: float = 1000.0  # Hz
@@ -71,8 +90,29 @@ ESTIMATOR_PARAMS: Table = (
 
 @dataclass(frozen=True)
 class Estimate:
-    """One estimate. Poses 4x4; twists [v; w] in base (v of the named point); wrench at the
-    COR in specimen_cor axes (N, N*m), the wrench the specimen applies to the platform."""
+    """One estimate of the sensing frame.
+
+    Attributes
+    ----------
+    stamp : float
+        The sample's stamp, s, as given to ``SensingFrameEstimator.update``.
+    ok : bool
+        False when forward kinematics failed (or the lengths were unusable): the poses are
+        then the previous sample's.
+    error : str
+        '' when ok; else why not (the lengths' ValueError or the KinematicsError).
+    T_base_platform : (4, 4) ndarray
+        Pose of the platform in base, m.
+    T_base_cor : (4, 4) ndarray
+        Pose of the specimen COR (specimen_cor) in base, m.
+    twist_platform : (6,) ndarray
+        [v; w] of the platform origin, base axes, m/s and rad/s (filtered).
+    twist_cor : (6,) ndarray
+        [v; w] of the COR, base axes, m/s and rad/s (the platform's, v moved to the COR).
+    wrench_cor : (6,) ndarray
+        [f; m] the specimen applies to the platform, at the COR in specimen_cor axes, N and
+        N*m.
+    """
 
     stamp: float
     ok: bool
@@ -86,7 +126,36 @@ class Estimate:
 
 def steady_state_gain(dt: float, measurement_std: float, accel_std: float,
                       tol: float = 1e-12, max_steps: int = 20000) -> np.ndarray:
-    """Converged gain (2,) of filterpy's constant-velocity KalmanFilter."""
+    """Converged gain (2,) of filterpy's constant-velocity KalmanFilter.
+
+    The filter (state [position, velocity], position measured) is stepped on zero
+    measurements until its gain settles.
+
+    Parameters
+    ----------
+    dt : float
+        The sample period, s.
+    measurement_std : float
+        Standard deviation of the position measurement (m or rad).
+    accel_std : float
+        Standard deviation of the white-noise acceleration (m/s^2 or rad/s^2).
+    tol : float
+        Relative change of each gain component between two steps below which it has
+        converged.
+    max_steps : int
+        Steps before giving up.
+
+    Returns
+    -------
+    (2,) ndarray
+        The gain [k_position, k_velocity]: the position and the velocity (1/s) correction
+        per unit innovation.
+
+    Raises
+    ------
+    RuntimeError
+        When the gain has not converged within max_steps.
+    """
     from filterpy.common import Q_discrete_white_noise
     from filterpy.kalman import KalmanFilter
 
@@ -113,8 +182,11 @@ _set = object.__setattr__
 
 def _new_estimate(stamp, ok, error, T_base_platform, T_base_cor, twist_platform, twist_cor,
                   wrench_cor) -> Estimate:
-    """Estimate(...) without the frozen dataclass __init__, which sets each field through
-    object.__setattr__ (~2 us of the 1 kHz budget): the same object, built in one step."""
+    """Build an Estimate without the frozen dataclass's __init__.
+
+    That __init__ sets each field through object.__setattr__ (~2 us of the 1 kHz budget):
+    this is the same object, built in one step.
+    """
     e = _new(Estimate)
     _set(e, '__dict__', {'stamp': stamp, 'ok': ok, 'error': error,
                          'T_base_platform': T_base_platform, 'T_base_cor': T_base_cor,
@@ -132,7 +204,24 @@ _NAN = float('nan')
 
 
 class SensingFrameEstimator:
-    """Pose, twist and COR wrench from sensing-leg lengths and the load-cell wrench."""
+    """Pose, twist and COR wrench from sensing-leg lengths and the load-cell wrench.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig: sensing legs, home pose, platform -> COR and platform -> load-cell poses.
+    params : EstimatorParams
+        The filter's noise model and rate.
+
+    Attributes
+    ----------
+    rig, params
+        As given.
+    dt : float
+        The sample period the gains are computed for, 1 / params.rate, s.
+    fk_failures : int
+        Samples whose forward kinematics failed since the last ``reset``.
+    """
 
     def __init__(self, rig: Rig, params: EstimatorParams = EstimatorParams()):
         self.rig = rig
@@ -162,6 +251,10 @@ class SensingFrameEstimator:
         self.reset()
 
     def reset(self) -> None:
+        """Restart at home: the pose back to rig.T_home, the next sample restarts the filter.
+
+        fk_failures is set back to 0.
+        """
         self._state = np.zeros(K.ES_SIZE)
         self._T = self._state[K.ES_T:K.ES_T + 16].reshape(4, 4)  # a view: the kernel updates it
         self._T[:] = self.rig.T_home
@@ -170,9 +263,27 @@ class SensingFrameEstimator:
 
     def update(self, stamp: float, sensing_length: npt.ArrayLike,
                wrench_load_cell: npt.ArrayLike) -> Estimate:
-        """Fuse one sample (s, (6,) m, (6,) N/N*m in load-cell frame) into an Estimate.
+        """Fuse one sample into an Estimate.
 
-        On a forward-kinematics failure the previous pose is kept and ok is False.
+        Forward kinematics (warm-started from the previous pose) gives the pose; the filter
+        steps by the time since the previous sample, and restarts at the measurement with
+        zero velocity on the first sample, after a gap above params.max_gap or when the
+        stamp does not advance. On a forward-kinematics failure (or unusable lengths) the
+        previous pose is kept, ok is False, error says why and fk_failures counts it.
+
+        Parameters
+        ----------
+        stamp : float
+            The sample's time, s.
+        sensing_length : (6,) array_like
+            Sensing leg lengths, m.
+        wrench_load_cell : (6,) array_like
+            Load-cell wrench [f; m], N and N*m, load_cell axes.
+
+        Returns
+        -------
+        Estimate
+            The pose, twist and COR wrench at ``stamp``.
         """
         error = ''
         L = sensing_length

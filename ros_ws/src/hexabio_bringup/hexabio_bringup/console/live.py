@@ -26,9 +26,25 @@ LOG_SIZE = 500  # entries of the fault and event log kept
 
 
 class Ring:
-    """A fixed number of the newest samples: stamps (N,) s and values (N, width).
+    """A fixed number of the newest samples of one series: stamps and values.
 
-    ``count`` is the number appended since the last clear: a reader's cursor."""
+    Parameters
+    ----------
+    width : int
+        Values per sample (the series' columns).
+    capacity : int
+        Samples kept: an append beyond them overwrites the oldest.
+
+    Attributes
+    ----------
+    t : (capacity,) ndarray
+        The stamps, s, a circular buffer (NaN where nothing was written yet).
+    v : (capacity, width) ndarray
+        The values, SI, a row per stamp.
+    count : int
+        Samples appended since the ring was made (LiveData.clear makes new ones): a
+        reader's cursor.
+    """
 
     def __init__(self, width: int, capacity: int = 2400):
         self.t = np.full(capacity, np.nan)
@@ -36,14 +52,42 @@ class Ring:
         self.count = 0
 
     def append(self, stamp: float, values) -> None:
+        """Append one sample, over the oldest when the ring is full.
+
+        Parameters
+        ----------
+        stamp : float
+            The sample's stamp, s.
+        values : (width,) array_like
+            Its values, SI.
+        """
         i = self.count % len(self.t)
         self.t[i] = stamp
         self.v[i] = values
         self.count += 1
 
     def since(self, cursor: int, max_points: int) -> tuple[int, np.ndarray, np.ndarray]:
-        """Samples appended after ``cursor``, oldest first, at most ``max_points`` (evenly
-        strided, the newest always among them); returns (new cursor, stamps, values)."""
+        """Samples appended after ``cursor``, oldest first, at most ``max_points``.
+
+        More new samples than ``max_points`` are thinned to an even stride, the newest
+        always among them; those already overwritten are gone.
+
+        Parameters
+        ----------
+        cursor : int
+            ``count`` as the reader last saw it (0: everything kept).
+        max_points : int
+            The most samples returned (1 when below 1).
+
+        Returns
+        -------
+        count : int
+            The new cursor, ``count`` now.
+        t : (n,) ndarray
+            The samples' stamps, s.
+        v : (n, width) ndarray
+            Their values.
+        """
         n = len(self.t)
         first = max(cursor, self.count - n, 0)
         new = self.count - first
@@ -55,8 +99,28 @@ class Ring:
 
 
 class LiveData:
-    """Every live series of one trial, the newest state flags and the fault/event log;
-    thread safe (the node's timer writes, the server's threads read)."""
+    """Every live series of one trial, the newest state flags and the fault/event log.
+
+    Thread safe: the node's timer and callbacks write, the server's threads read.
+
+    Parameters
+    ----------
+    capacity : int
+        Samples kept per series (Ring).
+
+    Attributes
+    ----------
+    rings : dict of str to Ring
+        One per SERIES name.
+    state : dict
+        The newest flags (``set_state``).
+    log : deque of dict
+        The newest LOG_SIZE fault and event entries, each with its ``seq``.
+    log_count : int
+        Entries logged since the last clear: the newest ``seq``.
+    generation : int
+        Counts the clears: a reader's cursors of another generation are void.
+    """
 
     def __init__(self, capacity: int = 2400):
         self._lock = threading.Lock()
@@ -64,7 +128,7 @@ class LiveData:
         self.clear()
 
     def clear(self) -> None:
-        """Forget everything (a new trial starts)."""
+        """Forget everything (a new trial starts): new rings, state and log, a new generation."""
         with getattr(self, '_lock'):
             self.rings = {name: Ring(len(cols), self._capacity) for name, cols in SERIES.items()}
             self.state: dict[str, Any] = {}
@@ -73,25 +137,70 @@ class LiveData:
             self.generation = getattr(self, 'generation', 0) + 1
 
     def append(self, series: str, stamp: float, values) -> None:
+        """Append one sample to a series.
+
+        Parameters
+        ----------
+        series : str
+            A SERIES name.
+        stamp : float
+            The sample's stamp, s.
+        values : array_like
+            A value per column of the series, SI.
+
+        Raises
+        ------
+        KeyError
+            When ``series`` is not one of SERIES.
+        """
         with self._lock:
             self.rings[series].append(stamp, values)
 
     def set_state(self, **values) -> None:
-        """Newest flags: leg command mode, rig status, preload status, load control modes,
-        the newest stream stamp (s), ..."""
+        """Update the newest flags.
+
+        Parameters
+        ----------
+        **values
+            The flags by name: leg command mode, rig status, preload status, load control
+            modes, the newest stream stamp (s), ...
+        """
         with self._lock:
             self.state.update(values)
 
     def add_log(self, entry: dict) -> None:
-        """One fault or trial event (a dict the page shows as a line)."""
+        """Log one fault or trial event.
+
+        Parameters
+        ----------
+        entry : dict
+            What the page shows as a line (kind, source, message, stamp s, ...); kept as a
+            copy with the next ``seq`` added.
+        """
         with self._lock:
             self.log_count += 1
             self.log.append({**entry, 'seq': self.log_count})
 
     def batch(self, cursors: dict[str, int] | None, max_points: int = 400) -> dict:
-        """What is new since ``cursors`` ({series: count}; None: from the start, or when
-        the trial changed since): {'generation', 'cursors', 'series': {name: {'t': [...],
-        'v': [[...], ...]}}, 'state', 'log': [entries after the log cursor]}."""
+        """What is new since ``cursors``: one batch of the page's event stream.
+
+        Parameters
+        ----------
+        cursors : dict or None
+            The previous batch's ``cursors`` ({'generation', series name: count, 'log':
+            seq}); None, or cursors of another generation (the trial changed since): from
+            the start.
+        max_points : int
+            The most samples per series (``Ring.since``).
+
+        Returns
+        -------
+        dict
+            {'generation', 'cursors' (to hand back next time), 'series': {name: {'t': [s,
+            ...], 'v': [[...], ...]}} of the series with new samples (NaN and inf as None),
+            'state': a copy of the flags, 'log': the entries after the log cursor that are
+            still kept}.
+        """
         with self._lock:
             cursors = dict(cursors or {})
             if cursors.get('generation') != self.generation:
@@ -116,8 +225,26 @@ def _finite(a: np.ndarray) -> list:
 
 def progress(stamp: float | None, origin: float | None, total: float,
              wall_rate: float | None) -> dict:
-    """How far a trial is: {'t': s into the trial, 'total': s, 'fraction': 0..1,
-    'left_wall': wall s left at the recent rate of simulation s per wall s, or None}."""
+    """How far a trial is.
+
+    Parameters
+    ----------
+    stamp : float or None
+        The newest stream stamp, s (None: nothing streamed yet).
+    origin : float or None
+        The stamp the trial started at, s (None: not known yet).
+    total : float
+        The trial's length, s.
+    wall_rate : float or None
+        The recent rate, stream s per wall s (RateMeter.rate; None: unknown).
+
+    Returns
+    -------
+    dict
+        {'t': s into the trial, within [0, total], 'total': s, 'fraction': 0..1,
+        'left_wall': wall s left at ``wall_rate``, or None}; t 0 while the stamp or the
+        origin is unknown or total is not positive.
+    """
     if stamp is None or origin is None or not total > 0:
         return {'t': 0.0, 'total': total, 'fraction': 0.0, 'left_wall': None}
     t = min(max(stamp - origin, 0.0), total)
@@ -126,22 +253,52 @@ def progress(stamp: float | None, origin: float | None, total: float,
 
 
 class RateMeter:
-    """Stream seconds per wall second over the last ``window`` wall seconds."""
+    """Stream seconds per wall second over the last ``window`` wall seconds.
+
+    Parameters
+    ----------
+    window : float
+        The span of wall time the rate is taken over, s.
+
+    Attributes
+    ----------
+    window : float
+        As given.
+    samples : deque of (float, float)
+        (wall time s, stream stamp s) of the observations in the window, oldest first.
+    """
 
     def __init__(self, window: float = 5.0):
         self.window = window
         self.samples: deque = deque()
 
     def add(self, wall: float, stamp: float) -> None:
+        """Add one observation and drop those older than the window.
+
+        Parameters
+        ----------
+        wall : float
+            When it was seen, wall time (time.monotonic), s.
+        stamp : float
+            The stream's stamp then, s.
+        """
         self.samples.append((wall, stamp))
         while self.samples and wall - self.samples[0][0] > self.window:
             self.samples.popleft()
 
     def rate(self) -> float | None:
+        """Stream s per wall s from the window's oldest to its newest observation.
+
+        Returns
+        -------
+        float or None
+            The rate; None with fewer than two observations or no wall time between them.
+        """
         if len(self.samples) < 2:
             return None
         (w0, s0), (w1, s1) = self.samples[0], self.samples[-1]
         return (s1 - s0) / (w1 - w0) if w1 > w0 else None
 
     def clear(self) -> None:
+        """Forget every observation (a new trial starts)."""
         self.samples.clear()

@@ -61,6 +61,7 @@ STATIC_TYPES = {'.html': 'text/html; charset=utf-8', '.js': 'text/javascript; ch
 
 
 def static_dir() -> Path:
+    """The folder of the page's files (index.html, its script and style), as installed."""
     return Path(str(resources.files('hexabio_bringup') / 'console' / 'static'))
 
 
@@ -71,11 +72,34 @@ def plotly_js() -> bytes:
 
 
 def needs_token(host: str) -> bool:
+    """Whether a server bound to ``host`` needs the token: anything but TRUSTED_HOSTS."""
     return host not in TRUSTED_HOSTS
 
 
 class ConsoleApp:
-    """What the handlers serve: the manager, the live data, the abort and the progress."""
+    """What the handlers serve: the manager, the live data, the abort and the progress.
+
+    Parameters
+    ----------
+    manager : TrialManager
+        Starts trials, keeps the uploads and lists the earlier trials.
+    live : LiveData
+        The live series, flags and log the event stream reads.
+    abort : callable
+        The ABORT (the node publishes the operator's FAULT); returns the answer to
+        /api/abort.
+    progress : callable
+        The running trial's progress (``live.progress``'s dict and the node's additions).
+    token : str or None
+        The token every request needs (new_token); None: none is needed.
+
+    Attributes
+    ----------
+    manager, live, abort, progress, token
+        As given.
+    stopping : threading.Event
+        Set when the server stops: the event streams end.
+    """
 
     def __init__(self, manager: TrialManager, live: LiveData,
                  abort: Callable[[], dict[str, Any]], progress: Callable[[], dict[str, Any]],
@@ -86,6 +110,7 @@ class ConsoleApp:
         self._plotly: bytes | None = None
 
     def plotly(self) -> bytes:
+        """plotly.min.js (plotly_js), read at the first request and kept."""
         if self._plotly is None:
             self._plotly = plotly_js()
         return self._plotly
@@ -101,15 +126,24 @@ class _Server6(_Server):
 
 
 class Handler(BaseHTTPRequestHandler):
+    """One HTTP request to the console: the routes of the module docstring.
+
+    It serves ``server.app``, a ConsoleApp. When the app has a token, a request without it
+    is refused (403). Errors are JSON {'error', 'field'}: 400 for a refused request, 404 for
+    no such page, trial or file, 409 for a start while a trial runs.
+    """
+
     server: _Server
     server_version = 'hexabio-console'
 
     def log_message(self, format, *args):  # noqa: A002 - the stdlib's signature
+        """Log nothing: the event stream alone is ~10 requests a second per page."""
         pass  # requests are not logged (10 Hz of event stream)
 
     # ---- plumbing ----------------------------------------------------------------------
     @property
     def app(self) -> ConsoleApp:
+        """The ConsoleApp the server serves."""
         return self.server.app
 
     def _query(self) -> dict[str, str]:
@@ -151,6 +185,11 @@ class Handler(BaseHTTPRequestHandler):
 
     # ---- routes ------------------------------------------------------------------------
     def do_GET(self) -> None:  # noqa: N802 - the stdlib's name
+        """Answer a GET: the page, its files, the JSON endpoints or the event stream.
+
+        403 without the token; 404 for an unknown route, or a trial directory or file that
+        is not there (field 'dir' or 'name').
+        """
         if not self._authorised():
             return self._send(403, b'403: a token is required (open the URL the console '
                                    b'printed)\n', 'text/plain')
@@ -190,6 +229,12 @@ class Handler(BaseHTTPRequestHandler):
         self._error(404, f'no such page {route}')
 
     def do_POST(self) -> None:  # noqa: N802
+        """Answer a POST: an upload, a trial's start or the ABORT.
+
+        403 without the token; 400 for a refused request (a ChoiceError names its field; an
+        upload that does not validate answers its report), 409 when a trial runs already,
+        404 for an unknown route.
+        """
         if not self._authorised():
             return self._send(403, b'403: a token is required\n', 'text/plain')
         route = urlparse(self.path).path
@@ -283,7 +328,31 @@ class Handler(BaseHTTPRequestHandler):
 
 
 class ConsoleServer:
-    """The HTTP server on a thread; ``url`` is what the operator opens."""
+    """The HTTP server on a thread; ``url`` is what the operator opens.
+
+    Parameters
+    ----------
+    app : ConsoleApp
+        What it serves.
+    host : str
+        The address to bind (IPv6 when it holds a ':').
+    port : int
+        The TCP port (0: a free one).
+
+    Attributes
+    ----------
+    httpd : ThreadingHTTPServer
+        The server: a daemon thread per request.
+    app, host
+        As given.
+    port : int
+        The bound port.
+
+    Raises
+    ------
+    OSError
+        When the address cannot be bound (the port is taken, no such address).
+    """
 
     def __init__(self, app: ConsoleApp, host: str = '127.0.0.1', port: int = 8080):
         cls = _Server6 if ':' in host else _Server
@@ -297,14 +366,20 @@ class ConsoleServer:
 
     @property
     def url(self) -> str:
+        """The page's URL, with ``?token=`` when a token is needed (an IPv6 host bracketed)."""
         host = f'[{self.host}]' if ':' in self.host else self.host
         query = f'?token={self.app.token}' if self.app.token else ''
         return f'http://{host}:{self.port}/{query}'
 
     def start(self) -> None:
+        """Serve on a daemon thread (which looks for a shutdown every 0.2 s)."""
         self._thread.start()
 
     def stop(self) -> None:
+        """End the event streams, shut the server down and close its socket.
+
+        Waits for the serving thread at most 2 s.
+        """
         self.app.stopping.set()
         self.httpd.shutdown()
         self.httpd.server_close()

@@ -45,7 +45,22 @@ LOG_TAIL = 30  # lines of a trial's output the status carries
 
 
 class ChoiceError(ValueError):
-    """A start request names something the console does not offer; ``field`` names it."""
+    """A start request names something the console does not offer; ``field`` names it.
+
+    Also raised for an upload of an unknown kind and a request that is not a JSON object.
+
+    Parameters
+    ----------
+    field : str
+        The request's field ('kind', 'protocol', 'rig', 'specimen', 'controller', ...).
+    message : str
+        What is wrong with it; the error's text is ``<field>: <message>``.
+
+    Attributes
+    ----------
+    field : str
+        As given.
+    """
 
     def __init__(self, field: str, message: str):
         self.field = field
@@ -57,6 +72,14 @@ def _package_files(package: str, folder: str, pattern: str = '*.yaml') -> list[P
 
 
 def controllers() -> dict[str, tuple[str, ...]]:
+    """The controllers each kind of trial offers.
+
+    Returns
+    -------
+    dict of str to tuple of str
+        POSITION: the servo's laws (hexabio_control.servo.CONTROLLERS); LOAD: the load
+        trials' controllers but the 'position' baseline.
+    """
     # on use, not when the console starts: the trial stack (numba kernels, ~1 s)
     from hexabio_bringup.load_trials import CONTROLLERS as LOAD_CONTROLLERS
     from hexabio_control.servo import CONTROLLERS as SERVO_CONTROLLERS
@@ -74,8 +97,16 @@ def shipped_files() -> dict[str, dict[str, Path]]:
 
 
 def shipped() -> dict[str, Any]:
-    """Everything the page offers: protocols of both kinds, rigs, specimens, controllers,
-    preload modes and clocks (the CLI's defaults first)."""
+    """Everything the page offers (the /api/shipped answer).
+
+    Returns
+    -------
+    dict
+        'protocols' ({kind: shipped names}), 'rigs' and 'specimens' (the shipped files'
+        names, shipped_files), 'controllers' ({kind: names}), 'default_controller'
+        ({kind: name}), 'preloads' ({kind: modes}, the CLI's default first), 'clocks',
+        'kinds' and 'settle' (the CLI's hold before the protocol, s).
+    """
     # on use, not when the console starts: the trial stack (numba kernels, ~1 s)
     from hexabio_control.joint_load import available_load_protocols
 
@@ -103,8 +134,31 @@ def _duration(kind: str, ref: str) -> float:
 
 
 def validate_file(kind: str, path: Path, name: str) -> dict[str, Any]:
-    """Check a file with the loader the CLI uses; {'ok': True, 'name', ...} or
-    {'ok': False, 'error': the CLI's message, 'fields': [[field, message], ...]}."""
+    """Check a file with the loader the CLI uses.
+
+    Parameters
+    ----------
+    kind : str
+        One of UPLOAD_KINDS: 'protocol' (also checked feasible on the default rig with the
+        default simulation parameters), 'load_protocol' (refused unless its coordinates
+        are 'cor', as hexabio load-trial refuses it), 'rig' or 'specimen' (loaded for the
+        default rig).
+    path : Path
+        The file.
+    name : str
+        The file's name: a protocol's name, and the specimen's in the answer.
+
+    Returns
+    -------
+    dict
+        {'ok': True, 'name', and for a protocol of either kind 'duration' (s)}, or
+        {'ok': False, 'error': the CLI's message, 'fields': [[field, message], ...]}.
+
+    Raises
+    ------
+    ChoiceError
+        When ``kind`` is not one of UPLOAD_KINDS.
+    """
     # on use, not when the console starts: the trial stack (numba kernels, ~1 s)
     from hexabio_sim.specimens import load_specimen
     from hexabio_sim.specimens.base import SpecimenError
@@ -150,11 +204,32 @@ def _fields_of(text: str) -> list[list[str]]:
 
 
 class TrialManager:
-    """Starts trials (one at a time), keeps the uploads, lists the reports under ``out``."""
+    """Starts trials (one at a time), keeps the uploads, lists the reports under ``out``.
+
+    Parameters
+    ----------
+    out : Path
+        The output root: trials go to out/console/<id>, uploads to out/console/uploads.
+    on_start : callable, optional
+        Called with the trial's info dict (``start``'s) once its process has started.
+    python : str
+        The interpreter that runs the CLI (``python -m hexabio_bringup.cli``).
+
+    Attributes
+    ----------
+    out : Path
+        ``out``, resolved.
+    console_dir, uploads_dir : Path
+        out/console and out/console/uploads.
+    on_start, python
+        As given.
+    process : subprocess.Popen or None
+        The last trial's process (None before the first).
+    trial : dict or None
+        The last trial's info (None before the first).
+    """
 
     def __init__(self, out: Path, on_start=None, python: str = sys.executable):
-        """out: the output root (``out/``: trials go to out/console/<id>); on_start(info)
-        is called with the trial's info dict when its process has started."""
         self.out = Path(out).resolve()
         self.console_dir = self.out / 'console'
         self.uploads_dir = self.console_dir / 'uploads'
@@ -167,8 +242,31 @@ class TrialManager:
 
     # ---- uploads -------------------------------------------------------------------------
     def upload(self, kind: str, filename: str, data: bytes) -> dict[str, Any]:
-        """Validate an uploaded file; kept (and its ``ref`` usable in a start request) only
-        when valid."""
+        """Validate an uploaded file; it is kept only when valid.
+
+        The file is written to uploads_dir as ``<sha256 prefix>-<sanitised name>.yaml``;
+        a valid one's ``ref`` names it in a start request.
+
+        Parameters
+        ----------
+        kind : str
+            One of UPLOAD_KINDS.
+        filename : str
+            The client's file name (only its sanitised base name is used).
+        data : bytes
+            The file's content.
+
+        Returns
+        -------
+        dict
+            validate_file's answer with 'kind' and 'file' (the name kept), and 'ref'
+            (``upload:<file>``) when valid.
+
+        Raises
+        ------
+        ChoiceError
+            When ``kind`` is not one of UPLOAD_KINDS.
+        """
         if kind not in UPLOAD_KINDS:
             raise ChoiceError('kind', f'{kind!r} is not one of {", ".join(UPLOAD_KINDS)}')
         name = _SAFE_NAME.sub('_', Path(filename or 'upload.yaml').name) or 'upload.yaml'
@@ -200,12 +298,36 @@ class TrialManager:
 
     # ---- trials --------------------------------------------------------------------------
     def running(self) -> bool:
+        """Whether the last trial's process is still running."""
         return self.process is not None and self.process.poll() is None
 
     def start(self, request: dict[str, Any]) -> dict[str, Any]:
-        """Start a trial from a page's request ({'kind', 'protocol', 'rig', 'specimen',
-        'controller', 'preload', 'clock'}); ChoiceError naming the field, RuntimeError
-        when a trial runs already."""
+        """Start a trial from a page's request, as the CLI command in a subprocess.
+
+        Its output (and the command's stdout and stderr, console.log) goes to a new
+        out/console/<id>.
+
+        Parameters
+        ----------
+        request : dict
+            {'kind' (default POSITION), 'protocol' (a shipped name or an upload's ref),
+            'rig', 'specimen' (a shipped name or a ref; empty: the default; no rig for a
+            load trial), 'controller', 'preload', 'clock' (empty: the defaults)}.
+
+        Returns
+        -------
+        dict
+            The trial's info: 'id', the choices, 'command', 'dir' (relative to ``out``),
+            'duration', 'settle' and 'total' (s), 'started' (epoch s), 'pid', 'rig_file'
+            and 'aborted_by_operator'.
+
+        Raises
+        ------
+        ChoiceError
+            Naming the field that is not one of the offered choices.
+        RuntimeError
+            When a trial runs already.
+        """
         offer = shipped()
         files = shipped_files()
         kind = str(request.get('kind', POSITION))
@@ -275,22 +397,42 @@ class TrialManager:
         return info
 
     def mark_aborted(self) -> None:
-        """The operator pressed ABORT for the running trial."""
+        """The operator pressed ABORT: mark the last trial's info 'aborted_by_operator'."""
         with self._lock:
             if self.trial is not None:
                 self.trial['aborted_by_operator'] = True
 
     def interrupt(self) -> bool:
-        """SIGINT to the trial's process (it has not started its graph, or the console
-        closes); True when one was running."""
+        """Send SIGINT to a running trial's process (it writes what it has).
+
+        For an ABORT before the trial's graph has streamed, and when the console closes.
+
+        Returns
+        -------
+        bool
+            True when one was running.
+        """
         if not self.running():
             return False
         self.process.send_signal(signal.SIGINT)
         return True
 
     def status(self, log_tail: bool = True) -> dict[str, Any]:
-        """{'running', 'trial': its info with 'returncode', 'reports' (dirs of its
-        report.json files) and the tail of its output}."""
+        """The last trial's status (the /api/status answer without 'live').
+
+        Parameters
+        ----------
+        log_tail : bool
+            Include the tail of its output.
+
+        Returns
+        -------
+        dict
+            {'running', 'trial': None before the first trial, else its info (``start``'s)
+            with 'returncode' (None while it runs), 'reports' (the dirs of its report.json
+            files, relative to ``out``) and, with ``log_tail``, 'output' (its last LOG_TAIL
+            non-blank lines)}.
+        """
         with self._lock:
             if self.trial is None:
                 return {'running': False, 'trial': None}
@@ -319,19 +461,39 @@ class TrialManager:
 
     # ---- earlier trials ------------------------------------------------------------------
     def rel(self, path: Path) -> str:
+        """A path under ``out`` as a POSIX path relative to it (ValueError when outside)."""
         return Path(path).resolve().relative_to(self.out).as_posix()
 
     def trial_dir(self, rel: str) -> Path:
-        """A listed trial's directory from its relative name; ValueError outside ``out``
-        or without a report.json."""
+        """A listed trial's directory from its name relative to ``out``.
+
+        Raises
+        ------
+        ValueError
+            When it is outside ``out`` or has no report.json.
+        """
         path = (self.out / rel).resolve()
         if not path.is_relative_to(self.out) or not (path / 'report.json').is_file():
             raise ValueError(f'dir: no trial report at {rel!r}')
         return path
 
     def trials(self, limit: int = 200) -> list[dict[str, Any]]:
-        """Every report.json under ``out`` (bags and logs not searched), newest first: its
-        dir, protocol, controller, clock, valid, aborted, started."""
+        """Every report.json under ``out``, newest first (the /api/trials answer).
+
+        Folders named bag, logs or uploads, and hidden ones, are not searched.
+
+        Parameters
+        ----------
+        limit : int
+            The most trials listed.
+
+        Returns
+        -------
+        list of dict
+            Per report: its 'dir' (relative to ``out``), 'protocol', 'controller',
+            'clock', 'valid', 'aborted', 'started', 'kind' and 'mtime' (epoch s); or its
+            'dir' and 'error' when the report cannot be read.
+        """
         found = []
         for root, dirs, files in os.walk(self.out):
             dirs[:] = [d for d in dirs if d not in ('bag', 'logs', 'uploads')
@@ -363,8 +525,21 @@ def _aborted(report: dict[str, Any]) -> bool:
 
 
 def rms_table(report: dict[str, Any]) -> dict[str, Any]:
-    """The report's RMS table in display units: {'title', 'unit' per axis, 'rows':
-    [[label, {axis: value}], ...]} (tracking errors in um and deg, load errors in N, N*m)."""
+    """The report's RMS table in display units.
+
+    Parameters
+    ----------
+    report : dict
+        A report.json's content: a load trial's (it has 'rms_load_error') or a position
+        trial's.
+
+    Returns
+    -------
+    dict
+        {'units': {axis: unit}, 'rows': [[label, {axis: value or None}], ...]}: tracking
+        errors in um and deg, load errors in N and N*m; a row per error the report has,
+        None for a missing or non-finite value.
+    """
     axes = ('x', 'y', 'z', 'rx', 'ry', 'rz')
     if 'rms_load_error' in report:
         units = dict(zip(axes, ('N', 'N', 'N', 'N*m', 'N*m', 'N*m')))

@@ -85,9 +85,11 @@ PRELOAD_STATUS = {getattr(PreloadSolution, n): n[len('STATUS_'):]
 
 
 def backlash_margin() -> float:
-    """The preload's least actuator-leg force, N: preload_optimiser's ``margin`` from its
-    installed config (share/hexabio_preload/config/preload_optimiser.yaml), else the core's
-    default."""
+    """The preload's least actuator-leg force, N: preload_optimiser's ``margin``.
+
+    From its installed config (share/hexabio_preload/config/preload_optimiser.yaml), else
+    the core's default.
+    """
     try:
         path = (Path(get_package_share_directory('hexabio_preload')) / 'config'
                 / 'preload_optimiser.yaml')
@@ -134,8 +136,7 @@ class ConsoleNode(Node):
 
     # ---- inputs ----------------------------------------------------------------------
     def _take(self) -> dict[str, bytes]:
-        """The newest raw sample each stream's reader holds, of those that got one since
-        the last take."""
+        """The newest raw sample of each stream whose reader got one since the last take."""
         fresh = {}
         for key, sub in self._readers.items():
             for data, _ in take_raw(sub, 1):
@@ -235,9 +236,12 @@ class ConsoleNode(Node):
                 'origin': self._origin, 'aborted': self._aborted}
 
     def abort(self) -> dict:
-        """ABORT: a FAULT_OPERATOR_ABORT on faults (leg_servo holds, the runner ends the
-        trial with its report), stamped with the newest state's stamp (simulation time in
-        lockstep). A trial whose graph has not streamed yet is interrupted instead."""
+        """ABORT: a FAULT_OPERATOR_ABORT on faults.
+
+        leg_servo holds, the runner ends the trial with its report. The fault is stamped
+        with the newest state's stamp (simulation time in lockstep). A trial whose graph
+        has not streamed yet has its process interrupted as well.
+        """
         self.faults.publish(Fault.FAULT_OPERATOR_ABORT, 'operator pressed ABORT',
                             severity=Fault.SEVERITY_FAULT, stamp=self._stamp_pair)
         self._aborted = True

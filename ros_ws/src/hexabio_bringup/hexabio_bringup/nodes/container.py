@@ -42,8 +42,11 @@ def _node_class(plugin: str):
 
 
 def _parameters_file(specs: list[NodeSpec], path: Path, ros_args: list[str]) -> Path:
-    """Write every node's parameters as a params file, sections named by the nodes' fully
-    qualified names in the namespace of ``ros_args`` (``__ns:=``); returns its path."""
+    """Write every node's parameters as a params file; returns its path.
+
+    Its sections are named by the nodes' fully qualified names in the namespace of
+    ``ros_args`` (``__ns:=``).
+    """
     ns = next((a.split(':=', 1)[1] for a in ros_args if a.startswith('__ns:=')), '/')
     sections = {f'{ns.rstrip("/")}/{s.node_name}': {'ros__parameters': {
         k: str(v) if isinstance(v, Path) else v for k, v in s.parameters.items()}}

@@ -68,7 +68,9 @@ QOS_STREAM_VIEW = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH
 
 class _Listener:
     """The WebSocket server's callbacks (its threads): subscriptions into the Demand only.
-    Nothing here calls into rclpy or the SDK, so no lock is taken across the two."""
+
+    Nothing here calls into rclpy or the SDK, so no lock is taken across the two.
+    """
 
     def __init__(self, demand: Demand):
         self.demand = demand
@@ -81,8 +83,10 @@ class _Listener:
 
 
 class FoxgloveBridgeNode(Node):
-    """The bridge; ``serve=False`` only declares the parameters (for --help and the config
-    files)."""
+    """The bridge.
+
+    ``serve=False`` only declares the parameters (for --help and the config files).
+    """
 
     def __init__(self, serve: bool = True):
         super().__init__('foxglove_bridge')
@@ -233,7 +237,6 @@ def main(args=None) -> int:
 
 def hexabio_main(argv: list[str] | None = None) -> int:
     """``hexabio foxglove [--host H] [--port P] [--ros-args ...]``: the bridge, as main()."""
-
     argv = sys.argv[1:] if argv is None else list(argv)
     split = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
     own, ros = argv[:split], argv[split + 1:]

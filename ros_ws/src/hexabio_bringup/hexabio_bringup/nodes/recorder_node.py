@@ -232,7 +232,7 @@ class RecorderNode(Node):
 
 
 def _stamped(cls) -> bool:
-    """Does the type's CDR lead with a stamp (a std_msgs/Header or a builtin Time)?"""
+    """Whether the type's CDR leads with a stamp (a std_msgs/Header or a builtin Time)."""
     first = next(iter(cls.get_fields_and_field_types().values()), '')
     return first in ('std_msgs/Header', 'builtin_interfaces/Time')
 

@@ -1,5 +1,6 @@
-"""Recorder core: which topics to record, trial metadata, the output path and the status
-report. No rclpy: the recorder node (nodes/recorder_node.py) is the subscription/IO glue.
+"""Recorder core: which topics to record, trial metadata, the output path and the status report.
+
+No rclpy: the recorder node (nodes/recorder_node.py) is the subscription/IO glue.
 """
 from __future__ import annotations
 
@@ -14,8 +15,20 @@ from hexabio_core.streams import TOPICS
 
 
 def default_topics_regex(namespace: str = '/') -> str:
-    """What the recorder records by default: its rig's topics (``<namespace>/hexabio/``, see
-    hexabio_core.streams.NAMES) and /diagnostics (every node's status)."""
+    """What the recorder records by default: its rig's topics and /diagnostics.
+
+    Parameters
+    ----------
+    namespace : str
+        The recorder's namespace: its rig's topics are those under ``<namespace>/hexabio/``
+        (see hexabio_core.streams.NAMES).
+
+    Returns
+    -------
+    str
+        A regular expression (for re.search) matching those topics and /diagnostics (every
+        node's status).
+    """
     return f'^{re.escape(namespace.rstrip("/"))}/hexabio/|^/diagnostics$'
 
 
@@ -113,6 +126,16 @@ class RecorderConfig:
 def parse_metadata(entries: Iterable[str]) -> dict[str, str]:
     """The ``metadata`` parameter (``key=value`` strings) -> bag custom_data entries.
 
+    Parameters
+    ----------
+    entries : iterable of str
+        ``key=value`` strings (the value may hold further '=').
+
+    Returns
+    -------
+    dict of str to str
+        {key, stripped of whitespace: value}.
+
     Raises
     ------
     RecorderConfigError
@@ -130,8 +153,19 @@ def parse_metadata(entries: Iterable[str]) -> dict[str, str]:
 
 
 def metadata_entries(metadata: Mapping[str, Any]) -> list[str]:
-    """A metadata dict as the ``metadata`` parameter: ``key=value``, a value that is not a
-    str JSON-encoded (as BagWriter stores it)."""
+    """A metadata dict as the ``metadata`` parameter's ``key=value`` entries.
+
+    Parameters
+    ----------
+    metadata : mapping of str to Any
+        The trial metadata (protocol, rig, specimen, controller, ...).
+
+    Returns
+    -------
+    list of str
+        ``key=value`` per item, a value that is not a str JSON-encoded (as BagWriter stores
+        it).
+    """
     return [f'{k}={v if isinstance(v, str) else json.dumps(v)}' for k, v in metadata.items()]
 
 
@@ -141,6 +175,22 @@ def check_output(path: str) -> Path:
     Required; an existing empty directory is accepted (and removed, as the bag writer creates
     the directory itself), anything else that exists is refused: a recording never
     overwrites or appends to one already made.
+
+    Parameters
+    ----------
+    path : str
+        The ``output`` parameter.
+
+    Returns
+    -------
+    Path
+        The bag directory, which does not exist now.
+
+    Raises
+    ------
+    RecorderConfigError
+        When ``path`` is empty, or names something that exists and is not an empty
+        directory.
     """
     if not path:
         raise RecorderConfigError('parameter output (the bag directory) is required')
@@ -156,9 +206,31 @@ def check_output(path: str) -> Path:
 def topic_filter(regex: str, record_rosout: bool = False,
                  exclude: Iterable[str] = (STATUS_TOPIC, GRANT_TOPIC, PROGRESS_TOPIC)
                  ) -> Callable[[str], bool]:
-    """A predicate on topic names: matches ``regex`` (re.search), or is /rosout when
-    ``record_rosout``, and is not in ``exclude`` (by default the recorder's own status and
-    progress and lockstep's step grants)."""
+    """A predicate on topic names: which topics to record.
+
+    A topic is wanted when it matches ``regex`` (re.search), or is /rosout when
+    ``record_rosout``, and is not in ``exclude``.
+
+    Parameters
+    ----------
+    regex : str
+        The regular expression.
+    record_rosout : bool
+        Also want /rosout.
+    exclude : iterable of str
+        Topics never wanted (by default the recorder's own status and progress and
+        lockstep's step grants, in the root namespace).
+
+    Returns
+    -------
+    callable
+        ``wanted(topic) -> bool``.
+
+    Raises
+    ------
+    RecorderConfigError
+        When ``regex`` does not compile.
+    """
     try:
         pattern = re.compile(regex)
     except re.error as err:
@@ -176,10 +248,34 @@ def topic_filter(regex: str, record_rosout: bool = False,
 def status_json(bag: Path, counts: dict[str, int], publishers: dict[str, int], dropped: int,
                 skipped: dict[str, str], state: str = 'recording',
                 cpu_time: float | None = None) -> str:
-    """The status report: bag path, topics (name -> messages written), their number, the
-    publishers each subscription has matched (name -> count: wait for yours before
-    publishing, or the first messages may arrive before the recorder knows the publisher),
-    the total written, messages the middleware reported lost, topics refused (name -> why)."""
+    """The status report the recorder publishes on STATUS_TOPIC, as JSON.
+
+    Parameters
+    ----------
+    bag : Path
+        The bag directory.
+    counts : dict of str to int
+        Messages written per topic.
+    publishers : dict of str to int
+        The publishers each topic's subscription has matched: wait for yours before
+        publishing, or the first messages may arrive before the recorder knows the
+        publisher.
+    dropped : int
+        Messages the middleware reported lost.
+    skipped : dict of str to str
+        Topics refused: why.
+    state : str
+        'recording', or 'closed' once the bag is finished.
+    cpu_time : float or None
+        The recorder process's CPU time so far, s.
+
+    Returns
+    -------
+    str
+        A JSON object, keys sorted: 'state', 'bag', 'topics' (counts), 'topic_count' (their
+        number), 'messages' (the total written), 'publishers', 'dropped', 'skipped' and
+        'cpu_time_s'.
+    """
     return json.dumps({
         'state': state, 'bag': str(bag), 'topic_count': len(counts),
         'messages': sum(counts.values()), 'dropped': dropped, 'topics': counts,

@@ -136,8 +136,10 @@ class LegServoNode(Node):
         return self.step.servo
 
     def _new_params(self, new: ServoParams) -> None:
-        """A change of SERVO_PARAMS, validated (declare_table): the new law starts from a
-        clean state."""
+        """Apply a change of SERVO_PARAMS, validated (declare_table).
+
+        The new law starts from a clean state.
+        """
         prime(self.rig, (new.controller,))
         self.step.servo = LegServo(self.rig, new)
         self.step.guard = OscillationGuard(new)
@@ -145,8 +147,10 @@ class LegServoNode(Node):
         self._watch_wrench()
 
     def _watch_wrench(self) -> None:
-        """Subscribe to the load-cell wrench only for dynamics_pd, the one law that uses it
-        (a 1 kHz callback costs CPU the rig's loop needs)."""
+        """Subscribe to the load-cell wrench only for dynamics_pd, the one law that uses it.
+
+        A 1 kHz callback costs CPU the rig's loop needs.
+        """
         if self.core.params.controller == 'dynamics_pd' and self._wrench_sub is None:
             self._wrench_sub = self.create_subscription(
                 WrenchStamped, NAMES['load_cell_wrench'], self._on_wrench,
@@ -165,8 +169,11 @@ class LegServoNode(Node):
             self._fault(Fault.FAULT_INVALID_INPUT, topic, str(err))
 
     def _wrong_frame(self, data: bytes, cls, topic: str) -> bool:
-        """A setpoint in another frame than base is refused, never reinterpreted: True (and
-        one Fault per episode naming the field) when its header.frame_id is not base."""
+        """Whether a setpoint is in another frame than base: it is refused, never reinterpreted.
+
+        True (and one Fault per episode naming the field) when its header.frame_id is not
+        base.
+        """
         frame = codec(cls).frame_of(data)
         if frame == FRAMES['base']:
             return False

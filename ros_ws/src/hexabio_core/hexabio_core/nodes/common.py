@@ -1,6 +1,8 @@
-"""What every hexabio node shares: topic names, QoS, parameter helpers, burst-limited
-logging, diagnostics, the executor and the standard main(). Message <-> array conversions
-for the 1 kHz streams are in wire.py (raw CDR).
+"""What every hexabio node shares, from topic names to the standard main().
+
+Topic names, QoS, parameter helpers, burst-limited logging, diagnostics, the executor and
+the standard main(). Message <-> array conversions for the 1 kHz streams are in wire.py
+(raw CDR).
 
 Only node code imports this module (it imports rclpy); cores never do.
 """
@@ -55,11 +57,14 @@ TAKE_LIMIT = 1000  # messages per subscription per take: a backlog cannot starve
 
 
 def io_node(node: Node) -> Node:
-    """A companion node (``<name>_io``, in ``node``'s namespace and context) that no executor
-    spins: its raw subscriptions are read by ``take_raw`` on the owner's timers, so no Python
-    runs per message (the recorder, the Foxglove bridge, the console and rig_view read the
-    1 kHz streams this way; measured on 2 cores, a callback per message for the console's
-    ~5000 msg/s cost ~11 % of a core, taking them on a 20 Hz timer ~6 %)."""
+    """A companion node (``<name>_io``) that no executor spins, for raw subscriptions.
+
+    It is in ``node``'s namespace and context. Its raw subscriptions are read by ``take_raw``
+    on the owner's timers, so no Python runs per message (the recorder, the Foxglove bridge,
+    the console and rig_view read the 1 kHz streams this way; measured on 2 cores, a
+    callback per message for the console's ~5000 msg/s cost ~11 % of a core, taking them on
+    a 20 Hz timer ~6 %).
+    """
     return rclpy.create_node(f'{node.get_name()}_io', namespace=node.get_namespace(),
                              context=node.context, enable_rosout=False,
                              start_parameter_services=False)
@@ -70,8 +75,10 @@ def never_called(*_) -> None:
 
 
 def take_raw(subscription, limit: int = TAKE_LIMIT) -> list[tuple[bytes, dict]]:
-    """What a raw subscription of an ``io_node`` holds, oldest first, at most ``limit``:
-    (CDR bytes, message info with ``received_timestamp`` ns) pairs."""
+    """What a raw subscription of an ``io_node`` holds, oldest first, at most ``limit``.
+
+    Returns (CDR bytes, message info with ``received_timestamp`` ns) pairs.
+    """
     taken = []
     handle = subscription.handle
     with handle:
@@ -84,8 +91,10 @@ def take_raw(subscription, limit: int = TAKE_LIMIT) -> list[tuple[bytes, dict]]:
 
 
 def stream_qos(lockstep: bool) -> QoSProfile:
-    """What a node publishes its streams with: QOS_STREAM, or in lockstep the same kept
-    for late-matching readers too."""
+    """The QoS a node publishes its streams with.
+
+    QOS_STREAM, or in lockstep the same kept for late-matching readers too.
+    """
     return QOS_STREAM_LOCKSTEP if lockstep else QOS_STREAM
 QOS_EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE)
@@ -117,15 +126,20 @@ def declare(node: Node, name: str, default: Any, description: str, *, settable: 
 
 
 def lockstep_enabled(node: Node) -> bool:
-    """A node runs in lockstep when it runs on simulation time (use_sim_time): then
-    sim_rig steps only when the loop has answered, and a loop takes every sample in order
-    and waits for each input its step needs (hexabio_core.lockstep)."""
+    """Whether the node runs in lockstep: it does when it runs on simulation time.
+
+    On simulation time (use_sim_time) sim_rig steps only when the loop has answered, and a
+    loop takes every sample in order and waits for each input its step needs
+    (hexabio_core.lockstep).
+    """
     return bool(node.get_parameter('use_sim_time').value)
 
 
 def drop_through(inputs: dict, ns: int) -> None:
-    """Lockstep: forget the inputs (stamp ns -> value) stamped at or before ns (used or
-    superseded)."""
+    """Lockstep: forget the inputs (stamp ns -> value) stamped at or before ns.
+
+    They are used or superseded.
+    """
     for key in [key for key in inputs if key <= ns]:
         del inputs[key]
 
@@ -169,9 +183,10 @@ class BurstLog:
 def publish_diagnostics(node: Node, values: Callable[[], dict[str, Any]],
                         message: Callable[[], str] = lambda: 'ok', period: float = 1.0,
                         rules: Iterable[Rule] = (), hardware_id: str = ''):
-    """Publish the node's counters as one DiagnosticStatus on /diagnostics every `period` s
-    of the wall (steady) clock, whichever clock the node runs on, with the process's CPU
-    time so far (cpu_time_s); returns the timer.
+    """Publish the node's counters as one DiagnosticStatus on /diagnostics; returns the timer.
+
+    Every `period` s of the wall (steady) clock, whichever clock the node runs on, with the
+    process's CPU time so far (cpu_time_s).
 
     The status is what rqt_robot_monitor and diagnostic_aggregator expect: ``name`` the
     node's fully qualified name without its leading '/' (``sim_rig``, ``rig2/sim_rig``),
@@ -179,7 +194,6 @@ def publish_diagnostics(node: Node, values: Callable[[], dict[str, Any]],
     ``rules`` (hexabio_core.health: OK, WARN, ERROR, STALE over the last period), its
     message what decided it, then the node's own ``message``.
     """
-
     pub = node.create_publisher(DiagnosticArray, NAMES['diagnostics'], QOS_EVENTS)
     name = node.get_fully_qualified_name().lstrip('/')
     namespace = node.get_namespace().strip('/')
@@ -204,8 +218,10 @@ def publish_diagnostics(node: Node, values: Callable[[], dict[str, Any]],
 
 
 def diagnostics_values(msg, namespace: str = '/') -> dict[str, dict[str, str]]:
-    """DiagnosticArray -> {node name: {key: value}} of the statuses of the nodes in
-    ``namespace`` (another rig's on the same /diagnostics are left out)."""
+    """DiagnosticArray -> {node name: {key: value}} of the statuses of ``namespace``'s nodes.
+
+    Another rig's on the same /diagnostics are left out.
+    """
     want = namespace.strip('/')
     out = {}
     for st in msg.status:
@@ -238,9 +254,11 @@ GIL_SWITCH_INTERVAL = 1e-4  # s
 
 
 def make_executor():
-    """The executor every hexabio node is spun by: rclpy's EventsExecutor (callbacks
-    dispatched from C++), which costs a third of the CPU per message of the Python
-    SingleThreadedExecutor (measured: a 1 kHz echo node 11 % of a core vs 23 %)."""
+    """The executor every hexabio node is spun by: rclpy's EventsExecutor.
+
+    Its callbacks are dispatched from C++, which costs a third of the CPU per message of the
+    Python SingleThreadedExecutor (measured: a 1 kHz echo node 11 % of a core vs 23 %).
+    """
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     try:  # lazy: the fallback is for an rclpy without it
         from rclpy.experimental import EventsExecutor
@@ -250,8 +268,11 @@ def make_executor():
 
 
 class BackgroundSpin:
-    """Spin ``executor`` on a daemon thread until stop(): spin_once with a timeout, so the
-    thread ends between callbacks and the executor can then be shut down safely."""
+    """Spin ``executor`` on a daemon thread until stop().
+
+    It calls spin_once with a timeout, so the thread ends between callbacks and the executor
+    can then be shut down safely.
+    """
 
     def __init__(self, executor):
         self.executor = executor
@@ -285,10 +306,13 @@ def one_line(err: BaseException) -> str:
 
 
 def params_file_keys(argv: list[str]) -> tuple[set[str], set[str]]:
-    """Read every ``--params-file`` of the ROS arguments; returns the parameter names of
-    its wildcard sections (``/**``: meant for whichever nodes declare them) and of the
-    sections naming a node (``sim_rig``, ``/rig2/sim_rig``, ``/**/sim_rig``). StartupError
-    naming the file when one is not readable YAML of ``node: {ros__parameters: {...}}``."""
+    """Read every ``--params-file`` of the ROS arguments; returns the parameter names.
+
+    (wildcard, named): the names of the files' wildcard sections (``/**``: meant for
+    whichever nodes declare them) and of the sections naming a node (``sim_rig``,
+    ``/rig2/sim_rig``, ``/**/sim_rig``). StartupError naming the file when one is not
+    readable YAML of ``node: {ros__parameters: {...}}``.
+    """
     ros = argv[argv.index('--ros-args') + 1:] if '--ros-args' in argv else []
     paths = [ros[i + 1] for i, a in enumerate(ros[:-1]) if a == '--params-file']
     wildcard, named = set(), set()
@@ -321,10 +345,12 @@ def _flat(params: dict, prefix: str = '') -> set[str]:
 
 def check_parameter_overrides(node: Node, wildcard: set[str] = frozenset(),
                               named: set[str] = frozenset()) -> None:
-    """StartupError when a parameter given to the node (``-p``, or a params file's section
-    for it) is not one it declares: a misspelt name would otherwise be ignored silently.
-    Names from a wildcard section only are left alone (other nodes may declare them)."""
+    """Refuse a parameter given to the node that it does not declare (StartupError).
 
+    A parameter given to it (``-p``, or a params file's section for it) must be one it
+    declares: a misspelt name would otherwise be ignored silently. Names from a wildcard
+    section only are left alone (other nodes may declare them).
+    """
     # rclpy keeps the overrides the ROS arguments give this node here (no public accessor)
     given = set(getattr(node, '_parameter_overrides', {}))
     unknown = sorted(given - set(node._parameters) - (set(wildcard) - set(named)))

@@ -1,5 +1,6 @@
-"""A parameter table (hexabio_core.params) on a node: declared with descriptors, each
-change validated before it is taken and applied after.
+"""A parameter table (hexabio_core.params) on a node, declared with descriptors.
+
+Each change is validated before it is taken and applied after.
 
 Only node code imports this module (it uses rclpy); the tables themselves are pure.
 """
@@ -16,8 +17,11 @@ from hexabio_core.params import build, check, FLOAT, FLOATS, INT, STRS, Table
 
 
 def _value(node: Node, p) -> Any:
-    """The node's value of ``p``: an empty list given to a list parameter (``-p x:=[]``,
-    ``x: []`` in a params file) arrives as no value (rcl gives an empty sequence no type)."""
+    """The node's value of ``p``: [] for a list parameter given an empty list.
+
+    An empty list given to a list parameter (``-p x:=[]``, ``x: []`` in a params file)
+    arrives as no value (rcl gives an empty sequence no type).
+    """
     value = node.get_parameter_or(p.name).value  # get_parameter raises for "no value"
     return [] if value is None and p.kind in (FLOATS, STRS) else value
 

@@ -123,8 +123,11 @@ def _aligned(pos: int, size: int) -> int:
 
 
 class _Layout:
-    """One type's bytes for one frame_id: a Struct whose string item (length prefix and
-    characters) and encapsulation header are constants."""
+    """One type's bytes for one frame_id.
+
+    A Struct whose string item (length prefix and characters) and encapsulation header are
+    constants.
+    """
 
     def __init__(self, leaves: tuple, frame_id: str):
         fmt, pos, self._index, values = ['<'], 0, -1, 0
@@ -205,8 +208,11 @@ def wrench_bytes(w: np.ndarray, stamp: tuple[int, int], frame_id: str) -> bytes:
 
 
 def read_pose(data: bytes) -> tuple[float, np.ndarray]:
-    """PoseStamped CDR -> (stamp s, 4x4); the quaternion is normalised, a zero or
-    non-finite one gives a NaN pose (the caller refuses it)."""
+    """PoseStamped CDR -> (stamp s, 4x4).
+
+    The quaternion is normalised; a zero or non-finite one gives a NaN pose (the caller
+    refuses it).
+    """
     v = codec(PoseStamped).unpack(data)
     return v[0] + 1e-9 * v[1], pose_from_wire(v[2:9])
 

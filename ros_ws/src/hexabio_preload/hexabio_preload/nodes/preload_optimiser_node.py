@@ -1,5 +1,6 @@
-"""preload_optimiser: the redundant leg's force that keeps the six ballscrew legs
-backlash-free, at a fixed rate (default 250 Hz; issue #4 asks at least 250 Hz).
+"""preload_optimiser: the redundant leg's force that keeps the six ballscrew legs backlash-free.
+
+It runs at a fixed rate (default 250 Hz; issue #4 asks at least 250 Hz).
 
 Inputs: platform/pose and platform/twist (the sensing-frame estimator's), load_cell/wrench
 (the specimen's wrench on the platform, in the load cell's frame). The platform's

@@ -172,9 +172,11 @@ class SimRigNode(Node):
             self._maybe_step()
 
     def _maybe_step(self) -> None:
-        """Send step k's state if it is granted and not out yet (step 0: once every
-        subscription to the state and publisher of commands in the graph has matched ours,
-        so that nothing of the trial is lost to discovery)."""
+        """Send step k's state if it is granted and not out yet.
+
+        Step 0 goes once every subscription to the state and publisher of commands in the
+        graph has matched ours, so that nothing of the trial is lost to discovery.
+        """
         if self._waiting_since is None and self.k <= self._run_until and not self._timed_out:
             if self.k == 0 and not self._settled():
                 return  # _check_answer retries
@@ -218,9 +220,11 @@ class SimRigNode(Node):
         self._maybe_step()
 
     def _settled(self) -> bool:
-        """Matched (below) for MATCH_SETTLE s running: a reader that has just matched may
-        not yet take a writer's first sample (measured: the recorder once missed step 0's
-        state though both sides showed the match)."""
+        """Whether the graph has been matched (``_matched``) for MATCH_SETTLE s running.
+
+        A reader that has just matched may not yet take a writer's first sample (measured:
+        the recorder once missed step 0's state though both sides showed the match).
+        """
         if not self._matched():
             self._matched_since = None
             return False
@@ -228,9 +232,12 @@ class SimRigNode(Node):
         return time.monotonic() - self._matched_since >= MATCH_SETTLE
 
     def _matched(self) -> bool:
-        """Has every subscription in the graph to what the rig publishes matched its
-        publisher, and every publisher of commands its subscription? (A sample sent before
-        would be lost, and a lockstep node waiting for it would wait for ever.)"""
+        """Whether every reader of the rig's topics and every writer of commands has matched.
+
+        Every subscription in the graph to what the rig publishes must have matched its
+        publisher, and every publisher of commands its subscription: a sample sent before
+        would be lost, and a lockstep node waiting for it would wait for ever.
+        """
         command = NAMES['legs_command']
         pubs = [self.pub_state, self.pub_wrench, self.pub_truth, self.pub_truth_wrench]
         return (self.count_publishers(command) >= 1
@@ -239,8 +246,12 @@ class SimRigNode(Node):
                         for p in pubs if p is not None))
 
     def _check_answer(self) -> None:
-        """Wall-clock check: a state unanswered for lockstep_timeout is a lost loop, and so
-        is a granted step that waits that long for the estimator or the recorder."""
+        """Wall-clock check for a lost loop: a FAULT, and the simulation stops.
+
+        A state unanswered for lockstep_timeout is a lost loop, and so is a granted step
+        that waits that long to be sent (for the graph to match, or for the estimator or
+        the recorder to catch up).
+        """
         since = self._waiting_since
         if since is None:
             self._maybe_step()
@@ -287,8 +298,10 @@ class SimRigNode(Node):
                           redundant_force=msg.redundant_force), msg.sequence
 
     def _sample(self, seq: int, t: float, stamp: tuple[int, int], publish: bool = True):
-        """Read the rig at t and publish step seq's sample (the state only when
-        ``publish``: an injected stall holds it back); returns the state."""
+        """Read the rig at t and publish step seq's sample; returns the state.
+
+        The state is published only when ``publish`` (an injected stall holds it back).
+        """
         s = self.core.read(t, 1.0 / self.rate)  # = StepClock.dt
         if publish:
             self.pub_state.publish(legs_state_bytes(stamp, s, seq))
@@ -327,10 +340,12 @@ class SimRigNode(Node):
                 raise
 
     def _run_cycles(self) -> None:
-        """Sample k is due at t0 + k dt. A late loop does not burst through the missed
-        samples (that would starve the command path): it publishes the newest one and
-        advances the physics over the whole elapsed time, counting the skipped cycles as
-        overruns. Simulated time stays wall time."""
+        """Run the real-time cycles until stopped: sample k is due at t0 + k dt.
+
+        A late loop does not burst through the missed samples (that would starve the command
+        path): it publishes the newest one and advances the physics over the whole elapsed
+        time, counting the skipped cycles as overruns. Simulated time stays wall time.
+        """
         dt = 1.0 / self.rate
         t0_wall = time.time()
         t0 = time.monotonic()
