@@ -166,7 +166,7 @@ class LegServoNode(Node):
     # ---- inputs (raw CDR: see nodes/wire.py) -----------------------------------------
     def _refused(self, topic: str, err: Exception) -> None:
         if self._burst.report(topic, str(err)):
-            self._fault(Fault.FAULT_INVALID_INPUT, topic, str(err))
+            self.faults.publish(Fault.FAULT_INVALID_INPUT, str(err), field=topic)
 
     def _wrong_frame(self, data: bytes, cls, topic: str) -> bool:
         """Whether a setpoint is in another frame than base: it is refused, never reinterpreted.
@@ -180,7 +180,8 @@ class LegServoNode(Node):
         self._frame_why = (f'{topic}.header.frame_id: {frame!r}, expected '
                            f'{FRAMES["base"]!r} (the setpoint is refused)')
         if self._burst.report(f'{topic} frame {frame!r}', self._frame_why):
-            self._fault(Fault.FAULT_INVALID_INPUT, f'{topic}.header.frame_id', self._frame_why)
+            self.faults.publish(Fault.FAULT_INVALID_INPUT, self._frame_why,
+                                field=f'{topic}.header.frame_id')
         return True
 
     def _on_sp_twist(self, data: bytes) -> None:
@@ -219,7 +220,7 @@ class LegServoNode(Node):
         if why and self._burst.report('setpoint', why):
             field = ('setpoint/twist.twist' if self.core.refused_field == TWIST
                      else 'setpoint/pose.pose')
-            self._fault(Fault.FAULT_INVALID_INPUT, field, why)
+            self.faults.publish(Fault.FAULT_INVALID_INPUT, why, field=field)
 
     def _on_wrench(self, data: bytes) -> None:
         try:
@@ -229,7 +230,8 @@ class LegServoNode(Node):
             return
         if not np.isfinite(w).all():
             if self._burst.report('load_cell/wrench', 'non-finite wrench refused'):
-                self._fault(Fault.FAULT_INVALID_INPUT, 'load_cell/wrench', 'non-finite wrench')
+                self.faults.publish(Fault.FAULT_INVALID_INPUT, 'non-finite wrench',
+                                    field='load_cell/wrench')
             w = self._wrench_lc  # the last good one
         if self.lockstep:
             self._wrenches[stamp_ns(data)] = w
@@ -262,7 +264,7 @@ class LegServoNode(Node):
             why = (f'stale state: {age * 1e3:.1f} ms old (limit '
                    f'{self.max_state_age * 1e3:.1f} ms)')
             if self._burst.report('stale state', why):
-                self._fault(Fault.FAULT_STALE_SENSOR, 'legs/state', why, Fault.SEVERITY_WARN)
+                self.faults.publish(Fault.FAULT_STALE_SENSOR, why, field='legs/state')
             self._publish(legs, self.step.hold(legs.actuator_length, 'stale state'))
             return
         self._answer(legs, self._wrench_lc)
@@ -315,9 +317,9 @@ class LegServoNode(Node):
                            legs.sensing_length, legs.redundant_force, wrench_lc)
         est, out = r.estimate, r.command
         if not est.ok and self._burst.report('sensing FK', est.error):
-            self._fault(Fault.FAULT_INVALID_INPUT, 'sensing_length', est.error)
+            self.faults.publish(Fault.FAULT_INVALID_INPUT, est.error, field='sensing_length')
         if out.mode == MODE_HOLD and out.reason and self._burst.report('hold', out.reason):
-            self._fault(Fault.FAULT_LIMIT, '', f'holding: {out.reason}', Fault.SEVERITY_WARN)
+            self.faults.publish(Fault.FAULT_LIMIT, f'holding: {out.reason}')
         self._publish(legs, r)
 
     def _publish(self, legs, r) -> None:
@@ -328,9 +330,6 @@ class LegServoNode(Node):
                                                 legs.sequence, r_len, r_vel))
         self.commands_sent += 1
 
-    def _fault(self, code: int, field: str, message: str,
-               severity: int = Fault.SEVERITY_WARN) -> None:
-        self.faults.publish(code, message, field=field, severity=severity)
 
     def _counts(self) -> dict:
         c = self.core.counters

@@ -93,7 +93,7 @@ class SensingFrameEstimatorNode(Node):
         if w is not None and np.isfinite(w).all():
             self._wrench = w
         elif self._burst.report('load_cell/wrench', why):
-            self._fault(Fault.FAULT_INVALID_INPUT, 'load_cell/wrench', why)
+            self.faults.publish(Fault.FAULT_INVALID_INPUT, why, field='load_cell/wrench')
         if self.lockstep and w is not None:
             self._wrenches[stamp_ns(data)] = self._wrench  # a refused one: the last good
             self._run_ready()
@@ -103,7 +103,7 @@ class SensingFrameEstimatorNode(Node):
             legs = LegStatesView(data)
         except WireError as err:
             if self._burst.report('legs/state', str(err)):
-                self._fault(Fault.FAULT_INVALID_INPUT, 'legs/state', str(err))
+                self.faults.publish(Fault.FAULT_INVALID_INPUT, str(err), field='legs/state')
             return
         if self.lockstep:
             self._states.append(legs)
@@ -120,9 +120,10 @@ class SensingFrameEstimatorNode(Node):
                     return  # not here yet
                 # a later one came first: this one is lost (reliable streams keep order)
                 w = self._wrench
-                self._fault(Fault.FAULT_INVALID_INPUT, 'load_cell/wrench',
-                            f'lockstep: the wrench of step stamped {legs.stamp_ns} ns was lost; '
-                            'the last one used', Fault.SEVERITY_FAULT)
+                self.faults.publish(
+                    Fault.FAULT_INVALID_INPUT, f'lockstep: the wrench of step stamped '
+                    f'{legs.stamp_ns} ns was lost; the last one used', field='load_cell/wrench',
+                    severity=Fault.SEVERITY_FAULT)
             self._states.popleft()
             self._estimate(legs, w)
 
@@ -130,7 +131,7 @@ class SensingFrameEstimatorNode(Node):
         est = self.core.update(legs.stamp, legs.sensing_length, wrench)
         if not est.ok:
             if self._burst.report('sensing FK', est.error):
-                self._fault(Fault.FAULT_INVALID_INPUT, 'sensing_length', est.error)
+                self.faults.publish(Fault.FAULT_INVALID_INPUT, est.error, field='sensing_length')
             return  # publish nothing we cannot trust
         stamp, base = legs.stamp_pair, FRAMES['base']
         self.pub_platform_pose.publish(pose_bytes(est.T_base_platform, stamp, base))
@@ -139,10 +140,6 @@ class SensingFrameEstimatorNode(Node):
                                                       FRAMES['specimen_cor']))
         self.pub_platform_twist.publish(twist_bytes(est.twist_platform, stamp, base))
         self.estimates += 1
-
-    def _fault(self, code: int, field: str, message: str,
-               severity: int = Fault.SEVERITY_WARN) -> None:
-        self.faults.publish(code, message, field=field, severity=severity)
 
 
 def main(args=None) -> int:
