@@ -170,6 +170,7 @@ def test_leg_servo_descriptors_carry_ranges_and_sets_are_checked_then_applied(in
     from rclpy.parameter_client import AsyncParameterClient
 
     from hexabio_core.nodes.common import diagnostics_values, QOS_EVENTS
+    from hexabio_core.streams import NAMES
 
     exe = install_dir / 'hexabio_control' / 'lib' / 'hexabio_control' / 'leg_servo'
     servo = spawn('leg_servo', exe)
@@ -219,6 +220,17 @@ def test_leg_servo_descriptors_carry_ranges_and_sets_are_checked_then_applied(in
         _wait(lambda: rclpy.spin_once(node, timeout_sec=0.1) or
               status.get('leg_servo', {}).get('controller') == 'siso',
               'leg_servo running siso')
+        # the load-cell wrench is read by dynamics_pd only: subscribed while it runs
+        def wrench_readers():
+            return node.count_subscribers(NAMES['load_cell_wrench'])
+
+        assert wrench_readers() == 0
+        assert set_('controller', 'dynamics_pd').successful
+        _wait(lambda: rclpy.spin_once(node, timeout_sec=0.1) or wrench_readers() == 1,
+              'leg_servo reading the wrench under dynamics_pd')
+        assert set_('controller', 'decoupled').successful
+        _wait(lambda: rclpy.spin_once(node, timeout_sec=0.1) or wrench_readers() == 0,
+              'leg_servo no longer reading the wrench')
         assert servo.poll() is None, servo.log.read_text()
     finally:
         node.destroy_node()

@@ -149,12 +149,18 @@ class LegServoNode(Node):
     def _watch_wrench(self) -> None:
         """Subscribe to the load-cell wrench only for dynamics_pd, the one law that uses it.
 
-        A 1 kHz callback costs CPU the rig's loop needs.
+        A 1 kHz callback costs CPU the rig's loop needs: a change to another law
+        unsubscribes (and a lockstep state no longer waits for its wrench).
         """
-        if self.core.params.controller == 'dynamics_pd' and self._wrench_sub is None:
+        wanted = self.core.params.controller == 'dynamics_pd'
+        if wanted and self._wrench_sub is None:
             self._wrench_sub = self.create_subscription(
                 WrenchStamped, NAMES['load_cell_wrench'], self._on_wrench,
                 QOS_LOCKSTEP if self.lockstep else QOS_CONTROL, raw=True)
+        elif not wanted and self._wrench_sub is not None:
+            self.destroy_subscription(self._wrench_sub)
+            self._wrench_sub = None
+            self._wrenches.clear()
 
     def _on_fault(self, msg: Fault) -> None:
         if (msg.code != Fault.FAULT_OPERATOR_ABORT or msg.severity != Fault.SEVERITY_FAULT
