@@ -165,6 +165,10 @@ def test_beyond_127_0_0_1_every_request_needs_the_token(install_dir, tmp_path):
         status, headers, _ = c.request('/')
         cookie = headers['Set-Cookie'].split(';')[0]
         assert c.request('/api/trials', headers={'Cookie': cookie}, token=False)[0] == 200
+        # a wrong query token beside a good header is not kept as the cookie
+        status, headers, _ = c.request('/?token=wrong', headers={'X-Hexabio-Token': c.token},
+                                       token=False)
+        assert status == 200 and 'Set-Cookie' not in headers
     finally:
         c.stop()
     assert c.process.returncode == 0, c.log.read_text()

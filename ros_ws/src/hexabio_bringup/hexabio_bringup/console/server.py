@@ -263,7 +263,7 @@ class Handler(BaseHTTPRequestHandler):
         body = (static_dir() / 'index.html').read_bytes()
         headers = {}
         token = self._query().get('token')
-        if token and self.app.token:
+        if token and self.app.token and secrets.compare_digest(token, self.app.token):
             headers['Set-Cookie'] = f'{TOKEN_COOKIE}={token}; Path=/; SameSite=Strict; HttpOnly'
         self._send(200, body, STATIC_TYPES['.html'], headers)
 
