@@ -288,7 +288,8 @@ class TrialManager:
     def _resolve(self, field: str, value: str, kind: str, names) -> tuple[str, str]:
         """A start request's choice -> (argument for the CLI, label); ChoiceError."""
         if value.startswith('upload:'):
-            up = self._uploads.get(value)
+            with self._lock:  # upload() writes it from another HTTP thread
+                up = self._uploads.get(value)
             if up is None or up['kind'] != kind:
                 raise ChoiceError(field, f'no valid {kind} upload {value!r}')
             return str(up['path']), up['name']
