@@ -17,9 +17,10 @@ load_displacement.png, load_error.png}. Controllers:
 hexabio_studies.load_table.
 
 Reports (report.json): ``rms_load_error`` per axis (N, N*m) of the analysed (third) cycle,
-computed on the measured specimen/wrench low-passed as the controller sees it
-(JointLoadParams.filter_cutoff), with ``rms_load_error_raw`` (unfiltered: the load cell's
-noise, ~0.3 N and, at the COR, ~0.03 N*m, is its floor) and ``rms_load_error_true``
+computed on the measured specimen/wrench low-passed at the controller's cutoff
+(JointLoadParams.filter_cutoff; forwards and backwards, so without the filter's lag),
+with ``rms_load_error_raw`` (unfiltered: the load cell's noise, ~0.3 N and, at the COR,
+~0.03 N*m, is its floor) and ``rms_load_error_true``
 (simulation ground truth) beside it; for POSITION DOFs the load itself (their target is a
 motion). ``off_axis_rms`` / ``off_axis_rms_true``: the largest of these RMS errors over the
 off-axis DOFs (not the primary, not held), ``force`` N and ``moment`` N*m (0 when no DOF of
