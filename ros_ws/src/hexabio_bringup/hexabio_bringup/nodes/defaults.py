@@ -17,6 +17,8 @@ import sys
 import rclpy
 import yaml
 
+from hexabio_core.nodes.common import parameter_value
+
 # (package, node, module:Class, keyword arguments): the recorder only declares (no bag), the
 # Foxglove bridge too (no server)
 NODES = (
@@ -59,8 +61,7 @@ def declared(plugin: str, kwargs: dict) -> dict:
     module, name = plugin.split(':')
     node = getattr(importlib.import_module(module), name)(**kwargs)
     try:
-        return {n: [] if (v := node.get_parameter_or(n).value) is None else v  # [] by type
-                for n in sorted(node._parameters)
+        return {n: parameter_value(node, n) for n in sorted(node._parameters)
                 if n not in NOT_IN_FILES}
     finally:
         close = getattr(node, 'close', None)

@@ -101,6 +101,17 @@ QOS_EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 
 
 # ---- parameters -----------------------------------------------------------------------
+def parameter_value(node: Node, name: str) -> Any:
+    """The node's value of a declared parameter; [] for a list declared or given empty.
+
+    An empty list (a table's empty default, declared by its type; ``-p x:=[]``; ``x: []`` in
+    a params file) arrives as no value: rcl gives an empty sequence no type, and
+    get_parameter raises for it.
+    """
+    value = node.get_parameter_or(name).value
+    return [] if value is None else value
+
+
 def declare(node: Node, name: str, default: Any, description: str, *, settable: bool = False,
             bounds: tuple[float, float] | None = None, **constraints) -> Any:
     """Declare a parameter with a descriptor (units in the description) and return it.
@@ -239,8 +250,7 @@ def _print_help(node: Node, doc: str) -> None:
     for name in sorted(node._parameters):
         if name in ('use_sim_time', 'start_type_description_service'):
             continue
-        value = node.get_parameter_or(name).value  # None: a list declared empty
-        value = [] if value is None else value
+        value = parameter_value(node, name)
         value = list(value) if hasattr(value, 'typecode') else value  # an array.array
         d = node.describe_parameters([name])[0]
         more = f' ({d.additional_constraints})' if d.additional_constraints else ''

@@ -12,23 +12,13 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from hexabio_core.nodes.common import declare, one_line
-from hexabio_core.params import build, check, FLOAT, FLOATS, INT, STRS, Table
-
-
-def _value(node: Node, p) -> Any:
-    """The node's value of ``p``: [] for a list parameter given an empty list.
-
-    An empty list given to a list parameter (``-p x:=[]``, ``x: []`` in a params file)
-    arrives as no value (rcl gives an empty sequence no type).
-    """
-    value = node.get_parameter_or(p.name).value  # get_parameter raises for "no value"
-    return [] if value is None and p.kind in (FLOATS, STRS) else value
+from hexabio_core.nodes.common import declare, one_line, parameter_value
+from hexabio_core.params import build, check, FLOAT, INT, STRS, Table
 
 
 def table_values(node: Node, table: Table) -> dict[str, Any]:
     """{name: value} of the table's parameters as the node holds them now."""
-    return {p.name: _value(node, p) for p in table}
+    return {p.name: parameter_value(node, p.name) for p in table}
 
 
 def declare_table(node: Node, table: Table, cls=None, *,
@@ -82,7 +72,7 @@ def declare_table(node: Node, table: Table, cls=None, *,
         declare(node, p.name, default, p.text(), settable=not p.read_only,
                 bounds=p.range if p.kind in (INT, FLOAT) else None,
                 **({'additional_constraints': words} if words else {}))
-        values[p.name] = check(p, _value(node, p))
+        values[p.name] = check(p, parameter_value(node, p.name))
 
     def make(given: dict[str, Any]) -> Any:
         return build(cls, table, given, base) if cls is not None else \

@@ -106,7 +106,8 @@ class SimRigNode(Node):
         external = config.external()
         if external is not None:
             self.core.set_external_wrench(external)
-        self.qos_stream = stream_qos(self.clock_mode == 'lockstep')
+        self.lockstep = config.lockstep
+        self.qos_stream = stream_qos(self.lockstep)
         self.pub_state = self.create_publisher(LegStates, NAMES['legs_state'], self.qos_stream)
         self.pub_wrench = self.create_publisher(WrenchStamped, NAMES['load_cell_wrench'],
                                                 self.qos_stream)
@@ -116,7 +117,6 @@ class SimRigNode(Node):
             WrenchStamped, NAMES['sim_specimen_wrench_true'], self.qos_stream) \
             if self.wrench_truth else None
         self.faults = FaultPublisher(self)
-        self.lockstep = self.clock_mode == 'lockstep'
         self._lock = threading.Lock()
         self._cmd: LegCommand | None = None
         self._cmd_seq = -1
